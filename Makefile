@@ -1,0 +1,70 @@
+# goniolab - one entry point: make, make test, make bench, make run, make install.
+CC      ?= cc
+PREFIX  ?= /usr/local
+DESTDIR ?=
+PKGS    := gsl inih
+CFLAGS  ?= -O2 -g
+CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim $(shell pkg-config --cflags $(PKGS))
+LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm
+TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null)
+
+SIM_SRC := $(wildcard sim/*.c)
+CLI_SRC := $(wildcard cli/*.c)
+TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
+
+# Two builds from one source list: build/ (release) and build/asan/.
+B  := build
+BA := build/asan
+SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+
+.PHONY: all test bench run install deps clean check-san
+all: $(B)/gonio
+
+$(B)/%.o: %.c $(wildcard sim/*.h cli/*.h)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BA)/%.o: %.c $(wildcard sim/*.h cli/*.h)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
+
+$(B)/libsim.a: $(SIM_SRC:%.c=$(B)/%.o)
+	ar rcs $@ $^
+$(BA)/libsim.a: $(SIM_SRC:%.c=$(BA)/%.o)
+	ar rcs $@ $^
+
+$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/libsim.a
+	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
+$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libsim.a
+	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
+
+CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
+$(B)/tests/%: tests/%.c $(CLI_LIB:%.c=$(B)/%.o) $(B)/libsim.a tests/testutil.h
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Icli -o $@ $< $(CLI_LIB:%.c=$(B)/%.o) $(B)/libsim.a $(LDLIBS) $(TEST_LIBS)
+$(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libsim.a tests/testutil.h
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libsim.a $(LDLIBS) $(TEST_LIBS)
+
+$(B)/bench_sim: bench/bench_sim.c $(B)/libsim.a
+	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
+
+# Every test, in the release build and under ASan+UBSan; then the CLI checks.
+test: deps $(B)/gonio $(BA)/gonio $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
+	@GONIO=$(B)/gonio GONIO_ASAN=$(BA)/gonio sh tests/run.sh $(TESTS)
+
+bench: $(B)/bench_sim
+	$(B)/bench_sim
+
+run: $(B)/gonio
+	$(B)/gonio sim --scene scenes/standard.ini
+
+deps:
+	@sh scripts/deps.sh
+
+install: $(B)/gonio
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/goniolab
+	install -m 0755 $(B)/gonio $(DESTDIR)$(PREFIX)/bin/gonio
+	install -m 0644 scenes/standard.ini $(DESTDIR)$(PREFIX)/share/goniolab/standard.ini
+
+clean:
+	rm -rf $(B)

@@ -1,0 +1,17 @@
+/* commands.h - the gonio subcommands and what they share. */
+#ifndef CLI_COMMANDS_H
+#define CLI_COMMANDS_H
+
+#include <stddef.h>
+
+#include "settings.h"
+
+/* `gonio sim ARGS`: exit status 0, 1 (runtime failure) or 2 (bad input). */
+int cmd_sim(int argc, char **argv);
+
+/* Scene options (--key value or --key=value, --scene FILE) into st; keys
+ * listed in extra (NULL-terminated) are returned in extra_val instead. */
+int cli_parse_scene_args(int argc, char **argv, settings *st, const char *const *extra, char **extra_val,
+                         char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,23 @@
+/* main.c - the gonio command line: dispatch to a subcommand. */
+#include <stdio.h>
+#include <string.h>
+
+#include "commands.h"
+
+static const char usage[] = "usage: gonio sim [options]   (gonio sim --help for the options)\n";
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        fputs(usage, stderr);
+        return 2;
+    }
+    if (!strcmp(argv[1], "sim"))
+        return cmd_sim(argc - 2, argv + 2);
+    if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
+        fputs(usage, stdout);
+        return 0;
+    }
+    fprintf(stderr, "gonio: unknown command '%s'\n%s", argv[1], usage);
+    return 2;
+}

@@ -1,0 +1,576 @@
+/* engine_fast.c - the deterministic plate engine the fit uses.
+ *
+ * The first interaction with the rough face (the collimated beam, after the
+ * polished face where the light enters there) is evaluated in closed form
+ * at every detector and beam-cone node of every requested point, so narrow
+ * lobes and the detector average are exact up to the cap rule. Light that
+ * reaches the rough face a second time or later is smooth: it is carried on
+ * a grid of glass directions (Gauss-Legendre in mu, split at the critical
+ * angle where Fresnel has its kink) in azimuthal Fourier modes, which
+ * decouple for an isotropic face. The polished face is diagonal on that
+ * grid (Fresnel and absorption per direction). Path orders stop when the
+ * energy left, with a geometric tail estimate, is below the tolerance,
+ * mode by mode (high azimuthal modes die out after a few bounces). The
+ * multiply scattered radiance leaving each side is integrated over facet
+ * normals (the last scattering's kernel lives where D does, so the nodes
+ * go there), with the smooth glass field interpolated locally in mu; it is
+ * put on a polar-angle grid and interpolated by cubic splines to the
+ * detector centres. */
+#include <gsl/gsl_spline.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fresnel.h"
+#include "plate.h"
+#include "quad.h"
+
+#define MAX_ORDERS 100000
+
+typedef struct {
+    const sim_scene *s;
+    sim_rough rough;
+    int N;                  /* glass nodes */
+    double mu[2 * SIM_GL_MAX], mw[2 * SIM_GL_MAX]; /* cosines; mu * weight */
+    double pol[2 * SIM_GL_MAX];                    /* polished face round trip */
+    int Np, M;              /* azimuth samples on [0, pi]; highest mode */
+    double *ck;             /* (M+1) x Np: W_l cos(m phi_l), for kernels */
+    double *ca;             /* (M+1) x Np: Fourier analysis weights */
+    double *R;              /* (M+1) x N x N glass-to-glass reflection */
+    int n_mu;               /* nodes per panel: [0, muc] in mu, escape cone in u */
+    double muc;
+    double v[2 * SIM_GL_MAX];  /* the panel variable of each node */
+    int Nh;                 /* facet-normal nodes for the last scattering */
+    double *hq;             /* Nh x 4: cos th, sin th, phi, weight */
+    int No;                 /* output polar grid */
+    double *th_out;
+    double *out[2][2];      /* [side][azimuth 0 or pi]: No x (M+1) x N, or NULL */
+    double tol;
+    int cap_det, cap_beam;
+} fast_ctx;
+
+sim_fast_opts sim_fast_defaults(const sim_scene *s)
+{
+    sim_fast_opts o;
+    double w = s->ndf.width;
+    if (s->ndf.family == SIM_NDF_BECKMANN || s->ndf.family == SIM_NDF_GGX)
+        w = atan(w);
+    double deg = w * 180.0 / M_PI;
+    /* Multiply scattered light is at least twice as wide as one lobe. */
+    double f = sqrt(10.0 / fmax(deg, 0.5));
+    o.n_mu = (int)fmin(32.0, ceil(12.0 * fmax(1.0, f)));
+    o.n_phi = (int)fmin(64.0, ceil(24.0 * fmax(1.0, f)));
+    o.n_out = 46;
+    o.n_tilt = 8;
+    double wout = w * fmin(2.0, s->n - 1.0);
+    o.det_rule = sim_cap_code(s->detector, wout);
+    o.beam_rule = sim_cap_code(s->divergence, wout);
+    o.tol = 1e-6;
+    return o;
+}
+
+static void ctx_free(fast_ctx *c)
+{
+    free(c->ck);
+    free(c->ca);
+    free(c->R);
+    free(c->hq);
+    free(c->th_out);
+    for (int i = 0; i < 4; i++)
+        free(c->out[i / 2][i % 2]);
+}
+
+static void build_grid(fast_ctx *c, int n_mu)
+{
+    double n = c->s->n, muc = sqrt(1.0 - 1.0 / (n * n));
+    double x[SIM_GL_MAX], w[SIM_GL_MAX];
+    c->N = 0;
+    c->n_mu = n_mu;
+    c->muc = muc;
+    sim_gl(n_mu, 0.0, muc, x, w);
+    for (int i = 0; i < n_mu; i++, c->N++) {
+        c->mu[c->N] = c->v[c->N] = x[i];
+        c->mw[c->N] = x[i] * w[i];
+    }
+    /* Inside the escape cone Fresnel goes like sqrt(mu - muc): with
+     * mu = muc + (1 - muc) u^2 the integrands are smooth in u. */
+    sim_gl(n_mu, 0.0, 1.0, x, w);
+    for (int i = 0; i < n_mu; i++, c->N++) {
+        c->v[c->N] = x[i];
+        c->mu[c->N] = muc + (1.0 - muc) * x[i] * x[i];
+        c->mw[c->N] = c->mu[c->N] * w[i] * 2.0 * (1.0 - muc) * x[i];
+    }
+    for (int i = 0; i < c->N; i++) {
+        double a = plate_atten(c->s, c->mu[i]);
+        c->pol[i] = sim_fresnel(c->mu[i], n, 1.0) * a * a;
+    }
+}
+
+static int build_fourier(fast_ctx *c)
+{
+    int Np = c->Np, M = c->M;
+    c->ck = malloc(sizeof(double) * (size_t)((M + 1) * Np));
+    c->ca = malloc(sizeof(double) * (size_t)((M + 1) * Np));
+    if (!c->ck || !c->ca)
+        return -1;
+    double h = M_PI / (Np - 1);
+    for (int m = 0; m <= M; m++)
+        for (int l = 0; l < Np; l++) {
+            double W = 2.0 * h * ((l == 0 || l == Np - 1) ? 0.5 : 1.0); /* [0,2pi] by evenness */
+            c->ck[m * Np + l] = W * cos(m * l * h);
+            c->ca[m * Np + l] = c->ck[m * Np + l] / (m == 0 ? 2.0 * M_PI : M_PI);
+        }
+    return 0;
+}
+
+/* Fourier coefficients of the samples g[l] (an even function of phi). */
+static void analyse(const fast_ctx *c, const double *g, double *a, int stride)
+{
+    for (int m = 0; m <= c->M; m++) {
+        const double *w = c->ca + m * c->Np;
+        double s = 0.0;
+        for (int l = 0; l < c->Np; l++)
+            s += w[l] * g[l];
+        a[m * stride] = s;
+    }
+}
+
+/* Kernel modes: dst[m * mstride] = sum_l ck[m][l] K[l] * scale. */
+static void kernel_modes(const fast_ctx *c, const double *K, double scale, double *dst, size_t mstride)
+{
+    for (int m = 0; m <= c->M; m++) {
+        const double *w = c->ck + m * c->Np;
+        double s = 0.0;
+        for (int l = 0; l < c->Np; l++)
+            s += w[l] * K[l];
+        dst[(size_t)m * mstride] = s * scale;
+    }
+}
+
+static sim_vec glass_tr_wi(const fast_ctx *c, int j)
+{
+    /* light travelling up toward the rough face at azimuth 0; Walter's wi
+     * points back along it */
+    return sim_neg(sim_dir(c->mu[j], 0.0, 0));
+}
+
+static int build_reflection(fast_ctx *c)
+{
+    int N = c->N, Np = c->Np;
+    size_t sz = (size_t)(c->M + 1) * N * N;
+    c->R = malloc(sizeof(double) * sz);
+    if (!c->R)
+        return -1;
+    double K[4 * SIM_GL_MAX];
+    for (int j = 0; j < N; j++) {
+        sim_vec wi = glass_tr_wi(c, j);
+        for (int i = 0; i < N; i++) {
+            for (int l = 0; l < Np; l++)
+                K[l] = sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
+            kernel_modes(c, K, c->mw[j], c->R + (size_t)i * N + j, (size_t)N * N);
+        }
+    }
+    return 0;
+}
+
+/* Facet-normal nodes: tilt panels adapted to D, azimuth at midpoints of
+ * [0, pi] with double weight: in-plane outputs are symmetric in y, and
+ * out-of-plane ones evaluate the mirrored half as well. */
+static int build_hquad(fast_ctx *c, int n_hphi, int n_tilt)
+{
+    double th[512], wt[512];
+    int nt = sim_ndf_tilt_nodes(c->rough.ndf, n_tilt, th, wt, 512);
+    c->Nh = nt * n_hphi;
+    c->hq = malloc(sizeof(double) * 4 * (size_t)c->Nh);
+    if (!c->hq)
+        return -1;
+    double h = M_PI / n_hphi;
+    for (int i = 0, k = 0; i < nt; i++)
+        for (int l = 0; l < n_hphi; l++, k++) {
+            c->hq[4 * k] = cos(th[i]);
+            c->hq[4 * k + 1] = sin(th[i]);
+            c->hq[4 * k + 2] = (l + 0.5) * h;
+            c->hq[4 * k + 3] = 2.0 * wt[i] * sin(th[i]) * h;
+        }
+    return 0;
+}
+
+/* Four-point Lagrange weights at mu over the panel that holds it. */
+static int interp_weights(const fast_ctx *c, double mu, double *lw)
+{
+    int base = mu < c->muc ? 0 : c->n_mu, n = c->n_mu;
+    double v = mu < c->muc ? mu : sqrt(fmax(0.0, (mu - c->muc) / (1.0 - c->muc)));
+    const double *x = c->v + base;
+    int k = 0;
+    while (k < n && x[k] < v)
+        k++;
+    int start = k - 2;
+    if (start > n - 4)
+        start = n - 4;
+    if (start < 0)
+        start = 0;
+    int cnt = n < 4 ? n : 4;
+    for (int a = 0; a < cnt; a++) {
+        double l = 1.0;
+        for (int b = 0; b < cnt; b++)
+            if (b != a)
+                l *= (v - x[start + b]) / (x[start + a] - x[start + b]);
+        lw[a] = l;
+    }
+    for (int a = cnt; a < 4; a++)
+        lw[a] = 0.0;
+    return base + start;
+}
+
+/* Side A in facet-normal space: the transmission kernel is narrow in the
+ * glass direction (it moves a third as fast as the facet), so integrate
+ * over facets where D lives and interpolate the smooth field S there.
+ * Adds one half of the azimuths (mirror = -1: the other) to row o. */
+static void output_half(const fast_ctx *c, sim_vec wo, double weight, double mirror, double *o)
+{
+    int N = c->N, M1 = c->M + 1;
+    double n = c->s->n, e = 1.0 / n;
+    for (int k = 0; k < c->Nh; k++) {
+        const double *q = c->hq + 4 * k;
+        sim_vec h = sim_v(q[1] * cos(q[2]), mirror * q[1] * sin(q[2]), q[0]);
+        double oh = sim_dot(wo, h);
+        if (oh <= 0.0)
+            continue;
+        /* refract wo back through the facet into the glass */
+        double kk = 1.0 - e * e * (1.0 - oh * oh);
+        sim_vec wi = sim_unit(sim_add(sim_scale(wo, -e), sim_scale(h, e * oh - sqrt(kk))));
+        if (wi.z >= 0.0)
+            continue;
+        double f = sim_rough_bsdf(&c->rough, wi, wo);
+        if (f <= 0.0)
+            continue;
+        /* Walter's eq. 17 is d omega_h / d omega_i; this is its inverse */
+        double ih = sim_dot(wi, h), den = oh + n * ih;
+        double val = weight * q[3] * f * fabs(wi.z) * den * den / (n * n * fabs(ih));
+        /* S is indexed by the propagation direction -wi */
+        double mu = -wi.z, phi = atan2(-wi.y, -wi.x), lw[4];
+        int j0 = interp_weights(c, mu, lw);
+        double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
+        for (int m = 0; m < M1; m++) {
+            double *row = o + (size_t)m * N + j0;
+            for (int a = 0; a < 4; a++)
+                row[a] += val * cm * lw[a];
+            double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
+            cm1 = cm;
+            cm = next;
+        }
+    }
+}
+
+/* Side P in glass-direction space: the kernel (reflection inside the glass,
+ * about twice the facet lobe wide) is sampled on the grid itself, whose
+ * split at the critical angle follows the field's kink there exactly. */
+static void output_row_glass(const fast_ctx *c, sim_vec d, double *o)
+{
+    int N = c->N, Np = c->Np;
+    sim_vec wo = plate_glass_from_air(d, c->s->n);
+    double scale = plate_polished_out(c->s, -wo.z), K[4 * SIM_GL_MAX];
+    /* rotate so the output sits at azimuth 0; mode m then picks up
+     * cos(m phi_o), which is +-1 in the plane of incidence */
+    double phio = atan2(wo.y, wo.x), rho = hypot(wo.x, wo.y);
+    for (int j = 0; j < N; j++) {
+        sim_vec wi = glass_tr_wi(c, j);
+        for (int l = 0; l < Np; l++) {
+            double a = M_PI * l / (Np - 1);
+            K[l] = sim_rough_bsdf(&c->rough, wi, sim_v(rho * cos(a), rho * sin(a), wo.z));
+        }
+        kernel_modes(c, K, c->mw[j] * scale, o + j, (size_t)N);
+    }
+    for (int m = 1; m <= c->M; m++) {
+        double cm = cos(m * phio);
+        for (int j = 0; j < N; j++)
+            o[(size_t)m * N + j] *= cm;
+    }
+}
+
+/* One output direction: the row o ((M+1) x N) such that the multiply
+ * scattered radiance leaving along d (local frame) is sum o[m][j] S[m][j]. */
+static void output_row(const fast_ctx *c, plate_side side, sim_vec d, double *o)
+{
+    if (side == PLATE_SIDE_P) {
+        output_row_glass(c, d, o);
+        return;
+    }
+    memset(o, 0, sizeof(double) * (size_t)(c->M + 1) * c->N);
+    if (fabs(d.y) <= 1e-12)
+        output_half(c, d, 1.0, 1.0, o);
+    else {
+        output_half(c, d, 0.5, 1.0, o);
+        output_half(c, d, 0.5, -1.0, o);
+    }
+}
+
+static int build_output(fast_ctx *c, plate_side side)
+{
+    size_t rowsz = (size_t)(c->M + 1) * c->N;
+    for (int az = 0; az < 2; az++) {
+        double *o = malloc(sizeof(double) * rowsz * (size_t)c->No);
+        if (!o)
+            return -1;
+        c->out[side][az] = o;
+        for (int q = 0; q < c->No; q++)
+            output_row(c, side, sim_dir(cos(c->th_out[q]), az ? M_PI : 0.0, side == PLATE_SIDE_P), o + q * rowsz);
+    }
+    return 0;
+}
+
+/* The beam's first arrival: Walter's wi for the rough face and the
+ * irradiance (per unit incident irradiance) that arrives there. */
+static void first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0)
+{
+    sim_vec b = plate_to_local(s, beam);
+    if (s->rough == SIM_ROUGH_FRONT) {
+        *wi = sim_neg(b);
+        *e0 = 1.0;
+        return;
+    }
+    sim_vec d0 = plate_glass_from_beam(b, s->n);
+    *wi = sim_neg(d0);
+    *e0 = (1.0 - sim_fresnel(b.z, 1.0, s->n)) * plate_atten(s, d0.z);
+}
+
+/* First-order radiance toward detector direction w (sample frame) on side. */
+static double first_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w, plate_side side)
+{
+    sim_vec d = plate_to_local(c->s, w);
+    if (side == PLATE_SIDE_A)
+        return d.z > 0 ? e0 * sim_rough_bsdf(&c->rough, wi, d) : 0.0;
+    if (d.z >= 0)
+        return 0.0;
+    sim_vec dg = plate_glass_from_air(d, c->s->n);
+    return e0 * sim_rough_bsdf(&c->rough, wi, dg) * plate_polished_out(c->s, -dg.z);
+}
+
+/* Orders >= 2: S (modes x N) = all light arriving back at the rough face. */
+static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *orders)
+{
+    int N = c->N, Np = c->Np, M1 = c->M + 1;
+    double *a = calloc((size_t)M1 * N * 2, sizeof(double));
+    double g[4 * SIM_GL_MAX];
+    if (!a)
+        return -1;
+    double *t = a + (size_t)M1 * N;
+    sim_vec wi;
+    double e0;
+    first_arrival(c->s, beam, &wi, &e0);
+    for (int i = 0; i < N; i++) {
+        for (int l = 0; l < Np; l++)
+            g[l] = sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
+        for (int l = 0; l < Np; l++)
+            g[l] *= e0 * c->pol[i];
+        analyse(c, g, a + i, N);
+    }
+    memset(S, 0, sizeof(double) * (size_t)M1 * N);
+    double prev = -1.0;
+    int k;
+    for (k = 2; k < MAX_ORDERS; k++) {
+        double flux = 0.0;
+        for (int j = 0; j < N; j++)
+            flux += 2.0 * M_PI * a[j] * c->mw[j];
+        for (size_t x = 0; x < (size_t)M1 * N; x++)
+            S[x] += a[x];
+        double q = prev > 0 ? flux / prev : 0.0;
+        double tail = q < 1.0 ? flux * q / (1.0 - q) : INFINITY;
+        if (flux < c->tol && tail < c->tol)
+            break;
+        prev = flux;
+        for (int m = 0; m < M1; m++) {
+            const double *Rm = c->R + (size_t)m * N * N;
+            for (int i = 0; i < N; i++) {
+                double s = 0.0;
+                for (int j = 0; j < N; j++)
+                    s += Rm[i * N + j] * a[m * N + j];
+                t[m * N + i] = s * c->pol[i];
+            }
+        }
+        memcpy(a, t, sizeof(double) * (size_t)M1 * N);
+    }
+    *orders = k;
+    free(a);
+    return 0;
+}
+
+/* Splines of the multiply scattered radiance leaving one side in the plane
+ * of incidence (azimuth 0 and pi), and the field for points out of it. */
+typedef struct {
+    gsl_spline *sp[2];
+    const double *S;
+    double *row; /* scratch for out-of-plane points */
+} side_out;
+
+static void side_out_free(side_out *so)
+{
+    for (int k = 0; k < 2; k++)
+        gsl_spline_free(so->sp[k]);
+    free(so->row);
+    memset(so, 0, sizeof *so);
+}
+
+static double dot_field(const fast_ctx *c, const double *row, const double *S)
+{
+    size_t n = (size_t)(c->M + 1) * c->N;
+    double s = 0.0;
+    for (size_t x = 0; x < n; x++)
+        s += row[x] * S[x];
+    return s;
+}
+
+static int side_out_build(const fast_ctx *c, plate_side side, const double *S, side_out *so)
+{
+    int No = c->No;
+    size_t rowsz = (size_t)(c->M + 1) * c->N;
+    memset(so, 0, sizeof *so);
+    so->S = S;
+    so->row = malloc(sizeof(double) * rowsz);
+    double *val = malloc(sizeof(double) * (size_t)No);
+    int rc = so->row && val ? 0 : -1;
+    for (int az = 0; az < 2 && rc == 0; az++) {
+        for (int q = 0; q < No; q++)
+            val[q] = dot_field(c, c->out[side][az] + q * rowsz, S);
+        so->sp[az] = gsl_spline_alloc(gsl_interp_cspline, (size_t)No);
+        if (!so->sp[az] || gsl_spline_init(so->sp[az], c->th_out, val, (size_t)No))
+            rc = -1;
+    }
+    free(val);
+    return rc;
+}
+
+static double side_out_eval(const fast_ctx *c, const side_out *so, sim_vec w, plate_side side)
+{
+    sim_vec d = plate_to_local(c->s, w);
+    double v;
+    if (fabs(d.y) <= 1e-12) {
+        double th = fmin(acos(fmin(1.0, fabs(d.z))), c->th_out[c->No - 1]);
+        v = gsl_spline_eval(so->sp[d.x < 0 ? 1 : 0], th, NULL);
+    } else {
+        output_row(c, side, d, so->row);
+        v = dot_field(c, so->row, so->S);
+    }
+    return v > 0.0 ? v : 0.0; /* spline or Fourier ringing never makes light negative */
+}
+
+/* The polished face's delta (rough back only: the first-surface reflection). */
+static double delta_part(const sim_scene *s, double ti, sim_vec w, plate_side side)
+{
+    if (s->rough != SIM_ROUGH_BACK || side != PLATE_SIDE_P || s->detector <= 0.0)
+        return 0.0;
+    double dist = sim_angle(w, sim_scatter_dir(ti, 0.0, 0));
+    double frac = sim_cap_overlap(dist, s->detector, s->divergence);
+    if (frac <= 0.0)
+        return 0.0;
+    return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
+}
+
+static double point_value(const fast_ctx *c, const sim_point *p, const side_out *so)
+{
+    const sim_scene *s = c->s;
+    plate_side side = plate_side_of(s, p->side);
+    sim_vec wc = sim_scatter_dir(p->theta_s, p->phi, p->side == SIM_SIDE_T);
+    sim_vec beam = sim_neg(sim_incident_dir(p->theta_i));
+    sim_vec bd[SIM_CAP_MAX], dd[SIM_CAP_MAX];
+    double bw[SIM_CAP_MAX], dw[SIM_CAP_MAX];
+    int nb = sim_cap_rule(c->cap_beam, beam, s->divergence, bd, bw);
+    int nd = sim_cap_rule(c->cap_det, wc, s->detector, dd, dw);
+    double sum = 0.0;
+    for (int b = 0; b < nb; b++) {
+        sim_vec wi;
+        double e0, sb = 0.0;
+        first_arrival(s, bd[b], &wi, &e0);
+        for (int k = 0; k < nd; k++)
+            sb += dw[k] * first_order(c, wi, e0, dd[k], side) * fabs(dd[k].z);
+        sum += bw[b] * sb;
+    }
+    double v = sum / fabs(wc.z) + side_out_eval(c, so, wc, side);
+    return v + delta_part(s, p->theta_i, wc, side);
+}
+
+static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf,
+                   const sim_point *pts, size_t n)
+{
+    memset(c, 0, sizeof *c);
+    c->s = s;
+    c->rough.ndf = ndf;
+    c->rough.n = s->n;
+    c->tol = o->tol > 0 ? o->tol : 1e-6;
+    c->Np = o->n_phi < 3 ? 3 : (o->n_phi > 4 * SIM_GL_MAX ? 4 * SIM_GL_MAX : o->n_phi);
+    c->M = c->Np - 1;
+    c->cap_det = o->det_rule;
+    c->cap_beam = o->beam_rule;
+    int n_mu = o->n_mu < 2 ? 2 : (o->n_mu > SIM_GL_MAX ? SIM_GL_MAX : o->n_mu);
+    build_grid(c, n_mu);
+    double thmax = 0.0;
+    int need[2] = {0, 0};
+    for (size_t i = 0; i < n; i++) {
+        thmax = fmax(thmax, fabs(pts[i].theta_s));
+        need[plate_side_of(s, pts[i].side)] = 1;
+    }
+    thmax = fmin(0.5 * M_PI - 1e-6, thmax + s->detector + s->divergence + 1e-3);
+    c->No = o->n_out < 4 ? 4 : o->n_out;
+    c->th_out = malloc(sizeof(double) * (size_t)c->No);
+    if (!c->th_out || build_fourier(c) || build_reflection(c) || build_hquad(c, o->n_phi, o->n_tilt > 0 ? o->n_tilt : 8))
+        return -1;
+    for (int q = 0; q < c->No; q++)
+        c->th_out[q] = thmax * q / (c->No - 1);
+    for (int side = 0; side < 2; side++)
+        if (need[side] && build_output(c, (plate_side)side))
+            return -1;
+    return 0;
+}
+
+int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf, const sim_point *pts,
+                 size_t n, sim_result *res, char *err, size_t errlen)
+{
+    fast_ctx c;
+    int rc = -1, M1;
+    double *S = NULL;
+    side_out so[2];
+    memset(so, 0, sizeof so);
+    if (prepare(&c, s, o, ndf, pts, n))
+        goto oom;
+    M1 = c.M + 1;
+    S = malloc(sizeof(double) * (size_t)M1 * c.N);
+    if (!S)
+        goto oom;
+    for (size_t i = 0; i < n; i++) {
+        if (i > 0 && pts[i].theta_i == pts[i - 1].theta_i)
+            continue; /* points of one incidence were done together */
+        int orders, need[2] = {0, 0};
+        size_t end = i;
+        while (end < n && pts[end].theta_i == pts[i].theta_i) {
+            need[plate_side_of(s, pts[end].side)] = 1;
+            end++;
+        }
+        if (multiple_scattering(&c, sim_neg(sim_incident_dir(pts[i].theta_i)), S, &orders))
+            goto oom;
+        for (int side = 0; side < 2; side++)
+            if (need[side] && side_out_build(&c, (plate_side)side, S, &so[side]))
+                goto oom;
+        for (size_t k = i; k < end; k++)
+            res->bsdf[k] = point_value(&c, &pts[k], &so[plate_side_of(s, pts[k].side)]);
+        for (int side = 0; side < 2; side++)
+            side_out_free(&so[side]);
+        if (res->energy && res->n_energy < n) {
+            sim_energy *e = &res->energy[res->n_energy++];
+            memset(e, 0, sizeof *e);
+            e->theta_i = pts[i].theta_i;
+            e->orders = orders;
+            e->r = e->t = e->absorbed = e->lost = -1.0; /* not tracked by this engine */
+        }
+    }
+    rc = 0;
+    goto done;
+oom:
+    snprintf(err, errlen, "out of memory in the fast engine");
+done:
+    for (int side = 0; side < 2; side++)
+        side_out_free(&so[side]);
+    free(S);
+    ctx_free(&c);
+    return rc;
+}

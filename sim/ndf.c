@@ -1,0 +1,351 @@
+/* ndf.c - normal densities: shapes, numerical normalisation, Smith masking
+ * (closed form for Beckmann and GGX; otherwise from the projected-area
+ * identity of Heitz 2014, which holds for any isotropic density) and
+ * sampling by a tabulated inverse CDF. */
+#include "ndf.h"
+
+#include "quad.h"
+
+#include <gsl/gsl_interp.h>
+#include <gsl/gsl_sf_erf.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define HALF_PI (0.5 * M_PI)
+#define PANEL_GL 16
+#define MAX_BREAKS 48
+
+/* The shape before normalisation, as a function of the tilt. */
+static double base_shape(const sim_ndf_spec *s, double th, double c)
+{
+    double w = s->width, u, s2, a2;
+    switch (s->family) {
+    case SIM_NDF_GAUSS:
+        u = (th - s->theta0) / w;
+        return exp(-0.5 * u * u);
+    case SIM_NDF_CAUCHY:
+        u = (th - s->theta0) / w;
+        return 1.0 / (1.0 + u * u);
+    case SIM_NDF_BECKMANN:
+        s2 = 1.0 - c * c;
+        a2 = w * w;
+        if (c * c * a2 * 700.0 < s2)
+            return 0.0;
+        return exp(-s2 / (c * c * a2)) / (M_PI * a2 * c * c * c * c);
+    case SIM_NDF_GGX:
+        s2 = 1.0 - c * c;
+        a2 = w * w;
+        u = a2 * c * c + s2;
+        return a2 / (M_PI * u * u);
+    }
+    return 0.0;
+}
+
+static double correction(const sim_ndf *d, double th)
+{
+    const sim_ndf_spec *s = &d->spec;
+    if (s->n_nodes == 0)
+        return 1.0;
+    int k = s->n_nodes;
+    if (th >= s->node_tilt[k - 1])
+        return 1.0;
+    if (th <= s->node_tilt[0])
+        return exp(s->node_logmul[0]);
+    if (d->corr)
+        return exp(gsl_interp_eval((const gsl_interp *)d->corr, s->node_tilt, s->node_logmul, th, NULL));
+    /* two nodes: linear in the log-multiplier */
+    double f = (th - s->node_tilt[0]) / (s->node_tilt[1] - s->node_tilt[0]);
+    return exp((1.0 - f) * s->node_logmul[0] + f * s->node_logmul[1]);
+}
+
+static double shape(const sim_ndf *d, double th)
+{
+    return base_shape(&d->spec, th, cos(th)) * correction(d, th);
+}
+
+double sim_ndf_D(const sim_ndf *d, double cos_m)
+{
+    if (cos_m <= 0.0)
+        return 0.0;
+    if (cos_m > 1.0)
+        cos_m = 1.0;
+    double th = acos(cos_m);
+    if (th > d->tilt_max)
+        return 0.0;
+    return d->norm * base_shape(&d->spec, th, cos_m) * correction(d, th);
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Panel breakpoints over [0, pi/2]: multiples of the lobe width around
+ * theta0, the hybrid nodes, the support limit and an optional kink. */
+static int breakpoints(const sim_ndf *d, double kink, double *br)
+{
+    static const double steps[] = {-8, -4, -2, -1, -0.5, 0, 0.5, 1, 2, 4, 8, 16, 32, 64};
+    int nb = 0;
+    double w = d->tilt_scale, c0 = d->spec.theta0;
+    br[nb++] = 0.0;
+    br[nb++] = d->tilt_max;
+    for (size_t i = 0; i < sizeof steps / sizeof steps[0]; i++) {
+        double t = c0 + steps[i] * w;
+        if (t > 0.0 && t < d->tilt_max)
+            br[nb++] = t;
+    }
+    for (int i = 0; i < d->spec.n_nodes && nb < MAX_BREAKS - 2; i++)
+        if (d->spec.node_tilt[i] > 0.0 && d->spec.node_tilt[i] < d->tilt_max)
+            br[nb++] = d->spec.node_tilt[i];
+    if (kink > 0.0 && kink < d->tilt_max)
+        br[nb++] = kink;
+    qsort(br, (size_t)nb, sizeof br[0], cmp_double);
+    return nb;
+}
+
+double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink)
+{
+    double br[MAX_BREAKS];
+    int nb = breakpoints(d, kink, br);
+    double sum = 0.0;
+    for (int p = 0; p + 1 < nb; p++) {
+        double a = br[p], b = br[p + 1];
+        if (b - a <= 1e-15)
+            continue;
+        double h = 0.5 * (b - a), m = 0.5 * (a + b);
+        for (int i = 0; i < PANEL_GL; i++)
+            sum += d->glw[i] * h * f(m + h * d->glx[i], ctx);
+    }
+    return sum;
+}
+
+int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max)
+{
+    double br[MAX_BREAKS], x[SIM_GL_MAX], wx[SIM_GL_MAX];
+    int nb = breakpoints(d, -1.0, br), k = 0;
+    if (per_panel > SIM_GL_MAX)
+        per_panel = SIM_GL_MAX;
+    sim_gl(per_panel, -1.0, 1.0, x, wx);
+    for (int p = 0; p + 1 < nb; p++) {
+        double a = br[p], b = br[p + 1];
+        if (b - a <= 1e-15)
+            continue;
+        for (int i = 0; i < per_panel && k < max; i++, k++) {
+            th[k] = 0.5 * (a + b) + 0.5 * (b - a) * x[i];
+            w[k] = 0.5 * (b - a) * wx[i];
+        }
+    }
+    return k;
+}
+
+static double norm_integrand(double th, void *ctx)
+{
+    return 2.0 * M_PI * shape(ctx, th) * cos(th) * sin(th);
+}
+
+/* Projected area of the facets facing a direction at theta_v:
+ * int D(m) max(0, v.m) d omega_m, the azimuth done in closed form. */
+struct proj_ctx { const sim_ndf *d; double cv, sv; };
+
+static double proj_integrand(double th, void *vp)
+{
+    struct proj_ctx *p = vp;
+    double cm = cos(th), sm = sin(th);
+    double A = p->cv * cm, B = p->sv * sm, P;
+    if (B <= fabs(A))
+        P = A > 0 ? 2.0 * M_PI * A : 0.0;
+    else {
+        double phi0 = acos(-A / B);
+        P = 2.0 * (A * phi0 + B * sin(phi0));
+    }
+    return p->d->norm * shape(p->d, th) * sm * P;
+}
+
+static void build_lambda_table(sim_ndf *d)
+{
+    for (int i = 0; i <= SIM_LAMBDA_N; i++) {
+        double tv = HALF_PI * i / SIM_LAMBDA_N;
+        if (tv + d->tilt_max < HALF_PI) { /* no facet faces away: Lambda = 0 */
+            d->g[i] = cos(tv);
+            continue;
+        }
+        struct proj_ctx p = {d, cos(tv), sin(tv)};
+        d->g[i] = sim_ndf_integrate(d, proj_integrand, &p, HALF_PI - tv);
+    }
+}
+
+static int check_spec(const sim_ndf_spec *s, char *err, size_t errlen)
+{
+    int analytic_alpha = s->family == SIM_NDF_BECKMANN || s->family == SIM_NDF_GGX;
+    if (!(s->width > 0.0) || !isfinite(s->width) || (!analytic_alpha && s->width > HALF_PI) ||
+        (analytic_alpha && s->width > 100.0)) {
+        snprintf(err, errlen, "ndf width %g out of range", s->width);
+        return -1;
+    }
+    if (!isfinite(s->theta0) || s->theta0 < 0.0 || s->theta0 >= HALF_PI) {
+        snprintf(err, errlen, "ndf theta0 out of range [0, 90) deg");
+        return -1;
+    }
+    if (s->n_nodes < 0 || s->n_nodes > SIM_HYBRID_MAX || s->n_nodes == 1) {
+        snprintf(err, errlen, "hybrid needs 2 to %d nodes", SIM_HYBRID_MAX);
+        return -1;
+    }
+    for (int i = 0; i < s->n_nodes; i++) {
+        if (!isfinite(s->node_tilt[i]) || !isfinite(s->node_logmul[i]) || s->node_tilt[i] < 0 ||
+            s->node_tilt[i] >= HALF_PI || fabs(s->node_logmul[i]) > 50.0 ||
+            (i > 0 && s->node_tilt[i] <= s->node_tilt[i - 1])) {
+            snprintf(err, errlen, "hybrid node %d invalid (tilts increasing in [0, 90), |log multiplier| <= 50)", i + 1);
+            return -1;
+        }
+    }
+    if (s->n_nodes > 0 && s->node_logmul[s->n_nodes - 1] != 0.0) {
+        snprintf(err, errlen, "hybrid: the last node's log multiplier must be 0 (continuous join)");
+        return -1;
+    }
+    return 0;
+}
+
+int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err, size_t errlen)
+{
+    memset(d, 0, sizeof *d);
+    if (check_spec(spec, err, errlen) < 0)
+        return -1;
+    d->spec = *spec;
+    d->shadowing = shadowing;
+    sim_gl(PANEL_GL, -1.0, 1.0, d->glx, d->glw);
+    int alpha = spec->family == SIM_NDF_BECKMANN || spec->family == SIM_NDF_GGX;
+    d->tilt_scale = alpha ? atan(spec->width) : spec->width;
+    d->tilt_max = HALF_PI;
+    if (spec->family == SIM_NDF_GAUSS)
+        d->tilt_max = fmin(HALF_PI, spec->theta0 + 8.4 * spec->width);
+    else if (spec->family == SIM_NDF_BECKMANN)
+        d->tilt_max = fmin(HALF_PI, atan(spec->width * 5.9));
+    if (spec->n_nodes > 2) {
+        gsl_interp *ip = gsl_interp_alloc(gsl_interp_steffen, (size_t)spec->n_nodes);
+        if (!ip || gsl_interp_init(ip, spec->node_tilt, spec->node_logmul, (size_t)spec->n_nodes)) {
+            gsl_interp_free(ip);
+            snprintf(err, errlen, "out of memory preparing the hybrid table");
+            return -1;
+        }
+        d->corr = ip;
+    }
+    d->norm = 1.0;
+    double z = sim_ndf_integrate(d, norm_integrand, d, -1.0);
+    if (!(z > 0.0) || !isfinite(z)) {
+        snprintf(err, errlen, "ndf cannot be normalised (integral %g)", z);
+        sim_ndf_free(d);
+        return -1;
+    }
+    d->norm = 1.0 / z;
+    d->lambda_table = shadowing && !(alpha && spec->n_nodes == 0);
+    if (d->lambda_table)
+        build_lambda_table(d);
+    return 0;
+}
+
+void sim_ndf_free(sim_ndf *d)
+{
+    if (d->corr)
+        gsl_interp_free(d->corr);
+    free(d->cdf_theta);
+    free(d->cdf);
+    d->corr = NULL;
+    d->cdf_theta = d->cdf = NULL;
+}
+
+double sim_ndf_lambda(const sim_ndf *d, double cos_v)
+{
+    double g1 = sim_ndf_g1(d, cos_v);
+    return g1 > 0.0 ? 1.0 / g1 - 1.0 : INFINITY;
+}
+
+double sim_ndf_g1(const sim_ndf *d, double cos_v)
+{
+    if (!d->shadowing)
+        return 1.0;
+    cos_v = fabs(cos_v);
+    if (cos_v >= 1.0)
+        return 1.0;
+    if (cos_v <= 0.0)
+        return 0.0;
+    if (!d->lambda_table) {
+        double a = d->spec.width, t = sqrt(1.0 - cos_v * cos_v) / cos_v, lam;
+        if (d->spec.family == SIM_NDF_GGX)
+            lam = 0.5 * (-1.0 + sqrt(1.0 + a * a * t * t));
+        else {
+            double x = 1.0 / (a * t);
+            lam = x > 26.0 ? 0.0 : 0.5 * (gsl_sf_erf(x) - 1.0) + exp(-x * x) / (2.0 * x * sqrt(M_PI));
+        }
+        return 1.0 / (1.0 + fmax(0.0, lam));
+    }
+    double tv = acos(cos_v) / HALF_PI * SIM_LAMBDA_N;
+    int i = (int)tv;
+    if (i >= SIM_LAMBDA_N)
+        i = SIM_LAMBDA_N - 1;
+    double f = tv - i;
+    double g = (1.0 - f) * d->g[i] + f * d->g[i + 1];
+    double r = g > 0.0 ? cos_v / g : 0.0;
+    return r > 1.0 ? 1.0 : r;
+}
+
+/* ---- sampling ---- */
+
+
+int sim_ndf_prepare_sampling(sim_ndf *d, char *err, size_t errlen)
+{
+    if (d->cdf)
+        return 0;
+    /* A fine grid: uniform sub-grids inside the lobe-adapted panels. */
+    enum { PER = 96 };
+    double br[MAX_BREAKS];
+    int nb = breakpoints(d, -1.0, br);
+    size_t n = (size_t)(nb - 1) * PER + 1;
+    d->cdf_theta = malloc(n * sizeof(double));
+    d->cdf = malloc(n * sizeof(double));
+    if (!d->cdf_theta || !d->cdf) {
+        free(d->cdf_theta);
+        free(d->cdf);
+        d->cdf_theta = d->cdf = NULL;
+        snprintf(err, errlen, "out of memory for the ndf sampling table");
+        return -1;
+    }
+    size_t k = 0;
+    for (int p = 0; p + 1 < nb; p++)
+        for (int j = (p == 0 ? 0 : 1); j <= PER; j++)
+            d->cdf_theta[k++] = br[p] + (br[p + 1] - br[p]) * j / PER;
+    d->n_cdf = k;
+    d->cdf[0] = 0.0;
+    double prev = norm_integrand(d->cdf_theta[0], d) * d->norm;
+    for (size_t i = 1; i < k; i++) {
+        double cur = norm_integrand(d->cdf_theta[i], d) * d->norm;
+        d->cdf[i] = d->cdf[i - 1] + 0.5 * (prev + cur) * (d->cdf_theta[i] - d->cdf_theta[i - 1]);
+        prev = cur;
+    }
+    return 0;
+}
+
+sim_vec sim_ndf_sample(const sim_ndf *d, double u1, double u2, double *weight)
+{
+    size_t n = d->n_cdf;
+    double total = d->cdf[n - 1], target = u1 * total;
+    size_t lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        size_t mid = (lo + hi) / 2;
+        if (d->cdf[mid] <= target)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    double c0 = d->cdf[lo], c1 = d->cdf[hi], t0 = d->cdf_theta[lo], t1 = d->cdf_theta[hi];
+    double f = c1 > c0 ? (target - c0) / (c1 - c0) : 0.5;
+    double th = t0 + f * (t1 - t0);
+    /* The table samples a piecewise-constant pdf; weigh back to the true one. */
+    double p_table = (c1 - c0) / ((t1 - t0) * total);
+    double p_true = norm_integrand(th, (void *)d) * d->norm;
+    *weight = p_table > 0.0 ? p_true / p_table : 0.0;
+    double phi = 2.0 * M_PI * u2, s = sin(th);
+    return sim_v(s * cos(phi), s * sin(phi), cos(th));
+}

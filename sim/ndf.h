@@ -1,0 +1,64 @@
+/* ndf.h - microfacet normal densities prepared for evaluation.
+ *
+ * A prepared ndf holds what one parameter set needs: the normalisation
+ * (integral of D(m) (m.n) over the hemisphere is 1), the Smith masking
+ * table when there is no closed form, and the inverse CDF for sampling. */
+#ifndef SIM_NDF_H
+#define SIM_NDF_H
+
+#include <stddef.h>
+
+#include "geom.h"
+#include "sim.h"
+
+#define SIM_LAMBDA_N 256 /* intervals of the masking table in theta_v */
+
+typedef struct {
+    sim_ndf_spec spec;
+    int shadowing;
+    double norm;       /* multiplies the unnormalised shape */
+    double tilt_scale; /* typical facet tilt, rad (sigma, gamma or atan(alpha)) */
+    double tilt_max;   /* D is negligible (< 1e-15 of its peak) beyond this tilt */
+    int lambda_table;  /* 1: g table below, 0: closed-form Smith Lambda */
+    /* g(th_v) = (1 + Lambda) cos th_v, so that G1 = cos th_v / g: no
+     * cancellation near normal incidence, finite at grazing. */
+    double g[SIM_LAMBDA_N + 1];
+    void *corr;        /* hybrid log-multiplier interpolant (gsl_interp) */
+    double glx[16], glw[16]; /* Gauss-Legendre reference nodes for panels */
+    size_t n_cdf;      /* sampling table, built on demand */
+    double *cdf_theta, *cdf;
+} sim_ndf;
+
+/* Prepare d for spec. Returns 0, or -1 with a message (bad parameters,
+ * out of memory). A prepared ndf is read-only and safe to share. */
+int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err, size_t errlen);
+void sim_ndf_free(sim_ndf *d);
+
+/* Density per solid angle of facet normals with cos(tilt) = cos_m. */
+double sim_ndf_D(const sim_ndf *d, double cos_m);
+
+/* Smith's Lambda for a direction with |cos theta_v| = cos_v (0 when
+ * shadowing is off). */
+double sim_ndf_lambda(const sim_ndf *d, double cos_v);
+
+/* 1 / (1 + Lambda): the masking probability of a front-facing facet. */
+double sim_ndf_g1(const sim_ndf *d, double cos_v);
+
+/* Build the sampling table (needed by sim_ndf_sample). 0 or -1. */
+int sim_ndf_prepare_sampling(sim_ndf *d, char *err, size_t errlen);
+
+/* Facet normal m (m.z > 0) from two uniform numbers, distributed as
+ * D(m)(m.n); *weight corrects the tabulated sampling to exactly that pdf
+ * (it is 1 up to the table's discretisation). */
+sim_vec sim_ndf_sample(const sim_ndf *d, double u1, double u2, double *weight);
+
+/* Tilt nodes and weights for integrals over [0, pi/2] against D: panels
+ * adapted to the lobe, per_panel Gauss-Legendre nodes each. Returns the
+ * count (at most max). */
+int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max);
+
+/* Integrate f(theta) over [0, pi/2] with panels adapted to the ndf's
+ * lobe (and an extra breakpoint at kink if 0 < kink < pi/2). */
+double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink);
+
+#endif

@@ -1,0 +1,166 @@
+/* ndf_spec.c - the text form of an ndf (the CLI's --ndf and the scene
+ * file's [surface] ndf), parsed and written in one place. Degrees in the
+ * text, radians in the struct. */
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sim.h"
+
+#define DEG (M_PI / 180.0)
+
+static const char *family_name[] = {"gauss", "cauchy", "beckmann", "ggx"};
+static const char *width_key[] = {"sigma", "gamma", "alpha", "alpha"};
+
+static int parse_number(const char *s, size_t len, double *out)
+{
+    char buf[64];
+    if (len == 0 || len >= sizeof buf)
+        return -1;
+    memcpy(buf, s, len);
+    buf[len] = 0;
+    char *end;
+    errno = 0;
+    double v = strtod(buf, &end);
+    if (errno || *end || !isfinite(v) || isspace((unsigned char)buf[0]))
+        return -1;
+    *out = v;
+    return 0;
+}
+
+/* "family:key=value[,key=value]" into out (width, theta0). */
+static int parse_base(const char *s, size_t len, sim_ndf_spec *out, char *err, size_t errlen)
+{
+    const char *colon = memchr(s, ':', len);
+    size_t flen = colon ? (size_t)(colon - s) : len;
+    int fam = -1;
+    for (int f = 0; f < 4; f++)
+        if (strlen(family_name[f]) == flen && strncmp(s, family_name[f], flen) == 0)
+            fam = f;
+    if (fam < 0) {
+        snprintf(err, errlen, "unknown ndf family '%.*s' (gauss, cauchy, beckmann, ggx, hybrid)", (int)flen, s);
+        return -1;
+    }
+    out->family = (sim_ndf_family)fam;
+    out->theta0 = 0.0;
+    int have_width = 0;
+    const char *p = colon ? colon + 1 : s + len, *end = s + len;
+    while (p < end) {
+        const char *comma = memchr(p, ',', (size_t)(end - p));
+        const char *item_end = comma ? comma : end;
+        const char *eq = memchr(p, '=', (size_t)(item_end - p));
+        double v;
+        if (!eq || parse_number(eq + 1, (size_t)(item_end - eq - 1), &v)) {
+            snprintf(err, errlen, "ndf parameter '%.*s' is not key=number", (int)(item_end - p), p);
+            return -1;
+        }
+        size_t klen = (size_t)(eq - p);
+        if (klen == strlen(width_key[fam]) && strncmp(p, width_key[fam], klen) == 0) {
+            int is_alpha = fam >= 2;
+            if (is_alpha ? !(v > 0 && v <= 100) : !(v > 0 && v <= 90)) {
+                snprintf(err, errlen, "ndf %s = %g out of range %s", width_key[fam], v,
+                         is_alpha ? "(0, 100]" : "(0, 90] deg");
+                return -1;
+            }
+            out->width = is_alpha ? v : v * DEG;
+            have_width = 1;
+        } else if (fam < 2 && klen == 6 && strncmp(p, "theta0", 6) == 0) {
+            if (!(v >= 0 && v < 90)) {
+                snprintf(err, errlen, "ndf theta0 = %g out of range [0, 90) deg", v);
+                return -1;
+            }
+            out->theta0 = v * DEG;
+        } else {
+            snprintf(err, errlen, "unknown ndf parameter '%.*s' for %s", (int)klen, p, family_name[fam]);
+            return -1;
+        }
+        p = comma ? comma + 1 : end;
+    }
+    if (!have_width) {
+        snprintf(err, errlen, "ndf %s needs %s=", family_name[fam], width_key[fam]);
+        return -1;
+    }
+    return 0;
+}
+
+/* "T1:L1,T2:L2,..." hybrid nodes (tilt in degrees, log multiplier). */
+static int parse_nodes(const char *p, sim_ndf_spec *out, char *err, size_t errlen)
+{
+    const char *end = p + strlen(p);
+    out->n_nodes = 0;
+    while (p < end) {
+        const char *comma = memchr(p, ',', (size_t)(end - p));
+        const char *item_end = comma ? comma : end;
+        const char *colon = memchr(p, ':', (size_t)(item_end - p));
+        double t, l;
+        if (!colon || parse_number(p, (size_t)(colon - p), &t) ||
+            parse_number(colon + 1, (size_t)(item_end - colon - 1), &l)) {
+            snprintf(err, errlen, "hybrid node '%.*s' is not TILT:LOGMULT", (int)(item_end - p), p);
+            return -1;
+        }
+        if (out->n_nodes == SIM_HYBRID_MAX) {
+            snprintf(err, errlen, "hybrid: at most %d nodes", SIM_HYBRID_MAX);
+            return -1;
+        }
+        if (!(t >= 0 && t < 90) || (out->n_nodes && t * DEG <= out->node_tilt[out->n_nodes - 1]) ||
+            fabs(l) > 50) {
+            snprintf(err, errlen, "hybrid node %d: tilts must increase within [0, 90) deg, |log multiplier| <= 50",
+                     out->n_nodes + 1);
+            return -1;
+        }
+        out->node_tilt[out->n_nodes] = t * DEG;
+        out->node_logmul[out->n_nodes++] = l;
+        p = comma ? comma + 1 : end;
+    }
+    if (out->n_nodes < 2) {
+        snprintf(err, errlen, "hybrid needs at least 2 nodes");
+        return -1;
+    }
+    if (out->node_logmul[out->n_nodes - 1] != 0.0) {
+        snprintf(err, errlen, "hybrid: the last node's log multiplier must be 0 (the join is continuous)");
+        return -1;
+    }
+    return 0;
+}
+
+int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen)
+{
+    sim_ndf_spec s;
+    memset(&s, 0, sizeof s);
+    if (!spec || !*spec) {
+        snprintf(err, errlen, "empty ndf spec");
+        return -1;
+    }
+    if (strncmp(spec, "hybrid:", 7) == 0) {
+        const char *base = spec + 7, *semi = strchr(base, ';');
+        if (!semi) {
+            snprintf(err, errlen, "hybrid spec needs BASE;NODES (e.g. hybrid:gauss:sigma=5;0:0.5,2:0)");
+            return -1;
+        }
+        if (parse_base(base, (size_t)(semi - base), &s, err, errlen) || parse_nodes(semi + 1, &s, err, errlen))
+            return -1;
+    } else if (parse_base(spec, strlen(spec), &s, err, errlen))
+        return -1;
+    *out = s;
+    return 0;
+}
+
+void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len)
+{
+    int f = (int)s->family, k = 0;
+    if (s->n_nodes)
+        k += snprintf(buf + k, len - (size_t)k, "hybrid:");
+    if (f >= 2)
+        k += snprintf(buf + k, len - (size_t)k, "%s:alpha=%.10g", family_name[f], s->width);
+    else {
+        k += snprintf(buf + k, len - (size_t)k, "%s:%s=%.10g", family_name[f], width_key[f], s->width / DEG);
+        if (s->theta0 != 0.0 && (size_t)k < len)
+            k += snprintf(buf + k, len - (size_t)k, ",theta0=%.10g", s->theta0 / DEG);
+    }
+    for (int i = 0; i < s->n_nodes && (size_t)k < len; i++)
+        k += snprintf(buf + k, len - (size_t)k, "%s%.10g:%.10g", i ? "," : ";", s->node_tilt[i] / DEG,
+                      s->node_logmul[i]);
+}

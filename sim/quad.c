@@ -1,0 +1,110 @@
+/* quad.c - Gauss-Legendre nodes and spherical-cap rules. */
+#include "quad.h"
+
+#include <gsl/gsl_integration.h>
+#include <math.h>
+
+void sim_gl(int n, double a, double b, double *x, double *w)
+{
+    /* GSL tabulates the common orders and computes others; the table is
+     * tiny, so allocate per call rather than keep global state. */
+    gsl_integration_glfixed_table *t = gsl_integration_glfixed_table_alloc((size_t)n);
+    for (int i = 0; i < n; i++) {
+        if (t)
+            gsl_integration_glfixed_point(a, b, (size_t)i, &x[i], &w[i], t);
+        else { /* allocation failed: fall back to the midpoint rule */
+            x[i] = a + (b - a) * (i + 0.5) / n;
+            w[i] = (b - a) / n;
+        }
+    }
+    gsl_integration_glfixed_table_free(t);
+}
+
+static sim_vec cap_point(sim_vec c, sim_vec u, sim_vec v, double r, double psi)
+{
+    double s = sin(r);
+    return sim_add(sim_scale(c, cos(r)), sim_add(sim_scale(u, s * cos(psi)), sim_scale(v, s * sin(psi))));
+}
+
+int sim_cap_rule(int code, sim_vec c, double rho, sim_vec *dir, double *wt)
+{
+    if (code <= 1 || rho <= 0.0) {
+        dir[0] = c;
+        wt[0] = 1.0;
+        return 1;
+    }
+    sim_vec u, v;
+    sim_basis(c, &u, &v);
+    if (code == 7) {
+        /* Radon's degree-5 rule for the disk: centre 1/4, six at sqrt(2/3) r. */
+        dir[0] = c;
+        wt[0] = 0.25;
+        for (int k = 0; k < 6; k++) {
+            dir[1 + k] = cap_point(c, u, v, rho * sqrt(2.0 / 3.0), k * M_PI / 3.0);
+            wt[1 + k] = 0.125;
+        }
+        return 7;
+    }
+    int rings = code / 10;
+    if (rings < 1)
+        rings = 1;
+    int per = 4 * rings + 4;
+    while (rings * per > SIM_CAP_MAX) {
+        rings--;
+        per = 4 * rings + 4;
+    }
+    double s[SIM_GL_MAX], ws[SIM_GL_MAX];
+    sim_gl(rings, 0.0, 1.0, s, ws);
+    int k = 0;
+    for (int i = 0; i < rings; i++) {
+        double r = rho * sqrt(s[i]); /* uniform in area: s = (r/rho)^2 */
+        for (int j = 0; j < per; j++) {
+            dir[k] = cap_point(c, u, v, r, (j + 0.5 * (i & 1)) * 2.0 * M_PI / per);
+            wt[k++] = ws[i] / per;
+        }
+    }
+    return k;
+}
+
+int sim_cap_code(double rho, double w)
+{
+    if (rho <= 0.0)
+        return 1;
+    /* The centre alone errs by about q^2/8 of the lobe's curvature term;
+     * the degree-5 rule by about q^6. */
+    double q = rho / fmax(w, 1e-9);
+    if (q < 0.03)
+        return 1;
+    if (q < 0.2)
+        return 7;
+    int rings = (int)ceil(3.0 * q) + 1;
+    if (rings > 7)
+        rings = 7;
+    return 10 * rings;
+}
+
+/* Area of the intersection of two planar disks of radii a, b at distance d. */
+static double lens_area(double d, double a, double b)
+{
+    if (d >= a + b)
+        return 0.0;
+    if (d <= fabs(a - b)) {
+        double m = fmin(a, b);
+        return M_PI * m * m;
+    }
+    double ca = (d * d + a * a - b * b) / (2 * d * a);
+    double cb = (d * d + b * b - a * a) / (2 * d * b);
+    ca = fmax(-1.0, fmin(1.0, ca));
+    cb = fmax(-1.0, fmin(1.0, cb));
+    double k = (-d + a + b) * (d + a - b) * (d - a + b) * (d + a + b);
+    return a * a * acos(ca) + b * b * acos(cb) - 0.5 * sqrt(fmax(0.0, k));
+}
+
+double sim_cap_overlap(double dist, double rho, double delta)
+{
+    if (rho <= 0.0)
+        return 0.0;
+    if (delta <= 0.0)
+        return dist <= rho * (1.0 + 1e-12) ? 1.0 : 0.0;
+    return lens_area(dist, rho, delta) / (M_PI * delta * delta);
+}

@@ -1,0 +1,184 @@
+/* sim.c - the simulator's front door: scene checks, grouping the plan by
+ * incidence, engine dispatch, and the last guard that no value leaving the
+ * library is NaN or negative. */
+#include "sim.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ndf.h"
+#include "plate.h"
+
+#define DEG (M_PI / 180.0)
+
+void sim_scene_default(sim_scene *s)
+{
+    memset(s, 0, sizeof *s);
+    s->n = 1.5;
+    s->thickness = 2.0;
+    s->absorption = 0.0;
+    s->rough = SIM_ROUGH_BACK;
+    s->ndf.family = SIM_NDF_GAUSS;
+    s->ndf.width = 10.0 * DEG;
+    s->shadowing = 1;
+    s->detector = 0.5 * DEG;
+    s->divergence = 0.0;
+}
+
+int sim_scene_check(const sim_scene *s, char *err, size_t errlen)
+{
+    if (!(s->n > 1.0) || !(s->n <= 5.0)) {
+        snprintf(err, errlen, "n = %g out of range (1, 5]", s->n);
+        return -1;
+    }
+    if (!(s->thickness > 0.0) || !(s->thickness <= 1000.0)) {
+        snprintf(err, errlen, "thickness = %g mm out of range (0, 1000]", s->thickness);
+        return -1;
+    }
+    if (!(s->absorption >= 0.0) || !(s->absorption <= 1e3)) {
+        snprintf(err, errlen, "absorption = %g /mm out of range [0, 1000]", s->absorption);
+        return -1;
+    }
+    if (s->rough != SIM_ROUGH_BACK && s->rough != SIM_ROUGH_FRONT) {
+        snprintf(err, errlen, "rough face must be back or front");
+        return -1;
+    }
+    if (!(s->detector >= 0.0) || !(s->detector <= 10.0 * DEG)) {
+        snprintf(err, errlen, "detector radius %g deg out of range [0, 10]", s->detector / DEG);
+        return -1;
+    }
+    if (!(s->divergence >= 0.0) || !(s->divergence <= 5.0 * DEG)) {
+        snprintf(err, errlen, "divergence %g deg out of range [0, 5]", s->divergence / DEG);
+        return -1;
+    }
+    return 0;
+}
+
+static int check_points(const sim_point *p, size_t n, char *err, size_t errlen)
+{
+    for (size_t i = 0; i < n; i++) {
+        if (!(p[i].theta_i >= 0.0) || !(p[i].theta_i < 0.5 * M_PI)) {
+            snprintf(err, errlen, "point %zu: incidence %g deg out of range [0, 90)", i + 1, p[i].theta_i / DEG);
+            return -1;
+        }
+        if (!(fabs(p[i].theta_s) < 0.5 * M_PI) || !isfinite(p[i].phi)) {
+            snprintf(err, errlen, "point %zu: scattering angle %g deg out of range (-90, 90)", i + 1,
+                     p[i].theta_s / DEG);
+            return -1;
+        }
+        if (p[i].side != SIM_SIDE_T && p[i].side != SIM_SIDE_R) {
+            snprintf(err, errlen, "point %zu: side must be T or R", i + 1);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* Order of the points by incidence (stable), so engines see groups. */
+typedef struct { double ti; size_t i; } order_key;
+
+static int cmp_key(const void *a, const void *b)
+{
+    const order_key *x = a, *y = b;
+    if (x->ti != y->ti)
+        return x->ti < y->ti ? -1 : 1;
+    return (x->i > y->i) - (x->i < y->i);
+}
+
+static size_t *incidence_order(const sim_point *p, size_t n)
+{
+    size_t m = n ? n : 1;
+    size_t *idx = malloc(sizeof(size_t) * m);
+    order_key *k = malloc(sizeof(order_key) * m);
+    if (!idx || !k) {
+        free(idx);
+        free(k);
+        return NULL;
+    }
+    for (size_t i = 0; i < n; i++)
+        k[i] = (order_key){p[i].theta_i, i};
+    qsort(k, n, sizeof *k, cmp_key);
+    for (size_t i = 0; i < n; i++)
+        idx[i] = k[i].i;
+    free(k);
+    return idx;
+}
+
+void sim_result_free(sim_result *r)
+{
+    free(r->bsdf);
+    free(r->std);
+    free(r->energy);
+    memset(r, 0, sizeof *r);
+}
+
+int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t n, sim_result *res,
+            char *err, size_t errlen)
+{
+    memset(res, 0, sizeof *res);
+    if (sim_scene_check(s, err, errlen) || check_points(pts, n, err, errlen))
+        return -1;
+    sim_ndf ndf;
+    if (sim_ndf_init(&ndf, &s->ndf, s->shadowing, err, errlen))
+        return -1;
+    size_t m = n ? n : 1;
+    size_t *idx = incidence_order(pts, n);
+    sim_point *sp = malloc(sizeof(sim_point) * m);
+    double *v = malloc(sizeof(double) * m), *sd = calloc(m, sizeof(double));
+    res->bsdf = malloc(sizeof(double) * m);
+    res->energy = calloc(m, sizeof(sim_energy));
+    int rc = -1;
+    if (!idx || !sp || !v || !sd || !res->bsdf || !res->energy) {
+        snprintf(err, errlen, "out of memory");
+        goto done;
+    }
+    for (size_t i = 0; i < n; i++)
+        sp[i] = pts[idx[i]];
+    sim_result tmp = {.n = n, .bsdf = v, .std = sd, .energy = res->energy};
+    if (o->engine == SIM_ENGINE_MC)
+        rc = sim_mc_run(s, o, &ndf, sp, n, &tmp, err, errlen);
+    else {
+        sim_fast_opts fo = sim_fast_defaults(s);
+        if (o->fast.n_mu) fo.n_mu = o->fast.n_mu;
+        if (o->fast.n_phi) fo.n_phi = o->fast.n_phi;
+        if (o->fast.n_out) fo.n_out = o->fast.n_out;
+        if (o->fast.n_tilt) fo.n_tilt = o->fast.n_tilt;
+        if (o->fast.det_rule) fo.det_rule = o->fast.det_rule;
+        if (o->fast.beam_rule) fo.beam_rule = o->fast.beam_rule;
+        if (o->fast.tol > 0) fo.tol = o->fast.tol;
+        rc = sim_fast_run(s, &fo, &ndf, sp, n, &tmp, err, errlen);
+    }
+    if (rc)
+        goto done;
+    res->n = n;
+    res->n_energy = tmp.n_energy;
+    for (size_t i = 0; i < n; i++) {
+        if (!isfinite(v[i]) || v[i] < 0.0 || !isfinite(sd[i])) {
+            snprintf(err, errlen, "internal error: invalid value %g at point %zu", v[i], idx[i] + 1);
+            rc = -1;
+            goto done;
+        }
+        res->bsdf[idx[i]] = v[i];
+    }
+    if (o->engine == SIM_ENGINE_MC) {
+        res->std = malloc(sizeof(double) * m);
+        if (!res->std) {
+            snprintf(err, errlen, "out of memory");
+            rc = -1;
+            goto done;
+        }
+        for (size_t i = 0; i < n; i++)
+            res->std[idx[i]] = sd[i];
+    }
+done:
+    if (rc)
+        sim_result_free(res);
+    sim_ndf_free(&ndf);
+    free(idx);
+    free(sp);
+    free(v);
+    free(sd);
+    return rc;
+}

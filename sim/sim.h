@@ -1,0 +1,118 @@
+/* sim.h - the plate simulator's public interface.
+ *
+ * A scene (sample, rough surface, instrument, plan) goes in; the predicted
+ * BSDF of the whole plate at exactly the planned points comes out, averaged
+ * over the detector aperture and the beam divergence as the instrument sees
+ * it. The library does no I/O and keeps no global state. Angles are radians
+ * here; the CLI converts from degrees. */
+#ifndef SIM_SIM_H
+#define SIM_SIM_H
+
+#include <stddef.h>
+
+#define SIM_ERRLEN 256
+#define SIM_HYBRID_MAX 16
+
+typedef enum {
+    SIM_NDF_GAUSS,    /* D ~ exp(-(th-th0)^2 / (2 w^2)), w = sigma */
+    SIM_NDF_CAUCHY,   /* D ~ 1 / (1 + ((th-th0)/w)^2), w = gamma */
+    SIM_NDF_BECKMANN, /* slope-space alpha = w */
+    SIM_NDF_GGX,      /* slope-space alpha = w */
+} sim_ndf_family;
+
+/* A microfacet normal density. A hybrid is the base multiplied by
+ * exp(c(th)), c the monotone interpolation of node_logmul at node_tilt
+ * (increasing), c = 0 at and beyond the last node. n_nodes = 0: pure base. */
+typedef struct {
+    sim_ndf_family family;
+    double width;  /* sigma or gamma in rad (gauss, cauchy); alpha (beckmann, ggx) */
+    double theta0; /* rad, gauss and cauchy only */
+    int n_nodes;
+    double node_tilt[SIM_HYBRID_MAX];   /* rad */
+    double node_logmul[SIM_HYBRID_MAX]; /* natural log of the multiplier; last is 0 */
+} sim_ndf_spec;
+
+typedef enum { SIM_ROUGH_BACK = 0, SIM_ROUGH_FRONT = 1 } sim_rough_face;
+typedef enum { SIM_SIDE_T = 0, SIM_SIDE_R = 1 } sim_side;
+typedef enum { SIM_ENGINE_FAST = 0, SIM_ENGINE_MC = 1 } sim_engine;
+
+typedef struct {
+    double n;          /* refractive index of the plate (> 1) */
+    double thickness;  /* mm */
+    double absorption; /* bulk absorption coefficient, 1/mm */
+    sim_rough_face rough;
+    sim_ndf_spec ndf;
+    int shadowing;     /* 1: Smith G1(i)G1(o), separable form; 0: off */
+    double detector;   /* angular radius of the detector, rad (0 = point) */
+    double divergence; /* half-angle of the beam cone, rad */
+} sim_scene;
+
+/* One predicted point. phi rotates the detector out of the plane of
+ * incidence (0 for everything an in-plane goniometer measures). */
+typedef struct {
+    sim_side side;
+    double theta_i; /* rad, [0, pi/2) */
+    double theta_s; /* rad, (-pi/2, pi/2), signed as in DESIGN.md section 3 */
+    double phi;     /* rad */
+} sim_point;
+
+/* Resolution of the fast engine; 0 in a field means "choose from the scene".
+ * Fixing it keeps the model smooth in the ndf parameters (a fit does). */
+typedef struct {
+    int n_mu;      /* glass directions per half-range, split at the critical angle */
+    int n_phi;     /* azimuth samples on [0, pi] for the Fourier kernels */
+    int n_out;     /* output polar-angle grid for multiply scattered light */
+    int n_tilt;    /* facet-tilt nodes per panel for the last scattering */
+    int det_rule;  /* detector aperture rule: 1 (centre), 7, or rings*10 */
+    int beam_rule; /* beam cone rule, same coding */
+    double tol;    /* energy left when path orders stop (default 1e-6) */
+} sim_fast_opts;
+
+typedef struct {
+    sim_engine engine;
+    sim_fast_opts fast;
+    long samples;       /* mc: photons per incidence (default 200000) */
+    unsigned long seed; /* mc */
+} sim_opts;
+
+/* Energy bookkeeping of one incidence, as fractions of the incident power. */
+typedef struct {
+    double theta_i;
+    double r, t, absorbed, lost; /* lost: single-scattering loss of the face */
+    int orders;                  /* path orders followed */
+} sim_energy;
+
+typedef struct {
+    size_t n;
+    double *bsdf; /* 1/sr, not cosine-weighted, one per point */
+    double *std;  /* mc: standard error per point; fast: NULL */
+    size_t n_energy;
+    sim_energy *energy; /* one per distinct incidence, in plan order */
+} sim_result;
+
+/* Check a scene for values outside their physical range. Returns 0, or -1
+ * with a one-line message naming the offending setting. */
+int sim_scene_check(const sim_scene *s, char *err, size_t errlen);
+
+/* Predict the plate's BSDF at the n points. Fills res (free with
+ * sim_result_free). Returns 0, or -1 with a message; never NaN values. */
+int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t n,
+            sim_result *res, char *err, size_t errlen);
+
+void sim_result_free(sim_result *res);
+
+/* The fast engine's resolution for this scene (the defaults sim_run uses). */
+sim_fast_opts sim_fast_defaults(const sim_scene *s);
+
+/* Parse an ndf SPEC (angles in degrees) as documented in the README:
+ * gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D] | beckmann:alpha=A |
+ * ggx:alpha=A | hybrid:BASE;T1:L1,T2:L2,... Returns 0 or -1 with a message. */
+int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen);
+
+/* Write spec back in the same syntax (degrees). */
+void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len);
+
+/* Standard scene of the README (n 1.5, 2 mm, back rough, gauss 10 deg...). */
+void sim_scene_default(sim_scene *s);
+
+#endif
