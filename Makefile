@@ -17,7 +17,7 @@ B  := build
 BA := build/asan
 SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 
-.PHONY: all test bench run install deps clean check-san
+.PHONY: all test check bench run install deps clean
 all: $(B)/gonio
 
 $(B)/%.o: %.c $(wildcard sim/*.h cli/*.h)
@@ -48,14 +48,22 @@ $(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libsim.a tests/testutil.
 $(B)/bench_sim: bench/bench_sim.c $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
 
+# The packages first, then a fresh make: pkg-config above runs at parse
+# time, so the real work must be parsed after the install.
+test: deps
+	@$(MAKE) --no-print-directory check
+
 # Every test, in the release build and under ASan+UBSan; then the CLI checks.
-test: deps $(B)/gonio $(BA)/gonio $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
+check: $(B)/gonio $(BA)/gonio $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
 	@GONIO=$(B)/gonio GONIO_ASAN=$(BA)/gonio sh tests/run.sh $(TESTS)
 
-bench: $(B)/bench_sim
+bench: deps
+	@$(MAKE) --no-print-directory $(B)/bench_sim
 	$(B)/bench_sim
 
-run: $(B)/gonio
+# The main job until the daemon exists: the standard scene, CSV on stdout.
+run: deps
+	@$(MAKE) --no-print-directory $(B)/gonio
 	$(B)/gonio sim --scene scenes/standard.ini
 
 deps:

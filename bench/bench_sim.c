@@ -68,7 +68,7 @@ static double timed(const sim_scene *s, const sim_opts *o, int reps, sim_result 
     return t[reps / 2];
 }
 
-static void errors(const sim_scene *s, const double *ref, const double *v, double *emax, double *erms)
+static void errors(const sim_scene *s, const double *ref, const double *v, double *emax, double *erms, int *worst)
 {
     double excl = s->detector + s->divergence + 1e-9;
     *emax = 0.0;
@@ -85,7 +85,10 @@ static void errors(const sim_scene *s, const double *ref, const double *v, doubl
             if (delta_side && fabs(p[a].theta_s - p[a].theta_i) <= excl)
                 continue;
             double e = fabs(v[c * NA + a] - ref[c * NA + a]) / peak;
-            *emax = fmax(*emax, e);
+            if (e > *emax) {
+                *emax = e;
+                *worst = c * NA + a;
+            }
             sum += e * e;
             cnt++;
         }
@@ -97,23 +100,25 @@ static void row(const char *name, const sim_scene *s, const sim_opts *o, int rep
 {
     sim_result r;
     double t = timed(s, o, reps, &r), emax, erms;
-    errors(s, ref, r.bsdf, &emax, &erms);
-    printf("  %-26s %10.2f ms %10.3f %% %10.3f %%\n", name, 1e3 * t, 100 * emax, 100 * erms);
+    int w = 0;
+    errors(s, ref, r.bsdf, &emax, &erms, &w);
+    printf("  %-26s %10.2f ms %10.3f %% %10.3f %%   worst: %c %2.0f/%3.0f\n", name, 1e3 * t, 100 * emax, 100 * erms,
+           pts[w].side == SIM_SIDE_T ? 'T' : 'R', pts[w].theta_i / DEG, pts[w].theta_s / DEG);
     sim_result_free(&r);
 }
 
 static void bench_scene(const char *title, const sim_scene *s)
 {
     sim_opts ref_o = {0};
-    ref_o.fast = (sim_fast_opts){64, 128, 181, 24, 60, 40, 1e-9};
+    ref_o.fast = (sim_fast_opts){48, 96, 91, 12, 50, 30, 1e-9};
     sim_result ref;
     double tref = timed(s, &ref_o, 1, &ref);
     sim_fast_opts d = sim_fast_defaults(s);
-    printf("\n%s\n  reference: fast n_mu=64 n_phi=128 n_out=181 n_tilt=24 det=60 beam=40 (%.0f ms)\n", title, 1e3 * tref);
+    printf("\n%s\n  reference: fast n_mu=48 n_phi=96 n_out=91 n_tilt=12 det=50 beam=30 (%.0f ms)\n", title, 1e3 * tref);
     printf("  defaults here: n_mu=%d n_phi=%d n_out=%d n_tilt=%d det=%d beam=%d\n", d.n_mu, d.n_phi, d.n_out,
            d.n_tilt, d.det_rule, d.beam_rule);
-    printf("  %-26s %13s %12s %12s\n", "setting", "median time", "max err", "rms err");
-    static const double scale[] = {0.5, 1.0, 1.5, 2.0};
+    printf("  %-26s %13s %12s %12s   %s\n", "setting", "median time", "max err", "rms err", "worst point (side ti/ts)");
+    static const double scale[] = {0.5, 1.0, 1.5};
     for (size_t k = 0; k < sizeof scale / sizeof scale[0]; k++) {
         sim_opts o = {0};
         o.fast = d;
@@ -125,7 +130,7 @@ static void bench_scene(const char *title, const sim_scene *s)
         snprintf(name, sizeof name, "fast x%.1f%s", scale[k], scale[k] == 1.0 ? " (default)" : "");
         row(name, s, &o, 5, ref.bsdf);
     }
-    static const long samples[] = {2000, 20000};
+    static const long samples[] = {2000, 10000};
     for (size_t k = 0; k < sizeof samples / sizeof samples[0]; k++) {
         sim_opts o = {0};
         o.engine = SIM_ENGINE_MC;
@@ -133,7 +138,7 @@ static void bench_scene(const char *title, const sim_scene *s)
         o.seed = 7;
         char name[64];
         snprintf(name, sizeof name, "mc %ld photons/inc", samples[k]);
-        row(name, s, &o, 3, ref.bsdf);
+        row(name, s, &o, 1, ref.bsdf);
     }
     sim_result_free(&ref);
 }

@@ -18,6 +18,6 @@ int main(int argc, char **argv)
         fputs(usage, stdout);
         return 0;
     }
-    fprintf(stderr, "gonio: unknown command '%s'\n%s", argv[1], usage);
+    fprintf(stderr, "gonio: unknown command '%s' (try gonio --help)\n", argv[1]);
     return 2;
 }

@@ -9,13 +9,15 @@
  * angle where Fresnel has its kink) in azimuthal Fourier modes, which
  * decouple for an isotropic face. The polished face is diagonal on that
  * grid (Fresnel and absorption per direction). Path orders stop when the
- * energy left, with a geometric tail estimate, is below the tolerance,
- * mode by mode (high azimuthal modes die out after a few bounces). The
- * multiply scattered radiance leaving each side is integrated over facet
- * normals (the last scattering's kernel lives where D does, so the nodes
- * go there), with the smooth glass field interpolated locally in mu; it is
- * put on a polar-angle grid and interpolated by cubic splines to the
- * detector centres. */
+ * energy left, with a geometric tail estimate, is below the tolerance.
+ * The multiply scattered radiance leaving through the rough face is
+ * integrated over facet normals (that kernel is narrow and lives where D
+ * does), with the smooth glass field interpolated locally in mu; through
+ * the polished face it is integrated on the glass grid itself. Both are put
+ * on a polar-angle grid and interpolated by cubic splines to the detector
+ * centres. A lobe narrower than the grid (tilt scale below 3 deg) is not
+ * sampled but splatted onto it in facet space, which keeps its energy, and
+ * its polished-side output is integrated in facet space too. */
 #include <gsl/gsl_spline.h>
 #include <math.h>
 #include <stdio.h>
@@ -48,21 +50,21 @@ typedef struct {
     double *out[2][2];      /* [side][azimuth 0 or pi]: No x (M+1) x N, or NULL */
     double tol;
     int cap_det, cap_beam;
+    int narrow;             /* lobe narrower than the grid: splat, facet-space output */
 } fast_ctx;
 
 sim_fast_opts sim_fast_defaults(const sim_scene *s)
 {
     sim_fast_opts o;
-    double w = s->ndf.width;
-    if (s->ndf.family == SIM_NDF_BECKMANN || s->ndf.family == SIM_NDF_GGX)
-        w = atan(w);
+    double w = sim_ndf_tilt_scale(&s->ndf);
     double deg = w * 180.0 / M_PI;
-    /* Multiply scattered light is at least twice as wide as one lobe. */
+    /* Multiply scattered light is at least twice as wide as one lobe; the
+     * glass grid's accuracy is set by the escape-cone edge, not the lobe. */
     double f = sqrt(10.0 / fmax(deg, 0.5));
-    o.n_mu = (int)fmin(32.0, ceil(12.0 * fmax(1.0, f)));
-    o.n_phi = (int)fmin(64.0, ceil(24.0 * fmax(1.0, f)));
+    o.n_mu = 24;
+    o.n_phi = (int)fmin(48.0, ceil(24.0 * fmax(1.0, f)));
     o.n_out = 46;
-    o.n_tilt = 8;
+    o.n_tilt = 4;
     double wout = w * fmin(2.0, s->n - 1.0);
     o.det_rule = sim_cap_code(s->detector, wout);
     o.beam_rule = sim_cap_code(s->divergence, wout);
@@ -223,31 +225,40 @@ static int interp_weights(const fast_ctx *c, double mu, double *lw)
     return base + start;
 }
 
-/* Side A in facet-normal space: the transmission kernel is narrow in the
- * glass direction (it moves a third as fast as the facet), so integrate
- * over facets where D lives and interpolate the smooth field S there.
- * Adds one half of the azimuths (mirror = -1: the other) to row o. */
-static void output_half(const fast_ctx *c, sim_vec wo, double weight, double mirror, double *o)
+/* In facet-normal space: for side A the transmission kernel is narrow in
+ * the glass direction (it moves a third as fast as the facet), and for a
+ * narrow lobe so is side P's reflection; integrate over the facets where D
+ * lives and interpolate the smooth field S there. wo is the direction the
+ * last scattering sends light to (air for A, glass for P). Adds one half
+ * of the azimuths (mirror = -1: the other) to row o. */
+static void output_half(const fast_ctx *c, plate_side side, sim_vec wo, double weight, double mirror, double *o)
 {
     int N = c->N, M1 = c->M + 1;
     double n = c->s->n, e = 1.0 / n;
     for (int k = 0; k < c->Nh; k++) {
         const double *q = c->hq + 4 * k;
         sim_vec h = sim_v(q[1] * cos(q[2]), mirror * q[1] * sin(q[2]), q[0]);
-        double oh = sim_dot(wo, h);
-        if (oh <= 0.0)
-            continue;
-        /* refract wo back through the facet into the glass */
-        double kk = 1.0 - e * e * (1.0 - oh * oh);
-        sim_vec wi = sim_unit(sim_add(sim_scale(wo, -e), sim_scale(h, e * oh - sqrt(kk))));
+        double oh = sim_dot(wo, h), jac;
+        sim_vec wi;
+        if (side == PLATE_SIDE_A) { /* refract wo back through the facet */
+            if (oh <= 0.0)
+                continue;
+            double kk = 1.0 - e * e * (1.0 - oh * oh);
+            wi = sim_unit(sim_add(sim_scale(wo, -e), sim_scale(h, e * oh - sqrt(kk))));
+            double ih = sim_dot(wi, h), den = oh + n * ih;
+            jac = den * den / (n * n * fabs(ih)); /* inverse of Walter's eq. 17 */
+        } else { /* mirror the glass direction about the facet */
+            if (oh >= 0.0)
+                continue;
+            wi = sim_add(sim_scale(h, 2.0 * oh), sim_neg(wo));
+            jac = 4.0 * fabs(oh);
+        }
         if (wi.z >= 0.0)
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
         if (f <= 0.0)
             continue;
-        /* Walter's eq. 17 is d omega_h / d omega_i; this is its inverse */
-        double ih = sim_dot(wi, h), den = oh + n * ih;
-        double val = weight * q[3] * f * fabs(wi.z) * den * den / (n * n * fabs(ih));
+        double val = weight * q[3] * f * fabs(wi.z) * jac;
         /* S is indexed by the propagation direction -wi */
         double mu = -wi.z, phi = atan2(-wi.y, -wi.x), lw[4];
         int j0 = interp_weights(c, mu, lw);
@@ -293,16 +304,22 @@ static void output_row_glass(const fast_ctx *c, sim_vec d, double *o)
  * scattered radiance leaving along d (local frame) is sum o[m][j] S[m][j]. */
 static void output_row(const fast_ctx *c, plate_side side, sim_vec d, double *o)
 {
-    if (side == PLATE_SIDE_P) {
+    if (side == PLATE_SIDE_P && !c->narrow) {
         output_row_glass(c, d, o);
         return;
     }
     memset(o, 0, sizeof(double) * (size_t)(c->M + 1) * c->N);
+    double scale = 1.0;
+    sim_vec wo = d;
+    if (side == PLATE_SIDE_P) {
+        wo = plate_glass_from_air(d, c->s->n);
+        scale = plate_polished_out(c->s, -wo.z);
+    }
     if (fabs(d.y) <= 1e-12)
-        output_half(c, d, 1.0, 1.0, o);
+        output_half(c, side, wo, scale, 1.0, o);
     else {
-        output_half(c, d, 0.5, 1.0, o);
-        output_half(c, d, 0.5, -1.0, o);
+        output_half(c, side, wo, 0.5 * scale, 1.0, o);
+        output_half(c, side, wo, 0.5 * scale, -1.0, o);
     }
 }
 
@@ -318,6 +335,94 @@ static int build_output(fast_ctx *c, plate_side side)
             output_row(c, side, sim_dir(cos(c->th_out[q]), az ? M_PI : 0.0, side == PLATE_SIDE_P), o + q * rowsz);
     }
     return 0;
+}
+
+/* Hat weights in the panel variable: where a direction at mu deposits its
+ * energy on the grid (conservative: the weights sum to 1, and a lobe
+ * narrower than a cell keeps its energy). Returns the first node. */
+static int splat_weights(const fast_ctx *c, double mu, double *hw)
+{
+    int base = mu < c->muc ? 0 : c->n_mu, n = c->n_mu;
+    double v = mu < c->muc ? mu : sqrt(fmax(0.0, (mu - c->muc) / (1.0 - c->muc)));
+    const double *x = c->v + base;
+    if (v <= x[0] || n == 1) {
+        hw[0] = 1.0;
+        hw[1] = 0.0;
+        return base;
+    }
+    if (v >= x[n - 1]) {
+        hw[0] = 0.0;
+        hw[1] = 1.0;
+        return base + n - 2;
+    }
+    int k = 0;
+    while (x[k + 1] < v)
+        k++;
+    double t = (v - x[k]) / (x[k + 1] - x[k]);
+    hw[0] = 1.0 - t;
+    hw[1] = t;
+    return base + k;
+}
+
+/* Scatter light arriving along Walter's wi into glass directions heading
+ * for the polished face, over the facet nodes; for each, call back with
+ * the direction and the flux it carries (per unit arriving irradiance). */
+typedef void (*splat_fn)(void *ctx, sim_vec wo, double flux);
+
+static void scatter_into_glass(const fast_ctx *c, sim_vec wi, splat_fn fn, void *ctx)
+{
+    double n = c->s->n;
+    for (int k = 0; k < c->Nh; k++) {
+        const double *q = c->hq + 4 * k;
+        sim_vec h = sim_v(q[1] * cos(q[2]), q[1] * sin(q[2]), q[0]);
+        double ih = sim_dot(wi, h), jac;
+        sim_vec wo;
+        if (wi.z < 0.0) { /* from the glass: reflection */
+            if (ih >= 0.0)
+                continue;
+            wo = sim_add(sim_scale(h, 2.0 * ih), sim_neg(wi));
+            jac = 4.0 * fabs(ih);
+        } else { /* from the air: refraction into the glass */
+            if (ih <= 0.0)
+                continue;
+            double e = 1.0 / n, kk = 1.0 - e * e * (1.0 - ih * ih);
+            wo = sim_unit(sim_add(sim_scale(wi, -e), sim_scale(h, e * ih - sqrt(kk))));
+            double oh = sim_dot(wo, h), den = ih + n * oh;
+            jac = den * den / (n * n * fabs(oh)); /* inverse of Walter's eq. 17 */
+        }
+        if (wo.z >= 0.0)
+            continue;
+        double f = sim_rough_bsdf(&c->rough, wi, wo);
+        if (f > 0.0)
+            fn(ctx, wo, q[3] * f * fabs(wo.z) * jac);
+    }
+}
+
+/* Deposit a flux at direction wo into field modes a (stride N) after the
+ * polished face's round trip (factor pol) and scaled by scale. */
+struct deposit { const fast_ctx *c; double *a; double scale; int with_pol; };
+
+static void deposit_fn(void *vp, sim_vec wo, double flux)
+{
+    struct deposit *d = vp;
+    const fast_ctx *c = d->c;
+    int N = c->N;
+    double mu = -wo.z, hw[2], phi = atan2(wo.y, wo.x), pol = 1.0;
+    int j = splat_weights(c, mu, hw);
+    if (d->with_pol) {
+        double at = plate_atten(c->s, mu);
+        pol = sim_fresnel(mu, c->s->n, 1.0) * at * at;
+    }
+    double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
+    for (int m = 0; m <= c->M; m++) {
+        double norm = m == 0 ? 2.0 * M_PI : M_PI;
+        for (int b = 0; b < 2; b++)
+            if (hw[b] > 0.0)
+                d->a[(size_t)m * N + j + b] += d->scale * pol * flux * hw[b] * cm / (norm * c->mw[j + b]);
+        double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
+        cm1 = cm;
+        cm = next;
+    }
 }
 
 /* The beam's first arrival: Walter's wi for the rough face and the
@@ -359,7 +464,11 @@ static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *
     sim_vec wi;
     double e0;
     first_arrival(c->s, beam, &wi, &e0);
-    for (int i = 0; i < N; i++) {
+    if (c->narrow) {
+        struct deposit d = {c, a, e0, 1};
+        scatter_into_glass(c, wi, deposit_fn, &d);
+    }
+    for (int i = 0; i < N && !c->narrow; i++) {
         for (int l = 0; l < Np; l++)
             g[l] = sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
         for (int l = 0; l < Np; l++)
@@ -502,6 +611,7 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     c->M = c->Np - 1;
     c->cap_det = o->det_rule;
     c->cap_beam = o->beam_rule;
+    c->narrow = ndf->tilt_scale < 3.0 * M_PI / 180.0;
     int n_mu = o->n_mu < 2 ? 2 : (o->n_mu > SIM_GL_MAX ? SIM_GL_MAX : o->n_mu);
     build_grid(c, n_mu);
     double thmax = 0.0;
@@ -513,7 +623,7 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     thmax = fmin(0.5 * M_PI - 1e-6, thmax + s->detector + s->divergence + 1e-3);
     c->No = o->n_out < 4 ? 4 : o->n_out;
     c->th_out = malloc(sizeof(double) * (size_t)c->No);
-    if (!c->th_out || build_fourier(c) || build_reflection(c) || build_hquad(c, o->n_phi, o->n_tilt > 0 ? o->n_tilt : 8))
+    if (!c->th_out || build_fourier(c) || build_reflection(c) || build_hquad(c, (o->n_phi + 1) / 2, o->n_tilt > 0 ? o->n_tilt : 4))
         return -1;
     for (int q = 0; q < c->No; q++)
         c->th_out[q] = thmax * q / (c->No - 1);

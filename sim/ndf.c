@@ -166,14 +166,13 @@ static double proj_integrand(double th, void *vp)
 
 static void build_lambda_table(sim_ndf *d)
 {
+    /* Only directions within tilt_max of grazing see facets from behind;
+     * spend the whole table there, where G1 changes. */
+    d->g_start = fmax(0.0, HALF_PI - d->tilt_max);
     for (int i = 0; i <= SIM_LAMBDA_N; i++) {
-        double tv = HALF_PI * i / SIM_LAMBDA_N;
-        if (tv + d->tilt_max < HALF_PI) { /* no facet faces away: Lambda = 0 */
-            d->g[i] = cos(tv);
-            continue;
-        }
+        double tv = d->g_start + (HALF_PI - d->g_start) * i / SIM_LAMBDA_N;
         struct proj_ctx p = {d, cos(tv), sin(tv)};
-        d->g[i] = sim_ndf_integrate(d, proj_integrand, &p, HALF_PI - tv);
+        d->g[i] = i == 0 ? cos(tv) : sim_ndf_integrate(d, proj_integrand, &p, HALF_PI - tv);
     }
 }
 
@@ -217,7 +216,7 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
     d->shadowing = shadowing;
     sim_gl(PANEL_GL, -1.0, 1.0, d->glx, d->glw);
     int alpha = spec->family == SIM_NDF_BECKMANN || spec->family == SIM_NDF_GGX;
-    d->tilt_scale = alpha ? atan(spec->width) : spec->width;
+    d->tilt_scale = sim_ndf_tilt_scale(spec);
     d->tilt_max = HALF_PI;
     if (spec->family == SIM_NDF_GAUSS)
         d->tilt_max = fmin(HALF_PI, spec->theta0 + 8.4 * spec->width);
@@ -281,12 +280,18 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v)
         }
         return 1.0 / (1.0 + fmax(0.0, lam));
     }
-    double tv = acos(cos_v) / HALF_PI * SIM_LAMBDA_N;
-    int i = (int)tv;
+    double th = acos(cos_v);
+    if (th <= d->g_start)
+        return 1.0;
+    /* cubic (Catmull-Rom) in the table: G1 turns fast near grazing */
+    double x = (th - d->g_start) / (HALF_PI - d->g_start) * SIM_LAMBDA_N;
+    int i = (int)x;
     if (i >= SIM_LAMBDA_N)
         i = SIM_LAMBDA_N - 1;
-    double f = tv - i;
-    double g = (1.0 - f) * d->g[i] + f * d->g[i + 1];
+    double t = x - i;
+    double p0 = d->g[i > 0 ? i - 1 : 0], p1 = d->g[i], p2 = d->g[i + 1];
+    double p3 = d->g[i + 2 <= SIM_LAMBDA_N ? i + 2 : SIM_LAMBDA_N];
+    double g = p1 + 0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
     double r = g > 0.0 ? cos_v / g : 0.0;
     return r > 1.0 ? 1.0 : r;
 }

@@ -23,6 +23,7 @@ typedef struct {
     /* g(th_v) = (1 + Lambda) cos th_v, so that G1 = cos th_v / g: no
      * cancellation near normal incidence, finite at grazing. */
     double g[SIM_LAMBDA_N + 1];
+    double g_start;    /* the table spans [g_start, pi/2]; below, Lambda = 0 */
     void *corr;        /* hybrid log-multiplier interpolant (gsl_interp) */
     double glx[16], glw[16]; /* Gauss-Legendre reference nodes for panels */
     size_t n_cdf;      /* sampling table, built on demand */

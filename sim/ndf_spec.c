@@ -164,3 +164,13 @@ void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len)
         k += snprintf(buf + k, len - (size_t)k, "%s%.10g:%.10g", i ? "," : ";", s->node_tilt[i] / DEG,
                       s->node_logmul[i]);
 }
+
+double sim_ndf_tilt_scale(const sim_ndf_spec *s)
+{
+    double w = s->family == SIM_NDF_BECKMANN || s->family == SIM_NDF_GGX ? atan(s->width) : s->width;
+    for (int i = 1; i < s->n_nodes; i++) {
+        double dc = fabs(s->node_logmul[i] - s->node_logmul[i - 1]);
+        w = fmin(w, (s->node_tilt[i] - s->node_tilt[i - 1]) / fmax(1.0, dc));
+    }
+    return w;
+}

@@ -75,11 +75,11 @@ int sim_cap_code(double rho, double w)
     double q = rho / fmax(w, 1e-9);
     if (q < 0.03)
         return 1;
-    if (q < 0.2)
+    if (q < 0.25)
         return 7;
-    int rings = (int)ceil(3.0 * q) + 1;
-    if (rings > 7)
-        rings = 7;
+    int rings = (int)ceil(2.0 * q) + 1;
+    if (rings > 15)
+        rings = 15;
     return 10 * rings;
 }
 

@@ -6,7 +6,7 @@
 #include "geom.h"
 
 #define SIM_GL_MAX 64
-#define SIM_CAP_MAX 256
+#define SIM_CAP_MAX 1024
 
 /* n Gauss-Legendre nodes and weights on [a, b] (1 <= n <= SIM_GL_MAX). */
 void sim_gl(int n, double a, double b, double *x, double *w);

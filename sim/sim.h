@@ -109,6 +109,11 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s);
  * ggx:alpha=A | hybrid:BASE;T1:L1,T2:L2,... Returns 0 or -1 with a message. */
 int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen);
 
+/* The typical facet tilt of a density (rad): sigma or gamma, atan(alpha),
+ * or narrower where a hybrid table changes fast (node spacing over the
+ * change of log multiplier). Resolution choices scale with it. */
+double sim_ndf_tilt_scale(const sim_ndf_spec *s);
+
 /* Write spec back in the same syntax (degrees). */
 void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len);
 

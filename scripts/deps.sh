@@ -1,0 +1,14 @@
+#!/bin/sh
+# Installs the Debian 12 packages the build and the tests need, only those
+# missing (so a second run costs about a second). Needs root on a fresh machine.
+PKGS="make gcc pkg-config libgsl-dev libinih-dev libcmocka-dev"
+missing=""
+for p in $PKGS; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+done
+[ -z "$missing" ] && exit 0
+echo "deps: installing$missing"
+SUDO=""
+[ "$(id -u)" -ne 0 ] && SUDO=sudo
+$SUDO apt-get update -qq || exit 1
+$SUDO env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=600 install -y --no-install-recommends $missing

@@ -1,0 +1,39 @@
+#!/bin/sh
+# Runs every test binary in the release and the sanitizer build, then the
+# CLI checks, and ends with one line "N passed, N failed" of its own (cmocka
+# prints its summaries on stderr, where they can interleave).
+pass=0
+fail=0
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+for t in "$@"; do
+    for build in build build/asan; do
+        bin="$build/tests/$t"
+        out=$("$bin" 2>&1)
+        rc=$?
+        n=$(printf '%s\n' "$out" | sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
+        f=$(printf '%s\n' "$out" | sed -n 's/^\[  FAILED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
+        n=${n:-0}
+        f=${f:-0}
+        if [ $rc -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
+        pass=$((pass + n))
+        fail=$((fail + f))
+        if [ $rc -eq 0 ]; then
+            echo "ok   $bin ($n tests)"
+        else
+            echo "FAIL $bin"
+            printf '%s\n' "$out" | grep -v '^\[ \(RUN\|       OK\) ' | tail -n 40
+        fi
+    done
+done
+for g in "$GONIO" "$GONIO_ASAN"; do
+    out=$(GONIO="$g" sh tests/cli_test.sh 2>&1)
+    rc=$?
+    n=$(printf '%s\n' "$out" | sed -n 's/^cli: \([0-9]*\) passed, \([0-9]*\) failed$/\1/p')
+    f=$(printf '%s\n' "$out" | sed -n 's/^cli: \([0-9]*\) passed, \([0-9]*\) failed$/\2/p')
+    pass=$((pass + ${n:-0}))
+    fail=$((fail + ${f:-1}))
+    [ $rc -eq 0 ] && echo "ok   cli checks with $g (${n:-0})" || { echo "FAIL cli checks with $g"; printf '%s\n' "$out" | grep -i fail; }
+done
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]

@@ -1,0 +1,153 @@
+/* testutil.h - helpers shared by the simulator tests: plans, runs, and a
+ * hemisphere integral of the plate's BSDF that is independent of the
+ * engines' own bookkeeping (polar rings around a lobe centre, Gauss-Legendre
+ * in the ring radius, panels graded toward the lobe). */
+#ifndef TESTUTIL_H
+#define TESTUTIL_H
+
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "geom.h"
+#include "quad.h"
+#include "sim.h"
+
+#define DEG (M_PI / 180.0)
+
+static inline sim_scene tu_scene(void)
+{
+    sim_scene s;
+    sim_scene_default(&s);
+    return s;
+}
+
+/* Run and fail the test on error. */
+static inline sim_result tu_run(const sim_scene *s, const sim_opts *o, const sim_point *p, size_t n)
+{
+    sim_result r;
+    char err[SIM_ERRLEN];
+    int rc = sim_run(s, o, p, n, &r, err, sizeof err);
+    if (rc)
+        fail_msg("sim_run: %s", err);
+    return r;
+}
+
+/* Points of one curve: side, incidence (deg), angles a0..a1 step da (deg). */
+static inline size_t tu_curve(sim_point *p, sim_side side, double ti, double a0, double a1, double da)
+{
+    size_t k = 0;
+    for (double a = a0; a <= a1 + 1e-9; a += da)
+        p[k++] = (sim_point){side, ti * DEG, a * DEG, 0.0};
+    return k;
+}
+
+/* Direction (sample frame) -> the point that predicts it on a side. */
+static inline sim_point tu_point_of(sim_vec w, double ti, sim_side side)
+{
+    /* omega_o = (-sin ts cos phi, -sin ts sin phi, +-cos ts) with ts >= 0 */
+    double ts = acos(fmin(1.0, fabs(w.z)));
+    double phi = atan2(-w.y, -w.x);
+    if (ts < 1e-12)
+        phi = 0.0;
+    return (sim_point){side, ti, ts, phi};
+}
+
+/* Integral of bsdf |cos| over one hemisphere (point detector), in rings of
+ * radius r around centre c: r in panels graded from width w, psi uniform. */
+static inline double tu_hemisphere(const sim_scene *s0, const sim_opts *o, double ti, sim_side side, sim_vec c,
+                                   double w, int n_r, int n_psi)
+{
+    sim_scene s = *s0;
+    s.detector = 0.0;
+    s.divergence = 0.0;
+    double br[32];
+    int nb = 0;
+    br[nb++] = 0.0;
+    for (double r = w; r < M_PI; r *= 2.0)
+        br[nb++] = r;
+    br[nb++] = M_PI;
+    size_t cap = (size_t)(nb - 1) * n_r * n_psi;
+    sim_point *p = malloc(sizeof *p * cap);
+    double *wt = malloc(sizeof *wt * cap);
+    assert_non_null(p);
+    assert_non_null(wt);
+    sim_vec u, v;
+    sim_basis(c, &u, &v);
+    double x[SIM_GL_MAX], xw[SIM_GL_MAX];
+    size_t k = 0;
+    int down = side == SIM_SIDE_T;
+    for (int b = 0; b + 1 < nb; b++) {
+        sim_gl(n_r, br[b], br[b + 1], x, xw);
+        for (int i = 0; i < n_r; i++)
+            for (int j = 0; j < n_psi; j++) {
+                double psi = (j + 0.5) * 2.0 * M_PI / n_psi;
+                sim_vec d = sim_add(sim_scale(c, cos(x[i])),
+                                    sim_add(sim_scale(u, sin(x[i]) * cos(psi)), sim_scale(v, sin(x[i]) * sin(psi))));
+                if ((down ? -d.z : d.z) <= 1e-9 || fabs(d.z) > 1.0)
+                    continue; /* other hemisphere: no light there */
+                p[k] = tu_point_of(d, ti, side);
+                if (fabs(p[k].theta_s) >= 0.5 * M_PI - 1e-9)
+                    continue;
+                wt[k++] = xw[i] * sin(x[i]) * 2.0 * M_PI / n_psi * fabs(d.z);
+            }
+    }
+    sim_result r = tu_run(&s, o, p, k);
+    double sum = 0.0;
+    for (size_t i = 0; i < k; i++)
+        sum += wt[i] * r.bsdf[i];
+    sim_result_free(&r);
+    free(p);
+    free(wt);
+    return sum;
+}
+
+/* Straight-through (T) or mirror (R) direction of incidence ti. */
+static inline sim_vec tu_specular(double ti, sim_side side)
+{
+    return sim_scatter_dir(ti, 0.0, side == SIM_SIDE_T);
+}
+
+#endif
+
+/* Integral of f(d) over the sphere in rings around c (same grading as
+ * tu_hemisphere); f returns 0 where it has nothing. */
+static inline double tu_sphere(double (*f)(sim_vec d, void *ctx), void *ctx, sim_vec c, double w, int n_r,
+                               int n_psi)
+{
+    double br[32], x[SIM_GL_MAX], xw[SIM_GL_MAX];
+    int nb = 0;
+    br[nb++] = 0.0;
+    for (double r = w; r < M_PI; r *= 2.0)
+        if (fabs(r - 0.5 * M_PI) > 1e-9)
+            br[nb++] = r;
+    br[nb++] = M_PI;
+    /* the horizon of the centre is where integrands are cut: a breakpoint */
+    for (int i = 1; i < nb; i++)
+        if (br[i - 1] < 0.5 * M_PI && br[i] > 0.5 * M_PI) {
+            memmove(br + i + 1, br + i, sizeof(double) * (size_t)(nb - i));
+            br[i] = 0.5 * M_PI;
+            nb++;
+            break;
+        }
+    sim_vec u, v;
+    sim_basis(c, &u, &v);
+    double sum = 0.0;
+    for (int b = 0; b + 1 < nb; b++) {
+        sim_gl(n_r, br[b], br[b + 1], x, xw);
+        for (int i = 0; i < n_r; i++)
+            for (int j = 0; j < n_psi; j++) {
+                double psi = (j + 0.5) * 2.0 * M_PI / n_psi;
+                sim_vec d = sim_add(sim_scale(c, cos(x[i])),
+                                    sim_add(sim_scale(u, sin(x[i]) * cos(psi)), sim_scale(v, sin(x[i]) * sin(psi))));
+                sum += xw[i] * sin(x[i]) * 2.0 * M_PI / n_psi * f(d, ctx);
+            }
+    }
+    return sum;
+}
