@@ -78,9 +78,10 @@ static void lambda_numeric_matches_closed_form(void **st)
 /* Smith: integral G1(v,m) <v,m>+ D(m) d omega_m = cos theta_v, by a 2D
  * integral over m done here, not by the library's azimuth closed form. */
 struct smith { sim_ndf *d; sim_vec v; };
-static double smith_f(sim_vec m, void *p)
+static double smith_f(sim_vec m, double wt, void *p)
 {
     struct smith *s = p;
+    (void)wt;
     double vm = sim_dot(s->v, m);
     if (m.z <= 0 || vm <= 0)
         return 0.0;

@@ -80,9 +80,10 @@ static void reciprocity(void **st)
 }
 
 struct albedo { sim_rough *r; sim_vec wi; int side; };
-static double albedo_f(sim_vec wo, void *p)
+static double albedo_f(sim_vec wo, double wt, void *p)
 {
     struct albedo *a = p;
+    (void)wt;
     if (a->side * wo.z <= 0)
         return 0.0;
     return sim_rough_bsdf(a->r, a->wi, wo) * fabs(wo.z);

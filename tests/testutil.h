@@ -59,6 +59,45 @@ static inline sim_point tu_point_of(sim_vec w, double ti, sim_side side)
     return (sim_point){side, ti, ts, phi};
 }
 
+/* Ring radii around a lobe centre: doubling from w, with the centre's
+ * horizon (pi/2) as a breakpoint since integrands are cut there. */
+static inline int tu_ring_breaks(double w, double *br)
+{
+    int nb = 0;
+    br[nb++] = 0.0;
+    for (double r = w; r < M_PI; r *= 2.0)
+        if (fabs(r - 0.5 * M_PI) > 1e-9)
+            br[nb++] = r;
+    br[nb++] = M_PI;
+    for (int i = 1; i < nb; i++)
+        if (br[i - 1] < 0.5 * M_PI && br[i] > 0.5 * M_PI) {
+            memmove(br + i + 1, br + i, sizeof(double) * (size_t)(nb - i));
+            br[i] = 0.5 * M_PI;
+            nb++;
+            break;
+        }
+    return nb;
+}
+
+/* Collects the ring nodes of one hemisphere as plate points to evaluate. */
+struct tu_collect { sim_point *p; double *wt; size_t k; double ti; sim_side side; };
+
+static inline double tu_sphere(double (*f)(sim_vec d, double wt, void *ctx), void *ctx, sim_vec c, double w,
+                               int n_r, int n_psi);
+
+static inline double tu_collect_fn(sim_vec d, double wt, void *vp)
+{
+    struct tu_collect *c = vp;
+    int down = c->side == SIM_SIDE_T;
+    if ((down ? -d.z : d.z) <= 1e-9 || fabs(d.z) > 1.0)
+        return 0.0; /* other hemisphere: no light there */
+    c->p[c->k] = tu_point_of(d, c->ti, c->side);
+    if (fabs(c->p[c->k].theta_s) >= 0.5 * M_PI - 1e-9)
+        return 0.0;
+    c->wt[c->k++] = wt * fabs(d.z);
+    return 0.0;
+}
+
 /* Integral of bsdf |cos| over one hemisphere (point detector), in rings of
  * radius r around centre c: r in panels graded from width w, psi uniform. */
 static inline double tu_hemisphere(const sim_scene *s0, const sim_opts *o, double ti, sim_side side, sim_vec c,
@@ -67,44 +106,18 @@ static inline double tu_hemisphere(const sim_scene *s0, const sim_opts *o, doubl
     sim_scene s = *s0;
     s.detector = 0.0;
     s.divergence = 0.0;
-    double br[32];
-    int nb = 0;
-    br[nb++] = 0.0;
-    for (double r = w; r < M_PI; r *= 2.0)
-        br[nb++] = r;
-    br[nb++] = M_PI;
-    size_t cap = (size_t)(nb - 1) * n_r * n_psi;
-    sim_point *p = malloc(sizeof *p * cap);
-    double *wt = malloc(sizeof *wt * cap);
-    assert_non_null(p);
-    assert_non_null(wt);
-    sim_vec u, v;
-    sim_basis(c, &u, &v);
-    double x[SIM_GL_MAX], xw[SIM_GL_MAX];
-    size_t k = 0;
-    int down = side == SIM_SIDE_T;
-    for (int b = 0; b + 1 < nb; b++) {
-        sim_gl(n_r, br[b], br[b + 1], x, xw);
-        for (int i = 0; i < n_r; i++)
-            for (int j = 0; j < n_psi; j++) {
-                double psi = (j + 0.5) * 2.0 * M_PI / n_psi;
-                sim_vec d = sim_add(sim_scale(c, cos(x[i])),
-                                    sim_add(sim_scale(u, sin(x[i]) * cos(psi)), sim_scale(v, sin(x[i]) * sin(psi))));
-                if ((down ? -d.z : d.z) <= 1e-9 || fabs(d.z) > 1.0)
-                    continue; /* other hemisphere: no light there */
-                p[k] = tu_point_of(d, ti, side);
-                if (fabs(p[k].theta_s) >= 0.5 * M_PI - 1e-9)
-                    continue;
-                wt[k++] = xw[i] * sin(x[i]) * 2.0 * M_PI / n_psi * fabs(d.z);
-            }
-    }
-    sim_result r = tu_run(&s, o, p, k);
+    size_t cap = 40 * (size_t)n_r * n_psi;
+    struct tu_collect col = {malloc(sizeof(sim_point) * cap), malloc(sizeof(double) * cap), 0, ti, side};
+    assert_non_null(col.p);
+    assert_non_null(col.wt);
+    tu_sphere(tu_collect_fn, &col, c, w, n_r, n_psi);
+    sim_result r = tu_run(&s, o, col.p, col.k);
     double sum = 0.0;
-    for (size_t i = 0; i < k; i++)
-        sum += wt[i] * r.bsdf[i];
+    for (size_t i = 0; i < col.k; i++)
+        sum += col.wt[i] * r.bsdf[i];
     sim_result_free(&r);
-    free(p);
-    free(wt);
+    free(col.p);
+    free(col.wt);
     return sum;
 }
 
@@ -116,26 +129,13 @@ static inline sim_vec tu_specular(double ti, sim_side side)
 
 #endif
 
-/* Integral of f(d) over the sphere in rings around c (same grading as
- * tu_hemisphere); f returns 0 where it has nothing. */
-static inline double tu_sphere(double (*f)(sim_vec d, void *ctx), void *ctx, sim_vec c, double w, int n_r,
-                               int n_psi)
+/* Integral of f(d) over the sphere in rings around c; f gets each node's
+ * weight too and returns 0 where it has nothing. */
+static inline double tu_sphere(double (*f)(sim_vec d, double wt, void *ctx), void *ctx, sim_vec c, double w,
+                               int n_r, int n_psi)
 {
-    double br[32], x[SIM_GL_MAX], xw[SIM_GL_MAX];
-    int nb = 0;
-    br[nb++] = 0.0;
-    for (double r = w; r < M_PI; r *= 2.0)
-        if (fabs(r - 0.5 * M_PI) > 1e-9)
-            br[nb++] = r;
-    br[nb++] = M_PI;
-    /* the horizon of the centre is where integrands are cut: a breakpoint */
-    for (int i = 1; i < nb; i++)
-        if (br[i - 1] < 0.5 * M_PI && br[i] > 0.5 * M_PI) {
-            memmove(br + i + 1, br + i, sizeof(double) * (size_t)(nb - i));
-            br[i] = 0.5 * M_PI;
-            nb++;
-            break;
-        }
+    double br[40], x[SIM_GL_MAX], xw[SIM_GL_MAX];
+    int nb = tu_ring_breaks(w, br);
     sim_vec u, v;
     sim_basis(c, &u, &v);
     double sum = 0.0;
@@ -146,7 +146,8 @@ static inline double tu_sphere(double (*f)(sim_vec d, void *ctx), void *ctx, sim
                 double psi = (j + 0.5) * 2.0 * M_PI / n_psi;
                 sim_vec d = sim_add(sim_scale(c, cos(x[i])),
                                     sim_add(sim_scale(u, sin(x[i]) * cos(psi)), sim_scale(v, sin(x[i]) * sin(psi))));
-                sum += xw[i] * sin(x[i]) * 2.0 * M_PI / n_psi * f(d, ctx);
+                double wt = xw[i] * sin(x[i]) * 2.0 * M_PI / n_psi;
+                sum += wt * f(d, wt, ctx);
             }
     }
     return sum;
