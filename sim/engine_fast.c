@@ -44,12 +44,12 @@ typedef struct {
     double muc;
     double v[2 * SIM_GL_MAX];  /* the panel variable of each node */
     int Nh;                 /* facet-normal nodes for the last scattering */
-    double *hq;             /* Nh x 4: cos th, sin th, phi, weight */
+    double *hq;             /* Nh x 4: facet normal (x, y, z) at azimuth in [0, pi], weight */
     int No;                 /* output polar grid */
     double *th_out;
     double *out[2][2];      /* [side][azimuth 0 or pi]: No x (M+1) x N, or NULL */
     double tol;
-    int cap_det, cap_beam;
+    sim_cap det, beam;      /* aperture and beam-cone rules, built once */
     int narrow;             /* lobe narrower than the grid: splat, facet-space output */
 } fast_ctx;
 
@@ -83,6 +83,13 @@ static void ctx_free(fast_ctx *c)
         free(c->out[i / 2][i % 2]);
 }
 
+/* Back from the rough face, off the polished face and back again. */
+static double polished_round_trip(const sim_scene *s, double mu)
+{
+    double a = plate_atten(s, mu);
+    return sim_fresnel(mu, s->n, 1.0) * a * a;
+}
+
 static void build_grid(fast_ctx *c, int n_mu)
 {
     double n = c->s->n, muc = sqrt(1.0 - 1.0 / (n * n));
@@ -103,10 +110,8 @@ static void build_grid(fast_ctx *c, int n_mu)
         c->mu[c->N] = muc + (1.0 - muc) * x[i] * x[i];
         c->mw[c->N] = c->mu[c->N] * w[i] * 2.0 * (1.0 - muc) * x[i];
     }
-    for (int i = 0; i < c->N; i++) {
-        double a = plate_atten(c->s, c->mu[i]);
-        c->pol[i] = sim_fresnel(c->mu[i], n, 1.0) * a * a;
-    }
+    for (int i = 0; i < c->N; i++)
+        c->pol[i] = polished_round_trip(c->s, c->mu[i]);
 }
 
 static int build_fourier(fast_ctx *c)
@@ -190,19 +195,32 @@ static int build_hquad(fast_ctx *c, int n_hphi, int n_tilt)
     double h = M_PI / n_hphi;
     for (int i = 0, k = 0; i < nt; i++)
         for (int l = 0; l < n_hphi; l++, k++) {
-            c->hq[4 * k] = cos(th[i]);
-            c->hq[4 * k + 1] = sin(th[i]);
-            c->hq[4 * k + 2] = (l + 0.5) * h;
+            double phi = (l + 0.5) * h;
+            c->hq[4 * k] = sin(th[i]) * cos(phi);
+            c->hq[4 * k + 1] = sin(th[i]) * sin(phi);
+            c->hq[4 * k + 2] = cos(th[i]);
             c->hq[4 * k + 3] = 2.0 * wt[i] * sin(th[i]) * h;
         }
     return 0;
 }
 
+/* Where mu sits on the grid: the first node of its panel and the panel
+ * variable (mu below the critical cosine, u in the escape cone). */
+static double panel_coord(const fast_ctx *c, double mu, int *base)
+{
+    if (mu < c->muc) {
+        *base = 0;
+        return mu;
+    }
+    *base = c->n_mu;
+    return sqrt(fmax(0.0, (mu - c->muc) / (1.0 - c->muc)));
+}
+
 /* Four-point Lagrange weights at mu over the panel that holds it. */
 static int interp_weights(const fast_ctx *c, double mu, double *lw)
 {
-    int base = mu < c->muc ? 0 : c->n_mu, n = c->n_mu;
-    double v = mu < c->muc ? mu : sqrt(fmax(0.0, (mu - c->muc) / (1.0 - c->muc)));
+    int base, n = c->n_mu;
+    double v = panel_coord(c, mu, &base);
     const double *x = c->v + base;
     int k = 0;
     while (k < n && x[k] < v)
@@ -225,35 +243,45 @@ static int interp_weights(const fast_ctx *c, double mu, double *lw)
     return base + start;
 }
 
+/* The direction a facet h makes of v: refracted into the glass when v is
+ * in the air, mirrored when v is in the glass; with the Jacobian
+ * d omega_gen / d omega_h. Returns 0 where h does not face v or the result
+ * does not go into the glass. Used both ways: from the light's arrival
+ * (splatting) and back from an output direction (reciprocal paths). */
+static int facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac)
+{
+    double vh = sim_dot(v, h);
+    if (v.z > 0.0) {
+        if (vh <= 0.0)
+            return 0;
+        double e = 1.0 / n, kk = 1.0 - e * e * (1.0 - vh * vh);
+        *gen = sim_unit(sim_add(sim_scale(v, -e), sim_scale(h, e * vh - sqrt(kk))));
+        double gh = sim_dot(*gen, h), den = vh + n * gh;
+        *jac = den * den / (n * n * fabs(gh)); /* inverse of Walter's eq. 17 */
+    } else {
+        if (vh >= 0.0)
+            return 0;
+        *gen = sim_add(sim_scale(h, 2.0 * vh), sim_neg(v));
+        *jac = 4.0 * fabs(vh);
+    }
+    return gen->z < 0.0;
+}
+
 /* In facet-normal space: for side A the transmission kernel is narrow in
  * the glass direction (it moves a third as fast as the facet), and for a
  * narrow lobe so is side P's reflection; integrate over the facets where D
  * lives and interpolate the smooth field S there. wo is the direction the
- * last scattering sends light to (air for A, glass for P). Adds one half
- * of the azimuths (mirror = -1: the other) to row o. */
-static void output_half(const fast_ctx *c, plate_side side, sim_vec wo, double weight, double mirror, double *o)
+ * last scattering sends light to (air for A, glass for P), which is also
+ * what tells facet_map the side. Adds one half of the azimuths (mirror =
+ * -1: the other) to row o. */
+static void output_half(const fast_ctx *c, sim_vec wo, double weight, double mirror, double *o)
 {
     int N = c->N, M1 = c->M + 1;
-    double n = c->s->n, e = 1.0 / n;
     for (int k = 0; k < c->Nh; k++) {
         const double *q = c->hq + 4 * k;
-        sim_vec h = sim_v(q[1] * cos(q[2]), mirror * q[1] * sin(q[2]), q[0]);
-        double oh = sim_dot(wo, h), jac;
         sim_vec wi;
-        if (side == PLATE_SIDE_A) { /* refract wo back through the facet */
-            if (oh <= 0.0)
-                continue;
-            double kk = 1.0 - e * e * (1.0 - oh * oh);
-            wi = sim_unit(sim_add(sim_scale(wo, -e), sim_scale(h, e * oh - sqrt(kk))));
-            double ih = sim_dot(wi, h), den = oh + n * ih;
-            jac = den * den / (n * n * fabs(ih)); /* inverse of Walter's eq. 17 */
-        } else { /* mirror the glass direction about the facet */
-            if (oh >= 0.0)
-                continue;
-            wi = sim_add(sim_scale(h, 2.0 * oh), sim_neg(wo));
-            jac = 4.0 * fabs(oh);
-        }
-        if (wi.z >= 0.0)
+        double jac;
+        if (!facet_map(c->s->n, wo, sim_v(q[0], mirror * q[1], q[2]), &wi, &jac))
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
         if (f <= 0.0)
@@ -316,10 +344,10 @@ static void output_row(const fast_ctx *c, plate_side side, sim_vec d, double *o)
         scale = plate_polished_out(c->s, -wo.z);
     }
     if (fabs(d.y) <= 1e-12)
-        output_half(c, side, wo, scale, 1.0, o);
+        output_half(c, wo, scale, 1.0, o);
     else {
-        output_half(c, side, wo, 0.5 * scale, 1.0, o);
-        output_half(c, side, wo, 0.5 * scale, -1.0, o);
+        output_half(c, wo, 0.5 * scale, 1.0, o);
+        output_half(c, wo, 0.5 * scale, -1.0, o);
     }
 }
 
@@ -342,8 +370,8 @@ static int build_output(fast_ctx *c, plate_side side)
  * narrower than a cell keeps its energy). Returns the first node. */
 static int splat_weights(const fast_ctx *c, double mu, double *hw)
 {
-    int base = mu < c->muc ? 0 : c->n_mu, n = c->n_mu;
-    double v = mu < c->muc ? mu : sqrt(fmax(0.0, (mu - c->muc) / (1.0 - c->muc)));
+    int base, n = c->n_mu;
+    double v = panel_coord(c, mu, &base);
     const double *x = c->v + base;
     if (v <= x[0] || n == 1) {
         hw[0] = 1.0;
@@ -371,26 +399,11 @@ typedef void (*splat_fn)(void *ctx, sim_vec wo, double flux);
 
 static void scatter_into_glass(const fast_ctx *c, sim_vec wi, splat_fn fn, void *ctx)
 {
-    double n = c->s->n;
     for (int k = 0; k < c->Nh; k++) {
         const double *q = c->hq + 4 * k;
-        sim_vec h = sim_v(q[1] * cos(q[2]), q[1] * sin(q[2]), q[0]);
-        double ih = sim_dot(wi, h), jac;
         sim_vec wo;
-        if (wi.z < 0.0) { /* from the glass: reflection */
-            if (ih >= 0.0)
-                continue;
-            wo = sim_add(sim_scale(h, 2.0 * ih), sim_neg(wi));
-            jac = 4.0 * fabs(ih);
-        } else { /* from the air: refraction into the glass */
-            if (ih <= 0.0)
-                continue;
-            double e = 1.0 / n, kk = 1.0 - e * e * (1.0 - ih * ih);
-            wo = sim_unit(sim_add(sim_scale(wi, -e), sim_scale(h, e * ih - sqrt(kk))));
-            double oh = sim_dot(wo, h), den = ih + n * oh;
-            jac = den * den / (n * n * fabs(oh)); /* inverse of Walter's eq. 17 */
-        }
-        if (wo.z >= 0.0)
+        double jac;
+        if (!facet_map(c->s->n, wi, sim_v(q[0], q[1], q[2]), &wo, &jac))
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
         if (f > 0.0)
@@ -398,21 +411,18 @@ static void scatter_into_glass(const fast_ctx *c, sim_vec wi, splat_fn fn, void 
     }
 }
 
-/* Deposit a flux at direction wo into field modes a (stride N) after the
- * polished face's round trip (factor pol) and scaled by scale. */
-struct deposit { const fast_ctx *c; double *a; double scale; int with_pol; };
+/* Deposit a flux heading for the polished face at direction wo into the
+ * field modes a (stride N) of light back at the rough face, after the
+ * polished face's round trip, times scale. */
+struct deposit { const fast_ctx *c; double *a; double scale; };
 
 static void deposit_fn(void *vp, sim_vec wo, double flux)
 {
     struct deposit *d = vp;
     const fast_ctx *c = d->c;
     int N = c->N;
-    double mu = -wo.z, hw[2], phi = atan2(wo.y, wo.x), pol = 1.0;
+    double mu = -wo.z, hw[2], phi = atan2(wo.y, wo.x), pol = polished_round_trip(c->s, mu);
     int j = splat_weights(c, mu, hw);
-    if (d->with_pol) {
-        double at = plate_atten(c->s, mu);
-        pol = sim_fresnel(mu, c->s->n, 1.0) * at * at;
-    }
     double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
     for (int m = 0; m <= c->M; m++) {
         double norm = m == 0 ? 2.0 * M_PI : M_PI;
@@ -453,28 +463,36 @@ static double first_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w, p
 }
 
 /* Orders >= 2: S (modes x N) = all light arriving back at the rough face. */
+/* The light back at the rough face after its first scattering and the
+ * polished face's round trip: a (modes x N). A lobe the grid resolves is
+ * sampled at the nodes; a narrower one is splatted so it keeps its energy. */
+static void seed_field(const fast_ctx *c, sim_vec wi, double e0, double *a)
+{
+    if (c->narrow) {
+        struct deposit d = {c, a, e0};
+        scatter_into_glass(c, wi, deposit_fn, &d);
+        return;
+    }
+    int N = c->N, Np = c->Np;
+    double g[4 * SIM_GL_MAX];
+    for (int i = 0; i < N; i++) {
+        for (int l = 0; l < Np; l++)
+            g[l] = e0 * c->pol[i] * sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
+        analyse(c, g, a + i, N);
+    }
+}
+
 static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *orders)
 {
-    int N = c->N, Np = c->Np, M1 = c->M + 1;
+    int N = c->N, M1 = c->M + 1;
     double *a = calloc((size_t)M1 * N * 2, sizeof(double));
-    double g[4 * SIM_GL_MAX];
     if (!a)
         return -1;
     double *t = a + (size_t)M1 * N;
     sim_vec wi;
     double e0;
     first_arrival(c->s, beam, &wi, &e0);
-    if (c->narrow) {
-        struct deposit d = {c, a, e0, 1};
-        scatter_into_glass(c, wi, deposit_fn, &d);
-    }
-    for (int i = 0; i < N && !c->narrow; i++) {
-        for (int l = 0; l < Np; l++)
-            g[l] = sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
-        for (int l = 0; l < Np; l++)
-            g[l] *= e0 * c->pol[i];
-        analyse(c, g, a + i, N);
-    }
+    seed_field(c, wi, e0, a);
     memset(S, 0, sizeof(double) * (size_t)M1 * N);
     double prev = -1.0;
     int k;
@@ -583,17 +601,16 @@ static double point_value(const fast_ctx *c, const sim_point *p, const side_out 
     sim_vec wc = sim_scatter_dir(p->theta_s, p->phi, p->side == SIM_SIDE_T);
     sim_vec beam = sim_neg(sim_incident_dir(p->theta_i));
     sim_vec bd[SIM_CAP_MAX], dd[SIM_CAP_MAX];
-    double bw[SIM_CAP_MAX], dw[SIM_CAP_MAX];
-    int nb = sim_cap_rule(c->cap_beam, beam, s->divergence, bd, bw);
-    int nd = sim_cap_rule(c->cap_det, wc, s->detector, dd, dw);
+    sim_cap_place(&c->beam, beam, bd);
+    sim_cap_place(&c->det, wc, dd);
     double sum = 0.0;
-    for (int b = 0; b < nb; b++) {
+    for (int b = 0; b < c->beam.n; b++) {
         sim_vec wi;
         double e0, sb = 0.0;
         first_arrival(s, bd[b], &wi, &e0);
-        for (int k = 0; k < nd; k++)
-            sb += dw[k] * first_order(c, wi, e0, dd[k], side) * fabs(dd[k].z);
-        sum += bw[b] * sb;
+        for (int k = 0; k < c->det.n; k++)
+            sb += c->det.w[k] * first_order(c, wi, e0, dd[k], side) * fabs(dd[k].z);
+        sum += c->beam.w[b] * sb;
     }
     double v = sum / fabs(wc.z) + side_out_eval(c, so, wc, side);
     return v + delta_part(s, p->theta_i, wc, side);
@@ -609,8 +626,8 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     c->tol = o->tol > 0 ? o->tol : 1e-6;
     c->Np = o->n_phi < 3 ? 3 : (o->n_phi > 4 * SIM_GL_MAX ? 4 * SIM_GL_MAX : o->n_phi);
     c->M = c->Np - 1;
-    c->cap_det = o->det_rule;
-    c->cap_beam = o->beam_rule;
+    sim_cap_build(&c->det, o->det_rule, s->detector);
+    sim_cap_build(&c->beam, o->beam_rule, s->divergence);
     c->narrow = ndf->tilt_scale < 3.0 * M_PI / 180.0;
     int n_mu = o->n_mu < 2 ? 2 : (o->n_mu > SIM_GL_MAX ? SIM_GL_MAX : o->n_mu);
     build_grid(c, n_mu);

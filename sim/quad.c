@@ -20,30 +20,28 @@ void sim_gl(int n, double a, double b, double *x, double *w)
     gsl_integration_glfixed_table_free(t);
 }
 
-static sim_vec cap_point(sim_vec c, sim_vec u, sim_vec v, double r, double psi)
+static void cap_add(sim_cap *rule, double r, double psi, double w)
 {
-    double s = sin(r);
-    return sim_add(sim_scale(c, cos(r)), sim_add(sim_scale(u, s * cos(psi)), sim_scale(v, s * sin(psi))));
+    int k = rule->n++;
+    rule->cr[k] = cos(r);
+    rule->su[k] = sin(r) * cos(psi);
+    rule->sv[k] = sin(r) * sin(psi);
+    rule->w[k] = w;
 }
 
-int sim_cap_rule(int code, sim_vec c, double rho, sim_vec *dir, double *wt)
+void sim_cap_build(sim_cap *rule, int code, double rho)
 {
+    rule->n = 0;
     if (code <= 1 || rho <= 0.0) {
-        dir[0] = c;
-        wt[0] = 1.0;
-        return 1;
+        cap_add(rule, 0.0, 0.0, 1.0);
+        return;
     }
-    sim_vec u, v;
-    sim_basis(c, &u, &v);
     if (code == 7) {
         /* Radon's degree-5 rule for the disk: centre 1/4, six at sqrt(2/3) r. */
-        dir[0] = c;
-        wt[0] = 0.25;
-        for (int k = 0; k < 6; k++) {
-            dir[1 + k] = cap_point(c, u, v, rho * sqrt(2.0 / 3.0), k * M_PI / 3.0);
-            wt[1 + k] = 0.125;
-        }
-        return 7;
+        cap_add(rule, 0.0, 0.0, 0.25);
+        for (int k = 0; k < 6; k++)
+            cap_add(rule, rho * sqrt(2.0 / 3.0), k * M_PI / 3.0, 0.125);
+        return;
     }
     int rings = code / 10;
     if (rings < 1)
@@ -55,15 +53,17 @@ int sim_cap_rule(int code, sim_vec c, double rho, sim_vec *dir, double *wt)
     }
     double s[SIM_GL_MAX], ws[SIM_GL_MAX];
     sim_gl(rings, 0.0, 1.0, s, ws);
-    int k = 0;
-    for (int i = 0; i < rings; i++) {
-        double r = rho * sqrt(s[i]); /* uniform in area: s = (r/rho)^2 */
-        for (int j = 0; j < per; j++) {
-            dir[k] = cap_point(c, u, v, r, (j + 0.5 * (i & 1)) * 2.0 * M_PI / per);
-            wt[k++] = ws[i] / per;
-        }
-    }
-    return k;
+    for (int i = 0; i < rings; i++) /* uniform in area: s = (r/rho)^2 */
+        for (int j = 0; j < per; j++)
+            cap_add(rule, rho * sqrt(s[i]), (j + 0.5 * (i & 1)) * 2.0 * M_PI / per, ws[i] / per);
+}
+
+void sim_cap_place(const sim_cap *rule, sim_vec c, sim_vec *dir)
+{
+    sim_vec u, v;
+    sim_basis(c, &u, &v);
+    for (int k = 0; k < rule->n; k++)
+        dir[k] = sim_add(sim_scale(c, rule->cr[k]), sim_add(sim_scale(u, rule->su[k]), sim_scale(v, rule->sv[k])));
 }
 
 int sim_cap_code(double rho, double w)

@@ -11,11 +11,21 @@
 /* n Gauss-Legendre nodes and weights on [a, b] (1 <= n <= SIM_GL_MAX). */
 void sim_gl(int n, double a, double b, double *x, double *w);
 
-/* A rule on a spherical cap of angular radius rho around c: directions and
- * weights summing to 1 (the mean over the cap, area-weighted).
- * code 1: the centre only; 7: a degree-5 rule; 10*k: k rings of
- * Gauss-Legendre in area with 4k+4 directions each. Returns the count. */
-int sim_cap_rule(int code, sim_vec c, double rho, sim_vec *dir, double *wt);
+/* A rule on a spherical cap of angular radius rho: offsets from the centre
+ * and weights summing to 1 (the mean over the cap, area-weighted). It
+ * depends only on (code, rho), so it is built once and placed per point. */
+typedef struct {
+    int n;
+    double cr[SIM_CAP_MAX], su[SIM_CAP_MAX], sv[SIM_CAP_MAX]; /* cos r, sin r cos psi, sin r sin psi */
+    double w[SIM_CAP_MAX];
+} sim_cap;
+
+/* code 1: the centre only; 7: a degree-5 rule; 10*k: k rings of
+ * Gauss-Legendre in area with 4k+4 directions each. rho = 0: the centre. */
+void sim_cap_build(sim_cap *rule, int code, double rho);
+
+/* The rule's directions around the unit vector c. */
+void sim_cap_place(const sim_cap *rule, sim_vec c, sim_vec *dir);
 
 /* The rule code for a cap of radius rho over a lobe of width w (rad): the
  * smallest rule that keeps the relative averaging error near 1e-5. */

@@ -126,12 +126,8 @@ static void sampling_matches_density(void **st)
         unsigned long long x = 88172645463325252ull;
         for (int k = 0; k < N; k++) {
             double u[2];
-            for (int j = 0; j < 2; j++) { /* xorshift: the test's own numbers */
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                u[j] = (x >> 11) * (1.0 / 9007199254740992.0);
-            }
+            for (int j = 0; j < 2; j++)
+                u[j] = tu_uniform(&x);
             double w;
             sim_vec m = sim_ndf_sample(&d, u[0], u[1], &w);
             s1 += w;

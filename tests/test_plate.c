@@ -229,15 +229,12 @@ static void detector_on_the_delta(void **st)
     /* a beam cone as wide as the detector, offset by its radius */
     s.divergence = rho;
     sim_result c = tu_run(&s, &FAST, p, 2);
-    sim_result pc = tu_run(&pt, &FAST, p, 1);
     double lens = (2 * acos(0.5) - 0.5 * sqrt(3.0)) / M_PI; /* overlap of equal disks at d = r */
     assert_true(fabs(c.bsdf[1] / (F / (omega * cos(ti + rho))) - lens) < 0.02);
-    (void)pc;
     sim_result_free(&a);
     sim_result_free(&b);
     sim_result_free(&m);
     sim_result_free(&c);
-    sim_result_free(&pc);
 }
 
 /* ---- hard cases ---- */

@@ -156,12 +156,8 @@ static void sampling_matches_evaluation(void **st)
         unsigned long long x = 2463534242ull;
         for (int k = 0; k < N; k++) {
             double u[3];
-            for (int j = 0; j < 3; j++) {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                u[j] = (x >> 11) * (1.0 / 9007199254740992.0);
-            }
+            for (int j = 0; j < 3; j++)
+                u[j] = tu_uniform(&x);
             sim_vec o;
             double w;
             if (sim_rough_sample(&r, wi, u, &o, &w))

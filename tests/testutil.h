@@ -28,6 +28,16 @@ static inline sim_scene tu_scene(void)
     return s;
 }
 
+/* The tests' own uniform numbers in [0, 1) (xorshift64), independent of
+ * the library's generator. */
+static inline double tu_uniform(unsigned long long *x)
+{
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    return (*x >> 11) * (1.0 / 9007199254740992.0);
+}
+
 /* Run and fail the test on error. */
 static inline sim_result tu_run(const sim_scene *s, const sim_opts *o, const sim_point *p, size_t n)
 {
