@@ -28,7 +28,10 @@
 #include "plate.h"
 #include "quad.h"
 
-#define MAX_ORDERS 100000
+#define MAX_ORDERS 20000
+#define GROWING_ORDERS 5 /* orders in a row whose energy grew: the series diverges */
+#define DIVERGED (-2)
+#define NARROW_LOBE (3.0 * M_PI / 180.0) /* tilt scale below which lobes are splatted */
 
 typedef struct {
     const sim_scene *s;
@@ -51,6 +54,7 @@ typedef struct {
     double tol;
     sim_cap det, beam;      /* aperture and beam-cone rules, built once */
     int narrow;             /* lobe narrower than the grid: splat, facet-space output */
+    int exact2;             /* rough front: order 2 leaves through the rough face exactly */
 } fast_ctx;
 
 sim_fast_opts sim_fast_defaults(const sim_scene *s)
@@ -69,6 +73,7 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     o.det_rule = sim_cap_code(s->detector, wout);
     o.beam_rule = sim_cap_code(s->divergence, wout);
     o.tol = 1e-6;
+    o.splat = w < NARROW_LOBE ? 1 : -1;
     return o;
 }
 
@@ -126,7 +131,8 @@ static int build_fourier(fast_ctx *c)
         for (int l = 0; l < Np; l++) {
             double W = 2.0 * h * ((l == 0 || l == Np - 1) ? 0.5 : 1.0); /* [0,2pi] by evenness */
             c->ck[m * Np + l] = W * cos(m * l * h);
-            c->ca[m * Np + l] = c->ck[m * Np + l] / (m == 0 ? 2.0 * M_PI : M_PI);
+            /* the Nyquist mode M is sampled as (-1)^l: its norm is 2 pi, like mode 0 */
+            c->ca[m * Np + l] = c->ck[m * Np + l] / (m == 0 || m == Np - 1 ? 2.0 * M_PI : M_PI);
         }
     return 0;
 }
@@ -267,16 +273,18 @@ static int facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac)
     return gen->z < 0.0;
 }
 
-/* In facet-normal space: for side A the transmission kernel is narrow in
- * the glass direction (it moves a third as fast as the facet), and for a
- * narrow lobe so is side P's reflection; integrate over the facets where D
- * lives and interpolate the smooth field S there. wo is the direction the
- * last scattering sends light to (air for A, glass for P), which is also
- * what tells facet_map the side. Adds one half of the azimuths (mirror =
- * -1: the other) to row o. */
-static void output_half(const fast_ctx *c, sim_vec wo, double weight, double mirror, double *o)
+/* The last scattering in facet-normal space: for side A the transmission
+ * kernel is narrow in the glass direction (it moves a third as fast as the
+ * facet), and for a narrow lobe so is side P's reflection; integrate over
+ * the facets where D lives. wo is the direction the last scattering sends
+ * light to (air for A, glass for P), which is also what tells facet_map the
+ * side. For each facet node, fn gets Walter's wi of that scattering and the
+ * weight that multiplies the radiance arriving along -wi. One half of the
+ * azimuths (mirror = -1: the other). */
+typedef void (*facet_fn)(void *ctx, sim_vec wi, double val);
+
+static void facet_out(const fast_ctx *c, sim_vec wo, double weight, double mirror, facet_fn fn, void *ctx)
 {
-    int N = c->N, M1 = c->M + 1;
     for (int k = 0; k < c->Nh; k++) {
         const double *q = c->hq + 4 * k;
         sim_vec wi;
@@ -284,21 +292,42 @@ static void output_half(const fast_ctx *c, sim_vec wo, double weight, double mir
         if (!facet_map(c->s->n, wo, sim_v(q[0], mirror * q[1], q[2]), &wi, &jac))
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
-        if (f <= 0.0)
-            continue;
-        double val = weight * q[3] * f * fabs(wi.z) * jac;
-        /* S is indexed by the propagation direction -wi */
-        double mu = -wi.z, phi = atan2(-wi.y, -wi.x), lw[4];
-        int j0 = interp_weights(c, mu, lw);
-        double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
-        for (int m = 0; m < M1; m++) {
-            double *row = o + (size_t)m * N + j0;
-            for (int a = 0; a < 4; a++)
-                row[a] += val * cm * lw[a];
-            double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
-            cm1 = cm;
-            cm = next;
-        }
+        if (f > 0.0)
+            fn(ctx, wi, weight * q[3] * f * fabs(wi.z) * jac);
+    }
+}
+
+/* Both halves of the azimuths, or one with double weight in the plane of
+ * incidence, where the integrand is even in y. */
+static void facet_out_all(const fast_ctx *c, sim_vec wo, double weight, int in_plane, facet_fn fn, void *ctx)
+{
+    if (in_plane)
+        facet_out(c, wo, weight, 1.0, fn, ctx);
+    else {
+        facet_out(c, wo, 0.5 * weight, 1.0, fn, ctx);
+        facet_out(c, wo, 0.5 * weight, -1.0, fn, ctx);
+    }
+}
+
+/* The smooth field S interpolated where the facet sends us: row weights. */
+struct row_acc { const fast_ctx *c; double *o; };
+
+static void row_fn(void *vp, sim_vec wi, double val)
+{
+    struct row_acc *r = vp;
+    const fast_ctx *c = r->c;
+    int N = c->N, M1 = c->M + 1;
+    /* S is indexed by the propagation direction -wi */
+    double mu = -wi.z, phi = atan2(-wi.y, -wi.x), lw[4];
+    int j0 = interp_weights(c, mu, lw);
+    double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
+    for (int m = 0; m < M1; m++) {
+        double *row = r->o + (size_t)m * N + j0;
+        for (int a = 0; a < 4; a++)
+            row[a] += val * cm * lw[a];
+        double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
+        cm1 = cm;
+        cm = next;
     }
 }
 
@@ -343,12 +372,8 @@ static void output_row(const fast_ctx *c, plate_side side, sim_vec d, double *o)
         wo = plate_glass_from_air(d, c->s->n);
         scale = plate_polished_out(c->s, -wo.z);
     }
-    if (fabs(d.y) <= 1e-12)
-        output_half(c, wo, scale, 1.0, o);
-    else {
-        output_half(c, wo, 0.5 * scale, 1.0, o);
-        output_half(c, wo, 0.5 * scale, -1.0, o);
-    }
+    struct row_acc acc = {c, o};
+    facet_out_all(c, wo, scale, fabs(d.y) <= 1e-12, row_fn, &acc);
 }
 
 static int build_output(fast_ctx *c, plate_side side)
@@ -435,6 +460,75 @@ static void deposit_fn(void *vp, sim_vec wo, double flux)
     }
 }
 
+/* A narrow lobe's glass-to-glass reflection, built by splatting each node's
+ * scattered light onto the grid: sampling a kernel narrower than the grid
+ * at the nodes would create or lose light at every bounce (and trapped
+ * light bounces hundreds of times), splatting keeps each node's albedo. */
+struct rdeposit { const fast_ctx *c; int j; };
+
+static void rdeposit_fn(void *vp, sim_vec wo, double flux)
+{
+    struct rdeposit *d = vp;
+    const fast_ctx *c = d->c;
+    int N = c->N;
+    double hw[2], phi = atan2(wo.y, wo.x);
+    int i = splat_weights(c, -wo.z, hw);
+    double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
+    for (int m = 0; m <= c->M; m++) {
+        double *Rm = c->R + (size_t)m * N * N;
+        for (int b = 0; b < 2; b++)
+            Rm[(size_t)(i + b) * N + d->j] += flux * hw[b] * cm * c->mw[d->j] / c->mw[i + b];
+        double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
+        cm1 = cm;
+        cm = next;
+    }
+}
+
+static int build_reflection_splat(fast_ctx *c)
+{
+    int N = c->N;
+    c->R = calloc((size_t)(c->M + 1) * N * N, sizeof(double));
+    if (!c->R)
+        return -1;
+    for (int j = 0; j < N; j++) {
+        struct rdeposit d = {c, j};
+        scatter_into_glass(c, glass_tr_wi(c, j), rdeposit_fn, &d);
+    }
+    return 0;
+}
+
+/* Flux a direction scatters back into the glass, per unit arriving, by
+ * facet-space quadrature (exact for any lobe width). */
+static void sum_fn(void *vp, sim_vec wo, double flux)
+{
+    (void)wo;
+    *(double *)vp += flux;
+}
+
+static double glass_albedo(const fast_ctx *c, sim_vec wi)
+{
+    double sum = 0.0;
+    scatter_into_glass(c, wi, sum_fn, &sum);
+    return sum;
+}
+
+/* A sampled kernel a little narrower than the grid resolves gains or loses
+ * light at every bounce, and trapped light bounces hundreds of times: give
+ * each column the albedo of its direction, in every mode alike. */
+static void conserve_reflection(fast_ctx *c)
+{
+    int N = c->N;
+    for (int j = 0; j < N; j++) {
+        double nys = 0.0;
+        for (int i = 0; i < N; i++)
+            nys += c->R[(size_t)i * N + j] * c->mw[i] / c->mw[j];
+        double f = nys > 0.0 ? glass_albedo(c, glass_tr_wi(c, j)) / nys : 1.0;
+        for (int m = 0; m <= c->M; m++)
+            for (int i = 0; i < N; i++)
+                c->R[(size_t)m * N * N + (size_t)i * N + j] *= f;
+    }
+}
+
 /* The beam's first arrival: Walter's wi for the rough face and the
  * irradiance (per unit incident irradiance) that arrives there. */
 static void first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0)
@@ -462,7 +556,37 @@ static double first_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w, p
     return e0 * sim_rough_bsdf(&c->rough, wi, dg) * plate_polished_out(c->s, -dg.z);
 }
 
-/* Orders >= 2: S (modes x N) = all light arriving back at the rough face. */
+/* Radiance back at the rough face, propagating along p (p.z > 0), after
+ * the first scattering of light arriving along Walter's wi with irradiance
+ * e0, and the polished face's round trip (a mirror in z). */
+static double seed_radiance(const fast_ctx *c, sim_vec wi, double e0, sim_vec p)
+{
+    return e0 * polished_round_trip(c->s, p.z) * sim_rough_bsdf(&c->rough, wi, sim_v(p.x, p.y, -p.z));
+}
+
+/* Order 2 leaving a rough front face toward d (local frame): the seed in
+ * closed form under the facet-space integral. Light that crossed the plate
+ * once and comes back out through the face it entered is as narrow as the
+ * face's transmission lobe twice over, far narrower than the glass grid,
+ * and it is half of a rough front face's reflection. */
+struct order2_acc { const fast_ctx *c; sim_vec wi; double e0, sum; };
+
+static void order2_fn(void *vp, sim_vec wi, double val)
+{
+    struct order2_acc *a = vp;
+    a->sum += val * seed_radiance(a->c, a->wi, a->e0, sim_neg(wi));
+}
+
+static double second_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w)
+{
+    sim_vec d = plate_to_local(c->s, w);
+    if (d.z <= 0.0)
+        return 0.0;
+    struct order2_acc a = {c, wi, e0, 0.0};
+    facet_out_all(c, d, 1.0, fabs(d.y) <= 1e-12, order2_fn, &a);
+    return a.sum;
+}
+
 /* The light back at the rough face after its first scattering and the
  * polished face's round trip: a (modes x N). A lobe the grid resolves is
  * sampled at the nodes; a narrower one is splatted so it keeps its energy. */
@@ -477,12 +601,18 @@ static void seed_field(const fast_ctx *c, sim_vec wi, double e0, double *a)
     double g[4 * SIM_GL_MAX];
     for (int i = 0; i < N; i++) {
         for (int l = 0; l < Np; l++)
-            g[l] = e0 * c->pol[i] * sim_rough_bsdf(&c->rough, wi, sim_dir(c->mu[i], M_PI * l / (Np - 1), 1));
+            g[l] = seed_radiance(c, wi, e0, sim_dir(c->mu[i], M_PI * l / (Np - 1), 0));
         analyse(c, g, a + i, N);
     }
 }
 
-static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *orders)
+/* Sum the path orders >= 2 of the light arriving back at the rough face
+ * into S[PLATE_SIDE_P] and, for side A, the orders the grid carries there
+ * (>= 3 when order 2 is done exactly) into S[PLATE_SIDE_A]. Returns 0, -1 (out of memory), or
+ * DIVERGED when the energy of successive orders keeps growing (a face
+ * whose albedo exceeds 1, as one without shadowing does at oblique
+ * directions, feeding light trapped by TIR) or never falls below tol. */
+static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S[2], int *orders)
 {
     int N = c->N, M1 = c->M + 1;
     double *a = calloc((size_t)M1 * N * 2, sizeof(double));
@@ -493,18 +623,27 @@ static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *
     double e0;
     first_arrival(c->s, beam, &wi, &e0);
     seed_field(c, wi, e0, a);
-    memset(S, 0, sizeof(double) * (size_t)M1 * N);
+    memset(S[0], 0, sizeof(double) * (size_t)M1 * N);
+    memset(S[1], 0, sizeof(double) * (size_t)M1 * N);
     double prev = -1.0;
-    int k;
+    int k, growing = 0, rc = DIVERGED;
     for (k = 2; k < MAX_ORDERS; k++) {
         double flux = 0.0;
         for (int j = 0; j < N; j++)
             flux += 2.0 * M_PI * a[j] * c->mw[j];
-        for (size_t x = 0; x < (size_t)M1 * N; x++)
-            S[x] += a[x];
+        int on_a = k > 2 || !c->exact2;
+        for (size_t x = 0; x < (size_t)M1 * N; x++) {
+            S[PLATE_SIDE_P][x] += a[x];
+            S[PLATE_SIDE_A][x] += on_a ? a[x] : 0.0;
+        }
         double q = prev > 0 ? flux / prev : 0.0;
         double tail = q < 1.0 ? flux * q / (1.0 - q) : INFINITY;
-        if (flux < c->tol && tail < c->tol)
+        if (flux < c->tol && tail < c->tol) {
+            rc = 0;
+            break;
+        }
+        growing = q >= 1.0 ? growing + 1 : 0;
+        if (growing >= GROWING_ORDERS || !isfinite(flux))
             break;
         prev = flux;
         for (int m = 0; m < M1; m++) {
@@ -520,7 +659,7 @@ static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S, int *
     }
     *orders = k;
     free(a);
-    return 0;
+    return rc;
 }
 
 /* Splines of the multiply scattered radiance leaving one side in the plane
@@ -608,8 +747,11 @@ static double point_value(const fast_ctx *c, const sim_point *p, const side_out 
         sim_vec wi;
         double e0, sb = 0.0;
         first_arrival(s, bd[b], &wi, &e0);
-        for (int k = 0; k < c->det.n; k++)
-            sb += c->det.w[k] * first_order(c, wi, e0, dd[k], side) * fabs(dd[k].z);
+        int two = c->exact2 && side == PLATE_SIDE_A;
+        for (int k = 0; k < c->det.n; k++) {
+            double v = first_order(c, wi, e0, dd[k], side) + (two ? second_order(c, wi, e0, dd[k]) : 0.0);
+            sb += c->det.w[k] * v * fabs(dd[k].z);
+        }
         sum += c->beam.w[b] * sb;
     }
     double v = sum / fabs(wc.z) + side_out_eval(c, so, wc, side);
@@ -628,7 +770,8 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     c->M = c->Np - 1;
     sim_cap_build(&c->det, o->det_rule, s->detector);
     sim_cap_build(&c->beam, o->beam_rule, s->divergence);
-    c->narrow = ndf->tilt_scale < 3.0 * M_PI / 180.0;
+    c->narrow = o->splat ? o->splat > 0 : ndf->tilt_scale < NARROW_LOBE;
+    c->exact2 = s->rough == SIM_ROUGH_FRONT;
     int n_mu = o->n_mu < 2 ? 2 : (o->n_mu > SIM_GL_MAX ? SIM_GL_MAX : o->n_mu);
     build_grid(c, n_mu);
     double thmax = 0.0;
@@ -640,14 +783,30 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     thmax = fmin(0.5 * M_PI - 1e-6, thmax + s->detector + s->divergence + 1e-3);
     c->No = o->n_out < 4 ? 4 : o->n_out;
     c->th_out = malloc(sizeof(double) * (size_t)c->No);
-    if (!c->th_out || build_fourier(c) || build_reflection(c) || build_hquad(c, (o->n_phi + 1) / 2, o->n_tilt > 0 ? o->n_tilt : 4))
+    if (!c->th_out || build_fourier(c) || build_hquad(c, (o->n_phi + 1) / 2, o->n_tilt > 0 ? o->n_tilt : 4))
         return -1;
+    if (c->narrow ? build_reflection_splat(c) : build_reflection(c))
+        return -1;
+    if (!c->narrow)
+        conserve_reflection(c);
     for (int q = 0; q < c->No; q++)
         c->th_out[q] = thmax * q / (c->No - 1);
     for (int side = 0; side < 2; side++)
         if (need[side] && build_output(c, (plate_side)side))
             return -1;
     return 0;
+}
+
+static void diverged_message(const sim_scene *s, double ti, int orders, double tol, char *err, size_t errlen)
+{
+    double deg = ti * 180.0 / M_PI;
+    if (!s->shadowing)
+        snprintf(err, errlen, "shadowing off: at incidence %g deg the light trapped in the plate grows from "
+                 "bounce to bounce (without masking the rough face returns more light than it receives at "
+                 "oblique directions), so the path series diverges; turn shadowing on", deg);
+    else
+        snprintf(err, errlen, "the path series did not converge at incidence %g deg after %d orders "
+                 "(tolerance %g)", deg, orders, tol);
 }
 
 int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf, const sim_point *pts,
@@ -661,7 +820,7 @@ int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf,
     if (prepare(&c, s, o, ndf, pts, n))
         goto oom;
     M1 = c.M + 1;
-    S = malloc(sizeof(double) * (size_t)M1 * c.N);
+    S = malloc(sizeof(double) * (size_t)M1 * c.N * 2);
     if (!S)
         goto oom;
     for (size_t i = 0; i < n; i++) {
@@ -673,10 +832,16 @@ int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf,
             need[plate_side_of(s, pts[end].side)] = 1;
             end++;
         }
-        if (multiple_scattering(&c, sim_neg(sim_incident_dir(pts[i].theta_i)), S, &orders))
+        double *Ss[2] = {S, S + (size_t)M1 * c.N};
+        int ms = multiple_scattering(&c, sim_neg(sim_incident_dir(pts[i].theta_i)), Ss, &orders);
+        if (ms == DIVERGED) {
+            diverged_message(s, pts[i].theta_i, orders, c.tol, err, errlen);
+            goto done;
+        }
+        if (ms)
             goto oom;
         for (int side = 0; side < 2; side++)
-            if (need[side] && side_out_build(&c, (plate_side)side, S, &so[side]))
+            if (need[side] && side_out_build(&c, (plate_side)side, Ss[side], &so[side]))
                 goto oom;
         for (size_t k = i; k < end; k++)
             res->bsdf[k] = point_value(&c, &pts[k], &so[plate_side_of(s, pts[k].side)]);

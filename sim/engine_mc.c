@@ -21,6 +21,7 @@
 
 #define MAX_EVENTS 100000
 #define ROULETTE 0.01
+#define WEIGHT_MAX 1e6 /* no photon of a face that keeps energy gets this heavy */
 
 typedef struct {
     const sim_scene *s;
@@ -31,6 +32,7 @@ typedef struct {
     double *tmp;             /* this photon's estimates */
     gsl_rng *rng;
     sim_energy e;
+    int runaway; /* a photon outgrew WEIGHT_MAX or MAX_EVENTS */
 } mc_ctx;
 
 static sim_vec cap_sample(sim_vec c, sim_vec u, sim_vec v, double rho, double x1, double x2)
@@ -110,6 +112,10 @@ static void trace_photon(mc_ctx *c, sim_vec beam)
         }
         c->e.lost += w - w * wt; /* in expectation: the face's single-scattering loss */
         w *= wt;
+        if (w > WEIGHT_MAX) {
+            c->runaway = 1;
+            return;
+        }
         if (o.z > 0.0) { /* out into the rough face's air */
             *out_a += w;
             return;
@@ -129,6 +135,8 @@ static void trace_photon(mc_ctx *c, sim_vec beam)
             w = ROULETTE;
         }
     }
+    if (w > 0.0)
+        c->runaway = 1;
 }
 
 static int run_group(mc_ctx *c, const sim_opts *o, double ti, double *bsdf, double *stdv, int gidx)
@@ -199,6 +207,14 @@ int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_po
         }
         if (run_group(&c, o, pts[i].theta_i, res->bsdf + i, res->std + i, gidx)) {
             snprintf(err, errlen, "out of memory in the mc engine");
+            goto done;
+        }
+        if (c.runaway) {
+            snprintf(err, errlen, "%s: at incidence %g deg a photon's weight %s, so the path series diverges%s",
+                     s->shadowing ? "mc" : "shadowing off", pts[i].theta_i * 180.0 / M_PI,
+                     s->shadowing ? "did not decay" : "grew from bounce to bounce (without masking the rough "
+                     "face returns more light than it receives at oblique directions)",
+                     s->shadowing ? "" : "; turn shadowing on");
             goto done;
         }
         res->energy[res->n_energy++] = c.e;

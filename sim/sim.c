@@ -114,6 +114,20 @@ void sim_result_free(sim_result *r)
     memset(r, 0, sizeof *r);
 }
 
+sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
+{
+    sim_fast_opts f = sim_fast_defaults(s);
+    if (user->n_mu) f.n_mu = user->n_mu;
+    if (user->n_phi) f.n_phi = user->n_phi;
+    if (user->n_out) f.n_out = user->n_out;
+    if (user->n_tilt) f.n_tilt = user->n_tilt;
+    if (user->det_rule) f.det_rule = user->det_rule;
+    if (user->beam_rule) f.beam_rule = user->beam_rule;
+    if (user->tol > 0) f.tol = user->tol;
+    if (user->splat) f.splat = user->splat;
+    return f;
+}
+
 int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t n, sim_result *res,
             char *err, size_t errlen)
 {
@@ -140,14 +154,7 @@ int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t 
     if (o->engine == SIM_ENGINE_MC)
         rc = sim_mc_run(s, o, &ndf, sp, n, &tmp, err, errlen);
     else {
-        sim_fast_opts fo = sim_fast_defaults(s);
-        if (o->fast.n_mu) fo.n_mu = o->fast.n_mu;
-        if (o->fast.n_phi) fo.n_phi = o->fast.n_phi;
-        if (o->fast.n_out) fo.n_out = o->fast.n_out;
-        if (o->fast.n_tilt) fo.n_tilt = o->fast.n_tilt;
-        if (o->fast.det_rule) fo.det_rule = o->fast.det_rule;
-        if (o->fast.beam_rule) fo.beam_rule = o->fast.beam_rule;
-        if (o->fast.tol > 0) fo.tol = o->fast.tol;
+        sim_fast_opts fo = sim_fast_resolve(s, &o->fast);
         rc = sim_fast_run(s, &fo, &ndf, sp, n, &tmp, err, errlen);
     }
     if (rc)

@@ -66,6 +66,7 @@ typedef struct {
     int det_rule;  /* detector aperture rule: 1 (centre), 7, or rings*10 */
     int beam_rule; /* beam cone rule, same coding */
     double tol;    /* energy left when path orders stop (default 1e-6) */
+    int splat;     /* 1: splat lobes onto the glass grid (narrow ones), -1: sample them */
 } sim_fast_opts;
 
 typedef struct {
@@ -103,6 +104,10 @@ void sim_result_free(sim_result *res);
 
 /* The fast engine's resolution for this scene (the defaults sim_run uses). */
 sim_fast_opts sim_fast_defaults(const sim_scene *s);
+
+/* The resolution sim_run uses with user's settings: the defaults, with
+ * user's non-zero fields on top. */
+sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
 
 /* Parse an ndf SPEC (angles in degrees) as documented in the README:
  * gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D] | beckmann:alpha=A |

@@ -35,12 +35,8 @@ static void fast_energy(const sim_scene *s, const sim_opts *o, double ti, double
 static void smooth_limit_is_stokes(void **st)
 {
     (void)st;
-    /* KNOWN DEFECT, not hidden: a nearly smooth FRONT face gives R about
-     * 0.005 too high at normal incidence (multiply scattered light leaving
-     * through the rough face, narrow-lobe path); open in issue 2, so only
-     * the back face is held to Stokes here until it is fixed. */
     for (int absorb = 0; absorb < 2; absorb++)
-        for (int face = 0; face < 1; face++) {
+        for (int face = 0; face < 2; face++) {
             sim_scene s = tu_scene();
             s.ndf.width = 0.5 * DEG;
             s.shadowing = 0;
@@ -131,17 +127,17 @@ static void helmholtz_reciprocity(void **st)
     }
 }
 
-/* Compare the engines curve by curve: |fast - mc| <= z se + floor * the
- * curve's diffuse peak. */
+/* Compare the engines curve by curve for |ts| <= tsmax (deg): |fast - mc|
+ * <= z se + floor * the curve's diffuse peak. */
 static void compare_engines(const sim_scene *s, const sim_opts *fo, const double *inc, int ninc, double da,
-                            long photons, double z, double floor_frac, const char *label, int skip_mask)
+                            double tsmax, long photons, double z, double floor_frac, const char *label)
 {
     sim_point p[512];
     size_t n = 0;
     size_t per = 0;
     for (int i = 0; i < ninc; i++)
         for (int side = 0; side < 2; side++) {
-            size_t k = tu_curve(p + n, (sim_side)side, inc[i], -84, 84, da);
+            size_t k = tu_curve(p + n, (sim_side)side, inc[i], -tsmax, tsmax, da);
             p[n + k++] = (sim_point){(sim_side)side, inc[i] * DEG, inc[i] * DEG, 0}; /* the lobe's peak */
             n += k;
             per = k;
@@ -150,13 +146,13 @@ static void compare_engines(const sim_scene *s, const sim_opts *fo, const double
     sim_result a = tu_run(s, fo, p, n), b = tu_run(s, &mo, p, n);
     double excl = s->detector + s->divergence + 1e-9;
     for (size_t c0 = 0; c0 < n; c0 += per) {
-        int delta_side = (s->rough == SIM_ROUGH_BACK) == (p[c0].side == SIM_SIDE_R);
+        /* only a rough-back plate has a delta: its first-surface reflection */
+        int delta_side = s->rough == SIM_ROUGH_BACK && p[c0].side == SIM_SIDE_R;
         double peak = 0;
         for (size_t k = c0; k < c0 + per; k++)
             if (!(delta_side && fabs(p[k].theta_s - p[k].theta_i) <= excl))
                 peak = fmax(peak, a.bsdf[k]);
-        int skip = (p[c0].side == SIM_SIDE_R && (skip_mask & 1)) || (p[c0].side == SIM_SIDE_T && (skip_mask & 2));
-        for (size_t k = c0; k < c0 + per && !skip; k++) {
+        for (size_t k = c0; k < c0 + per; k++) {
             double d = fabs(a.bsdf[k] - b.bsdf[k]), tol = z * b.std[k] + floor_frac * peak;
             if (d > tol)
                 fail_msg("%s: %c ti=%g ts=%g fast %.6g mc %.6g (se %.2g, allowed %.3g)", label,
@@ -177,11 +173,11 @@ static void fast_agrees_with_mc(void **st)
     sim_opts hi = {0};
     hi.fast.n_mu = 48;
     hi.fast.n_phi = 48;
-    compare_engines(&s, &hi, inc, 3, 12, 100000, 4.0, 0.005, "standard, fine fast", 0);
-    compare_engines(&s, &FAST, inc, 3, 12, 100000, 4.0, 0.02, "standard, default fast", 0);
+    compare_engines(&s, &hi, inc, 3, 12, 84, 100000, 4.0, 0.005, "standard, fine fast");
+    compare_engines(&s, &FAST, inc, 3, 12, 84, 100000, 4.0, 0.02, "standard, default fast");
     s.rough = SIM_ROUGH_FRONT;
     s.absorption = 0.05;
-    compare_engines(&s, &hi, inc, 3, 12, 100000, 4.0, 0.005, "rough front, absorbing", 0);
+    compare_engines(&s, &hi, inc, 3, 12, 84, 100000, 4.0, 0.005, "rough front, absorbing");
 }
 
 /* Fewer path orders for an absorbing plate or a loose tolerance. */
@@ -243,21 +239,22 @@ typedef struct {
     const char *name, *ndf;
     double n, thick, absorb, ti, det, div;
     int shadow, front;
-    int known_defect; /* 1: R, 2: T not compared; see hard_cases_engines_agree */
 } hard_case;
 
 static const hard_case hard[] = {
-    {"narrow 0.5 deg lobe", "gauss:sigma=0.5", 1.5, 2, 0, 30, 0.5, 0.1, 1, 0, 0},
-    {"very rough gauss 40", "gauss:sigma=40", 1.5, 2, 0, 45, 0.5, 0, 1, 0, 0},
-    {"very rough cauchy 30", "cauchy:gamma=30", 1.5, 2, 0, 45, 0.5, 0, 1, 1, 0},
-    {"grazing 85 deg", "gauss:sigma=10", 1.5, 2, 0, 85, 0.5, 0.1, 1, 0, 0},
-    {"grazing 89 deg", "ggx:alpha=0.2", 1.5, 2, 0, 89, 0.5, 0, 1, 1, 0},
-    {"n = 1.01", "gauss:sigma=10", 1.01, 2, 0, 40, 0.5, 0, 1, 0, 1},
-    {"n = 2.4 trapping", "gauss:sigma=15", 2.4, 2, 0, 60, 0.5, 0, 1, 0, 0},
-    {"theta0 = 20", "gauss:sigma=5,theta0=20", 1.5, 2, 0, 30, 0.5, 0, 1, 0, 0},
-    {"thick absorbing", "gauss:sigma=10", 1.5, 20, 0.5, 45, 0.5, 0, 1, 1, 0},
-    {"steep hybrid", "hybrid:gauss:sigma=5;0:4,0.5:-3,1:2,2:0", 1.5, 2, 0, 20, 0.5, 0, 1, 0, 0},
-    {"shadowing off, rough", "beckmann:alpha=0.8", 1.5, 2, 0, 70, 0.5, 0, 0, 0, 3},
+    {"narrow 0.5 deg lobe", "gauss:sigma=0.5", 1.5, 2, 0, 30, 0.5, 0.1, 1, 0},
+    {"narrow 0.5 deg, front", "gauss:sigma=0.5", 1.5, 2, 0, 30, 0.5, 0.1, 1, 1},
+    {"narrow 1 deg, n = 2.4", "gauss:sigma=1", 2.4, 2, 0, 50, 0.5, 0, 1, 1},
+    {"very rough gauss 40", "gauss:sigma=40", 1.5, 2, 0, 45, 0.5, 0, 1, 0},
+    {"very rough cauchy 30", "cauchy:gamma=30", 1.5, 2, 0, 45, 0.5, 0, 1, 1},
+    {"grazing 85 deg", "gauss:sigma=10", 1.5, 2, 0, 85, 0.5, 0.1, 1, 0},
+    {"grazing 89 deg", "ggx:alpha=0.2", 1.5, 2, 0, 89, 0.5, 0, 1, 1},
+    {"n = 1.01", "gauss:sigma=10", 1.01, 2, 0, 40, 0.5, 0, 1, 0},
+    {"n = 1.01, front", "gauss:sigma=10", 1.01, 2, 0, 40, 0.5, 0, 1, 1},
+    {"n = 2.4 trapping", "gauss:sigma=15", 2.4, 2, 0, 60, 0.5, 0, 1, 0},
+    {"theta0 = 20", "gauss:sigma=5,theta0=20", 1.5, 2, 0, 30, 0.5, 0, 1, 0},
+    {"thick absorbing", "gauss:sigma=10", 1.5, 20, 0.5, 45, 0.5, 0, 1, 1},
+    {"steep hybrid", "hybrid:gauss:sigma=5;0:4,0.5:-3,1:2,2:0", 1.5, 2, 0, 20, 0.5, 0, 1, 0},
 };
 
 static sim_scene hard_scene(const hard_case *h)
@@ -315,14 +312,41 @@ static void hard_cases_engines_agree(void **st)
         hi.fast.n_mu = 48;
         hi.fast.n_phi = 48;
         print_message("engines on: %s\n", h->name);
-        /* KNOWN DEFECTS, not hidden, open in issue 2: at n = 1.01 the fast
-         * engine's R near grazing (84 deg) is 6 % above mc (compared in T
-         * only); with shadowing off on a very rough face, T and R near
-         * grazing on the far side (-84 deg) are several times mc's, whose
-         * estimate is itself heavy-tailed there (not compared; still held
-         * to no NaN, no negative value). Remove the flags when fixed. */
-        compare_engines(&s, &hi, inc, 1, 7, 40000, 4.5, 0.01, h->name, h->known_defect);
+        /* n near 1, R beyond 80 deg: light trapped by TIR between 82 and
+         * 90 deg in the glass leaves there; mc gets it from rare photons,
+         * so its mean grows with the photon count (at 84 deg: 2.84e-4 from
+         * 40k photons, 2.84 to 3.08e-4 from 400k over four seeds, 2.91e-4
+         * from 4M) while its error estimate stays at 0.1 %; fast converges
+         * to 3.03e-4 (n_mu 48 to 64, n_phi 48 to 96). Not comparable there. */
+        double tsmax = h->n < 1.05 ? 77 : 84;
+        compare_engines(&s, &hi, inc, 1, 7, tsmax, 40000, 4.5, 0.01, h->name);
     }
+}
+
+/* Without masking a face's albedo P(th) / cos(th) exceeds 1 and grows
+ * without bound toward grazing: light trapped by TIR, which escapes only
+ * rarely, gains at every bounce and the path series has no finite sum (a
+ * limit of the model, not of an engine; only a nearly smooth face, whose
+ * light is never trapped, is meaningful without shadowing). The fast engine
+ * must say so, not return a truncated or zeroed sum (it once returned the
+ * first order alone); with shadowing on the same scene is fine. */
+static void shadowing_off_diverges(void **st)
+{
+    (void)st;
+    sim_scene s = tu_scene();
+    s.n = 2.4;
+    s.ndf.width = 20 * DEG;
+    s.shadowing = 0;
+    sim_point p = {SIM_SIDE_T, 30 * DEG, 0, 0};
+    sim_result r;
+    char err[SIM_ERRLEN] = "";
+    assert_int_equal(sim_run(&s, &FAST, &p, 1, &r, err, sizeof err), -1);
+    assert_non_null(strstr(err, "shadowing off"));
+    assert_non_null(strstr(err, "diverges"));
+    s.shadowing = 1;
+    r = tu_run(&s, &FAST, &p, 1);
+    assert_true(isfinite(r.bsdf[0]) && r.bsdf[0] > 0);
+    sim_result_free(&r);
 }
 
 int main(void)
@@ -336,6 +360,7 @@ int main(void)
         cmocka_unit_test(detector_on_the_delta),
         cmocka_unit_test(hard_cases_are_sane),
         cmocka_unit_test(hard_cases_engines_agree),
+        cmocka_unit_test(shadowing_off_diverges),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
