@@ -2,13 +2,14 @@
 CC      ?= cc
 PREFIX  ?= /usr/local
 DESTDIR ?=
-PKGS    := gsl inih
+PKGS    := gsl inih jansson
 CFLAGS  ?= -O2 -g
-CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim $(shell pkg-config --cflags $(PKGS))
-LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm
+CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit $(shell pkg-config --cflags $(PKGS))
+LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread
 TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null)
 
 SIM_SRC := $(wildcard sim/*.c)
+FIT_SRC := $(wildcard fit/*.c)
 CLI_SRC := $(wildcard cli/*.c)
 TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
 
@@ -20,10 +21,10 @@ SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recove
 .PHONY: all test check bench run install deps clean
 all: $(B)/gonio
 
-$(B)/%.o: %.c $(wildcard sim/*.h cli/*.h)
+$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h cli/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -c $< -o $@
-$(BA)/%.o: %.c $(wildcard sim/*.h cli/*.h)
+$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h cli/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
 
@@ -31,19 +32,23 @@ $(B)/libsim.a: $(SIM_SRC:%.c=$(B)/%.o)
 	ar rcs $@ $^
 $(BA)/libsim.a: $(SIM_SRC:%.c=$(BA)/%.o)
 	ar rcs $@ $^
+$(B)/libfit.a: $(FIT_SRC:%.c=$(B)/%.o)
+	ar rcs $@ $^
+$(BA)/libfit.a: $(FIT_SRC:%.c=$(BA)/%.o)
+	ar rcs $@ $^
 
-$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/libsim.a
+$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
-$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libsim.a
+$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
-$(B)/tests/%: tests/%.c $(CLI_LIB:%.c=$(B)/%.o) $(B)/libsim.a tests/testutil.h
+$(B)/tests/%: tests/%.c $(CLI_LIB:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a tests/testutil.h
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Icli -o $@ $< $(CLI_LIB:%.c=$(B)/%.o) $(B)/libsim.a $(LDLIBS) $(TEST_LIBS)
-$(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libsim.a tests/testutil.h
+	$(CC) $(CFLAGS) -Icli -o $@ $< $(CLI_LIB:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a $(LDLIBS) $(TEST_LIBS)
+$(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a tests/testutil.h
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libsim.a $(LDLIBS) $(TEST_LIBS)
+	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a $(LDLIBS) $(TEST_LIBS)
 
 $(B)/bench_sim: bench/bench_sim.c $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)

@@ -9,6 +9,10 @@
 /* `gonio sim ARGS`: exit status 0, 1 (runtime failure) or 2 (bad input). */
 int cmd_sim(int argc, char **argv);
 
+/* `gonio fit ARGS`: 0 (converged or at a bound), 1 (fit failed, iteration
+ * limit, or an output not written) or 2 (bad input). */
+int cmd_fit(int argc, char **argv);
+
 /* Scene options (--key value or --key=value, --scene FILE) into st; keys
  * listed in extra (NULL-terminated) are returned in extra_val instead. */
 int cli_parse_scene_args(int argc, char **argv, settings *st, const char *const *extra, char **extra_val,

@@ -72,5 +72,53 @@ printf '[sample]\nn = 7\n' >"$tmp/bad4.ini"
 expect_exit2 sim --scene "$tmp/bad4.ini"
 grep -q "bad4.ini" "$tmp/err" && ok || bad "range error names the file: $(cat "$tmp/err")"
 
+# gonio fit: sim output is valid input; the outputs appear and agree
+"$G" sim --ndf gauss:sigma=7 --incidence 0,40 --angles -80:80:4 >"$tmp/m.csv"
+"$G" fit --data "$tmp/m.csv" --model gauss --hybrid off --json "$tmp/f.json" --curves "$tmp/f.csv" \
+    --ssdd "$tmp/face.ssdd" --zemax "$tmp/face" >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 0 ] && grep -q "^status      converged" "$tmp/out" && grep -q '"status": "converged"' "$tmp/f.json"; then ok; else
+    bad "fit round trip: $(cat "$tmp/out" "$tmp/err")"; fi
+grep -q '"sigma"' "$tmp/f.json" && awk '/"sigma"/ { getline; v = $2 + 0; exit !(v > 6.99 && v < 7.01) }' "$tmp/f.json" &&
+    ok || bad "fit recovers sigma: $(grep -A1 sigma "$tmp/f.json")"
+[ "$(head -n 1 "$tmp/f.csv")" = "side,theta_i,theta_s,measured,simulated,std" ] && [ "$(wc -l <"$tmp/f.csv")" -eq "$(wc -l <"$tmp/m.csv")" ] &&
+    ok || bad "fit curves csv"
+for f in face-air.ssdd face-glass.ssdd face-air-brdf.bsdf face-air-btdf.bsdf face-glass-brdf.bsdf face-glass-btdf.bsdf; do
+    [ -s "$tmp/$f" ] && ok || bad "fit export $f missing"
+done
+head -n 1 "$tmp/face-air.ssdd" | grep -q "^VERSION 0.2" && ok || bad "ssdd header"
+
+# bad data: a message naming the line, exit 2
+printf 'side,theta_i,theta_s\nT,0,1\n' >"$tmp/d1.csv"
+expect_exit2 fit --data "$tmp/d1.csv"
+grep -q "d1.csv:1" "$tmp/err" && grep -q "bsdf" "$tmp/err" && ok || bad "missing column: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5\nT,0,2,nan\n' >"$tmp/d2.csv"
+expect_exit2 fit --data "$tmp/d2.csv"
+grep -q "d2.csv:3" "$tmp/err" && ok || bad "nan: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf\nT,-5,1,0.5\n' >"$tmp/d3.csv"
+expect_exit2 fit --data "$tmp/d3.csv"
+grep -q "d3.csv:2" "$tmp/err" && ok || bad "negative incidence: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5\nT,0,3,0.4\nT,0,2,0.3\n' >"$tmp/d4.csv"
+expect_exit2 fit --data "$tmp/d4.csv"
+grep -q "d4.csv:4" "$tmp/err" && ok || bad "unsorted: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5\nT,0,2,0.4\nR,30,2,0.3\nR,30,3,0.3\n' >"$tmp/d5.csv"
+expect_exit2 fit --data "$tmp/d5.csv" --sides T
+grep -q "d5.csv:4" "$tmp/err" && grep -q "30 deg" "$tmp/err" && ok || bad "incidence without points: $(cat "$tmp/err")"
+: >"$tmp/d6.csv"
+expect_exit2 fit --data "$tmp/d6.csv"
+grep -q "empty" "$tmp/err" && ok || bad "empty file: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5,7\n' >"$tmp/d7.csv"
+expect_exit2 fit --data "$tmp/d7.csv"
+printf 'side,theta_i,theta_s,bsdf\nX,0,1,0.5\n' >"$tmp/d8.csv"
+expect_exit2 fit --data "$tmp/d8.csv"
+printf 'side,theta_i,theta_s,bsdf,std\nT,0,1,0.5,-1\n' >"$tmp/d9.csv"
+expect_exit2 fit --data "$tmp/d9.csv"
+expect_exit2 fit --data "$tmp/missing.csv"
+expect_exit2 fit
+expect_exit2 fit --data "$tmp/m.csv" --model lorentz
+expect_exit2 fit --data "$tmp/m.csv" --hybrid 99
+expect_exit2 fit --data "$tmp/m.csv" --residual cubic
+expect_exit2 fit --data "$tmp/m.csv" --ndf gauss:sigma=3
+expect_exit2 fit --data "$tmp/m.csv" --n 0.5
+
 echo "cli: $pass passed, $fail failed"
 [ $fail -eq 0 ]

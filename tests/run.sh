@@ -9,7 +9,9 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 for t in "$@"; do
     for build in build build/asan; do
         bin="$build/tests/$t"
-        out=$("$bin" 2>&1)
+        # the sanitizer build runs every test on lighter data (see README)
+        if [ "$build" = build/asan ]; then light=1; else light=; fi
+        out=$(GONIO_TEST_LIGHT=$light "$bin" 2>&1)
         rc=$?
         n=$(printf '%s\n' "$out" | sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
         f=$(printf '%s\n' "$out" | sed -n 's/^\[  FAILED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)

@@ -38,6 +38,15 @@ static inline double tu_uniform(unsigned long long *x)
     return (*x >> 11) * (1.0 / 9007199254740992.0);
 }
 
+/* The sanitizer build runs each test on lighter data (GONIO_TEST_LIGHT=1
+ * from tests/run.sh): it checks memory and undefined behaviour, the
+ * release build checks the statistics. */
+static inline int tu_light(void)
+{
+    const char *v = getenv("GONIO_TEST_LIGHT");
+    return v && *v;
+}
+
 /* Run and fail the test on error. */
 static inline sim_result tu_run(const sim_scene *s, const sim_opts *o, const sim_point *p, size_t n)
 {

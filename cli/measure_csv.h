@@ -1,0 +1,20 @@
+/* measure_csv.h - measured points from CSV, the format `gonio sim` prints:
+ * a header naming side,theta_i,theta_s,bsdf and optionally std (any
+ * order), then one point per line, angles in degrees. */
+#ifndef CLI_MEASURE_CSV_H
+#define CLI_MEASURE_CSV_H
+
+#include <stddef.h>
+
+#include "fit.h"
+
+/* Read path, keeping the sides listed in keep ("T", "R" or "T,R"). Rejects,
+ * naming the line: missing or unknown columns, a wrong field count, a side
+ * other than T or R, numbers that do not parse or are not finite, incidence
+ * outside [0, 90), scattering angle outside (-90, 90), negative bsdf or
+ * std, angles not increasing within a curve or a curve split in two, an
+ * incidence left with no points, an empty file. 0 with *obs (free) and *n,
+ * or -1 with a message. */
+int measure_csv_read(const char *path, const char *keep, fit_obs **obs, size_t *n, char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,19 @@
+/* buf.h - a growing text buffer: the exporters write files' contents here
+ * and the caller does the I/O (fit/ never touches files). */
+#ifndef FIT_BUF_H
+#define FIT_BUF_H
+
+#include <stddef.h>
+
+typedef struct {
+    char *data; /* NUL-terminated */
+    size_t len, cap;
+    int oom;    /* an append failed: the content is incomplete */
+} fit_buf;
+
+/* Append formatted text; on failure set oom and keep what was there. */
+void fit_buf_printf(fit_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+void fit_buf_free(fit_buf *b);
+
+#endif

@@ -1,0 +1,76 @@
+/* export.h - the fitted rough face alone (not the plate) as BSDF tables that
+ * optical design software imports, and the in-plane curves as CSV.
+ *
+ * Directions, for light arriving from the air side ("air", the face's
+ * outside) or from the glass side ("glass"): the incident direction lies at
+ * azimuth 0 on the arriving side; reflection stays on that side and
+ * transmission crosses. Tables are in specular coordinates: the radial
+ * angle r from the specular direction (the mirror direction for BRDF, the
+ * refracted one for BTDF, grazing where light cannot refract) and the
+ * azimuth a about it, a = 0 pointing from the specular direction toward the
+ * face normal on that side and increasing counter-clockwise seen from
+ * outside the face; the in-plane half is a in [0, 180] (bilateral symmetry).
+ * All contents go into buffers; the caller writes the files. */
+#ifndef FIT_EXPORT_H
+#define FIT_EXPORT_H
+
+#include "buf.h"
+#include "fit.h"
+#include "geom.h"
+#include "rough.h"
+
+typedef struct {
+    sim_ndf ndf;
+    sim_rough rough;
+    double width; /* the narrowest lobe of the face, rad, for grading grids */
+} fit_face;
+
+typedef enum { FIT_FROM_AIR = 0, FIT_FROM_GLASS = 1 } fit_from;
+typedef enum { FIT_BRDF = 0, FIT_BTDF = 1 } fit_scatter;
+
+/* Prepare the face of index n with density spec in place (it points into
+ * itself: do not copy it). 0, or -1 with a message. */
+int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen);
+void fit_face_free(fit_face *f);
+
+/* The specular direction for incidence ti (rad) and the offset of its polar
+ * angle from ti (negative when refraction bends toward the normal). */
+double fit_specular_offset(const fit_face *f, fit_from from, fit_scatter type, double ti);
+
+/* The outgoing direction at (r, a) about the specular direction, in the
+ * face frame (+z into the air); the incident light arrives along
+ * fit_incident(from, ti). */
+sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
+sim_vec fit_incident(fit_from from, double ti);
+
+/* BSDF of the face alone (1/sr) for that geometry; 0 outside the
+ * hemisphere of the scatter type. */
+double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
+
+/* Total integrated scatter: integral of BSDF |cos theta_o| over the
+ * outgoing hemisphere, by its own quadrature (not the table's grid),
+ * within 1e-3 of it (kinks from facet-level TIR limit it from the glass). */
+double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
+
+/* The tables' grids (rad): incidences 0..85 by 5 and 89; radial angles
+ * graded from the lobe width up to rmax; azimuths 0..180 by 5. Return the
+ * counts; arrays hold at least FIT_GRID_MAX. */
+#define FIT_GRID_MAX 128
+int fit_grid_incidence(double *v);
+int fit_grid_radial(const fit_face *f, double rmax, double *v);
+int fit_grid_azimuth(double *v);
+
+/* SSDD (libbsdf's open format, version 0.2): a BRDF and a BTDF block for
+ * light arriving from one side, monochrome, specular coordinate system,
+ * SOURCE_TYPE generated. date is YYYY-MM-DD. */
+void fit_export_ssdd(const fit_face *f, fit_from from, const char *name, const char *date, fit_buf *out);
+
+/* Zemax OpticStudio tabular BSDF: one file per side and scatter type,
+ * PlaneSymmetrical, Monochrome, one TIS line per incidence block. */
+void fit_export_zemax(const fit_face *f, fit_from from, fit_scatter type, const char *date, fit_buf *out);
+
+/* The measured and simulated in-plane curves side by side, as CSV:
+ * side,theta_i,theta_s,measured,simulated,std (degrees). */
+void fit_export_curves(const fit_obs *obs, size_t n, const fit_result *res, fit_buf *out);
+
+#endif

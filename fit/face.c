@@ -1,0 +1,133 @@
+/* face.c - the fitted rough face on its own: the geometry of the export
+ * tables (specular coordinates), its BSDF there, its total integrated
+ * scatter, and the grids the tables use. */
+#include <math.h>
+#include <string.h>
+
+#include "export.h"
+#include "quad.h"
+
+#define DEG (M_PI / 180.0)
+
+int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen)
+{
+    memset(f, 0, sizeof *f);
+    if (sim_ndf_init(&f->ndf, spec, shadowing, err, errlen))
+        return -1;
+    f->rough.ndf = &f->ndf;
+    f->rough.n = n;
+    /* reflection turns by twice the tilt, refraction inside the glass by
+     * (n - 1) / n of it: grade for the narrower */
+    f->width = f->ndf.tilt_scale * fmin(2.0, (n - 1.0) / n);
+    return 0;
+}
+
+void fit_face_free(fit_face *f)
+{
+    sim_ndf_free(&f->ndf);
+}
+
+sim_vec fit_incident(fit_from from, double ti)
+{
+    return sim_v(sin(ti), 0.0, from == FIT_FROM_AIR ? cos(ti) : -cos(ti));
+}
+
+/* Polar angle of the specular direction (from the normal on its side). */
+static double specular_polar(const fit_face *f, fit_from from, fit_scatter type, double ti)
+{
+    if (type == FIT_BRDF)
+        return ti;
+    double n = f->rough.n, s = from == FIT_FROM_AIR ? sin(ti) / n : n * sin(ti);
+    return s >= 1.0 ? 0.5 * M_PI : asin(s); /* beyond the critical angle: grazing */
+}
+
+double fit_specular_offset(const fit_face *f, fit_from from, fit_scatter type, double ti)
+{
+    return specular_polar(f, from, type, ti) - ti;
+}
+
+/* +1 when the outgoing light is on the air side. */
+static int out_up(fit_from from, fit_scatter type)
+{
+    return (from == FIT_FROM_AIR) == (type == FIT_BRDF);
+}
+
+sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
+{
+    double ts = specular_polar(f, from, type, ti), z = out_up(from, type) ? 1.0 : -1.0;
+    sim_vec s = sim_v(-sin(ts), 0.0, z * cos(ts)), nrm = sim_v(0.0, 0.0, z);
+    /* u: from the specular direction toward the normal; at normal
+     * incidence its limit, +x */
+    sim_vec u = sim_add(nrm, sim_scale(s, -sim_dot(nrm, s)));
+    u = sim_norm(u) > 1e-12 ? sim_unit(u) : sim_v(1.0, 0.0, 0.0);
+    sim_vec v = sim_cross(s, u);
+    return sim_add(sim_scale(s, cos(r)), sim_add(sim_scale(u, sin(r) * cos(a)), sim_scale(v, sin(r) * sin(a))));
+}
+
+double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
+{
+    sim_vec wo = fit_outgoing(f, from, type, ti, r, a);
+    if ((out_up(from, type) ? wo.z : -wo.z) <= 1e-12)
+        return 0.0;
+    return sim_rough_bsdf(&f->rough, fit_incident(from, ti), wo);
+}
+
+double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
+{
+    enum { NR = 10, NA = 120 };
+    double x[NR], w[NR], sum = 0.0;
+    /* the horizon in specular coordinates: d.z = cos r s_z + sin r cos a u_z
+     * (v is horizontal), zero at r = atan2(s_z, -cos a u_z) */
+    sim_vec s = fit_outgoing(f, from, type, ti, 0.0, 0.0), u = fit_outgoing(f, from, type, ti, 0.5 * M_PI, 0.0);
+    for (int j = 0; j < NA; j++) {
+        double a = (j + 0.5) * M_PI / NA, rmax = atan2(fabs(s.z), -cos(a) * fabs(u.z)), lo = 0.0;
+        /* radial panels doubling from the lobe width up to 5 deg (facet-level
+         * TIR puts kinks in the lobe's flanks), the last cut at the horizon */
+        for (double hi = fmin(fmax(f->width, 1e-4), rmax); lo < rmax;
+             lo = hi, hi = fmin(fmin(2.0 * hi, hi + 5.0 * DEG), rmax)) {
+            sim_gl(NR, lo, hi, x, w);
+            for (int i = 0; i < NR; i++) {
+                sim_vec wo = fit_outgoing(f, from, type, ti, x[i], a);
+                double v = fit_face_bsdf(f, from, type, ti, x[i], a);
+                sum += 2.0 * v * fabs(wo.z) * sin(x[i]) * w[i] * M_PI / NA; /* both halves in a */
+            }
+        }
+    }
+    return sum;
+}
+
+int fit_grid_incidence(double *v)
+{
+    int k = 0;
+    for (int t = 0; t <= 85; t += 5)
+        v[k++] = t * DEG;
+    v[k++] = 89.0 * DEG;
+    return k;
+}
+
+/* deg rounded to 1e-6, in rad: the value a reader gets back from the
+ * printed degrees is then the very one the table was computed at */
+static double printable(double rad)
+{
+    return round(rad / DEG * 1e6) / 1e6 * DEG;
+}
+
+int fit_grid_radial(const fit_face *f, double rmax, double *v)
+{
+    int k = 0;
+    v[k++] = 0.0;
+    /* geometric (25 %) from a quarter of the lobe width, at most 5 deg apart */
+    for (double r = fmax(0.25 * f->width, 0.005 * DEG); r < rmax - 1e-9 && k < FIT_GRID_MAX - 1;
+         r += fmin(0.25 * r, 5.0 * DEG))
+        v[k++] = printable(r);
+    v[k++] = rmax;
+    return k;
+}
+
+int fit_grid_azimuth(double *v)
+{
+    int k = 0;
+    for (int a = 0; a <= 180; a += 5)
+        v[k++] = a * DEG;
+    return k;
+}

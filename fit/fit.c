@@ -1,0 +1,466 @@
+/* fit.c - the reconstruction procedure of DESIGN.md section 5.
+ *
+ * Check the data, start each base from the measured lobe width, fit it at a
+ * resolution fixed from that start (refitting once if the result asks for a
+ * different one), keep the base with the smaller chi2, then, when the
+ * residuals in the lobe cores are structured, add hybrid nodes near tilt 0
+ * (2, 4, 8, each start from the last table) while the BIC falls by more
+ * than 2. */
+#include <gsl/gsl_errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "hybrid.h"
+#include "lsq.h"
+
+#define DEG (M_PI / 180.0)
+#define RUNS_Z_STRUCTURED (-3.0)
+#define POOR_RMS 3.0 /* rms of std-normalised residuals beyond which a fit is poor */
+#define BIC_GAIN 2.0 /* Kass and Raftery's "positive evidence" */
+
+/* One fitted model. */
+typedef struct {
+    fit_model m;
+    double x[FIT_PARAM_MAX];
+    fit_lsq_out out;
+    sim_fast_opts fast;
+    int ok;
+} candidate;
+
+const char *fit_status_name(fit_status s)
+{
+    static const char *names[] = {"converged", "stopped at a bound", "iteration limit", "failed"};
+    return s >= FIT_CONVERGED && s <= FIT_FAILED ? names[s] : "unknown";
+}
+
+const char *fit_family_name(sim_ndf_family f)
+{
+    static const char *names[] = {"gauss", "cauchy", "beckmann", "ggx"};
+    return f >= SIM_NDF_GAUSS && f <= SIM_NDF_GGX ? names[f] : "unknown";
+}
+
+void fit_result_free(fit_result *res)
+{
+    free(res->sim);
+    memset(res, 0, sizeof *res);
+}
+
+static int check_obs(const fit_obs *obs, size_t n, char *err, size_t errlen)
+{
+    if (n < 3) {
+        snprintf(err, errlen, "need at least 3 measured points, got %zu", n);
+        return -1;
+    }
+    for (size_t i = 0; i < n; i++) {
+        const fit_obs *o = &obs[i];
+        if (!(o->p.theta_i >= 0 && o->p.theta_i < 0.5 * M_PI) || !(fabs(o->p.theta_s) < 0.5 * M_PI) ||
+            !isfinite(o->p.phi)) {
+            snprintf(err, errlen, "point %zu: angles out of range", i + 1);
+            return -1;
+        }
+        if (!(o->value >= 0 && isfinite(o->value)) || !(o->std >= 0 && isfinite(o->std))) {
+            snprintf(err, errlen, "point %zu: bsdf and std must be finite and >= 0", i + 1);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* The engine resolution for a density, the caller's settings on top. */
+static sim_fast_opts resolve_fast(const sim_scene *s, const sim_ndf_spec *ndf, const sim_fast_opts *user)
+{
+    sim_scene t = *s;
+    t.ndf = *ndf;
+    return sim_fast_resolve(&t, user);
+}
+
+static int same_fast(const sim_fast_opts *a, const sim_fast_opts *b)
+{
+    return a->n_mu == b->n_mu && a->n_phi == b->n_phi && a->n_out == b->n_out && a->n_tilt == b->n_tilt &&
+           a->det_rule == b->det_rule && a->beam_rule == b->beam_rule && a->splat == b->splat;
+}
+
+/* Scales that best match the data at x (least squares per incidence). */
+static int start_scales(fit_problem *p, candidate *c)
+{
+    if (c->m.n_scales == 0)
+        return 0;
+    double *r = malloc(sizeof(double) * 2 * p->n);
+    if (!r)
+        return -1;
+    double *sim = r + p->n;
+    int first = c->m.np - c->m.n_scales;
+    for (int j = first; j < c->m.np; j++)
+        c->x[j] = 0.0;
+    if (fit_residuals(p, &c->m, c->x, r, sim)) {
+        free(r);
+        return -1;
+    }
+    double num[FIT_CURVE_MAX] = {0}, den[FIT_CURVE_MAX] = {0};
+    for (size_t k = 0; k < p->n; k++) {
+        int si = fit_model_scale_index(&c->m, p->pts[k].theta_i);
+        double w = 1.0 / (p->sig[k] * p->sig[k]);
+        num[si] += w * sim[k] * p->meas[k];
+        den[si] += w * sim[k] * sim[k];
+    }
+    for (int k = 0; k < c->m.n_scales; k++)
+        c->x[first + k] = num[k] > 0 && den[k] > 0 ? log(num[k] / den[k]) : 0.0;
+    free(r);
+    return 0;
+}
+
+/* Fit c from its start; refit once at the resolution the result asks for. */
+static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
+{
+    int max_iter = o->max_iter > 0 ? o->max_iter : 60;
+    sim_ndf_spec spec;
+    fit_model_apply(&c->m, c->x, &spec, NULL);
+    c->fast = resolve_fast(&p->scene, &spec, &o->fast);
+    for (int pass = 0; pass < 2; pass++) {
+        p->sim.engine = SIM_ENGINE_FAST;
+        p->sim.fast = c->fast;
+        if ((pass == 0 && start_scales(p, c)) || fit_lsq(p, &c->m, c->x, max_iter, &c->out))
+            return -1;
+        fit_model_apply(&c->m, c->x, &spec, NULL);
+        sim_fast_opts again = resolve_fast(&p->scene, &spec, &o->fast);
+        if (same_fast(&again, &c->fast))
+            break;
+        c->fast = again;
+    }
+    c->ok = 1;
+    return 0;
+}
+
+/* The start: the misfit at widths from a sixteenth to sixteen times the
+ * first guess, each at its own resolution; the best goes to the optimiser.
+ * The misfit is measured in log residuals, whatever the fit uses: with
+ * relative errors a far too narrow lobe costs a bounded amount per point
+ * and a too wide one an unbounded amount, so linear chi2 has a false basin
+ * at small widths, while log ratios treat both alike. */
+static int scan_start(fit_problem *p, const fit_opts *o, candidate *c, double width)
+{
+    static const double factor[] = {1.0, 1.0 / 16, 0.125, 0.25, 0.5, 2.0, 4.0, 8.0, 16.0};
+    fit_residual kept = p->residual;
+    p->residual = FIT_RESID_LOG;
+    double *r = malloc(sizeof(double) * p->n), best = INFINITY, bw = width;
+    if (!r)
+        return -1;
+    for (size_t k = 0; k < sizeof factor / sizeof factor[0]; k++) {
+        sim_ndf_spec spec;
+        fit_model_start(&c->m, width * factor[k], 0.0, c->x);
+        fit_model_apply(&c->m, c->x, &spec, NULL);
+        p->sim.engine = SIM_ENGINE_FAST;
+        p->sim.fast = resolve_fast(&p->scene, &spec, &o->fast);
+        if (start_scales(p, c) || fit_residuals(p, &c->m, c->x, r, NULL))
+            continue; /* a width the engine cannot do: not a start */
+        double chi2 = 0.0;
+        for (size_t i = 0; i < p->n; i++)
+            chi2 += r[i] * r[i];
+        if (chi2 < best) {
+            best = chi2;
+            bw = spec.width;
+        }
+    }
+    free(r);
+    p->failed = 0;
+    p->residual = kept;
+    fit_model_start(&c->m, bw, 0.0, c->x);
+    return 0;
+}
+
+static int fit_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const double *incid, int n_incid,
+                    const fit_obs *obs, size_t n, candidate *c)
+{
+    memset(c, 0, sizeof *c);
+    double width = o->start_width;
+    if (!(width > 0) && fit_guess_width(&p->scene, obs, n, f, &width)) {
+        snprintf(p->err, sizeof p->err, "no curve shows a lobe to start the fit from");
+        return -1;
+    }
+    fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);
+    if (scan_start(p, o, c, width))
+        return -1;
+    return run_candidate(p, o, c);
+}
+
+/* The lobe cores: points at or above a tenth of their curve's peak, away
+ * from a rough-back plate's delta; and where each curve starts. */
+static void lobe_cores(const fit_problem *p, int *core, int *newcurve)
+{
+    const sim_scene *s = &p->scene;
+    double reach = s->detector + s->divergence + 1e-9;
+    for (size_t k = 0; k < p->n; k++) {
+        const sim_point *q = &p->pts[k];
+        int delta = s->rough == SIM_ROUGH_BACK && q->side == SIM_SIDE_R && fabs(q->theta_s - q->theta_i) <= reach;
+        core[k] = !delta && p->meas[k] >= 0.1 * p->peak[k];
+        newcurve[k] = k == 0 || q->side != p->pts[k - 1].side || q->theta_i != p->pts[k - 1].theta_i;
+    }
+}
+
+/* Table span: the base's tilt scale, where a near-specular excess lives;
+ * the nodes sit evenly below it. */
+static double node_span(const candidate *base)
+{
+    sim_ndf_spec spec;
+    fit_model_apply(&base->m, base->x, &spec, NULL);
+    return fmin(sim_ndf_tilt_scale(&spec), 80.0 * DEG);
+}
+
+/* base's table (all multipliers 1 without one) at tilt t: linear
+ * between its nodes, a start for a finer table. */
+static double table_at(const candidate *base, double t)
+{
+    sim_ndf_spec spec;
+    fit_model_apply(&base->m, base->x, &spec, NULL);
+    for (int j = 1; j < spec.n_nodes; j++)
+        if (t <= spec.node_tilt[j]) {
+            double u = (t - spec.node_tilt[j - 1]) / (spec.node_tilt[j] - spec.node_tilt[j - 1]);
+            return spec.node_logmul[j - 1] + u * (spec.node_logmul[j] - spec.node_logmul[j - 1]);
+        }
+    return 0.0;
+}
+
+/* base refitted with K free nodes, starting from base's own table. */
+static int with_nodes(fit_problem *p, const fit_opts *o, const candidate *base, int K, candidate *c)
+{
+    *c = *base;
+    c->ok = 0;
+    c->m.n_nodes = K;
+    /* the span comes from the pure base: a table's own narrowness must
+     * not shrink the next one */
+    c->m.span = base->m.n_nodes ? base->m.span : node_span(base);
+    c->m.np = 1 + c->m.theta0 + K + c->m.n_scales;
+    int nb = 1 + base->m.theta0;
+    for (int k = 0; k < K; k++) {
+        c->x[nb + k] = fit_model_node_x(table_at(base, c->m.span * k / K));
+    }
+    for (int k = 0; k < base->m.n_scales; k++)
+        c->x[nb + K + k] = base->x[nb + base->m.n_nodes + k];
+    return run_candidate(p, o, c);
+}
+
+/* Hybrid refinement from the best base: returns the model to keep in *best. */
+static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reason, size_t rlen, int *iters)
+{
+    if (o->hybrid == 0) {
+        snprintf(reason, rlen, "hybrid refinement off");
+        return 0;
+    }
+    double *r = malloc(sizeof(double) * p->n);
+    int *core = malloc(sizeof(int) * 2 * p->n);
+    if (!r || !core || fit_residuals(p, &best->m, best->x, r, NULL)) {
+        free(r);
+        free(core);
+        return -1;
+    }
+    lobe_cores(p, core, core + p->n);
+    double z = fit_runs_z(r, core, core + p->n, p->n);
+    free(r);
+    free(core);
+    if (o->hybrid > 0) {
+        candidate c;
+        if (with_nodes(p, o, best, o->hybrid, &c))
+            return -1;
+        *iters += c.out.iterations;
+        *best = c;
+        snprintf(reason, rlen, "%d nodes as asked (runs test in the lobe cores: z = %.2f)", o->hybrid, z);
+        return 0;
+    }
+    if (!(z < RUNS_Z_STRUCTURED)) {
+        snprintf(reason, rlen, "residuals in the lobe cores look like noise (runs test z = %.2f >= %.0f): no nodes",
+                 z, RUNS_Z_STRUCTURED);
+        return 0;
+    }
+    static const int steps[] = {2, 4, 8};
+    double bic = fit_bic(best->out.chi2, p->n, best->m.np);
+    int len = snprintf(reason, rlen, "runs test z = %.2f: structured; BIC %.1f with no nodes", z, bic);
+    for (size_t s = 0; s < sizeof steps / sizeof steps[0]; s++) {
+        candidate c;
+        if (with_nodes(p, o, best, steps[s], &c))
+            return -1;
+        *iters += c.out.iterations;
+        double b = fit_bic(c.out.chi2, p->n, c.m.np);
+        int keep = b < bic - BIC_GAIN;
+        if (len >= 0 && (size_t)len < rlen)
+            len += snprintf(reason + len, rlen - (size_t)len, "; %d nodes: BIC %.1f (%s)", steps[s], b,
+                            keep ? "kept" : "not worth it, stop");
+        if (!keep)
+            break;
+        *best = c;
+        bic = b;
+    }
+    return 0;
+}
+
+static double ms_since(const struct timespec *t0)
+{
+    struct timespec t1;
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    return (t1.tv_sec - t0->tv_sec) * 1e3 + (t1.tv_nsec - t0->tv_nsec) * 1e-6;
+}
+
+static fit_status status_of(const candidate *c, char *msg, size_t len)
+{
+    for (int j = 0; j < c->m.np; j++)
+        if (fit_model_at_bound(&c->m, c->x, j)) {
+            char name[24];
+            int ang;
+            fit_model_name(&c->m, j, name, sizeof name, &ang);
+            snprintf(msg, len, "%s reached the edge of its range", name);
+            return FIT_AT_BOUND;
+        }
+    if (c->out.gsl_status == GSL_EMAXITER) {
+        snprintf(msg, len, "no convergence within %d iterations", c->out.iterations);
+        return FIT_MAX_ITER;
+    }
+    if (c->out.gsl_status == GSL_ENOPROG)
+        snprintf(msg, len, "converged: no step improves the fit further (%d iterations)", c->out.iterations);
+    else
+        snprintf(msg, len, "converged in %d iterations", c->out.iterations);
+    return FIT_CONVERGED;
+}
+
+/* Fill the result from the kept candidate. */
+static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
+{
+    fit_model_apply(&c->m, c->x, &res->ndf, NULL);
+    snprintf(res->model, sizeof res->model, "%s", fit_family_name(c->m.family));
+    res->n_params = c->m.np;
+    for (int j = 0; j < c->m.np; j++) {
+        fit_param *q = &res->params[j];
+        int ang;
+        double d, v = fit_model_value(&c->m, c->x, j, &d);
+        fit_model_name(&c->m, j, q->name, sizeof q->name, &ang);
+        q->value = ang ? v / DEG : v;
+        q->std = fabs(d) * c->out.xstd[j] / (ang ? DEG : 1.0);
+    }
+    res->hybrid_nodes = c->m.n_nodes;
+    res->status = status_of(c, res->message, sizeof res->message);
+    res->n_obs = p->n;
+    res->sim = malloc(sizeof(double) * 2 * p->n);
+    double *r = malloc(sizeof(double) * 2 * p->n);
+    if (!res->sim || !r) {
+        free(r);
+        return -1;
+    }
+    res->scale = res->sim + p->n;
+    double *sim = r + p->n, scales[FIT_CURVE_MAX];
+    fit_model_apply(&c->m, c->x, &res->ndf, scales);
+    p->sim.fast = c->fast;
+    if (fit_residuals(p, &c->m, c->x, r, sim)) {
+        free(r);
+        return -1;
+    }
+    double tot = 0.0;
+    for (size_t k = 0; k < p->n; k++) {
+        size_t i = p->order[k];
+        int si = fit_model_scale_index(&c->m, p->pts[k].theta_i);
+        res->sim[i] = sim[k];
+        res->scale[i] = si >= 0 ? scales[si] : 1.0;
+        tot += r[k] * r[k];
+        int cu = 0;
+        while (cu < res->n_curves && !(res->curves[cu].side == p->pts[k].side &&
+                                       res->curves[cu].theta_i == p->pts[k].theta_i))
+            cu++;
+        if (cu == res->n_curves) {
+            if (cu == FIT_CURVE_MAX)
+                continue;
+            res->curves[cu] = (fit_curve_rms){p->pts[k].side, p->pts[k].theta_i, 0.0, 0};
+            res->n_curves++;
+        }
+        res->curves[cu].rms += r[k] * r[k];
+        res->curves[cu].n++;
+    }
+    for (int cu = 0; cu < res->n_curves; cu++)
+        res->curves[cu].rms = sqrt(res->curves[cu].rms / res->curves[cu].n);
+    res->rms = sqrt(tot / (double)p->n);
+    size_t len = strlen(res->message);
+    if (p->all_std && res->rms > POOR_RMS && len < sizeof res->message)
+        snprintf(res->message + len, sizeof res->message - len,
+                 "; but the residuals are %.3g times the measurement std: the model does not describe the data",
+                 res->rms);
+    free(r);
+    return 0;
+}
+
+static int distinct_incidences(const fit_obs *obs, size_t n, double *incid)
+{
+    int k = 0;
+    for (size_t i = 0; i < n; i++) {
+        int seen = 0;
+        for (int j = 0; j < k && !seen; j++)
+            seen = incid[j] == obs[i].p.theta_i;
+        if (!seen) {
+            if (k == FIT_CURVE_MAX)
+                return -1;
+            incid[k++] = obs[i].p.theta_i;
+        }
+    }
+    return k;
+}
+
+static void fail_result(fit_result *res, const char *why)
+{
+    res->status = FIT_FAILED;
+    snprintf(res->message, sizeof res->message, "%.250s", why);
+}
+
+int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res, char *err,
+            size_t errlen)
+{
+    struct timespec t0;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    memset(res, 0, sizeof *res);
+    gsl_set_error_handler_off(); /* GSL's default handler aborts; a library must not */
+    double incid[FIT_CURVE_MAX];
+    int n_incid;
+    if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
+        return -1;
+    if ((n_incid = distinct_incidences(obs, n, incid)) < 0) {
+        snprintf(err, errlen, "at most %d incidences", FIT_CURVE_MAX);
+        return -1;
+    }
+    fit_problem p;
+    if (fit_problem_init(&p, scene, obs, n, o->residual)) {
+        snprintf(err, errlen, "out of memory in the fit");
+        return -1;
+    }
+    sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
+    int nf = 2;
+    if (o->model != FIT_MODEL_AUTO) {
+        fams[0] = (sim_ndf_family)o->model;
+        nf = 1;
+    }
+    candidate best, c;
+    memset(&best, 0, sizeof best);
+    int iters = 0, rc = 0;
+    char why[FIT_ERRLEN] = "";
+    for (int k = 0; k < nf; k++) {
+        if (fit_base(&p, o, fams[k], incid, n_incid, obs, n, &c)) {
+            snprintf(why, sizeof why, "%s: %.200s", fit_family_name(fams[k]), p.err);
+            continue;
+        }
+        iters += c.out.iterations;
+        if (!best.ok || c.out.chi2 < best.out.chi2)
+            best = c;
+    }
+    if (!best.ok)
+        fail_result(res, why);
+    else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason, &iters))
+        /* the base stands; say why it has no nodes */
+        snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p.err);
+    if (best.ok && fill_result(&p, &best, res))
+        rc = -1;
+    res->iterations = iters;
+    res->evaluations = p.evaluations;
+    res->time_ms = ms_since(&t0);
+    fit_problem_free(&p);
+    if (rc) {
+        fit_result_free(res);
+        snprintf(err, errlen, "out of memory in the fit");
+    }
+    return rc;
+}

@@ -1,0 +1,106 @@
+/* fit.h - reconstruction: the rough face's normal density from a measured
+ * plate BTDF/BRDF.
+ *
+ * The plate's internal reflections are always in the measurement, so the
+ * density is found by fitting the whole-plate simulator (sim/) to the
+ * measured points with GSL's nonlinear least squares: analytic bases first
+ * (each with a bounded, smooth parameterisation), then a hybrid correction
+ * table near tilt 0 while the Bayesian information criterion says the extra
+ * parameters pay. The library does no I/O; angles are radians. */
+#ifndef FIT_FIT_H
+#define FIT_FIT_H
+
+#include <stddef.h>
+
+#include "sim.h"
+
+#define FIT_ERRLEN 256
+#define FIT_PARAM_MAX 48
+#define FIT_CURVE_MAX 64
+
+/* One measured point; std <= 0 means "not given". */
+typedef struct {
+    sim_point p;
+    double value; /* BSDF, 1/sr */
+    double std;
+} fit_obs;
+
+typedef enum { FIT_MODEL_AUTO = -1 } fit_model_auto; /* else a sim_ndf_family */
+typedef enum { FIT_RESID_LINEAR, FIT_RESID_LOG } fit_residual;
+typedef enum { FIT_SCALE_NONE, FIT_SCALE_GLOBAL, FIT_SCALE_PER_INCIDENCE } fit_scale;
+#define FIT_HYBRID_AUTO (-1)
+
+typedef struct {
+    int model;             /* FIT_MODEL_AUTO (gauss and cauchy) or a sim_ndf_family */
+    int hybrid;            /* FIT_HYBRID_AUTO, 0 (off) or a fixed number of nodes */
+    fit_residual residual;
+    fit_scale scale;       /* data in relative units: a free factor per incidence or global */
+    int theta0;            /* 1: fit theta0 too (gauss, cauchy) */
+    int max_iter;          /* per least-squares run; 0: 60 */
+    double start_width;    /* > 0: start every base here (rad or alpha) instead of at the lobe guess */
+    sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
+} fit_opts;
+
+typedef enum {
+    FIT_CONVERGED = 0,
+    FIT_AT_BOUND,   /* converged, but a parameter sits at the edge of its range */
+    FIT_MAX_ITER,   /* stopped by the iteration limit */
+    FIT_FAILED,     /* no usable result; message says why */
+} fit_status;
+
+typedef struct {
+    char name[24]; /* sigma, gamma, alpha, theta0 (deg for angles), scale, scale@30, node@0.5 */
+    double value, std;
+} fit_param;
+
+typedef struct {
+    sim_side side;
+    double theta_i;
+    double rms; /* of the normalised residuals, as the fit weighs them */
+    int n;
+} fit_curve_rms;
+
+typedef struct {
+    fit_status status;
+    char message[FIT_ERRLEN];
+    sim_ndf_spec ndf;       /* the fitted density (hybrid table included) */
+    char model[16];         /* "gauss", "cauchy", "beckmann", "ggx" (the base) */
+    int n_params;
+    fit_param params[FIT_PARAM_MAX];
+    double rms;             /* over all points, normalised residuals */
+    int n_curves;
+    fit_curve_rms curves[FIT_CURVE_MAX];
+    int hybrid_nodes;       /* free table nodes kept (0: pure base) */
+    char hybrid_reason[FIT_ERRLEN];
+    int iterations, evaluations;
+    double time_ms;
+    size_t n_obs;
+    double *sim;            /* the fitted simulation at each point, in input order (scales applied) */
+    double *scale;          /* the factor applied at each point (1 without scales) */
+} fit_result;
+
+/* Fit the scene's rough face to the observations. scene supplies the sample,
+ * the instrument and shadowing; its ndf is ignored. Points of any order are
+ * accepted. Returns 0 with res filled (check res->status: a failed fit is a
+ * result too), or -1 with a message for unusable input (no points, bad
+ * values) or memory. Free res with fit_result_free. Deterministic. */
+int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
+            char *err, size_t errlen);
+
+void fit_result_free(fit_result *res);
+
+/* The initial width guess (rad for gauss and cauchy, alpha for beckmann and
+ * ggx) from the measured lobe widths, never a fixed constant. Returns 0, or
+ * -1 when no curve shows a lobe. */
+int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_ndf_family family, double *width);
+
+/* Text name of a status and of a family. */
+const char *fit_status_name(fit_status s);
+const char *fit_family_name(sim_ndf_family f);
+
+/* The result as a JSON object (model, params {name: {value, std}}, rms,
+ * rms_by_curve, hybrid_nodes, iterations, time_ms, status, message, ndf).
+ * Returns a malloc'd string or NULL when out of memory. */
+char *fit_result_json(const fit_result *res);
+
+#endif

@@ -1,0 +1,294 @@
+/* lsq.c - residuals and one least-squares run.
+ *
+ * GSL's trust-region solver (Levenberg-Marquardt with More's scaling) does
+ * the optimisation; its forward-difference Jacobian uses a step of 1e-4 in
+ * x, far above the engine's own granularity (path orders stop at 1e-6 of
+ * the energy) and far below the parameters' scale; its columns run on two
+ * threads. The engine resolution is fixed by the caller, so the model is
+ * smooth in x. */
+#include <pthread.h>
+
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_multifit_nlinear.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lsq.h"
+
+#define H_DF 1e-4
+#define FIT_THREADS 2 /* the machines have two cores */
+#define REJECT 1e6 /* residual of a point the simulator could not evaluate */
+#define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
+
+void fit_problem_free(fit_problem *p)
+{
+    free(p->pts);
+    free(p->order);
+    free(p->meas);
+    memset(p, 0, sizeof *p);
+}
+
+struct key { double ti; size_t i; };
+
+static int by_incidence(const void *a, const void *b)
+{
+    const struct key *x = a, *y = b;
+    if (x->ti != y->ti)
+        return x->ti < y->ti ? -1 : 1;
+    return (x->i > y->i) - (x->i < y->i); /* input order within an incidence */
+}
+
+/* Peak of each curve (side, incidence), delta neighbourhood excluded. */
+static double curve_peak(const sim_scene *s, const fit_obs *obs, size_t n, const fit_obs *o)
+{
+    double reach = s->detector + s->divergence + 1e-9, peak = 0.0;
+    int delta = s->rough == SIM_ROUGH_BACK && o->p.side == SIM_SIDE_R;
+    for (size_t i = 0; i < n; i++) {
+        const sim_point *p = &obs[i].p;
+        if (p->side != o->p.side || fabs(p->theta_i - o->p.theta_i) > 1e-9)
+            continue;
+        if (delta && fabs(p->theta_s - p->theta_i) <= reach && fabs(p->phi) < 1e-9)
+            continue;
+        peak = fmax(peak, obs[i].value);
+    }
+    return peak;
+}
+
+int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs, size_t n, fit_residual r)
+{
+    memset(p, 0, sizeof *p);
+    p->scene = *scene;
+    p->n = n;
+    p->residual = r;
+    p->pts = malloc(sizeof(sim_point) * n);
+    p->order = malloc(sizeof(size_t) * n);
+    p->meas = malloc(sizeof(double) * 3 * n);
+    if (!p->pts || !p->order || !p->meas) {
+        fit_problem_free(p);
+        return -1;
+    }
+    p->sig = p->meas + n;
+    p->peak = p->meas + 2 * n;
+    struct key *keys = malloc(sizeof(struct key) * (n ? n : 1));
+    if (!keys) {
+        fit_problem_free(p);
+        return -1;
+    }
+    for (size_t i = 0; i < n; i++)
+        keys[i] = (struct key){obs[i].p.theta_i, i};
+    qsort(keys, n, sizeof *keys, by_incidence);
+    for (size_t i = 0; i < n; i++)
+        p->order[i] = keys[i].i;
+    free(keys);
+    p->all_std = 1;
+    for (size_t k = 0; k < n; k++) {
+        const fit_obs *o = &obs[p->order[k]];
+        p->all_std &= o->std > 0;
+        double peak = curve_peak(scene, obs, n, o);
+        if (!(peak > 0))
+            peak = fmax(o->value, 1e-30);
+        p->pts[k] = o->p;
+        p->meas[k] = o->value;
+        p->sig[k] = o->std > 0 ? o->std : 0.01 * peak;
+        p->peak[k] = peak;
+    }
+    return 0;
+}
+
+int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r, double *sim)
+{
+    sim_scene s = p->scene;
+    double scales[FIT_CURVE_MAX];
+    fit_model_apply(m, x, &s.ndf, scales);
+    sim_result res;
+    p->evaluations++;
+    if (sim_run(&s, &p->sim, p->pts, p->n, &res, p->err, sizeof p->err)) {
+        p->failed = 1;
+        return -1;
+    }
+    for (size_t k = 0; k < p->n; k++) {
+        int si = fit_model_scale_index(m, p->pts[k].theta_i);
+        double v = res.bsdf[k] * (si >= 0 ? scales[si] : 1.0), y = p->meas[k];
+        if (p->residual == FIT_RESID_LOG) {
+            double e = LOG_FLOOR * p->peak[k];
+            /* d ln(y + e) = dy / (y + e): the std carries over */
+            r[k] = (log(v + e) - log(y + e)) * (y + e) / p->sig[k];
+        } else
+            r[k] = (v - y) / p->sig[k];
+        if (sim)
+            sim[k] = v;
+    }
+    sim_result_free(&res);
+    return 0;
+}
+
+struct lsq_ctx {
+    fit_problem *p;
+    const fit_model *m;
+    int started;
+    double *r;                 /* residuals of the last evaluation, at xlast */
+    double xlast[FIT_PARAM_MAX];
+    int have_last;
+};
+
+static int residual_fn(const gsl_vector *xv, void *vp, gsl_vector *f)
+{
+    struct lsq_ctx *c = vp;
+    double x[FIT_PARAM_MAX];
+    for (int j = 0; j < c->m->np; j++)
+        x[j] = gsl_vector_get(xv, (size_t)j);
+    /* f may be a strided view (a Jacobian column): fill it element-wise */
+    if (fit_residuals(c->p, c->m, x, c->r, NULL)) {
+        if (!c->started)
+            return GSL_EDOM; /* the start itself: stops the driver, p->failed says why */
+        /* a trial step the simulator cannot evaluate: a residual so large
+         * the trust region rejects the step and shrinks */
+        c->p->failed = 0;
+        gsl_vector_set_all(f, REJECT);
+        return GSL_SUCCESS;
+    }
+    c->started = 1;
+    for (size_t k = 0; k < c->p->n; k++) {
+        if (!isfinite(c->r[k]))
+            return GSL_EDOM;
+        gsl_vector_set(f, k, c->r[k]);
+    }
+    memcpy(c->xlast, x, sizeof(double) * (size_t)c->m->np);
+    c->have_last = 1;
+    return GSL_SUCCESS;
+}
+
+/* Forward-difference Jacobian, its columns shared among threads: each
+ * column is one full simulation, and they are independent. Every worker
+ * has its own copy of the problem (the data are read-only; the counters
+ * and the message are not). */
+struct jac_job {
+    fit_problem p;
+    const fit_model *m;
+    const double *x, *f0;
+    gsl_matrix *J;
+    int j0, step;
+    double *r;
+};
+
+static void *jac_worker(void *vp)
+{
+    struct jac_job *jb = vp;
+    double xx[FIT_PARAM_MAX];
+    for (int j = jb->j0; j < jb->m->np; j += jb->step) {
+        memcpy(xx, jb->x, sizeof(double) * (size_t)jb->m->np);
+        double h = H_DF * fmax(1.0, fabs(xx[j]));
+        xx[j] += h;
+        int ok = fit_residuals(&jb->p, jb->m, xx, jb->r, NULL) == 0;
+        for (size_t k = 0; k < jb->p.n; k++) {
+            double d = ok ? (jb->r[k] - jb->f0[k]) / h : 0.0; /* a direction it cannot evaluate: none */
+            gsl_matrix_set(jb->J, k, (size_t)j, isfinite(d) ? d : 0.0);
+        }
+    }
+    return NULL;
+}
+
+static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
+{
+    struct lsq_ctx *c = vp;
+    int np = c->m->np, nt = np < FIT_THREADS ? np : FIT_THREADS;
+    double x[FIT_PARAM_MAX];
+    for (int j = 0; j < np; j++)
+        x[j] = gsl_vector_get(xv, (size_t)j);
+    if (!c->have_last || memcmp(x, c->xlast, sizeof(double) * (size_t)np)) {
+        if (fit_residuals(c->p, c->m, x, c->r, NULL))
+            return GSL_EDOM;
+        memcpy(c->xlast, x, sizeof(double) * (size_t)np);
+        c->have_last = 1;
+    }
+    struct jac_job jobs[FIT_THREADS];
+    pthread_t tid[FIT_THREADS];
+    int started[FIT_THREADS] = {0}, rc = GSL_SUCCESS;
+    for (int t = 0; t < nt; t++) {
+        jobs[t] = (struct jac_job){*c->p, c->m, x, c->r, J, t, nt, malloc(sizeof(double) * c->p->n)};
+        jobs[t].p.evaluations = 0;
+        if (!jobs[t].r)
+            rc = GSL_ENOMEM;
+    }
+    for (int t = 1; t < nt && rc == GSL_SUCCESS; t++)
+        started[t] = pthread_create(&tid[t], NULL, jac_worker, &jobs[t]) == 0;
+    if (rc == GSL_SUCCESS)
+        jac_worker(&jobs[0]);
+    for (int t = 1; t < nt; t++)
+        if (started[t])
+            pthread_join(tid[t], NULL);
+        else if (rc == GSL_SUCCESS)
+            jac_worker(&jobs[t]); /* no thread: do its columns here */
+    for (int t = 0; t < nt; t++) {
+        c->p->evaluations += jobs[t].p.evaluations;
+        free(jobs[t].r);
+    }
+    return rc;
+}
+
+static void standard_errors(gsl_multifit_nlinear_workspace *w, int np, size_t n, double chi2, double *xstd)
+{
+    gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
+    if (!cov) {
+        for (int j = 0; j < np; j++)
+            xstd[j] = NAN;
+        return;
+    }
+    gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, cov);
+    double dof = n > (size_t)np ? (double)(n - (size_t)np) : 1.0;
+    for (int j = 0; j < np; j++)
+        xstd[j] = sqrt(fmax(0.0, gsl_matrix_get(cov, (size_t)j, (size_t)j) * chi2 / dof));
+    gsl_matrix_free(cov);
+}
+
+int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
+{
+    memset(out, 0, sizeof *out);
+    struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * (p->n ? p->n : 1)), {0}, 0};
+    gsl_multifit_nlinear_fdf fdf;
+    memset(&fdf, 0, sizeof fdf);
+    fdf.f = residual_fn;
+    fdf.df = jacobian_fn;
+    fdf.n = p->n;
+    fdf.p = (size_t)m->np;
+    fdf.params = &c;
+    gsl_multifit_nlinear_parameters par = gsl_multifit_nlinear_default_parameters();
+    gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, p->n, fdf.p);
+    gsl_vector *xv = gsl_vector_alloc(fdf.p);
+    if (!w || !xv || !c.r) {
+        snprintf(p->err, sizeof p->err, "out of memory in the fit");
+        gsl_multifit_nlinear_free(w);
+        gsl_vector_free(xv);
+        free(c.r);
+        return -1;
+    }
+    for (int j = 0; j < m->np; j++)
+        gsl_vector_set(xv, (size_t)j, x[j]);
+    int info = 0, rc = 0;
+    p->failed = 0;
+    int st = gsl_multifit_nlinear_init(xv, &fdf, w);
+    if (st == GSL_SUCCESS)
+        st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, NULL, NULL, &info, w);
+    out->gsl_status = st;
+    out->iterations = (int)gsl_multifit_nlinear_niter(w);
+    if (p->failed || (st != GSL_SUCCESS && st != GSL_EMAXITER && st != GSL_ENOPROG)) {
+        if (!p->failed)
+            snprintf(p->err, sizeof p->err, "least squares: %s", gsl_strerror(st));
+        rc = -1;
+    } else {
+        const gsl_vector *xb = gsl_multifit_nlinear_position(w);
+        for (int j = 0; j < m->np; j++)
+            x[j] = gsl_vector_get(xb, (size_t)j);
+        double chi2;
+        gsl_blas_ddot(gsl_multifit_nlinear_residual(w), gsl_multifit_nlinear_residual(w), &chi2);
+        out->chi2 = chi2;
+        standard_errors(w, m->np, p->n, chi2, out->xstd);
+    }
+    gsl_multifit_nlinear_free(w);
+    gsl_vector_free(xv);
+    free(c.r);
+    return rc;
+}

@@ -1,0 +1,46 @@
+/* lsq.h - one least-squares run of one model against the data (GSL's
+ * trust-region Levenberg-Marquardt, finite-difference Jacobian), and the
+ * residuals it minimises. Internal to fit/. */
+#ifndef FIT_LSQ_H
+#define FIT_LSQ_H
+
+#include "model.h"
+
+/* The data as the residual function sees it: points sorted by incidence
+ * (the engine does one incidence at a time), each with its normaliser. */
+typedef struct {
+    sim_scene scene;       /* sample, instrument, shadowing; ndf set per evaluation */
+    size_t n;
+    sim_point *pts;
+    size_t *order;         /* pts[k] is obs[order[k]] */
+    double *meas, *sig, *peak; /* peak: of the point's curve, delta left out */
+    fit_residual residual;
+    int all_std;           /* every point came with its std: rms ~ 1 means a good fit */
+    sim_opts sim;          /* fast engine at a fixed resolution */
+    int evaluations;
+    int failed;
+    char err[FIT_ERRLEN];
+} fit_problem;
+
+/* Normalisers: std where given, else 1 % of the curve's peak (so residuals
+ * read as percent of peak); the log floor is 1e-4 of the peak. Returns 0,
+ * or -1 when out of memory. */
+int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs, size_t n, fit_residual r);
+void fit_problem_free(fit_problem *p);
+
+/* Residuals at x into r (n values); sim receives the scaled simulation
+ * (may be NULL). Returns 0 or -1 (message in p->err). */
+int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r, double *sim);
+
+typedef struct {
+    double chi2;             /* sum of squared residuals */
+    double xstd[FIT_PARAM_MAX]; /* standard errors of x, scaled by chi2 / dof */
+    int iterations;
+    int gsl_status;          /* GSL_SUCCESS, GSL_EMAXITER, ... */
+} fit_lsq_out;
+
+/* Minimise from x (updated in place). Returns 0, or -1 when the simulator
+ * failed (p->err) or GSL could not start. */
+int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out);
+
+#endif

@@ -1,0 +1,318 @@
+/* test_fit.c - reconstruction: known densities recovered from synthetic
+ * plate data with seeded noise (tolerances scale with the noise), hybrid
+ * nodes found where the truth has a near-specular bump and only there, the
+ * hard cases ending in a clear status, never NaN, and the same result for
+ * the same input. */
+#include <jansson.h>
+
+#include "fit.h"
+#include "testutil.h"
+
+/* A light plan: incidences 0, 30, 60 (or one), angles -88..88 by 2. */
+static size_t plan(sim_point *p, const double *inc, int ninc, int sides)
+{
+    size_t n = 0;
+    for (int i = 0; i < ninc; i++)
+        for (int s = 0; s < 2; s++)
+            if (sides & (1 << s))
+                n += tu_curve(p + n, (sim_side)s, inc[i], -88, 88, 2);
+    return n;
+}
+
+static double gauss_noise(unsigned long long *x)
+{
+    double u1 = fmax(tu_uniform(x), 1e-300), u2 = tu_uniform(x);
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
+}
+
+/* Synthetic measurement of truth: relative noise eps (a detector's gain
+ * noise; never negative below 20 sigma); the std reported adds a dark floor
+ * of eps / 1000 of the peak, as a detector's would, so that points near
+ * zero do not weigh without bound. */
+static fit_obs *synthesize_rms(const sim_scene *truth, const sim_point *p, size_t n, double eps,
+                               unsigned long long seed, double *expect_rms)
+{
+    sim_opts o = {0};
+    sim_result r = tu_run(truth, &o, p, n);
+    fit_obs *obs = malloc(sizeof(fit_obs) * n);
+    assert_non_null(obs);
+    unsigned long long x = seed;
+    double peak = 0;
+    /* the diffuse peak: a rough-back plate's delta is not the signal scale */
+    double reach = truth->detector + truth->divergence + 1e-9;
+    for (size_t i = 0; i < n; i++)
+        if (!(truth->rough == SIM_ROUGH_BACK && p[i].side == SIM_SIDE_R && fabs(p[i].theta_s - p[i].theta_i) <= reach))
+            peak = fmax(peak, r.bsdf[i]);
+    double e2 = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        obs[i].p = p[i];
+        obs[i].std = eps * r.bsdf[i] + 1e-3 * eps * peak;
+        obs[i].value = fmax(0.0, r.bsdf[i] * (1.0 + eps * gauss_noise(&x)));
+        e2 += pow(eps * r.bsdf[i] / obs[i].std, 2); /* the noise's share of each std */
+    }
+    if (expect_rms)
+        *expect_rms = sqrt(e2 / n);
+    sim_result_free(&r);
+    return obs;
+}
+
+static fit_obs *synthesize(const sim_scene *truth, const sim_point *p, size_t n, double eps, unsigned long long seed)
+{
+    return synthesize_rms(truth, p, n, eps, seed, NULL);
+}
+
+static fit_result fit_ok(const sim_scene *s, const fit_obs *obs, size_t n, const fit_opts *o)
+{
+    fit_result r;
+    char err[FIT_ERRLEN];
+    if (fit_run(s, obs, n, o, &r, err, sizeof err))
+        fail_msg("fit_run: %s", err);
+    for (int j = 0; j < r.n_params; j++)
+        if (!isfinite(r.params[j].value))
+            fail_msg("parameter %s is %g", r.params[j].name, r.params[j].value);
+    assert_true(isfinite(r.rms));
+    return r;
+}
+
+/* The width parameter in the spec's units (deg or alpha). */
+static double true_width(const sim_ndf_spec *s)
+{
+    return s->family <= SIM_NDF_CAUCHY ? s->width / DEG : s->width;
+}
+
+static void recovers_known_parameters(void **st)
+{
+    (void)st;
+    static const char *truth[] = {"gauss:sigma=8", "cauchy:gamma=5", "beckmann:alpha=0.15", "ggx:alpha=0.1"};
+    static const double inc[] = {0, 40};
+    static const double noise[] = {0.005, 0.05};
+    static const char *side_name[] = {"", "T", "R", "T,R"};
+    sim_point p[600];
+    int light = tu_light(); /* one fit per model */
+    for (int t = 0; t < 4; t++)
+        for (int sides = light ? 3 : 1; sides <= 3; sides++)
+            for (int k = light ? 1 : 0; k < 2; k++) {
+                sim_scene s = tu_scene();
+                char err[SIM_ERRLEN];
+                assert_int_equal(sim_ndf_parse(truth[t], &s.ndf, err, sizeof err), 0);
+                s.divergence = (t % 2) ? 0.2 * DEG : 0.0; /* with and without divergence */
+                size_t n = plan(p, inc, 2, sides);
+                double expect;
+                fit_obs *obs = synthesize_rms(&s, p, n, noise[k], 1000 + t * 10 + sides + k, &expect);
+                fit_opts o = {0};
+                o.model = s.ndf.family;
+                o.hybrid = 0;
+                fit_result r = fit_ok(&s, obs, n, &o);
+                double w = true_width(&s.ndf), got = r.params[0].value, tol = w * (0.5 * noise[k] + 0.003);
+                print_message("%-20s %-3s noise %4.1f %%: %s %.5g +- %.2g (truth %.5g), rms %.3f, %d evals, "
+                              "%.0f ms, %s\n", truth[t], side_name[sides], 100 * noise[k], r.params[0].name, got,
+                              r.params[0].std, w, r.rms, r.evaluations, r.time_ms, fit_status_name(r.status));
+                assert_int_equal(r.status, FIT_CONVERGED);
+                assert_string_equal(r.model, fit_family_name(s.ndf.family));
+                if (fabs(got - w) > tol)
+                    fail_msg("%s %s: width %.6g, truth %.6g (allowed %.3g)", truth[t], side_name[sides], got, w, tol);
+                /* the reported error means something: the miss is a few of them */
+                assert_true(fabs(got - w) < 5.0 * r.params[0].std + 0.003 * w);
+                /* normalised by the given std, the residuals are the noise:
+                 * their rms is the noise's share of the std (the dark floor
+                 * of the std carries none) */
+                if (fabs(r.rms - expect) > 0.2 * expect)
+                    fail_msg("rms %.3f, the noise gives %.3f", r.rms, expect);
+                fit_result_free(&r);
+                free(obs);
+            }
+}
+
+/* Auto mode: both bases tried, the right one kept; a pure analytic truth
+ * gets no nodes, a base with a near-specular bump does. */
+static void hybrid_nodes_only_where_needed(void **st)
+{
+    (void)st;
+    static const double inc[] = {0, 30, 60};
+    sim_point p[600];
+    static const char *truth[] = {"gauss:sigma=8", "hybrid:gauss:sigma=8;0:1.2,2:0.6,4:0"};
+    (void)tu_light; /* both cases in every build: this is the refinement's logic */
+    for (int t = 0; t < 2; t++) {
+        sim_scene s = tu_scene();
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_ndf_parse(truth[t], &s.ndf, err, sizeof err), 0);
+        size_t n = plan(p, inc, 3, 3);
+        fit_obs *obs = synthesize(&s, p, n, 0.01, 77 + t);
+        fit_opts o = {0};
+        o.model = FIT_MODEL_AUTO;
+        o.hybrid = FIT_HYBRID_AUTO;
+        fit_result r = fit_ok(&s, obs, n, &o);
+        char spec[256];
+        sim_ndf_format(&r.ndf, spec, sizeof spec);
+        print_message("truth %s -> %s, rms %.3f, nodes %d (%s), %d evals, %.0f ms\n", truth[t], spec, r.rms,
+                      r.hybrid_nodes, r.hybrid_reason, r.evaluations, r.time_ms);
+        assert_string_equal(r.model, "gauss");
+        if (t == 0)
+            assert_int_equal(r.hybrid_nodes, 0);
+        else {
+            /* the table explains the bump the base alone cannot */
+            o.hybrid = 0;
+            o.model = SIM_NDF_GAUSS;
+            fit_result b = fit_ok(&s, obs, n, &o);
+            print_message("  the base alone: rms %.3f\n", b.rms);
+            assert_true(r.hybrid_nodes >= 2);
+            assert_true(r.rms < 1.5 && r.rms < 0.3 * b.rms);
+            /* and it is the truth's: multiplier at tilt 0 near e^1.2 */
+            assert_true(fabs(r.ndf.node_logmul[0] - 1.2) < 0.15);
+            fit_result_free(&b);
+        }
+        assert_true(strlen(r.hybrid_reason) > 10);
+        fit_result_free(&r);
+        free(obs);
+    }
+}
+
+/* Hard cases end converged, at a bound, or failed with a reason; never NaN. */
+static void hard_cases_end_clearly(void **st)
+{
+    (void)st;
+    struct { const char *name, *truth; double inc; double start; int expect_close; } hc[] = {
+        {"narrow 0.5 deg", "gauss:sigma=0.5", -1, 0, 1},
+        {"very rough 40 deg", "gauss:sigma=40", -1, 0, 1},
+        {"data at 75 deg only", "gauss:sigma=8", 75, 0, 1},
+        {"start 8x too wide", "gauss:sigma=4", -1, 32 * DEG, 1},
+        {"start 20x too narrow", "cauchy:gamma=6", -1, 0.3 * DEG, 1},
+        {"truth beyond the range", "gauss:sigma=75", -1, 0, 0},
+    };
+    static const double inc3[] = {0, 30, 60};
+    sim_point p[600];
+    for (size_t k = 0; k < sizeof hc / sizeof hc[0]; k++) {
+        sim_scene s = tu_scene();
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_ndf_parse(hc[k].truth, &s.ndf, err, sizeof err), 0);
+        size_t n = hc[k].inc >= 0 ? plan(p, &hc[k].inc, 1, 3) : plan(p, inc3, 3, 3);
+        fit_obs *obs = synthesize(&s, p, n, 0.01, 500 + k);
+        fit_opts o = {0};
+        o.model = s.ndf.family;
+        o.hybrid = 0;
+        o.start_width = hc[k].start;
+        fit_result r = fit_ok(&s, obs, n, &o);
+        double w = true_width(&s.ndf);
+        print_message("%-24s -> %s %.5g (truth %.5g): %s: %s\n", hc[k].name, r.params[0].name, r.params[0].value, w,
+                      fit_status_name(r.status), r.message);
+        assert_true(strlen(r.message) > 0);
+        if (hc[k].expect_close) {
+            assert_int_equal(r.status, FIT_CONVERGED);
+            assert_true(fabs(r.params[0].value - w) < 0.02 * w);
+        } else {
+            /* sigma can reach 60 deg at most: it ends there and says so */
+            assert_int_equal(r.status, FIT_AT_BOUND);
+            assert_non_null(strstr(r.message, "sigma"));
+        }
+        fit_result_free(&r);
+        free(obs);
+    }
+}
+
+/* Relative data: one free scale per incidence; the scales come back. */
+static void relative_data_scales(void **st)
+{
+    (void)st;
+    static const double inc[] = {0, 30, 60}, factor[] = {0.5, 2.0, 1.3};
+    sim_point p[600];
+    sim_scene s = tu_scene();
+    s.ndf.width = 6 * DEG;
+    size_t n = plan(p, inc, 3, 1);
+    fit_obs *obs = synthesize(&s, p, n, 0.01, 9);
+    for (size_t i = 0; i < n; i++) {
+        int k = obs[i].p.theta_i > 45 * DEG ? 2 : obs[i].p.theta_i > 15 * DEG ? 1 : 0;
+        obs[i].value *= factor[k];
+        obs[i].std *= factor[k];
+    }
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    o.scale = FIT_SCALE_PER_INCIDENCE;
+    fit_result r = fit_ok(&s, obs, n, &o);
+    assert_int_equal(r.n_params, 4);
+    for (int k = 0; k < 3; k++) {
+        print_message("%s = %.5f (truth %.2f)\n", r.params[1 + k].name, r.params[1 + k].value, factor[k]);
+        assert_true(fabs(r.params[1 + k].value - factor[k]) < 0.01 * factor[k]);
+    }
+    assert_true(fabs(r.params[0].value - 6.0) < 0.05);
+    fit_result_free(&r);
+    free(obs);
+}
+
+/* Same input, same output; the JSON carries every field. */
+static void deterministic_and_json(void **st)
+{
+    (void)st;
+    static const double inc[] = {0, 45};
+    sim_point p[400];
+    sim_scene s = tu_scene();
+    size_t n = plan(p, inc, 2, 3);
+    fit_obs *obs = synthesize(&s, p, n, 0.02, 3);
+    fit_opts o = {0};
+    o.hybrid = FIT_HYBRID_AUTO;
+    o.model = FIT_MODEL_AUTO;
+    fit_result a = fit_ok(&s, obs, n, &o), b = fit_ok(&s, obs, n, &o);
+    a.time_ms = b.time_ms = 0;
+    char *ja = fit_result_json(&a), *jb = fit_result_json(&b);
+    assert_non_null(ja);
+    assert_string_equal(ja, jb);
+    json_error_t e;
+    json_t *root = json_loads(ja, 0, &e);
+    assert_non_null(root);
+    static const char *keys[] = {"model", "params", "rms", "rms_by_curve", "hybrid_nodes", "iterations", "time_ms",
+                                 "status", "message"};
+    for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++)
+        if (!json_object_get(root, keys[k]))
+            fail_msg("json lacks %s", keys[k]);
+    json_t *sig = json_object_get(json_object_get(root, "params"), "sigma");
+    assert_non_null(sig);
+    assert_true(fabs(json_real_value(json_object_get(sig, "value")) - 10.0) < 0.2);
+    assert_int_equal(json_array_size(json_object_get(root, "rms_by_curve")), 4);
+    json_decref(root);
+    free(ja);
+    free(jb);
+    fit_result_free(&a);
+    fit_result_free(&b);
+    free(obs);
+}
+
+/* Unusable input is an error, not a result. */
+static void bad_input_is_refused(void **st)
+{
+    (void)st;
+    sim_scene s = tu_scene();
+    fit_obs obs[4];
+    for (int i = 0; i < 4; i++)
+        obs[i] = (fit_obs){{SIM_SIDE_T, 0, (i - 2) * DEG, 0}, 1.0, 0};
+    fit_opts o = {0};
+    fit_result r;
+    char err[FIT_ERRLEN];
+    assert_int_equal(fit_run(&s, obs, 2, &o, &r, err, sizeof err), -1);
+    obs[1].value = NAN;
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    assert_non_null(strstr(err, "point 2"));
+    obs[1].value = 1.0;
+    obs[2].p.theta_i = -0.1;
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    /* flat data: no lobe to start from: a failed result, not a crash */
+    obs[2].p.theta_i = 0;
+    for (int i = 0; i < 4; i++)
+        obs[i].value = 0.0;
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), 0);
+    assert_int_equal(r.status, FIT_FAILED);
+    assert_non_null(strstr(r.message, "lobe"));
+    fit_result_free(&r);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(bad_input_is_refused),
+        cmocka_unit_test(recovers_known_parameters),
+        cmocka_unit_test(hybrid_nodes_only_where_needed),
+        cmocka_unit_test(hard_cases_end_clearly),
+        cmocka_unit_test(relative_data_scales),
+        cmocka_unit_test(deterministic_and_json),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
