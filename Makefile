@@ -50,8 +50,10 @@ $(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a 
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a $(LDLIBS) $(TEST_LIBS)
 
-$(B)/bench_sim: bench/bench_sim.c $(B)/libsim.a
-	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
+$(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
+	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
+$(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
+	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
 
 # The packages first, then a fresh make: pkg-config above runs at parse
 # time, so the real work must be parsed after the install.
@@ -63,8 +65,9 @@ check: $(B)/gonio $(BA)/gonio $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
 	@GONIO=$(B)/gonio GONIO_ASAN=$(BA)/gonio sh tests/run.sh $(TESTS)
 
 bench: deps
-	@$(MAKE) --no-print-directory $(B)/bench_sim
+	@$(MAKE) --no-print-directory $(B)/bench_sim $(B)/bench_fit
 	$(B)/bench_sim
+	$(B)/bench_fit
 
 # The main job until the daemon exists: the standard scene, CSV on stdout.
 run: deps

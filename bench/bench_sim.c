@@ -15,24 +15,12 @@
 #include <string.h>
 #include <time.h>
 
+#include "benchutil.h"
 #include "sim.h"
 
 #define DEG (M_PI / 180.0)
 #define NI 6
 #define NA 179
-
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 static sim_point pts[NI * 2 * NA];
 
@@ -53,18 +41,18 @@ static double timed(const sim_scene *s, const sim_opts *o, int reps, sim_result 
     char err[SIM_ERRLEN];
     for (int r = 0; r < reps; r++) {
         sim_result res;
-        double t0 = now();
+        double t0 = bench_now();
         if (sim_run(s, o, pts, NI * 2 * NA, &res, err, sizeof err)) {
             fprintf(stderr, "bench: %s\n", err);
             exit(1);
         }
-        t[r] = now() - t0;
+        t[r] = bench_now() - t0;
         if (r == reps - 1)
             *keep = res;
         else
             sim_result_free(&res);
     }
-    qsort(t, (size_t)reps, sizeof t[0], cmp);
+    qsort(t, (size_t)reps, sizeof t[0], bench_cmp);
     return t[reps / 2];
 }
 

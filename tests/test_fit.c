@@ -236,6 +236,22 @@ static void relative_data_scales(void **st)
     }
     assert_true(fabs(r.params[0].value - 6.0) < 0.05);
     fit_result_free(&r);
+    /* one factor for all, fitted in log residuals */
+    for (size_t i = 0; i < n; i++) {
+        int k = obs[i].p.theta_i > 45 * DEG ? 2 : obs[i].p.theta_i > 15 * DEG ? 1 : 0;
+        obs[i].value *= 3.0 / factor[k];
+        obs[i].std *= 3.0 / factor[k];
+    }
+    o.scale = FIT_SCALE_GLOBAL;
+    o.residual = FIT_RESID_LOG;
+    r = fit_ok(&s, obs, n, &o);
+    print_message("log residuals, %s = %.5f (truth 3), sigma %.4f\n", r.params[1].name, r.params[1].value,
+                  r.params[0].value);
+    assert_int_equal(r.n_params, 2);
+    assert_string_equal(r.params[1].name, "scale");
+    assert_true(fabs(r.params[1].value - 3.0) < 0.03);
+    assert_true(fabs(r.params[0].value - 6.0) < 0.05);
+    fit_result_free(&r);
     free(obs);
 }
 

@@ -8,11 +8,13 @@
 
 static const sim_opts FAST = {0};
 
+/* Photons per incidence; a quarter in the sanitizer build, where the
+ * tolerances that scale with the standard error follow. */
 static sim_opts mc(long n)
 {
     sim_opts o = {0};
     o.engine = SIM_ENGINE_MC;
-    o.samples = n;
+    o.samples = tu_light() ? n / 4 : n;
     o.seed = 11;
     return o;
 }
@@ -79,6 +81,7 @@ static void rough_energy_bounded_and_counted(void **st)
             fast_energy(&s, &FAST, t * DEG, &R, &T);
             sim_point p = {SIM_SIDE_T, t * DEG, 0, 0};
             sim_opts o = mc(100000);
+            o.samples = 100000; /* held to a fixed 0.006: the full count in every build */
             sim_result r = tu_run(&s, &o, &p, 1);
             sim_energy e = r.energy[0];
             sim_result_free(&r);
