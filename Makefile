@@ -2,14 +2,17 @@
 CC      ?= cc
 PREFIX  ?= /usr/local
 DESTDIR ?=
-PKGS    := gsl inih jansson
+PKGS    := gsl inih jansson libmodbus
 CFLAGS  ?= -O2 -g
-CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit $(shell pkg-config --cflags $(PKGS))
-LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread
+CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit -Idrivers $(shell pkg-config --cflags $(PKGS))
+LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread -lutil
 TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null)
 
 SIM_SRC := $(wildcard sim/*.c)
 FIT_SRC := $(wildcard fit/*.c)
+DRV_SRC := $(wildcard drivers/*.c)
+# the mocks the tests link; *_server.c are stand-alone programs
+MOCK_SRC := $(filter-out %_server.c,$(wildcard tests/mock/*.c))
 CLI_SRC := $(wildcard cli/*.c)
 TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
 
@@ -21,10 +24,10 @@ SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recove
 .PHONY: all test check bench run install deps clean
 all: $(B)/gonio
 
-$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h cli/*.h)
+$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -c $< -o $@
-$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h cli/*.h)
+$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
 
@@ -36,6 +39,16 @@ $(B)/libfit.a: $(FIT_SRC:%.c=$(B)/%.o)
 	ar rcs $@ $^
 $(BA)/libfit.a: $(FIT_SRC:%.c=$(BA)/%.o)
 	ar rcs $@ $^
+$(B)/libdrivers.a: $(DRV_SRC:%.c=$(B)/%.o)
+	ar rcs $@ $^
+$(BA)/libdrivers.a: $(DRV_SRC:%.c=$(BA)/%.o)
+	ar rcs $@ $^
+$(B)/libmock.a: $(MOCK_SRC:%.c=$(B)/%.o)
+	ar rcs $@ $^
+$(BA)/libmock.a: $(MOCK_SRC:%.c=$(BA)/%.o)
+	ar rcs $@ $^
+$(B)/mock-stage-server: tests/mock/mock_stage_server.c $(B)/libmock.a
+	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
 
 $(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
@@ -43,12 +56,13 @@ $(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
-$(B)/tests/%: tests/%.c $(CLI_LIB:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a tests/testutil.h
+TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
+$(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Icli -o $@ $< $(CLI_LIB:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a $(LDLIBS) $(TEST_LIBS)
-$(BA)/tests/%: tests/%.c $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a tests/testutil.h
+	$(CC) $(CFLAGS) -Icli -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)
+$(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) tests/testutil.h
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(CLI_LIB:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a $(LDLIBS) $(TEST_LIBS)
+	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
 
 $(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)

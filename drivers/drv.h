@@ -1,0 +1,39 @@
+/* drv.h - what every driver shares: errors as values with a message, and
+ * the key=value settings a driver is opened from (one config section).
+ *
+ * Every driver call returns 0 or -1 and fills err; none blocks longer than
+ * its timeout, none exits. Settings are looked up by key with a default and
+ * checked; a bad value is an error naming the key. */
+#ifndef DRV_DRV_H
+#define DRV_DRV_H
+
+#include <stddef.h>
+
+#define DRV_ERRLEN 256
+#define DRV_KV_MAX 48
+
+/* One config section: keys and values, borrowed from the caller. */
+typedef struct {
+    const char *section; /* for messages, e.g. "stage.theta" */
+    int n;
+    const char *key[DRV_KV_MAX];
+    const char *value[DRV_KV_MAX];
+} drv_kv;
+
+/* Add key=value (borrowed). 0, or -1 when the section is full. */
+int drv_kv_add(drv_kv *kv, const char *key, const char *value);
+
+/* The value of key, or def when absent. */
+const char *drv_kv_str(const drv_kv *kv, const char *key, const char *def);
+
+/* Numbers: def when absent; -1 with "section: key = 'v' ..." when the value
+ * does not parse or is outside [lo, hi]. */
+int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, double hi, double *out, char *err,
+                  size_t errlen);
+int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, long *out, char *err, size_t errlen);
+
+/* Monotonic seconds, and a sleep that is not cut short by signals. */
+double drv_now(void);
+void drv_sleep(double seconds);
+
+#endif

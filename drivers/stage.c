@@ -1,0 +1,144 @@
+/* stage.c - the motion rules every stage obeys, over any backend: soft
+ * limits, backlash approach, waiting with a timeout, settling, and the
+ * position check. */
+#include "stage.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+int drv_stage_params_from(const drv_kv *kv, drv_stage_params *p, char *err, size_t errlen)
+{
+    if (drv_kv_double(kv, "steps_per_deg", 100, 1e-3, 1e9, &p->steps_per_deg, err, errlen) ||
+        drv_kv_double(kv, "min_deg", -90, -360, 360, &p->min_deg, err, errlen) ||
+        drv_kv_double(kv, "max_deg", 90, -360, 360, &p->max_deg, err, errlen) ||
+        drv_kv_double(kv, "backlash_deg", 0.5, 0, 10, &p->backlash_deg, err, errlen) ||
+        drv_kv_double(kv, "settle_s", 0.05, 0, 60, &p->settle_s, err, errlen) ||
+        drv_kv_double(kv, "tolerance_deg", 0.01, 1e-6, 10, &p->tolerance_deg, err, errlen) ||
+        drv_kv_double(kv, "move_timeout_s", 60, 1e-3, 3600, &p->move_timeout_s, err, errlen) ||
+        drv_kv_double(kv, "poll_s", 0.01, 1e-4, 1, &p->poll_s, err, errlen))
+        return -1;
+    if (p->min_deg >= p->max_deg) {
+        snprintf(err, errlen, "%s: min_deg %g must be below max_deg %g", kv->section ? kv->section : "stage",
+                 p->min_deg, p->max_deg);
+        return -1;
+    }
+    return 0;
+}
+
+void drv_stage_init(drv_stage *st, const drv_stage_hw *ops, void *hw, const drv_stage_params *p)
+{
+    st->ops = ops;
+    st->hw = hw;
+    st->p = *p;
+    st->homed = 0;
+}
+
+/* Poll until motion ends, an alarm, or the timeout (then stop the stage). */
+static int wait_idle(drv_stage *st, const char *what, char *err, size_t errlen)
+{
+    double t0 = drv_now();
+    for (;;) {
+        int moving, alarm;
+        long code;
+        if (st->ops->status(st->hw, &moving, &alarm, &code, err, errlen))
+            return -1;
+        if (alarm) {
+            snprintf(err, errlen, "stage alarm %ld during %s", code, what);
+            return -1;
+        }
+        if (!moving)
+            return 0;
+        if (drv_now() - t0 > st->p.move_timeout_s) {
+            char e2[DRV_ERRLEN];
+            st->ops->stop(st->hw, e2, sizeof e2);
+            snprintf(err, errlen, "stage %s did not finish within %g s (stopped)", what, st->p.move_timeout_s);
+            return -1;
+        }
+        drv_sleep(st->p.poll_s);
+    }
+}
+
+int drv_stage_home(drv_stage *st, char *err, size_t errlen)
+{
+    char e2[DRV_ERRLEN];
+    st->ops->reset_alarm(st->hw, e2, sizeof e2); /* a stale alarm blocks homing; its failure is not ours */
+    if (st->ops->start_home(st->hw, err, errlen) || wait_idle(st, "homing", err, errlen))
+        return -1;
+    drv_sleep(st->p.settle_s);
+    long steps;
+    if (st->ops->read_steps(st->hw, &steps, err, errlen))
+        return -1;
+    if (fabs(steps / st->p.steps_per_deg) > st->p.tolerance_deg) {
+        snprintf(err, errlen, "stage reads %.4f deg after homing, not 0", steps / st->p.steps_per_deg);
+        return -1;
+    }
+    st->homed = 1;
+    return 0;
+}
+
+static int move_once(drv_stage *st, double deg, char *err, size_t errlen)
+{
+    long target = lround(deg * st->p.steps_per_deg);
+    return st->ops->start_move(st->hw, target, err, errlen) || wait_idle(st, "move", err, errlen) ? -1 : 0;
+}
+
+int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen)
+{
+    if (!isfinite(deg) || deg < st->p.min_deg || deg > st->p.max_deg) {
+        snprintf(err, errlen, "target %g deg outside the soft limits [%g, %g]", deg, st->p.min_deg, st->p.max_deg);
+        return -1;
+    }
+    if (!st->homed) {
+        snprintf(err, errlen, "stage not homed");
+        return -1;
+    }
+    double now;
+    if (drv_stage_position(st, &now, err, errlen))
+        return -1;
+    /* backlash: arrive at every target moving upward, from at least
+     * backlash below it (clipped at the lower limit) */
+    double pre = fmax(st->p.min_deg, deg - st->p.backlash_deg);
+    if (st->p.backlash_deg > 0 && now > pre && move_once(st, pre, err, errlen))
+        return -1;
+    if (move_once(st, deg, err, errlen))
+        return -1;
+    drv_sleep(st->p.settle_s);
+    double got;
+    if (drv_stage_position(st, &got, err, errlen))
+        return -1;
+    if (fabs(got - deg) > st->p.tolerance_deg) {
+        snprintf(err, errlen, "stage at %.4f deg after a move to %.4f deg (tolerance %g)", got, deg,
+                 st->p.tolerance_deg);
+        return -1;
+    }
+    return 0;
+}
+
+int drv_stage_position(drv_stage *st, double *deg, char *err, size_t errlen)
+{
+    long steps;
+    if (st->ops->read_steps(st->hw, &steps, err, errlen))
+        return -1;
+    *deg = steps / st->p.steps_per_deg;
+    return 0;
+}
+
+int drv_stage_busy(drv_stage *st, int *busy, char *err, size_t errlen)
+{
+    int alarm;
+    long code;
+    return st->ops->status(st->hw, busy, &alarm, &code, err, errlen);
+}
+
+int drv_stage_stop(drv_stage *st, char *err, size_t errlen)
+{
+    return st->ops->stop(st->hw, err, errlen);
+}
+
+void drv_stage_close(drv_stage *st)
+{
+    if (st->ops && st->ops->close)
+        st->ops->close(st->hw);
+    memset(st, 0, sizeof *st);
+}

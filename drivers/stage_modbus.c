@@ -1,0 +1,252 @@
+/* stage_modbus.c - a rotation-stage controller over Modbus RTU or TCP
+ * (libmodbus).
+ *
+ * The register map is configurable; its default is modelled on a common
+ * class of stepper controllers with "direct data operation": 32-bit values
+ * as two holding registers, upper word first; a direct-operation block
+ * (operation type, position, speed, acceleration, deceleration, trigger:
+ * writing the block starts the move); a command register whose bits start,
+ * home, stop and reset alarms (pulsed: set, then cleared); a status
+ * register (ready, alarm, busy, moving, in-position); the alarm code and the
+ * feedback position. Timeouts, CRC errors and a dropped connection are
+ * retried (reconnecting); an exception response is an error at once. */
+#include <errno.h>
+#include <modbus.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "stage.h"
+
+typedef struct {
+    long direct, command, status, alarm, feedback;    /* register addresses */
+    long op_absolute, speed, accel, decel;             /* direct-operation values */
+    long cmd_start, cmd_home, cmd_stop, cmd_reset;     /* command bits */
+    long st_ready, st_alarm, st_busy, st_moving;       /* status bits */
+} reg_map;
+
+typedef struct {
+    modbus_t *ctx;
+    int tcp;
+    long retries;
+    reg_map r;
+} mb_stage;
+
+/* Default map (README "Modbus stage register map"). */
+static const struct { const char *key; long def; size_t off; } map_keys[] = {
+    {"reg_direct", 0x0058, offsetof(reg_map, direct)},    {"reg_command", 0x007D, offsetof(reg_map, command)},
+    {"reg_status", 0x007F, offsetof(reg_map, status)},    {"reg_alarm", 0x0080, offsetof(reg_map, alarm)},
+    {"reg_feedback", 0x00CC, offsetof(reg_map, feedback)}, {"op_absolute", 1, offsetof(reg_map, op_absolute)},
+    {"speed", 2000, offsetof(reg_map, speed)},            {"accel", 1500, offsetof(reg_map, accel)},
+    {"decel", 1500, offsetof(reg_map, decel)},            {"cmd_start", 0x0008, offsetof(reg_map, cmd_start)},
+    {"cmd_home", 0x0010, offsetof(reg_map, cmd_home)},    {"cmd_stop", 0x0020, offsetof(reg_map, cmd_stop)},
+    {"cmd_alarm_reset", 0x0080, offsetof(reg_map, cmd_reset)}, {"st_ready", 0x0020, offsetof(reg_map, st_ready)},
+    {"st_alarm", 0x0080, offsetof(reg_map, st_alarm)},    {"st_busy", 0x0100, offsetof(reg_map, st_busy)},
+    {"st_moving", 0x2000, offsetof(reg_map, st_moving)},
+};
+
+/* Errors worth a retry: the link, not the controller's answer. */
+static int transient(int e)
+{
+    return e == ETIMEDOUT || e == EMBBADCRC || e == ECONNRESET || e == EPIPE || e == EBADF || e == ECONNREFUSED ||
+           e == EMBBADDATA || e == EIO;
+}
+
+typedef int (*mb_op)(mb_stage *m, void *arg);
+
+static int with_retries(mb_stage *m, mb_op op, void *arg, const char *what, char *err, size_t errlen)
+{
+    int e = 0, lost = 0;
+    for (long a = 0; a <= m->retries; a++) {
+        if (op(m, arg) != -1)
+            return 0;
+        e = errno;
+        if (!transient(e))
+            break;
+        if (e != ETIMEDOUT && e != EMBBADCRC && e != EMBBADDATA) { /* the link broke: reconnect */
+            modbus_close(m->ctx);
+            lost = modbus_connect(m->ctx) == -1 ? errno : 0;
+        } else
+            modbus_flush(m->ctx);
+    }
+    if (lost)
+        snprintf(err, errlen, "modbus %s: connection lost, reconnecting: %s", what, modbus_strerror(lost));
+    else
+        snprintf(err, errlen, "modbus %s: %s", what, modbus_strerror(e));
+    return -1;
+}
+
+struct regs { int addr, n; uint16_t *v; };
+
+static int op_read(mb_stage *m, void *a)
+{
+    struct regs *r = a;
+    return modbus_read_registers(m->ctx, r->addr, r->n, r->v) == r->n ? 0 : -1;
+}
+
+static int op_write(mb_stage *m, void *a)
+{
+    struct regs *r = a;
+    return modbus_write_registers(m->ctx, r->addr, r->n, r->v) == r->n ? 0 : -1;
+}
+
+static void put32(uint16_t *w, long v)
+{
+    uint32_t u = (uint32_t)(int32_t)v;
+    w[0] = (uint16_t)(u >> 16);
+    w[1] = (uint16_t)(u & 0xFFFF);
+}
+
+static long get32(const uint16_t *w)
+{
+    return (long)(int32_t)(((uint32_t)w[0] << 16) | w[1]);
+}
+
+static int pulse_command(mb_stage *m, long bits, const char *what, char *err, size_t errlen)
+{
+    uint16_t v = (uint16_t)bits, zero = 0;
+    struct regs set = {(int)m->r.command, 1, &v}, clr = {(int)m->r.command, 1, &zero};
+    return with_retries(m, op_write, &set, what, err, errlen) || with_retries(m, op_write, &clr, what, err, errlen)
+               ? -1
+               : 0;
+}
+
+static int mb_start_move(void *hw, long steps, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    uint16_t blk[12];
+    put32(blk, m->r.op_absolute);
+    put32(blk + 2, steps);
+    put32(blk + 4, m->r.speed);
+    put32(blk + 6, m->r.accel);
+    put32(blk + 8, m->r.decel);
+    put32(blk + 10, 1); /* trigger */
+    struct regs w = {(int)m->r.direct, 12, blk};
+    return with_retries(m, op_write, &w, "direct operation", err, errlen);
+}
+
+static int mb_start_home(void *hw, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    return pulse_command(m, m->r.cmd_home, "home", err, errlen);
+}
+
+static int mb_status(void *hw, int *moving, int *alarm, long *code, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    uint16_t st, ac[2];
+    struct regs rs = {(int)m->r.status, 1, &st}, ra = {(int)m->r.alarm, 2, ac};
+    if (with_retries(m, op_read, &rs, "status", err, errlen))
+        return -1;
+    *moving = (st & (m->r.st_busy | m->r.st_moving)) != 0;
+    *alarm = (st & m->r.st_alarm) != 0;
+    *code = 0;
+    if (*alarm && with_retries(m, op_read, &ra, "alarm code", err, errlen) == 0)
+        *code = get32(ac);
+    return 0;
+}
+
+static int mb_read_steps(void *hw, long *steps, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    uint16_t v[2];
+    struct regs r = {(int)m->r.feedback, 2, v};
+    if (with_retries(m, op_read, &r, "feedback position", err, errlen))
+        return -1;
+    *steps = get32(v);
+    return 0;
+}
+
+static int mb_stop(void *hw, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    return pulse_command(m, m->r.cmd_stop, "stop", err, errlen);
+}
+
+static int mb_reset_alarm(void *hw, char *err, size_t errlen)
+{
+    mb_stage *m = hw;
+    return pulse_command(m, m->r.cmd_reset, "alarm reset", err, errlen);
+}
+
+static void mb_close(void *hw)
+{
+    mb_stage *m = hw;
+    if (!m)
+        return;
+    modbus_close(m->ctx);
+    modbus_free(m->ctx);
+    free(m);
+}
+
+static const drv_stage_hw mb_ops = {mb_start_move, mb_start_home, mb_status, mb_read_steps,
+                                    mb_stop,       mb_reset_alarm, mb_close};
+
+static modbus_t *new_context(const drv_kv *kv, int *tcp, char *err, size_t errlen)
+{
+    const char *transport = drv_kv_str(kv, "transport", "tcp");
+    long port, baud, bits, stop;
+    *tcp = !strcmp(transport, "tcp");
+    if (*tcp) {
+        if (drv_kv_int(kv, "port", 502, 1, 65535, &port, err, errlen))
+            return NULL;
+        return modbus_new_tcp(drv_kv_str(kv, "host", "127.0.0.1"), (int)port);
+    }
+    if (strcmp(transport, "rtu")) {
+        snprintf(err, errlen, "%s: transport = '%s' (tcp or rtu)", kv->section ? kv->section : "stage", transport);
+        return NULL;
+    }
+    const char *parity = drv_kv_str(kv, "parity", "E");
+    if (strlen(parity) != 1 || !strchr("NEO", parity[0])) {
+        snprintf(err, errlen, "%s: parity = '%s' (N, E or O)", kv->section ? kv->section : "stage", parity);
+        return NULL;
+    }
+    if (drv_kv_int(kv, "baud", 9600, 300, 4000000, &baud, err, errlen) ||
+        drv_kv_int(kv, "data_bits", 8, 5, 8, &bits, err, errlen) ||
+        drv_kv_int(kv, "stop_bits", 1, 1, 2, &stop, err, errlen))
+        return NULL;
+    return modbus_new_rtu(drv_kv_str(kv, "device", "/dev/gonio-stage"), (int)baud, parity[0], (int)bits, (int)stop);
+}
+
+int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
+{
+    drv_stage_params p;
+    long unit;
+    double timeout;
+    mb_stage *m = calloc(1, sizeof *m);
+    err[0] = '\0';
+    if (!m) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    for (size_t k = 0; k < sizeof map_keys / sizeof map_keys[0]; k++)
+        if (drv_kv_int(kv, map_keys[k].key, map_keys[k].def, 0, 0x7FFFFFFF, (long *)((char *)&m->r + map_keys[k].off),
+                       err, errlen))
+            goto fail;
+    if (drv_stage_params_from(kv, &p, err, errlen) || drv_kv_int(kv, "unit", 1, 0, 247, &unit, err, errlen) ||
+        drv_kv_int(kv, "retries", 3, 0, 20, &m->retries, err, errlen) ||
+        drv_kv_double(kv, "timeout_s", 0.5, 0.001, 60, &timeout, err, errlen))
+        goto fail;
+    m->ctx = new_context(kv, &m->tcp, err, errlen);
+    if (!m->ctx) {
+        if (!err[0])
+            snprintf(err, errlen, "modbus: %s", modbus_strerror(errno));
+        goto fail;
+    }
+    modbus_set_slave(m->ctx, (int)unit);
+    modbus_set_response_timeout(m->ctx, (uint32_t)timeout, (uint32_t)((timeout - (uint32_t)timeout) * 1e6));
+    if (!m->tcp && modbus_rtu_set_serial_mode(m->ctx, MODBUS_RTU_RS485) == -1 && errno != ENOTTY)
+        errno = 0; /* an adapter without RS485 ioctls works as RS232: not fatal */
+    if (modbus_connect(m->ctx) == -1) {
+        snprintf(err, errlen, "modbus connect (%s): %s", m->tcp ? "tcp" : "rtu", modbus_strerror(errno));
+        goto fail;
+    }
+    drv_stage_init(st, &mb_ops, m, &p);
+    return 0;
+fail:
+    if (m->ctx)
+        modbus_free(m->ctx);
+    free(m);
+    return -1;
+}

@@ -1,0 +1,159 @@
+/* mock_stage.c - the in-process mock stage backend: a trapezoidal move
+ * profile in simulated time, and the faults a lab stage shows. */
+#include "mock_stage.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Distance covered after t simulated seconds of a trapezoid over d. */
+static double covered(double d, double v, double a, double t)
+{
+    double ta = v / a, da = 0.5 * a * ta * ta;
+    if (2 * da > d) { /* triangle */
+        ta = sqrt(d / a);
+        return t < ta ? 0.5 * a * t * t : t < 2 * ta ? d - 0.5 * a * (2 * ta - t) * (2 * ta - t) : d;
+    }
+    double tc = (d - 2 * da) / v;
+    if (t < ta)
+        return 0.5 * a * t * t;
+    if (t < ta + tc)
+        return da + v * (t - ta);
+    double td = t - ta - tc;
+    return td < ta ? d - 0.5 * a * (ta - td) * (ta - td) : d;
+}
+
+static void advance(mock_stage *m)
+{
+    if (!m->moving || m->stuck)
+        return;
+    double t = (drv_now() - m->t0) * m->time_scale, d = fabs(m->target - m->start);
+    double c = covered(d, m->speed, m->accel, t);
+    m->pos = m->start + (m->target > m->start ? c : -c);
+    if (c >= d) {
+        m->pos = m->target + m->drift_steps;
+        m->moving = 0;
+    }
+}
+
+static int fault(mock_stage *m, char *err, size_t errlen)
+{
+    if (m->fail_after > 0 && ++m->calls > m->fail_after) {
+        snprintf(err, errlen, "mock stage: no answer (injected timeout)");
+        return -1;
+    }
+    return 0;
+}
+
+static int begin(mock_stage *m, double target)
+{
+    if (m->n_log < MOCK_STAGE_LOG)
+        m->log[m->n_log++] = lround(target);
+    if (m->alarm_code)
+        return 0; /* the alarm shows in the status */
+    advance(m);
+    m->start = m->pos;
+    m->target = target;
+    m->t0 = drv_now();
+    m->moving = 1;
+    return 0;
+}
+
+static int ms_start_move(void *hw, long steps, char *err, size_t errlen)
+{
+    mock_stage *m = hw;
+    return fault(m, err, errlen) ? -1 : begin(m, (double)steps);
+}
+
+static int ms_start_home(void *hw, char *err, size_t errlen)
+{
+    mock_stage *m = hw;
+    return fault(m, err, errlen) ? -1 : begin(m, 0.0);
+}
+
+static int ms_status(void *hw, int *moving, int *alarm, long *code, char *err, size_t errlen)
+{
+    mock_stage *m = hw;
+    if (fault(m, err, errlen))
+        return -1;
+    advance(m);
+    *moving = m->moving;
+    *alarm = m->alarm_code != 0 && m->n_log > 1; /* homing works; the first move alarms */
+    *code = m->alarm_code;
+    return 0;
+}
+
+static int ms_read_steps(void *hw, long *steps, char *err, size_t errlen)
+{
+    mock_stage *m = hw;
+    if (fault(m, err, errlen))
+        return -1;
+    advance(m);
+    *steps = lround(m->pos);
+    return 0;
+}
+
+static int ms_stop(void *hw, char *err, size_t errlen)
+{
+    mock_stage *m = hw;
+    (void)err;
+    (void)errlen;
+    advance(m);
+    m->moving = 0;
+    return 0;
+}
+
+static int ms_reset_alarm(void *hw, char *err, size_t errlen)
+{
+    (void)hw;
+    (void)err;
+    (void)errlen;
+    return 0;
+}
+
+static void ms_close(void *hw)
+{
+    free(hw);
+}
+
+static const drv_stage_hw mock_ops = {ms_start_move, ms_start_home, ms_status, ms_read_steps,
+                                      ms_stop,       ms_reset_alarm, ms_close};
+
+int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
+{
+    drv_stage_params p;
+    mock_stage *m = calloc(1, sizeof *m);
+    long drift, code, fail_after;
+    if (!m) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    const char *f = drv_kv_str(kv, "fault", "none");
+    if (drv_stage_params_from(kv, &p, err, errlen) ||
+        drv_kv_double(kv, "speed", 2000, 1, 1e9, &m->speed, err, errlen) ||
+        drv_kv_double(kv, "accel", 8000, 1, 1e12, &m->accel, err, errlen) ||
+        drv_kv_double(kv, "time_scale", 1, 1e-3, 1e6, &m->time_scale, err, errlen) ||
+        drv_kv_int(kv, "drift_steps", 50, -100000, 100000, &drift, err, errlen) ||
+        drv_kv_int(kv, "alarm_code", 0x30, 1, 0xFFFF, &code, err, errlen) ||
+        drv_kv_int(kv, "fail_after", 5, 1, 1000000, &fail_after, err, errlen)) {
+        free(m);
+        return -1;
+    }
+    if (!strcmp(f, "stuck"))
+        m->stuck = 1;
+    else if (!strcmp(f, "drift"))
+        m->drift_steps = drift;
+    else if (!strcmp(f, "alarm"))
+        m->alarm_code = code;
+    else if (!strcmp(f, "timeout"))
+        m->fail_after = (int)fail_after;
+    else if (strcmp(f, "none")) {
+        snprintf(err, errlen, "%s: fault = '%s' (none, stuck, drift, alarm, timeout)", kv->section ? kv->section : "stage",
+                 f);
+        free(m);
+        return -1;
+    }
+    drv_stage_init(st, &mock_ops, m, &p);
+    return 0;
+}

@@ -1,0 +1,31 @@
+/* mock_stage.h - the in-process mock stage: a drv_stage backend with speed,
+ * acceleration and a time scale (simulated seconds per real second, so
+ * tests run fast), and fault injection chosen by settings. */
+#ifndef MOCK_STAGE_H
+#define MOCK_STAGE_H
+
+#include "stage.h"
+
+#define MOCK_STAGE_LOG 64
+
+typedef struct {
+    double pos, start, target; /* steps */
+    double t0;                 /* real time the move started */
+    double speed, accel;       /* steps/s, steps/s^2 (simulated) */
+    double time_scale;
+    int moving;
+    /* faults */
+    int stuck, fail_after;     /* never arrives; every call fails after this many (0: never) */
+    long drift_steps, alarm_code;
+    int calls;
+    /* the targets asked for, in order, for tests of the motion rules */
+    int n_log;
+    long log[MOCK_STAGE_LOG];
+} mock_stage;
+
+/* Open the mock on st from settings: speed (2000), accel (8000),
+ * time_scale (1), fault = none|stuck|drift|alarm|timeout, drift_steps,
+ * alarm_code, fail_after; and the motion settings of drv_stage. */
+int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen);
+
+#endif
