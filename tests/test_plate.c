@@ -8,13 +8,14 @@
 
 static const sim_opts FAST = {0};
 
-/* Photons per incidence; a quarter in the sanitizer build, where the
- * tolerances that scale with the standard error follow. */
+/* The same photon count in every build: near grazing the mc estimates are
+ * heavy-tailed, and fewer photons miss the rare ones (steep hybrid, R at
+ * 77 deg: fast 3.45e-3, mc 2.23e-3 from 10k photons; 40k agree). */
 static sim_opts mc(long n)
 {
     sim_opts o = {0};
     o.engine = SIM_ENGINE_MC;
-    o.samples = tu_light() ? n / 4 : n;
+    o.samples = n;
     o.seed = 11;
     return o;
 }
@@ -44,7 +45,7 @@ static void smooth_limit_is_stokes(void **st)
             s.shadowing = 0;
             s.rough = face ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
             s.absorption = absorb ? 0.2 : 0.0;
-            for (double t = 0; t <= 60; t += 30) {
+            for (double t = 0; t <= (tu_light() ? 0 : 60); t += 30) {
                 double ti = t * DEG, F = sim_fresnel(cos(ti), 1.0, s.n);
                 double ct = sim_refract_cos(cos(ti), 1.0, s.n), tau = exp(-s.absorption * s.thickness / ct);
                 double Tref = (1 - F) * (1 - F) * tau / (1 - F * F * tau * tau);
@@ -72,16 +73,16 @@ static void rough_energy_bounded_and_counted(void **st)
 {
     (void)st;
     const char *ndf[] = {"gauss:sigma=20", "cauchy:gamma=8"};
-    for (int k = 0; k < 2; k++) {
+    int light = tu_light(); /* one density and incidence: the code paths, not the statistics */
+    for (int k = 0; k < (light ? 1 : 2); k++) {
         sim_scene s = tu_scene();
         char err[SIM_ERRLEN];
         assert_int_equal(sim_ndf_parse(ndf[k], &s.ndf, err, sizeof err), 0);
-        for (double t = 0; t <= 75; t += 37.5) {
+        for (double t = 0; t <= (light ? 0 : 75); t += 37.5) {
             double R, T;
             fast_energy(&s, &FAST, t * DEG, &R, &T);
             sim_point p = {SIM_SIDE_T, t * DEG, 0, 0};
             sim_opts o = mc(100000);
-            o.samples = 100000; /* held to a fixed 0.006: the full count in every build */
             sim_result r = tu_run(&s, &o, &p, 1);
             sim_energy e = r.energy[0];
             sim_result_free(&r);
@@ -293,8 +294,9 @@ static void hard_cases_are_sane(void **st)
             if (!isfinite(a.bsdf[i]) || a.bsdf[i] < 0)
                 fail_msg("%s: value %g at point %zu", h->name, a.bsdf[i], i);
         sim_result_free(&a);
-        /* energy: never above 1 (with shadowing) */
-        if (h->shadow) {
+        /* energy: never above 1 (with shadowing); the hemisphere integrals
+         * are statistics, held in the release build */
+        if (h->shadow && !tu_light()) {
             double R, T;
             fast_energy(&s, &FAST, h->ti * DEG, &R, &T);
             print_message("%-22s R %.4f T %.4f loss or absorbed %.4f\n", h->name, R, T, 1 - R - T);
