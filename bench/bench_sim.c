@@ -98,7 +98,7 @@ static void row(const char *name, const sim_scene *s, const sim_opts *o, int rep
 static void bench_scene(const char *title, const sim_scene *s)
 {
     sim_opts ref_o = {0};
-    ref_o.fast = (sim_fast_opts){48, 96, 91, 12, 50, 30, 1e-9};
+    ref_o.fast = (sim_fast_opts){48, 96, 91, 12, 50, 30, 1e-9, 0};
     sim_result ref;
     double tref = timed(s, &ref_o, 1, &ref);
     sim_fast_opts d = sim_fast_defaults(s);
