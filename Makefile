@@ -83,16 +83,23 @@ bench: deps
 	$(B)/bench_sim
 	$(B)/bench_fit
 
-# The main job until the daemon exists: the standard scene, CSV on stdout.
+# The main job until the daemon exists: the standard scene simulated, then
+# fitted back (the reconstruction a scan will trigger), the fit's summary
+# on stdout and its JSON, curves and BSDF files in build/run/.
 run: deps
 	@$(MAKE) --no-print-directory $(B)/gonio
-	$(B)/gonio sim --scene scenes/standard.ini
+	@mkdir -p $(B)/run
+	$(B)/gonio sim --scene scenes/standard.ini > $(B)/run/standard.csv
+	$(B)/gonio fit --data $(B)/run/standard.csv --scene scenes/standard.ini --json $(B)/run/fit.json \
+	    --curves $(B)/run/curves.csv --ssdd $(B)/run/face.ssdd --zemax $(B)/run/face
 
 deps:
 	@sh scripts/deps.sh
 
+UDEVDIR ?= /etc/udev/rules.d
 install: $(B)/gonio
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/goniolab
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/goniolab $(DESTDIR)$(UDEVDIR)
+	install -m 0644 udev/60-goniolab.rules $(DESTDIR)$(UDEVDIR)/60-goniolab.rules
 	install -m 0755 $(B)/gonio $(DESTDIR)$(PREFIX)/bin/gonio
 	install -m 0644 scenes/standard.ini $(DESTDIR)$(PREFIX)/share/goniolab/standard.ini
 
