@@ -1,0 +1,44 @@
+/* io.h - the safety lines: shutter, source enable, the door interlock and
+ * waiting for its edge.
+ *
+ * A closed shutter is the safe state. The rules every backend obeys live
+ * here: the shutter opens only while the interlock reads closed, and a line
+ * that cannot be read reports the interlock as open (with the error), so a
+ * lost line never looks safe. Backends (gpiod, mock) supply drv_io_hw. */
+#ifndef DRV_IO_H
+#define DRV_IO_H
+
+#include "drv.h"
+
+typedef struct {
+    int (*set_shutter)(void *hw, int open, char *err, size_t errlen);
+    int (*set_source)(void *hw, int on, char *err, size_t errlen);
+    int (*interlock)(void *hw, int *closed, char *err, size_t errlen); /* 1: door closed */
+    /* block until the interlock changes or timeout_s; *changed 0 on timeout */
+    int (*wait_edge)(void *hw, double timeout_s, int *changed, int *closed, char *err, size_t errlen);
+    void (*close)(void *hw);
+} drv_io_hw;
+
+typedef struct {
+    const drv_io_hw *ops;
+    void *hw;
+} drv_io;
+
+/* Open the shutter, only while the interlock reads closed. */
+int drv_io_shutter_open(drv_io *io, char *err, size_t errlen);
+
+/* Close the shutter (always attempted; the safe state). */
+int drv_io_shutter_close(drv_io *io, char *err, size_t errlen);
+
+int drv_io_source(drv_io *io, int on, char *err, size_t errlen);
+
+/* *closed = 1 when the door is closed. On a read error: -1, and *closed = 0. */
+int drv_io_interlock(drv_io *io, int *closed, char *err, size_t errlen);
+
+/* Wait for an interlock edge for at most timeout_s. 0 with *changed and the
+ * new state, or -1 (then *closed = 0). */
+int drv_io_wait_edge(drv_io *io, double timeout_s, int *changed, int *closed, char *err, size_t errlen);
+
+void drv_io_close(drv_io *io);
+
+#endif
