@@ -1,0 +1,49 @@
+/* detector.h - the photodetector: identify, wavelength, averaging, range
+ * (auto or fixed), zero (dark), one reading with its standard deviation and
+ * an over-range flag, close. Backends (USBTMC power meter, mock) supply
+ * drv_detector_hw; the checks every backend shares live here. */
+#ifndef DRV_DETECTOR_H
+#define DRV_DETECTOR_H
+
+#include "drv.h"
+
+typedef struct {
+    double value;   /* W */
+    double std;     /* W, of the averaged reading */
+    int over_range; /* above the range (or saturated in auto range) */
+} drv_reading;
+
+typedef struct {
+    int (*identify)(void *hw, char *idn, size_t idnlen, char *err, size_t errlen);
+    int (*set_wavelength)(void *hw, double nm, char *err, size_t errlen);
+    int (*set_averaging)(void *hw, int count, char *err, size_t errlen);
+    int (*set_range)(void *hw, double watts, char *err, size_t errlen); /* <= 0: auto */
+    int (*zero)(void *hw, char *err, size_t errlen);
+    int (*read)(void *hw, drv_reading *r, char *err, size_t errlen);
+    void (*close)(void *hw);
+} drv_detector_hw;
+
+typedef struct {
+    const drv_detector_hw *ops;
+    void *hw;
+} drv_detector;
+
+int drv_detector_identify(drv_detector *d, char *idn, size_t idnlen, char *err, size_t errlen);
+
+/* Wavelength in nm, within [200, 2500]. */
+int drv_detector_wavelength(drv_detector *d, double nm, char *err, size_t errlen);
+
+/* Averaging count within [1, 100000]. */
+int drv_detector_averaging(drv_detector *d, int count, char *err, size_t errlen);
+
+/* A fixed range in W (> 0), or 0 for auto range. */
+int drv_detector_range(drv_detector *d, double watts, char *err, size_t errlen);
+
+int drv_detector_zero(drv_detector *d, char *err, size_t errlen);
+
+/* One reading; a non-finite value from a backend is an error. */
+int drv_detector_read(drv_detector *d, drv_reading *r, char *err, size_t errlen);
+
+void drv_detector_close(drv_detector *d);
+
+#endif

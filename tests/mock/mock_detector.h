@@ -1,0 +1,38 @@
+/* mock_detector.h - the in-process mock power meter of a virtual sample.
+ *
+ * Its reading is the simulator's prediction for a plate with known
+ * parameters at the geometry it is aimed at, times the beam power, cos ts
+ * and the detector's solid angle, plus a dark offset (removed by zero) and
+ * seeded noise; ranges step by decades from 1 nW to 10 mW (auto or fixed),
+ * above the range the reading is flagged over-range and clipped. Faults:
+ * unplugged after some readings, or every reading timing out. */
+#ifndef MOCK_DETECTOR_H
+#define MOCK_DETECTOR_H
+
+#include "detector.h"
+#include "sim.h"
+
+typedef struct {
+    sim_scene sample;
+    sim_point aim;
+    double beam_w, dark_w, noise_rel, noise_floor_w;
+    double range_w; /* 0: auto */
+    int averaging;
+    double zero_w, wavelength;
+    unsigned long long rng;
+    int unplug_after, reads; /* fault: fails from then on (0: never) */
+    int timeout;             /* fault: every reading times out */
+} mock_detector;
+
+/* Settings: ndf (gauss:sigma=10), n, thickness, rough (back|front),
+ * detector_deg (0.5), beam_w (1e-3), dark_w (2e-9), noise_rel (0.005),
+ * noise_floor_w (1e-11), seed, fault = none|unplug|timeout, unplug_after (10). */
+int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errlen);
+
+/* Point the mock at a geometry (the stages would). */
+void mock_detector_aim(drv_detector *d, sim_point p);
+
+/* The noiseless power it should read at p (W, dark removed). */
+int mock_detector_expected(drv_detector *d, sim_point p, double *watts, char *err, size_t errlen);
+
+#endif
