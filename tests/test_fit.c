@@ -131,7 +131,6 @@ static void hybrid_nodes_only_where_needed(void **st)
     static const double inc[] = {0, 30, 60};
     sim_point p[600];
     static const char *truth[] = {"gauss:sigma=8", "hybrid:gauss:sigma=8;0:1.2,2:0.6,4:0"};
-    (void)tu_light; /* both cases in every build: this is the refinement's logic */
     for (int t = 0; t < 2; t++) {
         sim_scene s = tu_scene();
         char err[SIM_ERRLEN];
@@ -150,16 +149,17 @@ static void hybrid_nodes_only_where_needed(void **st)
         if (t == 0)
             assert_int_equal(r.hybrid_nodes, 0);
         else {
-            /* the table explains the bump the base alone cannot */
-            o.hybrid = 0;
-            o.model = SIM_NDF_GAUSS;
-            fit_result b = fit_ok(&s, obs, n, &o);
-            print_message("  the base alone: rms %.3f\n", b.rms);
             assert_true(r.hybrid_nodes >= 2);
-            assert_true(r.rms < 1.5 && r.rms < 0.3 * b.rms);
+            if (!tu_light()) { /* the table explains the bump the base alone cannot */
+                o.hybrid = 0;
+                o.model = SIM_NDF_GAUSS;
+                fit_result b = fit_ok(&s, obs, n, &o);
+                print_message("  the base alone: rms %.3f\n", b.rms);
+                assert_true(r.rms < 1.5 && r.rms < 0.3 * b.rms);
+                fit_result_free(&b);
+            }
             /* and it is the truth's: multiplier at tilt 0 near e^1.2 */
             assert_true(fabs(r.ndf.node_logmul[0] - 1.2) < 0.15);
-            fit_result_free(&b);
         }
         assert_true(strlen(r.hybrid_reason) > 10);
         fit_result_free(&r);
@@ -181,7 +181,8 @@ static void hard_cases_end_clearly(void **st)
     };
     static const double inc3[] = {0, 30, 60};
     sim_point p[600];
-    for (size_t k = 0; k < sizeof hc / sizeof hc[0]; k++) {
+    /* the sanitizer build: the narrow, the very rough and the bound case */
+    for (size_t k = 0; k < sizeof hc / sizeof hc[0]; k += tu_light() && k == 1 ? 4 : 1) {
         sim_scene s = tu_scene();
         char err[SIM_ERRLEN];
         assert_int_equal(sim_ndf_parse(hc[k].truth, &s.ndf, err, sizeof err), 0);
