@@ -46,4 +46,8 @@ int drv_detector_read(drv_detector *d, drv_reading *r, char *err, size_t errlen)
 
 void drv_detector_close(drv_detector *d);
 
+/* Open the USBTMC power meter described by kv: vendor (0x1313), serial
+ * (any), timeout_s (2), reads per reading (3). 0 or -1 with a message. */
+int drv_detector_usbtmc_open(const drv_kv *kv, drv_detector *d, char *err, size_t errlen);
+
 #endif

@@ -120,12 +120,31 @@ static void faults_are_errors(void **s)
     assert_int_equal(mock_detector_open(&kv, &d, err, sizeof err), -1);
 }
 
+/* The real driver without a device (here libusb sees none): a clean error
+ * naming what it looked for, and bad settings named. */
+static void usbtmc_without_a_device(void **s)
+{
+    (void)s;
+    drv_kv kv = {.section = "detector.pm"};
+    drv_kv_add(&kv, "timeout_s", "0.1");
+    drv_detector d;
+    char err[DRV_ERRLEN];
+    assert_int_equal(drv_detector_usbtmc_open(&kv, &d, err, sizeof err), -1);
+    print_message("no device: %s\n", err);
+    assert_true(strstr(err, "no USBTMC device with vendor 0x1313") || strstr(err, "usb:"));
+    drv_kv bad = {.section = "detector.pm"};
+    drv_kv_add(&bad, "vendor", "0x123456");
+    assert_int_equal(drv_detector_usbtmc_open(&bad, &d, err, sizeof err), -1);
+    assert_non_null(strstr(err, "vendor"));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(reads_the_virtual_sample),
         cmocka_unit_test(ranges_and_over_range),
         cmocka_unit_test(faults_are_errors),
+        cmocka_unit_test(usbtmc_without_a_device),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
