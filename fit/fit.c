@@ -419,6 +419,11 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
+    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO ||
+        (o->model != FIT_MODEL_AUTO && (o->model < SIM_NDF_GAUSS || o->model > SIM_NDF_GGX))) {
+        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family", SIM_HYBRID_MAX - 1);
+        return -1;
+    }
     if ((n_incid = distinct_incidences(obs, n, incid)) < 0) {
         snprintf(err, errlen, "at most %d incidences", FIT_CURVE_MAX);
         return -1;

@@ -309,6 +309,9 @@ static void bad_input_is_refused(void **st)
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     assert_non_null(strstr(err, "point 2"));
     obs[1].value = 1.0;
+    o.hybrid = SIM_HYBRID_MAX; /* one node too many for the table */
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    o.hybrid = 0;
     obs[2].p.theta_i = -0.1;
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     /* flat data: no lobe to start from: a failed result, not a crash */
