@@ -2,7 +2,7 @@
 CC      ?= cc
 PREFIX  ?= /usr/local
 DESTDIR ?=
-PKGS    := gsl inih jansson libmodbus libusb-1.0
+PKGS    := gsl inih jansson libmodbus libusb-1.0 libgpiod
 CFLAGS  ?= -O2 -g
 CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit -Idrivers $(shell pkg-config --cflags $(PKGS))
 LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread -lutil

@@ -41,4 +41,10 @@ int drv_io_wait_edge(drv_io *io, double timeout_s, int *changed, int *closed, ch
 
 void drv_io_close(drv_io *io);
 
+/* Open the GPIO lines described by kv (libgpiod v1): chip (gpiochip0, a
+ * name, path or number), shutter, source, interlock (line names or
+ * offsets; defaults "shutter", "source", "interlock"), <line>_active_low
+ * (0|1), debounce_ms (20). 0 or -1 with a message. */
+int drv_io_gpiod_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen);
+
 #endif

@@ -85,12 +85,31 @@ static void bad_scripts_refused(void **s)
     }
 }
 
+/* The real driver without a GPIO chip (this kernel has none): a clean
+ * error naming the chip; a bad setting named. */
+static void gpiod_without_a_chip(void **s)
+{
+    (void)s;
+    drv_kv kv = {.section = "io.gpio"};
+    drv_kv_add(&kv, "chip", "gpiochip7");
+    drv_io io;
+    char err[DRV_ERRLEN];
+    assert_int_equal(drv_io_gpiod_open(&kv, &io, err, sizeof err), -1);
+    print_message("no chip: %s\n", err);
+    assert_non_null(strstr(err, "gpiochip7"));
+    drv_kv bad = {.section = "io.gpio"};
+    drv_kv_add(&bad, "debounce_ms", "-3");
+    assert_int_equal(drv_io_gpiod_open(&bad, &io, err, sizeof err), -1);
+    assert_non_null(strstr(err, "debounce_ms"));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(shutter_follows_interlock),
         cmocka_unit_test(lost_line_reads_open),
         cmocka_unit_test(bad_scripts_refused),
+        cmocka_unit_test(gpiod_without_a_chip),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
