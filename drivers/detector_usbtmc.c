@@ -30,6 +30,7 @@ typedef struct {
     long vendor;
     char serial[64];
     int timeout_ms, n_reads;
+    int last_rc; /* libusb's code of the last failed transfer: tells an unplug */
     usbtmc tmc;
 } pm_dev;
 
@@ -38,6 +39,7 @@ static int t_out(void *ctx, const uint8_t *buf, size_t len, int timeout_ms, char
     pm_dev *d = ctx;
     int done = 0, rc = libusb_bulk_transfer(d->h, d->ep_out, (unsigned char *)buf, (int)len, &done, timeout_ms);
     if (rc || (size_t)done != len) {
+        d->last_rc = rc;
         snprintf(err, errlen, "usb bulk out: %s", rc ? libusb_strerror(rc) : "short write");
         return -1;
     }
@@ -49,6 +51,7 @@ static int t_in(void *ctx, uint8_t *buf, size_t cap, size_t *got, int timeout_ms
     pm_dev *d = ctx;
     int done = 0, rc = libusb_bulk_transfer(d->h, d->ep_in, buf, (int)cap, &done, timeout_ms);
     if (rc) {
+        d->last_rc = rc;
         snprintf(err, errlen, "usb bulk in: %s", libusb_strerror(rc));
         return -1;
     }
@@ -172,10 +175,11 @@ static int scpi(pm_dev *d, const char *cmd, char *out, size_t cap, char *err, si
     for (int attempt = 0; attempt < 2; attempt++) {
         if (!d->h && find_and_claim(d, err, errlen))
             return -1;
+        d->last_rc = 0;
         int rc = out ? usbtmc_query(&d->tmc, cmd, out, cap, err, errlen) : usbtmc_write(&d->tmc, cmd, err, errlen);
         if (rc == 0)
             return 0;
-        if (!strstr(err, libusb_strerror(LIBUSB_ERROR_NO_DEVICE)) && !strstr(err, libusb_strerror(LIBUSB_ERROR_IO)))
+        if (d->last_rc != LIBUSB_ERROR_NO_DEVICE && d->last_rc != LIBUSB_ERROR_IO)
             return -1;
         release(d); /* unplugged: find it again */
     }

@@ -102,11 +102,10 @@ static void act(mock_stage_peer *p, motion *m, modbus_mapping_t *map)
 }
 
 /* Answer requests on ctx (socket fd) until the client leaves or p->stop. */
-static void serve_ctx(mock_stage_peer *p, modbus_t *ctx, int fd, int max_adu, motion *m, modbus_mapping_t *map)
+static void serve_ctx(mock_stage_peer *p, modbus_t *ctx, int fd, motion *m, modbus_mapping_t *map)
 {
     uint8_t q[MODBUS_TCP_MAX_ADU_LENGTH > MODBUS_RTU_MAX_ADU_LENGTH ? MODBUS_TCP_MAX_ADU_LENGTH
                                                                     : MODBUS_RTU_MAX_ADU_LENGTH];
-    (void)max_adu;
     int served = 0;
     while (!p->stop) {
         struct pollfd pf = {fd, POLLIN, 0};
@@ -144,7 +143,7 @@ static void serve_client(mock_stage_peer *p, int fd, motion *m, modbus_mapping_t
         return;
     }
     modbus_set_socket(ctx, fd);
-    serve_ctx(p, ctx, fd, MODBUS_TCP_MAX_ADU_LENGTH, m, map);
+    serve_ctx(p, ctx, fd, m, map);
     modbus_close(ctx); /* closes fd */
     modbus_free(ctx);
 }
@@ -160,7 +159,7 @@ static void *serve_rtu(void *vp)
         m.last = now();
         modbus_set_slave(ctx, 1);
         modbus_set_socket(ctx, p->listen_fd);
-        serve_ctx(p, ctx, p->listen_fd, MODBUS_RTU_MAX_ADU_LENGTH, &m, map);
+        serve_ctx(p, ctx, p->listen_fd, &m, map);
     }
     if (ctx)
         modbus_free(ctx); /* the master fd is closed by stop */
