@@ -15,6 +15,11 @@ DRV_SRC := $(wildcard drivers/*.c)
 MOCK_SRC := $(filter-out %_server.c,$(wildcard tests/mock/*.c))
 CLI_SRC := $(wildcard cli/*.c)
 TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
+# emulated devices for the real USB and GPIO drivers (umockdev; the
+# test_emu_* programs run under umockdev-wrapper)
+EMU_SRC := $(wildcard tests/emu/*.c)
+EMU_CFLAGS := $(shell pkg-config --cflags umockdev-1.0 2>/dev/null) -D_DEFAULT_SOURCE
+EMU_LIBS := $(shell pkg-config --libs umockdev-1.0 2>/dev/null)
 
 # Two builds from one source list: build/ (release) and build/asan/.
 B  := build
@@ -63,6 +68,12 @@ $(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h
 $(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) tests/testutil.h
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
+EMU_TESTS := $(filter test_emu_%,$(TESTS))
+$(B)/tests/emu/%.o $(BA)/tests/emu/%.o: CFLAGS += $(EMU_CFLAGS)
+$(EMU_TESTS:%=$(B)/tests/%): $(B)/tests/%: tests/%.c $(EMU_SRC:%.c=$(B)/%.o) $(call TEST_DEPS,$(B))
+	$(CC) $(CFLAGS) $(EMU_CFLAGS) -o $@ $< $(EMU_SRC:%.c=$(B)/%.o) $(call TEST_DEPS,$(B)) $(LDLIBS) $(EMU_LIBS) $(TEST_LIBS)
+$(EMU_TESTS:%=$(BA)/tests/%): $(BA)/tests/%: tests/%.c $(EMU_SRC:%.c=$(BA)/%.o) $(call TEST_DEPS,$(BA))
+	$(CC) $(CFLAGS) $(EMU_CFLAGS) -O1 $(SAN) -o $@ $< $(EMU_SRC:%.c=$(BA)/%.o) $(call TEST_DEPS,$(BA)) $(LDLIBS) $(EMU_LIBS) $(TEST_LIBS)
 
 $(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)

@@ -86,6 +86,23 @@ static int g_interlock(void *hw, int *closed, char *err, size_t errlen)
     return 0;
 }
 
+/* The edges a bounce queued while we slept are settled by the level read
+ * after them: drop them, so the next wait starts clean. */
+static int drain_events(struct gpiod_line *l, char *err, size_t errlen)
+{
+    struct timespec zero = {0, 0};
+    struct gpiod_line_event ev;
+    int rc;
+    while ((rc = gpiod_line_event_wait(l, &zero)) == 1)
+        if (gpiod_line_event_read(l, &ev))
+            break;
+    if (rc < 0) {
+        snprintf(err, errlen, "gpio interlock: %s", strerror(errno));
+        return -1;
+    }
+    return 0;
+}
+
 static int g_wait_edge(void *hw, double timeout_s, int *changed, int *closed, char *err, size_t errlen)
 {
     gpio_io *g = hw;
@@ -113,6 +130,8 @@ static int g_wait_edge(void *hw, double timeout_s, int *changed, int *closed, ch
             return -1;
         }
         drv_sleep(g->debounce_s); /* a bouncing contact settles; the level then decides */
+        if (drain_events(g->interlock, err, errlen))
+            return -1;
         int now;
         if (g_interlock(g, &now, err, errlen))
             return -1;

@@ -11,7 +11,13 @@ for t in "$@"; do
         bin="$build/tests/$t"
         # the sanitizer build runs every test on lighter data (see README)
         if [ "$build" = build/asan ]; then light=1; else light=; fi
-        out=$(GONIO_TEST_LIGHT=$light "$bin" 2>&1)
+        # the emulated-device tests need umockdev's preload library, which
+        # loads before ASan's runtime (hence verify_asan_link_order=0)
+        case "$t" in
+        test_emu_*) wrap="umockdev-wrapper"; asan_extra=":verify_asan_link_order=0" ;;
+        *) wrap=""; asan_extra="" ;;
+        esac
+        out=$(GONIO_TEST_LIGHT=$light ASAN_OPTIONS="$ASAN_OPTIONS$asan_extra" $wrap "$bin" 2>&1)
         rc=$?
         n=$(printf '%s\n' "$out" | sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
         f=$(printf '%s\n' "$out" | sed -n 's/^\[  FAILED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
