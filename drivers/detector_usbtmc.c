@@ -274,6 +274,10 @@ int drv_detector_usbtmc_open(const drv_kv *kv, drv_detector *det, char *err, siz
     snprintf(d->serial, sizeof d->serial, "%s", drv_kv_str(kv, "serial", ""));
     d->timeout_ms = (int)(timeout * 1000);
     d->n_reads = (int)reads;
+    if (kv->check_only) {
+        free(d);
+        return 0;
+    }
     int rc = libusb_init(&d->usb);
     if (rc) {
         snprintf(err, errlen, "usb: %s", libusb_strerror(rc));

@@ -17,12 +17,31 @@ int drv_kv_add(drv_kv *kv, const char *key, const char *value)
     return 0;
 }
 
+/* The index of key (the last setting wins), marking it used; -1. */
+static int find(const drv_kv *kv, const char *key)
+{
+    for (int i = kv->n - 1; i >= 0; i--)
+        if (!strcmp(kv->key[i], key)) {
+            for (int j = 0; kv->used && j <= i; j++)
+                if (!strcmp(kv->key[j], key))
+                    kv->used[j] = 1; /* an overridden earlier setting is not "unknown" */
+            return i;
+        }
+    return -1;
+}
+
 const char *drv_kv_str(const drv_kv *kv, const char *key, const char *def)
 {
-    for (int i = kv->n - 1; i >= 0; i--) /* the last setting wins */
-        if (!strcmp(kv->key[i], key))
-            return kv->value[i];
-    return def;
+    int i = find(kv, key);
+    return i < 0 ? def : kv->value[i];
+}
+
+void drv_kv_error(const drv_kv *kv, const char *key, char *err, size_t errlen, const char *what)
+{
+    int i = find(kv, key);
+    const char *origin = i >= 0 ? kv->origin[i] : NULL;
+    snprintf(err, errlen, "%s%s%s: %s = '%s' %s", origin ? origin : "", origin ? ": " : "",
+             kv->section ? kv->section : "driver", key, i >= 0 ? kv->value[i] : "", what);
 }
 
 int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, double hi, double *out, char *err,
@@ -37,8 +56,9 @@ int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, doub
     errno = 0;
     double x = strtod(v, &end);
     if (end == v || *end || errno || !isfinite(x) || x < lo || x > hi) {
-        snprintf(err, errlen, "%s: %s = '%s' is not a number in [%g, %g]", kv->section ? kv->section : "driver",
-                 key, v, lo, hi);
+        char what[96];
+        snprintf(what, sizeof what, "is not a number in [%g, %g]", lo, hi);
+        drv_kv_error(kv, key, err, errlen, what);
         return -1;
     }
     *out = x;
@@ -56,8 +76,9 @@ int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, lo
     errno = 0;
     long x = strtol(v, &end, 0); /* 0x.. register addresses too */
     if (end == v || *end || errno || x < lo || x > hi) {
-        snprintf(err, errlen, "%s: %s = '%s' is not an integer in [%ld, %ld]", kv->section ? kv->section : "driver",
-                 key, v, lo, hi);
+        char what[96];
+        snprintf(what, sizeof what, "is not an integer in [%ld, %ld]", lo, hi);
+        drv_kv_error(kv, key, err, errlen, what);
         return -1;
     }
     *out = x;

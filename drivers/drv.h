@@ -12,12 +12,20 @@
 #define DRV_ERRLEN 256
 #define DRV_KV_MAX 48
 
-/* One config section: keys and values, borrowed from the caller. */
+/* One config section: keys and values, borrowed from the caller. The
+ * optional parts serve a config checker: origin[i] ("file.ini:12") prefixes
+ * a message about key i; used[i] is set when key i is looked up, so keys
+ * no driver reads can be reported; with check_only set, a driver's open
+ * parses and checks its settings and returns 0 before any I/O (nothing is
+ * opened, *out is untouched). */
 typedef struct {
     const char *section; /* for messages, e.g. "stage.theta" */
     int n;
     const char *key[DRV_KV_MAX];
     const char *value[DRV_KV_MAX];
+    const char *origin[DRV_KV_MAX];
+    unsigned char *used; /* NULL, or DRV_KV_MAX flags */
+    int check_only;
 } drv_kv;
 
 /* Add key=value (borrowed). 0, or -1 when the section is full. */
@@ -31,6 +39,10 @@ const char *drv_kv_str(const drv_kv *kv, const char *key, const char *def);
 int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, double hi, double *out, char *err,
                   size_t errlen);
 int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, long *out, char *err, size_t errlen);
+
+/* "origin: section: key = 'value' what" into err: the message about a bad
+ * setting, with its file and line when the kv knows them. */
+void drv_kv_error(const drv_kv *kv, const char *key, char *err, size_t errlen, const char *what);
 
 /* Monotonic seconds, and a sleep that is not cut short by signals. */
 double drv_now(void);

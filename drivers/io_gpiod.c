@@ -40,7 +40,7 @@ static int line_of(const drv_kv *kv, struct gpiod_chip *chip, const char *key, c
     const char *spec = drv_kv_str(kv, key, def);
     *out = find_line(chip, spec);
     if (!*out) {
-        snprintf(err, errlen, "%s: %s = '%s': no such line on the chip", kv->section ? kv->section : "io", key, spec);
+        drv_kv_error(kv, key, err, errlen, "is no line on the chip");
         return -1;
     }
     *active_low = (int)al;
@@ -166,6 +166,19 @@ int drv_io_gpiod_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
     if (drv_kv_double(kv, "debounce_ms", 20, 0, 5000, &debounce_ms, err, errlen))
         goto fail;
     g->debounce_s = debounce_ms / 1000.0;
+    if (kv->check_only) { /* the lines' names need the chip: only the keys are looked at */
+        long al;
+        static const char *const lines[] = {"shutter", "source", "interlock"};
+        for (int i = 0; i < 3; i++) {
+            char alkey[64];
+            snprintf(alkey, sizeof alkey, "%s_active_low", lines[i]);
+            drv_kv_str(kv, lines[i], NULL);
+            if (drv_kv_int(kv, alkey, 0, 0, 1, &al, err, errlen))
+                goto fail;
+        }
+        free(g);
+        return 0;
+    }
     g->chip = gpiod_chip_open_lookup(chip);
     if (!g->chip) {
         snprintf(err, errlen, "%s: chip = '%s': %s", kv->section ? kv->section : "io", chip, strerror(errno));

@@ -19,8 +19,9 @@ int drv_stage_params_from(const drv_kv *kv, drv_stage_params *p, char *err, size
         drv_kv_double(kv, "poll_s", 0.01, 1e-4, 1, &p->poll_s, err, errlen))
         return -1;
     if (p->min_deg >= p->max_deg) {
-        snprintf(err, errlen, "%s: min_deg %g must be below max_deg %g", kv->section ? kv->section : "stage",
-                 p->min_deg, p->max_deg);
+        char what[64];
+        snprintf(what, sizeof what, "must be above min_deg (%g)", p->min_deg);
+        drv_kv_error(kv, "max_deg", err, errlen, what);
         return -1;
     }
     return 0;

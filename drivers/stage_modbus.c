@@ -194,12 +194,12 @@ static modbus_t *new_context(const drv_kv *kv, int *tcp, char *err, size_t errle
         return modbus_new_tcp(drv_kv_str(kv, "host", "127.0.0.1"), (int)port);
     }
     if (strcmp(transport, "rtu")) {
-        snprintf(err, errlen, "%s: transport = '%s' (tcp or rtu)", kv->section ? kv->section : "stage", transport);
+        drv_kv_error(kv, "transport", err, errlen, "(tcp or rtu)");
         return NULL;
     }
     const char *parity = drv_kv_str(kv, "parity", "E");
     if (strlen(parity) != 1 || !strchr("NEO", parity[0])) {
-        snprintf(err, errlen, "%s: parity = '%s' (N, E or O)", kv->section ? kv->section : "stage", parity);
+        drv_kv_error(kv, "parity", err, errlen, "(N, E or O)");
         return NULL;
     }
     if (drv_kv_int(kv, "baud", 9600, 300, 4000000, &baud, err, errlen) ||
@@ -233,6 +233,11 @@ int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t err
         if (!err[0])
             snprintf(err, errlen, "modbus: %s", modbus_strerror(errno));
         goto fail;
+    }
+    if (kv->check_only) { /* settings checked; no connection */
+        modbus_free(m->ctx);
+        free(m);
+        return 0;
     }
     modbus_set_slave(m->ctx, (int)unit);
     modbus_set_response_timeout(m->ctx, (uint32_t)timeout, (uint32_t)((timeout - (uint32_t)timeout) * 1e6));

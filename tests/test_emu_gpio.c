@@ -150,7 +150,7 @@ static void busy_line_and_missing_names_are_named(void **state)
     drv_kv kv = {.section = "io.gpio"};
     drv_kv_add(&kv, "interlock", "door");
     assert_int_equal(drv_io_gpiod_open(&kv, &io, err, sizeof err), -1);
-    assert_non_null(strstr(err, "interlock = 'door': no such line"));
+    assert_non_null(strstr(err, "interlock = 'door' is no line on the chip"));
     emu_gpio_hold(e, SHUTTER);
     assert_int_equal(open_io(&io, "0", err, sizeof err), -1);
     print_message("held line: %s\n", err);

@@ -144,7 +144,7 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
         drv_kv_int(kv, "unplug_after", 10, 1, 1000000, &unplug, err, errlen))
         goto fail;
     if (strcmp(rough, "back") && strcmp(rough, "front")) {
-        snprintf(err, errlen, "%s: rough = '%s' (back or front)", kv->section ? kv->section : "detector", rough);
+        drv_kv_error(kv, "rough", err, errlen, "(back or front)");
         goto fail;
     }
     m->sample.rough = !strcmp(rough, "front") ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
@@ -154,8 +154,12 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
     else if (!strcmp(f, "timeout"))
         m->timeout = 1;
     else if (strcmp(f, "none")) {
-        snprintf(err, errlen, "%s: fault = '%s' (none, unplug, timeout)", kv->section ? kv->section : "detector", f);
+        drv_kv_error(kv, "fault", err, errlen, "(none, unplug, timeout)");
         goto fail;
+    }
+    if (kv->check_only) {
+        free(m);
+        return 0;
     }
     m->rng = (unsigned long long)seed * 0x9E3779B97F4A7C15ull | 1;
     m->averaging = 1;

@@ -99,8 +99,7 @@ static int parse_script(const char *s, mock_io *m, const drv_kv *kv, char *err, 
         }
         if (st < 0 || (*end && *end != ',') || m->n_events == MOCK_IO_EVENTS ||
             (m->n_events && t < m->at[m->n_events - 1])) {
-            snprintf(err, errlen, "%s: script: '%s' is not TIME:open|closed,... in time order",
-                     kv->section ? kv->section : "io", s);
+            drv_kv_error(kv, "script", err, errlen, "is not TIME:open|closed,... in time order");
             return -1;
         }
         m->at[m->n_events] = t;
@@ -120,7 +119,7 @@ int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
     const char *start = drv_kv_str(kv, "interlock", "closed");
     m->closed0 = !strcmp(start, "closed");
     if (!m->closed0 && strcmp(start, "open")) {
-        snprintf(err, errlen, "%s: interlock = '%s' (closed or open)", kv->section ? kv->section : "io", start);
+        drv_kv_error(kv, "interlock", err, errlen, "(closed or open)");
         free(m);
         return -1;
     }
@@ -129,6 +128,10 @@ int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
         parse_script(drv_kv_str(kv, "script", ""), m, kv, err, errlen)) {
         free(m);
         return -1;
+    }
+    if (kv->check_only) {
+        free(m);
+        return 0;
     }
     m->t0 = drv_now();
     io->ops = &mock_io_ops;

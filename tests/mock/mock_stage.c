@@ -149,10 +149,13 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
     else if (!strcmp(f, "timeout"))
         m->fail_after = (int)fail_after;
     else if (strcmp(f, "none")) {
-        snprintf(err, errlen, "%s: fault = '%s' (none, stuck, drift, alarm, timeout)", kv->section ? kv->section : "stage",
-                 f);
+        drv_kv_error(kv, "fault", err, errlen, "(none, stuck, drift, alarm, timeout)");
         free(m);
         return -1;
+    }
+    if (kv->check_only) {
+        free(m);
+        return 0;
     }
     drv_stage_init(st, &mock_ops, m, &p);
     return 0;
