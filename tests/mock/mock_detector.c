@@ -45,6 +45,30 @@ static double expected(mock_detector *m, sim_point p, char *err, size_t errlen, 
     return w;
 }
 
+/* The power reaching the detector where the mock lab's stages put it. */
+static double followed(mock_detector *m, char *err, size_t errlen, int *rc)
+{
+    double ti, a;
+    int beam;
+    *rc = m->geometry(m->geometry_ctx, &ti, &a, &beam, err, errlen);
+    if (*rc || !beam)
+        return 0.0;
+    if (fabs(ti - m->clear_deg) < 0.05) /* the reference: the beam itself */
+        return fabs(a) <= m->sample.detector / DEG ? m->beam_w : 0.0;
+    sim_point p = {SIM_SIDE_T, fabs(ti) * DEG, (ti - a) * DEG, 0};
+    if (fabs(ti - a) >= 90) {
+        double ts = a - ti + 180;
+        while (ts > 180)
+            ts -= 360;
+        while (ts <= -180)
+            ts += 360;
+        p = (sim_point){SIM_SIDE_R, fabs(ti) * DEG, ts * DEG, 0};
+    }
+    if (fabs(p.theta_s) >= 89.9 * DEG || p.theta_i >= 89.9 * DEG)
+        return 0.0; /* grazing: nothing reaches the detector */
+    return expected(m, p, err, errlen, rc);
+}
+
 static int md_identify(void *hw, char *idn, size_t len, char *err, size_t errlen)
 {
     mock_detector *m = hw;
@@ -101,7 +125,7 @@ static int md_read(void *hw, drv_reading *r, char *err, size_t errlen)
     }
     m->reads++;
     int rc;
-    double p = expected(m, m->aim, err, errlen, &rc);
+    double p = m->geometry ? followed(m, err, errlen, &rc) : expected(m, m->aim, err, errlen, &rc);
     if (rc)
         return -1;
     double sd = (m->noise_rel * p + m->noise_floor_w) / sqrt((double)(m->averaging > 0 ? m->averaging : 1));
@@ -129,13 +153,15 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
         return -1;
     }
     sim_scene_default(&m->sample);
-    double det, seed;
+    double det, div, seed;
     long unplug;
     const char *rough = drv_kv_str(kv, "rough", "back"), *f = drv_kv_str(kv, "fault", "none");
     if (sim_ndf_parse(drv_kv_str(kv, "ndf", "gauss:sigma=10"), &m->sample.ndf, err, errlen) ||
         drv_kv_double(kv, "n", 1.5, 1.0001, 4, &m->sample.n, err, errlen) ||
         drv_kv_double(kv, "thickness", 2, 0.001, 1000, &m->sample.thickness, err, errlen) ||
         drv_kv_double(kv, "detector_deg", 0.5, 0.01, 10, &det, err, errlen) ||
+        drv_kv_double(kv, "divergence_deg", 0, 0, 10, &div, err, errlen) ||
+        drv_kv_double(kv, "absorption", 0, 0, 100, &m->sample.absorption, err, errlen) ||
         drv_kv_double(kv, "beam_w", 1e-3, 1e-12, 1, &m->beam_w, err, errlen) ||
         drv_kv_double(kv, "dark_w", 2e-9, 0, 1e-3, &m->dark_w, err, errlen) ||
         drv_kv_double(kv, "noise_rel", 0.005, 0, 1, &m->noise_rel, err, errlen) ||
@@ -149,6 +175,7 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
     }
     m->sample.rough = !strcmp(rough, "front") ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
     m->sample.detector = det * DEG;
+    m->sample.divergence = div * DEG;
     if (!strcmp(f, "unplug"))
         m->unplug_after = (int)unplug;
     else if (!strcmp(f, "timeout"))
@@ -170,6 +197,16 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
 fail:
     free(m);
     return -1;
+}
+
+void mock_detector_follow(drv_detector *d,
+                          int (*fn)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen),
+                          void *ctx, double clear_deg)
+{
+    mock_detector *m = d->hw;
+    m->geometry = fn;
+    m->geometry_ctx = ctx;
+    m->clear_deg = clear_deg;
 }
 
 void mock_detector_aim(drv_detector *d, sim_point p)

@@ -22,15 +22,30 @@ typedef struct {
     unsigned long long rng;
     int unplug_after, reads; /* fault: fails from then on (0: never) */
     int timeout;             /* fault: every reading times out */
+    /* where the light goes, when a mock lab couples us to its stages */
+    int (*geometry)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen);
+    void *geometry_ctx;
+    double clear_deg;        /* sample stage angle at which the mount clears the beam */
 } mock_detector;
 
-/* Settings: ndf (gauss:sigma=10), n, thickness, rough (back|front),
- * detector_deg (0.5), beam_w (1e-3), dark_w (2e-9), noise_rel (0.005),
+/* Settings: ndf (gauss:sigma=10), n, thickness, absorption (0), rough
+ * (back|front), detector_deg (0.5), divergence_deg (0), beam_w (1e-3), dark_w (2e-9), noise_rel (0.005),
  * noise_floor_w (1e-11), seed, fault = none|unplug|timeout, unplug_after (10). */
 int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errlen);
 
 /* Point the mock at a geometry (the stages would). */
 void mock_detector_aim(drv_detector *d, sim_point p);
+
+/* Follow a mock lab instead of being aimed: before each reading, fn tells
+ * the sample stage angle ti, the detector arm angle a (DESIGN.md section 3)
+ * and whether the beam is on (shutter open, source on). With the beam off
+ * the meter reads its dark offset; with the sample stage at clear_deg (the
+ * sample out of the beam) it reads the whole beam when a is within the
+ * detector's radius of 0; otherwise the plate at (ti, a): T when
+ * |ti - a| < 90, else R. */
+void mock_detector_follow(drv_detector *d,
+                          int (*fn)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen),
+                          void *ctx, double clear_deg);
 
 /* The noiseless power it should read at p (W, dark removed). */
 int mock_detector_expected(drv_detector *d, sim_point p, double *watts, char *err, size_t errlen);

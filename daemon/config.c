@@ -1,0 +1,371 @@
+/* config.c - goniod's INI configuration (see config.h).
+ *
+ * inih calls us once per key; a counting reader tells which line that key
+ * came from, so every message, including a driver's own about its
+ * settings, can name file:line. The fixed sections are one table; the
+ * instrument sections are handed to their drivers' check-only open. */
+#include "config.h"
+
+#include <errno.h>
+#include <ini.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "detector.h"
+#include "io.h"
+#include "mock/mock_detector.h"
+#include "mock/mock_io.h"
+#include "mock/mock_stage.h"
+#include "stage.h"
+
+enum { T_STR, T_DOUBLE, T_INT, T_BOOL, T_LIST };
+
+typedef struct {
+    const char *section, *key;
+    int type;
+    size_t off, size; /* T_STR: buffer size */
+    double lo, hi;
+} key_spec;
+
+#define S(sec, k, field) {sec, k, T_STR, offsetof(gd_config, field), sizeof(((gd_config *)0)->field), 0, 0}
+#define D(sec, k, field, lo, hi) {sec, k, T_DOUBLE, offsetof(gd_config, field), 0, lo, hi}
+#define I(sec, k, field, lo, hi) {sec, k, T_INT, offsetof(gd_config, field), 0, lo, hi}
+
+static const key_spec keys[] = {
+    S("daemon", "database", database),
+    I("daemon", "log_level", log_level, 0, 3),
+    S("daemon", "fit_model", fit_model),
+    S("daemon", "fit_hybrid", fit_hybrid),
+    S("http", "address", http_address),
+    I("http", "port", http_port, 0, 65535),
+    S("http", "token_file", token_file),
+    {"http", "read_requires_token", T_BOOL, offsetof(gd_config, read_requires_token), 0, 0, 1},
+    D("geometry", "detector_radius_mm", detector_radius_mm, 0.01, 100),
+    D("geometry", "detector_distance_mm", detector_distance_mm, 1, 10000),
+    D("geometry", "divergence_deg", divergence_deg, 0, 10),
+    D("geometry", "blind_zone_deg", blind_zone_deg, 0, 60),
+    D("geometry", "reference_sample_deg", reference_sample_deg, -180, 180),
+    {"scan", "incidence", T_LIST, offsetof(gd_config, scan.incidence), 0, 0, 89},
+    D("scan", "from_deg", scan.from_deg, -89.9, 89.9),
+    D("scan", "to_deg", scan.to_deg, -89.9, 89.9),
+    D("scan", "near_step_deg", scan.near_step_deg, 0.01, 30),
+    D("scan", "far_step_deg", scan.far_step_deg, 0.01, 30),
+    D("scan", "near_width_deg", scan.near_width_deg, 0, 90),
+    I("scan", "averaging", scan.averaging, 1, 100000),
+    I("scan", "reference_averaging", scan.reference_averaging, 1, 100000),
+    D("scan", "wavelength_nm", scan.wavelength_nm, 200, 2500),
+};
+
+static const char *const part_names[] = {"stage.sample", "stage.detector", "detector", "io"};
+
+typedef struct {
+    gd_config *c;
+    int line;
+    char *err;
+    size_t errlen;
+    int failed;
+} load_ctx;
+
+static void defaults(gd_config *c)
+{
+    memset(c, 0, sizeof *c);
+    snprintf(c->database, sizeof c->database, "goniolab.db");
+    c->log_level = 2;
+    snprintf(c->fit_model, sizeof c->fit_model, "auto");
+    snprintf(c->fit_hybrid, sizeof c->fit_hybrid, "auto");
+    snprintf(c->http_address, sizeof c->http_address, "127.0.0.1");
+    c->http_port = 8750;
+    snprintf(c->token_file, sizeof c->token_file, "token");
+    c->detector_radius_mm = 2.5;
+    c->detector_distance_mm = 286.5; /* 0.5 deg angular radius */
+    c->divergence_deg = 0.1;
+    c->blind_zone_deg = 8;
+    c->reference_sample_deg = 90;
+    static const double inc[] = {0, 15, 30, 45, 60, 75};
+    memcpy(c->scan.incidence, inc, sizeof inc);
+    c->scan.n_incidence = 6;
+    c->scan.from_deg = -85;
+    c->scan.to_deg = 85;
+    c->scan.near_step_deg = 1;
+    c->scan.far_step_deg = 5;
+    c->scan.near_width_deg = 15;
+    c->scan.averaging = 10;
+    c->scan.reference_averaging = 1000;
+    c->scan.wavelength_nm = 632.8;
+    gd_part *parts[] = {&c->stage_sample, &c->stage_detector, &c->detector, &c->io};
+    for (int i = 0; i < 4; i++) {
+        parts[i]->name = part_names[i];
+        parts[i]->kv.section = part_names[i];
+    }
+}
+
+static gd_part *part_of(gd_config *c, const char *section)
+{
+    gd_part *parts[] = {&c->stage_sample, &c->stage_detector, &c->detector, &c->io};
+    for (int i = 0; i < 4; i++)
+        if (!strcmp(section, part_names[i]))
+            return parts[i];
+    return NULL;
+}
+
+static const char *keep(gd_config *c, const char *s)
+{
+    char **p = realloc(c->pool, (size_t)(c->n_pool + 1) * sizeof *p);
+    if (!p)
+        return NULL;
+    c->pool = p;
+    if (!(p[c->n_pool] = strdup(s)))
+        return NULL;
+    return p[c->n_pool++];
+}
+
+static int fail(load_ctx *x, const char *fmt, const char *a, const char *b)
+{
+    if (!x->failed)
+        snprintf(x->err, x->errlen, "%s:%d: %s%s%s", x->c->path, x->line, a, fmt, b);
+    x->failed = 1;
+    return 0;
+}
+
+static int parse_list(const char *v, double *out, int max, int *n, double lo, double hi)
+{
+    *n = 0;
+    for (const char *s = v; *s;) {
+        char *end;
+        errno = 0;
+        double x = strtod(s, &end);
+        if (end == s || errno || !isfinite(x) || x < lo || x > hi || *n == max)
+            return -1;
+        out[(*n)++] = x;
+        while (*end == ' ')
+            end++;
+        if (*end && *end != ',')
+            return -1;
+        s = *end ? end + 1 : end;
+    }
+    return *n ? 0 : -1;
+}
+
+static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
+{
+    char *base = (char *)x->c + k->off, *end;
+    char what[96];
+    errno = 0;
+    if (k->type == T_STR) {
+        if (!*v || strlen(v) >= k->size)
+            return fail(x, " needs a value (at most a few hundred characters)", k->key, "");
+        memcpy(base, v, strlen(v) + 1);
+        return 1;
+    }
+    if (k->type == T_LIST) {
+        snprintf(what, sizeof what, " = '%s' is not a list of up to 16 angles in [%g, %g]", v, k->lo, k->hi);
+        return parse_list(v, (double *)base, 16, &x->c->scan.n_incidence, k->lo, k->hi) ? fail(x, what, k->key, "")
+                                                                                            : 1;
+    }
+    if (k->type == T_BOOL) {
+        if (strcmp(v, "0") && strcmp(v, "1") && strcmp(v, "yes") && strcmp(v, "no"))
+            return fail(x, " = '", k->key, "' is not 0, 1, yes or no");
+        *(int *)base = !strcmp(v, "1") || !strcmp(v, "yes");
+        return 1;
+    }
+    double d = strtod(v, &end);
+    if (end == v || *end || errno || !isfinite(d) || d < k->lo || d > k->hi ||
+        (k->type == T_INT && d != floor(d))) {
+        snprintf(what, sizeof what, " = '%s' is not %s in [%g, %g]", v, k->type == T_INT ? "an integer" : "a number",
+                 k->lo, k->hi);
+        return fail(x, what, k->key, "");
+    }
+    if (k->type == T_INT)
+        *(int *)base = (int)d;
+    else
+        *(double *)base = d;
+    return 1;
+}
+
+static int on_key(void *user, const char *section, const char *key, const char *value)
+{
+    load_ctx *x = user;
+    gd_config *c = x->c;
+    gd_part *p = part_of(c, section);
+    if (p) {
+        if (!strcmp(key, "driver")) {
+            if (!*value || strlen(value) >= sizeof p->driver)
+                return fail(x, "driver needs a value", "", "");
+            snprintf(p->driver, sizeof p->driver, "%s", value);
+            snprintf(p->origin, sizeof p->origin, "%s:%d", c->path, x->line);
+            return 1;
+        }
+        char origin[GD_PATH + 16];
+        snprintf(origin, sizeof origin, "%s:%d", c->path, x->line);
+        const char *k = keep(c, key), *v = keep(c, value), *o = keep(c, origin);
+        if (!k || !v || !o)
+            return fail(x, "out of memory", "", "");
+        if (drv_kv_add(&p->kv, k, v))
+            return fail(x, "too many keys in [", section, "]");
+        p->kv.origin[p->kv.n - 1] = o;
+        return 1;
+    }
+    int known_section = 0;
+    for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) {
+        if (strcmp(keys[i].section, section))
+            continue;
+        known_section = 1;
+        if (!strcmp(keys[i].key, key))
+            return set_fixed(x, &keys[i], value);
+    }
+    if (!known_section)
+        return fail(x, "unknown section [", section, "]");
+    char msg[160];
+    snprintf(msg, sizeof msg, "unknown key '%s' in [%s]", key, section);
+    return fail(x, msg, "", "");
+}
+
+/* A reader that counts lines for on_key's messages. */
+typedef struct {
+    FILE *f;
+    const char *text;
+    load_ctx *x;
+} line_reader;
+
+static char *read_line(char *str, int num, void *stream)
+{
+    line_reader *r = stream;
+    char *got;
+    if (r->f)
+        got = fgets(str, num, r->f);
+    else if (!*r->text)
+        got = NULL;
+    else {
+        const char *nl = strchr(r->text, '\n');
+        size_t n = nl ? (size_t)(nl - r->text) + 1 : strlen(r->text);
+        if (n > (size_t)num - 1)
+            n = (size_t)num - 1;
+        memcpy(str, r->text, n);
+        str[n] = '\0';
+        r->text += n;
+        got = str;
+    }
+    if (got)
+        r->x->line++;
+    return got;
+}
+
+/* The driver of a part, checked in check-only mode, then its unread keys. */
+static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
+{
+    static const struct {
+        const char *part, *driver;
+    } drivers[] = {
+        {"stage", "mock"}, {"stage", "modbus"}, {"detector", "mock"},
+        {"detector", "usbtmc"}, {"io", "mock"}, {"io", "gpiod"},
+    };
+    const char *kind = !strncmp(p->name, "stage", 5) ? "stage" : p->name;
+    if (!p->driver[0]) {
+        snprintf(err, errlen, "%s: [%s] needs driver = (%s)", path, p->name,
+                 !strcmp(kind, "stage") ? "mock or modbus" : !strcmp(kind, "detector") ? "mock or usbtmc" : "mock or gpiod");
+        return -1;
+    }
+    int found = -1;
+    for (size_t i = 0; i < sizeof drivers / sizeof drivers[0]; i++)
+        if (!strcmp(drivers[i].part, kind) && !strcmp(drivers[i].driver, p->driver))
+            found = (int)i;
+    if (found < 0) {
+        snprintf(err, errlen, "%s: [%s] driver = '%s' is not a %s driver", p->origin, p->name, p->driver, kind);
+        return -1;
+    }
+    unsigned char used[DRV_KV_MAX] = {0};
+    drv_kv kv = p->kv;
+    kv.used = used;
+    kv.check_only = 1;
+    int rc;
+    drv_stage st;
+    drv_detector det;
+    drv_io io;
+    const char *d = p->driver;
+    if (!strcmp(kind, "stage"))
+        rc = !strcmp(d, "mock") ? mock_stage_open(&kv, &st, err, errlen) : drv_stage_modbus_open(&kv, &st, err, errlen);
+    else if (!strcmp(kind, "detector"))
+        rc = !strcmp(d, "mock") ? mock_detector_open(&kv, &det, err, errlen)
+                                : drv_detector_usbtmc_open(&kv, &det, err, errlen);
+    else
+        rc = !strcmp(d, "mock") ? mock_io_open(&kv, &io, err, errlen) : drv_io_gpiod_open(&kv, &io, err, errlen);
+    if (rc) {
+        if (!strchr(err, ':') || strncmp(err, path, strlen(path))) {
+            char inner[GD_ERRLEN];
+            snprintf(inner, sizeof inner, "%s", err);
+            snprintf(err, errlen, "%s: %s", path, inner);
+        }
+        return -1;
+    }
+    for (int i = 0; i < kv.n; i++)
+        if (!used[i]) {
+            snprintf(err, errlen, "%s: unknown key '%s' in [%s] (driver %s)", kv.origin[i], kv.key[i], p->name, d);
+            return -1;
+        }
+    return 0;
+}
+
+static int check_whole(gd_config *c, char *err, size_t errlen)
+{
+    if (c->scan.from_deg >= c->scan.to_deg) {
+        snprintf(err, errlen, "%s: [scan] from_deg %g must be below to_deg %g", c->path, c->scan.from_deg,
+                 c->scan.to_deg);
+        return -1;
+    }
+    static const char *const models[] = {"auto", "gauss", "cauchy", "beckmann", "ggx", "off"};
+    static const char *const hybrids[] = {"auto", "off", "2", "4", "8"};
+    int ok = 0;
+    for (int i = 0; i < 6; i++)
+        ok |= !strcmp(c->fit_model, models[i]);
+    if (!ok) {
+        snprintf(err, errlen, "%s: [daemon] fit_model = '%s' (auto, gauss, cauchy, beckmann, ggx or off)", c->path,
+                 c->fit_model);
+        return -1;
+    }
+    ok = 0;
+    for (int i = 0; i < 5; i++)
+        ok |= !strcmp(c->fit_hybrid, hybrids[i]);
+    if (!ok) {
+        snprintf(err, errlen, "%s: [daemon] fit_hybrid = '%s' (auto, off, 2, 4 or 8)", c->path, c->fit_hybrid);
+        return -1;
+    }
+    gd_part *parts[] = {&c->stage_sample, &c->stage_detector, &c->detector, &c->io};
+    for (int i = 0; i < 4; i++)
+        if (check_part(parts[i], err, errlen, c->path))
+            return -1;
+    return 0;
+}
+
+int gd_config_load(gd_config *c, const char *path, const char *text, char *err, size_t errlen)
+{
+    defaults(c);
+    snprintf(c->path, sizeof c->path, "%s", path);
+    load_ctx x = {c, 0, err, errlen, 0};
+    line_reader r = {NULL, text, &x};
+    if (!text && !(r.f = fopen(path, "r"))) {
+        snprintf(err, errlen, "%s: %s", path, strerror(errno));
+        return -1;
+    }
+    int rc = ini_parse_stream(read_line, &r, on_key, &x);
+    if (r.f)
+        fclose(r.f);
+    if (rc > 0 && !x.failed)
+        snprintf(err, errlen, "%s:%d: not a key = value line or [section]", path, rc);
+    if (rc || x.failed || check_whole(c, err, errlen)) {
+        gd_config_free(c);
+        return -1;
+    }
+    return 0;
+}
+
+void gd_config_free(gd_config *c)
+{
+    for (int i = 0; i < c->n_pool; i++)
+        free(c->pool[i]);
+    free(c->pool);
+    c->pool = NULL;
+    c->n_pool = 0;
+}

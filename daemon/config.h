@@ -1,0 +1,71 @@
+/* config.h - goniod's configuration: one INI file (inih) with the daemon,
+ * HTTP, geometry and scan-default sections and one section per instrument
+ * part naming its driver (mock or real) and the driver's own settings.
+ *
+ * Loading checks everything before any hardware is touched: unknown
+ * sections and keys, missing values and numbers out of range are reported
+ * as "file:line: message"; the drivers' settings are checked by opening
+ * each driver in check-only mode, and keys no driver reads are unknown. */
+#ifndef GD_CONFIG_H
+#define GD_CONFIG_H
+
+#include "drv.h"
+
+#define GD_PATH 512
+#define GD_ERRLEN 512
+
+/* One instrument part: [stage.sample], [stage.detector], [detector], [io]. */
+typedef struct {
+    const char *name;    /* the section name */
+    char driver[16];     /* mock, modbus, usbtmc, gpiod */
+    char origin[GD_PATH + 16]; /* where driver = was set */
+    drv_kv kv;           /* every other key, with its file:line */
+} gd_part;
+
+typedef struct {
+    /* scan defaults a request may override */
+    double incidence[16];
+    int n_incidence;
+    double from_deg, to_deg;      /* detector range on each side (signed ts) */
+    double near_step_deg, far_step_deg, near_width_deg; /* fine near the specular directions */
+    int averaging;
+    int reference_averaging;      /* for dark and reference: every point is divided by them */
+    double wavelength_nm;
+} gd_scan_defaults;
+
+typedef struct {
+    char path[GD_PATH];           /* the file, or "(built-in mock lab)" */
+    /* [daemon] */
+    char database[GD_PATH];
+    int log_level;                /* 0 error, 1 warning, 2 info, 3 debug */
+    char fit_model[16];           /* auto, gauss, cauchy, beckmann, ggx, or off */
+    char fit_hybrid[8];           /* auto, off, 2, 4, 8 */
+    /* [http] */
+    char http_address[64];
+    int http_port;
+    char token_file[GD_PATH];
+    int read_requires_token;
+    /* [geometry] */
+    double detector_radius_mm, detector_distance_mm, divergence_deg;
+    double blind_zone_deg;        /* half-width of the blind zone around |a| = 180 */
+    double reference_sample_deg;  /* sample stage angle that clears the beam for the reference */
+    /* [scan] */
+    gd_scan_defaults scan;
+    /* the instrument */
+    gd_part stage_sample, stage_detector, detector, io;
+    /* storage of the strings the kv borrow */
+    char **pool;
+    int n_pool;
+} gd_config;
+
+/* Load and check path (text == NULL) or the given text (named path in
+ * messages). 0, or -1 with "file:line: message" in err. On success free
+ * with gd_config_free; on failure nothing is left to free. */
+int gd_config_load(gd_config *c, const char *path, const char *text, char *err, size_t errlen);
+
+void gd_config_free(gd_config *c);
+
+/* The built-in mock lab (daemon/mocklab.ini, compiled in). */
+extern const char gd_mocklab_ini[];
+
+#endif

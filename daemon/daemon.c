@@ -1,0 +1,299 @@
+/* daemon.c - goniod's core API (see daemon.h): requests are checked here,
+ * under the lock, and become flags the scan worker obeys between points;
+ * the instrument is only ever touched by the scan worker. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "daemon_int.h"
+#include "log.h"
+
+void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const char *reason)
+{
+    char err[GD_ERRLEN];
+    if (s && gd_store_set_state(s, id, state, reason, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "scan %ld: state %s not stored: %s", id, state, err);
+        pthread_mutex_lock(&d->mu);
+        d->st.driver_errors[GD_ERR_STORE]++;
+        pthread_mutex_unlock(&d->mu);
+    }
+    pthread_mutex_lock(&d->mu);
+    if (d->st.scan_id == id) {
+        snprintf(d->st.scan_state, sizeof d->st.scan_state, "%s", state);
+        snprintf(d->st.reason, sizeof d->st.reason, "%s", reason ? reason : "");
+    }
+    pthread_cond_broadcast(&d->cv);
+    pthread_mutex_unlock(&d->mu);
+}
+
+int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen)
+{
+    gd_daemon *d = calloc(1, sizeof *d);
+    if (!d) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    d->cfg = c;
+    pthread_mutex_init(&d->mu, NULL);
+    pthread_cond_init(&d->cv, NULL);
+    snprintf(d->st.fit_state, sizeof d->st.fit_state, "none");
+    snprintf(d->st.scan_state, sizeof d->st.scan_state, "idle");
+    d->st.eta_s = -1;
+    d->st.started_at = drv_now();
+    long *ids = NULL, *refit = NULL;
+    size_t n = 0, n_refit = 0;
+    if (gd_store_open(&d->store, c->database, err, errlen) ||
+        gd_store_recover(d->store, &ids, &n, &refit, &n_refit, err, errlen))
+        goto fail;
+    for (size_t i = 0; i < n; i++) {
+        gd_log(GD_LOG_WARNING, "scan %ld was running when goniod stopped: marked interrupted (resume continues it)",
+               ids[i]);
+        gd_store_event(d->store, ids[i], "warning", "marked interrupted at start-up");
+    }
+    free(ids);
+    if (gd_lab_open(&d->lab, c, err, errlen))
+        goto fail;
+    pthread_mutex_lock(&d->mu);
+    for (size_t i = 0; i < n_refit; i++) {
+        gd_log(GD_LOG_INFO, "scan %ld: its fit never finished; fitting again", refit[i]);
+        gd_fit_enqueue(d, refit[i]);
+    }
+    pthread_mutex_unlock(&d->mu);
+    free(refit);
+    return *out = d, 0;
+fail:
+    free(refit);
+    gd_store_close(d->store);
+    pthread_mutex_destroy(&d->mu);
+    pthread_cond_destroy(&d->cv);
+    free(d);
+    return -1;
+}
+
+static void join_scan(gd_daemon *d)
+{
+    if (d->scan_joinable && !d->scan_alive) {
+        pthread_join(d->scan_thread, NULL);
+        d->scan_joinable = 0;
+    }
+}
+
+/* Start the worker on scan id (mu held). */
+static int launch(gd_daemon *d, long id, long total, char *err, size_t errlen)
+{
+    join_scan(d);
+    d->scan_id = id;
+    d->req_pause = d->req_resume = d->req_abort = d->req_stop = 0;
+    d->st.scan_id = id;
+    d->st.total = total;
+    d->st.done = 0;
+    d->st.eta_s = -1;
+    d->st.reason[0] = '\0';
+    snprintf(d->st.scan_state, sizeof d->st.scan_state, "idle");
+    if (pthread_create(&d->scan_thread, NULL, gd_scan_worker, d)) {
+        snprintf(err, errlen, "cannot start the scan thread");
+        return GD_EIO;
+    }
+    d->scan_alive = d->scan_joinable = 1;
+    return GD_OK;
+}
+
+int gd_scan_start(gd_daemon *d, const char *json, long *id, char *err, size_t errlen)
+{
+    gd_request r;
+    gd_plan p;
+    if (gd_request_parse(json, d->cfg, &r, err, errlen))
+        return GD_EINVAL;
+    pthread_mutex_lock(&d->mu);
+    int rc = GD_OK;
+    if (d->scan_alive) {
+        snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id, d->st.scan_state);
+        rc = GD_EBUSY;
+    } else if (gd_plan_build(&r, d->lab.arm.p.min_deg, d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &p, err,
+                             errlen))
+        rc = GD_EINVAL;
+    if (rc) {
+        pthread_mutex_unlock(&d->mu);
+        return rc;
+    }
+    char *canon = gd_request_json(&r);
+    if (!canon || gd_store_new_scan(d->store, &r, canon, &p, id, err, errlen))
+        rc = GD_EIO;
+    free(canon);
+    if (rc == GD_OK) {
+        gd_log(GD_LOG_INFO,
+               "scan %ld: sample '%s', %zu points (%zu in the blind zone, %zu out of reach), arm travel %.0f deg "
+               "(plain order %.0f)",
+               *id, r.sample.name, p.n, p.skipped_blind, p.skipped_reach, p.travel_deg, p.naive_travel_deg);
+        rc = launch(d, *id, (long)p.n, err, errlen);
+    }
+    gd_plan_free(&p);
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+/* The stored state of scan id (mu held): GD_OK, GD_ENOENT, GD_EIO. */
+static int stored_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen)
+{
+    gd_scan_row row;
+    int rc = gd_store_scan(d->store, id, &row, err, errlen);
+    if (rc > 0) {
+        snprintf(err, errlen, "no scan %ld", id);
+        return GD_ENOENT;
+    }
+    if (rc < 0)
+        return GD_EIO;
+    snprintf(state, cap, "%s", row.state);
+    gd_scan_row_free(&row);
+    return GD_OK;
+}
+
+static int running(gd_daemon *d, long id)
+{
+    return d->scan_alive && d->scan_id == id;
+}
+
+int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen)
+{
+    char state[16];
+    pthread_mutex_lock(&d->mu);
+    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    if (rc == GD_OK && !running(d, id)) {
+        snprintf(err, errlen, "scan %ld is %s, not running", id, state);
+        rc = GD_ESTATE;
+    } else if (rc == GD_OK) {
+        d->req_pause = 1;
+        pthread_cond_broadcast(&d->cv);
+    }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
+{
+    char state[16];
+    pthread_mutex_lock(&d->mu);
+    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    if (rc == GD_OK && running(d, id)) {
+        if (strcmp(d->st.scan_state, "paused")) {
+            snprintf(err, errlen, "scan %ld is %s, not paused", id, d->st.scan_state);
+            rc = GD_ESTATE;
+        } else if (!d->st.interlock_closed) {
+            snprintf(err, errlen, "the interlock is open: close the door, then resume");
+            rc = GD_ESTATE;
+        } else {
+            d->req_resume = 1;
+            d->req_pause = 0;
+            pthread_cond_broadcast(&d->cv);
+        }
+    } else if (rc == GD_OK && (!strcmp(state, "interrupted") || !strcmp(state, "failed"))) {
+        if (d->scan_alive) {
+            snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id, d->st.scan_state);
+            rc = GD_EBUSY;
+        } else {
+            gd_scan_row row;
+            if (gd_store_scan(d->store, id, &row, err, errlen))
+                rc = GD_EIO;
+            else {
+                gd_log(GD_LOG_INFO, "scan %ld: resuming from point %ld of %ld", id, row.last_seq + 2, row.total);
+                gd_store_event(d->store, id, "info", "resume requested");
+                rc = launch(d, id, row.total, err, errlen);
+                gd_scan_row_free(&row);
+            }
+        }
+    } else if (rc == GD_OK) {
+        snprintf(err, errlen, "scan %ld is %s: only a paused, interrupted or failed scan resumes", id, state);
+        rc = GD_ESTATE;
+    }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen)
+{
+    char state[16];
+    pthread_mutex_lock(&d->mu);
+    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    if (rc == GD_OK && running(d, id)) {
+        d->req_abort = 1;
+        pthread_cond_broadcast(&d->cv);
+    } else if (rc == GD_OK && (!strcmp(state, "interrupted") || !strcmp(state, "failed"))) {
+        if (gd_store_set_state(d->store, id, "aborted", "aborted on request", err, errlen))
+            rc = GD_EIO;
+    } else if (rc == GD_OK) {
+        snprintf(err, errlen, "scan %ld is %s: nothing to abort", id, state);
+        rc = GD_ESTATE;
+    }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+void gd_status_get(gd_daemon *d, gd_status *out)
+{
+    pthread_mutex_lock(&d->mu);
+    *out = d->st;
+    pthread_mutex_unlock(&d->mu);
+}
+
+int gd_daemon_wait_idle(gd_daemon *d, double timeout_s)
+{
+    double end = drv_now() + timeout_s;
+    pthread_mutex_lock(&d->mu);
+    while (d->scan_alive || d->fit_alive || d->n_fit_queue) {
+        double left = end - drv_now();
+        if (left <= 0) {
+            pthread_mutex_unlock(&d->mu);
+            return -1;
+        }
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        double t = ts.tv_sec + ts.tv_nsec * 1e-9 + fmin(left, 0.2);
+        ts.tv_sec = (time_t)t;
+        ts.tv_nsec = (long)((t - floor(t)) * 1e9);
+        pthread_cond_timedwait(&d->cv, &d->mu, &ts);
+    }
+    pthread_mutex_unlock(&d->mu);
+    return 0;
+}
+
+const gd_config *gd_daemon_config(gd_daemon *d)
+{
+    return d->cfg;
+}
+
+int gd_daemon_close(gd_daemon *d, double grace_s)
+{
+    if (!d)
+        return 0;
+    pthread_mutex_lock(&d->mu);
+    d->req_stop = 1;
+    pthread_cond_broadcast(&d->cv);
+    pthread_mutex_unlock(&d->mu);
+    if (d->scan_joinable)
+        pthread_join(d->scan_thread, NULL); /* bounded: a move's timeout at most */
+    double end = drv_now() + grace_s;
+    pthread_mutex_lock(&d->mu);
+    while (d->fit_alive && drv_now() < end) {
+        pthread_mutex_unlock(&d->mu);
+        drv_sleep(0.05);
+        pthread_mutex_lock(&d->mu);
+    }
+    int fit_left = d->fit_alive;
+    pthread_mutex_unlock(&d->mu);
+    gd_lab_close(&d->lab);
+    if (fit_left) {
+        /* fit_run cannot be cut short; the scan stays "fitting" in the store
+         * and is fitted again at the next start. The thread still uses d. */
+        gd_log(GD_LOG_WARNING, "a fit is still running: left to run again at the next start");
+        return 1;
+    }
+    if (d->fit_joinable)
+        pthread_join(d->fit_thread, NULL);
+    gd_store_close(d->store);
+    pthread_mutex_destroy(&d->mu);
+    pthread_cond_destroy(&d->cv);
+    free(d);
+    return 0;
+}

@@ -1,0 +1,81 @@
+/* daemon.h - goniod's core as a C API: one instrument, one scan at a time
+ * in a worker thread, the automatic fit in another, a status snapshot any
+ * thread may take. The HTTP server and the tests drive it through here.
+ *
+ * Scan states: idle, homing, reference, measuring, paused, fitting, done,
+ * aborted, failed, interrupted. Control calls return GD_OK or a code that
+ * maps onto an HTTP status, with a message. */
+#ifndef GD_DAEMON_H
+#define GD_DAEMON_H
+
+#include <stddef.h>
+
+#include "config.h"
+
+typedef enum {
+    GD_OK = 0,
+    GD_EINVAL, /* a bad request (400) */
+    GD_ENOENT, /* no such scan (404) */
+    GD_EBUSY,  /* another scan runs (409) */
+    GD_ESTATE, /* not possible in the scan's state (409) */
+    GD_EIO     /* the store or the instrument failed (500) */
+} gd_code;
+
+enum { GD_ERR_STAGE, GD_ERR_DETECTOR, GD_ERR_IO, GD_ERR_STORE, GD_ERR_KINDS };
+
+typedef struct {
+    long scan_id;              /* 0: none yet */
+    char scan_state[16];
+    char reason[256];          /* of a pause, failure, abort */
+    long done, total;
+    double eta_s;              /* -1 unknown */
+    double incidence_deg, arm_deg;
+    int interlock_closed;
+    long fit_scan_id;
+    char fit_state[16];        /* none, queued, running, done, failed */
+    int fit_evaluations;
+    double fit_rms, fit_seconds;
+    char last_error[512];
+    long points_total;         /* measured since goniod started */
+    long driver_errors[GD_ERR_KINDS];
+    double started_at;         /* drv_now() at open */
+} gd_status;
+
+typedef struct gd_daemon gd_daemon;
+
+/* Open the store (marking scans that were running as interrupted, and
+ * queueing fits that never finished) and the instrument. 0 or -1. */
+int gd_daemon_open(gd_daemon **d, const gd_config *c, char *err, size_t errlen);
+
+/* Stop gracefully: a running scan closes the shutter, stops the stages,
+ * keeps its points and becomes "interrupted" (resumable); a running fit is
+ * waited for up to grace_s, else left to run again at the next start.
+ * Returns 0, or 1 when a fit was left running: it still uses d and the
+ * config, so the caller must exit without freeing them. */
+int gd_daemon_close(gd_daemon *d, double grace_s);
+
+/* Start a scan of the request (JSON). GD_OK with *id, GD_EINVAL (bad
+ * request), GD_EBUSY (another scan runs). */
+int gd_scan_start(gd_daemon *d, const char *request_json, long *id, char *err, size_t errlen);
+
+/* Pause after the point in flight (shutter closed). */
+int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen);
+
+/* Resume a paused scan (refused while the interlock is open), or an
+ * interrupted one from its last stored point with fresh dark and
+ * reference readings. */
+int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen);
+
+/* Stop motion and end the scan as aborted, keeping its points. */
+int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
+
+void gd_status_get(gd_daemon *d, gd_status *out);
+
+/* Block until no scan is running and no fit is queued or running, or
+ * timeout_s passes. 0 idle, -1 timeout. */
+int gd_daemon_wait_idle(gd_daemon *d, double timeout_s);
+
+/* The config the daemon runs with (for the HTTP layer). */
+const gd_config *gd_daemon_config(gd_daemon *d);
+
+#endif

@@ -1,0 +1,47 @@
+/* daemon_int.h - what daemon.c, scan.c and fitjob.c share: the daemon's
+ * state and its lock. Internal to daemon/. */
+#ifndef GD_DAEMON_INT_H
+#define GD_DAEMON_INT_H
+
+#include <pthread.h>
+
+#include "daemon.h"
+#include "lab.h"
+#include "store.h"
+
+#define GD_FIT_QUEUE 64
+
+struct gd_daemon {
+    const gd_config *cfg;
+    gd_lab lab;
+    gd_store *store;         /* the control thread's connection (under mu) */
+    pthread_mutex_t mu;
+    pthread_cond_t cv;       /* signalled on every request and state change */
+    gd_status st;            /* under mu */
+    /* the scan worker */
+    pthread_t scan_thread;
+    int scan_alive, scan_joinable;
+    long scan_id;
+    int req_pause, req_resume, req_abort, req_stop;
+    /* the fit worker */
+    pthread_t fit_thread;
+    int fit_alive, fit_joinable;
+    long fit_queue[GD_FIT_QUEUE];
+    int n_fit_queue;
+};
+
+/* The scan worker's body (scan.c): measures d->scan_id from its last
+ * stored point; ends with the scan's final state in the store. */
+void *gd_scan_worker(void *arg);
+
+/* The fit worker's body (fitjob.c): fits queued scans until none is left. */
+void *gd_fit_worker(void *arg);
+
+/* Queue scan id's fit and start the fit worker if idle (mu held). */
+void gd_fit_enqueue(gd_daemon *d, long id);
+
+/* Set the scan's state in the status and the store (store errors go to
+ * the log; mu not held). */
+void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const char *reason);
+
+#endif

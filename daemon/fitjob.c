@@ -1,0 +1,212 @@
+/* fitjob.c - the automatic fit: when a scan's points are all in, its
+ * usable points (not over range) are fitted with the model the config
+ * names, in this worker thread so status and acquisition stay live; the
+ * result, the measured-vs-simulated curves and the SSDD and Zemax files go
+ * into the store with the scan, which then reads "done". A fit that fails
+ * is stored as failed with its reason; the scan is done all the same. */
+#include <ctype.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "daemon_int.h"
+#include "export.h"
+#include "log.h"
+
+#define DEG (M_PI / 180.0)
+
+static void fit_options(const gd_config *c, fit_opts *o)
+{
+    memset(o, 0, sizeof *o);
+    static const char *const fam[] = {"gauss", "cauchy", "beckmann", "ggx"};
+    static const sim_ndf_family fams[] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY, SIM_NDF_BECKMANN, SIM_NDF_GGX};
+    o->model = FIT_MODEL_AUTO;
+    for (int i = 0; i < 4; i++)
+        if (!strcmp(c->fit_model, fam[i]))
+            o->model = (int)fams[i];
+    o->hybrid = !strcmp(c->fit_hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(c->fit_hybrid, "off") ? 0
+                                                                                                  : atoi(c->fit_hybrid);
+    o->residual = FIT_RESID_LINEAR;
+    o->scale = FIT_SCALE_NONE;
+}
+
+static void scene_of(const gd_config *c, const gd_request *r, sim_scene *s)
+{
+    sim_scene_default(s);
+    s->n = r->sample.n;
+    s->thickness = r->sample.thickness_mm;
+    s->absorption = r->sample.absorption;
+    s->rough = r->sample.rough;
+    s->shadowing = 1;
+    s->detector = atan(c->detector_radius_mm / c->detector_distance_mm);
+    s->divergence = c->divergence_deg * DEG;
+}
+
+/* A file name part from the sample's name: letters, digits, - and _. */
+static void slug(const char *name, char *out, size_t cap)
+{
+    size_t k = 0;
+    for (const char *p = name; *p && k + 1 < cap; p++)
+        out[k++] = isalnum((unsigned char)*p) || *p == '-' || *p == '_' ? *p : '_';
+    out[k] = '\0';
+}
+
+/* SSDD per side and Zemax per side and type: 6 files into x. */
+static int exports(long id, const gd_request *r, const sim_scene *s, const fit_result *res, gd_export *x,
+                   char *err, size_t errlen)
+{
+    fit_face face;
+    if (fit_face_init(&face, &res->ndf, s->n, s->shadowing, err, errlen))
+        return -1;
+    char date[16], spec[512], name[64];
+    time_t now = time(NULL);
+    struct tm tmv;
+    strftime(date, sizeof date, "%Y-%m-%d", gmtime_r(&now, &tmv));
+    sim_ndf_format(&res->ndf, spec, sizeof spec);
+    slug(r->sample.name, name, sizeof name);
+    static const char *const dir[] = {"air-glass", "glass-air"}, *type[] = {"brdf", "btdf"};
+    int n = 0, oom = 0;
+    for (int from = 0; from < 2; from++) {
+        fit_buf b = {0};
+        fit_export_ssdd(&face, (fit_from)from, spec, date, &b);
+        x[n] = (gd_export){"ssdd", "", "both", "", b.data, b.len};
+        snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
+        snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s.ssdd", id, name, dir[from]);
+        oom |= b.oom;
+        n++;
+        for (int t = 0; t < 2; t++) {
+            fit_buf z = {0};
+            fit_export_zemax(&face, (fit_from)from, (fit_scatter)t, date, &z);
+            x[n] = (gd_export){"zemax", "", "", "", z.data, z.len};
+            snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
+            snprintf(x[n].type, sizeof x[n].type, "%s", type[t]);
+            snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s-%s.bsdf", id, name, dir[from], type[t]);
+            oom |= z.oom;
+            n++;
+        }
+    }
+    fit_face_free(&face);
+    if (oom) {
+        snprintf(err, errlen, "out of memory writing the BSDF files");
+        return -1;
+    }
+    return 0;
+}
+
+static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds)
+{
+    pthread_mutex_lock(&d->mu);
+    d->st.fit_scan_id = id;
+    snprintf(d->st.fit_state, sizeof d->st.fit_state, "%s", state);
+    if (res) {
+        d->st.fit_rms = res->rms;
+        d->st.fit_evaluations = res->evaluations;
+    }
+    d->st.fit_seconds = seconds;
+    pthread_mutex_unlock(&d->mu);
+}
+
+/* Fit scan id; returns 0 when a result (of any status) was stored. */
+static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
+{
+    gd_scan_row row;
+    gd_request r;
+    fit_obs *obs = NULL;
+    size_t n = 0;
+    int rc = gd_store_scan(s, id, &row, err, errlen);
+    if (rc) {
+        if (rc > 0)
+            snprintf(err, errlen, "no scan %ld", id);
+        return -1;
+    }
+    rc = gd_request_parse(row.request, d->cfg, &r, err, errlen);
+    gd_scan_row_free(&row);
+    if (rc || gd_store_observations(s, id, &obs, &n, err, errlen))
+        return -1;
+    for (size_t i = 0; i < n; i++) /* dark noise makes some near-zero readings negative: they are 0 within std */
+        obs[i].value = fmax(obs[i].value, 0.0);
+    set_fit_status(d, id, "running", NULL, 0);
+    double t0 = drv_now();
+    sim_scene scene;
+    scene_of(d->cfg, &r, &scene);
+    fit_opts o;
+    fit_options(d->cfg, &o);
+    fit_result res;
+    char why[FIT_ERRLEN + 64];
+    gd_export x[6];
+    int n_x = 0;
+    long fit_id = 0;
+    if (fit_run(&scene, obs, n, &o, &res, why, sizeof why)) { /* unusable input: a failed fit */
+        double secs = drv_now() - t0;
+        rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", why, secs, &fit_id, err, errlen);
+        set_fit_status(d, id, "failed", NULL, secs);
+        gd_log(GD_LOG_WARNING, "scan %ld: fit failed: %s", id, why);
+        free(obs);
+        return rc;
+    }
+    if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
+        n_x = 6;
+    double secs = drv_now() - t0;
+    rc = gd_store_fit(s, id, &res, obs, n, x, n_x, fit_status_name(res.status), res.message, secs, &fit_id, err,
+                      errlen);
+    for (int i = 0; i < n_x; i++)
+        free(x[i].content);
+    set_fit_status(d, id, res.status == FIT_FAILED ? "failed" : "done", &res, secs);
+    gd_log(GD_LOG_INFO, "scan %ld: fit %s (%s), rms %.3g, %d evaluations, %.1f s", id, fit_status_name(res.status),
+           res.model, res.rms, res.evaluations, secs);
+    fit_result_free(&res);
+    free(obs);
+    return rc;
+}
+
+void *gd_fit_worker(void *arg)
+{
+    gd_daemon *d = arg;
+    gd_store *s = NULL;
+    char err[GD_ERRLEN];
+    if (gd_store_open(&s, d->cfg->database, err, sizeof err))
+        gd_log(GD_LOG_ERROR, "fit: %s", err);
+    for (;;) {
+        pthread_mutex_lock(&d->mu);
+        if (d->n_fit_queue == 0 || d->req_stop || !s) {
+            d->fit_alive = 0;
+            pthread_cond_broadcast(&d->cv);
+            pthread_mutex_unlock(&d->mu);
+            break;
+        }
+        long id = d->fit_queue[0];
+        memmove(d->fit_queue, d->fit_queue + 1, (size_t)--d->n_fit_queue * sizeof *d->fit_queue);
+        pthread_mutex_unlock(&d->mu);
+        if (strcmp(d->cfg->fit_model, "off") && fit_one(d, s, id, err, sizeof err)) {
+            gd_log(GD_LOG_ERROR, "scan %ld: the fit could not be stored: %s", id, err);
+            set_fit_status(d, id, "failed", NULL, 0);
+            pthread_mutex_lock(&d->mu);
+            d->st.driver_errors[GD_ERR_STORE]++;
+            snprintf(d->st.last_error, sizeof d->st.last_error, "fit of scan %ld: %.400s", id, err);
+            pthread_mutex_unlock(&d->mu);
+        }
+        gd_scan_state(d, s, id, "done", NULL);
+    }
+    gd_store_close(s);
+    return NULL;
+}
+
+void gd_fit_enqueue(gd_daemon *d, long id)
+{
+    if (d->n_fit_queue < GD_FIT_QUEUE)
+        d->fit_queue[d->n_fit_queue++] = id;
+    d->st.fit_scan_id = id;
+    snprintf(d->st.fit_state, sizeof d->st.fit_state, "queued");
+    if (d->fit_alive)
+        return;
+    if (d->fit_joinable)
+        pthread_join(d->fit_thread, NULL);
+    d->fit_joinable = 0;
+    if (pthread_create(&d->fit_thread, NULL, gd_fit_worker, d) == 0) {
+        d->fit_alive = 1;
+        d->fit_joinable = 1;
+    } else
+        gd_log(GD_LOG_ERROR, "scan %ld: cannot start the fit thread", id);
+}

@@ -1,0 +1,198 @@
+/* goniod.c - the daemon's program: options, configuration (exit 2 on any
+ * error, before the instrument is touched), the core, signals, readiness.
+ *
+ * SIGTERM and SIGINT are blocked in every thread and taken by the main
+ * thread with sigtimedwait, so shutdown runs in ordinary code: the scan
+ * closes the shutter, stops the stages, keeps its points and becomes
+ * interrupted; the store is closed. */
+#include <errno.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "config.h"
+#include "daemon.h"
+#include "log.h"
+#include "notify.h"
+
+static const char usage[] =
+    "usage: goniod [-c FILE.ini] [--state-dir DIR] [--scan REQUEST.json] [--exit-when-idle] [--check]\n"
+    "  -c FILE.ini        configuration (default: the built-in mock lab)\n"
+    "  --state-dir DIR    where relative paths (database, token) live (default $STATE_DIRECTORY or .)\n"
+    "  --scan FILE.json   start this scan request at once\n"
+    "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests)\n"
+    "  --check            check the configuration and exit (0 good, 2 bad)\n";
+
+typedef struct {
+    const char *config, *state_dir, *scan;
+    int exit_when_idle, check;
+} options;
+
+static int parse_args(int argc, char **argv, options *o)
+{
+    memset(o, 0, sizeof *o);
+    o->state_dir = getenv("STATE_DIRECTORY");
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        int more = i + 1 < argc;
+        if (!strcmp(a, "-c") && more)
+            o->config = argv[++i];
+        else if (!strcmp(a, "--state-dir") && more)
+            o->state_dir = argv[++i];
+        else if (!strcmp(a, "--scan") && more)
+            o->scan = argv[++i];
+        else if (!strcmp(a, "--exit-when-idle"))
+            o->exit_when_idle = 1;
+        else if (!strcmp(a, "--check"))
+            o->check = 1;
+        else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            fputs(usage, stdout);
+            exit(0);
+        } else {
+            fprintf(stderr, "goniod: unknown or incomplete option '%s'\n%s", a, usage);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static char *slurp(const char *path, char *err, size_t errlen)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        snprintf(err, errlen, "%s: %s", path, strerror(errno));
+        return NULL;
+    }
+    size_t cap = 4096, n = 0;
+    char *s = malloc(cap);
+    while (s) {
+        size_t got = fread(s + n, 1, cap - n - 1, f);
+        n += got;
+        if (got == 0)
+            break;
+        if (n + 1 == cap) {
+            char *t = realloc(s, cap *= 2);
+            if (!t)
+                free(s);
+            s = t;
+        }
+    }
+    fclose(f);
+    if (!s)
+        snprintf(err, errlen, "out of memory");
+    else
+        s[n] = '\0';
+    return s;
+}
+
+static void status_line(gd_daemon *d, char *out, size_t cap)
+{
+    gd_status s;
+    gd_status_get(d, &s);
+    if (s.scan_id)
+        snprintf(out, cap, "STATUS=scan %ld %s, %ld of %ld points; fit %s", s.scan_id, s.scan_state, s.done, s.total,
+                 s.fit_state);
+    else
+        snprintf(out, cap, "STATUS=idle");
+}
+
+/* Wait for a signal (or idleness with --exit-when-idle). */
+static void run(gd_daemon *d, const options *o)
+{
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    char line[256], last[256] = "";
+    for (;;) {
+        struct timespec t = {0, 500000000};
+        int sig = sigtimedwait(&set, NULL, &t);
+        if (sig == SIGTERM || sig == SIGINT) {
+            gd_log(GD_LOG_INFO, "signal %d: stopping", sig);
+            return;
+        }
+        status_line(d, line, sizeof line);
+        if (strcmp(line, last)) {
+            gd_notify(line);
+            gd_log(GD_LOG_DEBUG, "%s", line + 7);
+            snprintf(last, sizeof last, "%s", line);
+        }
+        if (o->exit_when_idle && gd_daemon_wait_idle(d, 0) == 0)
+            return;
+    }
+}
+
+int main(int argc, char **argv)
+{
+    options o;
+    char err[GD_ERRLEN];
+    if (parse_args(argc, argv, &o))
+        return 2;
+    gd_config cfg;
+    if (gd_config_load(&cfg, o.config ? o.config : "(built-in mock lab)", o.config ? NULL : gd_mocklab_ini, err,
+                       sizeof err)) {
+        fprintf(stderr, "goniod: %s\n", err);
+        return 2;
+    }
+    char *request = NULL;
+    if (o.scan && !(request = slurp(o.scan, err, sizeof err))) {
+        fprintf(stderr, "goniod: --scan %s\n", err);
+        gd_config_free(&cfg);
+        return 2;
+    }
+    if (o.check) {
+        printf("%s: configuration good\n", cfg.path);
+        free(request);
+        gd_config_free(&cfg);
+        return 0;
+    }
+    gd_log_level(cfg.log_level);
+    if (o.state_dir && (mkdir(o.state_dir, 0750) && errno != EEXIST)) {
+        fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
+        return 1;
+    }
+    if (o.state_dir && chdir(o.state_dir)) {
+        fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
+        return 1;
+    }
+    /* before any thread: the signals go to sigtimedwait only */
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &set, NULL);
+    signal(SIGPIPE, SIG_IGN);
+    gd_daemon *d;
+    if (gd_daemon_open(&d, &cfg, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "%s", err);
+        free(request);
+        gd_config_free(&cfg);
+        return 1;
+    }
+    gd_log(GD_LOG_INFO, "goniod ready: %s, database %s", cfg.path, cfg.database);
+    gd_notify("READY=1");
+    int rc = 0;
+    if (request) {
+        long id;
+        int code = gd_scan_start(d, request, &id, err, sizeof err);
+        if (code)
+            gd_log(GD_LOG_ERROR, "--scan %s: %s", o.scan, err), rc = 1;
+        else
+            gd_log(GD_LOG_INFO, "scan %ld started", id);
+    }
+    if (rc == 0)
+        run(d, &o);
+    gd_notify("STOPPING=1");
+    if (gd_daemon_close(d, 30)) {
+        fflush(NULL);
+        _exit(rc); /* the fit thread still reads the config: do not free it under it */
+    }
+    gd_log(GD_LOG_INFO, "goniod stopped");
+    free(request);
+    gd_config_free(&cfg);
+    return rc;
+}

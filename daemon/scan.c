@@ -1,0 +1,327 @@
+/* scan.c - one scan, start to end, in the scan worker thread: home, dark
+ * (shutter closed), reference (sample out, detector in the beam), then the
+ * plan's points from the first one not yet stored, each committed as it is
+ * read. Between points it obeys pause, abort and stop requests and the
+ * interlock; any driver error ends the scan as failed with the message.
+ *
+ * BSDF = (S - S_dark) / ((S_ref - S_dark) Omega |cos ts|), DESIGN.md 3. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "daemon_int.h"
+#include "log.h"
+
+#define ETA_WINDOW 20
+
+typedef struct {
+    gd_daemon *d;
+    gd_store *s;
+    long id;
+    gd_request req;
+    gd_plan plan;
+    int segment;
+    double dark, dark_std, ref;
+    double times[ETA_WINDOW]; /* seconds per point, the last few */
+    int n_times;
+    char err[DRV_ERRLEN * 2];
+    int err_kind;
+} scan_run;
+
+/* What the worker must do next, from the requests (mu not held). */
+enum { GO, PAUSE, ABORT, STOP };
+
+static int request(gd_daemon *d)
+{
+    pthread_mutex_lock(&d->mu);
+    int r = d->req_stop ? STOP : d->req_abort ? ABORT : d->req_pause ? PAUSE : GO;
+    pthread_mutex_unlock(&d->mu);
+    return r;
+}
+
+static int fail_kind(scan_run *r, int kind)
+{
+    r->err_kind = kind;
+    return -1;
+}
+
+static void status_angles(scan_run *r, double ti, double arm)
+{
+    pthread_mutex_lock(&r->d->mu);
+    r->d->st.incidence_deg = ti;
+    r->d->st.arm_deg = arm;
+    pthread_mutex_unlock(&r->d->mu);
+}
+
+static int interlock(scan_run *r, int *closed)
+{
+    int rc = drv_io_interlock(&r->d->lab.io, closed, r->err, sizeof r->err);
+    pthread_mutex_lock(&r->d->mu);
+    r->d->st.interlock_closed = *closed;
+    pthread_mutex_unlock(&r->d->mu);
+    return rc ? fail_kind(r, GD_ERR_IO) : 0;
+}
+
+static int move(scan_run *r, double ti, double arm)
+{
+    gd_lab *lab = &r->d->lab;
+    double at;
+    if (drv_stage_position(&lab->sample, &at, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STAGE);
+    if (fabs(at - ti) > 1e-6 && drv_stage_move(&lab->sample, ti, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STAGE);
+    if (drv_stage_move(&lab->arm, arm, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STAGE);
+    status_angles(r, ti, arm);
+    return 0;
+}
+
+static int read_detector(scan_run *r, drv_reading *rd)
+{
+    return drv_detector_read(&r->d->lab.det, rd, r->err, sizeof r->err) ? fail_kind(r, GD_ERR_DETECTOR) : 0;
+}
+
+/* Home both stages and set up the detector. */
+static int prepare(scan_run *r)
+{
+    gd_lab *lab = &r->d->lab;
+    gd_scan_state(r->d, r->s, r->id, "homing", NULL);
+    if (gd_lab_shutter(lab, 0, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_IO);
+    if (drv_stage_home(&lab->sample, r->err, sizeof r->err) || drv_stage_home(&lab->arm, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STAGE);
+    status_angles(r, 0, 0);
+    if (drv_detector_wavelength(&lab->det, r->req.wavelength_nm, r->err, sizeof r->err) ||
+        drv_detector_averaging(&lab->det, r->req.averaging, r->err, sizeof r->err) ||
+        drv_detector_range(&lab->det, 0, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_DETECTOR);
+    return 0;
+}
+
+/* Dark with the shutter closed, then the undeviated beam without sample. */
+static int dark_and_reference(scan_run *r)
+{
+    gd_lab *lab = &r->d->lab;
+    drv_reading rd;
+    gd_scan_state(r->d, r->s, r->id, "reference", NULL);
+    if (gd_lab_shutter(lab, 0, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_IO);
+    /* every point is divided by these two: average them longer */
+    if (drv_detector_averaging(&lab->det, r->d->cfg->scan.reference_averaging, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_DETECTOR);
+    if (move(r, lab->clear_deg, 0) || read_detector(r, &rd))
+        return -1;
+    r->dark = rd.value;
+    r->dark_std = rd.std;
+    if (gd_store_reading(r->s, r->id, "dark", r->segment, rd.value, rd.std, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STORE);
+    if (gd_lab_shutter(lab, 1, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_IO);
+    int rc = read_detector(r, &rd);
+    char e2[DRV_ERRLEN];
+    if (gd_lab_shutter(lab, 0, rc ? e2 : r->err, rc ? sizeof e2 : sizeof r->err) && !rc)
+        return fail_kind(r, GD_ERR_IO);
+    if (rc)
+        return -1;
+    r->ref = rd.value;
+    if (drv_detector_averaging(&lab->det, r->req.averaging, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_DETECTOR);
+    if (gd_store_reading(r->s, r->id, "reference", r->segment, rd.value, rd.std, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STORE);
+    if (rd.over_range || !(r->ref - r->dark > 10 * (rd.std + r->dark_std) && r->ref - r->dark > 0)) {
+        snprintf(r->err, sizeof r->err, "reference %.4g W is not clearly above the dark %.4g W%s: is the source on?",
+                 r->ref, r->dark, rd.over_range ? " (over range)" : "");
+        return fail_kind(r, GD_ERR_DETECTOR);
+    }
+    gd_log(GD_LOG_INFO, "scan %ld: dark %.4g W, reference %.4g W", r->id, r->dark, r->ref);
+    return 0;
+}
+
+/* Wait in "paused" until resume (with the interlock closed), abort or stop. */
+static int paused(scan_run *r, const char *reason)
+{
+    gd_daemon *d = r->d;
+    char e2[DRV_ERRLEN];
+    gd_lab_shutter(&d->lab, 0, e2, sizeof e2);
+    gd_scan_state(d, r->s, r->id, "paused", reason);
+    gd_store_event(r->s, r->id, "info", reason);
+    gd_log(GD_LOG_INFO, "scan %ld paused: %s", r->id, reason);
+    for (;;) {
+        int closed;
+        if (interlock(r, &closed))
+            return -1;
+        pthread_mutex_lock(&d->mu);
+        int what = d->req_stop ? STOP : d->req_abort ? ABORT : -1;
+        if (what < 0 && d->req_resume && closed) {
+            d->req_resume = d->req_pause = 0;
+            what = GO;
+        }
+        d->req_resume = 0; /* a resume refused on an open interlock is not remembered */
+        if (what < 0) {
+            struct timespec ts;
+            clock_gettime(CLOCK_REALTIME, &ts);
+            ts.tv_nsec += 100000000;
+            if (ts.tv_nsec >= 1000000000)
+                ts.tv_sec++, ts.tv_nsec -= 1000000000;
+            pthread_cond_timedwait(&d->cv, &d->mu, &ts);
+        }
+        pthread_mutex_unlock(&d->mu);
+        if (what == GO) {
+            gd_scan_state(d, r->s, r->id, "measuring", NULL);
+            gd_store_event(r->s, r->id, "info", "resumed");
+            return GO;
+        }
+        if (what >= 0)
+            return what;
+    }
+}
+
+static void progress(scan_run *r, long seq, double seconds)
+{
+    r->times[r->n_times++ % ETA_WINDOW] = seconds;
+    int m = r->n_times < ETA_WINDOW ? r->n_times : ETA_WINDOW;
+    double mean = 0;
+    for (int i = 0; i < m; i++)
+        mean += r->times[i] / m;
+    pthread_mutex_lock(&r->d->mu);
+    r->d->st.done = seq + 1;
+    r->d->st.eta_s = mean * (double)((long)r->plan.n - seq - 1);
+    r->d->st.points_total++;
+    pthread_mutex_unlock(&r->d->mu);
+}
+
+/* One point: move, open, read, close, store. 0 stored; 1 not stored
+ * because the door opened during the reading (the next pass pauses). */
+static int measure(scan_run *r, long seq)
+{
+    gd_lab *lab = &r->d->lab;
+    const gd_point *p = &r->plan.pts[seq];
+    drv_reading rd;
+    if (move(r, p->ti_deg, p->arm_deg))
+        return -1;
+    if (gd_lab_shutter(lab, 1, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_IO);
+    int rc = read_detector(r, &rd);
+    char e2[DRV_ERRLEN];
+    gd_lab_shutter(lab, 0, e2, sizeof e2);
+    int closed;
+    if (rc || interlock(r, &closed))
+        return -1;
+    if (!closed) {
+        char msg[96];
+        snprintf(msg, sizeof msg, "point %ld discarded: the interlock opened during its reading", seq);
+        gd_store_event(r->s, r->id, "warning", msg);
+        return 1;
+    }
+    double cs = fabs(cos(p->ts_deg * M_PI / 180)), norm = (r->ref - r->dark) * lab->omega_sr * cs;
+    gd_meas m = {rd.value, rd.std, r->dark, r->ref, (rd.value - r->dark) / norm,
+                 sqrt(rd.std * rd.std + r->dark_std * r->dark_std) / norm, 0, rd.over_range};
+    if (gd_store_point(r->s, r->id, seq, p, &m, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STORE);
+    return 0;
+}
+
+/* The points from first on; returns GO when all are stored, or why not. */
+static int measure_all(scan_run *r, long first)
+{
+    gd_scan_state(r->d, r->s, r->id, "measuring", NULL);
+    for (long seq = first; seq < (long)r->plan.n;) {
+        int what = request(r->d), closed;
+        if (what == GO && interlock(r, &closed))
+            return -1;
+        if (what == GO && !closed)
+            what = paused(r, "interlock opened: shutter closed");
+        else if (what == PAUSE)
+            what = paused(r, "paused on request");
+        if (what < 0 || what == ABORT || what == STOP)
+            return what;
+        if (what != GO)
+            continue;
+        double t0 = drv_now();
+        int rc = measure(r, seq);
+        if (rc < 0)
+            return -1;
+        if (rc > 0)
+            continue;
+        progress(r, seq, drv_now() - t0);
+        seq++;
+    }
+    return GO;
+}
+
+/* Load the scan and its plan (the same plan as when it started). */
+static int load(scan_run *r, long *first)
+{
+    gd_scan_row row;
+    int rc = gd_store_scan(r->s, r->id, &row, r->err, sizeof r->err);
+    if (rc)
+        return fail_kind(r, GD_ERR_STORE);
+    gd_lab *lab = &r->d->lab;
+    rc = gd_request_parse(row.request, r->d->cfg, &r->req, r->err, sizeof r->err) ||
+         gd_plan_build(&r->req, lab->arm.p.min_deg, lab->arm.p.max_deg, r->d->cfg->blind_zone_deg, &r->plan, r->err,
+                       sizeof r->err);
+    *first = row.last_seq + 1;
+    gd_scan_row_free(&row);
+    pthread_mutex_lock(&r->d->mu);
+    r->d->st.total = (long)r->plan.n;
+    r->d->st.done = *first;
+    pthread_mutex_unlock(&r->d->mu);
+    return rc ? fail_kind(r, GD_ERR_STORE) : 0;
+}
+
+static void count_segment(void *ctx, int ncol, char **vals)
+{
+    if (ncol > 0 && vals[0])
+        *(int *)ctx = atoi(vals[0]);
+}
+
+void *gd_scan_worker(void *arg)
+{
+    gd_daemon *d = arg;
+    scan_run r = {.d = d, .err_kind = -1};
+    pthread_mutex_lock(&d->mu);
+    r.id = d->scan_id;
+    pthread_mutex_unlock(&d->mu);
+    long first = 0;
+    int outcome = -1;
+    if (gd_store_open(&r.s, d->cfg->database, r.err, sizeof r.err) == 0 && load(&r, &first) == 0) {
+        char sql[128], e2[128];
+        snprintf(sql, sizeof sql, "SELECT count(*) FROM readings WHERE scan_id = %ld AND kind = 'dark'", r.id);
+        gd_store_query(r.s, sql, count_segment, &r.segment, e2, sizeof e2);
+        r.segment++;
+        if (first > 0)
+            gd_log(GD_LOG_INFO, "scan %ld: resuming at point %ld of %zu", r.id, first + 1, r.plan.n);
+        if (prepare(&r) == 0 && dark_and_reference(&r) == 0)
+            outcome = measure_all(&r, first);
+    } else if (r.err_kind < 0)
+        r.err_kind = GD_ERR_STORE;
+    gd_lab_safe(&d->lab);
+    if (outcome == GO) {
+        gd_log(GD_LOG_INFO, "scan %ld: %zu points measured", r.id, r.plan.n);
+        gd_scan_state(d, r.s, r.id, "fitting", NULL);
+        pthread_mutex_lock(&d->mu);
+        gd_fit_enqueue(d, r.id);
+        pthread_mutex_unlock(&d->mu);
+    } else if (outcome == ABORT)
+        gd_scan_state(d, r.s, r.id, "aborted", "aborted on request");
+    else if (outcome == STOP)
+        gd_scan_state(d, r.s, r.id, "interrupted", "goniod stopped; resume to continue");
+    else {
+        gd_log(GD_LOG_ERROR, "scan %ld failed: %s", r.id, r.err);
+        pthread_mutex_lock(&d->mu);
+        if (r.err_kind >= 0)
+            d->st.driver_errors[r.err_kind]++;
+        snprintf(d->st.last_error, sizeof d->st.last_error, "scan %ld: %.400s", r.id, r.err);
+        pthread_mutex_unlock(&d->mu);
+        gd_scan_state(d, r.s, r.id, "failed", r.err);
+    }
+    gd_plan_free(&r.plan);
+    gd_store_close(r.s);
+    pthread_mutex_lock(&d->mu);
+    d->scan_alive = 0;
+    d->req_pause = d->req_resume = d->req_abort = 0;
+    pthread_cond_broadcast(&d->cv);
+    pthread_mutex_unlock(&d->mu);
+    return NULL;
+}

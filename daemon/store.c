@@ -1,0 +1,531 @@
+/* store.c - the SQLite store (see store.h).
+ *
+ * Migrations are an array of SQL scripts: script k takes user_version k to
+ * k + 1, each in its own transaction, so a database of any earlier version
+ * is brought up to date on open and a newer one is refused. */
+#include "store.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <sqlite3.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct gd_store {
+    sqlite3 *db;
+};
+
+static const char *const migrations[GD_STORE_VERSION] = {
+    /* 0 -> 1: the first schema */
+    "CREATE TABLE samples (id INTEGER PRIMARY KEY, name TEXT NOT NULL, n REAL NOT NULL,"
+    "  thickness_mm REAL NOT NULL, absorption REAL NOT NULL, rough TEXT NOT NULL, created TEXT NOT NULL);"
+    "CREATE TABLE scans (id INTEGER PRIMARY KEY, sample_id INTEGER NOT NULL REFERENCES samples(id),"
+    "  request TEXT NOT NULL, state TEXT NOT NULL, reason TEXT, operator TEXT, notes TEXT,"
+    "  total INTEGER NOT NULL, travel_deg REAL, naive_travel_deg REAL, skipped_blind INTEGER,"
+    "  skipped_reach INTEGER, created TEXT NOT NULL, started TEXT, finished TEXT);"
+    "CREATE TABLE points (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+    "  seq INTEGER NOT NULL, incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL,"
+    "  arm REAL NOT NULL, signal REAL NOT NULL, std REAL NOT NULL, dark REAL NOT NULL,"
+    "  reference REAL NOT NULL, bsdf REAL NOT NULL, bsdf_std REAL NOT NULL, range REAL NOT NULL,"
+    "  over_range INTEGER NOT NULL, time TEXT NOT NULL, UNIQUE (scan_id, seq));"
+    "CREATE TABLE readings (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+    "  kind TEXT NOT NULL CHECK (kind IN ('dark', 'reference')), segment INTEGER NOT NULL,"
+    "  value REAL NOT NULL, std REAL NOT NULL, time TEXT NOT NULL);"
+    "CREATE TABLE fits (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+    "  model TEXT, params TEXT, rms REAL, status TEXT NOT NULL, message TEXT, result TEXT,"
+    "  duration_s REAL, time TEXT NOT NULL);"
+    "CREATE TABLE curves (id INTEGER PRIMARY KEY, fit_id INTEGER NOT NULL REFERENCES fits(id),"
+    "  incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL, measured REAL NOT NULL,"
+    "  simulated REAL NOT NULL, std REAL NOT NULL);"
+    "CREATE TABLE exports (id INTEGER PRIMARY KEY, fit_id INTEGER NOT NULL REFERENCES fits(id),"
+    "  format TEXT NOT NULL, dir TEXT NOT NULL, type TEXT NOT NULL, filename TEXT NOT NULL,"
+    "  content BLOB NOT NULL);"
+    "CREATE TABLE events (id INTEGER PRIMARY KEY, scan_id INTEGER, time TEXT NOT NULL,"
+    "  level TEXT NOT NULL, message TEXT NOT NULL);"
+    "CREATE INDEX points_scan ON points(scan_id, seq);"
+    "CREATE INDEX fits_scan ON fits(scan_id);",
+};
+
+static int sql_error(gd_store *s, const char *what, char *err, size_t errlen)
+{
+    snprintf(err, errlen, "database: %s: %s", what, sqlite3_errmsg(s->db));
+    return -1;
+}
+
+static int exec(gd_store *s, const char *sql, char *err, size_t errlen)
+{
+    char *msg = NULL;
+    if (sqlite3_exec(s->db, sql, NULL, NULL, &msg) != SQLITE_OK) {
+        snprintf(err, errlen, "database: %s", msg ? msg : sqlite3_errmsg(s->db));
+        sqlite3_free(msg);
+        return -1;
+    }
+    return 0;
+}
+
+int gd_store_version(gd_store *s)
+{
+    sqlite3_stmt *st;
+    int v = -1;
+    if (sqlite3_prepare_v2(s->db, "PRAGMA user_version", -1, &st, NULL) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW)
+        v = sqlite3_column_int(st, 0);
+    sqlite3_finalize(st);
+    return v;
+}
+
+static int migrate(gd_store *s, char *err, size_t errlen)
+{
+    int v = gd_store_version(s);
+    if (v < 0)
+        return sql_error(s, "reading the schema version", err, errlen);
+    if (v > GD_STORE_VERSION) {
+        snprintf(err, errlen, "database: schema version %d is newer than this goniod (%d)", v, GD_STORE_VERSION);
+        return -1;
+    }
+    for (; v < GD_STORE_VERSION; v++) {
+        char bump[64];
+        snprintf(bump, sizeof bump, "PRAGMA user_version = %d;", v + 1);
+        if (exec(s, "BEGIN IMMEDIATE", err, errlen))
+            return -1;
+        if (exec(s, migrations[v], err, errlen) || exec(s, bump, err, errlen) || exec(s, "COMMIT", err, errlen)) {
+            char e2[64];
+            exec(s, "ROLLBACK", e2, sizeof e2);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
+{
+    gd_store *s = calloc(1, sizeof *s);
+    if (!s) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    if (sqlite3_open_v2(path, &s->db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, NULL) !=
+        SQLITE_OK) {
+        snprintf(err, errlen, "database %s: %s", path, s->db ? sqlite3_errmsg(s->db) : "out of memory");
+        gd_store_close(s);
+        return -1;
+    }
+    sqlite3_busy_timeout(s->db, 10000);
+    if (exec(s, "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) ||
+        migrate(s, err, errlen)) {
+        char inner[512];
+        snprintf(inner, sizeof inner, "%s", err);
+        snprintf(err, errlen, "%s: %s", path, inner);
+        gd_store_close(s);
+        return -1;
+    }
+    *out = s;
+    return 0;
+}
+
+void gd_store_close(gd_store *s)
+{
+    if (!s)
+        return;
+    sqlite3_close(s->db);
+    free(s);
+}
+
+/* Prepare sql, or fail with a message. */
+static sqlite3_stmt *prep(gd_store *s, const char *sql, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = NULL;
+    if (sqlite3_prepare_v2(s->db, sql, -1, &st, NULL) != SQLITE_OK) {
+        sql_error(s, "prepare", err, errlen);
+        return NULL;
+    }
+    return st;
+}
+
+/* Step a statement that returns no rows, then finalize it. */
+static int run(gd_store *s, sqlite3_stmt *st, const char *what, char *err, size_t errlen)
+{
+    int rc = sqlite3_step(st);
+    int ok = rc == SQLITE_DONE;
+    if (!ok)
+        sql_error(s, what, err, errlen);
+    sqlite3_finalize(st);
+    return ok ? 0 : -1;
+}
+
+static int ids_where(gd_store *s, const char *sql, long **ids, size_t *n, char *err, size_t errlen)
+{
+    *ids = NULL;
+    *n = 0;
+    sqlite3_stmt *st = prep(s, sql, err, errlen);
+    if (!st)
+        return -1;
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        long *p = realloc(*ids, (*n + 1) * sizeof *p);
+        if (!p) {
+            sqlite3_finalize(st);
+            snprintf(err, errlen, "out of memory");
+            return -1;
+        }
+        *ids = p;
+        p[(*n)++] = (long)sqlite3_column_int64(st, 0);
+    }
+    sqlite3_finalize(st);
+    return rc == SQLITE_DONE ? 0 : sql_error(s, "select", err, errlen);
+}
+
+int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n_refit, char *err, size_t errlen)
+{
+    *refit = NULL;
+    *n_refit = 0;
+    if (ids_where(s, "SELECT id FROM scans WHERE state IN ('homing','reference','measuring','paused') ORDER BY id",
+                  ids, n, err, errlen))
+        return -1;
+    if (exec(s,
+             "UPDATE scans SET state = 'interrupted', reason = 'goniod stopped while the scan ran'"
+             " WHERE state IN ('homing','reference','measuring','paused')",
+             err, errlen) ||
+        ids_where(s, "SELECT id FROM scans WHERE state = 'fitting' ORDER BY id", refit, n_refit, err, errlen)) {
+        free(*ids);
+        *ids = NULL;
+        return -1;
+    }
+    return 0;
+}
+
+int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json, const gd_plan *p, long *id,
+                      char *err, size_t errlen)
+{
+    if (exec(s, "BEGIN IMMEDIATE", err, errlen))
+        return -1;
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO samples (name, n, thickness_mm, absorption, rough, created)"
+                            " VALUES (?, ?, ?, ?, ?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+                            err, errlen);
+    if (!st)
+        goto fail;
+    sqlite3_bind_text(st, 1, r->sample.name, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_double(st, 2, r->sample.n);
+    sqlite3_bind_double(st, 3, r->sample.thickness_mm);
+    sqlite3_bind_double(st, 4, r->sample.absorption);
+    sqlite3_bind_text(st, 5, r->sample.rough == SIM_ROUGH_FRONT ? "front" : "back", -1, SQLITE_STATIC);
+    if (run(s, st, "insert sample", err, errlen))
+        goto fail;
+    long sample = (long)sqlite3_last_insert_rowid(s->db);
+    st = prep(s,
+              "INSERT INTO scans (sample_id, request, state, operator, notes, total, travel_deg, naive_travel_deg,"
+              " skipped_blind, skipped_reach, created)"
+              " VALUES (?, ?, 'idle', ?, ?, ?, ?, ?, ?, ?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+              err, errlen);
+    if (!st)
+        goto fail;
+    sqlite3_bind_int64(st, 1, sample);
+    sqlite3_bind_text(st, 2, request_json, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 3, r->operator_, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 4, r->notes, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_int64(st, 5, (sqlite3_int64)p->n);
+    sqlite3_bind_double(st, 6, p->travel_deg);
+    sqlite3_bind_double(st, 7, p->naive_travel_deg);
+    sqlite3_bind_int64(st, 8, (sqlite3_int64)p->skipped_blind);
+    sqlite3_bind_int64(st, 9, (sqlite3_int64)p->skipped_reach);
+    if (run(s, st, "insert scan", err, errlen))
+        goto fail;
+    *id = (long)sqlite3_last_insert_rowid(s->db);
+    return exec(s, "COMMIT", err, errlen);
+fail:;
+    char e2[64];
+    exec(s, "ROLLBACK", e2, sizeof e2);
+    return -1;
+}
+
+int gd_store_set_state(gd_store *s, long id, const char *state, const char *reason, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s,
+                            "UPDATE scans SET state = ?1, reason = ?2,"
+                            " started = CASE WHEN started IS NULL AND ?1 = 'homing'"
+                            "   THEN strftime('%Y-%m-%dT%H:%M:%fZ', 'now') ELSE started END,"
+                            " finished = CASE WHEN ?1 IN ('done','aborted','failed','interrupted')"
+                            "   THEN strftime('%Y-%m-%dT%H:%M:%fZ', 'now') ELSE finished END"
+                            " WHERE id = ?3",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_text(st, 1, state, -1, SQLITE_TRANSIENT);
+    if (reason)
+        sqlite3_bind_text(st, 2, reason, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_int64(st, 3, id);
+    return run(s, st, "update scan state", err, errlen);
+}
+
+int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double value, double std, char *err,
+                     size_t errlen)
+{
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO readings (scan_id, kind, segment, value, std, time)"
+                            " VALUES (?, ?, ?, ?, ?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_text(st, 2, kind, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_int(st, 3, segment);
+    sqlite3_bind_double(st, 4, value);
+    sqlite3_bind_double(st, 5, std);
+    return run(s, st, "insert reading", err, errlen);
+}
+
+int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_meas *m, char *err, size_t errlen)
+{
+    /* a single INSERT is its own transaction: durable at return (FULL) */
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO points (scan_id, seq, incidence, side, theta_s, arm, signal, std, dark,"
+                            " reference, bsdf, bsdf_std, range, over_range, time)"
+                            " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_int64(st, 2, seq);
+    sqlite3_bind_double(st, 3, p->ti_deg);
+    sqlite3_bind_text(st, 4, p->side == SIM_SIDE_T ? "T" : "R", -1, SQLITE_STATIC);
+    sqlite3_bind_double(st, 5, p->ts_deg);
+    sqlite3_bind_double(st, 6, p->arm_deg);
+    sqlite3_bind_double(st, 7, m->signal);
+    sqlite3_bind_double(st, 8, m->std);
+    sqlite3_bind_double(st, 9, m->dark);
+    sqlite3_bind_double(st, 10, m->reference);
+    sqlite3_bind_double(st, 11, m->bsdf);
+    sqlite3_bind_double(st, 12, m->bsdf_std);
+    sqlite3_bind_double(st, 13, m->range);
+    sqlite3_bind_int(st, 14, m->over_range);
+    return run(s, st, "insert point", err, errlen);
+}
+
+void gd_store_event(gd_store *s, long id, const char *level, const char *msg)
+{
+    char err[256];
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO events (scan_id, time, level, message)"
+                            " VALUES (?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'), ?, ?)",
+                            err, sizeof err);
+    if (!st)
+        return;
+    if (id > 0)
+        sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_text(st, 2, level, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 3, msg, -1, SQLITE_TRANSIENT);
+    run(s, st, "insert event", err, sizeof err); /* the log is best effort */
+}
+
+int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errlen)
+{
+    memset(row, 0, sizeof *row);
+    sqlite3_stmt *st = prep(s,
+                            "SELECT id, sample_id, state, coalesce(reason, ''), request, total,"
+                            " (SELECT count(*) FROM points WHERE scan_id = scans.id),"
+                            " coalesce((SELECT max(seq) FROM points WHERE scan_id = scans.id), -1)"
+                            " FROM scans WHERE id = ?",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_ROW) {
+        row->id = (long)sqlite3_column_int64(st, 0);
+        row->sample_id = (long)sqlite3_column_int64(st, 1);
+        snprintf(row->state, sizeof row->state, "%s", (const char *)sqlite3_column_text(st, 2));
+        snprintf(row->reason, sizeof row->reason, "%s", (const char *)sqlite3_column_text(st, 3));
+        row->request = strdup((const char *)sqlite3_column_text(st, 4));
+        row->total = (long)sqlite3_column_int64(st, 5);
+        row->done = (long)sqlite3_column_int64(st, 6);
+        row->last_seq = (long)sqlite3_column_int64(st, 7);
+    }
+    sqlite3_finalize(st);
+    if (rc == SQLITE_DONE)
+        return 1;
+    if (rc != SQLITE_ROW)
+        return sql_error(s, "select scan", err, errlen);
+    if (!row->request) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    return 0;
+}
+
+void gd_scan_row_free(gd_scan_row *row)
+{
+    free(row->request);
+    row->request = NULL;
+}
+
+int gd_store_observations(gd_store *s, long id, fit_obs **obs, size_t *n, char *err, size_t errlen)
+{
+    *obs = NULL;
+    *n = 0;
+    sqlite3_stmt *st = prep(s,
+                            "SELECT side, incidence, theta_s, bsdf, bsdf_std FROM points"
+                            " WHERE scan_id = ? AND over_range = 0 AND bsdf_std > 0 ORDER BY seq",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    int rc;
+    size_t cap = 0;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        double v = sqlite3_column_double(st, 3), sd = sqlite3_column_double(st, 4);
+        if (!isfinite(v) || !isfinite(sd))
+            continue;
+        if (*n == cap) {
+            cap = cap ? 2 * cap : 256;
+            fit_obs *p = realloc(*obs, cap * sizeof *p);
+            if (!p) {
+                sqlite3_finalize(st);
+                free(*obs);
+                *obs = NULL;
+                snprintf(err, errlen, "out of memory");
+                return -1;
+            }
+            *obs = p;
+        }
+        const char *side = (const char *)sqlite3_column_text(st, 0);
+        (*obs)[(*n)++] = (fit_obs){{side && side[0] == 'R' ? SIM_SIDE_R : SIM_SIDE_T,
+                                    sqlite3_column_double(st, 1) * M_PI / 180, sqlite3_column_double(st, 2) * M_PI / 180,
+                                    0},
+                                   v, sd};
+    }
+    sqlite3_finalize(st);
+    if (rc != SQLITE_DONE) {
+        free(*obs);
+        *obs = NULL;
+        return sql_error(s, "select points", err, errlen);
+    }
+    return 0;
+}
+
+/* The "params" member of the result's JSON, as compact JSON (malloc'd). */
+static char *params_of(const char *result_json)
+{
+    json_t *o = json_loads(result_json, 0, NULL);
+    char *p = o ? json_dumps(json_object_get(o, "params"), JSON_COMPACT | JSON_ENCODE_ANY) : NULL;
+    json_decref(o);
+    return p;
+}
+
+static int insert_curves(gd_store *s, long fit_id, const fit_result *res, const fit_obs *obs, size_t n, char *err,
+                         size_t errlen)
+{
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO curves (fit_id, incidence, side, theta_s, measured, simulated, std)"
+                            " VALUES (?,?,?,?,?,?,?)",
+                            err, errlen);
+    if (!st)
+        return -1;
+    for (size_t i = 0; i < n; i++) {
+        sqlite3_reset(st);
+        sqlite3_bind_int64(st, 1, fit_id);
+        sqlite3_bind_double(st, 2, obs[i].p.theta_i * 180 / M_PI);
+        sqlite3_bind_text(st, 3, obs[i].p.side == SIM_SIDE_T ? "T" : "R", -1, SQLITE_STATIC);
+        sqlite3_bind_double(st, 4, obs[i].p.theta_s * 180 / M_PI);
+        sqlite3_bind_double(st, 5, obs[i].value);
+        sqlite3_bind_double(st, 6, res->sim[i]);
+        sqlite3_bind_double(st, 7, obs[i].std);
+        if (sqlite3_step(st) != SQLITE_DONE) {
+            sqlite3_finalize(st);
+            return sql_error(s, "insert curve", err, errlen);
+        }
+    }
+    sqlite3_finalize(st);
+    return 0;
+}
+
+static int insert_exports(gd_store *s, long fit_id, const gd_export *x, int n_x, char *err, size_t errlen)
+{
+    for (int i = 0; i < n_x; i++) {
+        sqlite3_stmt *st = prep(s,
+                                "INSERT INTO exports (fit_id, format, dir, type, filename, content)"
+                                " VALUES (?,?,?,?,?,?)",
+                                err, errlen);
+        if (!st)
+            return -1;
+        sqlite3_bind_int64(st, 1, fit_id);
+        sqlite3_bind_text(st, 2, x[i].format, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(st, 3, x[i].dir, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(st, 4, x[i].type, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(st, 5, x[i].filename, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_blob(st, 6, x[i].content, (int)x[i].len, SQLITE_TRANSIENT);
+        if (run(s, st, "insert export", err, errlen))
+            return -1;
+    }
+    return 0;
+}
+
+int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
+                 int n_x, const char *status_text, const char *message, double seconds, long *fit_id, char *err,
+                 size_t errlen)
+{
+    char *js = res ? fit_result_json(res) : NULL, *params = js ? params_of(js) : NULL;
+    if (res && (!js || !params)) {
+        free(js);
+        free(params);
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    if (exec(s, "BEGIN IMMEDIATE", err, errlen)) {
+        free(js);
+        free(params);
+        return -1;
+    }
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO fits (scan_id, model, params, rms, status, message, result, duration_s, time)"
+                            " VALUES (?,?,?,?,?,?,?,?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+                            err, errlen);
+    int rc = -1;
+    if (st) {
+        sqlite3_bind_int64(st, 1, id);
+        if (res) {
+            sqlite3_bind_text(st, 2, res->model, -1, SQLITE_TRANSIENT);
+            sqlite3_bind_text(st, 3, params, -1, SQLITE_TRANSIENT);
+            sqlite3_bind_double(st, 4, res->rms);
+            sqlite3_bind_text(st, 7, js, -1, SQLITE_TRANSIENT);
+        }
+        sqlite3_bind_text(st, 5, status_text, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(st, 6, message, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_double(st, 8, seconds);
+        rc = run(s, st, "insert fit", err, errlen);
+    }
+    if (rc == 0) {
+        *fit_id = (long)sqlite3_last_insert_rowid(s->db);
+        if (res && res->sim && insert_curves(s, *fit_id, res, obs, n, err, errlen))
+            rc = -1;
+        else if (insert_exports(s, *fit_id, x, n_x, err, errlen) || exec(s, "COMMIT", err, errlen))
+            rc = -1;
+    }
+    if (rc) {
+        char e2[64];
+        exec(s, "ROLLBACK", e2, sizeof e2);
+    }
+    free(js);
+    free(params);
+    return rc;
+}
+
+int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol, char **vals), void *ctx,
+                   char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s, sql, err, errlen);
+    if (!st)
+        return -1;
+    int rc, ncol = sqlite3_column_count(st);
+    char *vals[32];
+    if (ncol > 32)
+        ncol = 32;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        for (int i = 0; i < ncol; i++)
+            vals[i] = (char *)sqlite3_column_text(st, i);
+        fn(ctx, ncol, vals);
+    }
+    sqlite3_finalize(st);
+    return rc == SQLITE_DONE ? 0 : sql_error(s, "query", err, errlen);
+}

@@ -1,0 +1,97 @@
+/* store.h - the scans' database (SQLite): samples, scans, points, dark and
+ * reference readings, fits, fitted curves, exported files and an event
+ * log. WAL with synchronous=FULL and one transaction per point, so a crash
+ * or power cut loses at most the point in flight. The schema's version is
+ * PRAGMA user_version; opening an older database migrates it.
+ *
+ * One gd_store per thread (each is its own SQLite connection); a busy
+ * timeout lets the scan and the fit thread write in turn. */
+#ifndef GD_STORE_H
+#define GD_STORE_H
+
+#include <stddef.h>
+
+#include "fit.h"
+#include "plan.h"
+
+#define GD_STORE_VERSION 1
+
+typedef struct gd_store gd_store;
+
+/* A measured point as stored. */
+typedef struct {
+    double signal, std;       /* W, the detector's reading */
+    double dark, reference;   /* W, the readings it is normalised by */
+    double bsdf, bsdf_std;    /* 1/sr */
+    double range;             /* W, 0 = auto */
+    int over_range;
+} gd_meas;
+
+/* A scan's row. */
+typedef struct {
+    long id, sample_id;
+    char state[16], reason[512];
+    char *request;            /* JSON, malloc'd */
+    long total, done;         /* planned points, stored points */
+    long last_seq;            /* -1 when none */
+} gd_scan_row;
+
+/* Open (create, migrate) the database at path. 0 or -1. */
+int gd_store_open(gd_store **s, const char *path, char *err, size_t errlen);
+void gd_store_close(gd_store *s);
+
+/* The schema version of the open database. */
+int gd_store_version(gd_store *s);
+
+/* At start-up: scans left in homing, reference, measuring or paused become
+ * "interrupted" (with the reason); their ids in *ids (malloc'd, may be
+ * NULL with *n = 0). Scans left "fitting" keep that state: their ids in
+ * *refit, for the fit to run again. 0 or -1. */
+int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n_refit, char *err, size_t errlen);
+
+/* A new sample and scan (state "idle") for a request and its plan. */
+int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json, const gd_plan *p, long *id,
+                      char *err, size_t errlen);
+
+/* Set a scan's state (and reason, may be NULL); stamps started/finished. */
+int gd_store_set_state(gd_store *s, long id, const char *state, const char *reason, char *err, size_t errlen);
+
+/* A dark or reference reading; segment counts starts and resumptions. */
+int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double value, double std, char *err,
+                     size_t errlen);
+
+/* Point seq of the plan, in its own transaction; a second write of the same
+ * seq is refused (no duplicates on resume). */
+int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_meas *m, char *err, size_t errlen);
+
+/* An event line for the log of a scan (id 0: the daemon's). */
+void gd_store_event(gd_store *s, long id, const char *level, const char *msg);
+
+/* The row of scan id; free with gd_scan_row_free. 0, -1 error, 1 no such scan. */
+int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errlen);
+void gd_scan_row_free(gd_scan_row *row);
+
+/* The scan's points usable by a fit (not over range, finite, std > 0), as
+ * observations (malloc'd). 0 or -1. */
+int gd_store_observations(gd_store *s, long id, fit_obs **obs, size_t *n, char *err, size_t errlen);
+
+/* A file exported from a fit. */
+typedef struct {
+    char format[8], dir[16], type[8], filename[128];
+    char *content;
+    size_t len;
+} gd_export;
+
+/* The fit of scan id: its result, the curves (obs with res->sim) and the
+ * exported files, in one transaction; *fit_id is the new row. status_text
+ * and message describe a fit that could not run (res NULL). */
+int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
+                 int n_x, const char *status_text, const char *message, double seconds, long *fit_id, char *err,
+                 size_t errlen);
+
+/* Run a read-only statement and pass each row's first column as text to
+ * fn (for tests and the HTTP layer). 0 or -1. */
+int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol, char **vals), void *ctx,
+                   char *err, size_t errlen);
+
+#endif
