@@ -103,7 +103,7 @@ test: deps
 	@$(MAKE) --no-print-directory check
 
 # Every test, in the release build and under ASan+UBSan; then the CLI checks.
-check: $(B)/gonio $(BA)/gonio $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
+check: $(B)/gonio $(BA)/gonio $(B)/goniod $(BA)/goniod $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
 	@GONIO=$(B)/gonio GONIO_ASAN=$(BA)/gonio sh tests/run.sh $(TESTS)
 
 bench: deps

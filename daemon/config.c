@@ -9,6 +9,7 @@
 #include <errno.h>
 #include <ini.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -122,10 +123,19 @@ static const char *keep(gd_config *c, const char *s)
     return p[c->n_pool++];
 }
 
-static int fail(load_ctx *x, const char *fmt, const char *a, const char *b)
+static int fail(load_ctx *x, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* Record the first error as "file:line: message"; 0 for inih. */
+static int fail(load_ctx *x, const char *fmt, ...)
 {
-    if (!x->failed)
-        snprintf(x->err, x->errlen, "%s:%d: %s%s%s", x->c->path, x->line, a, fmt, b);
+    if (!x->failed) {
+        char msg[400];
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(msg, sizeof msg, fmt, ap);
+        va_end(ap);
+        snprintf(x->err, x->errlen, "%s:%d: %s", x->c->path, x->line, msg);
+    }
     x->failed = 1;
     return 0;
 }
@@ -156,18 +166,18 @@ static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
     errno = 0;
     if (k->type == T_STR) {
         if (!*v || strlen(v) >= k->size)
-            return fail(x, " needs a value (at most a few hundred characters)", k->key, "");
+            return fail(x, "%s needs a value (at most a few hundred characters)", k->key);
         memcpy(base, v, strlen(v) + 1);
         return 1;
     }
     if (k->type == T_LIST) {
         snprintf(what, sizeof what, " = '%s' is not a list of up to 16 angles in [%g, %g]", v, k->lo, k->hi);
-        return parse_list(v, (double *)base, 16, &x->c->scan.n_incidence, k->lo, k->hi) ? fail(x, what, k->key, "")
+        return parse_list(v, (double *)base, 16, &x->c->scan.n_incidence, k->lo, k->hi) ? fail(x, "%s%s", k->key, what)
                                                                                             : 1;
     }
     if (k->type == T_BOOL) {
         if (strcmp(v, "0") && strcmp(v, "1") && strcmp(v, "yes") && strcmp(v, "no"))
-            return fail(x, " = '", k->key, "' is not 0, 1, yes or no");
+            return fail(x, "%s = '%s' is not 0, 1, yes or no", k->key, v);
         *(int *)base = !strcmp(v, "1") || !strcmp(v, "yes");
         return 1;
     }
@@ -176,7 +186,7 @@ static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
         (k->type == T_INT && d != floor(d))) {
         snprintf(what, sizeof what, " = '%s' is not %s in [%g, %g]", v, k->type == T_INT ? "an integer" : "a number",
                  k->lo, k->hi);
-        return fail(x, what, k->key, "");
+        return fail(x, "%s%s", k->key, what);
     }
     if (k->type == T_INT)
         *(int *)base = (int)d;
@@ -193,7 +203,7 @@ static int on_key(void *user, const char *section, const char *key, const char *
     if (p) {
         if (!strcmp(key, "driver")) {
             if (!*value || strlen(value) >= sizeof p->driver)
-                return fail(x, "driver needs a value", "", "");
+                return fail(x, "driver needs a value");
             snprintf(p->driver, sizeof p->driver, "%s", value);
             snprintf(p->origin, sizeof p->origin, "%s:%d", c->path, x->line);
             return 1;
@@ -202,9 +212,9 @@ static int on_key(void *user, const char *section, const char *key, const char *
         snprintf(origin, sizeof origin, "%s:%d", c->path, x->line);
         const char *k = keep(c, key), *v = keep(c, value), *o = keep(c, origin);
         if (!k || !v || !o)
-            return fail(x, "out of memory", "", "");
+            return fail(x, "out of memory");
         if (drv_kv_add(&p->kv, k, v))
-            return fail(x, "too many keys in [", section, "]");
+            return fail(x, "too many keys in [%s]", section);
         p->kv.origin[p->kv.n - 1] = o;
         return 1;
     }
@@ -217,10 +227,8 @@ static int on_key(void *user, const char *section, const char *key, const char *
             return set_fixed(x, &keys[i], value);
     }
     if (!known_section)
-        return fail(x, "unknown section [", section, "]");
-    char msg[160];
-    snprintf(msg, sizeof msg, "unknown key '%s' in [%s]", key, section);
-    return fail(x, msg, "", "");
+        return fail(x, "unknown section [%s]", section);
+    return fail(x, "unknown key '%s' in [%s]", key, section);
 }
 
 /* A reader that counts lines for on_key's messages. */

@@ -20,15 +20,18 @@
 #include "notify.h"
 
 static const char usage[] =
-    "usage: goniod [-c FILE.ini] [--state-dir DIR] [--scan REQUEST.json] [--exit-when-idle] [--check]\n"
+    "usage: goniod [-c FILE.ini] [--state-dir DIR] [--scan REQUEST.json | --resume ID] [--exit-when-idle]\n"
+    "              [--check]\n"
     "  -c FILE.ini        configuration (default: the built-in mock lab)\n"
     "  --state-dir DIR    where relative paths (database, token) live (default $STATE_DIRECTORY or .)\n"
     "  --scan FILE.json   start this scan request at once\n"
+    "  --resume ID        resume interrupted (or failed) scan ID at once\n"
     "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests)\n"
     "  --check            check the configuration and exit (0 good, 2 bad)\n";
 
 typedef struct {
     const char *config, *state_dir, *scan;
+    long resume;
     int exit_when_idle, check;
 } options;
 
@@ -45,7 +48,14 @@ static int parse_args(int argc, char **argv, options *o)
             o->state_dir = argv[++i];
         else if (!strcmp(a, "--scan") && more)
             o->scan = argv[++i];
-        else if (!strcmp(a, "--exit-when-idle"))
+        else if (!strcmp(a, "--resume") && more) {
+            char *end;
+            o->resume = strtol(argv[++i], &end, 10);
+            if (*end || o->resume <= 0) {
+                fprintf(stderr, "goniod: --resume needs a scan id, not '%s'\n", argv[i]);
+                return -1;
+            }
+        } else if (!strcmp(a, "--exit-when-idle"))
             o->exit_when_idle = 1;
         else if (!strcmp(a, "--check"))
             o->check = 1;
@@ -183,6 +193,9 @@ int main(int argc, char **argv)
             gd_log(GD_LOG_ERROR, "--scan %s: %s", o.scan, err), rc = 1;
         else
             gd_log(GD_LOG_INFO, "scan %ld started", id);
+    } else if (o.resume) {
+        if (gd_scan_resume(d, o.resume, err, sizeof err))
+            gd_log(GD_LOG_ERROR, "--resume %ld: %s", o.resume, err), rc = 1;
     }
     if (rc == 0)
         run(d, &o);

@@ -77,6 +77,18 @@ static int move(scan_run *r, double ti, double arm)
     return 0;
 }
 
+/* Open the shutter: 0, 1 when the door opened just now (the caller goes
+ * back to the gate, which pauses), -1 on an io error. */
+static int open_shutter(scan_run *r)
+{
+    if (gd_lab_shutter(&r->d->lab, 1, r->err, sizeof r->err) == 0)
+        return 0;
+    int closed;
+    if (interlock(r, &closed))
+        return -1;
+    return closed ? fail_kind(r, GD_ERR_IO) : 1;
+}
+
 static int read_detector(scan_run *r, drv_reading *rd)
 {
     return drv_detector_read(&r->d->lab.det, rd, r->err, sizeof r->err) ? fail_kind(r, GD_ERR_DETECTOR) : 0;
@@ -99,7 +111,8 @@ static int prepare(scan_run *r)
     return 0;
 }
 
-/* Dark with the shutter closed, then the undeviated beam without sample. */
+/* Dark with the shutter closed, then the undeviated beam without sample.
+ * 0, 1 when the door opened before the beam was read, -1. */
 static int dark_and_reference(scan_run *r)
 {
     gd_lab *lab = &r->d->lab;
@@ -116,8 +129,9 @@ static int dark_and_reference(scan_run *r)
     r->dark_std = rd.std;
     if (gd_store_reading(r->s, r->id, "dark", r->segment, rd.value, rd.std, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_STORE);
-    if (gd_lab_shutter(lab, 1, r->err, sizeof r->err))
-        return fail_kind(r, GD_ERR_IO);
+    int open = open_shutter(r);
+    if (open)
+        return open;
     int rc = read_detector(r, &rd);
     char e2[DRV_ERRLEN];
     if (gd_lab_shutter(lab, 0, rc ? e2 : r->err, rc ? sizeof e2 : sizeof r->err) && !rc)
@@ -200,8 +214,9 @@ static int measure(scan_run *r, long seq)
     drv_reading rd;
     if (move(r, p->ti_deg, p->arm_deg))
         return -1;
-    if (gd_lab_shutter(lab, 1, r->err, sizeof r->err))
-        return fail_kind(r, GD_ERR_IO);
+    int open = open_shutter(r);
+    if (open)
+        return open;
     int rc = read_detector(r, &rd);
     char e2[DRV_ERRLEN];
     gd_lab_shutter(lab, 0, e2, sizeof e2);
@@ -222,22 +237,31 @@ static int measure(scan_run *r, long seq)
     return 0;
 }
 
+/* Before light reaches the sample: obey requests, pause on an open door.
+ * GO, ABORT, STOP, or -1 on an io error. */
+static int gate(scan_run *r)
+{
+    for (;;) {
+        int what = request(r->d), closed;
+        if (what == GO && interlock(r, &closed))
+            return -1;
+        if (what == GO && closed)
+            return GO;
+        if (what == GO || what == PAUSE)
+            what = paused(r, what == GO ? "interlock opened: shutter closed" : "paused on request");
+        if (what != GO)
+            return what;
+    }
+}
+
 /* The points from first on; returns GO when all are stored, or why not. */
 static int measure_all(scan_run *r, long first)
 {
     gd_scan_state(r->d, r->s, r->id, "measuring", NULL);
     for (long seq = first; seq < (long)r->plan.n;) {
-        int what = request(r->d), closed;
-        if (what == GO && interlock(r, &closed))
-            return -1;
-        if (what == GO && !closed)
-            what = paused(r, "interlock opened: shutter closed");
-        else if (what == PAUSE)
-            what = paused(r, "paused on request");
-        if (what < 0 || what == ABORT || what == STOP)
-            return what;
+        int what = gate(r);
         if (what != GO)
-            continue;
+            return what;
         double t0 = drv_now();
         int rc = measure(r, seq);
         if (rc < 0)
@@ -248,6 +272,22 @@ static int measure_all(scan_run *r, long first)
         seq++;
     }
     return GO;
+}
+
+/* Dark and reference once the door is closed (again if it opened during
+ * them), then the points. GO, ABORT, STOP or -1. */
+static int reference_then_points(scan_run *r, long first)
+{
+    for (;;) {
+        int what = gate(r);
+        if (what != GO)
+            return what;
+        int rc = dark_and_reference(r);
+        if (rc < 0)
+            return -1;
+        if (rc == 0)
+            return measure_all(r, first);
+    }
 }
 
 /* Load the scan and its plan (the same plan as when it started). */
@@ -292,8 +332,8 @@ void *gd_scan_worker(void *arg)
         r.segment++;
         if (first > 0)
             gd_log(GD_LOG_INFO, "scan %ld: resuming at point %ld of %zu", r.id, first + 1, r.plan.n);
-        if (prepare(&r) == 0 && dark_and_reference(&r) == 0)
-            outcome = measure_all(&r, first);
+        if (prepare(&r) == 0)
+            outcome = reference_then_points(&r, first);
     } else if (r.err_kind < 0)
         r.err_kind = GD_ERR_STORE;
     gd_lab_safe(&d->lab);

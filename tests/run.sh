@@ -17,7 +17,7 @@ for t in "$@"; do
         test_emu_*) wrap="umockdev-wrapper"; asan_extra=":verify_asan_link_order=0" ;;
         *) wrap=""; asan_extra="" ;;
         esac
-        out=$(GONIO_TEST_LIGHT=$light ASAN_OPTIONS="$ASAN_OPTIONS$asan_extra" $wrap "$bin" 2>&1)
+        out=$(GONIO_TEST_LIGHT=$light GONIOD="$build/goniod" ASAN_OPTIONS="$ASAN_OPTIONS$asan_extra" $wrap "$bin" 2>&1)
         rc=$?
         n=$(printf '%s\n' "$out" | sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
         f=$(printf '%s\n' "$out" | sed -n 's/^\[  FAILED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)

@@ -22,6 +22,9 @@ static int lost(const mock_io *m, char *err, size_t errlen)
 
 static int state_at(const mock_io *m, double t)
 {
+    int f = m->forced;
+    if (f >= 0)
+        return f;
     int s = m->closed0;
     for (int k = 0; k < m->n_events && m->at[k] <= t; k++)
         s = m->state[k];
@@ -134,7 +137,23 @@ int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
         return 0;
     }
     m->t0 = drv_now();
+    m->forced = -1;
     io->ops = &mock_io_ops;
     io->hw = m;
     return 0;
+}
+
+void mock_io_set_interlock(drv_io *io, int closed)
+{
+    ((mock_io *)io->hw)->forced = closed;
+}
+
+int mock_io_shutter(drv_io *io)
+{
+    return ((mock_io *)io->hw)->shutter;
+}
+
+int mock_io_source(drv_io *io)
+{
+    return ((mock_io *)io->hw)->source;
 }

@@ -15,11 +15,20 @@ typedef struct {
     int state[MOCK_IO_EVENTS];     /* 1 closed, 0 open */
     double t0, time_scale;
     double lose_at;                /* the line is lost from then on (< 0: never) */
+    _Atomic int forced;            /* -1, or the interlock state a test set */
 } mock_io;
 
 /* Settings: interlock = closed|open (start), script = "T:open,T:closed,..."
  * (simulated seconds), time_scale (1), lose_line_at (seconds; absent:
  * never). */
 int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen);
+
+/* A test opens (0) or closes (1) the door from now on, over the script;
+ * -1 returns to the script. Safe from another thread. */
+void mock_io_set_interlock(drv_io *io, int closed);
+
+/* What the mock's shutter and source lines were last set to. */
+int mock_io_shutter(drv_io *io);
+int mock_io_source(drv_io *io);
 
 #endif

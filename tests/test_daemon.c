@@ -1,0 +1,550 @@
+/* test_daemon.c - goniod on the mock lab, through its C API and as a
+ * program: plans (serpentine order, blind zone, travel), a whole scan and
+ * its automatic fit against the virtual sample, the database after it,
+ * interlock pause and resume, pause and abort on request, a driver fault
+ * mid-scan, bad requests and bad configs (file:line), and goniod killed
+ * with SIGKILL mid-scan then resumed with no point lost or duplicated. */
+#include <math.h>
+#include <setjmp.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+#include "daemon_int.h"
+#include "mock/mock_io.h"
+#include "sim.h"
+
+#define DEG (M_PI / 180.0)
+
+static char dir[64];
+
+/* A mock-lab config: fast stages, the standard virtual sample. */
+static void config_text(char *out, size_t cap, const char *db, const char *fit_model, const char *detector_extra)
+{
+    snprintf(out, cap,
+             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\n"
+             "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
+             "blind_zone_deg = 8\nreference_sample_deg = 90\n"
+             "[scan]\nreference_averaging = 1000\n"
+             "[stage.sample]\ndriver = mock\nspeed = 5000\naccel = 50000\ntime_scale = 100\nsettle_s = 0\n"
+             "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
+             "time_scale = 100\nsettle_s = 0\n"
+             "[detector]\ndriver = mock\nndf = gauss:sigma=10\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
+             "divergence_deg = 0.1\nseed = 3\n%s\n"
+             "[io]\ndriver = mock\n",
+             db, fit_model, detector_extra);
+}
+
+static const char request[] =
+    "{\"sample\": {\"name\": \"test plate\", \"n\": 1.5, \"thickness_mm\": 2},"
+    " \"incidences\": [0, 45], \"averaging\": 4,"
+    " \"grid\": {\"from_deg\": -60, \"to_deg\": 60, \"near_step_deg\": 2, \"far_step_deg\": 10, \"near_width_deg\": 6},"
+    " \"operator\": \"cmocka\", \"notes\": \"test\"}";
+
+typedef struct {
+    gd_config cfg;
+    gd_daemon *d;
+    char db[128];
+} lab_fixture;
+
+static int open_lab(void **state, const char *fit_model, const char *detector_extra)
+{
+    static int k;
+    lab_fixture *f = calloc(1, sizeof *f);
+    char text[4096], err[GD_ERRLEN];
+    snprintf(f->db, sizeof f->db, "%s/t%d.db", dir, k++);
+    config_text(text, sizeof text, f->db, fit_model, detector_extra);
+    if (gd_config_load(&f->cfg, "test.ini", text, err, sizeof err) || gd_daemon_open(&f->d, &f->cfg, err, sizeof err)) {
+        print_error("%s\n", err);
+        free(f);
+        return -1;
+    }
+    *state = f;
+    return 0;
+}
+
+static int setup_nofit(void **state) { return open_lab(state, "off", ""); }
+static int setup_fit(void **state) { return open_lab(state, "gauss", ""); }
+static int setup_unplug(void **state) { return open_lab(state, "off", "fault = unplug\nunplug_after = 20"); }
+
+static int teardown(void **state)
+{
+    lab_fixture *f = *state;
+    gd_daemon_wait_idle(f->d, 600);
+    assert_int_equal(gd_daemon_close(f->d, 60), 0);
+    gd_config_free(&f->cfg);
+    free(f);
+    return 0;
+}
+
+/* ---- small helpers on the store ---- */
+
+static void first_long(void *ctx, int ncol, char **v)
+{
+    *(long *)ctx = ncol > 0 && v[0] ? atol(v[0]) : -1;
+}
+
+static long q_long(const char *db, const char *fmt, ...)
+{
+    char sql[512], err[GD_ERRLEN];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(sql, sizeof sql, fmt, ap);
+    va_end(ap);
+    gd_store *s;
+    long v = -1;
+    if (gd_store_open(&s, db, err, sizeof err) || gd_store_query(s, sql, first_long, &v, err, sizeof err))
+        fail_msg("%s: %s", sql, err);
+    gd_store_close(s);
+    return v;
+}
+
+static void first_text(void *ctx, int ncol, char **v)
+{
+    snprintf(ctx, 512, "%s", ncol > 0 && v[0] ? v[0] : "");
+}
+
+static void q_text(const char *db, char *out, const char *sql)
+{
+    char err[GD_ERRLEN];
+    gd_store *s;
+    out[0] = '\0';
+    if (gd_store_open(&s, db, err, sizeof err) || gd_store_query(s, sql, first_text, out, err, sizeof err))
+        fail_msg("%s: %s", sql, err);
+    gd_store_close(s);
+}
+
+static void wait_for(gd_daemon *d, const char *state, long min_done, double timeout)
+{
+    double end = drv_now() + timeout;
+    gd_status st;
+    for (;;) {
+        gd_status_get(d, &st);
+        if ((!state || !strcmp(st.scan_state, state)) && st.done >= min_done)
+            return;
+        if (drv_now() > end)
+            fail_msg("waited %g s for %s with %ld points: state %s, %ld done", timeout, state ? state : "any",
+                     min_done, st.scan_state, st.done);
+        drv_sleep(0.01);
+    }
+}
+
+/* ---- plans ---- */
+
+static void plans_are_serpentine_and_avoid_the_blind_zone(void **s)
+{
+    (void)s;
+    gd_config c;
+    char err[GD_ERRLEN], text[4096];
+    config_text(text, sizeof text, "unused.db", "off", "");
+    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
+    gd_request r;
+    assert_int_equal(gd_request_parse("{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}}", &c, &r, err,
+                                      sizeof err),
+                     0);
+    assert_int_equal(r.n_incidence, 6); /* the defaults */
+    gd_plan p;
+    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), 0);
+    size_t grid = 0;
+    for (int i = 0; i < 6; i++)
+        for (int side = 0; side < 2; side++)
+            for (double ts = -85; ts <= 85 + 1e-9; ts += 0.5) { /* fine and coarse grids sit on 0.5 deg here */
+                double near = fabs(ts - r.incidence[i]) <= 15 + 1e-9;
+                int on = near ? fabs(remainder(ts - r.incidence[i], 1.0)) < 1e-9 : fabs(remainder(ts + 85, 5.0)) < 1e-9;
+                grid += on;
+            }
+    assert_int_equal(p.n + p.skipped_blind + p.skipped_reach, grid);
+    assert_true(p.skipped_blind > 0);
+    int dir_prev = 0;
+    for (size_t k = 0; k < p.n; k++) {
+        const gd_point *q = &p.pts[k];
+        assert_true(fabs(q->arm_deg) <= 172 + 1e-9);
+        assert_true(fabs(gd_arm_angle(q->side, q->ti_deg, q->ts_deg) - q->arm_deg) < 1e-12);
+        if (k > 0 && p.pts[k - 1].ti_deg == q->ti_deg) { /* one sweep per incidence */
+            int dir = q->arm_deg > p.pts[k - 1].arm_deg ? 1 : -1;
+            assert_true(dir_prev == 0 || dir == dir_prev);
+            dir_prev = dir;
+        } else if (k > 0) {
+            assert_true(q->ti_deg > p.pts[k - 1].ti_deg); /* the sample stage steps once per incidence */
+            dir_prev = 0;
+        }
+    }
+    print_message("plan: %zu points, arm travel %.0f deg, plain order %.0f deg\n", p.n, p.travel_deg,
+                  p.naive_travel_deg);
+    assert_true(p.travel_deg < 0.5 * p.naive_travel_deg);
+    gd_plan_free(&p);
+    /* an arm that cannot reach the R side: those points are out of reach */
+    assert_int_equal(gd_plan_build(&r, -90, 90, 8, &p, err, sizeof err), 0);
+    assert_true(p.skipped_reach > 0);
+    gd_plan_free(&p);
+    gd_config_free(&c);
+}
+
+static void bad_requests_are_named(void **s)
+{
+    (void)s;
+    gd_config c;
+    char err[GD_ERRLEN], text[4096];
+    config_text(text, sizeof text, "unused.db", "off", "");
+    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
+    static const char *const bad[][2] = {
+        {"{", "not JSON"},
+        {"[]", "must be a JSON object"},
+        {"{}", "sample is required"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5}}", "sample.thickness_mm is required"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 0.5, \"thickness_mm\": 2}}", "sample.n = 0.5 is outside"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"incidence\": [0]}",
+         "incidence is not a known field"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"incidences\": [95]}", "incidences must"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"sides\": [\"X\"]}", "sides must"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"grid\": {\"from_deg\": 10, \"to_deg\": 0}}",
+         "from_deg must be below to_deg"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"averaging\": 2.5}",
+         "averaging must be an integer"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2, \"rough\": \"side\"}}", "sample.rough"},
+    };
+    gd_request r;
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        assert_int_equal(gd_request_parse(bad[i][0], &c, &r, err, sizeof err), -1);
+        if (!strstr(err, bad[i][1]))
+            fail_msg("%s: '%s' lacks '%s'", bad[i][0], err, bad[i][1]);
+    }
+    gd_config_free(&c);
+}
+
+static void bad_configs_name_file_and_line(void **s)
+{
+    (void)s;
+    static const char *const bad[][2] = {
+        {"[daemon]\ndatabase = x.db\n[nonsense]\nkey = 1\n", "test.ini:4: unknown section [nonsense]"},
+        {"[daemon]\ndatabse = x.db\n", "test.ini:2: unknown key 'databse' in [daemon]"},
+        {"[http]\nport = 70000\n", "test.ini:2: port = '70000' is not an integer in [0, 65535]"},
+        {"[geometry]\n\ndetector_radius_mm = wide\n", "test.ini:3: detector_radius_mm = 'wide' is not a number"},
+        {"[scan]\nincidence = 0, 95\n", "test.ini:2: incidence = '0, 95' is not a list"},
+        {"[daemon]\nfit_model = spline\n", "[daemon] fit_model = 'spline'"},
+        {"this is not ini\n", "test.ini:1:"},
+        {"[stage.sample]\nspeed = 1\n", "[stage.sample] needs driver = (mock or modbus)"},
+        {"[stage.sample]\ndriver = stepper\n", "test.ini:2: [stage.sample] driver = 'stepper' is not a stage driver"},
+        {"[stage.sample]\ndriver = mock\nsped = 100\n", "test.ini:3: unknown key 'sped' in [stage.sample] (driver mock)"},
+        {"[stage.sample]\ndriver = mock\nspeed = -5\n", "test.ini:3: stage.sample: speed = '-5' is not a number"},
+        {"[stage.sample]\ndriver = modbus\ntransport = udp\n", "test.ini:3: stage.sample: transport = 'udp'"},
+        {"[stage.sample]\ndriver = mock\n[stage.detector]\ndriver = mock\n[detector]\ndriver = usbtmc\nvendor = 0x1FFFF\n",
+         "test.ini:7: detector: vendor = '0x1FFFF'"},
+        {"[stage.sample]\ndriver = mock\n[stage.detector]\ndriver = mock\n[detector]\ndriver = mock\n[io]\n"
+         "driver = gpiod\ninterlock_active_low = 2\n",
+         "test.ini:9: io: interlock_active_low = '2'"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        gd_config c;
+        char err[GD_ERRLEN];
+        assert_int_equal(gd_config_load(&c, "test.ini", bad[i][0], err, sizeof err), -1);
+        if (!strstr(err, bad[i][1]))
+            fail_msg("config %zu: '%s' lacks '%s'", i, err, bad[i][1]);
+    }
+    gd_config c;
+    char err[GD_ERRLEN];
+    assert_int_equal(gd_config_load(&c, "/nonexistent/goniod.ini", NULL, err, sizeof err), -1);
+    assert_non_null(strstr(err, "No such file"));
+    assert_int_equal(gd_config_load(&c, "mock", gd_mocklab_ini, err, sizeof err), 0); /* the shipped one is good */
+    gd_config_free(&c);
+}
+
+/* ---- scans ---- */
+
+static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN], text[512];
+    long id;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 900), 0);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    assert_string_equal(st.scan_state, "done");
+    assert_string_equal(st.fit_state, "done");
+    assert_int_equal(st.done, st.total);
+    long total = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
+    assert_int_equal(total, st.total);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id), total);
+    assert_int_equal(q_long(f->db, "SELECT count(DISTINCT seq) FROM points WHERE scan_id = %ld", id), total);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM readings WHERE scan_id = %ld", id), 2);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM scans WHERE started IS NOT NULL AND finished IS NOT NULL"), 1);
+    assert_int_equal(q_long(f->db, "SELECT travel_deg < naive_travel_deg FROM scans WHERE id = %ld", id), 1);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE abs(arm) > 172"), 0);
+    q_text(f->db, text, "PRAGMA integrity_check");
+    assert_string_equal(text, "ok");
+    q_text(f->db, text, "PRAGMA journal_mode");
+    assert_string_equal(text, "wal");
+    assert_int_equal(q_long(f->db, "PRAGMA user_version"), GD_STORE_VERSION);
+    /* every stored BSDF against the virtual sample, simulated here */
+    gd_store *s;
+    fit_obs *obs;
+    size_t n;
+    assert_int_equal(gd_store_open(&s, f->db, err, sizeof err), 0);
+    assert_int_equal(gd_store_observations(s, id, &obs, &n, err, sizeof err), 0);
+    gd_store_close(s);
+    assert_int_equal((long)n, total);
+    sim_scene sc;
+    sim_scene_default(&sc);
+    sc.divergence = 0.1 * DEG;
+    sim_point *pts = malloc(n * sizeof *pts);
+    for (size_t i = 0; i < n; i++)
+        pts[i] = obs[i].p;
+    sim_opts o = {0};
+    sim_result res;
+    assert_int_equal(sim_run(&sc, &o, pts, n, &res, err, sizeof err), 0);
+    double chi2 = 0;
+    for (size_t i = 0; i < n; i++) {
+        double z = (obs[i].value - res.bsdf[i]) / obs[i].std;
+        if (fabs(z) > 6)
+            fail_msg("point %zu (%c %g %g): %g vs %g +- %g", i, obs[i].p.side ? 'R' : 'T', obs[i].p.theta_i / DEG,
+                     obs[i].p.theta_s / DEG, obs[i].value, res.bsdf[i], obs[i].std);
+        chi2 += z * z;
+    }
+    print_message("%zu points: chi2/n %.3f against the simulated truth\n", n, chi2 / n);
+    assert_true(chi2 / n < 2.0);
+    sim_result_free(&res);
+    free(pts);
+    free(obs);
+    /* the fit: converged, sigma near the virtual sample's 10 deg */
+    q_text(f->db, text, "SELECT status FROM fits");
+    assert_string_equal(text, "converged");
+    q_text(f->db, text, "SELECT json_extract(params, '$.sigma.value') || ' ' || json_extract(params, '$.sigma.std')"
+                        " FROM fits");
+    double sigma, sd;
+    assert_int_equal(sscanf(text, "%lf %lf", &sigma, &sd), 2);
+    print_message("fitted sigma %.4f +- %.4f deg (true 10)\n", sigma, sd);
+    assert_true(fabs(sigma - 10) < 0.01 * 10);
+    assert_true(fabs(sigma - 10) < 5 * sd + 0.01);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM curves"), total);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM exports WHERE length(content) > 1000"), 6);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM exports WHERE format = 'ssdd' AND"
+                                   " CAST(substr(content, 1, 11) AS TEXT) = 'VERSION 0.2'"),
+                     2);
+}
+
+static void the_interlock_pauses_until_closed_and_resumed(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN];
+    long id;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    wait_for(f->d, "measuring", 5, 120);
+    mock_io_set_interlock(&f->d->lab.io, 0); /* the door opens */
+    wait_for(f->d, "paused", 0, 60);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    assert_non_null(strstr(st.reason, "interlock"));
+    assert_false(mock_io_shutter(&f->d->lab.io));
+    assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_ESTATE);
+    assert_non_null(strstr(err, "interlock is open"));
+    long frozen = st.done;
+    mock_io_set_interlock(&f->d->lab.io, 1); /* closed again: still paused until asked */
+    drv_sleep(0.3);
+    gd_status_get(f->d, &st);
+    assert_string_equal(st.scan_state, "paused");
+    assert_int_equal(st.done, frozen);
+    assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 600), 0);
+    gd_status_get(f->d, &st);
+    assert_string_equal(st.scan_state, "done");
+    long total = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
+    assert_int_equal(q_long(f->db, "SELECT count(DISTINCT seq) FROM points WHERE scan_id = %ld", id), total);
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id), total);
+    assert_true(q_long(f->db, "SELECT count(*) FROM events WHERE message LIKE 'interlock opened%%'") >= 1);
+}
+
+static void pause_and_abort_on_request_keep_the_points(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN];
+    long id, other;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_scan_start(f->d, request, &other, err, sizeof err), GD_EBUSY);
+    assert_int_equal(gd_scan_start(f->d, "{\"sample\": 3}", &other, err, sizeof err), GD_EINVAL);
+    assert_int_equal(gd_scan_pause(f->d, id + 100, err, sizeof err), GD_ENOENT);
+    wait_for(f->d, "measuring", 3, 120);
+    assert_int_equal(gd_scan_pause(f->d, id, err, sizeof err), GD_OK);
+    wait_for(f->d, "paused", 0, 60);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    long frozen = st.done;
+    drv_sleep(0.3);
+    gd_status_get(f->d, &st);
+    assert_int_equal(st.done, frozen);
+    assert_non_null(strstr(st.reason, "request"));
+    assert_int_equal(gd_scan_abort(f->d, id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 60), 0);
+    gd_status_get(f->d, &st);
+    assert_string_equal(st.scan_state, "aborted");
+    assert_false(mock_io_shutter(&f->d->lab.io));
+    assert_false(mock_io_source(&f->d->lab.io));
+    long kept = q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id);
+    assert_int_equal(kept, frozen);
+    assert_true(kept < st.total);
+    char text[512];
+    q_text(f->db, text, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(text, "aborted");
+    assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_ESTATE);
+    assert_int_equal(gd_scan_abort(f->d, id, err, sizeof err), GD_ESTATE);
+}
+
+static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN], text[512];
+    long id;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 120), 0);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    assert_string_equal(st.scan_state, "failed");
+    assert_non_null(strstr(st.reason, "unplugged"));
+    assert_int_equal(st.driver_errors[GD_ERR_DETECTOR], 1);
+    /* 20 readings: dark, reference, then 18 points */
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id), 18);
+    q_text(f->db, text, "SELECT reason FROM scans WHERE id = 1");
+    assert_non_null(strstr(text, "mock detector: device unplugged"));
+    assert_false(mock_io_shutter(&f->d->lab.io));
+}
+
+/* ---- goniod as a program: SIGKILL mid-scan, restart, resume ---- */
+
+static pid_t spawn(const char *const *argv)
+{
+    pid_t pid = fork();
+    if (pid == 0) {
+        execv(argv[0], (char *const *)argv);
+        _exit(127);
+    }
+    return pid;
+}
+
+static int finish(pid_t pid, double timeout)
+{
+    double end = drv_now() + timeout;
+    int status;
+    while (waitpid(pid, &status, WNOHANG) == 0) {
+        if (drv_now() > end) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            return -1;
+        }
+        drv_sleep(0.02);
+    }
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+static long points_when(const char *db, long n, double timeout)
+{
+    double end = drv_now() + timeout;
+    long have = 0;
+    while (drv_now() < end) {
+        if (access(db, F_OK) == 0)
+            have = q_long(db, "SELECT count(*) FROM sqlite_master WHERE name = 'points'") == 1
+                       ? q_long(db, "SELECT count(*) FROM points")
+                       : 0;
+        if (have >= n)
+            return have;
+        drv_sleep(0.02);
+    }
+    return have;
+}
+
+static void goniod_killed_mid_scan_resumes_without_loss(void **s)
+{
+    (void)s;
+    const char *goniod = getenv("GONIOD");
+    if (!goniod)
+        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
+    char cfg[128], req[128], db[128], text[4096];
+    snprintf(cfg, sizeof cfg, "%s/kill.ini", dir);
+    snprintf(req, sizeof req, "%s/kill.json", dir);
+    snprintf(db, sizeof db, "%s/kill.db", dir);
+    config_text(text, sizeof text, db, "off", "");
+    FILE *fc = fopen(cfg, "w"), *fr = fopen(req, "w");
+    assert_non_null(fc);
+    assert_non_null(fr);
+    fputs(text, fc);
+    fputs(request, fr);
+    fclose(fc);
+    fclose(fr);
+    const char *run[] = {goniod, "-c", cfg, "--scan", req, NULL};
+    pid_t pid = spawn(run);
+    long had = points_when(db, 10, 120);
+    assert_true(had >= 10);
+    kill(pid, SIGKILL);
+    assert_int_equal(finish(pid, 10), 128 + SIGKILL);
+    long kept = q_long(db, "SELECT count(*) FROM points");
+    assert_true(kept >= had);
+    char state[512];
+    q_text(db, state, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(state, "measuring"); /* as the kill left it */
+    /* a restart marks it interrupted; --resume continues it */
+    const char *again[] = {goniod, "-c", cfg, "--exit-when-idle", NULL};
+    assert_int_equal(finish(spawn(again), 60), 0);
+    q_text(db, state, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(state, "interrupted");
+    const char *resume[] = {goniod, "-c", cfg, "--resume", "1", "--exit-when-idle", NULL};
+    assert_int_equal(finish(spawn(resume), 600), 0);
+    q_text(db, state, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(state, "done");
+    long total = q_long(db, "SELECT total FROM scans WHERE id = 1");
+    assert_int_equal(q_long(db, "SELECT count(*) FROM points WHERE scan_id = 1"), total);
+    assert_int_equal(q_long(db, "SELECT count(DISTINCT seq) FROM points WHERE scan_id = 1"), total);
+    assert_int_equal(q_long(db, "SELECT max(seq) FROM points WHERE scan_id = 1"), total - 1);
+    /* fresh dark and reference for the second segment */
+    assert_int_equal(q_long(db, "SELECT count(*) FROM readings WHERE segment = 2"), 2);
+    q_text(db, state, "PRAGMA integrity_check");
+    assert_string_equal(state, "ok");
+    print_message("killed at %ld points, resumed to %ld\n", kept, total);
+    /* SIGTERM: a graceful stop that leaves the scan resumable */
+    char db2[128];
+    snprintf(db2, sizeof db2, "%s/term.db", dir);
+    config_text(text, sizeof text, db2, "off", "");
+    fc = fopen(cfg, "w");
+    fputs(text, fc);
+    fclose(fc);
+    pid = spawn(run);
+    assert_true(points_when(db2, 5, 120) >= 5);
+    kill(pid, SIGTERM);
+    assert_int_equal(finish(pid, 60), 0);
+    q_text(db2, state, "SELECT state || ': ' || reason FROM scans WHERE id = 1");
+    assert_non_null(strstr(state, "interrupted: goniod stopped"));
+    /* a bad config: exit 2 before anything is opened */
+    fc = fopen(cfg, "w");
+    fputs("[daemon]\ndatabase = x.db\nfrobnicate = 1\n", fc);
+    fclose(fc);
+    const char *check[] = {goniod, "-c", cfg, NULL};
+    assert_int_equal(finish(spawn(check), 30), 2);
+}
+
+int main(void)
+{
+    snprintf(dir, sizeof dir, "/tmp/goniod-test-XXXXXX");
+    if (!mkdtemp(dir))
+        return 1;
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(plans_are_serpentine_and_avoid_the_blind_zone),
+        cmocka_unit_test(bad_requests_are_named),
+        cmocka_unit_test(bad_configs_name_file_and_line),
+        cmocka_unit_test_setup_teardown(a_scan_measures_stores_and_fits_the_virtual_sample, setup_fit, teardown),
+        cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
+        cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
+        cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
+        cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
+    };
+    int rc = cmocka_run_group_tests(tests, NULL, NULL);
+    char cmd[128];
+    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+    if (system(cmd))
+        fprintf(stderr, "could not remove %s\n", dir);
+    return rc;
+}
