@@ -111,25 +111,36 @@ bench: deps
 	$(B)/bench_sim
 	$(B)/bench_fit
 
-# The main job until the daemon exists: the standard scene simulated, then
-# fitted back (the reconstruction a scan will trigger), the fit's summary
-# on stdout and its JSON, curves and BSDF files in build/run/.
+# The main job: goniod on the built-in mock lab measures the demo scan,
+# fits it at once, prints the fitted parameters next to the virtual
+# sample's, and exits; the database is build/run/goniolab-mock.db.
 run: deps
-	@$(MAKE) --no-print-directory $(B)/gonio
-	@mkdir -p $(B)/run
-	$(B)/gonio sim --scene scenes/standard.ini > $(B)/run/standard.csv
-	$(B)/gonio fit --data $(B)/run/standard.csv --scene scenes/standard.ini --json $(B)/run/fit.json \
-	    --curves $(B)/run/curves.csv --ssdd $(B)/run/face.ssdd --zemax $(B)/run/face
+	@$(MAKE) --no-print-directory $(B)/goniod
+	$(B)/goniod --state-dir $(B)/run --scan scenes/demo-scan.json --exit-when-idle
 
 deps:
 	@sh scripts/deps.sh
 
 UDEVDIR ?= /etc/udev/rules.d
+SYSTEMDDIR ?= /etc/systemd/system
+SYSUSERSDIR ?= /etc/sysusers.d
+CONFDIR ?= /etc/goniolab
 install: $(B)/gonio $(B)/goniod
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/goniolab $(DESTDIR)$(UDEVDIR)
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/goniolab $(DESTDIR)$(PREFIX)/share/doc/goniolab \
+	    $(DESTDIR)$(UDEVDIR) $(DESTDIR)$(SYSTEMDDIR) $(DESTDIR)$(SYSUSERSDIR) $(DESTDIR)$(CONFDIR)
 	install -m 0644 udev/60-goniolab.rules $(DESTDIR)$(UDEVDIR)/60-goniolab.rules
 	install -m 0755 $(B)/gonio $(DESTDIR)$(PREFIX)/bin/gonio
+	install -m 0755 $(B)/goniod $(DESTDIR)$(PREFIX)/bin/goniod
 	install -m 0644 scenes/standard.ini $(DESTDIR)$(PREFIX)/share/goniolab/standard.ini
+	install -m 0644 scenes/demo-scan.json $(DESTDIR)$(PREFIX)/share/goniolab/demo-scan.json
+	install -m 0644 daemon/mocklab.ini $(DESTDIR)$(PREFIX)/share/goniolab/goniod-mocklab.ini
+	install -m 0644 daemon/goniod.ini.example $(DESTDIR)$(PREFIX)/share/goniolab/goniod.ini.example
+	install -m 0644 README.md $(DESTDIR)$(PREFIX)/share/doc/goniolab/README.md
+	sed -e 's|@BINDIR@|$(PREFIX)/bin|g' -e 's|@DOCDIR@|$(PREFIX)/share/doc/goniolab|g' \
+	    systemd/goniod.service.in > $(DESTDIR)$(SYSTEMDDIR)/goniod.service
+	install -m 0644 systemd/goniolab.sysusers $(DESTDIR)$(SYSUSERSDIR)/goniolab.conf
+	@# an edited config is never overwritten
+	[ -e $(DESTDIR)$(CONFDIR)/goniod.ini ] || install -m 0640 daemon/goniod.ini.example $(DESTDIR)$(CONFDIR)/goniod.ini
 
 clean:
 	rm -rf $(B)

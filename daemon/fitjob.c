@@ -95,6 +95,18 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
     return 0;
 }
 
+/* Every evaluation of the fit: the status shows the count and the best
+ * rms so far while the fit runs. */
+static void on_progress(void *ctx, double rms)
+{
+    gd_daemon *d = ctx;
+    pthread_mutex_lock(&d->mu);
+    d->st.fit_evaluations++;
+    if (!(d->st.fit_rms > 0) || rms < d->st.fit_rms)
+        d->st.fit_rms = rms;
+    pthread_mutex_unlock(&d->mu);
+}
+
 static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds)
 {
     pthread_mutex_lock(&d->mu);
@@ -103,6 +115,9 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
     if (res) {
         d->st.fit_rms = res->rms;
         d->st.fit_evaluations = res->evaluations;
+    } else if (!strcmp(state, "running")) {
+        d->st.fit_rms = 0;
+        d->st.fit_evaluations = 0;
     }
     d->st.fit_seconds = seconds;
     pthread_mutex_unlock(&d->mu);
@@ -133,6 +148,8 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     scene_of(d->cfg, &r, &scene);
     fit_opts o;
     fit_options(d->cfg, &o);
+    o.progress = on_progress;
+    o.progress_ctx = d;
     fit_result res;
     char why[FIT_ERRLEN + 64];
     gd_export x[6];

@@ -433,6 +433,8 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
         snprintf(err, errlen, "out of memory in the fit");
         return -1;
     }
+    p.progress = o->progress;
+    p.progress_ctx = o->progress_ctx;
     sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
     int nf = 2;
     if (o->model != FIT_MODEL_AUTO) {

@@ -39,6 +39,11 @@ typedef struct {
     int max_iter;          /* per least-squares run; 0: 60 */
     double start_width;    /* > 0: start every base here (rad or alpha) instead of at the lobe guess */
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
+    /* optional: told the rms of every model evaluation (trial steps and
+     * Jacobian columns too), from the fit's threads at once: for progress
+     * displays, so it must be thread-safe and quick */
+    void (*progress)(void *ctx, double rms);
+    void *progress_ctx;
 } fit_opts;
 
 typedef enum {

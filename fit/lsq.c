@@ -122,6 +122,12 @@ int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r
             sim[k] = v;
     }
     sim_result_free(&res);
+    if (p->progress) {
+        double ss = 0;
+        for (size_t k = 0; k < p->n; k++)
+            ss += r[k] * r[k];
+        p->progress(p->progress_ctx, sqrt(ss / (double)p->n));
+    }
     return 0;
 }
 

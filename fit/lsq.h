@@ -18,6 +18,8 @@ typedef struct {
     int all_std;           /* every point came with its std: rms ~ 1 means a good fit */
     sim_opts sim;          /* fast engine at a fixed resolution */
     int evaluations;
+    void (*progress)(void *ctx, double rms); /* fit_opts' hook, may be NULL */
+    void *progress_ctx;
     int failed;
     char err[FIT_ERRLEN];
 } fit_problem;

@@ -34,14 +34,24 @@ for t in "$@"; do
         fi
     done
 done
-for g in "$GONIO" "$GONIO_ASAN"; do
-    out=$(GONIO="$g" sh tests/cli_test.sh 2>&1)
+# A shell check that ends with "LABEL: N passed, N failed".
+script() {
+    label=$1
+    shift
+    out=$("$@" 2>&1)
     rc=$?
-    n=$(printf '%s\n' "$out" | sed -n 's/^cli: \([0-9]*\) passed, \([0-9]*\) failed$/\1/p')
-    f=$(printf '%s\n' "$out" | sed -n 's/^cli: \([0-9]*\) passed, \([0-9]*\) failed$/\2/p')
+    n=$(printf '%s\n' "$out" | sed -n "s/^$label: \([0-9]*\) passed, \([0-9]*\) failed\$/\1/p")
+    f=$(printf '%s\n' "$out" | sed -n "s/^$label: \([0-9]*\) passed, \([0-9]*\) failed\$/\2/p")
     pass=$((pass + ${n:-0}))
     fail=$((fail + ${f:-1}))
-    [ $rc -eq 0 ] && echo "ok   cli checks with $g (${n:-0})" || { echo "FAIL cli checks with $g"; printf '%s\n' "$out" | grep -i fail; }
+    if [ $rc -eq 0 ]; then echo "ok   $label checks: $* (${n:-0})"; else
+        echo "FAIL $label checks: $*"
+        printf '%s\n' "$out" | grep -i fail
+    fi
+}
+for g in "$GONIO" "$GONIO_ASAN"; do
+    GONIO="$g" script cli sh tests/cli_test.sh
 done
+script install sh tests/install_test.sh
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]

@@ -12,6 +12,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -526,6 +528,46 @@ static void goniod_killed_mid_scan_resumes_without_loss(void **s)
     assert_int_equal(finish(spawn(check), 30), 2);
 }
 
+/* Type=notify: READY=1 once open, STOPPING=1 on the way out, to the
+ * datagram socket systemd names in NOTIFY_SOCKET. */
+static void goniod_notifies_systemd(void **s)
+{
+    (void)s;
+    const char *goniod = getenv("GONIOD");
+    if (!goniod)
+        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
+    char sock[96], db[128], cfg[128], text[4096];
+    snprintf(sock, sizeof sock, "%s/notify", dir);
+    snprintf(db, sizeof db, "%s/notify.db", dir);
+    snprintf(cfg, sizeof cfg, "%s/notify.ini", dir);
+    config_text(text, sizeof text, db, "off", "");
+    FILE *fc = fopen(cfg, "w");
+    assert_non_null(fc);
+    fputs(text, fc);
+    fclose(fc);
+    int fd = socket(AF_UNIX, SOCK_DGRAM, 0);
+    struct sockaddr_un sa = {.sun_family = AF_UNIX};
+    snprintf(sa.sun_path, sizeof sa.sun_path, "%s", sock);
+    assert_int_equal(bind(fd, (struct sockaddr *)&sa, sizeof sa), 0);
+    setenv("NOTIFY_SOCKET", sock, 1);
+    const char *run[] = {goniod, "-c", cfg, "--exit-when-idle", NULL};
+    assert_int_equal(finish(spawn(run), 60), 0);
+    unsetenv("NOTIFY_SOCKET");
+    char all[1024] = "", msg[256];
+    ssize_t n;
+    while ((n = recv(fd, msg, sizeof msg - 1, MSG_DONTWAIT)) > 0) {
+        msg[n] = '\0';
+        strncat(all, msg, sizeof all - strlen(all) - 2);
+        strcat(all, "|");
+    }
+    close(fd);
+    print_message("notifications: %s\n", all);
+    char *ready = strstr(all, "READY=1|"), *stopping = strstr(all, "STOPPING=1|");
+    assert_non_null(ready);
+    assert_non_null(stopping);
+    assert_true(ready < stopping);
+}
+
 int main(void)
 {
     snprintf(dir, sizeof dir, "/tmp/goniod-test-XXXXXX");
@@ -540,6 +582,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
+        cmocka_unit_test(goniod_notifies_systemd),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     char cmd[128];
