@@ -2,9 +2,9 @@
 CC      ?= cc
 PREFIX  ?= /usr/local
 DESTDIR ?=
-PKGS    := gsl inih jansson libmodbus libusb-1.0 libgpiod sqlite3
+PKGS    := gsl inih jansson libmodbus libusb-1.0 libgpiod sqlite3 libmicrohttpd libcurl
 CFLAGS  ?= -O2 -g
-CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit -Idrivers -Idaemon -Itests $(shell pkg-config --cflags $(PKGS))
+CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit -Idrivers -Idaemon -Iweb -Itests $(shell pkg-config --cflags $(PKGS))
 LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread -lutil
 TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null)
 
@@ -14,8 +14,9 @@ DRV_SRC := $(wildcard drivers/*.c)
 # the mocks the tests link; *_server.c are stand-alone programs
 MOCK_SRC := $(filter-out %_server.c,$(wildcard tests/mock/*.c))
 CLI_SRC := $(wildcard cli/*.c)
-# the daemon's library; goniod.c is its program
+# the daemon's library (goniod.c is its program) and the HTTP server's
 DMN_SRC := $(filter-out daemon/goniod.c,$(wildcard daemon/*.c))
+WEB_SRC := $(wildcard web/*.c)
 TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
 # emulated devices for the real USB and GPIO drivers (umockdev; the
 # test_emu_* programs run under umockdev-wrapper)
@@ -31,10 +32,10 @@ SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recove
 .PHONY: all test check bench run install deps clean
 all: $(B)/gonio $(B)/goniod
 
-$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h cli/*.h tests/mock/*.h)
+$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -c $< -o $@
-$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h cli/*.h tests/mock/*.h)
+$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
 
@@ -58,16 +59,25 @@ $(B)/libdaemon.a: $(DMN_SRC:%.c=$(B)/%.o) $(B)/mocklab.o
 	ar rcs $@ $^
 $(BA)/libdaemon.a: $(DMN_SRC:%.c=$(BA)/%.o) $(BA)/mocklab.o
 	ar rcs $@ $^
-# the built-in mock lab: daemon/mocklab.ini as a C string
+$(B)/libweb.a: $(WEB_SRC:%.c=$(B)/%.o) $(B)/page.o
+	ar rcs $@ $^
+$(BA)/libweb.a: $(WEB_SRC:%.c=$(BA)/%.o) $(BA)/page.o
+	ar rcs $@ $^
+# text compiled in as a C string: the mock lab's config and the page
+EMBED = { echo 'const char $(1)[] ='; sed 's/\\/\\\\/g; s/"/\\"/g; s/.*/    "&\\n"/' $(2); echo ';'; } > $(3)
 $(B)/mocklab.c: daemon/mocklab.ini
 	@mkdir -p $(dir $@)
-	{ echo 'const char gd_mocklab_ini[] ='; sed 's/\\/\\\\/g; s/"/\\"/g; s/.*/    "&\\n"/' $<; echo ';'; } > $@
-$(BA)/mocklab.c: $(B)/mocklab.c
+	$(call EMBED,gd_mocklab_ini,$<,$@)
+$(B)/page.c: web/page.html
+	@mkdir -p $(dir $@)
+	$(call EMBED,gd_page_html,$<,$@)
+$(BA)/mocklab.c $(BA)/page.c: $(BA)/%.c: $(B)/%.c
 	@mkdir -p $(dir $@)
 	cp $< $@
-$(B)/goniod: $(B)/daemon/goniod.o $(B)/libdaemon.a $(B)/libmock.a $(B)/libdrivers.a $(B)/libfit.a $(B)/libsim.a
+GONIOD_LIBS = $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
+$(B)/goniod: $(B)/daemon/goniod.o $(call GONIOD_LIBS,$(B))
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
-$(BA)/goniod: $(BA)/daemon/goniod.o $(BA)/libdaemon.a $(BA)/libmock.a $(BA)/libdrivers.a $(BA)/libfit.a $(BA)/libsim.a
+$(BA)/goniod: $(BA)/daemon/goniod.o $(call GONIOD_LIBS,$(BA))
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 $(B)/mock-stage-server: tests/mock/mock_stage_server.c $(B)/libmock.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
@@ -78,7 +88,7 @@ $(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
-TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
+TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
 $(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Icli -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)

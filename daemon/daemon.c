@@ -28,6 +28,29 @@ void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const 
     pthread_mutex_unlock(&d->mu);
 }
 
+/* Between scans: the interlock in the status stays current. */
+static void *monitor(void *arg)
+{
+    gd_daemon *d = arg;
+    for (;;) {
+        pthread_mutex_lock(&d->mu);
+        int closing = d->closing;
+        pthread_mutex_unlock(&d->mu);
+        if (closing)
+            return NULL;
+        if (pthread_mutex_trylock(&d->lab_mu) == 0) {
+            char err[DRV_ERRLEN];
+            int closed;
+            drv_io_interlock(&d->lab.io, &closed, err, sizeof err); /* an error reads as open */
+            pthread_mutex_unlock(&d->lab_mu);
+            pthread_mutex_lock(&d->mu);
+            d->st.interlock_closed = closed;
+            pthread_mutex_unlock(&d->mu);
+        }
+        drv_sleep(0.25);
+    }
+}
+
 int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen)
 {
     gd_daemon *d = calloc(1, sizeof *d);
@@ -37,6 +60,7 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     d->cfg = c;
     pthread_mutex_init(&d->mu, NULL);
+    pthread_mutex_init(&d->lab_mu, NULL);
     pthread_cond_init(&d->cv, NULL);
     snprintf(d->st.fit_state, sizeof d->st.fit_state, "none");
     snprintf(d->st.scan_state, sizeof d->st.scan_state, "idle");
@@ -62,10 +86,16 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     pthread_mutex_unlock(&d->mu);
     free(refit);
+    if (pthread_create(&d->monitor, NULL, monitor, d)) {
+        snprintf(err, errlen, "cannot start the interlock monitor");
+        gd_lab_close(&d->lab);
+        goto fail;
+    }
     return *out = d, 0;
 fail:
     free(refit);
     gd_store_close(d->store);
+    pthread_mutex_destroy(&d->lab_mu);
     pthread_mutex_destroy(&d->mu);
     pthread_cond_destroy(&d->cv);
     free(d);
@@ -269,10 +299,12 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
         return 0;
     pthread_mutex_lock(&d->mu);
     d->req_stop = 1;
+    d->closing = 1;
     pthread_cond_broadcast(&d->cv);
     pthread_mutex_unlock(&d->mu);
     if (d->scan_joinable)
         pthread_join(d->scan_thread, NULL); /* bounded: a move's timeout at most */
+    pthread_join(d->monitor, NULL);
     double end = drv_now() + grace_s;
     pthread_mutex_lock(&d->mu);
     while (d->fit_alive && drv_now() < end) {
@@ -292,6 +324,7 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     if (d->fit_joinable)
         pthread_join(d->fit_thread, NULL);
     gd_store_close(d->store);
+    pthread_mutex_destroy(&d->lab_mu);
     pthread_mutex_destroy(&d->mu);
     pthread_cond_destroy(&d->cv);
     free(d);

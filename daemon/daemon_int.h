@@ -18,6 +18,11 @@ struct gd_daemon {
     pthread_mutex_t mu;
     pthread_cond_t cv;       /* signalled on every request and state change */
     gd_status st;            /* under mu */
+    /* the instrument is the scan worker's while it runs; between scans the
+     * monitor reads the interlock (lab_mu: whoever holds it may use the lab) */
+    pthread_mutex_t lab_mu;
+    pthread_t monitor;
+    int closing;
     /* the scan worker */
     pthread_t scan_thread;
     int scan_alive, scan_joinable;

@@ -18,6 +18,7 @@
 
 #include "config.h"
 #include "daemon.h"
+#include "http.h"
 #include "log.h"
 #include "notify.h"
 #include "store.h"
@@ -30,10 +31,11 @@ static const char usage[] =
     "  --scan FILE.json   start this scan request at once\n"
     "  --resume ID        resume interrupted (or failed) scan ID at once\n"
     "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests)\n"
+    "  --port-file FILE   write the HTTP port bound there (useful with port = 0)\n"
     "  --check            check the configuration and exit (0 good, 2 bad)\n";
 
 typedef struct {
-    const char *config, *state_dir, *scan;
+    const char *config, *state_dir, *scan, *port_file;
     long resume;
     int exit_when_idle, check;
 } options;
@@ -49,6 +51,8 @@ static int parse_args(int argc, char **argv, options *o)
             o->config = argv[++i];
         else if (!strcmp(a, "--state-dir") && more)
             o->state_dir = argv[++i];
+        else if (!strcmp(a, "--port-file") && more)
+            o->port_file = argv[++i];
         else if (!strcmp(a, "--scan") && more)
             o->scan = argv[++i];
         else if (!strcmp(a, "--resume") && more) {
@@ -69,6 +73,20 @@ static int parse_args(int argc, char **argv, options *o)
             fprintf(stderr, "goniod: unknown or incomplete option '%s'\n%s", a, usage);
             return -1;
         }
+    }
+    return 0;
+}
+
+/* The bound port, written whole (to a temporary name, then renamed) so a
+ * reader never sees half a number. */
+static int write_port(const char *path, int port, char *err, size_t errlen)
+{
+    char tmp[GD_PATH + 8];
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    FILE *f = fopen(tmp, "w");
+    if (!f || fprintf(f, "%d\n", port) < 0 || fclose(f) || rename(tmp, path)) {
+        snprintf(err, errlen, "--port-file %s: %s", path, strerror(errno));
+        return -1;
     }
     return 0;
 }
@@ -218,6 +236,11 @@ int main(int argc, char **argv)
         fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
         return 1;
     }
+    char port_file[GD_PATH * 2], cwd[GD_PATH];
+    if (o.port_file && o.port_file[0] != '/' && getcwd(cwd, sizeof cwd)) { /* named before the chdir below */
+        snprintf(port_file, sizeof port_file, "%s/%s", cwd, o.port_file);
+        o.port_file = port_file;
+    }
     if (o.state_dir && chdir(o.state_dir)) {
         fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
         return 1;
@@ -236,7 +259,24 @@ int main(int argc, char **argv)
         gd_config_free(&cfg);
         return 1;
     }
-    gd_log(GD_LOG_INFO, "goniod ready: %s, database %s", cfg.path, cfg.database);
+    gd_http *http;
+    if (gd_http_start(&http, d, &cfg, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "%s", err);
+        gd_daemon_close(d, 30);
+        free(request);
+        gd_config_free(&cfg);
+        return 1;
+    }
+    if (o.port_file && write_port(o.port_file, gd_http_port(http), err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "%s", err);
+        gd_http_stop(http);
+        gd_daemon_close(d, 30);
+        free(request);
+        gd_config_free(&cfg);
+        return 1;
+    }
+    gd_log(GD_LOG_INFO, "goniod ready: %s, database %s, serving http://%s:%d/", cfg.path, cfg.database,
+           cfg.http_address, gd_http_port(http));
     gd_notify("READY=1");
     int rc = 0;
     long id = o.resume;
@@ -255,6 +295,7 @@ int main(int argc, char **argv)
     if (rc == 0 && o.exit_when_idle && id > 0 && gd_daemon_wait_idle(d, 0) == 0)
         summary(&cfg, id);
     gd_notify("STOPPING=1");
+    gd_http_stop(http); /* no request may reach a daemon on its way out */
     if (gd_daemon_close(d, 30)) {
         fflush(NULL);
         _exit(rc); /* the fit thread still reads the config: do not free it under it */

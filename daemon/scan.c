@@ -325,6 +325,7 @@ void *gd_scan_worker(void *arg)
     pthread_mutex_unlock(&d->mu);
     long first = 0;
     int outcome = -1;
+    pthread_mutex_lock(&d->lab_mu); /* the instrument is ours until the scan ends */
     if (gd_store_open(&r.s, d->cfg->database, r.err, sizeof r.err) == 0 && load(&r, &first) == 0) {
         char sql[128], e2[128];
         snprintf(sql, sizeof sql, "SELECT count(*) FROM readings WHERE scan_id = %ld AND kind = 'dark'", r.id);
@@ -337,6 +338,7 @@ void *gd_scan_worker(void *arg)
     } else if (r.err_kind < 0)
         r.err_kind = GD_ERR_STORE;
     gd_lab_safe(&d->lab);
+    pthread_mutex_unlock(&d->lab_mu);
     if (outcome == GO) {
         gd_log(GD_LOG_INFO, "scan %ld: %zu points measured", r.id, r.plan.n);
         gd_scan_state(d, r.s, r.id, "fitting", NULL);

@@ -3,18 +3,13 @@
  * Migrations are an array of SQL scripts: script k takes user_version k to
  * k + 1, each in its own transaction, so a database of any earlier version
  * is brought up to date on open and a newer one is refused. */
-#include "store.h"
-
 #include <jansson.h>
 #include <math.h>
-#include <sqlite3.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-struct gd_store {
-    sqlite3 *db;
-};
+#include "store_int.h"
 
 static const char *const migrations[GD_STORE_VERSION] = {
     /* 0 -> 1: the first schema */
@@ -75,27 +70,32 @@ int gd_store_version(gd_store *s)
     return v;
 }
 
+/* Each step reads the version inside its write transaction: two
+ * processes opening a new database at once migrate it once. */
 static int migrate(gd_store *s, char *err, size_t errlen)
 {
-    int v = gd_store_version(s);
-    if (v < 0)
-        return sql_error(s, "reading the schema version", err, errlen);
-    if (v > GD_STORE_VERSION) {
-        snprintf(err, errlen, "database: schema version %d is newer than this goniod (%d)", v, GD_STORE_VERSION);
-        return -1;
-    }
-    for (; v < GD_STORE_VERSION; v++) {
-        char bump[64];
-        snprintf(bump, sizeof bump, "PRAGMA user_version = %d;", v + 1);
+    for (;;) {
         if (exec(s, "BEGIN IMMEDIATE", err, errlen))
             return -1;
+        int v = gd_store_version(s);
+        char bump[64], e2[64];
+        if (v < 0 || v >= GD_STORE_VERSION) {
+            exec(s, "COMMIT", e2, sizeof e2);
+            if (v < 0)
+                return sql_error(s, "reading the schema version", err, errlen);
+            if (v > GD_STORE_VERSION) {
+                snprintf(err, errlen, "database: schema version %d is newer than this goniod (%d)", v,
+                         GD_STORE_VERSION);
+                return -1;
+            }
+            return 0;
+        }
+        snprintf(bump, sizeof bump, "PRAGMA user_version = %d;", v + 1);
         if (exec(s, migrations[v], err, errlen) || exec(s, bump, err, errlen) || exec(s, "COMMIT", err, errlen)) {
-            char e2[64];
             exec(s, "ROLLBACK", e2, sizeof e2);
             return -1;
         }
     }
-    return 0;
 }
 
 int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)

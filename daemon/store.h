@@ -94,4 +94,34 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
 int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol, char **vals), void *ctx,
                    char *err, size_t errlen);
 
+/* ---- reads for the HTTP API (store_read.c): 0, 1 no such scan (or no
+ * fit, no file), -1 error with a message. JSON values are new references. */
+#include <jansson.h>
+
+/* Scans newest first: {"scans": [...], "total", "limit", "offset"}. */
+int gd_store_scans_json(gd_store *s, long limit, long offset, json_t **out, char *err, size_t errlen);
+
+/* One scan: its row, sample, request, counts, readings and latest fit's
+ * status. */
+int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
+
+/* The points in measurement order (every stored column). */
+int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
+
+/* The points as CSV in gonio sim's columns (side,theta_i,theta_s,bsdf,std),
+ * sorted by side, incidence and angle, so gonio fit reads it. */
+int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
+
+/* Measured curves per incidence and side (live during a scan) with the
+ * latest fit's simulation where there is one. */
+int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
+
+/* The latest fit of the scan: status, model, params, rms, result. */
+int gd_store_fit_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
+
+/* An exported file of the latest fit (format ssdd|zemax, dir
+ * air-glass|glass-air, type brdf|btdf, ignored for ssdd). */
+int gd_store_export(gd_store *s, long id, const char *format, const char *dir, const char *type, char **content,
+                    size_t *len, char *filename, size_t fcap, char *err, size_t errlen);
+
 #endif

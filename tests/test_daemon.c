@@ -32,6 +32,7 @@ static void config_text(char *out, size_t cap, const char *db, const char *fit_m
 {
     snprintf(out, cap,
              "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\n"
+             "[http]\nport = 0\ntoken_file = %s/token\n"
              "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
              "blind_zone_deg = 8\nreference_sample_deg = 90\n"
              "[scan]\nreference_averaging = 1000\n"
@@ -41,7 +42,7 @@ static void config_text(char *out, size_t cap, const char *db, const char *fit_m
              "[detector]\ndriver = mock\nndf = gauss:sigma=10\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
              "divergence_deg = 0.1\nseed = 3\n%s\n"
              "[io]\ndriver = mock\n",
-             db, fit_model, detector_extra);
+             db, fit_model, dir, detector_extra);
 }
 
 static const char request[] =

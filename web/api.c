@@ -1,0 +1,316 @@
+/* api.c - the routes: /api/v1/status, /api/v1/scans[/{id}[/points |
+ * /curves | /fit | /bsdf | /pause | /resume | /abort]], /metrics and the
+ * page. Paths are matched segment by segment; nothing from a request ever
+ * becomes a file path. Ids are positive decimal integers, nothing else. */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "store.h"
+#include "web_int.h"
+
+#define MAX_SEG 6
+
+static int split(const char *path, char seg[MAX_SEG][64])
+{
+    int n = 0;
+    for (const char *p = path; *p;) {
+        while (*p == '/')
+            p++;
+        if (!*p)
+            break;
+        const char *e = strchr(p, '/');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        if (n == MAX_SEG || len >= 64)
+            return -1;
+        memcpy(seg[n], p, len);
+        seg[n++][len] = '\0';
+        p += len;
+    }
+    return n;
+}
+
+static long parse_id(const char *s)
+{
+    if (!*s || strlen(s) > 15)
+        return -1;
+    for (const char *p = s; *p; p++)
+        if (*p < '0' || *p > '9')
+            return -1;
+    long v = strtol(s, NULL, 10);
+    return v > 0 ? v : -1;
+}
+
+static const char *arg(const gd_req *q, const char *key)
+{
+    return MHD_lookup_connection_value(q->conn, MHD_GET_ARGUMENT_KIND, key);
+}
+
+/* A non-negative integer query argument within [0, max], or def. */
+static int int_arg(const gd_req *q, const char *key, long def, long max, long *out, gd_reply *r)
+{
+    const char *v = arg(q, key);
+    if (!v) {
+        *out = def;
+        return 0;
+    }
+    char *end;
+    errno = 0;
+    long x = strtol(v, &end, 10);
+    if (!*v || *end || errno || x < 0 || x > max) {
+        gd_reply_error(r, 400, "%s = '%.40s' must be an integer in [0, %ld]", key, v, max);
+        return -1;
+    }
+    *out = x;
+    return 0;
+}
+
+static void status(gd_http *h, gd_reply *r)
+{
+    gd_status s;
+    gd_status_get(h->d, &s);
+    double pct = s.total > 0 ? 100.0 * (double)s.done / (double)s.total : 0;
+    int running = s.scan_id && strcmp(s.scan_state, "done") && strcmp(s.scan_state, "aborted") &&
+                  strcmp(s.scan_state, "failed") && strcmp(s.scan_state, "interrupted") &&
+                  strcmp(s.scan_state, "idle");
+    json_t *o = json_pack(
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:f, s:f}, s:s, s:f}", "state",
+        running ? (strcmp(s.scan_state, "fitting") ? "scanning" : "fitting")
+                : (strcmp(s.fit_state, "running") && strcmp(s.fit_state, "queued") ? "idle" : "fitting"),
+        "scan",
+        s.scan_id ? json_pack("{s:I, s:s, s:s}", "id", (json_int_t)s.scan_id, "state", s.scan_state, "reason",
+                              s.reason)
+                  : json_null(),
+        "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
+        s.eta_s >= 0 && running ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg", s.incidence_deg,
+        "detector_deg", s.arm_deg, "interlock_closed", s.interlock_closed, "fit", "scan",
+        s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "evaluations",
+        s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",
+        drv_now() - s.started_at);
+    gd_reply_json(r, 200, o);
+}
+
+/* Open a store connection for one read; on failure the reply says so. */
+static gd_store *store(gd_http *h, gd_reply *r)
+{
+    gd_store *s;
+    char err[GD_ERRLEN];
+    if (gd_store_open(&s, h->cfg->database, err, sizeof err)) {
+        gd_reply_error(r, 500, "%s", err);
+        return NULL;
+    }
+    return s;
+}
+
+/* The outcome of a store read: 200 with o, 404, or 500. */
+static void read_reply(gd_reply *r, int rc, json_t *o, const char *what, long id, const char *err)
+{
+    if (rc == 0)
+        gd_reply_json(r, 200, o);
+    else if (rc > 0)
+        gd_reply_error(r, 404, "%s %ld not found", what, id);
+    else
+        gd_reply_error(r, 500, "%s", err);
+}
+
+static void scans_list(gd_http *h, const gd_req *q, gd_reply *r)
+{
+    long limit, offset;
+    if (int_arg(q, "limit", 20, 100, &limit, r) || int_arg(q, "offset", 0, 1000000000, &offset, r))
+        return;
+    gd_store *s = store(h, r);
+    if (!s)
+        return;
+    json_t *o = NULL;
+    char err[GD_ERRLEN];
+    int rc = gd_store_scans_json(s, limit, offset, &o, err, sizeof err);
+    gd_store_close(s);
+    read_reply(r, rc, o, "scans", 0, err);
+}
+
+static void points(gd_http *h, const gd_req *q, long id, gd_reply *r)
+{
+    const char *fmt = arg(q, "format");
+    if (fmt && strcmp(fmt, "json") && strcmp(fmt, "csv")) {
+        gd_reply_error(r, 400, "format = '%.20s': json or csv", fmt);
+        return;
+    }
+    gd_store *s = store(h, r);
+    if (!s)
+        return;
+    char err[GD_ERRLEN];
+    if (fmt && !strcmp(fmt, "csv")) {
+        char *csv = NULL;
+        size_t len = 0;
+        int rc = gd_store_points_csv(s, id, &csv, &len, err, sizeof err);
+        if (rc == 0) {
+            gd_reply_bytes(r, 200, "text/csv", csv, len);
+            snprintf(r->filename, sizeof r->filename, "scan%ld-points.csv", id);
+        } else
+            read_reply(r, rc, NULL, "scan", id, err);
+    } else {
+        json_t *o = NULL;
+        read_reply(r, gd_store_points_json(s, id, &o, err, sizeof err), o, "scan", id, err);
+    }
+    gd_store_close(s);
+}
+
+static int one_of(const char *v, const char *const *set)
+{
+    for (; *set; set++)
+        if (v && !strcmp(v, *set))
+            return 1;
+    return 0;
+}
+
+static void bsdf(gd_http *h, const gd_req *q, long id, gd_reply *r)
+{
+    static const char *const fmts[] = {"ssdd", "zemax", NULL}, *dirs[] = {"air-glass", "glass-air", NULL},
+                             *types[] = {"brdf", "btdf", NULL};
+    const char *fmt = arg(q, "format"), *dir = arg(q, "dir"), *type = arg(q, "type");
+    if (!fmt)
+        fmt = "ssdd";
+    if (!dir)
+        dir = "air-glass";
+    if (!type)
+        type = "brdf";
+    if (!one_of(fmt, fmts) || !one_of(dir, dirs) || !one_of(type, types)) {
+        gd_reply_error(r, 400, "bsdf needs format=ssdd|zemax, dir=air-glass|glass-air, type=brdf|btdf");
+        return;
+    }
+    gd_store *s = store(h, r);
+    if (!s)
+        return;
+    char err[GD_ERRLEN], name[160];
+    char *content = NULL;
+    size_t len = 0;
+    int rc = gd_store_export(s, id, fmt, dir, type, &content, &len, name, sizeof name, err, sizeof err);
+    gd_store_close(s);
+    if (rc == 0) {
+        gd_reply_bytes(r, 200, "text/plain; charset=utf-8", content, len);
+        snprintf(r->filename, sizeof r->filename, "%s", name);
+    } else if (rc > 0)
+        gd_reply_error(r, 404, "scan %ld has no fitted BSDF file (%s, %s, %s)", id, fmt, dir, type);
+    else
+        gd_reply_error(r, 500, "%s", err);
+}
+
+static void scan_read(gd_http *h, const gd_req *q, long id, const char *what, gd_reply *r)
+{
+    if (!strcmp(what, "points")) {
+        points(h, q, id, r);
+        return;
+    }
+    if (!strcmp(what, "bsdf")) {
+        bsdf(h, q, id, r);
+        return;
+    }
+    gd_store *s = store(h, r);
+    if (!s)
+        return;
+    char err[GD_ERRLEN];
+    json_t *o = NULL;
+    int rc = !*what                  ? gd_store_scan_json(s, id, &o, err, sizeof err)
+             : !strcmp(what, "curves") ? gd_store_curves_json(s, id, &o, err, sizeof err)
+                                       : gd_store_fit_json(s, id, &o, err, sizeof err);
+    gd_store_close(s);
+    read_reply(r, rc, o, !strcmp(what, "fit") ? "a fit of scan" : "scan", id, err);
+}
+
+static int code_of(int rc)
+{
+    static const int http[] = {202, 400, 404, 409, 409, 500};
+    return rc >= 0 && rc <= GD_EIO ? http[rc] : 500;
+}
+
+static void control(gd_http *h, const gd_req *q, long id, const char *what, gd_reply *r)
+{
+    char err[GD_ERRLEN];
+    int rc;
+    if (!id) {
+        rc = gd_scan_start(h->d, q->body, &id, err, sizeof err);
+        what = "start";
+    } else
+        rc = !strcmp(what, "pause")    ? gd_scan_pause(h->d, id, err, sizeof err)
+             : !strcmp(what, "resume") ? gd_scan_resume(h->d, id, err, sizeof err)
+                                       : gd_scan_abort(h->d, id, err, sizeof err);
+    if (rc == GD_OK)
+        gd_reply_json(r, 202, json_pack("{s:I, s:s}", "id", (json_int_t)id, "accepted", what));
+    else
+        gd_reply_error(r, code_of(rc), "%s", err);
+}
+
+/* Which methods a path takes ("" when the path is unknown). */
+static const char *methods(int n, char seg[MAX_SEG][64], long *id, const char **what)
+{
+    *id = 0;
+    *what = "";
+    if (n == 0)
+        return "GET";
+    if (n == 1 && !strcmp(seg[0], "metrics"))
+        return "GET";
+    if (n < 3 || strcmp(seg[0], "api") || strcmp(seg[1], "v1"))
+        return "";
+    if (n == 3 && !strcmp(seg[2], "status"))
+        return "GET";
+    if (strcmp(seg[2], "scans"))
+        return "";
+    if (n == 3)
+        return "GET, POST";
+    if ((*id = parse_id(seg[3])) < 0)
+        return "bad id";
+    if (n == 4)
+        return "GET";
+    if (n != 5)
+        return "";
+    *what = seg[4];
+    static const char *const reads[] = {"points", "curves", "fit", "bsdf", NULL},
+                             *controls[] = {"pause", "resume", "abort", NULL};
+    return one_of(seg[4], reads) ? "GET" : one_of(seg[4], controls) ? "POST" : "";
+}
+
+void gd_route(gd_http *h, const gd_req *q, gd_reply *r)
+{
+    char seg[MAX_SEG][64];
+    int n = split(q->path, seg);
+    long id = 0;
+    const char *what = "";
+    const char *allowed = n < 0 ? "" : methods(n, seg, &id, &what);
+    int get = !strcmp(q->method, "GET") || !strcmp(q->method, "HEAD"), post = !strcmp(q->method, "POST");
+    if (!strcmp(allowed, "bad id")) {
+        gd_reply_error(r, 400, "'%.40s' is not a scan id (a positive integer)", seg[3]);
+        return;
+    }
+    if (!*allowed) {
+        gd_reply_error(r, 404, "no such resource: %.200s", q->path);
+        return;
+    }
+    int can_get = strstr(allowed, "GET") != NULL, can_post = strstr(allowed, "POST") != NULL;
+    if (!(get && can_get) && !(post && can_post)) {
+        r->allow = allowed;
+        gd_reply_error(r, 405, "%.10s is not allowed here (%s)", q->method, allowed);
+        return;
+    }
+    int need_token = post || h->cfg->read_requires_token || !q->loopback;
+    if (need_token && !q->authorized) {
+        gd_reply_error(r, 401, "%s needs \"Authorization: Bearer TOKEN\" (the token file of goniod)",
+                       post ? "control" : "reading from here");
+        return;
+    }
+    char *page;
+    if (n == 0 && (page = strdup(gd_page_html)))
+        gd_reply_bytes(r, 200, "text/html; charset=utf-8", page, strlen(page));
+    else if (n == 0)
+        gd_reply_error(r, 500, "out of memory");
+    else if (n == 1)
+        gd_metrics(h, r);
+    else if (!strcmp(seg[2], "status"))
+        status(h, r);
+    else if (post)
+        control(h, q, id, what, r);
+    else if (!id)
+        scans_list(h, q, r);
+    else
+        scan_read(h, q, id, what, r);
+}

@@ -1,0 +1,33 @@
+/* http.h - goniod's HTTP endpoint (libmicrohttpd): the JSON API under
+ * /api/v1, /metrics for Prometheus, and the page at / (compiled in).
+ *
+ * Reads never touch the instrument: status is the daemon's snapshot, the
+ * rest comes from the store (each request its own SQLite connection, so a
+ * reader never blocks the scan's writes in WAL mode). Control requests
+ * need "Authorization: Bearer TOKEN"; reads need it too when the config
+ * says so or the client is not on loopback. Every bad request gets a 4xx
+ * with a JSON body {"error": "..."}. */
+#ifndef GD_HTTP_H
+#define GD_HTTP_H
+
+#include <stddef.h>
+
+#include "config.h"
+#include "daemon.h"
+
+typedef struct gd_http gd_http;
+
+/* Read (or create, mode 0600) the token file, bind address:port from the
+ * config (port 0: any free port) and serve on two threads. 0 or -1. */
+int gd_http_start(gd_http **h, gd_daemon *d, const gd_config *c, char *err, size_t errlen);
+
+/* The port actually bound. */
+int gd_http_port(const gd_http *h);
+
+void gd_http_stop(gd_http *h);
+
+/* The token in path, created with 32 random bytes (hex) and mode 0600 when
+ * the file does not exist. 0 or -1. */
+int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen);
+
+#endif
