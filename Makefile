@@ -82,9 +82,9 @@ $(BA)/goniod: $(BA)/daemon/goniod.o $(call GONIOD_LIBS,$(BA))
 $(B)/mock-stage-server: tests/mock/mock_stage_server.c $(B)/libmock.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
 
-$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/libfit.a $(B)/libsim.a
+$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/web/token.o $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
-$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/libfit.a $(BA)/libsim.a
+$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/web/token.o $(BA)/libfit.a $(BA)/libsim.a
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))

@@ -13,6 +13,10 @@ int cmd_sim(int argc, char **argv);
  * limit, or an output not written) or 2 (bad input). */
 int cmd_fit(int argc, char **argv);
 
+/* `gonio scan COMMAND`: a client of goniod's HTTP API; 0, 1 (the request
+ * failed) or 2 (bad usage). */
+int cmd_scan(int argc, char **argv);
+
 /* Scene options (--key value or --key=value, --scene FILE) into st; keys
  * listed in extra (NULL-terminated) are returned in extra_val instead. */
 int cli_parse_scene_args(int argc, char **argv, settings *st, const char *const *extra, char **extra_val,

@@ -4,7 +4,7 @@
 
 #include "commands.h"
 
-static const char usage[] = "usage: gonio sim|fit [options]   (gonio sim --help, gonio fit --help for the options)\n";
+static const char usage[] = "usage: gonio sim|fit|scan [options]   (gonio sim --help, gonio fit --help, gonio scan --help)\n";
 
 int main(int argc, char **argv)
 {
@@ -16,6 +16,8 @@ int main(int argc, char **argv)
         return cmd_sim(argc - 2, argv + 2);
     if (!strcmp(argv[1], "fit"))
         return cmd_fit(argc - 2, argv + 2);
+    if (!strcmp(argv[1], "scan"))
+        return cmd_scan(argc - 2, argv + 2);
     if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
         fputs(usage, stdout);
         return 0;

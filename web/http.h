@@ -30,4 +30,8 @@ void gd_http_stop(gd_http *h);
  * the file does not exist. 0 or -1. */
 int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen);
 
+/* The token in an existing file (for clients); *shared is set when others
+ * than the owner may read the file. 0 or -1. */
+int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *err, size_t errlen);
+
 #endif

@@ -10,7 +10,6 @@
 #include <unistd.h>
 
 #include "http.h"
-#include "log.h"
 
 static int create(const char *path, char *err, size_t errlen)
 {
@@ -32,14 +31,11 @@ static int create(const char *path, char *err, size_t errlen)
         unlink(path);
         return -1;
     }
-    gd_log(GD_LOG_INFO, "created the control token in %s (mode 0600)", path);
     return 0;
 }
 
-int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen)
+int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *err, size_t errlen)
 {
-    if (create(path, err, errlen))
-        return -1;
     FILE *f = fopen(path, "r");
     struct stat st;
     if (!f || fstat(fileno(f), &st)) {
@@ -48,9 +44,7 @@ int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t e
             fclose(f);
         return -1;
     }
-    if (st.st_mode & 077)
-        gd_log(GD_LOG_WARNING, "token file %s is readable by others (mode %03o): chmod 600 it", path,
-               (unsigned)(st.st_mode & 0777));
+    *shared = (st.st_mode & 077) != 0;
     char line[256] = "";
     int ok = fgets(line, sizeof line, f) != NULL;
     fclose(f);
@@ -60,5 +54,17 @@ int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t e
         return -1;
     }
     snprintf(token, cap, "%s", line);
+    return 0;
+}
+
+int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen)
+{
+    int shared;
+    if (create(path, err, errlen) || gd_token_read(path, token, cap, &shared, err, errlen))
+        return -1;
+    if (shared) {
+        snprintf(err, errlen, "token file %s is readable by others: chmod 600 it", path);
+        return -1;
+    }
     return 0;
 }
