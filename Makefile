@@ -121,12 +121,13 @@ bench: deps
 	$(B)/bench_sim
 	$(B)/bench_fit
 
-# The main job: goniod on the built-in mock lab measures the demo scan,
-# fits it at once, prints the fitted parameters next to the virtual
-# sample's, and exits; the database is build/run/goniolab-mock.db.
+# The main job: goniod on the built-in mock lab serves the page, the demo
+# scan runs over HTTP, its fit follows, the fitted parameters are printed
+# next to the virtual sample's; goniod keeps serving until Ctrl-C
+# (DEMO_STAY=0 stops it when done). The database is build/run/goniolab-mock.db.
 run: deps
-	@$(MAKE) --no-print-directory $(B)/goniod
-	$(B)/goniod --state-dir $(B)/run --scan scenes/demo-scan.json --exit-when-idle
+	@$(MAKE) --no-print-directory $(B)/goniod $(B)/gonio
+	@B=$(B) sh scripts/demo.sh
 
 deps:
 	@sh scripts/deps.sh

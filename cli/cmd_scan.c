@@ -17,6 +17,7 @@ static const char usage[] =
     "  status [--json]        the daemon's state and progress\n"
     "  pause ID | resume ID | abort ID\n"
     "  list [--limit N] [--offset N]\n"
+    "  show ID                a scan and its fit (with the virtual sample's truth on a mock lab)\n"
     "  export ID [--format csv|ssdd|zemax] [--dir air-glass|glass-air] [--type brdf|btdf] [-o FILE]\n"
     "URL defaults to $GONIOD_URL or http://127.0.0.1:8750, the token file to $GONIOD_TOKEN_FILE or\n"
     "/var/lib/goniolab/token.\n";
@@ -169,6 +170,43 @@ static int print_list(json_t *o)
     return 0;
 }
 
+static int print_show(client *c, long id, json_t *scan)
+{
+    printf("scan        %ld: %s, %lld of %lld points, sample '%s'\n", id, json_string_value(json_object_get(scan, "state")),
+           (long long)json_integer_value(json_object_get(scan, "done")),
+           (long long)json_integer_value(json_object_get(scan, "total")),
+           json_string_value(json_object_get(json_object_get(scan, "sample"), "name")));
+    const char *fit = json_string_value(json_object_get(scan, "fit_status"));
+    if (!fit) {
+        printf("fit         none yet\n");
+        return 0;
+    }
+    char path[128];
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/fit", id);
+    json_t *f = call(c, "GET", path, NULL), *st = call(c, "GET", "/api/v1/status", NULL);
+    if (!f) {
+        json_decref(st);
+        return 1;
+    }
+    printf("fit         %s (%s), rms %.4g\n", fit, json_is_string(json_object_get(f, "model"))
+                                                  ? json_string_value(json_object_get(f, "model")) : "no model",
+           json_number_value(json_object_get(f, "rms")));
+    const char *name;
+    json_t *p;
+    json_object_foreach(json_object_get(f, "params"), name, p)
+    {
+        printf("  fitted    %-10s %.6g +- %.2g\n", name, json_number_value(json_object_get(p, "value")),
+               json_number_value(json_object_get(p, "std")));
+    }
+    json_t *lab = json_object_get(st, "lab");
+    if (json_is_true(json_object_get(lab, "mock")))
+        printf("  true      %s (the mock lab's virtual sample)\n",
+               json_string_value(json_object_get(lab, "virtual_sample")));
+    json_decref(f);
+    json_decref(st);
+    return 0;
+}
+
 static int positive_id(const char *s, long *id)
 {
     char *end;
@@ -262,6 +300,14 @@ static int run(client *c, int argc, char **argv)
         snprintf(path, sizeof path, "/api/v1/scans/%ld/%s", id, cmd);
         if ((o = call(c, "POST", path, "")))
             printf("scan %ld: %s accepted\n", id, cmd);
+    } else if (!strcmp(cmd, "show")) {
+        if (argc != 2 || positive_id(argv[1], &id))
+            return 2;
+        snprintf(path, sizeof path, "/api/v1/scans/%ld", id);
+        if ((o = call(c, "GET", path, NULL)) && print_show(c, id, o)) {
+            json_decref(o);
+            return 1;
+        }
     } else if (!strcmp(cmd, "list")) {
         long limit = 20, offset = 0;
         for (int i = 1; i < argc; i += 2) {

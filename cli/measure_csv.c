@@ -101,13 +101,17 @@ static int parse_row(char *line, const int *pos, int nf, fit_obs *o, const char 
         snprintf(err, errlen, "%s: theta_s = %g outside (-90, 90) deg", where, v[COL_TS]);
         return -1;
     }
-    if (v[COL_BSDF] < 0 || v[COL_STD] < 0) {
-        snprintf(err, errlen, "%s: %s = %g is negative", where, v[COL_BSDF] < 0 ? "bsdf" : "std",
-                 v[COL_BSDF] < 0 ? v[COL_BSDF] : v[COL_STD]);
+    /* a measured value may fall below zero by noise (dark subtracted from a
+     * signal near zero): within 5 std it is 0 within its error and enters
+     * as 0; anything further below is an error in the data */
+    int noise = v[COL_STD] > 0 && v[COL_BSDF] >= -5 * v[COL_STD];
+    if ((v[COL_BSDF] < 0 && !noise) || v[COL_STD] < 0) {
+        snprintf(err, errlen, "%s: %s = %g is negative%s", where, v[COL_STD] < 0 ? "std" : "bsdf",
+                 v[COL_STD] < 0 ? v[COL_STD] : v[COL_BSDF], v[COL_STD] < 0 ? "" : " beyond 5 std of its noise");
         return -1;
     }
     o->p = (sim_point){side[0] == 'T' ? SIM_SIDE_T : SIM_SIDE_R, v[COL_TI] * DEG, v[COL_TS] * DEG, 0.0};
-    o->value = v[COL_BSDF];
+    o->value = fmax(v[COL_BSDF], 0.0);
     o->std = v[COL_STD];
     return 0;
 }

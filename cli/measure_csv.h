@@ -11,8 +11,8 @@
 /* Read path, keeping the sides listed in keep ("T", "R" or "T,R"). Rejects,
  * naming the line: missing or unknown columns, a wrong field count, a side
  * other than T or R, numbers that do not parse or are not finite, incidence
- * outside [0, 90), scattering angle outside (-90, 90), negative bsdf or
- * std, angles not increasing within a curve or a curve split in two, an
+ * outside [0, 90), scattering angle outside (-90, 90), a negative std, a
+ * bsdf below zero by more than 5 std (less is noise and reads as 0), angles not increasing within a curve or a curve split in two, an
  * incidence left with no points, an empty file. 0 with *obs (free) and *n,
  * or -1 with a message. */
 int measure_csv_read(const char *path, const char *keep, fit_obs **obs, size_t *n, char *err, size_t errlen);

@@ -31,18 +31,20 @@ static const char usage[] =
     "  --scan FILE.json   start this scan request at once\n"
     "  --resume ID        resume interrupted (or failed) scan ID at once\n"
     "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests)\n"
-    "  --port-file FILE   write the HTTP port bound there (useful with port = 0)\n"
+    "  --http-port N      serve on port N instead of the config's (0: any free port)\n"
+    "  --port-file FILE   write the HTTP port bound there (useful with port 0)\n"
     "  --check            check the configuration and exit (0 good, 2 bad)\n";
 
 typedef struct {
     const char *config, *state_dir, *scan, *port_file;
     long resume;
-    int exit_when_idle, check;
+    int exit_when_idle, check, http_port; /* http_port -1: the config's */
 } options;
 
 static int parse_args(int argc, char **argv, options *o)
 {
     memset(o, 0, sizeof *o);
+    o->http_port = -1;
     o->state_dir = getenv("STATE_DIRECTORY");
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -51,7 +53,15 @@ static int parse_args(int argc, char **argv, options *o)
             o->config = argv[++i];
         else if (!strcmp(a, "--state-dir") && more)
             o->state_dir = argv[++i];
-        else if (!strcmp(a, "--port-file") && more)
+        else if (!strcmp(a, "--http-port") && more) {
+            char *end;
+            long p = strtol(argv[++i], &end, 10);
+            if (*end || p < 0 || p > 65535) {
+                fprintf(stderr, "goniod: --http-port needs a port in [0, 65535], not '%s'\n", argv[i]);
+                return -1;
+            }
+            o->http_port = (int)p;
+        } else if (!strcmp(a, "--port-file") && more)
             o->port_file = argv[++i];
         else if (!strcmp(a, "--scan") && more)
             o->scan = argv[++i];
@@ -232,6 +242,8 @@ int main(int argc, char **argv)
         return 0;
     }
     gd_log_level(cfg.log_level);
+    if (o.http_port >= 0)
+        cfg.http_port = o.http_port;
     if (o.state_dir && (mkdir(o.state_dir, 0750) && errno != EEXIST)) {
         fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
         return 1;

@@ -112,6 +112,14 @@ printf 'side,theta_i,theta_s,bsdf\nX,0,1,0.5\n' >"$tmp/d8.csv"
 expect_exit2 fit --data "$tmp/d8.csv"
 printf 'side,theta_i,theta_s,bsdf,std\nT,0,1,0.5,-1\n' >"$tmp/d9.csv"
 expect_exit2 fit --data "$tmp/d9.csv"
+printf 'side,theta_i,theta_s,bsdf,std\nT,0,1,-0.5,0.001\n' >"$tmp/d10.csv"
+expect_exit2 fit --data "$tmp/d10.csv"
+grep -q "beyond 5 std" "$tmp/err" && ok || bad "strongly negative bsdf: $(cat "$tmp/err")"
+# noise below zero (within 5 std) reads as 0: the file is taken (the fit then runs)
+"$G" sim --incidence 0 --angles -60:60:2 | awk -F, 'NR == 1 { print $0 ",std"; next }
+    { v = ($3 > 40) ? -0.0001 : $4; print $1 "," $2 "," $3 "," v "," ($4 * 0.01 + 0.0001) }' >"$tmp/d11.csv"
+"$G" fit --data "$tmp/d11.csv" >"$tmp/out" 2>"$tmp/err"
+[ $? -ne 2 ] && ok || bad "noise below zero refused: $(cat "$tmp/err")"
 expect_exit2 fit --data "$tmp/missing.csv"
 expect_exit2 fit
 expect_exit2 fit --data "$tmp/m.csv" --model lorentz

@@ -74,8 +74,11 @@ static void status(gd_http *h, gd_reply *r)
     int running = s.scan_id && strcmp(s.scan_state, "done") && strcmp(s.scan_state, "aborted") &&
                   strcmp(s.scan_state, "failed") && strcmp(s.scan_state, "interrupted") &&
                   strcmp(s.scan_state, "idle");
+    const gd_part *det = &h->cfg->detector;
+    int mock = !strcmp(det->driver, "mock");
     json_t *o = json_pack(
-        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:f, s:f}, s:s, s:f}", "state",
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:f, s:f}, s:s, s:f, s:{s:b, s:o}}",
+        "state",
         running ? (strcmp(s.scan_state, "fitting") ? "scanning" : "fitting")
                 : (strcmp(s.fit_state, "running") && strcmp(s.fit_state, "queued") ? "idle" : "fitting"),
         "scan",
@@ -87,7 +90,8 @@ static void status(gd_http *h, gd_reply *r)
         "detector_deg", s.arm_deg, "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "evaluations",
         s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",
-        drv_now() - s.started_at);
+        drv_now() - s.started_at, "lab", "mock", mock, "virtual_sample",
+        mock ? json_string(drv_kv_str(&det->kv, "ndf", "gauss:sigma=10")) : json_null());
     gd_reply_json(r, 200, o);
 }
 
@@ -151,7 +155,8 @@ static void points(gd_http *h, const gd_req *q, long id, gd_reply *r)
             read_reply(r, rc, NULL, "scan", id, err);
     } else {
         json_t *o = NULL;
-        read_reply(r, gd_store_points_json(s, id, &o, err, sizeof err), o, "scan", id, err);
+        int rc = gd_store_points_json(s, id, &o, err, sizeof err);
+        read_reply(r, rc, o, "scan", id, err);
     }
     gd_store_close(s);
 }
