@@ -17,8 +17,10 @@ for t in "$@"; do
         test_emu_*) wrap="umockdev-wrapper"; asan_extra=":verify_asan_link_order=0" ;;
         *) wrap=""; asan_extra="" ;;
         esac
+        t0=$(date +%s)
         out=$(GONIO_TEST_LIGHT=$light GONIOD="$build/goniod" ASAN_OPTIONS="$ASAN_OPTIONS$asan_extra" $wrap "$bin" 2>&1)
         rc=$?
+        secs=$(($(date +%s) - t0))
         n=$(printf '%s\n' "$out" | sed -n 's/^\[  PASSED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
         f=$(printf '%s\n' "$out" | sed -n 's/^\[  FAILED  \] \([0-9]*\) test.*/\1/p' | tail -n 1)
         n=${n:-0}
@@ -27,7 +29,7 @@ for t in "$@"; do
         pass=$((pass + n))
         fail=$((fail + f))
         if [ $rc -eq 0 ]; then
-            echo "ok   $bin ($n tests)"
+            echo "ok   $bin ($n tests, $secs s)"
         else
             echo "FAIL $bin"
             printf '%s\n' "$out" | grep -v '^\[ \(RUN\|       OK\) ' | tail -n 40
@@ -53,5 +55,6 @@ for g in "$GONIO" "$GONIO_ASAN"; do
     GONIO="$g" script cli sh tests/cli_test.sh
 done
 script install sh tests/install_test.sh
+B=build script e2e sh tests/e2e_test.sh
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]

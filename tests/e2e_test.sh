@@ -1,0 +1,94 @@
+#!/bin/sh
+# The main job end to end, as an operator and a browser see it: goniod on
+# the built-in mock lab on a free loopback port, a scan started with
+# `gonio scan` and the token, the page loaded in Debian's headless
+# Chromium while the scan runs (no console output but the page's own
+# "ready" line, measured points plotted, progress advancing) and after the
+# fit (fitted lines), the fitted sigma near the virtual sample's 10 deg,
+# the points CSV read by gonio fit, a BSDF download, control without the
+# token refused, SIGTERM a clean stop. Screenshots go to
+# build/test-artifacts/. Ends with "e2e: N passed, N failed".
+B=${B:-build}
+pass=0
+fail=0
+ok() { pass=$((pass + 1)); }
+bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+tmp=$(mktemp -d)
+art=$B/test-artifacts
+mkdir -p "$art"
+"$B/goniod" --state-dir "$tmp" --http-port 0 --port-file "$tmp/port" 2>"$tmp/goniod.log" &
+pid=$!
+trap 'kill -9 $pid 2>/dev/null; rm -rf "$tmp"' EXIT
+for i in $(seq 100); do [ -s "$tmp/port" ] && break; sleep 0.1; done
+[ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; echo "e2e: $pass passed, $fail failed"; exit 1; }
+URL="http://127.0.0.1:$(cat "$tmp/port")"
+export GONIOD_URL="$URL" GONIOD_TOKEN_FILE="$tmp/token"
+G="$B/gonio"
+[ "$(stat -c %a "$tmp/token")" = 600 ] && ok || bad "token file mode $(stat -c %a "$tmp/token")"
+GONIOD_TOKEN_FILE=/dev/null "$G" scan start tests/e2e-scan.json >/dev/null 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q "401" "$tmp/err" && ok || bad "start without the token: $(cat "$tmp/err")"
+id=$("$G" scan start tests/e2e-scan.json) && ok || bad "scan start"
+
+browse() { # URL OUT.html [screenshot.png]
+    prof=$(mktemp -d)
+    shot=""
+    [ -n "${3:-}" ] && shot="--screenshot=$3 --window-size=1100,800"
+    timeout 120 chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
+        --disable-background-networking --disable-component-update --disable-sync --user-data-dir="$prof" \
+        --enable-logging=stderr --v=0 --virtual-time-budget=4000 $shot --dump-dom "$1" >"$2" 2>"$2.log"
+    rc=$?
+    rm -rf "$prof"
+    return $rc
+}
+console_clean() { # LOG: the page's ready line, and no other console line
+    grep -q 'CONSOLE.*"goniolab page ready"' "$1" || return 1
+    ! grep 'CONSOLE' "$1" | grep -v '"goniolab page ready"' | grep -q .
+}
+done_of() { sed -n 's/.*id="progress">\([0-9]*\) \/.*/\1/p' "$1" | head -n 1; }
+
+# wait until points are in, then look at the page twice while it runs
+for i in $(seq 300); do "$G" scan status | grep -q "progress    [1-9]" && break; sleep 0.1; done
+browse "$URL/" "$tmp/page1.html" "$art/page-during-scan.png" && ok || bad "chromium (during the scan)"
+console_clean "$tmp/page1.html.log" && ok || bad "console during the scan: $(grep CONSOLE "$tmp/page1.html.log")"
+n1=$(grep -o 'class="measured"' "$tmp/page1.html" | wc -l)
+[ "$n1" -gt 0 ] && ok || bad "no measured points plotted"
+d1=$(done_of "$tmp/page1.html")
+sleep 3
+browse "$URL/" "$tmp/page2.html" && ok || bad "chromium (again)"
+d2=$(done_of "$tmp/page2.html")
+[ -n "$d1" ] && [ -n "$d2" ] && [ "$d2" -gt "$d1" ] && ok || bad "progress did not advance on the page ($d1 -> $d2)"
+[ -s "$art/page-during-scan.png" ] && ok || bad "no screenshot"
+
+# the scan ends, the fit follows
+for i in $(seq 900); do
+    "$G" scan show "$id" >"$tmp/show" 2>&1
+    grep -q "^fit" "$tmp/show" && ! grep -q "none yet" "$tmp/show" && break
+    sleep 0.5
+done
+cat "$tmp/show"
+grep -q "scan        $id: done" "$tmp/show" && ok || bad "scan not done: $(cat "$tmp/show")"
+sigma=$(sed -n 's/^  fitted    sigma *\([0-9.]*\).*/\1/p' "$tmp/show")
+awk -v s="$sigma" 'BEGIN { exit !(s > 9.8 && s < 10.2) }' && ok || bad "fitted sigma '$sigma', true 10"
+grep -q "true      gauss:sigma=10" "$tmp/show" && ok || bad "the virtual sample is not shown"
+browse "$URL/?scan=$id" "$tmp/page3.html" "$art/page-fitted.png" && ok || bad "chromium (after the fit)"
+console_clean "$tmp/page3.html.log" && ok || bad "console after the fit: $(grep CONSOLE "$tmp/page3.html.log")"
+grep -q 'class="fitted"' "$tmp/page3.html" && ok || bad "no fitted curves on the page"
+grep -q 'sigma' "$tmp/page3.html" && ok || bad "no fitted parameters on the page"
+grep -q "bsdf?format=ssdd" "$tmp/page3.html" && ok || bad "no BSDF download links"
+
+# downloads and control
+"$G" scan export "$id" -o "$tmp/points.csv" && "$G" fit --data "$tmp/points.csv" --model gauss --hybrid off >"$tmp/fit" 2>&1 \
+    && ok || bad "the points CSV does not fit: $(tail -2 "$tmp/fit")"
+"$G" scan export "$id" --format ssdd --dir glass-air -o "$tmp/face.ssdd" && head -n 1 "$tmp/face.ssdd" | grep -q "VERSION 0.2" \
+    && ok || bad "SSDD download"
+"$G" scan export "$id" --format zemax --dir air-glass --type btdf -o "$tmp/face.bsdf" && grep -q "^Source" "$tmp/face.bsdf" \
+    && ok || bad "Zemax download"
+GONIOD_TOKEN_FILE=/dev/null "$G" scan abort "$id" 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q 401 "$tmp/err" && ok || bad "abort without the token: $(cat "$tmp/err")"
+"$G" scan abort "$id" 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q 409 "$tmp/err" && ok || bad "abort of a done scan: $(cat "$tmp/err")"
+kill -TERM $pid
+wait $pid
+[ $? -eq 0 ] && ok || bad "goniod did not stop cleanly on SIGTERM: $(tail -3 "$tmp/goniod.log")"
+echo "e2e: $pass passed, $fail failed"
+[ "$fail" -eq 0 ]
