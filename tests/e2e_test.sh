@@ -58,6 +58,11 @@ browse "$URL/" "$tmp/page2.html" && ok || bad "chromium (again)"
 d2=$(done_of "$tmp/page2.html")
 [ -n "$d1" ] && [ -n "$d2" ] && [ "$d2" -gt "$d1" ] && ok || bad "progress did not advance on the page ($d1 -> $d2)"
 [ -s "$art/page-during-scan.png" ] && ok || bad "no screenshot"
+"$G" scan pause "$id" >/dev/null && ok || bad "pause"
+for i in $(seq 100); do "$G" scan status | grep -q "paused" && break; sleep 0.1; done
+"$G" scan status | grep -q "^scan        $id paused paused on request" && ok || bad "not paused: $("$G" scan status)"
+"$G" scan list | grep -q "^ *$id  paused " && ok || bad "list: $("$G" scan list)"
+"$G" scan resume "$id" >/dev/null && ok || bad "resume"
 
 # the scan ends, the fit follows
 for i in $(seq 900); do

@@ -418,6 +418,49 @@ static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
     assert_false(mock_io_shutter(&f->d->lab.io));
 }
 
+/* A scan left "fitting" (goniod stopped during its fit) is fitted again at
+ * the next start; a fit that cannot work (here: two flat points) is
+ * stored as failed with its reason and the scan is done all the same. */
+static void a_failed_fit_leaves_the_scan_done(void **state)
+{
+    (void)state;
+    char db[128], text[4096], err[GD_ERRLEN];
+    snprintf(db, sizeof db, "%s/refit.db", dir);
+    config_text(text, sizeof text, db, "gauss", "");
+    gd_config c;
+    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
+    gd_request r;
+    gd_plan p;
+    assert_int_equal(gd_request_parse(request, &c, &r, err, sizeof err), 0);
+    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), 0);
+    gd_store *s;
+    long id;
+    assert_int_equal(gd_store_open(&s, db, err, sizeof err), 0);
+    assert_int_equal(gd_store_new_scan(s, &r, request, &p, &id, err, sizeof err), 0);
+    gd_meas m = {1e-9, 1e-12, 1e-9, 1e-3, 0, 1e-4, 0, 0};
+    for (long k = 0; k < 2; k++)
+        assert_int_equal(gd_store_point(s, id, k, &p.pts[k], &m, err, sizeof err), 0);
+    assert_int_equal(gd_store_point(s, id, 1, &p.pts[1], &m, err, sizeof err), -1); /* never twice */
+    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
+    gd_store_close(s);
+    gd_plan_free(&p);
+    gd_daemon *d;
+    assert_int_equal(gd_daemon_open(&d, &c, err, sizeof err), 0);
+    assert_int_equal(gd_daemon_wait_idle(d, 120), 0);
+    gd_status st;
+    gd_status_get(d, &st);
+    assert_string_equal(st.fit_state, "failed");
+    assert_int_equal(gd_daemon_close(d, 10), 0);
+    char row[512];
+    q_text(db, row, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(row, "done");
+    q_text(db, row, "SELECT status || ': ' || coalesce(message, '') FROM fits WHERE scan_id = 1");
+    print_message("the fit: %s\n", row);
+    assert_true(!strncmp(row, "failed: ", 8) && strlen(row) > 12);
+    assert_int_equal(q_long(db, "SELECT count(*) FROM exports"), 0);
+    gd_config_free(&c);
+}
+
 /* ---- goniod as a program: SIGKILL mid-scan, restart, resume ---- */
 
 static pid_t spawn(const char *const *argv)
@@ -461,24 +504,41 @@ static long points_when(const char *db, long n, double timeout)
     return have;
 }
 
+/* The goniod under test (tests/run.sh names the build's). */
+static const char *goniod_bin(void)
+{
+    const char *g = getenv("GONIOD");
+    if (!g)
+        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
+    return g;
+}
+
+static void write_text(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    assert_int_equal(fclose(f), 0);
+}
+
+/* dir/NAME.ini: the test lab with its database at dir/NAME.db. */
+static void lab_files(const char *name, char *cfg, char *db)
+{
+    char text[4096];
+    snprintf(cfg, 128, "%s/%s.ini", dir, name);
+    snprintf(db, 128, "%s/%s.db", dir, name);
+    config_text(text, sizeof text, db, "off", "");
+    write_text(cfg, text);
+}
+
 static void goniod_killed_mid_scan_resumes_without_loss(void **s)
 {
     (void)s;
-    const char *goniod = getenv("GONIOD");
-    if (!goniod)
-        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
-    char cfg[128], req[128], db[128], text[4096];
-    snprintf(cfg, sizeof cfg, "%s/kill.ini", dir);
+    const char *goniod = goniod_bin();
+    char cfg[128], req[128], db[128];
+    lab_files("kill", cfg, db);
     snprintf(req, sizeof req, "%s/kill.json", dir);
-    snprintf(db, sizeof db, "%s/kill.db", dir);
-    config_text(text, sizeof text, db, "off", "");
-    FILE *fc = fopen(cfg, "w"), *fr = fopen(req, "w");
-    assert_non_null(fc);
-    assert_non_null(fr);
-    fputs(text, fc);
-    fputs(request, fr);
-    fclose(fc);
-    fclose(fr);
+    write_text(req, request);
     const char *run[] = {goniod, "-c", cfg, "--scan", req, NULL};
     pid_t pid = spawn(run);
     long had = points_when(db, 10, 120);
@@ -510,11 +570,7 @@ static void goniod_killed_mid_scan_resumes_without_loss(void **s)
     print_message("killed at %ld points, resumed to %ld\n", kept, total);
     /* SIGTERM: a graceful stop that leaves the scan resumable */
     char db2[128];
-    snprintf(db2, sizeof db2, "%s/term.db", dir);
-    config_text(text, sizeof text, db2, "off", "");
-    fc = fopen(cfg, "w");
-    fputs(text, fc);
-    fclose(fc);
+    lab_files("term", cfg, db2);
     pid = spawn(run);
     assert_true(points_when(db2, 5, 120) >= 5);
     kill(pid, SIGTERM);
@@ -522,9 +578,7 @@ static void goniod_killed_mid_scan_resumes_without_loss(void **s)
     q_text(db2, state, "SELECT state || ': ' || reason FROM scans WHERE id = 1");
     assert_non_null(strstr(state, "interrupted: goniod stopped"));
     /* a bad config: exit 2 before anything is opened */
-    fc = fopen(cfg, "w");
-    fputs("[daemon]\ndatabase = x.db\nfrobnicate = 1\n", fc);
-    fclose(fc);
+    write_text(cfg, "[daemon]\ndatabase = x.db\nfrobnicate = 1\n");
     const char *check[] = {goniod, "-c", cfg, NULL};
     assert_int_equal(finish(spawn(check), 30), 2);
 }
@@ -534,18 +588,10 @@ static void goniod_killed_mid_scan_resumes_without_loss(void **s)
 static void goniod_notifies_systemd(void **s)
 {
     (void)s;
-    const char *goniod = getenv("GONIOD");
-    if (!goniod)
-        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
-    char sock[96], db[128], cfg[128], text[4096];
+    const char *goniod = goniod_bin();
+    char sock[96], db[128], cfg[128];
     snprintf(sock, sizeof sock, "%s/notify", dir);
-    snprintf(db, sizeof db, "%s/notify.db", dir);
-    snprintf(cfg, sizeof cfg, "%s/notify.ini", dir);
-    config_text(text, sizeof text, db, "off", "");
-    FILE *fc = fopen(cfg, "w");
-    assert_non_null(fc);
-    fputs(text, fc);
-    fclose(fc);
+    lab_files("notify", cfg, db);
     int fd = socket(AF_UNIX, SOCK_DGRAM, 0);
     struct sockaddr_un sa = {.sun_family = AF_UNIX};
     snprintf(sa.sun_path, sizeof sa.sun_path, "%s", sock);
@@ -582,6 +628,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
+        cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
         cmocka_unit_test(goniod_notifies_systemd),
     };
