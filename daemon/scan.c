@@ -136,8 +136,11 @@ static int dark_and_reference(scan_run *r)
     char e2[DRV_ERRLEN];
     if (gd_lab_shutter(lab, 0, rc ? e2 : r->err, rc ? sizeof e2 : sizeof r->err) && !rc)
         return fail_kind(r, GD_ERR_IO);
-    if (rc)
+    int closed;
+    if (rc || interlock(r, &closed))
         return -1;
+    if (!closed) /* the door opened during the reading: read it again once closed */
+        return 1;
     r->ref = rd.value;
     if (drv_detector_averaging(&lab->det, r->req.averaging, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_DETECTOR);

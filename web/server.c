@@ -82,8 +82,11 @@ static int on_loopback(struct MHD_Connection *c)
 
 static enum MHD_Result send_reply(gd_http *h, struct MHD_Connection *c, gd_reply *r)
 {
-    struct MHD_Response *resp =
-        MHD_create_response_from_buffer(r->len, r->body ? r->body : (char *)"", MHD_RESPMEM_MUST_FREE);
+    if (!r->body || r->code < 100 || r->code > 599) /* a route that left no reply is our bug: say so */
+        gd_reply_error(r, 500, "no reply was made for this request");
+    if (!r->body)
+        return MHD_NO; /* out of memory even for that: drop the connection */
+    struct MHD_Response *resp = MHD_create_response_from_buffer(r->len, r->body, MHD_RESPMEM_MUST_FREE);
     if (!resp) {
         free(r->body);
         return MHD_NO;
