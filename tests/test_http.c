@@ -140,12 +140,15 @@ static response http(const server *s, const char *method, const char *path, cons
     curl_easy_setopt(c, CURLOPT_HEADERDATA, &r);
     curl_easy_setopt(c, CURLOPT_TIMEOUT, 30L);
     curl_easy_setopt(c, CURLOPT_CUSTOMREQUEST, method);
+    if (!strcmp(method, "HEAD"))
+        curl_easy_setopt(c, CURLOPT_NOBODY, 1L); /* a HEAD answer has no body to wait for */
     if (body) {
         curl_easy_setopt(c, CURLOPT_POSTFIELDS, body);
         curl_easy_setopt(c, CURLOPT_POSTFIELDSIZE, body_len >= 0 ? body_len : (long)strlen(body));
     }
-    if (curl_easy_perform(c) != CURLE_OK)
-        fail_msg("%s %s: no answer", method, path);
+    CURLcode rc = curl_easy_perform(c);
+    if (rc != CURLE_OK)
+        fail_msg("%s %s: no answer (%s)", method, path, curl_easy_strerror(rc));
     curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &r.code);
     curl_slist_free_all(hdr);
     curl_easy_cleanup(c);
@@ -249,6 +252,36 @@ static void bad_requests_get_4xx_with_json(void **st)
     json_decref(expect(http(&s, "POST", path, s.token, "", 0), 202, "abort"));
     gd_daemon_wait_idle(s.d, 60);
     expect_error(http(&s, "POST", path, s.token, "", 0), 409, "abort of an aborted scan");
+    /* random paths, methods, queries and bodies: a 2xx or 4xx every time,
+     * and the server still answers afterwards */
+    static const char *const segs[] = {"api", "v1", "scans", "status", "1", "2", "0", "-1", "abc", "points",
+                                       "curves", "fit", "bsdf", "pause", "resume", "abort", "..", "%00", "metrics",
+                                       "", "%2e%2e", "scans?limit=2", "x%20y"};
+    static const char *const verbs[] = {"GET", "POST", "PUT", "DELETE", "HEAD", "PATCH", "OPTIONS"};
+    static const char *const queries[] = {"", "?format=csv", "?format=ssdd&dir=up", "?limit=-1", "?offset=9e99",
+                                          "?format=zemax&dir=glass-air&type=btdf", "?a=%ff%fe"};
+    unsigned long long x = 88172645463325252ull;
+    for (int k = 0; k < 400; k++) {
+        char p[256] = "";
+        x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+        int depth = 1 + (int)(x % 6);
+        for (int i = 0; i < depth; i++) {
+            x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+            strcat(p, "/");
+            strcat(p, segs[x % (sizeof segs / sizeof segs[0])]);
+        }
+        strcat(p, queries[(x >> 20) % (sizeof queries / sizeof queries[0])]);
+        const char *verb = verbs[(x >> 30) % (sizeof verbs / sizeof verbs[0])];
+        char body[64];
+        for (size_t i = 0; i < sizeof body; i++)
+            body[i] = (char)(x >> (i % 56));
+        int with_token = (x >> 40) & 1;
+        r = http(&s, verb, p, with_token ? s.token : NULL, strcmp(verb, "GET") ? body : NULL, sizeof body);
+        if (!(r.code >= 200 && r.code < 500))
+            fail_msg("%s %s: %ld %s", verb, p, r.code, r.body ? r.body : "");
+        free(r.body);
+    }
+    json_decref(expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status after the noise"));
     stop_server(&s);
     /* reads can be made to need the token */
     assert_int_equal(start_server(&s, "off", 1), 0);
