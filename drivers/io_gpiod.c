@@ -40,7 +40,11 @@ static int line_of(const drv_kv *kv, struct gpiod_chip *chip, const char *key, c
     const char *spec = drv_kv_str(kv, key, def);
     *out = find_line(chip, spec);
     if (!*out) {
-        drv_kv_error(kv, key, err, errlen, "is no line on the chip");
+        if (drv_kv_str(kv, key, NULL))
+            drv_kv_error(kv, key, err, errlen, "is no line on the chip");
+        else
+            snprintf(err, errlen, "%s: no line '%s' on the chip (the default for %s; set %s =)",
+                     kv->section ? kv->section : "io", spec, key, key);
         return -1;
     }
     *active_low = (int)al;
