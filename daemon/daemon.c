@@ -264,6 +264,8 @@ void gd_status_get(gd_daemon *d, gd_status *out)
 {
     pthread_mutex_lock(&d->mu);
     *out = d->st;
+    out->scanning = d->scan_alive;
+    out->fitting = d->fit_alive || d->n_fit_queue > 0;
     pthread_mutex_unlock(&d->mu);
 }
 

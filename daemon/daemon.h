@@ -39,6 +39,7 @@ typedef struct {
     long points_total;         /* measured since goniod started */
     long driver_errors[GD_ERR_KINDS];
     double started_at;         /* drv_now() at open */
+    int scanning, fitting;     /* a scan worker runs; a fit runs or waits */
 } gd_status;
 
 typedef struct gd_daemon gd_daemon;

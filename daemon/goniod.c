@@ -14,14 +14,11 @@
 #include <time.h>
 #include <unistd.h>
 
-#include <jansson.h>
-
 #include "config.h"
 #include "daemon.h"
 #include "http.h"
 #include "log.h"
 #include "notify.h"
-#include "store.h"
 
 static const char usage[] =
     "usage: goniod [-c FILE.ini] [--state-dir DIR] [--scan REQUEST.json | --resume ID] [--exit-when-idle]\n"
@@ -141,56 +138,6 @@ static void status_line(gd_daemon *d, char *out, size_t cap)
         snprintf(out, cap, "STATUS=idle");
 }
 
-static void print_fit(void *ctx, int ncol, char **v)
-{
-    (void)ctx;
-    if (ncol < 4)
-        return;
-    printf("fit         %s (%s), rms %.3g\n", v[3] ? v[3] : "?", v[0] ? v[0] : "no model", v[2] ? atof(v[2]) : 0.0);
-    json_t *params = v[1] ? json_loads(v[1], 0, NULL) : NULL;
-    const char *name;
-    json_t *p;
-    json_object_foreach(params, name, p)
-    {
-        printf("  fitted    %-10s %.6g +- %.2g\n", name, json_number_value(json_object_get(p, "value")),
-               json_number_value(json_object_get(p, "std")));
-    }
-    json_decref(params);
-}
-
-static void print_scan(void *ctx, int ncol, char **v)
-{
-    (void)ctx;
-    if (ncol >= 4)
-        printf("scan %s     %s, %s of %s points%s%s\n", v[0], v[1], v[2], v[3], v[4] && v[4][0] ? ": " : "",
-               v[4] ? v[4] : "");
-}
-
-/* What a demo run ends with: the scan, its fit, and (mock lab) the truth. */
-static void summary(const gd_config *c, long id)
-{
-    gd_store *s;
-    char err[GD_ERRLEN], sql[512];
-    if (gd_store_open(&s, c->database, err, sizeof err)) {
-        gd_log(GD_LOG_ERROR, "%s", err);
-        return;
-    }
-    snprintf(sql, sizeof sql,
-             "SELECT id, state, (SELECT count(*) FROM points WHERE scan_id = scans.id), total, coalesce(reason, '')"
-             " FROM scans WHERE id = %ld",
-             id);
-    gd_store_query(s, sql, print_scan, NULL, err, sizeof err);
-    snprintf(sql, sizeof sql,
-             "SELECT model, params, rms, status || coalesce(': ' || message, '') FROM fits WHERE scan_id = %ld"
-             " ORDER BY id DESC LIMIT 1",
-             id);
-    gd_store_query(s, sql, print_fit, NULL, err, sizeof err);
-    if (!strcmp(c->detector.driver, "mock"))
-        printf("  true      %s (the mock lab's virtual sample)\n", drv_kv_str(&c->detector.kv, "ndf", "gauss:sigma=10"));
-    fflush(stdout);
-    gd_store_close(s);
-}
-
 /* Wait for a signal (or idleness with --exit-when-idle). */
 static void run(gd_daemon *d, const options *o)
 {
@@ -291,8 +238,8 @@ int main(int argc, char **argv)
            cfg.http_address, gd_http_port(http));
     gd_notify("READY=1");
     int rc = 0;
-    long id = o.resume;
     if (request) {
+        long id;
         int code = gd_scan_start(d, request, &id, err, sizeof err);
         if (code)
             gd_log(GD_LOG_ERROR, "--scan %s: %s", o.scan, err), rc = 1;
@@ -304,8 +251,6 @@ int main(int argc, char **argv)
     }
     if (rc == 0)
         run(d, &o);
-    if (rc == 0 && o.exit_when_idle && id > 0 && gd_daemon_wait_idle(d, 0) == 0)
-        summary(&cfg, id);
     gd_notify("STOPPING=1");
     gd_http_stop(http); /* no request may reach a daemon on its way out */
     if (gd_daemon_close(d, 30)) {

@@ -313,12 +313,6 @@ static int load(scan_run *r, long *first)
     return rc ? fail_kind(r, GD_ERR_STORE) : 0;
 }
 
-static void count_segment(void *ctx, int ncol, char **vals)
-{
-    if (ncol > 0 && vals[0])
-        *(int *)ctx = atoi(vals[0]);
-}
-
 void *gd_scan_worker(void *arg)
 {
     gd_daemon *d = arg;
@@ -329,10 +323,8 @@ void *gd_scan_worker(void *arg)
     long first = 0;
     int outcome = -1;
     pthread_mutex_lock(&d->lab_mu); /* the instrument is ours until the scan ends */
-    if (gd_store_open(&r.s, d->cfg->database, r.err, sizeof r.err) == 0 && load(&r, &first) == 0) {
-        char sql[128], e2[128];
-        snprintf(sql, sizeof sql, "SELECT count(*) FROM readings WHERE scan_id = %ld AND kind = 'dark'", r.id);
-        gd_store_query(r.s, sql, count_segment, &r.segment, e2, sizeof e2);
+    if (gd_store_open(&r.s, d->cfg->database, r.err, sizeof r.err) == 0 && load(&r, &first) == 0 &&
+        gd_store_segments(r.s, r.id, &r.segment, r.err, sizeof r.err) == 0) {
         r.segment++;
         if (first > 0)
             gd_log(GD_LOG_INFO, "scan %ld: resuming at point %ld of %zu", r.id, first + 1, r.plan.n);

@@ -276,6 +276,18 @@ int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double
     return run(s, st, "insert reading", err, errlen);
 }
 
+int gd_store_segments(gd_store *s, long id, int *n, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s, "SELECT count(*) FROM readings WHERE scan_id = ? AND kind = 'dark'", err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    int rc = sqlite3_step(st);
+    *n = rc == SQLITE_ROW ? sqlite3_column_int(st, 0) : 0;
+    sqlite3_finalize(st);
+    return rc == SQLITE_ROW ? 0 : sql_error(s, "count segments", err, errlen);
+}
+
 int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_meas *m, char *err, size_t errlen)
 {
     /* a single INSERT is its own transaction: durable at return (FULL) */

@@ -60,6 +60,10 @@ int gd_store_set_state(gd_store *s, long id, const char *state, const char *reas
 int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double value, double std, char *err,
                      size_t errlen);
 
+/* How many dark readings scan id has: the number of its segments so far
+ * (a start, then one per resumption). 0 or -1. */
+int gd_store_segments(gd_store *s, long id, int *n, char *err, size_t errlen);
+
 /* Point seq of the plan, in its own transaction; a second write of the same
  * seq is refused (no duplicates on resume). */
 int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_meas *m, char *err, size_t errlen);

@@ -41,6 +41,13 @@ static void open_homed(mock_stage_peer *p, const mock_stage_faults *f, drv_stage
         fail_msg("open: %s", err);
 }
 
+/* The driver and its peer, both gone. */
+static void close_both(mock_stage_peer *p, drv_stage *st)
+{
+    drv_stage_close(st);
+    mock_stage_peer_stop(p);
+}
+
 static const mock_stage_faults FAST = {.time_scale = 50};
 
 static void homes_and_moves(void **s)
@@ -69,8 +76,7 @@ static void homes_and_moves(void **s)
     assert_int_equal(drv_stage_move(&st, 95, err, sizeof err), -1);
     assert_non_null(strstr(err, "soft limits"));
     assert_int_equal(drv_stage_move(&st, NAN, err, sizeof err), -1);
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void readback_mismatch_and_alarm(void **s)
@@ -87,16 +93,14 @@ static void readback_mismatch_and_alarm(void **s)
     st.homed = 1;
     assert_int_equal(drv_stage_move(&st, 20, err, sizeof err), -1);
     assert_non_null(strstr(err, "after a move"));
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
     f = FAST;
     f.alarm_code = 0x30;
     open_homed(&p, &f, &st, &kv);
     assert_int_equal(drv_stage_home(&st, err, sizeof err), 0);
     assert_int_equal(drv_stage_move(&st, 20, err, sizeof err), -1);
     assert_non_null(strstr(err, "alarm 48"));
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void stuck_stage_times_out(void **s)
@@ -114,8 +118,7 @@ static void stuck_stage_times_out(void **s)
     assert_int_equal(drv_stage_move(&st, 20, err, sizeof err), -1);
     assert_non_null(strstr(err, "did not finish"));
     assert_true(drv_now() - t0 < 5.0); /* the move timeout, not forever */
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void retries_timeouts_then_gives_up(void **s)
@@ -132,14 +135,12 @@ static void retries_timeouts_then_gives_up(void **s)
     double at;
     if (drv_stage_position(&st, &at, err, sizeof err)) /* first answer late: retried */
         fail_msg("one late reply should be retried: %s", err);
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
     f.delay_count = 1000;
     open_homed(&p, &f, &st, &kv);
     assert_int_equal(drv_stage_position(&st, &at, err, sizeof err), -1);
     assert_non_null(strstr(err, "feedback position"));
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void exception_response_is_an_error(void **s)
@@ -157,8 +158,7 @@ static void exception_response_is_an_error(void **s)
     print_message("exception: %s\n", err);
     assert_non_null(strstr(err, "Illegal data address"));
     assert_int_equal(p.requests, 1); /* an answer, not a link fault: not retried */
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void peer_drops_and_disappears(void **s)
@@ -209,8 +209,7 @@ static void rtu_over_a_pty(void **s)
         drv_stage_position(&st, &at, err, sizeof err))
         fail_msg("rtu: %s", err);
     assert_true(fabs(at + 12.5) <= 0.01);
-    drv_stage_close(&st);
-    mock_stage_peer_stop(&p);
+    close_both(&p, &st);
 }
 
 static void bad_settings_named(void **s)

@@ -71,22 +71,18 @@ static void status(gd_http *h, gd_reply *r)
     gd_status s;
     gd_status_get(h->d, &s);
     double pct = s.total > 0 ? 100.0 * (double)s.done / (double)s.total : 0;
-    int running = s.scan_id && strcmp(s.scan_state, "done") && strcmp(s.scan_state, "aborted") &&
-                  strcmp(s.scan_state, "failed") && strcmp(s.scan_state, "interrupted") &&
-                  strcmp(s.scan_state, "idle");
     const gd_part *det = &h->cfg->detector;
     int mock = !strcmp(det->driver, "mock");
     json_t *o = json_pack(
         "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:f, s:f}, s:s, s:f, s:{s:b, s:o}}",
         "state",
-        running ? (strcmp(s.scan_state, "fitting") ? "scanning" : "fitting")
-                : (strcmp(s.fit_state, "running") && strcmp(s.fit_state, "queued") ? "idle" : "fitting"),
+        s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
         s.scan_id ? json_pack("{s:I, s:s, s:s}", "id", (json_int_t)s.scan_id, "state", s.scan_state, "reason",
                               s.reason)
                   : json_null(),
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
-        s.eta_s >= 0 && running ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg", s.incidence_deg,
+        s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg", s.incidence_deg,
         "detector_deg", s.arm_deg, "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "evaluations",
         s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",

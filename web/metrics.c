@@ -12,6 +12,13 @@ static void family(FILE *f, const char *name, const char *type, const char *help
     fprintf(f, "# HELP %s %s\n# TYPE %s %s\n", name, help, name, type);
 }
 
+/* A family with one unlabelled sample. */
+static void scalar(FILE *f, const char *name, const char *type, const char *help, double v)
+{
+    family(f, name, type, help);
+    fprintf(f, "%s %.10g\n", name, v);
+}
+
 void gd_metrics(gd_http *h, gd_reply *r)
 {
     static const char *const states[] = {"idle", "homing", "reference", "measuring", "paused", "fitting",
@@ -26,31 +33,23 @@ void gd_metrics(gd_http *h, gd_reply *r)
         gd_reply_error(r, 500, "out of memory");
         return;
     }
-    family(f, "goniolab_up", "gauge", "1 while goniod serves");
-    fprintf(f, "goniolab_up 1\n");
-    family(f, "goniolab_uptime_seconds", "gauge", "Seconds since goniod started");
-    fprintf(f, "goniolab_uptime_seconds %.3f\n", drv_now() - s.started_at);
+    scalar(f, "goniolab_up", "gauge", "1 while goniod serves", 1);
+    scalar(f, "goniolab_uptime_seconds", "gauge", "Seconds since goniod started", drv_now() - s.started_at);
     family(f, "goniolab_scan_state", "gauge", "The current scan's state (1 for the state it is in)");
     for (size_t i = 0; i < sizeof states / sizeof states[0]; i++)
         fprintf(f, "goniolab_scan_state{state=\"%s\"} %d\n", states[i], !strcmp(s.scan_state, states[i]));
-    family(f, "goniolab_scan_id", "gauge", "Id of the current (or last) scan, 0 before the first");
-    fprintf(f, "goniolab_scan_id %ld\n", s.scan_id);
-    family(f, "goniolab_scan_points_done", "gauge", "Points of the current scan measured so far");
-    fprintf(f, "goniolab_scan_points_done %ld\n", s.done);
-    family(f, "goniolab_scan_points_planned", "gauge", "Points the current scan plans");
-    fprintf(f, "goniolab_scan_points_planned %ld\n", s.total);
-    family(f, "goniolab_scan_progress_ratio", "gauge", "Points done over points planned");
-    fprintf(f, "goniolab_scan_progress_ratio %.6f\n", s.total > 0 ? (double)s.done / (double)s.total : 0.0);
-    family(f, "goniolab_points_measured_total", "counter", "Points measured since goniod started");
-    fprintf(f, "goniolab_points_measured_total %ld\n", s.points_total);
-    family(f, "goniolab_interlock_closed", "gauge", "1 while the door interlock reads closed");
-    fprintf(f, "goniolab_interlock_closed %d\n", s.interlock_closed);
-    family(f, "goniolab_fit_rms", "gauge", "RMS of the normalised residuals of the latest fit (best so far while it runs)");
-    fprintf(f, "goniolab_fit_rms %.6g\n", s.fit_rms);
-    family(f, "goniolab_fit_duration_seconds", "gauge", "Duration of the latest fit");
-    fprintf(f, "goniolab_fit_duration_seconds %.3f\n", s.fit_seconds);
-    family(f, "goniolab_fit_evaluations", "gauge", "Model evaluations of the latest fit");
-    fprintf(f, "goniolab_fit_evaluations %d\n", s.fit_evaluations);
+    scalar(f, "goniolab_scan_id", "gauge", "Id of the current (or last) scan, 0 before the first", (double)s.scan_id);
+    scalar(f, "goniolab_scan_points_done", "gauge", "Points of the current scan measured so far", (double)s.done);
+    scalar(f, "goniolab_scan_points_planned", "gauge", "Points the current scan plans", (double)s.total);
+    scalar(f, "goniolab_scan_progress_ratio", "gauge", "Points done over points planned",
+           s.total > 0 ? (double)s.done / (double)s.total : 0.0);
+    scalar(f, "goniolab_points_measured_total", "counter", "Points measured since goniod started",
+           (double)s.points_total);
+    scalar(f, "goniolab_interlock_closed", "gauge", "1 while the door interlock reads closed", s.interlock_closed);
+    scalar(f, "goniolab_fit_rms", "gauge", "RMS of the normalised residuals of the latest fit (best so far while it runs)",
+           s.fit_rms);
+    scalar(f, "goniolab_fit_duration_seconds", "gauge", "Duration of the latest fit", s.fit_seconds);
+    scalar(f, "goniolab_fit_evaluations", "gauge", "Model evaluations of the latest fit", s.fit_evaluations);
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
         fprintf(f, "goniolab_driver_errors_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_errors[k]);
