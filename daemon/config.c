@@ -301,7 +301,7 @@ static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
     else
         rc = !strcmp(d, "mock") ? mock_io_open(&kv, &io, err, errlen) : drv_io_gpiod_open(&kv, &io, err, errlen);
     if (rc) {
-        if (!strchr(err, ':') || strncmp(err, path, strlen(path))) {
+        if (strncmp(err, path, strlen(path))) { /* name the file when the driver could not */
             char inner[GD_ERRLEN];
             snprintf(inner, sizeof inner, "%s", err);
             snprintf(err, errlen, "%s: %s", path, inner);
