@@ -107,9 +107,16 @@ static void on_progress(void *ctx, double rms)
     pthread_mutex_unlock(&d->mu);
 }
 
+/* A final state ("done", "failed") comes with the scan's "done" under the
+ * same lock: the status never shows a finished fit of a scan "fitting". */
 static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds)
 {
     pthread_mutex_lock(&d->mu);
+    if (strcmp(state, "running") && d->st.scan_id == id) {
+        snprintf(d->st.scan_state, sizeof d->st.scan_state, "done");
+        d->st.reason[0] = '\0';
+        pthread_cond_broadcast(&d->cv);
+    }
     d->st.fit_scan_id = id;
     snprintf(d->st.fit_state, sizeof d->st.fit_state, "%s", state);
     if (res) {
@@ -123,7 +130,8 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
     pthread_mutex_unlock(&d->mu);
 }
 
-/* Fit scan id; returns 0 when a result (of any status) was stored. */
+/* Fit scan id; returns 0 when a result (of any status) was stored, and
+ * with it the scan's "done". */
 static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
 {
     gd_scan_row row;
@@ -196,15 +204,17 @@ void *gd_fit_worker(void *arg)
         long id = d->fit_queue[0];
         memmove(d->fit_queue, d->fit_queue + 1, (size_t)--d->n_fit_queue * sizeof *d->fit_queue);
         pthread_mutex_unlock(&d->mu);
-        if (strcmp(d->cfg->fit_model, "off") && fit_one(d, s, id, err, sizeof err)) {
+        if (!strcmp(d->cfg->fit_model, "off")) {
+            gd_scan_state(d, s, id, "done", NULL);
+        } else if (fit_one(d, s, id, err, sizeof err)) {
             gd_log(GD_LOG_ERROR, "scan %ld: the fit could not be stored: %s", id, err);
+            gd_scan_state(d, s, id, "done", NULL);
             set_fit_status(d, id, "failed", NULL, 0);
             pthread_mutex_lock(&d->mu);
             d->st.driver_errors[GD_ERR_STORE]++;
             snprintf(d->st.last_error, sizeof d->st.last_error, "fit of scan %ld: %.400s", id, err);
             pthread_mutex_unlock(&d->mu);
         }
-        gd_scan_state(d, s, id, "done", NULL);
     }
     gd_store_close(s);
     return NULL;

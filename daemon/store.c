@@ -511,7 +511,8 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
         *fit_id = (long)sqlite3_last_insert_rowid(s->db);
         if (res && res->sim && insert_curves(s, *fit_id, res, obs, n, err, errlen))
             rc = -1;
-        else if (insert_exports(s, *fit_id, x, n_x, err, errlen) || exec(s, "COMMIT", err, errlen))
+        else if (insert_exports(s, *fit_id, x, n_x, err, errlen) ||
+                 gd_store_set_state(s, id, "done", NULL, err, errlen) || exec(s, "COMMIT", err, errlen))
             rc = -1;
     }
     if (rc) {

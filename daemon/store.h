@@ -86,9 +86,11 @@ typedef struct {
     size_t len;
 } gd_export;
 
-/* The fit of scan id: its result, the curves (obs with res->sim) and the
- * exported files, in one transaction; *fit_id is the new row. status_text
- * and message describe a fit that could not run (res NULL). */
+/* The fit of scan id: its result, the curves (obs with res->sim), the
+ * exported files and the scan's state "done", in one transaction, so no
+ * reader sees a fit stored for a scan still "fitting"; *fit_id is the new
+ * row. status_text and message describe a fit that could not run (res
+ * NULL). */
 int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
                  int n_x, const char *status_text, const char *message, double seconds, long *fit_id, char *err,
                  size_t errlen);

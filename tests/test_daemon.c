@@ -461,6 +461,36 @@ static void a_failed_fit_leaves_the_scan_done(void **state)
     gd_config_free(&c);
 }
 
+/* Storing a fit and the scan's "done" are one transaction: a reader on
+ * another connection never sees a fit of a scan still "fitting" (the e2e
+ * test once did, between two transactions, on a slow machine). */
+static void a_stored_fit_and_done_are_one_step(void **state)
+{
+    (void)state;
+    char db[128], text[4096], err[GD_ERRLEN], row[512];
+    snprintf(db, sizeof db, "%s/onestep.db", dir);
+    config_text(text, sizeof text, db, "gauss", "");
+    gd_config c;
+    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
+    gd_request r;
+    gd_plan p;
+    assert_int_equal(gd_request_parse(request, &c, &r, err, sizeof err), 0);
+    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), 0);
+    gd_store *s;
+    long id, fit_id;
+    assert_int_equal(gd_store_open(&s, db, err, sizeof err), 0);
+    assert_int_equal(gd_store_new_scan(s, &r, request, &p, &id, err, sizeof err), 0);
+    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
+    assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", "no points", 0, &fit_id, err, sizeof err),
+                     0);
+    q_text(db, row, "SELECT state || ' ' || (finished IS NOT NULL) FROM scans WHERE id = 1");
+    assert_string_equal(row, "done 1");
+    assert_int_equal(q_long(db, "SELECT count(*) FROM fits WHERE scan_id = %ld", id), 1);
+    gd_store_close(s);
+    gd_plan_free(&p);
+    gd_config_free(&c);
+}
+
 /* ---- goniod as a program: SIGKILL mid-scan, restart, resume ---- */
 
 static pid_t spawn(const char *const *argv)
@@ -629,6 +659,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
         cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
+        cmocka_unit_test(a_stored_fit_and_done_are_one_step),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
         cmocka_unit_test(goniod_notifies_systemd),
     };

@@ -184,6 +184,25 @@ static long status_done(const server *s, char *state)
     return done;
 }
 
+/* A reader never sees a finished fit of a scan still "fitting": not in the
+ * status (one lock), not in the scan's record (one transaction). The e2e
+ * test once read that in-between state on a slow machine. */
+static void fit_and_state_agree(const server *s, long id)
+{
+    json_t *o = expect(http(s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status");
+    json_t *fit = json_object_get(o, "fit"), *scan = json_object_get(o, "scan");
+    const char *fs = json_string_value(json_object_get(fit, "state"));
+    if (json_integer_value(json_object_get(fit, "scan")) == id && (!strcmp(fs, "done") || !strcmp(fs, "failed")))
+        assert_string_equal(json_string_value(json_object_get(scan, "state")), "done");
+    json_decref(o);
+    char path[64];
+    snprintf(path, sizeof path, "/api/v1/scans/%ld", id);
+    o = expect(http(s, "GET", path, NULL, NULL, 0), 200, "scan");
+    if (json_is_string(json_object_get(o, "fit_status")))
+        assert_string_equal(json_string_value(json_object_get(o, "state")), "done");
+    json_decref(o);
+}
+
 static void bad_requests_get_4xx_with_json(void **st)
 {
     (void)st;
@@ -379,6 +398,7 @@ static void a_scan_over_http(void **st)
         long done = status_done(&s, state);
         advanced += done > seen && seen >= 0;
         seen = done;
+        fit_and_state_agree(&s, id);
         if (!strcmp(state, "done") || !strcmp(state, "failed") || drv_now() > end)
             break;
         drv_sleep(0.05);
