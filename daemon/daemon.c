@@ -58,6 +58,7 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
         snprintf(err, errlen, "out of memory");
         return -1;
     }
+    atomic_init(&d->fit_cancel, 0);
     d->cfg = c;
     pthread_mutex_init(&d->mu, NULL);
     pthread_mutex_init(&d->lab_mu, NULL);
@@ -302,6 +303,7 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     pthread_mutex_lock(&d->mu);
     d->req_stop = 1;
     d->closing = 1;
+    atomic_store(&d->fit_cancel, 1); /* the fit ends within one model evaluation */
     pthread_cond_broadcast(&d->cv);
     pthread_mutex_unlock(&d->mu);
     if (d->scan_joinable)
@@ -318,8 +320,9 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     pthread_mutex_unlock(&d->mu);
     gd_lab_close(&d->lab);
     if (fit_left) {
-        /* fit_run cannot be cut short; the scan stays "fitting" in the store
-         * and is fitted again at the next start. The thread still uses d. */
+        /* an evaluation slower than the grace: the scan stays "fitting" in
+         * the store and is fitted again at the next start. The thread still
+         * uses d. */
         gd_log(GD_LOG_WARNING, "a fit is still running: left to run again at the next start");
         return 1;
     }

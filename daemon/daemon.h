@@ -50,9 +50,11 @@ int gd_daemon_open(gd_daemon **d, const gd_config *c, char *err, size_t errlen);
 
 /* Stop gracefully: a running scan closes the shutter, stops the stages,
  * keeps its points and becomes "interrupted" (resumable); a running fit is
- * waited for up to grace_s, else left to run again at the next start.
- * Returns 0, or 1 when a fit was left running: it still uses d and the
- * config, so the caller must exit without freeing them. */
+ * cancelled (it ends within one model evaluation, nothing of it stored)
+ * and its scan stays "fitting", to be fitted again at the next start.
+ * grace_s bounds the wait for that evaluation. Returns 0, or 1 when the
+ * fit outlived the grace: it still uses d and the config, so the caller
+ * must exit without freeing them. */
 int gd_daemon_close(gd_daemon *d, double grace_s);
 
 /* Start a scan of the request (JSON). GD_OK with *id, GD_EINVAL (bad

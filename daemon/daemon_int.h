@@ -4,6 +4,7 @@
 #define GD_DAEMON_INT_H
 
 #include <pthread.h>
+#include <stdatomic.h>
 
 #include "daemon.h"
 #include "lab.h"
@@ -31,6 +32,7 @@ struct gd_daemon {
     /* the fit worker */
     pthread_t fit_thread;
     int fit_alive, fit_joinable;
+    atomic_int fit_cancel; /* raised by gd_daemon_close: the running fit stops */
     long fit_queue[GD_FIT_QUEUE];
     int n_fit_queue;
 };

@@ -112,7 +112,7 @@ static void on_progress(void *ctx, double rms)
 static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds)
 {
     pthread_mutex_lock(&d->mu);
-    if (strcmp(state, "running") && d->st.scan_id == id) {
+    if ((!strcmp(state, "done") || !strcmp(state, "failed")) && d->st.scan_id == id) {
         snprintf(d->st.scan_state, sizeof d->st.scan_state, "done");
         d->st.reason[0] = '\0';
         pthread_cond_broadcast(&d->cv);
@@ -131,7 +131,9 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
 }
 
 /* Fit scan id; returns 0 when a result (of any status) was stored, and
- * with it the scan's "done". */
+ * with it the scan's "done"; 1 when goniod's stop cancelled it (nothing
+ * stored: the scan stays "fitting" and is fitted again at the next start);
+ * -1 on an error. */
 static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
 {
     gd_scan_row row;
@@ -158,12 +160,20 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     fit_options(d->cfg, &o);
     o.progress = on_progress;
     o.progress_ctx = d;
+    o.cancel = &d->fit_cancel;
     fit_result res;
     char why[FIT_ERRLEN + 64];
     gd_export x[6];
     int n_x = 0;
     long fit_id = 0;
-    if (fit_run(&scene, obs, n, &o, &res, why, sizeof why)) { /* unusable input: a failed fit */
+    int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
+    if (ran && atomic_load(&d->fit_cancel)) {
+        set_fit_status(d, id, "cancelled", NULL, drv_now() - t0);
+        gd_log(GD_LOG_INFO, "scan %ld: fit cancelled as goniod stops; it runs again at the next start", id);
+        free(obs);
+        return 1;
+    }
+    if (ran) { /* unusable input: a failed fit */
         double secs = drv_now() - t0;
         rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", why, secs, &fit_id, err, errlen);
         set_fit_status(d, id, "failed", NULL, secs);
@@ -204,9 +214,9 @@ void *gd_fit_worker(void *arg)
         long id = d->fit_queue[0];
         memmove(d->fit_queue, d->fit_queue + 1, (size_t)--d->n_fit_queue * sizeof *d->fit_queue);
         pthread_mutex_unlock(&d->mu);
-        if (!strcmp(d->cfg->fit_model, "off")) {
+        if (!strcmp(d->cfg->fit_model, "off"))
             gd_scan_state(d, s, id, "done", NULL);
-        } else if (fit_one(d, s, id, err, sizeof err)) {
+        else if (fit_one(d, s, id, err, sizeof err) < 0) { /* 1, cancelled: the scan stays "fitting" */
             gd_log(GD_LOG_ERROR, "scan %ld: the fit could not be stored: %s", id, err);
             gd_scan_state(d, s, id, "done", NULL);
             set_fit_status(d, id, "failed", NULL, 0);

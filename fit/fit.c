@@ -435,6 +435,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     }
     p.progress = o->progress;
     p.progress_ctx = o->progress_ctx;
+    p.cancel = o->cancel;
     sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
     int nf = 2;
     if (o->model != FIT_MODEL_AUTO) {
@@ -445,7 +446,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     memset(&best, 0, sizeof best);
     int iters = 0, rc = 0;
     char why[FIT_ERRLEN] = "";
-    for (int k = 0; k < nf; k++) {
+    for (int k = 0; k < nf && !fit_cancelled(&p); k++) {
         if (fit_base(&p, o, fams[k], incid, n_incid, obs, n, &c)) {
             snprintf(why, sizeof why, "%s: %.200s", fit_family_name(fams[k]), p.err);
             continue;
@@ -459,6 +460,11 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason, &iters))
         /* the base stands; say why it has no nodes */
         snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p.err);
+    if (fit_cancelled(&p)) { /* whatever stands is half a fit: no result */
+        fit_problem_free(&p);
+        snprintf(err, errlen, "cancelled");
+        return -1;
+    }
     if (best.ok && fill_result(&p, &best, res))
         rc = -1;
     res->iterations = iters;

@@ -10,6 +10,7 @@
 #ifndef FIT_FIT_H
 #define FIT_FIT_H
 
+#include <stdatomic.h>
 #include <stddef.h>
 
 #include "sim.h"
@@ -44,6 +45,10 @@ typedef struct {
      * displays, so it must be thread-safe and quick */
     void (*progress)(void *ctx, double rms);
     void *progress_ctx;
+    /* optional: a flag another thread may raise to stop the fit (a daemon
+     * shutting down); no model evaluation starts after it is seen, and
+     * fit_run returns -1 with the message "cancelled" */
+    const atomic_int *cancel;
 } fit_opts;
 
 typedef enum {
@@ -88,7 +93,8 @@ typedef struct {
  * the instrument and shadowing; its ndf is ignored. Points of any order are
  * accepted. Returns 0 with res filled (check res->status: a failed fit is a
  * result too), or -1 with a message for unusable input (no points, bad
- * values) or memory. Free res with fit_result_free. Deterministic. */
+ * values), memory or a raised o->cancel. Free res with fit_result_free.
+ * Deterministic. */
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
             char *err, size_t errlen);
 

@@ -98,8 +98,18 @@ int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs,
     return 0;
 }
 
+int fit_cancelled(const fit_problem *p)
+{
+    return p->cancel && atomic_load(p->cancel);
+}
+
 int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r, double *sim)
 {
+    if (fit_cancelled(p)) {
+        snprintf(p->err, sizeof p->err, "cancelled");
+        p->failed = 1;
+        return -1;
+    }
     sim_scene s = p->scene;
     double scales[FIT_CURVE_MAX];
     fit_model_apply(m, x, &s.ndf, scales);
@@ -148,8 +158,8 @@ static int residual_fn(const gsl_vector *xv, void *vp, gsl_vector *f)
         x[j] = gsl_vector_get(xv, (size_t)j);
     /* f may be a strided view (a Jacobian column): fill it element-wise */
     if (fit_residuals(c->p, c->m, x, c->r, NULL)) {
-        if (!c->started)
-            return GSL_EDOM; /* the start itself: stops the driver, p->failed says why */
+        if (!c->started || fit_cancelled(c->p))
+            return GSL_EDOM; /* the start itself, or cancelled: stops the driver, p->failed says why */
         /* a trial step the simulator cannot evaluate: a residual so large
          * the trust region rejects the step and shrinks */
         c->p->failed = 0;

@@ -20,6 +20,7 @@ typedef struct {
     int evaluations;
     void (*progress)(void *ctx, double rms); /* fit_opts' hook, may be NULL */
     void *progress_ctx;
+    const atomic_int *cancel;  /* fit_opts' flag, may be NULL */
     int failed;
     char err[FIT_ERRLEN];
 } fit_problem;
@@ -31,8 +32,12 @@ int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs,
 void fit_problem_free(fit_problem *p);
 
 /* Residuals at x into r (n values); sim receives the scaled simulation
- * (may be NULL). Returns 0 or -1 (message in p->err). */
+ * (may be NULL). Returns 0 or -1 (message in p->err; "cancelled", without
+ * a simulation, once the cancel flag is up). */
 int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r, double *sim);
+
+/* Whether the fit's cancel flag is up. */
+int fit_cancelled(const fit_problem *p);
 
 typedef struct {
     double chi2;             /* sum of squared residuals */

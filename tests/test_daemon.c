@@ -461,6 +461,37 @@ static void a_failed_fit_leaves_the_scan_done(void **state)
     gd_config_free(&c);
 }
 
+/* goniod stopping during a fit cancels it at once (no 30 s wait, nothing
+ * of it stored) and the scan stays "fitting"; the next start fits it. */
+static void a_stop_mid_fit_cancels_it_and_the_next_start_fits(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN], text[512];
+    long id;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    gd_status st;
+    double end = drv_now() + 600;
+    do { /* the fit under way: a few evaluations in */
+        drv_sleep(0.002);
+        gd_status_get(f->d, &st);
+        if (!strcmp(st.fit_state, "done") || drv_now() > end)
+            fail_msg("the fit was not caught running (fit %s)", st.fit_state);
+    } while (strcmp(st.fit_state, "running") || st.fit_evaluations < 2);
+    double t0 = drv_now();
+    assert_int_equal(gd_daemon_close(f->d, 60), 0); /* 0: the fit thread ended, not left behind */
+    print_message("closed %.2f s after the stop, at fit evaluation %d\n", drv_now() - t0, st.fit_evaluations);
+    q_text(f->db, text, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(text, "fitting");
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits"), 0);
+    assert_int_equal(gd_daemon_open(&f->d, &f->cfg, err, sizeof err), 0);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 600), 0);
+    q_text(f->db, text, "SELECT state FROM scans WHERE id = 1");
+    assert_string_equal(text, "done");
+    q_text(f->db, text, "SELECT status FROM fits WHERE scan_id = 1");
+    assert_string_equal(text, "converged");
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits"), 1);
+}
+
 /* Storing a fit and the scan's "done" are one transaction: a reader on
  * another connection never sees a fit of a scan still "fitting" (the e2e
  * test once did, between two transactions, on a slow machine). */
@@ -660,6 +691,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
         cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
         cmocka_unit_test(a_stored_fit_and_done_are_one_step),
+        cmocka_unit_test_setup_teardown(a_stop_mid_fit_cancels_it_and_the_next_start_fits, setup_fit, teardown),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
         cmocka_unit_test(goniod_notifies_systemd),
     };

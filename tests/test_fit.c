@@ -324,6 +324,63 @@ static void bad_input_is_refused(void **st)
     fit_result_free(&r);
 }
 
+/* Cancel: raised from the progress hook at the 12th evaluation (as another
+ * thread would), the fit stops: only evaluations already under way finish
+ * (at most one per Jacobian thread, two here), and fit_run says
+ * "cancelled" instead of returning half a fit. */
+typedef struct {
+    atomic_int calls, at_raise, flag;
+} cancel_probe;
+
+static void raise_at_12(void *ctx, double rms)
+{
+    (void)rms;
+    cancel_probe *c = ctx;
+    if (atomic_fetch_add(&c->calls, 1) + 1 == 12) {
+        atomic_store(&c->at_raise, 12);
+        atomic_store(&c->flag, 1);
+    }
+}
+
+static void cancel_stops_the_fit(void **st)
+{
+    (void)st;
+    static const double inc[] = {0, 30, 60};
+    sim_point p[600];
+    sim_scene s = tu_scene();
+    s.ndf.family = SIM_NDF_GAUSS;
+    s.ndf.width = 6 * DEG;
+    size_t n = plan(p, inc, 3, 1);
+    fit_obs *obs = synthesize(&s, p, n, 0.01, 5);
+    cancel_probe c;
+    atomic_init(&c.calls, 0);
+    atomic_init(&c.at_raise, 0);
+    atomic_init(&c.flag, 0);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    o.progress = raise_at_12;
+    o.progress_ctx = &c;
+    o.cancel = &c.flag;
+    fit_result r;
+    char err[FIT_ERRLEN] = "";
+    assert_int_equal(fit_run(&s, obs, n, &o, &r, err, sizeof err), -1);
+    assert_string_equal(err, "cancelled");
+    print_message("cancelled at evaluation %d, %d evaluated after\n", atomic_load(&c.at_raise),
+                  atomic_load(&c.calls) - atomic_load(&c.at_raise));
+    assert_int_equal(atomic_load(&c.at_raise), 12);
+    assert_true(atomic_load(&c.calls) - 12 <= 2);
+    /* the same fit left alone runs well past that point */
+    o.cancel = NULL;
+    atomic_store(&c.calls, 0);
+    r = fit_ok(&s, obs, n, &o);
+    assert_true(atomic_load(&c.calls) > 20);
+    assert_int_equal(r.evaluations, atomic_load(&c.calls));
+    assert_true(fabs(r.params[0].value - 6.0) < 0.05);
+    fit_result_free(&r);
+    free(obs);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -333,6 +390,7 @@ int main(void)
         cmocka_unit_test(hard_cases_end_clearly),
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
+        cmocka_unit_test(cancel_stops_the_fit),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
