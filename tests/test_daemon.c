@@ -418,25 +418,35 @@ static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
     assert_false(mock_io_shutter(&f->d->lab.io));
 }
 
+/* A new scan of the test request in a fresh store at db, made through the
+ * store alone (no daemon): its config, open store and plan are the
+ * caller's to free. Returns the scan's id. */
+static long new_scan_in(const char *db, gd_config *c, gd_store **s, gd_plan *p)
+{
+    char text[4096], err[GD_ERRLEN];
+    config_text(text, sizeof text, db, "gauss", "");
+    assert_int_equal(gd_config_load(c, "test.ini", text, err, sizeof err), 0);
+    gd_request r;
+    assert_int_equal(gd_request_parse(request, c, &r, err, sizeof err), 0);
+    assert_int_equal(gd_plan_build(&r, -175, 175, 8, p, err, sizeof err), 0);
+    long id;
+    assert_int_equal(gd_store_open(s, db, err, sizeof err), 0);
+    assert_int_equal(gd_store_new_scan(*s, &r, request, p, &id, err, sizeof err), 0);
+    return id;
+}
+
 /* A scan left "fitting" (goniod stopped during its fit) is fitted again at
  * the next start; a fit that cannot work (here: two flat points) is
  * stored as failed with its reason and the scan is done all the same. */
 static void a_failed_fit_leaves_the_scan_done(void **state)
 {
     (void)state;
-    char db[128], text[4096], err[GD_ERRLEN];
+    char db[128], err[GD_ERRLEN];
     snprintf(db, sizeof db, "%s/refit.db", dir);
-    config_text(text, sizeof text, db, "gauss", "");
     gd_config c;
-    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
-    gd_request r;
-    gd_plan p;
-    assert_int_equal(gd_request_parse(request, &c, &r, err, sizeof err), 0);
-    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), 0);
     gd_store *s;
-    long id;
-    assert_int_equal(gd_store_open(&s, db, err, sizeof err), 0);
-    assert_int_equal(gd_store_new_scan(s, &r, request, &p, &id, err, sizeof err), 0);
+    gd_plan p;
+    long id = new_scan_in(db, &c, &s, &p);
     gd_meas m = {1e-9, 1e-12, 1e-9, 1e-3, 0, 1e-4, 0, 0};
     for (long k = 0; k < 2; k++)
         assert_int_equal(gd_store_point(s, id, k, &p.pts[k], &m, err, sizeof err), 0);
@@ -498,19 +508,12 @@ static void a_stop_mid_fit_cancels_it_and_the_next_start_fits(void **state)
 static void a_stored_fit_and_done_are_one_step(void **state)
 {
     (void)state;
-    char db[128], text[4096], err[GD_ERRLEN], row[512];
+    char db[128], err[GD_ERRLEN], row[512];
     snprintf(db, sizeof db, "%s/onestep.db", dir);
-    config_text(text, sizeof text, db, "gauss", "");
     gd_config c;
-    assert_int_equal(gd_config_load(&c, "test.ini", text, err, sizeof err), 0);
-    gd_request r;
-    gd_plan p;
-    assert_int_equal(gd_request_parse(request, &c, &r, err, sizeof err), 0);
-    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), 0);
     gd_store *s;
-    long id, fit_id;
-    assert_int_equal(gd_store_open(&s, db, err, sizeof err), 0);
-    assert_int_equal(gd_store_new_scan(s, &r, request, &p, &id, err, sizeof err), 0);
+    gd_plan p;
+    long id = new_scan_in(db, &c, &s, &p), fit_id;
     assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
     assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", "no points", 0, &fit_id, err, sizeof err),
                      0);
