@@ -144,7 +144,8 @@ static int print_status(json_t *s)
     printf("angles      incidence %.2f deg, detector %.2f deg; interlock %s\n",
            json_number_value(json_object_get(a, "incidence_deg")), json_number_value(json_object_get(a, "detector_deg")),
            json_is_true(json_object_get(s, "interlock_closed")) ? "closed" : "open");
-    printf("fit         %s, %lld evaluations, rms %.4g\n", json_string_value(json_object_get(f, "state")),
+    printf("fit         %s, iteration %lld, %lld evaluations, rms %.4g\n", json_string_value(json_object_get(f, "state")),
+           (long long)json_integer_value(json_object_get(f, "iteration")),
            (long long)json_integer_value(json_object_get(f, "evaluations")), json_number_value(json_object_get(f, "rms")));
     const char *e = json_string_value(json_object_get(s, "last_error"));
     if (e && *e)

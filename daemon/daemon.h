@@ -32,9 +32,11 @@ typedef struct {
     double incidence_deg, arm_deg;
     int interlock_closed;
     long fit_scan_id;
-    char fit_state[16];        /* none, queued, running, done, failed */
-    int fit_evaluations;
-    double fit_rms, fit_seconds;
+    char fit_state[16];        /* none, queued, running, done, failed, cancelled */
+    int fit_iterations;        /* least-squares iterations so far (all runs) */
+    int fit_evaluations;       /* model evaluations so far */
+    double fit_rms;            /* at the latest iteration; the result's once done */
+    double fit_seconds;
     char last_error[512];
     long points_total;         /* measured since goniod started */
     long driver_errors[GD_ERR_KINDS];

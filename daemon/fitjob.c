@@ -95,15 +95,24 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
     return 0;
 }
 
-/* Every evaluation of the fit: the status shows the count and the best
- * rms so far while the fit runs. */
-static void on_progress(void *ctx, double rms)
+/* While the fit runs the status counts its evaluations and iterations and
+ * shows the rms at the latest iteration (a trial step's rms is no state
+ * of the fit). */
+static void on_evaluation(void *ctx, double rms)
 {
+    (void)rms;
     gd_daemon *d = ctx;
     pthread_mutex_lock(&d->mu);
     d->st.fit_evaluations++;
-    if (!(d->st.fit_rms > 0) || rms < d->st.fit_rms)
-        d->st.fit_rms = rms;
+    pthread_mutex_unlock(&d->mu);
+}
+
+static void on_iteration(void *ctx, int iterations, double rms)
+{
+    gd_daemon *d = ctx;
+    pthread_mutex_lock(&d->mu);
+    d->st.fit_iterations = iterations;
+    d->st.fit_rms = rms;
     pthread_mutex_unlock(&d->mu);
 }
 
@@ -121,9 +130,11 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
     snprintf(d->st.fit_state, sizeof d->st.fit_state, "%s", state);
     if (res) {
         d->st.fit_rms = res->rms;
+        d->st.fit_iterations = res->iterations;
         d->st.fit_evaluations = res->evaluations;
     } else if (!strcmp(state, "running")) {
         d->st.fit_rms = 0;
+        d->st.fit_iterations = 0;
         d->st.fit_evaluations = 0;
     }
     d->st.fit_seconds = seconds;
@@ -158,7 +169,8 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     scene_of(d->cfg, &r, &scene);
     fit_opts o;
     fit_options(d->cfg, &o);
-    o.progress = on_progress;
+    o.progress = on_evaluation;
+    o.iteration = on_iteration;
     o.progress_ctx = d;
     o.cancel = &d->fit_cancel;
     fit_result res;

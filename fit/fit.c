@@ -243,7 +243,7 @@ static int with_nodes(fit_problem *p, const fit_opts *o, const candidate *base, 
 }
 
 /* Hybrid refinement from the best base: returns the model to keep in *best. */
-static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reason, size_t rlen, int *iters)
+static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reason, size_t rlen)
 {
     if (o->hybrid == 0) {
         snprintf(reason, rlen, "hybrid refinement off");
@@ -264,7 +264,6 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
         candidate c;
         if (with_nodes(p, o, best, o->hybrid, &c))
             return -1;
-        *iters += c.out.iterations;
         *best = c;
         snprintf(reason, rlen, "%d nodes as asked (runs test in the lobe cores: z = %.2f)", o->hybrid, z);
         return 0;
@@ -281,7 +280,6 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
         candidate c;
         if (with_nodes(p, o, best, steps[s], &c))
             return -1;
-        *iters += c.out.iterations;
         double b = fit_bic(c.out.chi2, p->n, c.m.np);
         int keep = b < bic - BIC_GAIN;
         if (len >= 0 && (size_t)len < rlen)
@@ -435,6 +433,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     }
     p.progress = o->progress;
     p.progress_ctx = o->progress_ctx;
+    p.iteration = o->iteration;
     p.cancel = o->cancel;
     sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
     int nf = 2;
@@ -444,20 +443,19 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     }
     candidate best, c;
     memset(&best, 0, sizeof best);
-    int iters = 0, rc = 0;
+    int rc = 0;
     char why[FIT_ERRLEN] = "";
     for (int k = 0; k < nf && !fit_cancelled(&p); k++) {
         if (fit_base(&p, o, fams[k], incid, n_incid, obs, n, &c)) {
             snprintf(why, sizeof why, "%s: %.200s", fit_family_name(fams[k]), p.err);
             continue;
         }
-        iters += c.out.iterations;
         if (!best.ok || c.out.chi2 < best.out.chi2)
             best = c;
     }
     if (!best.ok)
         fail_result(res, why);
-    else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason, &iters))
+    else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason))
         /* the base stands; say why it has no nodes */
         snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p.err);
     if (fit_cancelled(&p)) { /* whatever stands is half a fit: no result */
@@ -467,7 +465,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     }
     if (best.ok && fill_result(&p, &best, res))
         rc = -1;
-    res->iterations = iters;
+    res->iterations = p.iterations;
     res->evaluations = p.evaluations;
     res->time_ms = ms_since(&t0);
     fit_problem_free(&p);

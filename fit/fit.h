@@ -45,6 +45,11 @@ typedef struct {
      * displays, so it must be thread-safe and quick */
     void (*progress)(void *ctx, double rms);
     void *progress_ctx;
+    /* optional: told after every least-squares iteration the fit's running
+     * count of them (all runs: bases, refinement, resolution passes; the
+     * final count is fit_result.iterations) and the rms at the iterate,
+     * from the fit's own thread; ctx is progress_ctx */
+    void (*iteration)(void *ctx, int iterations, double rms);
     /* optional: a flag another thread may raise to stop the fit (a daemon
      * shutting down); no model evaluation starts after it is seen, and
      * fit_run returns -1 with the message "cancelled" */
@@ -82,7 +87,7 @@ typedef struct {
     fit_curve_rms curves[FIT_CURVE_MAX];
     int hybrid_nodes;       /* free table nodes kept (0: pure base) */
     char hybrid_reason[FIT_ERRLEN];
-    int iterations, evaluations;
+    int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
     double time_ms;
     size_t n_obs;
     double *sim;            /* the fitted simulation at each point, in input order (scales applied) */

@@ -260,6 +260,21 @@ static void standard_errors(gsl_multifit_nlinear_workspace *w, int np, size_t n,
     gsl_matrix_free(cov);
 }
 
+/* GSL's driver calls this once before the first iteration (iter 0), then
+ * after each one. */
+static void iteration_done(const size_t iter, void *vp, const gsl_multifit_nlinear_workspace *w)
+{
+    fit_problem *p = ((struct lsq_ctx *)vp)->p;
+    if (iter == 0)
+        return;
+    p->iterations++;
+    if (p->iteration) {
+        double ss;
+        gsl_blas_ddot(gsl_multifit_nlinear_residual(w), gsl_multifit_nlinear_residual(w), &ss);
+        p->iteration(p->progress_ctx, p->iterations, sqrt(ss / (double)p->n));
+    }
+}
+
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
 {
     memset(out, 0, sizeof *out);
@@ -287,7 +302,7 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     p->failed = 0;
     int st = gsl_multifit_nlinear_init(xv, &fdf, w);
     if (st == GSL_SUCCESS)
-        st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, NULL, NULL, &info, w);
+        st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, iteration_done, &c, &info, w);
     out->gsl_status = st;
     out->iterations = (int)gsl_multifit_nlinear_niter(w);
     if (p->failed || (st != GSL_SUCCESS && st != GSL_EMAXITER && st != GSL_ENOPROG)) {

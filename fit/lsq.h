@@ -20,6 +20,8 @@ typedef struct {
     int evaluations;
     void (*progress)(void *ctx, double rms); /* fit_opts' hook, may be NULL */
     void *progress_ctx;
+    void (*iteration)(void *ctx, int iterations, double rms); /* fit_opts' hook, may be NULL */
+    int iterations;            /* of every run on this problem */
     const atomic_int *cancel;  /* fit_opts' flag, may be NULL */
     int failed;
     char err[FIT_ERRLEN];

@@ -324,13 +324,24 @@ static void bad_input_is_refused(void **st)
     fit_result_free(&r);
 }
 
-/* Cancel: raised from the progress hook at the 12th evaluation (as another
- * thread would), the fit stops: only evaluations already under way finish
- * (at most one per Jacobian thread, two here), and fit_run says
- * "cancelled" instead of returning half a fit. */
+/* The hooks. Cancel, raised from the progress hook at the 12th evaluation
+ * (as another thread would), stops the fit: only evaluations already under
+ * way finish (at most one per Jacobian thread, two here), and fit_run says
+ * "cancelled" instead of returning half a fit. The iteration hook counts
+ * the result's iterations one by one. */
 typedef struct {
     atomic_int calls, at_raise, flag;
+    int iterations, out_of_step; /* the iteration hook's: last count, counts that did not follow it */
+    double last_rms;
 } cancel_probe;
+
+static void count_iterations(void *ctx, int iterations, double rms)
+{
+    cancel_probe *c = ctx;
+    c->out_of_step += iterations != c->iterations + 1 || !(rms > 0) || !isfinite(rms);
+    c->iterations = iterations;
+    c->last_rms = rms;
+}
 
 static void raise_at_12(void *ctx, double rms)
 {
@@ -342,7 +353,7 @@ static void raise_at_12(void *ctx, double rms)
     }
 }
 
-static void cancel_stops_the_fit(void **st)
+static void hooks_cancel_and_count(void **st)
 {
     (void)st;
     static const double inc[] = {0, 30, 60};
@@ -370,12 +381,20 @@ static void cancel_stops_the_fit(void **st)
                   atomic_load(&c.calls) - atomic_load(&c.at_raise));
     assert_int_equal(atomic_load(&c.at_raise), 12);
     assert_true(atomic_load(&c.calls) - 12 <= 2);
-    /* the same fit left alone runs well past that point */
+    /* the same fit left alone runs well past that point; the iteration
+     * hook counts 1, 2, ... up to the result's iterations */
     o.cancel = NULL;
+    o.iteration = count_iterations;
     atomic_store(&c.calls, 0);
+    c.iterations = c.out_of_step = 0;
     r = fit_ok(&s, obs, n, &o);
+    print_message("%d iterations, %d evaluations, rms %.4f at the last iteration, %.4f fitted\n", c.iterations,
+                  r.evaluations, c.last_rms, r.rms);
     assert_true(atomic_load(&c.calls) > 20);
     assert_int_equal(r.evaluations, atomic_load(&c.calls));
+    assert_true(c.iterations >= 3);
+    assert_int_equal(c.iterations, r.iterations);
+    assert_int_equal(c.out_of_step, 0);
     assert_true(fabs(r.params[0].value - 6.0) < 0.05);
     fit_result_free(&r);
     free(obs);
@@ -390,7 +409,7 @@ int main(void)
         cmocka_unit_test(hard_cases_end_clearly),
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
-        cmocka_unit_test(cancel_stops_the_fit),
+        cmocka_unit_test(hooks_cancel_and_count),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -186,12 +186,18 @@ static long status_done(const server *s, char *state)
 
 /* A reader never sees a finished fit of a scan still "fitting": not in the
  * status (one lock), not in the scan's record (one transaction). The e2e
- * test once read that in-between state on a slow machine. */
-static void fit_and_state_agree(const server *s, long id)
+ * test once read that in-between state on a slow machine. The status's fit
+ * iteration only grows while the fit runs. */
+static void fit_and_state_agree(const server *s, long id, long *iteration)
 {
     json_t *o = expect(http(s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status");
     json_t *fit = json_object_get(o, "fit"), *scan = json_object_get(o, "scan");
     const char *fs = json_string_value(json_object_get(fit, "state"));
+    long it = (long)json_integer_value(json_object_get(fit, "iteration"));
+    if (!strcmp(fs, "running")) { /* counted up while it runs, never back */
+        assert_true(it >= *iteration);
+        *iteration = it;
+    }
     if (json_integer_value(json_object_get(fit, "scan")) == id && (!strcmp(fs, "done") || !strcmp(fs, "failed")))
         assert_string_equal(json_string_value(json_object_get(scan, "state")), "done");
     json_decref(o);
@@ -392,13 +398,13 @@ static void a_scan_over_http(void **st)
     long id = (long)json_integer_value(json_object_get(o, "id"));
     json_decref(o);
     char state[16], path[200];
-    long seen = -1, advanced = 0;
+    long seen = -1, advanced = 0, iteration = 0;
     double end = drv_now() + 600;
     for (;;) { /* poll as a client would */
         long done = status_done(&s, state);
         advanced += done > seen && seen >= 0;
         seen = done;
-        fit_and_state_agree(&s, id);
+        fit_and_state_agree(&s, id, &iteration);
         if (!strcmp(state, "done") || !strcmp(state, "failed") || drv_now() > end)
             break;
         drv_sleep(0.05);
@@ -414,6 +420,13 @@ static void a_scan_over_http(void **st)
                   json_string_value(json_object_get(o, "status")));
     assert_true(fabs(sigma - 10) < 0.1);
     assert_int_equal(json_array_size(json_object_get(o, "files")), 6);
+    /* the status ends on the result's iterations */
+    long iterations = (long)json_integer_value(json_object_get(json_object_get(o, "result"), "iterations"));
+    json_decref(o);
+    o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status after the fit");
+    print_message("fit: %ld iterations; the status saw %ld while it ran\n", iterations, iteration);
+    assert_true(iterations > 0 && iteration <= iterations);
+    assert_int_equal(json_integer_value(json_object_get(json_object_get(o, "fit"), "iteration")), iterations);
     json_decref(o);
     /* points: JSON and CSV agree, and gonio fit's reader takes the CSV */
     snprintf(path, sizeof path, "/api/v1/scans/%ld/points", id);
@@ -485,6 +498,7 @@ static void a_scan_over_http(void **st)
     assert_true(metric(r.body, "goniolab_scan_state{state=\"done\"}") == 1);
     assert_true(metric(r.body, "goniolab_points_measured_total") == (double)n_json);
     assert_true(metric(r.body, "goniolab_fit_rms") > 0);
+    assert_true(metric(r.body, "goniolab_fit_iterations") > 0);
     assert_true(metric(r.body, "goniolab_http_requests_total{code=\"200\"}") > 10);
     free(r.body);
     stop_server(&s);

@@ -74,7 +74,7 @@ static void status(gd_http *h, gd_reply *r)
     const gd_part *det = &h->cfg->detector;
     int mock = !strcmp(det->driver, "mock");
     json_t *o = json_pack(
-        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:f, s:f}, s:s, s:f, s:{s:b, s:o}}",
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:s, s:f, s:{s:b, s:o}}",
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
@@ -84,8 +84,8 @@ static void status(gd_http *h, gd_reply *r)
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
         s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg", s.incidence_deg,
         "detector_deg", s.arm_deg, "interlock_closed", s.interlock_closed, "fit", "scan",
-        s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "evaluations",
-        s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",
+        s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "iteration",
+        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",
         drv_now() - s.started_at, "lab", "mock", mock, "virtual_sample",
         mock ? json_string(drv_kv_str(&det->kv, "ndf", "gauss:sigma=10")) : json_null());
     gd_reply_json(r, 200, o);

@@ -46,9 +46,10 @@ void gd_metrics(gd_http *h, gd_reply *r)
     scalar(f, "goniolab_points_measured_total", "counter", "Points measured since goniod started",
            (double)s.points_total);
     scalar(f, "goniolab_interlock_closed", "gauge", "1 while the door interlock reads closed", s.interlock_closed);
-    scalar(f, "goniolab_fit_rms", "gauge", "RMS of the normalised residuals of the latest fit (best so far while it runs)",
-           s.fit_rms);
+    scalar(f, "goniolab_fit_rms", "gauge",
+           "RMS of the normalised residuals of the latest fit (at its latest iteration while it runs)", s.fit_rms);
     scalar(f, "goniolab_fit_duration_seconds", "gauge", "Duration of the latest fit", s.fit_seconds);
+    scalar(f, "goniolab_fit_iterations", "gauge", "Least-squares iterations of the latest fit", s.fit_iterations);
     scalar(f, "goniolab_fit_evaluations", "gauge", "Model evaluations of the latest fit", s.fit_evaluations);
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
