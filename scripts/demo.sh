@@ -24,7 +24,8 @@ echo "demo: scan $id started; open $GONIOD_URL/ to watch it"
 last=""
 while :; do
     line=$("$B/gonio" scan show "$id" | head -n 2 | tr '\n' ' ')
-    prog=$("$B/gonio" scan status | sed -n 's/^progress *//p')
+    st=$("$B/gonio" scan status)
+    prog=$(printf '%s\n' "$st" | sed -n 's/^progress *//p')$(printf '%s\n' "$st" | sed -n 's/^fit *\(running.*\)/; fit \1/p')
     case "$line" in
     *": done,"*"fit "*[a-z]*) case "$line" in *"none yet"*) ;; *) break ;; esac ;;
     *": failed,"* | *": aborted,"* | *": interrupted,"*) echo "demo: $line"; break ;;
