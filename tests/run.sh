@@ -80,5 +80,6 @@ for g in "$GONIO" "$GONIO_ASAN"; do
 done
 script install sh tests/install_test.sh
 B=build script e2e sh tests/e2e_test.sh
+B=build script demo sh tests/demo_test.sh
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
