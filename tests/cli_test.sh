@@ -2,13 +2,9 @@
 # CLI checks for gonio (GONIO=path): good runs print CSV, every bad option
 # or value exits 2 with one message on stderr and nothing on stdout.
 G=${GONIO:-build/gonio}
-pass=0
-fail=0
+. tests/checks.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
 
 expect_exit2() {
     "$G" "$@" >"$tmp/out" 2>"$tmp/err"
@@ -128,5 +124,4 @@ expect_exit2 fit --data "$tmp/m.csv" --residual cubic
 expect_exit2 fit --data "$tmp/m.csv" --ndf gauss:sigma=3
 expect_exit2 fit --data "$tmp/m.csv" --n 0.5
 
-echo "cli: $pass passed, $fail failed"
-[ $fail -eq 0 ]
+summary cli

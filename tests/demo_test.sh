@@ -6,10 +6,7 @@
 # deg and comes close to it, the URL is printed, and the script exits 0.
 # Ends with "demo: N passed, N failed".
 B=${B:-build}
-pass=0
-fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. tests/checks.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 B=$B DEMO_STATE="$tmp" PORT=0 DEMO_STAY=0 DEMO_REQUEST=tests/e2e-scan.json sh scripts/demo.sh >"$tmp/out" 2>&1
@@ -23,5 +20,4 @@ sigma=$(sed -n 's/^  fitted    sigma *\([0-9.]*\).*/\1/p' "$tmp/out")
 awk -v s="$sigma" 'BEGIN { exit !(s > 9.8 && s < 10.2) }' && ok || bad "fitted sigma '$sigma', true 10"
 grep -q "^  true      gauss:sigma=10 " "$tmp/out" && ok || bad "the true parameters are not printed"
 grep -q "^demo: measured and fitted curves: http://127.0.0.1:[0-9]*/?scan=1" "$tmp/out" && ok || bad "no curves URL"
-echo "demo: $pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+summary demo

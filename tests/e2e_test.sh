@@ -9,10 +9,7 @@
 # token refused, SIGTERM a clean stop. Screenshots go to
 # build/test-artifacts/. Ends with "e2e: N passed, N failed".
 B=${B:-build}
-pass=0
-fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. tests/checks.sh
 tmp=$(mktemp -d)
 art=$B/test-artifacts
 mkdir -p "$art"
@@ -20,7 +17,7 @@ mkdir -p "$art"
 pid=$!
 trap 'kill -9 $pid 2>/dev/null; rm -rf "$tmp"' EXIT
 for i in $(seq 100); do [ -s "$tmp/port" ] && break; sleep 0.1; done
-[ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; echo "e2e: $pass passed, $fail failed"; exit 1; }
+[ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; summary e2e; exit 1; }
 URL="http://127.0.0.1:$(cat "$tmp/port")"
 export GONIOD_URL="$URL" GONIOD_TOKEN_FILE="$tmp/token"
 G="$B/gonio"
@@ -95,5 +92,4 @@ GONIOD_TOKEN_FILE=/dev/null "$G" scan abort "$id" 2>"$tmp/err"
 kill -TERM $pid
 wait $pid
 [ $? -eq 0 ] && ok || bad "goniod did not stop cleanly on SIGTERM: $(tail -3 "$tmp/goniod.log")"
-echo "e2e: $pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+summary e2e

@@ -3,12 +3,9 @@
 # complete (Type=notify, its user, the hardening, the paths filled in), the
 # installed configs pass goniod --check, and an edited config survives a
 # second install. Ends with "install: N passed, N failed".
-pass=0
-fail=0
+. tests/checks.sh
 root=$(mktemp -d)
 trap 'rm -rf "$root"' EXIT
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
 P=/usr/local
 make -s install DESTDIR="$root" PREFIX=$P >"$root/log" 2>&1 && ok || { bad "make install: $(cat "$root/log")"; }
 for f in $P/bin/gonio $P/bin/goniod /etc/udev/rules.d/60-goniolab.rules /etc/systemd/system/goniod.service \
@@ -35,5 +32,4 @@ fi
 echo "; edited" >>"$root/etc/goniolab/goniod.ini"
 make -s install DESTDIR="$root" PREFIX=$P >/dev/null 2>&1
 tail -n 1 "$root/etc/goniolab/goniod.ini" | grep -q "; edited" && ok || bad "a second install overwrote the config"
-echo "install: $pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+summary install
