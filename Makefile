@@ -24,12 +24,16 @@ EMU_SRC := $(wildcard tests/emu/*.c)
 EMU_CFLAGS := $(shell pkg-config --cflags umockdev-1.0 2>/dev/null) -D_DEFAULT_SOURCE
 EMU_LIBS := $(shell pkg-config --libs umockdev-1.0 2>/dev/null)
 
-# Two builds from one source list: build/ (release) and build/asan/.
+# Three builds from one source list: build/ (release), build/asan/ and
+# build/fuzz/ (clang, coverage for libFuzzer, with the same sanitizers).
 B  := build
 BA := build/asan
+BF := build/fuzz
 SAN := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+FUZZ_CC := clang
+FUZZ := $(patsubst tests/fuzz/%.c,%,$(wildcard tests/fuzz/fuzz_*.c))
 
-.PHONY: all test check bench run install deps clean
+.PHONY: all test check bench run fuzz install deps clean
 all: $(B)/gonio $(B)/goniod
 
 $(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
@@ -38,31 +42,26 @@ $(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h 
 $(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
+$(BF)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
+	@mkdir -p $(dir $@)
+	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer-no-link -c $< -o $@
 
-$(B)/libsim.a: $(SIM_SRC:%.c=$(B)/%.o)
-	ar rcs $@ $^
-$(BA)/libsim.a: $(SIM_SRC:%.c=$(BA)/%.o)
-	ar rcs $@ $^
-$(B)/libfit.a: $(FIT_SRC:%.c=$(B)/%.o)
-	ar rcs $@ $^
-$(BA)/libfit.a: $(FIT_SRC:%.c=$(BA)/%.o)
-	ar rcs $@ $^
-$(B)/libdrivers.a: $(DRV_SRC:%.c=$(B)/%.o)
-	ar rcs $@ $^
-$(BA)/libdrivers.a: $(DRV_SRC:%.c=$(BA)/%.o)
-	ar rcs $@ $^
-$(B)/libmock.a: $(MOCK_SRC:%.c=$(B)/%.o)
-	ar rcs $@ $^
-$(BA)/libmock.a: $(MOCK_SRC:%.c=$(BA)/%.o)
-	ar rcs $@ $^
-$(B)/libdaemon.a: $(DMN_SRC:%.c=$(B)/%.o) $(B)/mocklab.o
-	ar rcs $@ $^
-$(BA)/libdaemon.a: $(DMN_SRC:%.c=$(BA)/%.o) $(BA)/mocklab.o
-	ar rcs $@ $^
-$(B)/libweb.a: $(WEB_SRC:%.c=$(B)/%.o) $(B)/page.o
-	ar rcs $@ $^
-$(BA)/libweb.a: $(WEB_SRC:%.c=$(BA)/%.o) $(BA)/page.o
-	ar rcs $@ $^
+# The libraries of one build ($(1): $(B), $(BA) or $(BF)).
+define LIBRARIES
+$(1)/libsim.a: $(SIM_SRC:%.c=$(1)/%.o)
+	ar rcs $$@ $$^
+$(1)/libfit.a: $(FIT_SRC:%.c=$(1)/%.o)
+	ar rcs $$@ $$^
+$(1)/libdrivers.a: $(DRV_SRC:%.c=$(1)/%.o)
+	ar rcs $$@ $$^
+$(1)/libmock.a: $(MOCK_SRC:%.c=$(1)/%.o)
+	ar rcs $$@ $$^
+$(1)/libdaemon.a: $(DMN_SRC:%.c=$(1)/%.o) $(1)/mocklab.o
+	ar rcs $$@ $$^
+$(1)/libweb.a: $(WEB_SRC:%.c=$(1)/%.o) $(1)/page.o
+	ar rcs $$@ $$^
+endef
+$(foreach b,$(B) $(BA) $(BF),$(eval $(call LIBRARIES,$(b))))
 # text compiled in as a C string: the mock lab's config and the page
 EMBED = { echo 'const char $(1)[] ='; sed 's/\\/\\\\/g; s/"/\\"/g; s/.*/    "&\\n"/' $(2); echo ';'; } > $(3)
 $(B)/mocklab.c: daemon/mocklab.ini
@@ -72,6 +71,9 @@ $(B)/page.c: web/page.html
 	@mkdir -p $(dir $@)
 	$(call EMBED,gd_page_html,$<,$@)
 $(BA)/mocklab.c $(BA)/page.c: $(BA)/%.c: $(B)/%.c
+	@mkdir -p $(dir $@)
+	cp $< $@
+$(BF)/mocklab.c $(BF)/page.c: $(BF)/%.c: $(B)/%.c
 	@mkdir -p $(dir $@)
 	cp $< $@
 GONIOD_LIBS = $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
@@ -102,6 +104,10 @@ $(EMU_TESTS:%=$(B)/tests/%): $(B)/tests/%: tests/%.c $(EMU_SRC:%.c=$(B)/%.o) $(c
 $(EMU_TESTS:%=$(BA)/tests/%): $(BA)/tests/%: tests/%.c $(EMU_SRC:%.c=$(BA)/%.o) $(call TEST_DEPS,$(BA))
 	$(CC) $(CFLAGS) $(EMU_CFLAGS) -O1 $(SAN) -o $@ $< $(EMU_SRC:%.c=$(BA)/%.o) $(call TEST_DEPS,$(BA)) $(LDLIBS) $(EMU_LIBS) $(TEST_LIBS)
 
+# libFuzzer targets, one per parser of outside input (tests/fuzz/).
+$(FUZZ:%=$(BF)/%): $(BF)/%: tests/fuzz/%.c tests/fuzz/fuzz.h $(call TEST_DEPS,$(BF))
+	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer -Icli -o $@ $< $(call TEST_DEPS,$(BF)) $(LDLIBS)
+
 $(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
 $(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
@@ -112,9 +118,16 @@ $(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
 test: deps
 	@$(MAKE) --no-print-directory check
 
-# Every test, in the release build and under ASan+UBSan; then the CLI checks.
-check: $(B)/gonio $(BA)/gonio $(B)/goniod $(BA)/goniod $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%)
+# Every test, in the release build and under ASan+UBSan; then the shell
+# checks and a short run of every fuzz target.
+check: $(B)/gonio $(BA)/gonio $(B)/goniod $(BA)/goniod $(TESTS:%=$(B)/tests/%) $(TESTS:%=$(BA)/tests/%) \
+       $(FUZZ:%=$(BF)/%)
 	@GONIO=$(B)/gonio GONIO_ASAN=$(BA)/gonio sh tests/run.sh $(TESTS)
+
+# Longer fuzzing: FUZZ_SECONDS per target (default 60).
+fuzz: deps
+	@$(MAKE) --no-print-directory $(FUZZ:%=$(BF)/%)
+	@BF=$(BF) FUZZ_SECONDS=$${FUZZ_SECONDS:-60} sh tests/fuzz/run.sh
 
 bench: deps
 	@$(MAKE) --no-print-directory $(B)/bench_sim $(B)/bench_fit

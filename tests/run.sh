@@ -81,5 +81,6 @@ done
 script install sh tests/install_test.sh
 B=build script e2e sh tests/e2e_test.sh
 B=build script demo sh tests/demo_test.sh
+BF=build/fuzz script fuzz sh tests/fuzz/run.sh
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
