@@ -13,6 +13,9 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
+/* Once before the first input (targets that need a config or a server). */
+int LLVMFuzzerInitialize(int *argc, char ***argv);
+
 /* data as a C string (malloc'd; NULL when out of memory). */
 static inline char *fuzz_text(const uint8_t *data, size_t size)
 {

@@ -8,16 +8,19 @@
 #include "plan.h"
 
 static gd_config cfg;
-static int have_cfg;
+
+int LLVMFuzzerInitialize(int *argc, char ***argv)
+{
+    (void)argc, (void)argv;
+    char err[GD_ERRLEN];
+    if (gd_config_load(&cfg, "mock", gd_mocklab_ini, err, sizeof err))
+        abort();
+    return 0;
+}
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     char err[GD_ERRLEN] = "";
-    if (!have_cfg) {
-        if (gd_config_load(&cfg, "mock", gd_mocklab_ini, err, sizeof err))
-            abort();
-        have_cfg = 1;
-    }
     char *text = fuzz_text(data, size);
     if (!text)
         return 0;
