@@ -1,4 +1,4 @@
-/* cmd_scan.c - `gonio scan start|status|pause|resume|abort|list|export`: a
+/* cmd_scan.c - `gonio scan start|status|pause|resume|abort|fit|list|export`: a
  * client of goniod's HTTP API (libcurl), with the bearer token read from
  * goniod's token file. Exit 0 done, 1 the request failed (the daemon's
  * message is printed), 2 bad usage. */
@@ -16,6 +16,8 @@ static const char usage[] =
     "  start REQUEST.json     start a scan (prints its id)\n"
     "  status [--json]        the daemon's state and progress\n"
     "  pause ID | resume ID | abort ID\n"
+    "  fit ID [--model auto|gauss|cauchy|beckmann|ggx] [--hybrid auto|off|2|4|8]\n"
+    "                         fit a done scan again (default: the daemon's fit_model, fit_hybrid)\n"
     "  list [--limit N] [--offset N]\n"
     "  show ID                a scan and its fit (with the virtual sample's truth on a mock lab)\n"
     "  export ID [--format csv|ssdd|zemax] [--dir air-glass|glass-air] [--type brdf|btdf] [-o FILE]\n"
@@ -141,9 +143,14 @@ static int print_status(json_t *s)
            json_number_value(json_object_get(p, "percent")), json_is_number(eta) ? ", ETA " : "\n");
     if (json_is_number(eta))
         printf("%.0f s\n", json_number_value(eta));
-    printf("angles      incidence %.2f deg, detector %.2f deg; interlock %s\n",
-           json_number_value(json_object_get(a, "incidence_deg")), json_number_value(json_object_get(a, "detector_deg")),
-           json_is_true(json_object_get(s, "interlock_closed")) ? "closed" : "open");
+    if (json_is_number(json_object_get(a, "incidence_deg")))
+        printf("angles      incidence %.2f deg, detector %.2f deg; interlock %s\n",
+               json_number_value(json_object_get(a, "incidence_deg")),
+               json_number_value(json_object_get(a, "detector_deg")),
+               json_is_true(json_object_get(s, "interlock_closed")) ? "closed" : "open");
+    else
+        printf("angles      not read yet; interlock %s\n",
+               json_is_true(json_object_get(s, "interlock_closed")) ? "closed" : "open");
     printf("fit         %s, iteration %lld, %lld evaluations, rms %.4g\n", json_string_value(json_object_get(f, "state")),
            (long long)json_integer_value(json_object_get(f, "iteration")),
            (long long)json_integer_value(json_object_get(f, "evaluations")), json_number_value(json_object_get(f, "rms")));
@@ -200,7 +207,7 @@ static int print_show(client *c, long id, json_t *scan)
                json_number_value(json_object_get(p, "std")));
     }
     json_t *lab = json_object_get(st, "lab");
-    if (json_is_true(json_object_get(lab, "mock")))
+    if (json_is_string(json_object_get(lab, "virtual_sample")))
         printf("  true      %s (the mock lab's virtual sample)\n",
                json_string_value(json_object_get(lab, "virtual_sample")));
     json_decref(f);
@@ -262,6 +269,31 @@ static int export(client *c, int argc, char **argv)
     return rc;
 }
 
+/* fit: POST /scans/{id}/fit with the model asked for. */
+static json_t *refit(client *c, int argc, char **argv, long *id, int *usage_error)
+{
+    *usage_error = 1;
+    if (argc < 1 || positive_id(argv[0], id))
+        return NULL;
+    json_t *body = json_object();
+    for (int i = 1; i < argc; i += 2) {
+        const char *key = !strcmp(argv[i], "--model") ? "model" : !strcmp(argv[i], "--hybrid") ? "hybrid" : NULL;
+        if (!key || i + 1 >= argc) {
+            fprintf(stderr, "gonio scan fit: bad option '%s'\n%s", argv[i], usage);
+            json_decref(body);
+            return NULL;
+        }
+        json_object_set_new(body, key, json_string(argv[i + 1]));
+    }
+    *usage_error = 0;
+    char path[64], *text = json_dumps(body, JSON_COMPACT);
+    json_decref(body);
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/fit", *id);
+    json_t *o = text ? call(c, "POST", path, text) : NULL;
+    free(text);
+    return o;
+}
+
 static int run(client *c, int argc, char **argv)
 {
     const char *cmd = argv[0];
@@ -301,6 +333,12 @@ static int run(client *c, int argc, char **argv)
         snprintf(path, sizeof path, "/api/v1/scans/%ld/%s", id, cmd);
         if ((o = call(c, "POST", path, "")))
             printf("scan %ld: %s accepted\n", id, cmd);
+    } else if (!strcmp(cmd, "fit")) {
+        int bad;
+        if (!(o = refit(c, argc - 1, argv + 1, &id, &bad)) && bad)
+            return 2;
+        if (o)
+            printf("scan %ld: fit accepted (gonio scan status shows it)\n", id);
     } else if (!strcmp(cmd, "show")) {
         if (argc != 2 || positive_id(argv[1], &id))
             return 2;

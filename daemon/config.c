@@ -6,6 +6,7 @@
  * instrument sections are handed to their drivers' check-only open. */
 #include "config.h"
 
+#include <arpa/inet.h>
 #include <errno.h>
 #include <ini.h>
 #include <math.h>
@@ -14,6 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "detector.h"
 #include "io.h"
@@ -22,7 +24,7 @@
 #include "mock/mock_stage.h"
 #include "stage.h"
 
-enum { T_STR, T_DOUBLE, T_INT, T_BOOL, T_LIST };
+enum { T_STR, T_ADDR, T_DOUBLE, T_INT, T_BOOL, T_LIST };
 
 typedef struct {
     const char *section, *key;
@@ -40,7 +42,7 @@ static const key_spec keys[] = {
     I("daemon", "log_level", log_level, 0, 3),
     S("daemon", "fit_model", fit_model),
     S("daemon", "fit_hybrid", fit_hybrid),
-    S("http", "address", http_address),
+    {"http", "address", T_ADDR, offsetof(gd_config, http_address), sizeof(((gd_config *)0)->http_address), 0, 0},
     I("http", "port", http_port, 0, 65535),
     S("http", "token_file", token_file),
     {"http", "read_requires_token", T_BOOL, offsetof(gd_config, read_requires_token), 0, 0, 1},
@@ -62,12 +64,15 @@ static const key_spec keys[] = {
 
 static const char *const part_names[] = {"stage.sample", "stage.detector", "detector", "io"};
 
+#define N_KEYS (sizeof keys / sizeof keys[0])
+
 typedef struct {
     gd_config *c;
     int line;
     char *err;
     size_t errlen;
     int failed;
+    int set_at[N_KEYS]; /* the line each fixed key was set on (0: not set) */
 } load_ctx;
 
 static void defaults(gd_config *c)
@@ -164,9 +169,16 @@ static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
     char *base = (char *)x->c + k->off, *end;
     char what[96];
     errno = 0;
-    if (k->type == T_STR) {
-        if (!*v || strlen(v) >= k->size)
-            return fail(x, "%s needs a value (at most a few hundred characters)", k->key);
+    if (k->type == T_STR || k->type == T_ADDR) {
+        if (!*v)
+            return fail(x, "%s needs a value", k->key);
+        if (strlen(v) >= k->size)
+            return fail(x, "%s = '%.20s...' is %zu characters long, at most %zu", k->key, v, strlen(v), k->size - 1);
+        unsigned char a[16];
+        if (k->type == T_ADDR && inet_pton(AF_INET, v, a) != 1 && inet_pton(AF_INET6, v, a) != 1)
+            return fail(x, "%s = '%s' is not an IPv4 or IPv6 address (names are not resolved: 127.0.0.1, ::1, "
+                           "0.0.0.0 or an address of this machine)",
+                        k->key, v);
         memcpy(base, v, strlen(v) + 1);
         return 1;
     }
@@ -201,7 +213,12 @@ static int on_key(void *user, const char *section, const char *key, const char *
     gd_config *c = x->c;
     gd_part *p = part_of(c, section);
     if (p) {
+        for (int i = 0; i < p->kv.n; i++) /* the last would win without a word: refuse */
+            if (!strcmp(p->kv.key[i], key))
+                return fail(x, "duplicate key '%s' in [%s] (first set at %s)", key, section, p->kv.origin[i]);
         if (!strcmp(key, "driver")) {
+            if (p->origin[0])
+                return fail(x, "duplicate key 'driver' in [%s] (first set at %s)", section, p->origin);
             if (!*value || strlen(value) >= sizeof p->driver)
                 return fail(x, "driver needs a value");
             snprintf(p->driver, sizeof p->driver, "%s", value);
@@ -223,8 +240,12 @@ static int on_key(void *user, const char *section, const char *key, const char *
         if (strcmp(keys[i].section, section))
             continue;
         known_section = 1;
-        if (!strcmp(keys[i].key, key))
-            return set_fixed(x, &keys[i], value);
+        if (strcmp(keys[i].key, key))
+            continue;
+        if (x->set_at[i])
+            return fail(x, "duplicate key '%s' in [%s] (first set at line %d)", key, section, x->set_at[i]);
+        x->set_at[i] = x->line;
+        return set_fixed(x, &keys[i], value);
     }
     if (!known_section)
         return fail(x, "unknown section [%s]", section);
@@ -237,6 +258,17 @@ typedef struct {
     const char *text;
     load_ctx *x;
 } line_reader;
+
+static int at_end(line_reader *r)
+{
+    if (!r->f)
+        return !*r->text;
+    int ch = getc(r->f);
+    if (ch == EOF)
+        return 1;
+    ungetc(ch, r->f);
+    return 0;
+}
 
 static char *read_line(char *str, int num, void *stream)
 {
@@ -256,8 +288,24 @@ static char *read_line(char *str, int num, void *stream)
         r->text += n;
         got = str;
     }
-    if (got)
-        r->x->line++;
+    if (!got)
+        return NULL;
+    r->x->line++;
+    /* what inih would take for a garbled line, said as what it is */
+    size_t len = strlen(got);
+    if (r->x->line == 1 && len >= 2 && (((unsigned char)got[0] == 0xFF && (unsigned char)got[1] == 0xFE) ||
+                                        ((unsigned char)got[0] == 0xFE && (unsigned char)got[1] == 0xFF))) {
+        fail(r->x, "the file is UTF-16 (it starts with a UTF-16 byte-order mark): save it as UTF-8");
+        return NULL;
+    }
+    if (r->x->line > 1 && strstr(got, "\xEF\xBB\xBF")) {
+        fail(r->x, "a byte-order mark inside the file (were two files joined?): remove it");
+        return NULL;
+    }
+    if (len == (size_t)num - 1 && got[len - 1] != '\n' && !at_end(r)) {
+        fail(r->x, "the line is longer than %d characters", num - 2);
+        return NULL;
+    }
     return got;
 }
 
@@ -316,6 +364,26 @@ static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
     return 0;
 }
 
+static int one_of(const char *v, const char *const *set)
+{
+    for (; *set; set++)
+        if (!strcmp(v, *set))
+            return 1;
+    return 0;
+}
+
+int gd_config_fit_model_ok(const char *model)
+{
+    static const char *const models[] = {"auto", "gauss", "cauchy", "beckmann", "ggx", "off", NULL};
+    return one_of(model, models);
+}
+
+int gd_config_fit_hybrid_ok(const char *hybrid)
+{
+    static const char *const hybrids[] = {"auto", "off", "2", "4", "8", NULL};
+    return one_of(hybrid, hybrids);
+}
+
 static int check_whole(gd_config *c, char *err, size_t errlen)
 {
     if (c->scan.from_deg >= c->scan.to_deg) {
@@ -323,20 +391,12 @@ static int check_whole(gd_config *c, char *err, size_t errlen)
                  c->scan.to_deg);
         return -1;
     }
-    static const char *const models[] = {"auto", "gauss", "cauchy", "beckmann", "ggx", "off"};
-    static const char *const hybrids[] = {"auto", "off", "2", "4", "8"};
-    int ok = 0;
-    for (int i = 0; i < 6; i++)
-        ok |= !strcmp(c->fit_model, models[i]);
-    if (!ok) {
+    if (!gd_config_fit_model_ok(c->fit_model)) {
         snprintf(err, errlen, "%s: [daemon] fit_model = '%s' (auto, gauss, cauchy, beckmann, ggx or off)", c->path,
                  c->fit_model);
         return -1;
     }
-    ok = 0;
-    for (int i = 0; i < 5; i++)
-        ok |= !strcmp(c->fit_hybrid, hybrids[i]);
-    if (!ok) {
+    if (!gd_config_fit_hybrid_ok(c->fit_hybrid)) {
         snprintf(err, errlen, "%s: [daemon] fit_hybrid = '%s' (auto, off, 2, 4 or 8)", c->path, c->fit_hybrid);
         return -1;
     }
@@ -351,8 +411,13 @@ int gd_config_load(gd_config *c, const char *path, const char *text, char *err, 
 {
     defaults(c);
     snprintf(c->path, sizeof c->path, "%s", path);
-    load_ctx x = {c, 0, err, errlen, 0};
+    load_ctx x = {.c = c, .err = err, .errlen = errlen};
     line_reader r = {NULL, text, &x};
+    struct stat st;
+    if (!text && stat(path, &st) == 0 && S_ISDIR(st.st_mode)) {
+        snprintf(err, errlen, "%s: is a directory, not a config file", path);
+        return -1;
+    }
     if (!text && !(r.f = fopen(path, "r"))) {
         snprintf(err, errlen, "%s: %s", path, strerror(errno));
         return -1;

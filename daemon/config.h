@@ -65,6 +65,11 @@ int gd_config_load(gd_config *c, const char *path, const char *text, char *err, 
 
 void gd_config_free(gd_config *c);
 
+/* fit_model and fit_hybrid values the config (and a refit request) takes:
+ * auto, gauss, cauchy, beckmann, ggx, off; auto, off, 2, 4, 8. 1 or 0. */
+int gd_config_fit_model_ok(const char *model);
+int gd_config_fit_hybrid_ok(const char *hybrid);
+
 /* The built-in mock lab (daemon/mocklab.ini, compiled in). */
 extern const char gd_mocklab_ini[];
 

@@ -8,6 +8,7 @@
 #include <time.h>
 
 #include "daemon_int.h"
+#include "lock.h"
 #include "log.h"
 
 void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const char *reason)
@@ -28,10 +29,55 @@ void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const 
     pthread_mutex_unlock(&d->mu);
 }
 
-/* Between scans: the interlock in the status stays current. */
+/* The drivers' notes: a retry is a warning and counted by kind, a notice
+ * is logged. Called from whichever thread uses the part. */
+static void on_note(void *ctx, int part, drv_note_kind kind, const char *msg)
+{
+    gd_daemon *d = ctx;
+    static const int kinds[GD_PARTS] = {GD_ERR_STAGE, GD_ERR_STAGE, GD_ERR_DETECTOR, GD_ERR_IO};
+    if (kind == DRV_NOTE_RETRY) {
+        gd_log(GD_LOG_WARNING, "%s", msg);
+        pthread_mutex_lock(&d->mu);
+        d->st.driver_retries[kinds[part]]++;
+        pthread_mutex_unlock(&d->mu);
+    } else
+        gd_log(GD_LOG_INFO, "%s", msg);
+}
+
+/* The stage angles as last read, into the status. */
+void gd_status_angles(gd_daemon *d)
+{
+    pthread_mutex_lock(&d->mu);
+    d->st.incidence_deg = d->lab.sample.last_deg;
+    d->st.arm_deg = d->lab.arm.last_deg;
+    d->st.angles_known = d->lab.sample.have_last && d->lab.arm.have_last;
+    pthread_mutex_unlock(&d->mu);
+}
+
+/* Both stage angles, read (lab_mu held). A stage that cannot be read is
+ * logged when it starts and stops failing, not at every poll. */
+static void read_angles(gd_daemon *d, int *failing)
+{
+    char err[DRV_ERRLEN];
+    double deg;
+    int bad = drv_stage_position(&d->lab.sample, &deg, err, sizeof err) ||
+              drv_stage_position(&d->lab.arm, &deg, err, sizeof err);
+    if (bad && !*failing)
+        gd_log(GD_LOG_WARNING, "between scans: %s", err);
+    else if (!bad && *failing)
+        gd_log(GD_LOG_INFO, "between scans: the stages read again");
+    *failing = bad;
+    gd_status_angles(d);
+}
+
+/* Between scans: the interlock and the stage angles in the status stay
+ * current (angles every second, every 30 s while a stage fails, so an
+ * unplugged controller does not fill the log). */
 static void *monitor(void *arg)
 {
     gd_daemon *d = arg;
+    double next_angles = 0;
+    int failing = 0;
     for (;;) {
         pthread_mutex_lock(&d->mu);
         int closing = d->closing;
@@ -42,6 +88,10 @@ static void *monitor(void *arg)
             char err[DRV_ERRLEN];
             int closed;
             drv_io_interlock(&d->lab.io, &closed, err, sizeof err); /* an error reads as open */
+            if (drv_now() >= next_angles) {
+                read_angles(d, &failing);
+                next_angles = drv_now() + (failing ? 30 : 1);
+            }
             pthread_mutex_unlock(&d->lab_mu);
             pthread_mutex_lock(&d->mu);
             d->st.interlock_closed = closed;
@@ -51,11 +101,39 @@ static void *monitor(void *arg)
     }
 }
 
+/* The newest scan and its state into the status, so that what a restart
+ * left (interrupted, fitting) is visible before anything runs. */
+static int status_from_store(gd_daemon *d, char *err, size_t errlen)
+{
+    long id;
+    gd_scan_row row;
+    if (gd_store_latest_scan(d->store, &id, err, errlen))
+        return -1;
+    if (!id)
+        return 0;
+    int rc = gd_store_scan(d->store, id, &row, err, errlen);
+    if (rc)
+        return rc < 0 ? -1 : 0;
+    d->st.scan_id = id;
+    snprintf(d->st.scan_state, sizeof d->st.scan_state, "%s", row.state);
+    snprintf(d->st.reason, sizeof d->st.reason, "%.250s", row.reason);
+    d->st.done = row.done;
+    d->st.total = row.total;
+    gd_scan_row_free(&row);
+    return 0;
+}
+
 int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen)
 {
     gd_daemon *d = calloc(1, sizeof *d);
     if (!d) {
         snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    /* before recovery or any write: a second goniod must not touch the
+     * first's scans */
+    if (gd_lock_take(c->database, &d->lock_fd, err, errlen)) {
+        free(d);
         return -1;
     }
     atomic_init(&d->fit_cancel, 0);
@@ -78,12 +156,17 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
         gd_store_event(d->store, ids[i], "warning", "marked interrupted at start-up");
     }
     free(ids);
-    if (gd_lab_open(&d->lab, c, err, errlen))
+    ids = NULL;
+    if (status_from_store(d, err, errlen))
         goto fail;
+    if (gd_lab_open(&d->lab, c, on_note, d, err, errlen))
+        goto fail;
+    for (int i = 0; i < GD_PARTS; i++)
+        d->st.part_mock[i] = d->lab.mock[i];
     pthread_mutex_lock(&d->mu);
     for (size_t i = 0; i < n_refit; i++) {
-        gd_log(GD_LOG_INFO, "scan %ld: its fit never finished; fitting again", refit[i]);
-        gd_fit_enqueue(d, refit[i]);
+        gd_log(GD_LOG_INFO, "scan %ld: its fit never finished or was not stored; fitting again", refit[i]);
+        gd_fit_enqueue(d, refit[i], NULL, NULL);
     }
     pthread_mutex_unlock(&d->mu);
     free(refit);
@@ -94,8 +177,10 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     return *out = d, 0;
 fail:
+    free(ids);
     free(refit);
     gd_store_close(d->store);
+    gd_lock_release(d->lock_fd);
     pthread_mutex_destroy(&d->lab_mu);
     pthread_mutex_destroy(&d->mu);
     pthread_cond_destroy(&d->cv);
@@ -253,10 +338,69 @@ int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen)
     } else if (rc == GD_OK && (!strcmp(state, "interrupted") || !strcmp(state, "failed"))) {
         if (gd_store_set_state(d->store, id, "aborted", "aborted on request", err, errlen))
             rc = GD_EIO;
+        else if (d->st.scan_id == id) {
+            snprintf(d->st.scan_state, sizeof d->st.scan_state, "aborted");
+            snprintf(d->st.reason, sizeof d->st.reason, "aborted on request");
+        }
     } else if (rc == GD_OK) {
         snprintf(err, errlen, "scan %ld is %s: nothing to abort", id, state);
         rc = GD_ESTATE;
     }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+/* A fit of id waits or runs (mu held). */
+static int fit_pending(gd_daemon *d, long id)
+{
+    if (d->fit_running == id)
+        return 1;
+    for (int i = 0; i < d->n_fit_queue; i++)
+        if (d->fit_queue[i].id == id)
+            return 1;
+    return 0;
+}
+
+int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen)
+{
+    if ((model && *model && (!gd_config_fit_model_ok(model) || !strcmp(model, "off"))) ||
+        (hybrid && *hybrid && !gd_config_fit_hybrid_ok(hybrid))) {
+        snprintf(err, errlen, "model must be auto, gauss, cauchy, beckmann or ggx and hybrid auto, off, 2, 4 or 8");
+        return GD_EINVAL;
+    }
+    char state[16];
+    pthread_mutex_lock(&d->mu);
+    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    if (rc == GD_OK && fit_pending(d, id)) {
+        snprintf(err, errlen, "scan %ld is being fitted already", id);
+        rc = GD_ESTATE;
+    } else if (rc == GD_OK && strcmp(state, "done") && strcmp(state, "fitting")) {
+        snprintf(err, errlen, "scan %ld is %s: only a done scan (or one whose fit was never stored) is fitted", id,
+                 state);
+        rc = GD_ESTATE;
+    } else if (rc == GD_OK) {
+        if (gd_store_set_state(d->store, id, "fitting", NULL, err, errlen))
+            rc = GD_EIO;
+        else if (gd_fit_enqueue(d, id, model, hybrid)) {
+            gd_store_set_state(d->store, id, state, NULL, err, errlen);
+            snprintf(err, errlen, "%d fits are waiting already", GD_FIT_QUEUE);
+            rc = GD_EBUSY;
+        } else {
+            if (d->st.scan_id == id)
+                snprintf(d->st.scan_state, sizeof d->st.scan_state, "fitting");
+            gd_store_event(d->store, id, "info", "fit requested");
+            gd_log(GD_LOG_INFO, "scan %ld: fit requested (model %s, hybrid %s)", id,
+                   model && *model ? model : d->cfg->fit_model, hybrid && *hybrid ? hybrid : d->cfg->fit_hybrid);
+        }
+    }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+int gd_scan_get_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen)
+{
+    pthread_mutex_lock(&d->mu);
+    int rc = stored_state(d, id, state, cap, err, errlen);
     pthread_mutex_unlock(&d->mu);
     return rc;
 }
@@ -329,6 +473,7 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     if (d->fit_joinable)
         pthread_join(d->fit_thread, NULL);
     gd_store_close(d->store);
+    gd_lock_release(d->lock_fd);
     pthread_mutex_destroy(&d->lab_mu);
     pthread_mutex_destroy(&d->mu);
     pthread_cond_destroy(&d->cv);

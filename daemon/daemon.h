@@ -23,13 +23,18 @@ typedef enum {
 
 enum { GD_ERR_STAGE, GD_ERR_DETECTOR, GD_ERR_IO, GD_ERR_STORE, GD_ERR_KINDS };
 
+/* The instrument's parts, named by their config sections. */
+enum { GD_PART_SAMPLE, GD_PART_ARM, GD_PART_DETECTOR, GD_PART_IO, GD_PARTS };
+extern const char *const gd_lab_part_names[GD_PARTS];
+
 typedef struct {
     long scan_id;              /* 0: none yet */
     char scan_state[16];
     char reason[256];          /* of a pause, failure, abort */
     long done, total;
     double eta_s;              /* -1 unknown */
-    double incidence_deg, arm_deg;
+    double incidence_deg, arm_deg; /* read from the stages (the latest reading) */
+    int angles_known;          /* both stages have been read at least once */
     int interlock_closed;
     long fit_scan_id;
     char fit_state[16];        /* none, queued, running, done, failed, cancelled */
@@ -40,6 +45,8 @@ typedef struct {
     char last_error[512];
     long points_total;         /* measured since goniod started */
     long driver_errors[GD_ERR_KINDS];
+    long driver_retries[GD_ERR_KINDS]; /* link faults a driver retried (store: unused) */
+    int part_mock[GD_PARTS];   /* the part runs on the built-in mock driver */
     double started_at;         /* drv_now() at open */
     int scanning, fitting;     /* a scan worker runs; a fit runs or waits */
 } gd_status;
@@ -74,6 +81,20 @@ int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen);
 /* Stop motion and end the scan as aborted, keeping its points. */
 int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
 
+/* Fit a done scan again, with model and hybrid as in the config's
+ * fit_model (not off) and fit_hybrid (NULL or "": the config's), or fit a
+ * scan whose fit was never stored (left "fitting"). The scan reads
+ * "fitting" until the new fit is stored; the older fits stay in the
+ * store, the API shows the latest. GD_OK, GD_EINVAL (an unknown model),
+ * GD_ENOENT, GD_ESTATE (not done, or a fit of it waits or runs), GD_EBUSY
+ * (the fit queue is full), GD_EIO. */
+int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen);
+
+/* The stored state of scan id into state. GD_OK, GD_ENOENT, GD_EIO. */
+int gd_scan_get_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen);
+
+/* The status: the newest scan (also one a restart left interrupted or
+ * fitting) and its state, progress, angles, interlock, fit. */
 void gd_status_get(gd_daemon *d, gd_status *out);
 
 /* Block until no scan is running and no fit is queued or running, or

@@ -12,6 +12,12 @@
 
 #define GD_FIT_QUEUE 64
 
+/* A fit to run: the scan, and the model asked for ("" : the config's). */
+typedef struct {
+    long id;
+    char model[16], hybrid[8];
+} gd_fit_job;
+
 struct gd_daemon {
     const gd_config *cfg;
     gd_lab lab;
@@ -33,8 +39,10 @@ struct gd_daemon {
     pthread_t fit_thread;
     int fit_alive, fit_joinable;
     atomic_int fit_cancel; /* raised by gd_daemon_close: the running fit stops */
-    long fit_queue[GD_FIT_QUEUE];
+    gd_fit_job fit_queue[GD_FIT_QUEUE];
     int n_fit_queue;
+    long fit_running;      /* the scan the fit worker fits now (0: none) */
+    int lock_fd;           /* the database's lock, held while open */
 };
 
 /* The scan worker's body (scan.c): measures d->scan_id from its last
@@ -44,8 +52,12 @@ void *gd_scan_worker(void *arg);
 /* The fit worker's body (fitjob.c): fits queued scans until none is left. */
 void *gd_fit_worker(void *arg);
 
-/* Queue scan id's fit and start the fit worker if idle (mu held). */
-void gd_fit_enqueue(gd_daemon *d, long id);
+/* Queue scan id's fit (model and hybrid NULL or "": the config's) and
+ * start the fit worker if idle (mu held). 0, or -1 when the queue is full. */
+int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid);
+
+/* The stages' latest readings into the status (no I/O). */
+void gd_status_angles(gd_daemon *d);
 
 /* Set the scan's state in the status and the store (store errors go to
  * the log; mu not held). */

@@ -3,7 +3,9 @@
  * names, in this worker thread so status and acquisition stay live; the
  * result, the measured-vs-simulated curves and the SSDD and Zemax files go
  * into the store with the scan, which then reads "done". A fit that fails
- * is stored as failed with its reason; the scan is done all the same. */
+ * is stored as failed with its reason; the scan is done all the same. A
+ * fit that cannot be stored (disk full) leaves the scan "fitting": it is
+ * fitted again at the next start or on request, never silently lost. */
 #include <ctype.h>
 #include <math.h>
 #include <stdio.h>
@@ -17,17 +19,18 @@
 
 #define DEG (M_PI / 180.0)
 
-static void fit_options(const gd_config *c, fit_opts *o)
+/* The job's model, else the config's. */
+static void fit_options(const gd_config *c, const gd_fit_job *job, fit_opts *o)
 {
     memset(o, 0, sizeof *o);
     static const char *const fam[] = {"gauss", "cauchy", "beckmann", "ggx"};
     static const sim_ndf_family fams[] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY, SIM_NDF_BECKMANN, SIM_NDF_GGX};
+    const char *model = job->model[0] ? job->model : c->fit_model, *hybrid = job->hybrid[0] ? job->hybrid : c->fit_hybrid;
     o->model = FIT_MODEL_AUTO;
     for (int i = 0; i < 4; i++)
-        if (!strcmp(c->fit_model, fam[i]))
+        if (!strcmp(model, fam[i]))
             o->model = (int)fams[i];
-    o->hybrid = !strcmp(c->fit_hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(c->fit_hybrid, "off") ? 0
-                                                                                                  : atoi(c->fit_hybrid);
+    o->hybrid = !strcmp(hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(hybrid, "off") ? 0 : atoi(hybrid);
     o->residual = FIT_RESID_LINEAR;
     o->scale = FIT_SCALE_NONE;
 }
@@ -116,12 +119,14 @@ static void on_iteration(void *ctx, int iterations, double rms)
     pthread_mutex_unlock(&d->mu);
 }
 
-/* A final state ("done", "failed") comes with the scan's "done" under the
- * same lock: the status never shows a finished fit of a scan "fitting". */
-static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds)
+/* A stored final state ("done", "failed") comes with the scan's "done"
+ * under the same lock: the status never shows a finished fit of a scan
+ * "fitting". stored 0: the fit could not be stored, the scan stays. */
+static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds,
+                           int stored)
 {
     pthread_mutex_lock(&d->mu);
-    if ((!strcmp(state, "done") || !strcmp(state, "failed")) && d->st.scan_id == id) {
+    if (stored && (!strcmp(state, "done") || !strcmp(state, "failed")) && d->st.scan_id == id) {
         snprintf(d->st.scan_state, sizeof d->st.scan_state, "done");
         d->st.reason[0] = '\0';
         pthread_cond_broadcast(&d->cv);
@@ -145,8 +150,9 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
  * with it the scan's "done"; 1 when goniod's stop cancelled it (nothing
  * stored: the scan stays "fitting" and is fitted again at the next start);
  * -1 on an error. */
-static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
+static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, size_t errlen)
 {
+    long id = job->id;
     gd_scan_row row;
     gd_request r;
     fit_obs *obs = NULL;
@@ -163,12 +169,12 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
         return -1;
     for (size_t i = 0; i < n; i++) /* dark noise makes some near-zero readings negative: they are 0 within std */
         obs[i].value = fmax(obs[i].value, 0.0);
-    set_fit_status(d, id, "running", NULL, 0);
+    set_fit_status(d, id, "running", NULL, 0, 0);
     double t0 = drv_now();
     sim_scene scene;
     scene_of(d->cfg, &r, &scene);
     fit_opts o;
-    fit_options(d->cfg, &o);
+    fit_options(d->cfg, job, &o);
     o.progress = on_evaluation;
     o.iteration = on_iteration;
     o.progress_ctx = d;
@@ -180,7 +186,7 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     long fit_id = 0;
     int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
     if (ran && atomic_load(&d->fit_cancel)) {
-        set_fit_status(d, id, "cancelled", NULL, drv_now() - t0);
+        set_fit_status(d, id, "cancelled", NULL, drv_now() - t0, 0);
         gd_log(GD_LOG_INFO, "scan %ld: fit cancelled as goniod stops; it runs again at the next start", id);
         free(obs);
         return 1;
@@ -188,7 +194,8 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     if (ran) { /* unusable input: a failed fit */
         double secs = drv_now() - t0;
         rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", why, secs, &fit_id, err, errlen);
-        set_fit_status(d, id, "failed", NULL, secs);
+        if (rc == 0)
+            set_fit_status(d, id, "failed", NULL, secs, 1);
         gd_log(GD_LOG_WARNING, "scan %ld: fit failed: %s", id, why);
         free(obs);
         return rc;
@@ -200,7 +207,8 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
                       errlen);
     for (int i = 0; i < n_x; i++)
         free(x[i].content);
-    set_fit_status(d, id, res.status == FIT_FAILED ? "failed" : "done", &res, secs);
+    if (rc == 0)
+        set_fit_status(d, id, res.status == FIT_FAILED ? "failed" : "done", &res, secs, 1);
     gd_log(GD_LOG_INFO, "scan %ld: fit %s (%s), rms %.3g, %d evaluations, %.1f s", id, fit_status_name(res.status),
            res.model, res.rms, res.evaluations, secs);
     fit_result_free(&res);
@@ -219,22 +227,28 @@ void *gd_fit_worker(void *arg)
         pthread_mutex_lock(&d->mu);
         if (d->n_fit_queue == 0 || d->req_stop || !s) {
             d->fit_alive = 0;
+            d->fit_running = 0;
             pthread_cond_broadcast(&d->cv);
             pthread_mutex_unlock(&d->mu);
             break;
         }
-        long id = d->fit_queue[0];
+        gd_fit_job job = d->fit_queue[0];
         memmove(d->fit_queue, d->fit_queue + 1, (size_t)--d->n_fit_queue * sizeof *d->fit_queue);
+        d->fit_running = job.id;
         pthread_mutex_unlock(&d->mu);
-        if (!strcmp(d->cfg->fit_model, "off"))
-            gd_scan_state(d, s, id, "done", NULL);
-        else if (fit_one(d, s, id, err, sizeof err) < 0) { /* 1, cancelled: the scan stays "fitting" */
-            gd_log(GD_LOG_ERROR, "scan %ld: the fit could not be stored: %s", id, err);
-            gd_scan_state(d, s, id, "done", NULL);
-            set_fit_status(d, id, "failed", NULL, 0);
+        int model_off = !job.model[0] && !strcmp(d->cfg->fit_model, "off");
+        if (model_off)
+            gd_scan_state(d, s, job.id, "done", NULL);
+        else if (fit_one(d, s, &job, err, sizeof err) < 0) { /* 1, cancelled: the scan stays "fitting" */
+            gd_log(GD_LOG_ERROR,
+                   "scan %ld: the fit could not be stored: %s; the scan stays fitting and is fitted again at the "
+                   "next start (or POST /api/v1/scans/%ld/fit)",
+                   job.id, err, job.id);
+            set_fit_status(d, job.id, "failed", NULL, 0, 0);
             pthread_mutex_lock(&d->mu);
             d->st.driver_errors[GD_ERR_STORE]++;
-            snprintf(d->st.last_error, sizeof d->st.last_error, "fit of scan %ld: %.400s", id, err);
+            snprintf(d->st.last_error, sizeof d->st.last_error, "fit of scan %ld not stored (it stays fitting): %.380s",
+                     job.id, err);
             pthread_mutex_unlock(&d->mu);
         }
     }
@@ -242,14 +256,21 @@ void *gd_fit_worker(void *arg)
     return NULL;
 }
 
-void gd_fit_enqueue(gd_daemon *d, long id)
+int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid)
 {
-    if (d->n_fit_queue < GD_FIT_QUEUE)
-        d->fit_queue[d->n_fit_queue++] = id;
+    if (d->n_fit_queue >= GD_FIT_QUEUE) {
+        gd_log(GD_LOG_ERROR, "scan %ld: %d fits wait already; it stays fitting until the next start", id,
+               GD_FIT_QUEUE);
+        return -1;
+    }
+    gd_fit_job *job = &d->fit_queue[d->n_fit_queue++];
+    job->id = id;
+    snprintf(job->model, sizeof job->model, "%s", model ? model : "");
+    snprintf(job->hybrid, sizeof job->hybrid, "%s", hybrid ? hybrid : "");
     d->st.fit_scan_id = id;
     snprintf(d->st.fit_state, sizeof d->st.fit_state, "queued");
     if (d->fit_alive)
-        return;
+        return 0;
     if (d->fit_joinable)
         pthread_join(d->fit_thread, NULL);
     d->fit_joinable = 0;
@@ -258,4 +279,5 @@ void gd_fit_enqueue(gd_daemon *d, long id)
         d->fit_joinable = 1;
     } else
         gd_log(GD_LOG_ERROR, "scan %ld: cannot start the fit thread", id);
+    return 0;
 }

@@ -27,7 +27,8 @@ static const char usage[] =
     "  --state-dir DIR    where relative paths (database, token) live (default $STATE_DIRECTORY or .)\n"
     "  --scan FILE.json   start this scan request at once\n"
     "  --resume ID        resume interrupted (or failed) scan ID at once\n"
-    "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests)\n"
+    "  --exit-when-idle   exit once no scan runs and no fit is left (for demos and tests); the exit\n"
+    "                     status is 1 when the scan started or resumed did not end done with a fit\n"
     "  --http-port N      serve on port N instead of the config's (0: any free port)\n"
     "  --port-file FILE   write the HTTP port bound there (useful with port 0)\n"
     "  --check            check the configuration and exit (0 good, 2 bad)\n";
@@ -80,6 +81,29 @@ static int parse_args(int argc, char **argv, options *o)
             fprintf(stderr, "goniod: unknown or incomplete option '%s'\n%s", a, usage);
             return -1;
         }
+    }
+    if (o->scan && o->resume) {
+        fprintf(stderr, "goniod: --scan and --resume together: one scan at a time\n");
+        return -1;
+    }
+    return 0;
+}
+
+/* What the start would refuse about its files, found before: the database
+ * and the token file are not directories, the token file (if it exists)
+ * is usable and private. Relative paths are the state directory's (the
+ * caller is in it, or it does not exist yet and nothing is there). */
+static int check_files(const gd_config *c, char *err, size_t errlen)
+{
+    struct stat st;
+    if (stat(c->database, &st) == 0 && S_ISDIR(st.st_mode)) {
+        snprintf(err, errlen, "%.200s: [daemon] database = %.250s is a directory", c->path, c->database);
+        return -1;
+    }
+    char inner[GD_ERRLEN];
+    if (gd_token_check(c->token_file, inner, sizeof inner)) {
+        snprintf(err, errlen, "%.200s: [http] %.300s", c->path, inner);
+        return -1;
     }
     return 0;
 }
@@ -138,8 +162,8 @@ static void status_line(gd_daemon *d, char *out, size_t cap)
         snprintf(out, cap, "STATUS=idle");
 }
 
-/* Wait for a signal (or idleness with --exit-when-idle). */
-static void run(gd_daemon *d, const options *o)
+/* Wait for a signal (0) or idleness with --exit-when-idle (1). */
+static int run(gd_daemon *d, const options *o)
 {
     sigset_t set;
     sigemptyset(&set);
@@ -151,7 +175,7 @@ static void run(gd_daemon *d, const options *o)
         int sig = sigtimedwait(&set, NULL, &t);
         if (sig == SIGTERM || sig == SIGINT) {
             gd_log(GD_LOG_INFO, "signal %d: stopping", sig);
-            return;
+            return 0;
         }
         status_line(d, line, sizeof line);
         if (strcmp(line, last)) {
@@ -160,8 +184,68 @@ static void run(gd_daemon *d, const options *o)
             snprintf(last, sizeof last, "%s", line);
         }
         if (o->exit_when_idle && gd_daemon_wait_idle(d, 0) == 0)
-            return;
+            return 1;
     }
+}
+
+/* --scan: start the request; *ran is its id. 0 or 1. */
+static int start_scan(gd_daemon *d, const char *request, const char *file, long *ran)
+{
+    char err[GD_ERRLEN];
+    if (gd_scan_start(d, request, ran, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "--scan %s: %s", file, err);
+        return 1;
+    }
+    gd_log(GD_LOG_INFO, "scan %ld started", *ran);
+    return 0;
+}
+
+/* --resume: an interrupted or failed scan resumes; one left fitting is
+ * fitted already (queued at the start), a done one needs nothing: both
+ * said, neither an error. 0 or 1. */
+static int resume_scan(gd_daemon *d, long id, long *ran)
+{
+    char err[GD_ERRLEN], state[16];
+    if (gd_scan_get_state(d, id, state, sizeof state, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "--resume %ld: %s", id, err);
+        return 1;
+    }
+    *ran = id;
+    if (!strcmp(state, "fitting")) {
+        gd_log(GD_LOG_INFO, "--resume %ld: its points are all measured; its fit runs again: no resume needed", id);
+        return 0;
+    }
+    if (!strcmp(state, "done")) {
+        gd_log(GD_LOG_INFO, "--resume %ld: the scan is done: no resume needed", id);
+        return 0;
+    }
+    if (gd_scan_resume(d, id, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "--resume %ld: %s", id, err);
+        return 1;
+    }
+    return 0;
+}
+
+/* With --exit-when-idle: 0 when the scan goniod ran ended done with a
+ * fit that did not fail, else 1 (said in the log). */
+static int outcome(gd_daemon *d, long id)
+{
+    char err[GD_ERRLEN], state[16];
+    gd_status s;
+    gd_status_get(d, &s);
+    if (gd_scan_get_state(d, id, state, sizeof state, err, sizeof err)) {
+        gd_log(GD_LOG_ERROR, "scan %ld: %s", id, err);
+        return 1;
+    }
+    if (strcmp(state, "done")) {
+        gd_log(GD_LOG_ERROR, "scan %ld ended %s: exit status 1", id, state);
+        return 1;
+    }
+    if (s.fit_scan_id == id && !strcmp(s.fit_state, "failed")) {
+        gd_log(GD_LOG_ERROR, "scan %ld is done but its fit failed: exit status 1", id);
+        return 1;
+    }
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -183,10 +267,16 @@ int main(int argc, char **argv)
         return 2;
     }
     if (o.check) {
-        printf("%s: configuration good\n", cfg.path);
+        /* the start's checks of its files, in the state directory if it
+         * exists (the start would create it, and then the files) */
+        int rc = (!o.state_dir || chdir(o.state_dir) == 0) && check_files(&cfg, err, sizeof err) ? 2 : 0;
+        if (rc)
+            fprintf(stderr, "goniod: %s\n", err);
+        else
+            printf("%s: configuration good\n", cfg.path);
         free(request);
         gd_config_free(&cfg);
-        return 0;
+        return rc;
     }
     gd_log_level(cfg.log_level);
     if (o.http_port >= 0)
@@ -203,6 +293,12 @@ int main(int argc, char **argv)
     if (o.state_dir && chdir(o.state_dir)) {
         fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
         return 1;
+    }
+    if (check_files(&cfg, err, sizeof err)) {
+        fprintf(stderr, "goniod: %s\n", err);
+        free(request);
+        gd_config_free(&cfg);
+        return 2;
     }
     /* before any thread: the signals go to sigtimedwait only */
     sigset_t set;
@@ -237,20 +333,10 @@ int main(int argc, char **argv)
     gd_log(GD_LOG_INFO, "goniod ready: %s, database %s, serving http://%s:%d/", cfg.path, cfg.database,
            cfg.http_address, gd_http_port(http));
     gd_notify("READY=1");
-    int rc = 0;
-    if (request) {
-        long id;
-        int code = gd_scan_start(d, request, &id, err, sizeof err);
-        if (code)
-            gd_log(GD_LOG_ERROR, "--scan %s: %s", o.scan, err), rc = 1;
-        else
-            gd_log(GD_LOG_INFO, "scan %ld started", id);
-    } else if (o.resume) {
-        if (gd_scan_resume(d, o.resume, err, sizeof err))
-            gd_log(GD_LOG_ERROR, "--resume %ld: %s", o.resume, err), rc = 1;
-    }
-    if (rc == 0)
-        run(d, &o);
+    long ran = 0;
+    int rc = request ? start_scan(d, request, o.scan, &ran) : o.resume ? resume_scan(d, o.resume, &ran) : 0;
+    if (rc == 0 && run(d, &o) && ran)
+        rc = outcome(d, ran);
     gd_notify("STOPPING=1");
     gd_http_stop(http); /* no request may reach a daemon on its way out */
     if (gd_daemon_close(d, 30)) {

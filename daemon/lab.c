@@ -11,6 +11,8 @@
 
 enum { SAMPLE = 1, ARM = 2, DET = 4, IO = 8 };
 
+const char *const gd_lab_part_names[GD_PARTS] = {"stage.sample", "stage.detector", "detector", "io"};
+
 /* The mock detector's view of the lab: stage angles and the beam. */
 static int geometry(void *ctx, double *ti, double *arm, int *beam, char *err, size_t errlen)
 {
@@ -31,39 +33,66 @@ static int named(const gd_part *p, int rc, char *err, size_t errlen)
     return rc;
 }
 
-int gd_lab_open(gd_lab *lab, const gd_config *c, char *err, size_t errlen)
+/* The drivers' notes, with the part they came from. */
+static void on_note(void *ctx, drv_note_kind kind, const char *msg)
+{
+    gd_lab_part_ctx *p = ctx;
+    if (p->lab->note)
+        p->lab->note(p->lab->note_ctx, p->part, kind, msg);
+}
+
+/* A part's settings with the note hook set (the config's own are const). */
+static drv_kv settings(gd_lab *lab, const gd_part *p, int part)
+{
+    drv_kv kv = p->kv;
+    lab->part_ctx[part] = (gd_lab_part_ctx){lab, part};
+    kv.note = on_note;
+    kv.note_ctx = &lab->part_ctx[part];
+    lab->mock[part] = !strcmp(p->driver, "mock");
+    return kv;
+}
+
+int gd_lab_open(gd_lab *lab, const gd_config *c, gd_lab_note_fn note, void *note_ctx, char *err, size_t errlen)
 {
     memset(lab, 0, sizeof *lab);
+    lab->note = note;
+    lab->note_ctx = note_ctx;
     lab->clear_deg = c->reference_sample_deg;
     double r = c->detector_radius_mm, L = c->detector_distance_mm;
     lab->omega_sr = M_PI * r * r / (L * L);
     const gd_part *ps = &c->stage_sample, *pa = &c->stage_detector, *pd = &c->detector, *pi = &c->io;
-    int mock = !strcmp(ps->driver, "mock");
-    if (named(ps, mock ? mock_stage_open(&ps->kv, &lab->sample, err, errlen)
-                       : drv_stage_modbus_open(&ps->kv, &lab->sample, err, errlen), err, errlen))
+    drv_kv kv = settings(lab, ps, GD_PART_SAMPLE);
+    if (named(ps, lab->mock[GD_PART_SAMPLE] ? mock_stage_open(&kv, &lab->sample, err, errlen)
+                                            : drv_stage_modbus_open(&kv, &lab->sample, err, errlen), err, errlen))
         goto fail;
     lab->opened |= SAMPLE;
-    mock = !strcmp(pa->driver, "mock");
-    if (named(pa, mock ? mock_stage_open(&pa->kv, &lab->arm, err, errlen)
-                       : drv_stage_modbus_open(&pa->kv, &lab->arm, err, errlen), err, errlen))
+    kv = settings(lab, pa, GD_PART_ARM);
+    if (named(pa, lab->mock[GD_PART_ARM] ? mock_stage_open(&kv, &lab->arm, err, errlen)
+                                         : drv_stage_modbus_open(&kv, &lab->arm, err, errlen), err, errlen))
         goto fail;
     lab->opened |= ARM;
-    mock = !strcmp(pd->driver, "mock");
-    if (named(pd, mock ? mock_detector_open(&pd->kv, &lab->det, err, errlen)
-                       : drv_detector_usbtmc_open(&pd->kv, &lab->det, err, errlen), err, errlen))
+    kv = settings(lab, pd, GD_PART_DETECTOR);
+    if (named(pd, lab->mock[GD_PART_DETECTOR] ? mock_detector_open(&kv, &lab->det, err, errlen)
+                                              : drv_detector_usbtmc_open(&kv, &lab->det, err, errlen), err, errlen))
         goto fail;
     lab->opened |= DET;
-    if (mock)
+    if (lab->mock[GD_PART_DETECTOR])
         mock_detector_follow(&lab->det, geometry, lab, lab->clear_deg);
-    mock = !strcmp(pi->driver, "mock");
-    if (named(pi, mock ? mock_io_open(&pi->kv, &lab->io, err, errlen) : drv_io_gpiod_open(&pi->kv, &lab->io, err, errlen),
-              err, errlen))
+    kv = settings(lab, pi, GD_PART_IO);
+    if (named(pi, lab->mock[GD_PART_IO] ? mock_io_open(&kv, &lab->io, err, errlen)
+                                        : drv_io_gpiod_open(&kv, &lab->io, err, errlen), err, errlen))
         goto fail;
     lab->opened |= IO;
     return 0;
 fail:
     gd_lab_close(lab);
     return -1;
+}
+
+void gd_lab_segment(gd_lab *lab, long scan, int segment)
+{
+    if (lab->mock[GD_PART_DETECTOR])
+        mock_detector_reseed(&lab->det, (unsigned long long)scan, (unsigned long long)segment);
 }
 
 int gd_lab_shutter(gd_lab *lab, int open, char *err, size_t errlen)

@@ -46,14 +46,6 @@ static int fail_kind(scan_run *r, int kind)
     return -1;
 }
 
-static void status_angles(scan_run *r, double ti, double arm)
-{
-    pthread_mutex_lock(&r->d->mu);
-    r->d->st.incidence_deg = ti;
-    r->d->st.arm_deg = arm;
-    pthread_mutex_unlock(&r->d->mu);
-}
-
 static int interlock(scan_run *r, int *closed)
 {
     int rc = drv_io_interlock(&r->d->lab.io, closed, r->err, sizeof r->err);
@@ -66,15 +58,14 @@ static int interlock(scan_run *r, int *closed)
 static int move(scan_run *r, double ti, double arm)
 {
     gd_lab *lab = &r->d->lab;
-    double at;
-    if (drv_stage_position(&lab->sample, &at, r->err, sizeof r->err))
+    /* the sample stage is ours during the scan and was read after its
+     * last move: no feedback read per point to see it is still there */
+    if (!(lab->sample.have_last && fabs(lab->sample.last_deg - ti) <= lab->sample.p.tolerance_deg) &&
+        drv_stage_move(&lab->sample, ti, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_STAGE);
-    if (fabs(at - ti) > 1e-6 && drv_stage_move(&lab->sample, ti, r->err, sizeof r->err))
-        return fail_kind(r, GD_ERR_STAGE);
-    if (drv_stage_move(&lab->arm, arm, r->err, sizeof r->err))
-        return fail_kind(r, GD_ERR_STAGE);
-    status_angles(r, ti, arm);
-    return 0;
+    int rc = drv_stage_move(&lab->arm, arm, r->err, sizeof r->err);
+    gd_status_angles(r->d);
+    return rc ? fail_kind(r, GD_ERR_STAGE) : 0;
 }
 
 /* Open the shutter: 0, 1 when the door opened just now (the caller goes
@@ -101,9 +92,10 @@ static int prepare(scan_run *r)
     gd_scan_state(r->d, r->s, r->id, "homing", NULL);
     if (gd_lab_shutter(lab, 0, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_IO);
-    if (drv_stage_home(&lab->sample, r->err, sizeof r->err) || drv_stage_home(&lab->arm, r->err, sizeof r->err))
+    int rc = drv_stage_home(&lab->sample, r->err, sizeof r->err) || drv_stage_home(&lab->arm, r->err, sizeof r->err);
+    gd_status_angles(r->d);
+    if (rc)
         return fail_kind(r, GD_ERR_STAGE);
-    status_angles(r, 0, 0);
     if (drv_detector_wavelength(&lab->det, r->req.wavelength_nm, r->err, sizeof r->err) ||
         drv_detector_averaging(&lab->det, r->req.averaging, r->err, sizeof r->err) ||
         drv_detector_range(&lab->det, 0, r->err, sizeof r->err))
@@ -293,17 +285,39 @@ static int reference_then_points(scan_run *r, long first)
     }
 }
 
-/* Load the scan and its plan (the same plan as when it started). */
+/* The plan of a scan from schema 1, which did not store it: rebuilt from
+ * its request and today's config, and refused when that gives another
+ * number of points than it planned (the config changed since). */
+static int rebuilt_plan(scan_run *r, long total)
+{
+    gd_lab *lab = &r->d->lab;
+    if (gd_plan_build(&r->req, lab->arm.p.min_deg, lab->arm.p.max_deg, r->d->cfg->blind_zone_deg, &r->plan, r->err,
+                      sizeof r->err))
+        return -1;
+    if ((long)r->plan.n != total) {
+        snprintf(r->err, sizeof r->err,
+                 "the scan's plan was not stored (an older goniod) and today's config makes %zu points of it, not "
+                 "the %ld it planned (blind zone or arm limits changed): not resumed",
+                 r->plan.n, total);
+        return -1;
+    }
+    return 0;
+}
+
+/* Load the scan and the plan stored with it: a resume measures exactly
+ * the points planned at the start, whatever the config says now. */
 static int load(scan_run *r, long *first)
 {
     gd_scan_row row;
     int rc = gd_store_scan(r->s, r->id, &row, r->err, sizeof r->err);
     if (rc)
         return fail_kind(r, GD_ERR_STORE);
-    gd_lab *lab = &r->d->lab;
-    rc = gd_request_parse(row.request, r->d->cfg, &r->req, r->err, sizeof r->err) ||
-         gd_plan_build(&r->req, lab->arm.p.min_deg, lab->arm.p.max_deg, r->d->cfg->blind_zone_deg, &r->plan, r->err,
-                       sizeof r->err);
+    rc = gd_request_parse(row.request, r->d->cfg, &r->req, r->err, sizeof r->err);
+    if (rc == 0) {
+        rc = gd_store_plan(r->s, r->id, &r->plan, r->err, sizeof r->err);
+        if (rc > 0)
+            rc = rebuilt_plan(r, row.total);
+    }
     *first = row.last_seq + 1;
     gd_scan_row_free(&row);
     pthread_mutex_lock(&r->d->mu);
@@ -326,6 +340,7 @@ void *gd_scan_worker(void *arg)
     if (gd_store_open(&r.s, d->cfg->database, r.err, sizeof r.err) == 0 && load(&r, &first) == 0 &&
         gd_store_segments(r.s, r.id, &r.segment, r.err, sizeof r.err) == 0) {
         r.segment++;
+        gd_lab_segment(&d->lab, r.id, r.segment);
         if (first > 0)
             gd_log(GD_LOG_INFO, "scan %ld: resuming at point %ld of %zu", r.id, first + 1, r.plan.n);
         if (prepare(&r) == 0)
@@ -338,7 +353,7 @@ void *gd_scan_worker(void *arg)
         gd_log(GD_LOG_INFO, "scan %ld: %zu points measured", r.id, r.plan.n);
         gd_scan_state(d, r.s, r.id, "fitting", NULL);
         pthread_mutex_lock(&d->mu);
-        gd_fit_enqueue(d, r.id);
+        gd_fit_enqueue(d, r.id, NULL, NULL); /* full: it stays fitting, fitted at the next start */
         pthread_mutex_unlock(&d->mu);
     } else if (outcome == ABORT)
         gd_scan_state(d, r.s, r.id, "aborted", "aborted on request");

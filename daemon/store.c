@@ -2,7 +2,9 @@
  *
  * Migrations are an array of SQL scripts: script k takes user_version k to
  * k + 1, each in its own transaction, so a database of any earlier version
- * is brought up to date on open and a newer one is refused. */
+ * is brought up to date on open. A newer database and one that is not
+ * goniolab's (another application_id, or tables without our schema) are
+ * refused before anything is written, journal mode included. */
 #include <jansson.h>
 #include <math.h>
 #include <stdio.h>
@@ -40,6 +42,12 @@ static const char *const migrations[GD_STORE_VERSION] = {
     "  level TEXT NOT NULL, message TEXT NOT NULL);"
     "CREATE INDEX points_scan ON points(scan_id, seq);"
     "CREATE INDEX fits_scan ON fits(scan_id);",
+    /* 1 -> 2: the plan is stored with the scan (a resume measures exactly
+     * it, whatever the config says by then), and the file says whose it is */
+    "CREATE TABLE plan_points (scan_id INTEGER NOT NULL REFERENCES scans(id), seq INTEGER NOT NULL,"
+    "  incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL, arm REAL NOT NULL,"
+    "  PRIMARY KEY (scan_id, seq));"
+    "PRAGMA application_id = " GD_STORE_APP_ID_SQL ";",
 };
 
 static int sql_error(gd_store *s, const char *what, char *err, size_t errlen)
@@ -98,6 +106,43 @@ static int migrate(gd_store *s, char *err, size_t errlen)
     }
 }
 
+static int pragma_int(gd_store *s, const char *sql, int *v)
+{
+    sqlite3_stmt *st;
+    int rc = sqlite3_prepare_v2(s->db, sql, -1, &st, NULL);
+    if (rc == SQLITE_OK && (rc = sqlite3_step(st)) == SQLITE_ROW)
+        *v = sqlite3_column_int(st, 0), rc = SQLITE_OK;
+    sqlite3_finalize(st);
+    return rc == SQLITE_OK ? 0 : -1;
+}
+
+/* Ours, empty, or a version we know: checked with reads only, so a file
+ * that is refused is left exactly as it was. */
+static int check_owner(gd_store *s, char *err, size_t errlen)
+{
+    int version, app, tables, ours;
+    if (pragma_int(s, "PRAGMA user_version", &version) || pragma_int(s, "PRAGMA application_id", &app) ||
+        pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table'", &tables) ||
+        pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name IN ('scans', 'points')",
+                   &ours))
+        return sql_error(s, "reading the header", err, errlen);
+    if (app != 0 && app != GD_STORE_APP_ID) {
+        snprintf(err, errlen, "not a goniolab database (application_id 0x%08X): left untouched", (unsigned)app);
+        return -1;
+    }
+    if (version > GD_STORE_VERSION) {
+        snprintf(err, errlen, "database: schema version %d is newer than this goniod (%d): left untouched", version,
+                 GD_STORE_VERSION);
+        return -1;
+    }
+    /* version 1 predates the application_id: its tables must be ours */
+    if (app == 0 && ((version == 0 && tables > 0) || (version > 0 && ours < 2))) {
+        snprintf(err, errlen, "not a goniolab database (%d tables of another schema): left untouched", tables);
+        return -1;
+    }
+    return 0;
+}
+
 int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
 {
     gd_store *s = calloc(1, sizeof *s);
@@ -112,7 +157,8 @@ int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
         return -1;
     }
     sqlite3_busy_timeout(s->db, 10000);
-    if (exec(s, "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) ||
+    if (check_owner(s, err, errlen) ||
+        exec(s, "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) ||
         migrate(s, err, errlen)) {
         char inner[512];
         snprintf(inner, sizeof inner, "%s", err);
@@ -195,6 +241,78 @@ int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n
     return 0;
 }
 
+static int insert_plan(gd_store *s, long id, const gd_plan *p, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s,
+                            "INSERT INTO plan_points (scan_id, seq, incidence, side, theta_s, arm)"
+                            " VALUES (?,?,?,?,?,?)",
+                            err, errlen);
+    if (!st)
+        return -1;
+    for (size_t i = 0; i < p->n; i++) {
+        const gd_point *q = &p->pts[i];
+        sqlite3_reset(st);
+        sqlite3_bind_int64(st, 1, id);
+        sqlite3_bind_int64(st, 2, (sqlite3_int64)i);
+        sqlite3_bind_double(st, 3, q->ti_deg);
+        sqlite3_bind_text(st, 4, q->side == SIM_SIDE_T ? "T" : "R", -1, SQLITE_STATIC);
+        sqlite3_bind_double(st, 5, q->ts_deg);
+        sqlite3_bind_double(st, 6, q->arm_deg);
+        if (sqlite3_step(st) != SQLITE_DONE) {
+            sqlite3_finalize(st);
+            return sql_error(s, "insert plan", err, errlen);
+        }
+    }
+    sqlite3_finalize(st);
+    return 0;
+}
+
+int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen)
+{
+    memset(p, 0, sizeof *p);
+    sqlite3_stmt *st = prep(s,
+                            "SELECT incidence, side, theta_s, arm FROM plan_points WHERE scan_id = ? ORDER BY seq",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_int64(st, 1, id);
+    size_t cap = 0;
+    int rc;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        if (p->n == cap) {
+            cap = cap ? 2 * cap : 256;
+            gd_point *q = realloc(p->pts, cap * sizeof *q);
+            if (!q) {
+                sqlite3_finalize(st);
+                gd_plan_free(p);
+                snprintf(err, errlen, "out of memory");
+                return -1;
+            }
+            p->pts = q;
+        }
+        const char *side = (const char *)sqlite3_column_text(st, 1);
+        p->pts[p->n++] = (gd_point){sqlite3_column_double(st, 0), sqlite3_column_double(st, 2),
+                                    sqlite3_column_double(st, 3), side && side[0] == 'R' ? SIM_SIDE_R : SIM_SIDE_T};
+    }
+    sqlite3_finalize(st);
+    if (rc != SQLITE_DONE) {
+        gd_plan_free(p);
+        return sql_error(s, "select plan", err, errlen);
+    }
+    return p->n ? 0 : 1;
+}
+
+int gd_store_latest_scan(gd_store *s, long *id, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s, "SELECT coalesce(max(id), 0) FROM scans", err, errlen);
+    if (!st)
+        return -1;
+    int rc = sqlite3_step(st);
+    *id = rc == SQLITE_ROW ? (long)sqlite3_column_int64(st, 0) : 0;
+    sqlite3_finalize(st);
+    return rc == SQLITE_ROW ? 0 : sql_error(s, "latest scan", err, errlen);
+}
+
 int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json, const gd_plan *p, long *id,
                       char *err, size_t errlen)
 {
@@ -233,6 +351,8 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
     if (run(s, st, "insert scan", err, errlen))
         goto fail;
     *id = (long)sqlite3_last_insert_rowid(s->db);
+    if (insert_plan(s, *id, p, err, errlen))
+        goto fail;
     return exec(s, "COMMIT", err, errlen);
 fail:;
     char e2[64];

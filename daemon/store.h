@@ -14,7 +14,10 @@
 #include "fit.h"
 #include "plan.h"
 
-#define GD_STORE_VERSION 1
+#define GD_STORE_VERSION 2
+/* PRAGMA application_id of goniolab's databases ("GNIO") */
+#define GD_STORE_APP_ID 0x474E494F
+#define GD_STORE_APP_ID_SQL "1196312911"
 
 typedef struct gd_store gd_store;
 
@@ -36,7 +39,10 @@ typedef struct {
     long last_seq;            /* -1 when none */
 } gd_scan_row;
 
-/* Open (create, migrate) the database at path. 0 or -1. */
+/* Open (create, migrate) the database at path. -1 with a message when
+ * it cannot be opened, is newer than this goniod, or is not goniolab's
+ * (another application_id, or tables of another schema): such a file is
+ * left as it was, not a byte written. */
 int gd_store_open(gd_store **s, const char *path, char *err, size_t errlen);
 void gd_store_close(gd_store *s);
 
@@ -49,9 +55,18 @@ int gd_store_version(gd_store *s);
  * *refit, for the fit to run again. 0 or -1. */
 int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n_refit, char *err, size_t errlen);
 
-/* A new sample and scan (state "idle") for a request and its plan. */
+/* A new sample and scan (state "idle") for a request and its plan, the
+ * plan's points stored with it (one transaction). */
 int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json, const gd_plan *p, long *id,
                       char *err, size_t errlen);
+
+/* The plan stored with scan id, in measurement order (free with
+ * gd_plan_free; only pts and n are filled). 0, 1 none stored (a scan of
+ * schema 1), -1 error. */
+int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen);
+
+/* The newest scan's id (0: no scan yet). 0 or -1. */
+int gd_store_latest_scan(gd_store *s, long *id, char *err, size_t errlen);
 
 /* Set a scan's state (and reason, may be NULL); stamps started/finished. */
 int gd_store_set_state(gd_store *s, long id, const char *state, const char *reason, char *err, size_t errlen);

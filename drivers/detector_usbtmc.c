@@ -32,6 +32,7 @@ typedef struct {
     int timeout_ms, n_reads;
     int last_rc; /* libusb's code of the last failed transfer: tells an unplug */
     usbtmc tmc;
+    drv_reporter rep;
 } pm_dev;
 
 static int t_out(void *ctx, const uint8_t *buf, size_t len, int timeout_ms, char *err, size_t errlen)
@@ -181,6 +182,8 @@ static int scpi(pm_dev *d, const char *cmd, char *out, size_t cap, char *err, si
             return 0;
         if (d->last_rc != LIBUSB_ERROR_NO_DEVICE && d->last_rc != LIBUSB_ERROR_IO)
             return -1;
+        if (attempt == 0)
+            drv_report(&d->rep, DRV_NOTE_RETRY, "usb %s: %s; reopening the device", cmd, err);
         release(d); /* unplugged: find it again */
     }
     return -1;
@@ -274,6 +277,7 @@ int drv_detector_usbtmc_open(const drv_kv *kv, drv_detector *det, char *err, siz
     snprintf(d->serial, sizeof d->serial, "%s", drv_kv_str(kv, "serial", ""));
     d->timeout_ms = (int)(timeout * 1000);
     d->n_reads = (int)reads;
+    d->rep = drv_kv_reporter(kv);
     if (kv->check_only) {
         free(d);
         return 0;

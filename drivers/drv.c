@@ -3,6 +3,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -83,6 +84,24 @@ int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, lo
     }
     *out = x;
     return 0;
+}
+
+drv_reporter drv_kv_reporter(const drv_kv *kv)
+{
+    return (drv_reporter){kv->section ? kv->section : "driver", kv->note, kv->note_ctx};
+}
+
+void drv_report(const drv_reporter *r, drv_note_kind kind, const char *fmt, ...)
+{
+    if (!r->fn)
+        return;
+    char msg[DRV_ERRLEN], line[DRV_ERRLEN + 64];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    snprintf(line, sizeof line, "[%s] %s", r->section, msg);
+    r->fn(r->ctx, kind, line);
 }
 
 double drv_now(void)

@@ -12,6 +12,21 @@
 #define DRV_ERRLEN 256
 #define DRV_KV_MAX 48
 
+/* What a driver says that is not an error: a notice (a setting that could
+ * not take effect, e.g. no RS485 on this adapter) or a retry (a timeout,
+ * CRC error or dropped link about to be tried again). A retry that then
+ * succeeds leaves no error behind, so without this it would be silent. */
+typedef enum { DRV_NOTE_NOTICE, DRV_NOTE_RETRY } drv_note_kind;
+typedef void (*drv_note_fn)(void *ctx, drv_note_kind kind, const char *msg);
+
+/* Where a driver sends its notes, and the part's name for its messages;
+ * copied into the driver at open. */
+typedef struct {
+    const char *section; /* "stage.detector", borrowed */
+    drv_note_fn fn;      /* NULL: notes are dropped */
+    void *ctx;
+} drv_reporter;
+
 /* One config section: keys and values, borrowed from the caller. The
  * optional parts serve a config checker: origin[i] ("file.ini:12") prefixes
  * a message about key i; used[i] is set when key i is looked up, so keys
@@ -26,6 +41,8 @@ typedef struct {
     const char *origin[DRV_KV_MAX];
     unsigned char *used; /* NULL, or DRV_KV_MAX flags */
     int check_only;
+    drv_note_fn note;    /* optional: the driver's notes go here */
+    void *note_ctx;
 } drv_kv;
 
 /* Add key=value (borrowed). 0, or -1 when the section is full. */
@@ -43,6 +60,12 @@ int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, lo
 /* "origin: section: key = 'value' what" into err: the message about a bad
  * setting, with its file and line when the kv knows them. */
 void drv_kv_error(const drv_kv *kv, const char *key, char *err, size_t errlen, const char *what);
+
+/* The reporter a driver opened from kv keeps. */
+drv_reporter drv_kv_reporter(const drv_kv *kv);
+
+/* "[section] message" to the reporter's function, if any. */
+void drv_report(const drv_reporter *r, drv_note_kind kind, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
 /* Monotonic seconds, and a sleep that is not cut short by signals. */
 double drv_now(void);

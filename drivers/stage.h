@@ -30,6 +30,7 @@ typedef struct {
     double settle_s;        /* after motion stops, before the check; default 0.05 */
     double tolerance_deg;   /* readback must be within this; default 0.01 */
     double move_timeout_s;  /* one move or homing; default 60 */
+    double start_timeout_s; /* a start must show (busy, moving, feedback) within this; default 1 */
     double poll_s;          /* status polling period; default 0.01 */
 } drv_stage_params;
 
@@ -38,29 +39,52 @@ typedef struct {
     void *hw;
     drv_stage_params p;
     int homed;
+    char name[48];          /* the config section, "stage.detector": every message starts "[name] " */
+    double last_deg;        /* the latest position read, for a status that needs no I/O */
+    int have_last;
 } drv_stage;
 
 /* The motion settings from a config section: steps_per_deg, min_deg,
- * max_deg, backlash_deg, settle_s, tolerance_deg, move_timeout_s, poll_s. */
+ * max_deg, backlash_deg, settle_s, tolerance_deg, move_timeout_s,
+ * start_timeout_s, poll_s. -1 with a message naming the key. */
 int drv_stage_params_from(const drv_kv *kv, drv_stage_params *p, char *err, size_t errlen);
 
-/* Open a stage on a backend already opened (takes ownership of hw). */
-void drv_stage_init(drv_stage *st, const drv_stage_hw *ops, void *hw, const drv_stage_params *p);
+/* Open a stage on a backend already opened (takes ownership of hw); name
+ * (the config section) prefixes its messages. */
+void drv_stage_init(drv_stage *st, const char *name, const drv_stage_hw *ops, void *hw, const drv_stage_params *p);
 
-/* Home and wait for it; the position is then 0 deg. */
+/* Every call below returns 0, or -1 with a message that starts with the
+ * stage's name ("[stage.detector] ..."): the backend's own error (link,
+ * exception), an alarm (its code in hex, as controller manuals print
+ * them), or a timeout. */
+
+/* Home and wait for it; the position is then 0 deg. Fails when the start
+ * shows no motion within start_timeout_s and the stage is not at 0, when
+ * homing outlasts move_timeout_s (the stage is stopped), on an alarm, or
+ * when the readback afterwards is not 0 within tolerance_deg. */
 int drv_stage_home(drv_stage *st, char *err, size_t errlen);
 
 /* Move to deg (within the soft limits), approaching from below by the
- * backlash, wait, settle, and check the readback. */
+ * backlash, wait, settle, and check the readback. A target the stage is
+ * already at (to the step) starts nothing. After a start the controller
+ * must show it (busy or moving, or the feedback leaving its place) within
+ * start_timeout_s: a status read earlier may still be the one from before
+ * the start. Fails outside the soft limits, before homing, on a start
+ * that never shows, a move outlasting move_timeout_s (stopped), an alarm,
+ * or a readback off the target by more than tolerance_deg. */
 int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen);
 
+/* The feedback position in degrees (and kept in st->last_deg). */
 int drv_stage_position(drv_stage *st, double *deg, char *err, size_t errlen);
 int drv_stage_busy(drv_stage *st, int *busy, char *err, size_t errlen);
 int drv_stage_stop(drv_stage *st, char *err, size_t errlen);
 void drv_stage_close(drv_stage *st);
 
 /* Open the Modbus stage described by kv (see README: transport, register
- * map, motion); fills st. 0 or -1 with a message. */
+ * map, motion, rs485 = auto|on|off); fills st. -1 with a message on a bad
+ * setting, a connection that cannot be made, or RS485 mode asked for
+ * ("on") and refused by the adapter. Retries and an RS485 mode the
+ * adapter cannot take ("auto") are reported through kv's note. */
 int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen);
 
 #endif

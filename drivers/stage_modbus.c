@@ -9,7 +9,9 @@
  * home, stop and reset alarms (pulsed: set, then cleared); a status
  * register (ready, alarm, busy, moving, in-position); the alarm code and the
  * feedback position. Timeouts, CRC errors and a dropped connection are
- * retried (reconnecting); an exception response is an error at once. */
+ * retried (reconnecting), each retry reported (a recovered fault leaves no
+ * error, so it would otherwise be silent); an exception response is an
+ * error at once. */
 #include <errno.h>
 #include <modbus.h>
 #include <stdint.h>
@@ -31,6 +33,8 @@ typedef struct {
     int tcp;
     long retries;
     reg_map r;
+    drv_reporter rep;
+    char rs485[8], device[128]; /* RTU: the mode asked for, re-applied on every reconnect */
 } mb_stage;
 
 /* Default map (README "Modbus stage register map"). */
@@ -55,6 +59,19 @@ static int transient(int e)
 
 typedef int (*mb_op)(mb_stage *m, void *arg);
 
+static int set_rs485(mb_stage *m, char *err, size_t errlen);
+
+/* Close and open the link again (RS485 mode goes with the descriptor). 0,
+ * or the errno of the failure. */
+static int reconnect(mb_stage *m)
+{
+    char e2[DRV_ERRLEN];
+    modbus_close(m->ctx);
+    if (modbus_connect(m->ctx) == -1)
+        return errno ? errno : EIO;
+    return set_rs485(m, e2, sizeof e2) ? EIO : 0;
+}
+
 static int with_retries(mb_stage *m, mb_op op, void *arg, const char *what, char *err, size_t errlen)
 {
     int e = 0, lost = 0;
@@ -64,10 +81,13 @@ static int with_retries(mb_stage *m, mb_op op, void *arg, const char *what, char
         e = errno;
         if (!transient(e))
             break;
-        if (e != ETIMEDOUT && e != EMBBADCRC && e != EMBBADDATA) { /* the link broke: reconnect */
-            modbus_close(m->ctx);
-            lost = modbus_connect(m->ctx) == -1 ? errno : 0;
-        } else
+        int link = e != ETIMEDOUT && e != EMBBADCRC && e != EMBBADDATA;
+        if (a < m->retries)
+            drv_report(&m->rep, DRV_NOTE_RETRY, "modbus %s: %s; retry %ld of %ld%s", what, modbus_strerror(e), a + 1,
+                       m->retries, link ? " (reconnecting)" : "");
+        if (link) /* the link broke: reconnect */
+            lost = reconnect(m);
+        else
             modbus_flush(m->ctx);
     }
     if (lost)
@@ -183,6 +203,25 @@ static void mb_close(void *hw)
 static const drv_stage_hw mb_ops = {mb_start_move, mb_start_home, mb_status, mb_read_steps,
                                     mb_stop,       mb_reset_alarm, mb_close};
 
+/* RS485 mode on the open line (it acts on the file descriptor, so only
+ * after connect). auto: an adapter without the ioctl (ENOTTY: a plain
+ * RS232 adapter, a pty) is a notice, not an error. */
+static int set_rs485(mb_stage *m, char *err, size_t errlen)
+{
+    if (m->tcp || !strcmp(m->rs485, "off"))
+        return 0;
+    if (modbus_rtu_set_serial_mode(m->ctx, MODBUS_RTU_RS485) == 0)
+        return 0;
+    int e = errno;
+    if (!strcmp(m->rs485, "auto") && e == ENOTTY) {
+        drv_report(&m->rep, DRV_NOTE_NOTICE, "%s cannot be put in RS485 mode (%s): used as it is", m->device,
+                   strerror(e));
+        return 0;
+    }
+    snprintf(err, errlen, "modbus rtu: RS485 mode on %s: %s", m->device, strerror(e));
+    return -1;
+}
+
 static modbus_t *new_context(const drv_kv *kv, int *tcp, char *err, size_t errlen)
 {
     const char *transport = drv_kv_str(kv, "transport", "tcp");
@@ -228,12 +267,20 @@ int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t err
         drv_kv_int(kv, "retries", 3, 0, 20, &m->retries, err, errlen) ||
         drv_kv_double(kv, "timeout_s", 0.5, 0.001, 60, &timeout, err, errlen))
         goto fail;
+    m->rep = drv_kv_reporter(kv);
     m->ctx = new_context(kv, &m->tcp, err, errlen);
     if (!m->ctx) {
         if (!err[0])
             snprintf(err, errlen, "modbus: %s", modbus_strerror(errno));
         goto fail;
     }
+    const char *rs485 = m->tcp ? "off" : drv_kv_str(kv, "rs485", "auto"); /* read for RTU only: unknown for TCP */
+    if (strcmp(rs485, "auto") && strcmp(rs485, "on") && strcmp(rs485, "off")) {
+        drv_kv_error(kv, "rs485", err, errlen, "(auto, on or off)");
+        goto fail;
+    }
+    snprintf(m->rs485, sizeof m->rs485, "%s", rs485);
+    snprintf(m->device, sizeof m->device, "%s", drv_kv_str(kv, "device", "/dev/gonio-stage"));
     if (kv->check_only) { /* settings checked; no connection */
         modbus_free(m->ctx);
         free(m);
@@ -241,13 +288,15 @@ int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t err
     }
     modbus_set_slave(m->ctx, (int)unit);
     modbus_set_response_timeout(m->ctx, (uint32_t)timeout, (uint32_t)((timeout - (uint32_t)timeout) * 1e6));
-    if (!m->tcp && modbus_rtu_set_serial_mode(m->ctx, MODBUS_RTU_RS485) == -1 && errno != ENOTTY)
-        errno = 0; /* an adapter without RS485 ioctls works as RS232: not fatal */
     if (modbus_connect(m->ctx) == -1) {
         snprintf(err, errlen, "modbus connect (%s): %s", m->tcp ? "tcp" : "rtu", modbus_strerror(errno));
         goto fail;
     }
-    drv_stage_init(st, &mb_ops, m, &p);
+    if (set_rs485(m, err, errlen)) {
+        modbus_close(m->ctx);
+        goto fail;
+    }
+    drv_stage_init(st, kv->section, &mb_ops, m, &p);
     return 0;
 fail:
     if (m->ctx)

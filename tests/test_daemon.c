@@ -19,125 +19,11 @@
 
 #include <cmocka.h>
 
-#include "daemon_int.h"
+#include "daemonutil.h"
 #include "mock/mock_io.h"
 #include "sim.h"
 
 #define DEG (M_PI / 180.0)
-
-static char dir[64];
-
-/* A mock-lab config: fast stages, the standard virtual sample. */
-static void config_text(char *out, size_t cap, const char *db, const char *fit_model, const char *detector_extra)
-{
-    snprintf(out, cap,
-             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\n"
-             "[http]\nport = 0\ntoken_file = %s/token\n"
-             "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
-             "blind_zone_deg = 8\nreference_sample_deg = 90\n"
-             "[scan]\nreference_averaging = 1000\n"
-             "[stage.sample]\ndriver = mock\nspeed = 5000\naccel = 50000\ntime_scale = 100\nsettle_s = 0\n"
-             "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
-             "time_scale = 100\nsettle_s = 0\n"
-             "[detector]\ndriver = mock\nndf = gauss:sigma=10\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
-             "divergence_deg = 0.1\nseed = 3\n%s\n"
-             "[io]\ndriver = mock\n",
-             db, fit_model, dir, detector_extra);
-}
-
-static const char request[] =
-    "{\"sample\": {\"name\": \"test plate\", \"n\": 1.5, \"thickness_mm\": 2},"
-    " \"incidences\": [0, 45], \"averaging\": 4,"
-    " \"grid\": {\"from_deg\": -60, \"to_deg\": 60, \"near_step_deg\": 2, \"far_step_deg\": 10, \"near_width_deg\": 6},"
-    " \"operator\": \"cmocka\", \"notes\": \"test\"}";
-
-typedef struct {
-    gd_config cfg;
-    gd_daemon *d;
-    char db[128];
-} lab_fixture;
-
-static int open_lab(void **state, const char *fit_model, const char *detector_extra)
-{
-    static int k;
-    lab_fixture *f = calloc(1, sizeof *f);
-    char text[4096], err[GD_ERRLEN];
-    snprintf(f->db, sizeof f->db, "%s/t%d.db", dir, k++);
-    config_text(text, sizeof text, f->db, fit_model, detector_extra);
-    if (gd_config_load(&f->cfg, "test.ini", text, err, sizeof err) || gd_daemon_open(&f->d, &f->cfg, err, sizeof err)) {
-        print_error("%s\n", err);
-        free(f);
-        return -1;
-    }
-    *state = f;
-    return 0;
-}
-
-static int setup_nofit(void **state) { return open_lab(state, "off", ""); }
-static int setup_fit(void **state) { return open_lab(state, "gauss", ""); }
-static int setup_unplug(void **state) { return open_lab(state, "off", "fault = unplug\nunplug_after = 20"); }
-
-static int teardown(void **state)
-{
-    lab_fixture *f = *state;
-    gd_daemon_wait_idle(f->d, 600);
-    assert_int_equal(gd_daemon_close(f->d, 60), 0);
-    gd_config_free(&f->cfg);
-    free(f);
-    return 0;
-}
-
-/* ---- small helpers on the store ---- */
-
-static void first_long(void *ctx, int ncol, char **v)
-{
-    *(long *)ctx = ncol > 0 && v[0] ? atol(v[0]) : -1;
-}
-
-static long q_long(const char *db, const char *fmt, ...)
-{
-    char sql[512], err[GD_ERRLEN];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(sql, sizeof sql, fmt, ap);
-    va_end(ap);
-    gd_store *s;
-    long v = -1;
-    if (gd_store_open(&s, db, err, sizeof err) || gd_store_query(s, sql, first_long, &v, err, sizeof err))
-        fail_msg("%s: %s", sql, err);
-    gd_store_close(s);
-    return v;
-}
-
-static void first_text(void *ctx, int ncol, char **v)
-{
-    snprintf(ctx, 512, "%s", ncol > 0 && v[0] ? v[0] : "");
-}
-
-static void q_text(const char *db, char *out, const char *sql)
-{
-    char err[GD_ERRLEN];
-    gd_store *s;
-    out[0] = '\0';
-    if (gd_store_open(&s, db, err, sizeof err) || gd_store_query(s, sql, first_text, out, err, sizeof err))
-        fail_msg("%s: %s", sql, err);
-    gd_store_close(s);
-}
-
-static void wait_for(gd_daemon *d, const char *state, long min_done, double timeout)
-{
-    double end = drv_now() + timeout;
-    gd_status st;
-    for (;;) {
-        gd_status_get(d, &st);
-        if ((!state || !strcmp(st.scan_state, state)) && st.done >= min_done)
-            return;
-        if (drv_now() > end)
-            fail_msg("waited %g s for %s with %ld points: state %s, %ld done", timeout, state ? state : "any",
-                     min_done, st.scan_state, st.done);
-        drv_sleep(0.01);
-    }
-}
 
 /* ---- plans ---- */
 
@@ -418,23 +304,6 @@ static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
     assert_false(mock_io_shutter(&f->d->lab.io));
 }
 
-/* A new scan of the test request in a fresh store at db, made through the
- * store alone (no daemon): its config, open store and plan are the
- * caller's to free. Returns the scan's id. */
-static long new_scan_in(const char *db, gd_config *c, gd_store **s, gd_plan *p)
-{
-    char text[4096], err[GD_ERRLEN];
-    config_text(text, sizeof text, db, "gauss", "");
-    assert_int_equal(gd_config_load(c, "test.ini", text, err, sizeof err), 0);
-    gd_request r;
-    assert_int_equal(gd_request_parse(request, c, &r, err, sizeof err), 0);
-    assert_int_equal(gd_plan_build(&r, -175, 175, 8, p, err, sizeof err), 0);
-    long id;
-    assert_int_equal(gd_store_open(s, db, err, sizeof err), 0);
-    assert_int_equal(gd_store_new_scan(*s, &r, request, p, &id, err, sizeof err), 0);
-    return id;
-}
-
 /* A scan left "fitting" (goniod stopped during its fit) is fitted again at
  * the next start; a fit that cannot work (here: two flat points) is
  * stored as failed with its reason and the scan is done all the same. */
@@ -526,75 +395,6 @@ static void a_stored_fit_and_done_are_one_step(void **state)
 }
 
 /* ---- goniod as a program: SIGKILL mid-scan, restart, resume ---- */
-
-static pid_t spawn(const char *const *argv)
-{
-    pid_t pid = fork();
-    if (pid == 0) {
-        execv(argv[0], (char *const *)argv);
-        _exit(127);
-    }
-    return pid;
-}
-
-static int finish(pid_t pid, double timeout)
-{
-    double end = drv_now() + timeout;
-    int status;
-    while (waitpid(pid, &status, WNOHANG) == 0) {
-        if (drv_now() > end) {
-            kill(pid, SIGKILL);
-            waitpid(pid, &status, 0);
-            return -1;
-        }
-        drv_sleep(0.02);
-    }
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
-
-static long points_when(const char *db, long n, double timeout)
-{
-    double end = drv_now() + timeout;
-    long have = 0;
-    while (drv_now() < end) {
-        if (access(db, F_OK) == 0)
-            have = q_long(db, "SELECT count(*) FROM sqlite_master WHERE name = 'points'") == 1
-                       ? q_long(db, "SELECT count(*) FROM points")
-                       : 0;
-        if (have >= n)
-            return have;
-        drv_sleep(0.02);
-    }
-    return have;
-}
-
-/* The goniod under test (tests/run.sh names the build's). */
-static const char *goniod_bin(void)
-{
-    const char *g = getenv("GONIOD");
-    if (!g)
-        fail_msg("GONIOD (the goniod binary to test) is not set; tests/run.sh sets it");
-    return g;
-}
-
-static void write_text(const char *path, const char *text)
-{
-    FILE *f = fopen(path, "w");
-    assert_non_null(f);
-    fputs(text, f);
-    assert_int_equal(fclose(f), 0);
-}
-
-/* dir/NAME.ini: the test lab with its database at dir/NAME.db. */
-static void lab_files(const char *name, char *cfg, char *db)
-{
-    char text[4096];
-    snprintf(cfg, 128, "%s/%s.ini", dir, name);
-    snprintf(db, 128, "%s/%s.db", dir, name);
-    config_text(text, sizeof text, db, "off", "");
-    write_text(cfg, text);
-}
-
 static void goniod_killed_mid_scan_resumes_without_loss(void **s)
 {
     (void)s;

@@ -226,7 +226,9 @@ static void bad_requests_get_4xx_with_json(void **st)
     json_t *o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status");
     assert_string_equal(json_string_value(json_object_get(o, "state")), "idle");
     assert_true(json_is_null(json_object_get(o, "scan")));
-    assert_true(json_is_true(json_object_get(json_object_get(o, "lab"), "mock")));
+    json_t *mock = json_object_get(json_object_get(o, "lab"), "mock");
+    for (int i = 0; i < GD_PARTS; i++) /* the test lab is all mock */
+        assert_true(json_is_true(json_object_get(mock, gd_lab_part_names[i])));
     json_decref(o);
     expect_error(http(&s, "GET", "/api/v1/nothing", NULL, NULL, 0), 404, "unknown route");
     expect_error(http(&s, "GET", "/etc/passwd", NULL, NULL, 0), 404, "a file path");

@@ -57,7 +57,7 @@ static void faults_are_errors(void **s)
 {
     (void)s;
     struct { const char *fault, *msg; } c[] = {
-        {"stuck", "did not finish"}, {"drift", "after homing"}, {"alarm", "alarm 48"}, {"timeout", "no answer"}};
+        {"stuck", "did not finish"}, {"drift", "after homing"}, {"alarm", "[stage.mock] stage alarm 0x30 during"}, {"timeout", "no answer"}};
     for (size_t k = 0; k < sizeof c / sizeof c[0]; k++) {
         drv_stage st = open_mock(c[k].fault);
         char err[DRV_ERRLEN] = "";

@@ -17,6 +17,25 @@
 
 static char portbuf[16];
 
+/* The driver's notes, as goniod would log and count them. */
+typedef struct {
+    int retries, notices;
+    char first[DRV_ERRLEN + 64], last[DRV_ERRLEN + 64];
+} notes;
+
+static void on_note(void *ctx, drv_note_kind kind, const char *msg)
+{
+    notes *n = ctx;
+    if (kind == DRV_NOTE_RETRY)
+        n->retries++;
+    else
+        n->notices++;
+    if (n->retries + n->notices == 1)
+        snprintf(n->first, sizeof n->first, "%s", msg);
+    snprintf(n->last, sizeof n->last, "%s", msg);
+    print_message("note: %s\n", msg);
+}
+
 /* Driver settings for the peer: fast timing, short timeouts. */
 static drv_kv settings(const mock_stage_peer *p)
 {
@@ -99,7 +118,7 @@ static void readback_mismatch_and_alarm(void **s)
     open_homed(&p, &f, &st, &kv);
     assert_int_equal(drv_stage_home(&st, err, sizeof err), 0);
     assert_int_equal(drv_stage_move(&st, 20, err, sizeof err), -1);
-    assert_non_null(strstr(err, "alarm 48"));
+    assert_non_null(strstr(err, "[stage.test] stage alarm 0x30 during move")); /* named, in hex as manuals print it */
     close_both(&p, &st);
 }
 
@@ -131,10 +150,21 @@ static void retries_timeouts_then_gives_up(void **s)
     mock_stage_faults f = FAST;
     f.delay_ms = 300; /* above the 0.2 s timeout */
     f.delay_count = 1;
-    open_homed(&p, &f, &st, &kv);
+    assert_int_equal(mock_stage_peer_start(&p, &f), 0);
+    kv = settings(&p);
+    notes n = {0};
+    kv.note = on_note;
+    kv.note_ctx = &n;
+    if (drv_stage_modbus_open(&kv, &st, err, sizeof err))
+        fail_msg("open: %s", err);
     double at;
     if (drv_stage_position(&st, &at, err, sizeof err)) /* first answer late: retried */
         fail_msg("one late reply should be retried: %s", err);
+    /* recovered, so no error: the retries are the only trace, and they
+     * say where (the late reply itself may cost a second one: it arrives
+     * after the timeout and answers the next request) */
+    assert_true(n.retries >= 1);
+    assert_non_null(strstr(n.first, "[stage.test] modbus feedback position: Connection timed out; retry 1 of 2"));
     close_both(&p, &st);
     f.delay_count = 1000;
     open_homed(&p, &f, &st, &kv);
@@ -202,14 +232,36 @@ static void rtu_over_a_pty(void **s)
     drv_kv_add(&kv, "timeout_s", "0.3");
     drv_kv_add(&kv, "settle_s", "0.001");
     drv_kv_add(&kv, "poll_s", "0.002");
+    notes n = {0};
+    kv.note = on_note;
+    kv.note_ctx = &n;
     if (drv_stage_modbus_open(&kv, &st, err, sizeof err))
         fail_msg("open rtu: %s", err);
+    /* RS485 mode is asked for on the open line (rs485 = auto): a pty has
+     * no such ioctl (ENOTTY), which is a notice, not an error */
+    assert_int_equal(n.notices, 1);
+    assert_non_null(strstr(n.last, "cannot be put in RS485 mode"));
+    assert_non_null(strstr(n.last, "ioctl"));
     double at;
     if (drv_stage_home(&st, err, sizeof err) || drv_stage_move(&st, -12.5, err, sizeof err) ||
         drv_stage_position(&st, &at, err, sizeof err))
         fail_msg("rtu: %s", err);
     assert_true(fabs(at + 12.5) <= 0.01);
-    close_both(&p, &st);
+    drv_stage_close(&st);
+    /* rs485 = on: an adapter that cannot is an error; off: not asked */
+    drv_kv on = kv;
+    drv_kv_add(&on, "rs485", "on");
+    assert_int_equal(drv_stage_modbus_open(&on, &st, err, sizeof err), -1);
+    print_message("rs485 = on: %s\n", err);
+    assert_non_null(strstr(err, "RS485 mode on"));
+    drv_kv off = kv;
+    drv_kv_add(&off, "rs485", "off");
+    n.notices = 0;
+    if (drv_stage_modbus_open(&off, &st, err, sizeof err))
+        fail_msg("open rtu, rs485 off: %s", err);
+    assert_int_equal(n.notices, 0);
+    drv_stage_close(&st);
+    mock_stage_peer_stop(&p);
 }
 
 static void bad_settings_named(void **s)
@@ -218,10 +270,11 @@ static void bad_settings_named(void **s)
     drv_stage st;
     char err[DRV_ERRLEN];
     const char *bad[][2] = {{"transport", "serial"}, {"port", "70000"}, {"parity", "X"}, {"steps_per_deg", "-1"},
-                            {"reg_status", "banana"}, {"retries", "99"}};
+                            {"reg_status", "banana"}, {"retries", "99"}, {"rs485", "maybe"},
+                            {"start_timeout_s", "0"}};
     for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
         drv_kv kv = {.section = "stage.bad"};
-        if (!strcmp(bad[k][0], "parity"))
+        if (!strcmp(bad[k][0], "parity") || !strcmp(bad[k][0], "rs485"))
             drv_kv_add(&kv, "transport", "rtu");
         drv_kv_add(&kv, bad[k][0], bad[k][1]);
         assert_int_equal(drv_stage_modbus_open(&kv, &st, err, sizeof err), -1);

@@ -66,15 +66,26 @@ static int int_arg(const gd_req *q, const char *key, long def, long max, long *o
     return 0;
 }
 
+/* lab: which parts run on the built-in mock drivers, and the virtual
+ * sample the mock detector measures (when it is a mock). */
+static json_t *lab_json(gd_http *h, const gd_status *s)
+{
+    json_t *mock = json_object();
+    for (int i = 0; i < GD_PARTS; i++)
+        json_object_set_new(mock, gd_lab_part_names[i], json_boolean(s->part_mock[i]));
+    const gd_part *det = &h->cfg->detector;
+    return json_pack("{s:o, s:o}", "mock", mock, "virtual_sample",
+                     s->part_mock[GD_PART_DETECTOR] ? json_string(drv_kv_str(&det->kv, "ndf", "gauss:sigma=10"))
+                                                    : json_null());
+}
+
 static void status(gd_http *h, gd_reply *r)
 {
     gd_status s;
     gd_status_get(h->d, &s);
     double pct = s.total > 0 ? 100.0 * (double)s.done / (double)s.total : 0;
-    const gd_part *det = &h->cfg->detector;
-    int mock = !strcmp(det->driver, "mock");
     json_t *o = json_pack(
-        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:f, s:f}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:s, s:f, s:{s:b, s:o}}",
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:s, s:f, s:o}",
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
@@ -82,12 +93,12 @@ static void status(gd_http *h, gd_reply *r)
                               s.reason)
                   : json_null(),
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
-        s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg", s.incidence_deg,
-        "detector_deg", s.arm_deg, "interlock_closed", s.interlock_closed, "fit", "scan",
+        s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg",
+        s.angles_known ? json_real(s.incidence_deg) : json_null(), "detector_deg",
+        s.angles_known ? json_real(s.arm_deg) : json_null(), "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "iteration",
-        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error", s.last_error, "uptime_s",
-        drv_now() - s.started_at, "lab", "mock", mock, "virtual_sample",
-        mock ? json_string(drv_kv_str(&det->kv, "ndf", "gauss:sigma=10")) : json_null());
+        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error",
+        s.last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
     gd_reply_json(r, 200, o);
 }
 
@@ -225,11 +236,45 @@ static int code_of(int rc)
     return rc >= 0 && rc <= GD_EIO ? http[rc] : 500;
 }
 
+/* POST /scans/{id}/fit: an empty body, or {"model": M, "hybrid": H}
+ * (either may be left out: the config's). */
+static int refit(gd_http *h, const gd_req *q, long id, char *err, size_t errlen)
+{
+    const char *model = NULL, *hybrid = NULL;
+    json_t *o = NULL;
+    if (q->body_len) {
+        json_error_t je;
+        o = json_loadb(q->body, q->body_len, JSON_REJECT_DUPLICATES, &je);
+        if (!json_is_object(o)) {
+            json_decref(o);
+            snprintf(err, errlen, "the body must be a JSON object {\"model\": ..., \"hybrid\": ...}");
+            return GD_EINVAL;
+        }
+        const char *key;
+        json_t *v;
+        json_object_foreach(o, key, v)
+        {
+            if ((strcmp(key, "model") && strcmp(key, "hybrid")) || !json_is_string(v)) {
+                json_decref(o);
+                snprintf(err, errlen, "the body takes \"model\" and \"hybrid\" as strings only");
+                return GD_EINVAL;
+            }
+        }
+        model = json_string_value(json_object_get(o, "model"));
+        hybrid = json_string_value(json_object_get(o, "hybrid"));
+    }
+    int rc = gd_scan_fit(h->d, id, model, hybrid, err, errlen);
+    json_decref(o);
+    return rc;
+}
+
 static void control(gd_http *h, const gd_req *q, long id, const char *what, gd_reply *r)
 {
     char err[GD_ERRLEN];
     int rc;
-    if (!id) {
+    if (id && !strcmp(what, "fit"))
+        rc = refit(h, q, id, err, sizeof err);
+    else if (!id) {
         rc = gd_scan_start(h->d, q->body, &id, err, sizeof err);
         what = "start";
     } else
@@ -266,6 +311,8 @@ static const char *methods(int n, char seg[MAX_SEG][64], long *id, const char **
     if (n != 5)
         return "";
     *what = seg[4];
+    if (!strcmp(seg[4], "fit"))
+        return "GET, POST";
     static const char *const reads[] = {"points", "curves", "fit", "bsdf", NULL},
                              *controls[] = {"pause", "resume", "abort", NULL};
     return one_of(seg[4], reads) ? "GET" : one_of(seg[4], controls) ? "POST" : "";

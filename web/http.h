@@ -30,6 +30,11 @@ void gd_http_stop(gd_http *h);
  * the file does not exist. 0 or -1. */
 int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen);
 
+/* What gd_token_load would refuse, without creating anything: 0 when the
+ * file is absent (it would be created) or holds a usable private token;
+ * -1 with the reason (a directory, readable by others, no token). */
+int gd_token_check(const char *path, char *err, size_t errlen);
+
 /* The token in an existing file (for clients); *shared is set when others
  * than the owner may read the file. 0 or -1. */
 int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *err, size_t errlen);

@@ -54,6 +54,10 @@ void gd_metrics(gd_http *h, gd_reply *r)
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
         fprintf(f, "goniolab_driver_errors_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_errors[k]);
+    family(f, "goniolab_driver_retries_total", "counter",
+           "Link faults (timeout, CRC error, dropped connection, unplug) a driver retried, by part");
+    for (int k = 0; k < GD_ERR_STORE; k++)
+        fprintf(f, "goniolab_driver_retries_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_retries[k]);
     family(f, "goniolab_http_requests_total", "counter", "HTTP responses sent, by status code");
     for (int code = 100; code < 600; code++) {
         long n = atomic_load(&h->by_code[code]);

@@ -44,6 +44,11 @@ int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *
             fclose(f);
         return -1;
     }
+    if (S_ISDIR(st.st_mode)) {
+        snprintf(err, errlen, "token file %s is a directory", path);
+        fclose(f);
+        return -1;
+    }
     *shared = (st.st_mode & 077) != 0;
     char line[256] = "";
     int ok = fgets(line, sizeof line, f) != NULL;
@@ -57,14 +62,28 @@ int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *
     return 0;
 }
 
-int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen)
+/* An existing token file as the start takes it: one token, private. */
+static int usable(const char *path, char *token, size_t cap, char *err, size_t errlen)
 {
     int shared;
-    if (create(path, err, errlen) || gd_token_read(path, token, cap, &shared, err, errlen))
+    if (gd_token_read(path, token, cap, &shared, err, errlen))
         return -1;
     if (shared) {
         snprintf(err, errlen, "token file %s is readable by others: chmod 600 it", path);
         return -1;
     }
     return 0;
+}
+
+int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen)
+{
+    return create(path, err, errlen) || usable(path, token, cap, err, errlen) ? -1 : 0;
+}
+
+int gd_token_check(const char *path, char *err, size_t errlen)
+{
+    char token[256];
+    if (access(path, F_OK) && errno == ENOENT)
+        return 0; /* the start creates it */
+    return usable(path, token, sizeof token, err, errlen);
 }

@@ -188,7 +188,8 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
         free(m);
         return 0;
     }
-    m->rng = (unsigned long long)seed * 0x9E3779B97F4A7C15ull | 1;
+    m->seed = (unsigned long long)seed;
+    m->rng = m->seed * 0x9E3779B97F4A7C15ull | 1;
     m->averaging = 1;
     m->aim = (sim_point){SIM_SIDE_T, 0, 0, 0};
     d->ops = &mock_det_ops;
@@ -207,6 +208,16 @@ void mock_detector_follow(drv_detector *d,
     m->geometry = fn;
     m->geometry_ctx = ctx;
     m->clear_deg = clear_deg;
+}
+
+void mock_detector_reseed(drv_detector *d, unsigned long long scan, unsigned long long segment)
+{
+    mock_detector *m = d->hw;
+    /* splitmix64 of the three: nearby scans and segments get unrelated streams */
+    unsigned long long z = m->seed * 0x9E3779B97F4A7C15ull + scan * 0xBF58476D1CE4E5B9ull + segment * 0x94D049BB133111EBull;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    m->rng = (z ^ (z >> 31)) | 1;
 }
 
 void mock_detector_aim(drv_detector *d, sim_point p)

@@ -19,7 +19,7 @@ typedef struct {
     double range_w; /* 0: auto */
     int averaging;
     double zero_w, wavelength;
-    unsigned long long rng;
+    unsigned long long rng, seed;
     int unplug_after, reads; /* fault: fails from then on (0: never) */
     int timeout;             /* fault: every reading times out */
     /* where the light goes, when a mock lab couples us to its stages */
@@ -46,6 +46,12 @@ void mock_detector_aim(drv_detector *d, sim_point p);
 void mock_detector_follow(drv_detector *d,
                           int (*fn)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen),
                           void *ctx, double clear_deg);
+
+/* Start the noise of a new measurement segment (a scan's start or a
+ * resume): its stream depends on the seed, the scan and the segment, so a
+ * resumed segment reads new noise, not a replay of the first segment's,
+ * and the same scan and segment read the same noise in any process. */
+void mock_detector_reseed(drv_detector *d, unsigned long long scan, unsigned long long segment);
 
 /* The noiseless power it should read at p (W, dark removed). */
 int mock_detector_expected(drv_detector *d, sim_point p, double *watts, char *err, size_t errlen);

@@ -157,6 +157,6 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         free(m);
         return 0;
     }
-    drv_stage_init(st, &mock_ops, m, &p);
+    drv_stage_init(st, kv->section, &mock_ops, m, &p);
     return 0;
 }
