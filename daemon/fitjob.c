@@ -141,6 +141,18 @@ static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_r
     pthread_mutex_unlock(&d->mu);
 }
 
+/* msg + "; " + note in msg (cap bytes), the note kept whole: a long
+ * message is cut to make room. Nothing when note is empty. */
+static void with_note(char *msg, size_t cap, const char *note)
+{
+    size_t nl = strlen(note), ml = strlen(msg);
+    if (!nl || nl + 3 >= cap)
+        return;
+    if (ml + nl + 3 > cap)
+        ml = cap - nl - 3;
+    snprintf(msg + ml, cap - ml, "%s%s", ml ? "; " : "", note);
+}
+
 /* Fit scan id; returns 0 when a result (of any status) was stored, and
  * with it the scan's "done"; 1 when goniod's stop cancelled it (nothing
  * stored: the scan stays "fitting" and is fitted again at the next start);
@@ -161,8 +173,17 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     gd_scan_row_free(&row);
     if (rc || gd_store_observations(s, id, &obs, &n, err, errlen))
         return -1;
-    for (size_t i = 0; i < n; i++) /* dark noise makes some near-zero readings negative: they are 0 within std */
-        obs[i].value = fmax(obs[i].value, 0.0);
+    /* a stored scan cannot be refused: readings fit_reading calls errors
+     * are left out, and the fit's message, the log and the scan's events
+     * say how many */
+    char dropped[160] = "";
+    size_t n_bad = fit_obs_apply_reading_rule(obs, &n);
+    if (n_bad) {
+        snprintf(dropped, sizeof dropped, "%zu point%s left out: below zero by more than %g std of the noise", n_bad,
+                 n_bad == 1 ? "" : "s", FIT_NOISE_STD);
+        gd_log(GD_LOG_WARNING, "scan %ld: %s", id, dropped);
+        gd_store_event(s, id, "warning", dropped);
+    }
     set_fit_status(d, id, "running", NULL, 0);
     double t0 = drv_now();
     sim_scene scene;
@@ -187,12 +208,14 @@ static int fit_one(gd_daemon *d, gd_store *s, long id, char *err, size_t errlen)
     }
     if (ran) { /* unusable input: a failed fit */
         double secs = drv_now() - t0;
+        with_note(why, sizeof why, dropped);
         rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", why, secs, &fit_id, err, errlen);
         set_fit_status(d, id, "failed", NULL, secs);
         gd_log(GD_LOG_WARNING, "scan %ld: fit failed: %s", id, why);
         free(obs);
         return rc;
     }
+    with_note(res.message, sizeof res.message, dropped);
     if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
         n_x = 6;
     double secs = drv_now() - t0;

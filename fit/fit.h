@@ -26,6 +26,28 @@ typedef struct {
     double std;
 } fit_obs;
 
+/* The one rule for readings below zero, used by every caller of fit_run
+ * (gonio fit's CSV reader, goniod's fit job). A reading is the signal
+ * minus the dark, so near zero noise makes some negative: one below zero
+ * by at most FIT_NOISE_STD times its std is 0 within its error and is
+ * fitted as 0; one further below, below zero with no std (std <= 0), or
+ * not finite (value or std) is an error in the data. */
+#define FIT_NOISE_STD 5.0
+typedef enum {
+    FIT_READING_OK,    /* >= 0: fitted as it is */
+    FIT_READING_NOISE, /* below zero within FIT_NOISE_STD std: fitted as 0 */
+    FIT_READING_BAD,   /* an error in the data: not to be fitted */
+} fit_reading_kind;
+
+/* Classify one reading; for OK and NOISE *used (may be NULL) is the value
+ * the fit takes, for BAD it is left alone. Never fails. */
+fit_reading_kind fit_reading(double value, double std, double *used);
+
+/* The rule over a set of observations that cannot be refused (a stored
+ * scan): NOISE readings become 0, BAD ones are removed (the others keep
+ * their order) and *n shrinks. Returns how many were removed. */
+size_t fit_obs_apply_reading_rule(fit_obs *obs, size_t *n);
+
 typedef enum { FIT_MODEL_AUTO = -1 } fit_model_auto; /* else a sim_ndf_family */
 typedef enum { FIT_RESID_LINEAR, FIT_RESID_LOG } fit_residual;
 typedef enum { FIT_SCALE_NONE, FIT_SCALE_GLOBAL, FIT_SCALE_PER_INCIDENCE } fit_scale;
@@ -96,7 +118,8 @@ typedef struct {
 
 /* Fit the scene's rough face to the observations. scene supplies the sample,
  * the instrument and shadowing; its ndf is ignored. Points of any order are
- * accepted. Returns 0 with res filled (check res->status: a failed fit is a
+ * accepted; every value must be >= 0 (pass readings through fit_reading
+ * first). Returns 0 with res filled (check res->status: a failed fit is a
  * result too), or -1 with a message for unusable input (no points, bad
  * values), memory or a raised o->cancel. Free res with fit_result_free.
  * Deterministic. */

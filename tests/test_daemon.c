@@ -471,6 +471,73 @@ static void a_failed_fit_leaves_the_scan_done(void **state)
     gd_config_free(&c);
 }
 
+/* The store's readings below zero go through fit_reading, as gonio fit's
+ * do: a stored scan of the virtual sample (values from the simulator, std
+ * 2 %) with one point at -4.9 std (noise: fitted as 0) and one at -5.1 std
+ * (an error: left out). The fit still converges; its message and the
+ * scan's events count the point left out, and the curves have every other
+ * point, the noise one at 0. */
+static void readings_below_zero_follow_the_one_rule(void **state)
+{
+    (void)state;
+    char db[128], err[GD_ERRLEN], row[512];
+    snprintf(db, sizeof db, "%s/negative.db", dir);
+    gd_config c;
+    gd_store *s;
+    gd_plan p;
+    long id = new_scan_in(db, &c, &s, &p);
+    sim_scene sc;
+    sim_scene_default(&sc);
+    assert_int_equal(sim_ndf_parse("gauss:sigma=10", &sc.ndf, err, sizeof err), 0);
+    sc.detector = atan(2.5 / 286.5);
+    sc.divergence = 0.1 * DEG;
+    sim_point *pts = calloc(p.n, sizeof *pts);
+    assert_non_null(pts);
+    for (size_t k = 0; k < p.n; k++)
+        pts[k] = (sim_point){p.pts[k].side, p.pts[k].ti_deg * DEG, p.pts[k].ts_deg * DEG, 0};
+    sim_opts so = {0};
+    sim_result sr;
+    assert_int_equal(sim_run(&sc, &so, pts, p.n, &sr, err, sizeof err), 0);
+    size_t noise = 0, bad = 0; /* the two dimmest points */
+    for (size_t k = 0; k < p.n; k++)
+        if (sr.bsdf[k] < sr.bsdf[noise])
+            noise = k;
+    bad = noise == 0;
+    for (size_t k = 0; k < p.n; k++)
+        if (k != noise && sr.bsdf[k] < sr.bsdf[bad])
+            bad = k;
+    for (size_t k = 0; k < p.n; k++) {
+        double sd = 0.02 * sr.bsdf[k] + 1e-6, v = k == noise ? -4.9 * sd : k == bad ? -5.1 * sd : sr.bsdf[k];
+        gd_meas m = {1e-6, 1e-9, 0, 1e-3, v, sd, 0, 0};
+        assert_int_equal(gd_store_point(s, id, (long)k, &p.pts[k], &m, err, sizeof err), 0);
+    }
+    sim_result_free(&sr);
+    free(pts);
+    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
+    gd_store_close(s);
+    gd_daemon *d;
+    assert_int_equal(gd_daemon_open(&d, &c, err, sizeof err), 0);
+    assert_int_equal(gd_daemon_wait_idle(d, 600), 0);
+    assert_int_equal(gd_daemon_close(d, 10), 0);
+    q_text(db, row, "SELECT status || ': ' || message FROM fits WHERE scan_id = 1");
+    print_message("the fit: %s\n", row);
+    assert_int_equal(strncmp(row, "converged: ", 11), 0);
+    assert_non_null(strstr(row, "; 1 point left out: below zero by more than 5 std of the noise"));
+    q_text(db, row, "SELECT message FROM events WHERE scan_id = 1 AND level = 'warning'");
+    assert_string_equal(row, "1 point left out: below zero by more than 5 std of the noise");
+    assert_int_equal(q_long(db, "SELECT count(*) FROM curves"), (long)p.n - 1);
+    const gd_point *pn = &p.pts[noise], *pb = &p.pts[bad];
+    assert_int_equal(q_long(db, "SELECT count(*) FROM curves WHERE side = '%c' AND abs(incidence - %.17g) < 1e-9"
+                                " AND abs(theta_s - %.17g) < 1e-9 AND measured = 0", pn->side == SIM_SIDE_T ? 'T' : 'R', pn->ti_deg, pn->ts_deg),
+                     1);
+    assert_int_equal(q_long(db, "SELECT count(*) FROM curves WHERE side = '%c' AND abs(incidence - %.17g) < 1e-9"
+                                " AND abs(theta_s - %.17g) < 1e-9",
+                            pb->side == SIM_SIDE_T ? 'T' : 'R', pb->ti_deg, pb->ts_deg),
+                     0);
+    gd_plan_free(&p);
+    gd_config_free(&c);
+}
+
 /* goniod stopping during a fit cancels it at once (no 30 s wait, nothing
  * of it stored) and the scan stays "fitting"; the next start fits it. */
 static void a_stop_mid_fit_cancels_it_and_the_next_start_fits(void **state)
@@ -693,6 +760,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
         cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
+        cmocka_unit_test(readings_below_zero_follow_the_one_rule),
         cmocka_unit_test(a_stored_fit_and_done_are_one_step),
         cmocka_unit_test_setup_teardown(a_stop_mid_fit_cancels_it_and_the_next_start_fits, setup_fit, teardown),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),

@@ -324,6 +324,47 @@ static void bad_input_is_refused(void **st)
     fit_result_free(&r);
 }
 
+/* The one rule for readings below zero (fit_reading), at its boundary:
+ * exactly 5 std below is still noise and fits as 0, the next double below
+ * is an error; without a std nothing below zero is noise. The set form
+ * zeroes the noise, drops the errors and keeps the order. */
+static void negative_readings_one_rule(void **st)
+{
+    (void)st;
+    const double sd = 0.01, edge = -5 * sd;
+    double used = 42;
+    assert_int_equal(fit_reading(0.3, sd, &used), FIT_READING_OK);
+    assert_true(used == 0.3);
+    assert_int_equal(fit_reading(0.0, 0, &used), FIT_READING_OK);
+    assert_int_equal(fit_reading(-4.9 * sd, sd, &used), FIT_READING_NOISE);
+    assert_true(used == 0.0);
+    used = 42;
+    assert_int_equal(fit_reading(edge, sd, &used), FIT_READING_NOISE);
+    assert_true(used == 0.0);
+    used = 42;
+    assert_int_equal(fit_reading(nextafter(edge, -INFINITY), sd, &used), FIT_READING_BAD);
+    assert_int_equal(fit_reading(-5.1 * sd, sd, &used), FIT_READING_BAD);
+    assert_true(used == 42); /* left alone */
+    assert_int_equal(fit_reading(-1e-300, 0, NULL), FIT_READING_BAD);  /* no std: no noise to be within */
+    assert_int_equal(fit_reading(-1e-300, -1, NULL), FIT_READING_BAD);
+    assert_int_equal(fit_reading(NAN, sd, NULL), FIT_READING_BAD);
+    assert_int_equal(fit_reading(0.1, INFINITY, NULL), FIT_READING_BAD);
+    assert_int_equal(fit_reading(-INFINITY, INFINITY, NULL), FIT_READING_BAD);
+
+    fit_obs o[5];
+    const double v[5] = {0.2, -4.9 * sd, -5.1 * sd, 0.1, edge};
+    for (int i = 0; i < 5; i++)
+        o[i] = (fit_obs){{SIM_SIDE_T, 0, i * DEG, 0}, v[i], sd};
+    size_t n = 5;
+    assert_int_equal(fit_obs_apply_reading_rule(o, &n), 1);
+    assert_int_equal(n, 4);
+    const double want[4] = {0.2, 0.0, 0.1, 0.0}, ts[4] = {0, 1, 3, 4};
+    for (int i = 0; i < 4; i++) {
+        assert_true(o[i].value == want[i]);
+        assert_true(o[i].p.theta_s == ts[i] * DEG);
+    }
+}
+
 /* The hooks. Cancel, raised from the progress hook at the 12th evaluation
  * (as another thread would), stops the fit: only evaluations already under
  * way finish (at most one per Jacobian thread, two here), and fit_run says
@@ -404,6 +445,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(bad_input_is_refused),
+        cmocka_unit_test(negative_readings_one_rule),
         cmocka_unit_test(recovers_known_parameters),
         cmocka_unit_test(hybrid_nodes_only_where_needed),
         cmocka_unit_test(hard_cases_end_clearly),
