@@ -1,5 +1,7 @@
 /* measure_csv.c - the measured-data reader of `gonio fit`: strict, because
- * a silently misread column would fit the wrong sample. */
+ * a silently misread column would fit the wrong sample, but a file of
+ * points is a set: instruments interleave sides and incidences, so rows
+ * come in any order and leave grouped and sorted. */
 #include "measure_csv.h"
 
 #include <errno.h>
@@ -68,8 +70,16 @@ static int parse_header(char *line, int *pos, int *nf, char *err, size_t errlen,
     return 0;
 }
 
-/* One data line into o. 0 or -1 with a message naming the line. */
-static int parse_row(char *line, const int *pos, int nf, fit_obs *o, const char *where, char *err, size_t errlen)
+/* One point of the file, with what its messages name: the angles as
+ * parsed (degrees) and its line. */
+typedef struct {
+    fit_obs o;
+    double ti, ts;
+    size_t line;
+} row;
+
+/* One data line into r. 0 or -1 with a message naming the line. */
+static int parse_row(char *line, const int *pos, int nf, row *r, const char *where, char *err, size_t errlen)
 {
     char *f[16];
     int k = split(line, f, 15);
@@ -101,65 +111,152 @@ static int parse_row(char *line, const int *pos, int nf, fit_obs *o, const char 
         snprintf(err, errlen, "%s: theta_s = %g outside (-90, 90) deg", where, v[COL_TS]);
         return -1;
     }
-    /* a measured value may fall below zero by noise (dark subtracted from a
-     * signal near zero): within 5 std it is 0 within its error and enters
-     * as 0; anything further below is an error in the data */
-    int noise = v[COL_STD] > 0 && v[COL_BSDF] >= -5 * v[COL_STD];
-    if ((v[COL_BSDF] < 0 && !noise) || v[COL_STD] < 0) {
-        snprintf(err, errlen, "%s: %s = %g is negative%s", where, v[COL_STD] < 0 ? "std" : "bsdf",
-                 v[COL_STD] < 0 ? v[COL_STD] : v[COL_BSDF], v[COL_STD] < 0 ? "" : " beyond 5 std of its noise");
+    if (v[COL_STD] < 0) {
+        snprintf(err, errlen, "%s: std = %g is negative", where, v[COL_STD]);
         return -1;
     }
-    o->p = (sim_point){side[0] == 'T' ? SIM_SIDE_T : SIM_SIDE_R, v[COL_TI] * DEG, v[COL_TS] * DEG, 0.0};
-    o->value = fmax(v[COL_BSDF], 0.0);
-    o->std = v[COL_STD];
-    return 0;
-}
-
-/* Angles increase within a curve and a curve is not split: o against the
- * points read before it. */
-static int check_order(const fit_obs *all, size_t k, const char *where, char *err, size_t errlen)
-{
-    const fit_obs *o = &all[k];
-    if (k == 0)
-        return 0;
-    const fit_obs *prev = &all[k - 1];
-    if (prev->p.side == o->p.side && prev->p.theta_i == o->p.theta_i) {
-        if (!(o->p.theta_s > prev->p.theta_s)) {
-            snprintf(err, errlen, "%s: theta_s %g does not increase within its curve (after %g)", where,
-                     o->p.theta_s / DEG, prev->p.theta_s / DEG);
-            return -1;
-        }
-        return 0;
+    double used;
+    if (fit_reading(v[COL_BSDF], v[COL_STD], &used) == FIT_READING_BAD) {
+        snprintf(err, errlen, "%s: bsdf = %g is negative beyond %g std of its noise%s", where, v[COL_BSDF],
+                 FIT_NOISE_STD, v[COL_STD] > 0 ? "" : " (no std given)");
+        return -1;
     }
-    for (size_t j = 0; j + 1 < k; j++)
-        if (all[j].p.side == o->p.side && all[j].p.theta_i == o->p.theta_i) {
-            snprintf(err, errlen, "%s: the %c curve at %g deg continues after other curves (unsorted)", where,
-                     o->p.side == SIM_SIDE_T ? 'T' : 'R', o->p.theta_i / DEG);
-            return -1;
-        }
+    r->o.p = (sim_point){side[0] == 'T' ? SIM_SIDE_T : SIM_SIDE_R, v[COL_TI] * DEG, v[COL_TS] * DEG, 0.0};
+    r->o.value = used;
+    r->o.std = v[COL_STD];
+    r->ti = v[COL_TI];
+    r->ts = v[COL_TS];
     return 0;
 }
 
-/* Drop the sides not kept; an incidence must keep a point. */
-static int filter_sides(fit_obs *obs, size_t *n, const size_t *line_of, int keepT, int keepR, const char *path,
-                        char *err, size_t errlen)
+/* The order the points leave in, whatever the file's: by incidence, T
+ * before R, then by angle (gonio sim's order); the line last, so equal
+ * points sit together, earliest first. */
+static int cmp_row(const void *pa, const void *pb)
 {
-    size_t m = 0;
-    for (size_t i = 0; i < *n; i++) {
-        int keep = obs[i].p.side == SIM_SIDE_T ? keepT : keepR;
-        int any = 0;
-        for (size_t j = 0; j < *n && !any; j++)
-            any = obs[j].p.theta_i == obs[i].p.theta_i && (obs[j].p.side == SIM_SIDE_T ? keepT : keepR);
-        if (!any) {
-            snprintf(err, errlen, "%s:%zu: incidence %g deg has no points on the sides fitted (%s)", path,
-                     line_of[i], obs[i].p.theta_i / DEG, keepT ? "T" : "R");
-            return -1;
+    const row *a = pa, *b = pb;
+    if (a->ti != b->ti)
+        return a->ti < b->ti ? -1 : 1;
+    if (a->o.p.side != b->o.p.side)
+        return a->o.p.side == SIM_SIDE_T ? -1 : 1;
+    if (a->ts != b->ts)
+        return a->ts < b->ts ? -1 : 1;
+    return a->line < b->line ? -1 : a->line > b->line;
+}
+
+static int same_point(const row *a, const row *b)
+{
+    return a->ti == b->ti && a->o.p.side == b->o.p.side && a->ts == b->ts;
+}
+
+/* Sort the rows; a point listed twice is refused, naming the first line
+ * at which the file repeats a point and the line it repeats. */
+static int sort_rows(row *r, size_t n, const char *path, char *err, size_t errlen)
+{
+    qsort(r, n, sizeof *r, cmp_row);
+    const row *dup = NULL, *orig = NULL;
+    for (size_t i = 1; i < n; i++) {
+        /* r[i] the second of its run of equal points: the earliest repeat */
+        int second = same_point(&r[i], &r[i - 1]) && (i < 2 || !same_point(&r[i - 1], &r[i - 2]));
+        if (second && (!dup || r[i].line < dup->line)) {
+            dup = &r[i];
+            orig = &r[i - 1];
         }
-        if (keep)
-            obs[m++] = obs[i];
+    }
+    if (dup) {
+        snprintf(err, errlen, "%s:%zu: duplicate of line %zu: %c at %g deg, theta_s %g deg", path, dup->line,
+                 orig->line, dup->o.p.side == SIM_SIDE_T ? 'T' : 'R', dup->ti, dup->ts);
+        return -1;
+    }
+    return 0;
+}
+
+/* Drop the sides not kept; an incidence must keep a point. Rows are
+ * sorted, so an incidence's rows are together; the message names the
+ * incidence's first line in the file. */
+static int filter_sides(row *r, size_t *n, int keepT, int keepR, const char *path, char *err, size_t errlen)
+{
+    size_t m = 0, bad_line = 0;
+    double bad_ti = 0;
+    for (size_t i = 0; i < *n;) { /* one incidence: rows i..j-1, the kept ones moved to m.. */
+        double ti = r[i].ti;
+        size_t j = i, first = r[i].line, kept = 0;
+        for (; j < *n && r[j].ti == ti; j++) {
+            if (r[j].line < first)
+                first = r[j].line;
+            if (r[j].o.p.side == SIM_SIDE_T ? keepT : keepR)
+                r[m + kept++] = r[j]; /* m + kept <= j: never a row not yet read */
+        }
+        if (!kept && (!bad_line || first < bad_line)) {
+            bad_line = first;
+            bad_ti = ti;
+        }
+        m += kept;
+        i = j;
+    }
+    if (bad_line) {
+        snprintf(err, errlen, "%s:%zu: incidence %g deg has no points on the sides fitted (%s)", path, bad_line,
+                 bad_ti, keepT ? "T" : "R");
+        return -1;
     }
     *n = m;
+    return 0;
+}
+
+/* The rows as observations, in their order (malloc'd), or NULL. */
+static fit_obs *observations(const row *r, size_t n)
+{
+    fit_obs *obs = malloc(sizeof *obs * (n ? n : 1));
+    for (size_t i = 0; obs && i < n; i++)
+        obs[i] = r[i].o;
+    return obs;
+}
+
+/* Every data line of fp into *rows (malloc'd, file order). 0 or -1. */
+static int read_rows(FILE *fp, const char *path, row **rows, size_t *cnt, char *err, size_t errlen)
+{
+    char line[LINE_MAX_LEN], where[300];
+    size_t cap = 0, lineno = 0;
+    int pos[N_COLS], nf = 0, have_header = 0;
+    *rows = NULL;
+    *cnt = 0;
+    while (fgets(line, sizeof line, fp)) {
+        lineno++;
+        snprintf(where, sizeof where, "%s:%zu", path, lineno);
+        if (!strchr(line, '\n') && !feof(fp)) {
+            snprintf(err, errlen, "%s: line longer than %d characters", where, LINE_MAX_LEN - 2);
+            return -1;
+        }
+        trim(line);
+        if (!line[0] || line[0] == '#')
+            continue;
+        if (!have_header) {
+            if (parse_header(line, pos, &nf, err, errlen, path))
+                return -1;
+            have_header = 1;
+            continue;
+        }
+        if (*cnt == cap) {
+            cap = cap ? 2 * cap : 1024;
+            row *r2 = realloc(*rows, sizeof **rows * cap);
+            if (!r2) {
+                snprintf(err, errlen, "out of memory reading %s", path);
+                return -1;
+            }
+            *rows = r2;
+        }
+        if (parse_row(line, pos, nf, &(*rows)[*cnt], where, err, errlen))
+            return -1;
+        (*rows)[(*cnt)++].line = lineno;
+    }
+    if (ferror(fp)) {
+        snprintf(err, errlen, "%s: read error", path);
+        return -1;
+    }
+    if (!have_header || *cnt == 0) {
+        snprintf(err, errlen, "%s: %s", path, have_header ? "no data rows after the header" : "empty file");
+        return -1;
+    }
     return 0;
 }
 
@@ -171,61 +268,20 @@ int measure_csv_read(const char *path, const char *keep, fit_obs **out, size_t *
         snprintf(err, errlen, "%s: %s", path, strerror(errno));
         return -1;
     }
-    char line[LINE_MAX_LEN], where[300];
-    fit_obs *obs = NULL;
-    size_t *line_of = NULL, cnt = 0, cap = 0, lineno = 0;
-    int pos[N_COLS], nf = 0, rc = -1, have_header = 0;
-    while (fgets(line, sizeof line, fp)) {
-        lineno++;
-        snprintf(where, sizeof where, "%s:%zu", path, lineno);
-        if (!strchr(line, '\n') && !feof(fp)) {
-            snprintf(err, errlen, "%s: line longer than %d characters", where, LINE_MAX_LEN - 2);
-            goto done;
-        }
-        trim(line);
-        if (!line[0] || line[0] == '#')
-            continue;
-        if (!have_header) {
-            if (parse_header(line, pos, &nf, err, errlen, path))
-                goto done;
-            have_header = 1;
-            continue;
-        }
-        if (cnt == cap) {
-            cap = cap ? 2 * cap : 1024;
-            fit_obs *o2 = realloc(obs, sizeof *obs * cap);
-            size_t *l2 = o2 ? realloc(line_of, sizeof *line_of * cap) : NULL;
-            if (o2)
-                obs = o2;
-            if (!o2 || !l2) {
-                snprintf(err, errlen, "out of memory reading %s", path);
-                goto done;
-            }
-            line_of = l2;
-        }
-        if (parse_row(line, pos, nf, &obs[cnt], where, err, errlen) || check_order(obs, cnt, where, err, errlen))
-            goto done;
-        line_of[cnt++] = lineno;
-    }
-    if (ferror(fp)) {
-        snprintf(err, errlen, "%s: read error", path);
-        goto done;
-    }
-    if (!have_header || cnt == 0) {
-        snprintf(err, errlen, "%s: %s", path, have_header ? "no data rows after the header" : "empty file");
-        goto done;
-    }
-    if (filter_sides(obs, &cnt, line_of, keepT, keepR, path, err, errlen))
-        goto done;
-    rc = 0;
-done:
+    row *rows;
+    size_t cnt;
+    int rc = read_rows(fp, path, &rows, &cnt, err, errlen);
     fclose(fp);
-    free(line_of);
-    if (rc)
-        free(obs);
-    else {
-        *out = obs;
-        *n = cnt;
+    if (rc == 0)
+        rc = sort_rows(rows, cnt, path, err, errlen) || filter_sides(rows, &cnt, keepT, keepR, path, err, errlen)
+                 ? -1
+                 : 0;
+    if (rc == 0 && !(*out = observations(rows, cnt))) {
+        snprintf(err, errlen, "out of memory reading %s", path);
+        rc = -1;
     }
+    if (rc == 0)
+        *n = cnt;
+    free(rows);
     return rc;
 }

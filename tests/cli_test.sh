@@ -83,6 +83,27 @@ for f in face-air.ssdd face-glass.ssdd face-air-brdf.bsdf face-air-btdf.bsdf fac
 done
 head -n 1 "$tmp/face-air.ssdd" | grep -q "^VERSION 0.2" && ok || bad "ssdd header"
 
+# a CSV is a set: the same points shuffled (T and R interleaved, incidences
+# mixed, angles in no order) read as the same points and fit to the same
+# result, curves file included (it lists the points as read); the check
+# after the shuffle makes sure it did interleave
+{ head -n 1 "$tmp/m.csv"; awk 'BEGIN { srand(11) } NR > 1 { print rand() "\t" $0 }' "$tmp/m.csv" | sort -n | cut -f 2-; } >"$tmp/shuf.csv"
+awk -F, 'NR > 2 && $1 != s { sides++ } NR > 2 && $2 != i { incs++ } NR > 2 && $2 == i && $1 == s && $3 < a { back++ }
+    NR > 1 { s = $1; i = $2; a = $3 } END { exit !(sides > 50 && incs > 50 && back > 10) }' "$tmp/shuf.csv" &&
+    ok || bad "the shuffled CSV is not interleaved"
+"$G" fit --data "$tmp/shuf.csv" --model gauss --hybrid off --json "$tmp/shuf.json" --curves "$tmp/shuf-c.csv" >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 0 ] && cmp -s "$tmp/f.csv" "$tmp/shuf-c.csv" &&
+    [ "$(grep -v time_ms "$tmp/f.json")" = "$(grep -v time_ms "$tmp/shuf.json")" ]; then ok; else
+    bad "interleaved CSV: $(cat "$tmp/err"; diff "$tmp/f.json" "$tmp/shuf.json" | head -n 6)"; fi
+# only a true duplicate is refused: same side, incidence and angle as parsed
+# (30.0 = 30, 1.2e1 = 12), the first repeat in the file named with its original
+printf 'side,theta_i,theta_s,bsdf\nR,0,-5,0.1\nT,0,-5,0.2\nT,30,10,0.3\nT,30,12,0.4\nR,30,12,0.1\nT,0,0,0.5\nR,0,0,9\nT,30,14,0.3\nT,0,5,0.2\nR,0,5,0.1\nT,30.0,1.2e1,0.5\nR,30,14,0.1\nR,0,-5,0.1\n' >"$tmp/dup.csv"
+expect_exit2 fit --data "$tmp/dup.csv"
+grep -q "dup.csv:12: duplicate of line 5: T at 30 deg, theta_s 12 deg" "$tmp/err" && ok || bad "duplicate: $(cat "$tmp/err")"
+sed 's/^T,30.0,1.2e1,/T,30,12.000001,/' "$tmp/dup.csv" | sed '$d' >"$tmp/near.csv"
+"$G" fit --data "$tmp/near.csv" --model gauss --hybrid off >"$tmp/out" 2>"$tmp/err"
+[ $? -ne 2 ] && ok || bad "12.000001 deg is another angle than 12: $(cat "$tmp/err")"
+
 # bad data: a message naming the line, exit 2
 printf 'side,theta_i,theta_s\nT,0,1\n' >"$tmp/d1.csv"
 expect_exit2 fit --data "$tmp/d1.csv"
@@ -93,9 +114,6 @@ grep -q "d2.csv:3" "$tmp/err" && ok || bad "nan: $(cat "$tmp/err")"
 printf 'side,theta_i,theta_s,bsdf\nT,-5,1,0.5\n' >"$tmp/d3.csv"
 expect_exit2 fit --data "$tmp/d3.csv"
 grep -q "d3.csv:2" "$tmp/err" && ok || bad "negative incidence: $(cat "$tmp/err")"
-printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5\nT,0,3,0.4\nT,0,2,0.3\n' >"$tmp/d4.csv"
-expect_exit2 fit --data "$tmp/d4.csv"
-grep -q "d4.csv:4" "$tmp/err" && ok || bad "unsorted: $(cat "$tmp/err")"
 printf 'side,theta_i,theta_s,bsdf\nT,0,1,0.5\nT,0,2,0.4\nR,30,2,0.3\nR,30,3,0.3\n' >"$tmp/d5.csv"
 expect_exit2 fit --data "$tmp/d5.csv" --sides T
 grep -q "d5.csv:4" "$tmp/err" && grep -q "30 deg" "$tmp/err" && ok || bad "incidence without points: $(cat "$tmp/err")"
@@ -111,11 +129,16 @@ expect_exit2 fit --data "$tmp/d9.csv"
 printf 'side,theta_i,theta_s,bsdf,std\nT,0,1,-0.5,0.001\n' >"$tmp/d10.csv"
 expect_exit2 fit --data "$tmp/d10.csv"
 grep -q "beyond 5 std" "$tmp/err" && ok || bad "strongly negative bsdf: $(cat "$tmp/err")"
-# noise below zero (within 5 std) reads as 0: the file is taken (the fit then runs)
+# below zero within 5 std is noise and fits as 0; further below is refused
+# with its line (the rule of fit_reading, goniod's too). std 0.001 for all:
+# theta_s 50 at -4.9 std, then theta_s 56 at -5.1 std (line 60)
 "$G" sim --incidence 0 --angles -60:60:2 | awk -F, 'NR == 1 { print $0 ",std"; next }
-    { v = ($3 > 40) ? -0.0001 : $4; print $1 "," $2 "," $3 "," v "," ($4 * 0.01 + 0.0001) }' >"$tmp/d11.csv"
-"$G" fit --data "$tmp/d11.csv" >"$tmp/out" 2>"$tmp/err"
-[ $? -ne 2 ] && ok || bad "noise below zero refused: $(cat "$tmp/err")"
+    { v = ($3 == 50) ? -0.0049 : $4; print $1 "," $2 "," $3 "," v ",0.001" }' >"$tmp/d11.csv"
+"$G" fit --data "$tmp/d11.csv" --model gauss --hybrid off --curves "$tmp/d11-c.csv" >"$tmp/out" 2>"$tmp/err"
+[ $? -ne 2 ] && grep -q '^T,0,50,0,' "$tmp/d11-c.csv" && ok || bad "-4.9 std: $(cat "$tmp/err")"
+awk -F, '$3 == 56 { $4 = -0.0051 } 1' OFS=, "$tmp/d11.csv" >"$tmp/d12.csv"
+expect_exit2 fit --data "$tmp/d12.csv"
+grep -q "d12.csv:60: bsdf = -0.0051 is negative beyond 5 std" "$tmp/err" && ok || bad "-5.1 std: $(cat "$tmp/err")"
 expect_exit2 fit --data "$tmp/missing.csv"
 expect_exit2 fit
 expect_exit2 fit --data "$tmp/m.csv" --model lorentz

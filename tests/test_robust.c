@@ -140,18 +140,46 @@ static void mangled_requests_are_refused_with_a_message(void **s)
     gd_config_free(&c);
 }
 
+/* Points leave the reader grouped and sorted: by incidence, T before R,
+ * then by angle, none twice. */
+static int sorted_set(const fit_obs *o, size_t n)
+{
+    for (size_t i = 1; i < n; i++) {
+        const sim_point *a = &o[i - 1].p, *b = &o[i].p;
+        int before = a->theta_i < b->theta_i ||
+                     (a->theta_i == b->theta_i && (a->side < b->side || (a->side == b->side && a->theta_s < b->theta_s)));
+        if (!before)
+            return 0;
+    }
+    return 1;
+}
+
 static void mangled_csv_is_refused_with_its_line(void **s)
 {
     (void)s;
-    char src[4096] = "side,theta_i,theta_s,bsdf,std\n", buf[8192], err[512], path[] = "/tmp/gonio-robust-XXXXXX";
-    for (int ts = -60; ts <= 60; ts += 5) {
+    char src[8192] = "side,theta_i,theta_s,bsdf,std\n", buf[8192], err[512], path[] = "/tmp/gonio-robust-XXXXXX";
+    /* a set written in no order: sides, incidences and angles interleaved */
+    enum { N_TS = 25, N_PTS = N_TS * 2 * 2 };
+    for (int k = 0; k < N_PTS; k++) {
+        int q = (k * 37) % N_PTS, ts = -60 + 5 * (q % N_TS), side = (q / N_TS) % 2, ti = 30 * (q / (2 * N_TS));
         char line[96];
-        snprintf(line, sizeof line, "T,30,%d,%.6g,%.3g\n", ts, 0.5 + 0.01 * ts * ts / 60, 0.005);
+        snprintf(line, sizeof line, "%c,%d,%d,%.6g,%.3g\n", "TR"[side], ti, ts, 0.5 + 0.01 * ts * ts / 60, 0.005);
         strcat(src, line);
     }
     int fd = mkstemp(path);
     assert_true(fd >= 0);
     close(fd);
+    FILE *f0 = fopen(path, "wb");
+    assert_non_null(f0);
+    fputs(src, f0);
+    fclose(f0);
+    fit_obs *all = NULL;
+    size_t n_all = 0;
+    if (measure_csv_read(path, "T,R", &all, &n_all, err, sizeof err)) /* unmutated, it is read whole */
+        fail_msg("the interleaved CSV: %s", err);
+    assert_int_equal(n_all, N_PTS);
+    assert_true(sorted_set(all, n_all));
+    free(all);
     int good = 0, bad = 0;
     for (int k = 0; k < ROUNDS(light()) / 3; k++) {
         size_t n = mutate(src, buf, sizeof buf);
@@ -166,6 +194,8 @@ static void mangled_csv_is_refused_with_its_line(void **s)
             assert_true(m > 0);
             for (size_t i = 0; i < m; i++)
                 assert_true(obs[i].value >= 0 && obs[i].std >= 0);
+            if (!sorted_set(obs, m))
+                fail_msg("read but not grouped and sorted:\n%s", buf);
             free(obs);
             good++;
         } else {
