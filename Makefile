@@ -34,7 +34,7 @@ FUZZ_CC := clang
 FUZZ := $(patsubst tests/fuzz/%.c,%,$(wildcard tests/fuzz/fuzz_*.c))
 
 .PHONY: all test check bench run fuzz install deps clean
-all: $(B)/gonio $(B)/goniod
+all: $(B)/gonio $(B)/goniod $(B)/mock-stage-server
 
 $(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
 	@mkdir -p $(dir $@)
@@ -81,8 +81,14 @@ $(B)/goniod: $(B)/daemon/goniod.o $(call GONIOD_LIBS,$(B))
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
 $(BA)/goniod: $(BA)/daemon/goniod.o $(call GONIOD_LIBS,$(BA))
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
+# the mock stage controller as a program (README, "Modbus stage"); the
+# controller's own tests also run it
 $(B)/mock-stage-server: tests/mock/mock_stage_server.c $(B)/libmock.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
+$(BA)/mock-stage-server: tests/mock/mock_stage_server.c $(BA)/libmock.a
+	$(CC) $(CFLAGS) -O1 $(SAN) -o $@ $^ $(LDLIBS)
+$(B)/tests/test_stage_peer: $(B)/mock-stage-server
+$(BA)/tests/test_stage_peer: $(BA)/mock-stage-server
 
 $(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/web/token.o $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
