@@ -1,7 +1,8 @@
 /* test_stage.c - the motion rules every stage obeys (stage.c), on the
  * in-process mock: backlash approach from below, settle time, soft limits,
  * the position check, alarms, a stuck stage and a stage that stops
- * answering; every failure a message, none blocking past its timeout. */
+ * answering; every failure a message, none blocking past its timeout. And
+ * the mock backend's own status lag. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -76,12 +77,78 @@ static void faults_are_errors(void **s)
 static void bad_fault_setting(void **s)
 {
     (void)s;
+    const char *bad[][2] = {{"fault", "gremlins"}, {"status_lag_s", "-0.1"}, {"status_lag_s", "soon"}};
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        drv_kv kv = {.section = "stage.mock"};
+        drv_kv_add(&kv, bad[k][0], bad[k][1]);
+        drv_stage st;
+        char err[DRV_ERRLEN];
+        assert_int_equal(mock_stage_open(&kv, &st, err, sizeof err), -1);
+        assert_non_null(strstr(err, bad[k][0]));
+    }
+}
+
+/* The backend's raw status with status_lag_s: it shows the motion as it
+ * was the lag ago, the position as it is. Only lower bounds on time (a
+ * slow machine makes them easier to meet): the status cannot show a
+ * change before the lag has passed. */
+static void status_lags_the_motion(void **s)
+{
+    (void)s;
+    const double lag = 0.3, scale = 10, T = 3.25 / scale; /* 6000 steps at 2000 Hz, ramps of 0.25 s */
     drv_kv kv = {.section = "stage.mock"};
-    drv_kv_add(&kv, "fault", "gremlins");
+    drv_kv_add(&kv, "time_scale", "10");
+    drv_kv_add(&kv, "status_lag_s", "0.3");
     drv_stage st;
     char err[DRV_ERRLEN];
-    assert_int_equal(mock_stage_open(&kv, &st, err, sizeof err), -1);
-    assert_non_null(strstr(err, "fault"));
+    if (mock_stage_open(&kv, &st, err, sizeof err))
+        fail_msg("open: %s", err);
+    const drv_stage_hw *hw = st.ops;
+    double w0 = drv_now(), first_moving = 0, stopped = 0;
+    assert_int_equal(hw->start_move(st.hw, 6000, err, sizeof err), 0);
+    int early = 0, early_moved = 0, moving, alarm;
+    long code, x;
+    for (;;) {
+        assert_int_equal(hw->status(st.hw, &moving, &alarm, &code, err, sizeof err), 0);
+        assert_int_equal(hw->read_steps(st.hw, &x, err, sizeof err), 0);
+        double r1 = drv_now();
+        if (r1 < w0 + lag) {
+            early++;
+            assert_false(moving); /* still the time before the start */
+            early_moved += x > 0;
+        }
+        if (moving && !first_moving)
+            first_moving = r1;
+        if (first_moving && !moving) {
+            stopped = r1;
+            assert_int_equal(x, 6000);
+            break;
+        }
+        assert_true(r1 - w0 < 10);
+        drv_sleep(0.002);
+    }
+    print_message("lag %.0f ms: %d readings inside it (%d moved), moving seen after %.3f s, stopped after %.3f s\n",
+                  lag * 1e3, early, early_moved, first_moving - w0, stopped - w0);
+    assert_true(first_moving - w0 >= lag);
+    assert_true(stopped - w0 >= T + lag);
+    assert_true(early_moved > 0);
+    drv_stage_close(&st);
+
+    /* an alarm shows late too */
+    drv_kv_add(&kv, "fault", "alarm");
+    if (mock_stage_open(&kv, &st, err, sizeof err))
+        fail_msg("open: %s", err);
+    hw = st.ops;
+    assert_int_equal(hw->start_home(st.hw, err, sizeof err), 0);
+    w0 = drv_now();
+    assert_int_equal(hw->start_move(st.hw, 100, err, sizeof err), 0);
+    do {
+        assert_int_equal(hw->status(st.hw, &moving, &alarm, &code, err, sizeof err), 0);
+        assert_true(drv_now() - w0 < 10);
+    } while (!alarm);
+    assert_true(drv_now() - w0 >= lag);
+    assert_int_equal(code, 0x30);
+    drv_stage_close(&st);
 }
 
 int main(void)
@@ -90,6 +157,7 @@ int main(void)
         cmocka_unit_test(backlash_and_settle),
         cmocka_unit_test(faults_are_errors),
         cmocka_unit_test(bad_fault_setting),
+        cmocka_unit_test(status_lags_the_motion),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1,5 +1,6 @@
 /* mock_stage.c - the in-process mock stage backend: a trapezoidal move
- * profile in simulated time, and the faults a lab stage shows. */
+ * profile in simulated time, the faults a lab stage shows, and a status
+ * that may lag the motion (mock_lag.h). */
 #include "mock_stage.h"
 
 #include <math.h>
@@ -24,6 +25,19 @@ static double covered(double d, double v, double a, double t)
     return td < ta ? d - 0.5 * a * (ta - td) * (ta - td) : d;
 }
 
+/* Simulated seconds the trapezoid over d takes. */
+static double duration(double d, double v, double a)
+{
+    double ta = v / a, da = 0.5 * a * ta * ta;
+    return 2 * da > d ? 2 * sqrt(d / a) : 2 * ta + (d - 2 * da) / v;
+}
+
+/* The status changed at real time t: moving bit 1, alarm bit 2. */
+static void note(mock_stage *m, double t)
+{
+    mock_lag_note(&m->lag, t, (m->moving ? 1u : 0u) | (m->alarm ? 2u : 0u), m->alarm ? m->alarm_code : 0);
+}
+
 static void advance(mock_stage *m)
 {
     if (!m->moving || m->stuck)
@@ -34,6 +48,7 @@ static void advance(mock_stage *m)
     if (c >= d) {
         m->pos = m->target + m->drift_steps;
         m->moving = 0;
+        note(m, m->t0 + duration(d, m->speed, m->accel) / m->time_scale); /* when it arrived */
     }
 }
 
@@ -50,13 +65,17 @@ static int begin(mock_stage *m, double target)
 {
     if (m->n_log < MOCK_STAGE_LOG)
         m->log[m->n_log++] = lround(target);
-    if (m->alarm_code)
-        return 0; /* the alarm shows in the status */
+    if (m->alarm_code) { /* homing works; the first move alarms */
+        m->alarm = m->n_log > 1;
+        note(m, drv_now());
+        return 0;
+    }
     advance(m);
     m->start = m->pos;
     m->target = target;
     m->t0 = drv_now();
     m->moving = 1;
+    note(m, m->t0);
     return 0;
 }
 
@@ -78,9 +97,10 @@ static int ms_status(void *hw, int *moving, int *alarm, long *code, char *err, s
     if (fault(m, err, errlen))
         return -1;
     advance(m);
-    *moving = m->moving;
-    *alarm = m->alarm_code != 0 && m->n_log > 1; /* homing works; the first move alarms */
-    *code = m->alarm_code;
+    unsigned w;
+    mock_lag_read(&m->lag, drv_now(), &w, code);
+    *moving = (w & 1) != 0;
+    *alarm = (w & 2) != 0;
     return 0;
 }
 
@@ -101,6 +121,7 @@ static int ms_stop(void *hw, char *err, size_t errlen)
     (void)errlen;
     advance(m);
     m->moving = 0;
+    note(m, drv_now());
     return 0;
 }
 
@@ -125,6 +146,7 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
     drv_stage_params p;
     mock_stage *m = calloc(1, sizeof *m);
     long drift, code, fail_after;
+    double lag;
     if (!m) {
         snprintf(err, errlen, "out of memory");
         return -1;
@@ -136,7 +158,8 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         drv_kv_double(kv, "time_scale", 1, 1e-3, 1e6, &m->time_scale, err, errlen) ||
         drv_kv_int(kv, "drift_steps", 50, -100000, 100000, &drift, err, errlen) ||
         drv_kv_int(kv, "alarm_code", 0x30, 1, 0xFFFF, &code, err, errlen) ||
-        drv_kv_int(kv, "fail_after", 5, 1, 1000000, &fail_after, err, errlen)) {
+        drv_kv_int(kv, "fail_after", 5, 1, 1000000, &fail_after, err, errlen) ||
+        drv_kv_double(kv, "status_lag_s", 0, 0, 10, &lag, err, errlen)) {
         free(m);
         return -1;
     }
@@ -157,6 +180,7 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         free(m);
         return 0;
     }
+    mock_lag_init(&m->lag, lag, drv_now(), 0, 0);
     drv_stage_init(st, &mock_ops, m, &p);
     return 0;
 }
