@@ -74,26 +74,33 @@ static int status(drv_stage *st, const char *what, int *moving, char *err, size_
     return 0;
 }
 
-/* After a start, until the controller shows it: busy or moving, or the
- * feedback away from where it was. Controllers update their status on a
- * cycle of their own, so the first reads after a start may still show
- * "ready" from before it. 0 shown; 1 nothing within start_timeout_s; -1. */
-static int wait_started(drv_stage *st, long from, const char *what, char *err, size_t errlen)
+/* What a start showed. */
+enum { SHOWN_BUSY, SHOWN_MOVED, SHOWN_NOTHING };
+
+/* After a start, until the controller's status shows it busy. Controllers
+ * refresh their status on a cycle of their own, so the reads right after a
+ * start may still show "ready" from before it, and after a short move the
+ * busy spell may come and go between two polls. So: busy seen, the motion
+ * is under way (wait for its end). Nothing seen within start_timeout_s:
+ * if the feedback left where it was or stands at the target, the move
+ * happened unseen (the readback decides); otherwise it never started.
+ * Arrival is never taken from the feedback before then: a status that
+ * lags could still show this move busy at the next start. -1 on an error. */
+static int wait_started(drv_stage *st, long from, long target, const char *what, char *err, size_t errlen)
 {
     double t0 = drv_now();
     for (;;) {
         int moving;
-        long steps;
         if (status(st, what, &moving, err, errlen))
             return -1;
         if (moving)
-            return 0;
-        if (read_steps(st, &steps, err, errlen))
-            return -1;
-        if (steps != from)
-            return 0;
-        if (drv_now() - t0 > st->p.start_timeout_s)
-            return 1;
+            return SHOWN_BUSY;
+        if (drv_now() - t0 > st->p.start_timeout_s) {
+            long steps;
+            if (read_steps(st, &steps, err, errlen))
+                return -1;
+            return steps != from || steps == target ? SHOWN_MOVED : SHOWN_NOTHING;
+        }
         drv_sleep(st->p.poll_s);
     }
 }
@@ -127,14 +134,14 @@ static int home(drv_stage *st, char *err, size_t errlen)
         return -1;
     /* a stage already at its home may show no motion at all: after the
      * start timeout its position decides */
-    int shown = wait_started(st, from, "homing", err, errlen);
-    if (shown < 0 || (shown == 0 && wait_idle(st, "homing", err, errlen)))
+    int shown = wait_started(st, from, 0, "homing", err, errlen);
+    if (shown < 0 || (shown == SHOWN_BUSY && wait_idle(st, "homing", err, errlen)))
         return -1;
     drv_sleep(st->p.settle_s);
     if (read_steps(st, &steps, err, errlen))
         return -1;
     if (fabs(steps / st->p.steps_per_deg) > st->p.tolerance_deg) {
-        if (shown > 0)
+        if (shown == SHOWN_NOTHING)
             snprintf(err, errlen, "homing did not start within %g s (start_timeout_s): stage reads %.4f deg",
                      st->p.start_timeout_s, steps / st->p.steps_per_deg);
         else
@@ -159,11 +166,14 @@ static int move_once(drv_stage *st, double deg, char *err, size_t errlen)
         return 0; /* already there: a start would show nothing to wait for */
     if (st->ops->start_move(st->hw, target, err, errlen))
         return -1;
-    int shown = wait_started(st, from, "move", err, errlen);
-    if (shown > 0)
-        snprintf(err, errlen, "move to %.4f deg did not start within %g s (start_timeout_s): status ready, feedback at %.4f deg",
+    int shown = wait_started(st, from, target, "move", err, errlen);
+    if (shown == SHOWN_NOTHING)
+        snprintf(err, errlen,
+                 "move to %.4f deg did not start within %g s (start_timeout_s): status ready, feedback at %.4f deg",
                  deg, st->p.start_timeout_s, from / st->p.steps_per_deg);
-    return shown || wait_idle(st, "move", err, errlen) ? -1 : 0;
+    if (shown < 0 || shown == SHOWN_NOTHING)
+        return -1;
+    return shown == SHOWN_BUSY ? wait_idle(st, "move", err, errlen) : 0;
 }
 
 static int move(drv_stage *st, double deg, char *err, size_t errlen)

@@ -66,12 +66,14 @@ int drv_stage_home(drv_stage *st, char *err, size_t errlen);
 
 /* Move to deg (within the soft limits), approaching from below by the
  * backlash, wait, settle, and check the readback. A target the stage is
- * already at (to the step) starts nothing. After a start the controller
- * must show it (busy or moving, or the feedback leaving its place) within
- * start_timeout_s: a status read earlier may still be the one from before
- * the start. Fails outside the soft limits, before homing, on a start
- * that never shows, a move outlasting move_timeout_s (stopped), an alarm,
- * or a readback off the target by more than tolerance_deg. */
+ * already at (to the step) starts nothing. After a start the status must
+ * show the stage busy within start_timeout_s (a status read earlier may
+ * still be the one from before the start); a start that shows nothing by
+ * then happened unseen if the feedback left its place or stands at the
+ * target (the readback decides), else it never started. Fails outside
+ * the soft limits, before homing, on a start that never happened, a move
+ * outlasting move_timeout_s (stopped), an alarm, or a readback off the
+ * target by more than tolerance_deg. */
 int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen);
 
 /* The feedback position in degrees (and kept in st->last_deg). */

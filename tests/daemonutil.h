@@ -32,8 +32,9 @@ static inline void config_text(char *out, size_t cap, const char *db, const char
              "blind_zone_deg = 8\nreference_sample_deg = 90\n"
              "[scan]\nreference_averaging = 1000\n"
              "[stage.sample]\ndriver = mock\nspeed = 5000\naccel = 50000\ntime_scale = 100\nsettle_s = 0\n"
+             "start_timeout_s = 0.2\n"
              "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
-             "time_scale = 100\nsettle_s = 0\n"
+             "time_scale = 100\nsettle_s = 0\nstart_timeout_s = 0.2\n"
              "[detector]\ndriver = mock\nndf = gauss:sigma=10\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
              "divergence_deg = 0.1\nseed = 3\n%s\n"
              "[io]\ndriver = mock\n",

@@ -10,6 +10,7 @@
 
 #include "daemonutil.h"
 #include "http.h"
+#include "mock/stage_peer.h"
 
 static void reopen(lab_fixture *f)
 {
@@ -408,6 +409,99 @@ static void a_resumed_segment_reads_new_noise(void **state)
     free(g);
 }
 
+/* ---- stages as real controllers behave ---- */
+
+static void scan_to_the_end(gd_daemon *d, const char *what)
+{
+    char err[GD_ERRLEN];
+    long id;
+    assert_int_equal(gd_scan_start(d, request, &id, err, sizeof err), GD_OK);
+    assert_int_equal(gd_daemon_wait_idle(d, 600), 0);
+    gd_status st;
+    gd_status_get(d, &st);
+    print_message("%s: scan %s, %ld of %ld points, %s\n", what, st.scan_state, st.done, st.total, st.reason);
+    assert_string_equal(st.scan_state, "done");
+    assert_int_equal(st.done, st.total);
+}
+
+/* Mock stages whose status lags their motion by 20 ms, left at 12.32 and
+ * -33 deg: the status shows those angles before any homing, and a whole
+ * scan completes. */
+static void a_scan_completes_on_mock_stages_whose_status_lags(void **s)
+{
+    (void)s;
+    lab_fixture f = {0};
+    char text[8192], base[4096], err[GD_ERRLEN];
+    snprintf(f.db, sizeof f.db, "%s/lag-mock.db", dir);
+    config_text(base, sizeof base, f.db, "off", "");
+    snprintf(text, sizeof text,
+             "%s[stage.sample]\nstatus_lag_s = 0.02\nstart_deg = 12.32\n"
+             "[stage.detector]\nstatus_lag_s = 0.02\nstart_deg = -33\n",
+             base);
+    if (gd_config_load(&f.cfg, "lag.ini", text, err, sizeof err) || gd_daemon_open(&f.d, &f.cfg, err, sizeof err))
+        fail_msg("%s", err);
+    gd_status st;
+    double end = drv_now() + 10;
+    do {
+        drv_sleep(0.05);
+        gd_status_get(f.d, &st);
+    } while (!st.angles_known && drv_now() < end);
+    print_message("before homing the status reads %.2f and %.2f deg\n", st.incidence_deg, st.arm_deg);
+    assert_true(st.angles_known);
+    assert_true(fabs(st.incidence_deg - 12.32) < 1e-9 && fabs(st.arm_deg + 33) < 1e-9);
+    scan_to_the_end(f.d, "mock stages, status lag 20 ms");
+    assert_int_equal(gd_daemon_close(f.d, 60), 0);
+    gd_config_free(&f.cfg);
+}
+
+/* Both stages on Modbus TCP controllers (the mock controller written from
+ * the README's map) whose status lags by 20 ms; the sample stage's first
+ * reply comes late, so the driver retries: the scan completes, the retry
+ * is counted, and the status says which parts are mocks. */
+static void a_scan_completes_on_modbus_stages_whose_status_lags(void **s)
+{
+    (void)s;
+    mock_stage_peer ps, pa;
+    mock_stage_faults f = {.time_scale = 50, .status_lag_ms = 20};
+    assert_int_equal(mock_stage_peer_start(&pa, &f), 0);
+    f.delay_ms = 400; /* above the driver's 0.25 s timeout, once */
+    f.delay_count = 1;
+    assert_int_equal(mock_stage_peer_start(&ps, &f), 0);
+    char text[8192], base[4096], err[GD_ERRLEN], db[128];
+    snprintf(db, sizeof db, "%s/lag-modbus.db", dir);
+    config_text(base, sizeof base, db, "off", "");
+    char *det = strstr(base, "[detector]"); /* keep the rest of the test lab, replace its stages */
+    assert_non_null(det);
+    static const char stage[] = "driver = modbus\ntransport = tcp\nport = %d\ntimeout_s = 0.25\nretries = 2\n"
+                                "speed = 20000\naccel = 200000\ndecel = 200000\nsettle_s = 0\npoll_s = 0.002\n"
+                                "start_timeout_s = 0.3\n";
+    char s1[512], s2[512];
+    snprintf(s1, sizeof s1, stage, ps.port);
+    snprintf(s2, sizeof s2, stage, pa.port);
+    char *stages = strstr(base, "[stage.sample]");
+    assert_non_null(stages);
+    snprintf(text, sizeof text, "%.*s[stage.sample]\n%s[stage.detector]\n%smin_deg = -175\nmax_deg = 175\n%s",
+             (int)(stages - base), base, s1, s2, det);
+    gd_config c;
+    gd_daemon *d;
+    if (gd_config_load(&c, "modbus.ini", text, err, sizeof err) || gd_daemon_open(&d, &c, err, sizeof err))
+        fail_msg("%s", err);
+    gd_status st;
+    gd_status_get(d, &st);
+    assert_false(st.part_mock[GD_PART_SAMPLE]);
+    assert_false(st.part_mock[GD_PART_ARM]);
+    assert_true(st.part_mock[GD_PART_DETECTOR]);
+    assert_true(st.part_mock[GD_PART_IO]);
+    scan_to_the_end(d, "modbus stages, status lag 20 ms");
+    gd_status_get(d, &st);
+    print_message("driver retries: stage %ld\n", st.driver_retries[GD_ERR_STAGE]);
+    assert_true(st.driver_retries[GD_ERR_STAGE] >= 1);
+    assert_int_equal(gd_daemon_close(d, 60), 0);
+    gd_config_free(&c);
+    mock_stage_peer_stop(&ps);
+    mock_stage_peer_stop(&pa);
+}
+
 int main(void)
 {
     snprintf(dir, sizeof dir, "/tmp/goniod-service-XXXXXX");
@@ -426,6 +520,8 @@ int main(void)
         cmocka_unit_test(configs_with_the_usual_mistakes_are_named),
         cmocka_unit_test(goniod_check_refuses_what_the_start_refuses),
         cmocka_unit_test_setup_teardown(a_resumed_segment_reads_new_noise, setup_nofit, teardown),
+        cmocka_unit_test(a_scan_completes_on_mock_stages_whose_status_lags),
+        cmocka_unit_test(a_scan_completes_on_modbus_stages_whose_status_lags),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     char cmd[128];

@@ -151,6 +151,53 @@ static void status_lags_the_motion(void **s)
     drv_stage_close(&st);
 }
 
+/* The driver's start handshake on a stage whose status lags its motion
+ * (20 ms, as controllers on their own cycle do): every move arrives; and
+ * a start that never shows is an error after start_timeout_s. */
+static void moves_wait_for_a_lagging_status(void **s)
+{
+    (void)s;
+    drv_kv kv = {.section = "stage.lag"};
+    drv_kv_add(&kv, "time_scale", "20");
+    drv_kv_add(&kv, "status_lag_s", "0.02");
+    drv_kv_add(&kv, "settle_s", "0");
+    drv_kv_add(&kv, "poll_s", "0.001");
+    drv_kv_add(&kv, "start_timeout_s", "0.2");
+    drv_kv_add(&kv, "start_deg", "12.32");
+    drv_stage st;
+    char err[DRV_ERRLEN];
+    if (mock_stage_open(&kv, &st, err, sizeof err))
+        fail_msg("open: %s", err);
+    if (drv_stage_home(&st, err, sizeof err))
+        fail_msg("home from 12.32 deg: %s", err);
+    assert_true(fabs(st.last_deg) < 0.01);
+    if (drv_stage_home(&st, err, sizeof err)) /* from home: no motion shows, the position decides */
+        fail_msg("home from 0: %s", err);
+    double targets[] = {10, 10.02, 9.5, -30, -30, 45.01};
+    for (size_t k = 0; k < sizeof targets / sizeof targets[0]; k++) {
+        double at;
+        if (drv_stage_move(&st, targets[k], err, sizeof err))
+            fail_msg("move to %g: %s", targets[k], err);
+        assert_int_equal(drv_stage_position(&st, &at, err, sizeof err), 0);
+        assert_true(fabs(at - targets[k]) <= 0.01);
+    }
+    drv_stage_close(&st);
+    /* a controller that takes the start and never begins it */
+    drv_kv deaf = kv;
+    drv_kv_add(&deaf, "fault", "deaf");
+    assert_int_equal(mock_stage_open(&deaf, &st, err, sizeof err), 0);
+    assert_int_equal(drv_stage_home(&st, err, sizeof err), -1);
+    print_message("deaf homing: %s\n", err);
+    assert_non_null(strstr(err, "[stage.lag] homing did not start within 0.2 s (start_timeout_s)"));
+    st.homed = 1;
+    double t0 = drv_now();
+    assert_int_equal(drv_stage_move(&st, 20, err, sizeof err), -1);
+    print_message("deaf move: %s\n", err);
+    assert_non_null(strstr(err, "[stage.lag] move to 20.0000 deg did not start within 0.2 s"));
+    assert_true(drv_now() - t0 < 3); /* bounded by the start timeout, not the move timeout */
+    drv_stage_close(&st);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -158,6 +205,7 @@ int main(void)
         cmocka_unit_test(faults_are_errors),
         cmocka_unit_test(bad_fault_setting),
         cmocka_unit_test(status_lags_the_motion),
+        cmocka_unit_test(moves_wait_for_a_lagging_status),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -122,6 +122,52 @@ static void readback_mismatch_and_alarm(void **s)
     close_both(&p, &st);
 }
 
+/* A controller whose status bits lag its motion by 20 ms (it updates
+ * them on its own cycle): right after a start it still reads "ready". The
+ * driver waits for the start to show (busy, or the feedback moving), so
+ * every move arrives, over TCP and over RTU. */
+static void a_lagging_status_is_waited_for(void **s)
+{
+    (void)s;
+    for (int rtu = 0; rtu < 2; rtu++) {
+        mock_stage_peer p;
+        drv_stage st;
+        char err[DRV_ERRLEN];
+        mock_stage_faults f = FAST;
+        f.status_lag_ms = 20;
+        drv_kv kv;
+        if (rtu) {
+            assert_int_equal(mock_stage_peer_start_rtu(&p, &f), 0);
+            kv = (drv_kv){.section = "stage.lag"};
+            drv_kv_add(&kv, "transport", "rtu");
+            drv_kv_add(&kv, "device", p.slave_path);
+            drv_kv_add(&kv, "parity", "N");
+            drv_kv_add(&kv, "baud", "115200");
+            drv_kv_add(&kv, "timeout_s", "0.3");
+        } else {
+            assert_int_equal(mock_stage_peer_start(&p, &f), 0);
+            kv = settings(&p);
+            kv.section = "stage.lag";
+        }
+        drv_kv_add(&kv, "settle_s", "0");
+        drv_kv_add(&kv, "poll_s", "0.002");
+        drv_kv_add(&kv, "start_timeout_s", "0.3");
+        if (drv_stage_modbus_open(&kv, &st, err, sizeof err))
+            fail_msg("open: %s", err);
+        if (drv_stage_home(&st, err, sizeof err))
+            fail_msg("home: %s", err);
+        double targets[] = {10, 10.01, -20, 35.5, 35.5, 0.03};
+        for (size_t k = 0; k < sizeof targets / sizeof targets[0]; k++) {
+            double at;
+            if (drv_stage_move(&st, targets[k], err, sizeof err))
+                fail_msg("%s move to %g: %s", rtu ? "rtu" : "tcp", targets[k], err);
+            assert_int_equal(drv_stage_position(&st, &at, err, sizeof err), 0);
+            assert_true(fabs(at - targets[k]) <= 0.01);
+        }
+        close_both(&p, &st);
+    }
+}
+
 static void stuck_stage_times_out(void **s)
 {
     (void)s;
@@ -288,6 +334,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(homes_and_moves),
         cmocka_unit_test(readback_mismatch_and_alarm),
+        cmocka_unit_test(a_lagging_status_is_waited_for),
         cmocka_unit_test(stuck_stage_times_out),
         cmocka_unit_test(retries_timeouts_then_gives_up),
         cmocka_unit_test(exception_response_is_an_error),

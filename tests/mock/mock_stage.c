@@ -65,6 +65,8 @@ static int begin(mock_stage *m, double target)
 {
     if (m->n_log < MOCK_STAGE_LOG)
         m->log[m->n_log++] = lround(target);
+    if (m->deaf)
+        return 0; /* the start is lost between the write and the motion */
     if (m->alarm_code) { /* homing works; the first move alarms */
         m->alarm = m->n_log > 1;
         note(m, drv_now());
@@ -146,6 +148,7 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
     drv_stage_params p;
     mock_stage *m = calloc(1, sizeof *m);
     long drift, code, fail_after;
+    double start_deg;
     double lag;
     if (!m) {
         snprintf(err, errlen, "out of memory");
@@ -159,7 +162,8 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         drv_kv_int(kv, "drift_steps", 50, -100000, 100000, &drift, err, errlen) ||
         drv_kv_int(kv, "alarm_code", 0x30, 1, 0xFFFF, &code, err, errlen) ||
         drv_kv_int(kv, "fail_after", 5, 1, 1000000, &fail_after, err, errlen) ||
-        drv_kv_double(kv, "status_lag_s", 0, 0, 10, &lag, err, errlen)) {
+        drv_kv_double(kv, "status_lag_s", 0, 0, 10, &lag, err, errlen) ||
+        drv_kv_double(kv, "start_deg", 0, -360, 360, &start_deg, err, errlen)) {
         free(m);
         return -1;
     }
@@ -171,8 +175,10 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         m->alarm_code = code;
     else if (!strcmp(f, "timeout"))
         m->fail_after = (int)fail_after;
+    else if (!strcmp(f, "deaf"))
+        m->deaf = 1;
     else if (strcmp(f, "none")) {
-        drv_kv_error(kv, "fault", err, errlen, "(none, stuck, drift, alarm, timeout)");
+        drv_kv_error(kv, "fault", err, errlen, "(none, stuck, drift, alarm, timeout, deaf)");
         free(m);
         return -1;
     }
@@ -181,6 +187,7 @@ int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen)
         return 0;
     }
     mock_lag_init(&m->lag, lag, drv_now(), 0, 0);
+    m->pos = m->start = m->target = start_deg * p.steps_per_deg; /* where it was left, not homed */
     drv_stage_init(st, kv->section, &mock_ops, m, &p);
     return 0;
 }

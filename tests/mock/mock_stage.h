@@ -18,6 +18,7 @@ typedef struct {
     int moving;
     /* faults */
     int stuck, fail_after;     /* never arrives; every call fails after this many (0: never) */
+    int deaf;                  /* takes a start and never begins it (status ready, feedback still) */
     long drift_steps, alarm_code;
     int calls;
     int alarm;                 /* the alarm is up (shown after the lag) */
@@ -28,10 +29,11 @@ typedef struct {
 } mock_stage;
 
 /* Open the mock on st from settings: speed (2000), accel (8000),
- * time_scale (1), fault = none|stuck|drift|alarm|timeout, drift_steps,
+ * time_scale (1), fault = none|stuck|drift|alarm|timeout|deaf, drift_steps,
  * alarm_code, fail_after, status_lag_s (0 to 10, default 0: the status,
  * moving and alarm, shows the motion as it was this many real seconds
- * ago, while the position is current); and the motion settings of
+ * ago, while the position is current), start_deg (0: where the stage
+ * stands when opened, before any homing); and the motion settings of
  * drv_stage. 0, or -1 with a message naming the bad setting. */
 int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen);
 
