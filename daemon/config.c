@@ -6,6 +6,7 @@
  * instrument sections are handed to their drivers' check-only open. */
 #include "config.h"
 
+#include <ctype.h>
 #include <errno.h>
 #include <ini.h>
 #include <math.h>
@@ -22,7 +23,7 @@
 #include "mock/mock_stage.h"
 #include "stage.h"
 
-enum { T_STR, T_DOUBLE, T_INT, T_BOOL, T_LIST };
+enum { T_STR, T_DOUBLE, T_INT, T_BOOL, T_LIST, T_HOSTS };
 
 typedef struct {
     const char *section, *key;
@@ -44,6 +45,11 @@ static const key_spec keys[] = {
     I("http", "port", http_port, 0, 65535),
     S("http", "token_file", token_file),
     {"http", "read_requires_token", T_BOOL, offsetof(gd_config, read_requires_token), 0, 0, 1},
+    {"http", "allowed_hosts", T_HOSTS, offsetof(gd_config, http_allowed_hosts),
+     sizeof(((gd_config *)0)->http_allowed_hosts), 0, 0},
+    I("http", "max_connections", http_max_connections, 4, 1000),
+    I("http", "connections_per_address", http_per_address, 1, 1000),
+    I("http", "request_timeout_s", http_request_timeout_s, 1, 3600),
     D("geometry", "detector_radius_mm", detector_radius_mm, 0.01, 100),
     D("geometry", "detector_distance_mm", detector_distance_mm, 1, 10000),
     D("geometry", "divergence_deg", divergence_deg, 0, 10),
@@ -80,6 +86,9 @@ static void defaults(gd_config *c)
     snprintf(c->http_address, sizeof c->http_address, "127.0.0.1");
     c->http_port = 8750;
     snprintf(c->token_file, sizeof c->token_file, "token");
+    c->http_max_connections = 128;
+    c->http_per_address = 16;
+    c->http_request_timeout_s = 10;
     c->detector_radius_mm = 2.5;
     c->detector_distance_mm = 286.5; /* 0.5 deg angular radius */
     c->divergence_deg = 0.1;
@@ -159,6 +168,47 @@ static int parse_list(const char *v, double *out, int max, int *n, double lo, do
     return *n ? 0 : -1;
 }
 
+/* One allowed_hosts item: a host name or IPv4 address (letters, digits,
+ * . - _) or an IPv6 literal in brackets, without a port. */
+static int host_item_ok(const char *p, size_t n)
+{
+    int v6 = n > 2 && p[0] == '[' && p[n - 1] == ']';
+    if (!n || n > 253)
+        return 0;
+    for (size_t i = v6; i < n - (size_t)v6; i++)
+        if (v6 ? !(isxdigit((unsigned char)p[i]) || p[i] == ':' || p[i] == '.')
+               : !(isalnum((unsigned char)p[i]) || strchr(".-_", p[i])))
+            return 0;
+    return 1;
+}
+
+/* allowed_hosts: a comma list of items, kept without its spaces (empty:
+ * none). 0 or -1. */
+static int parse_hosts(const char *v, char *out, size_t cap)
+{
+    size_t n = 0;
+    out[0] = '\0';
+    if (!v[strspn(v, " \t")])
+        return 0;
+    for (const char *p = v;;) {
+        while (*p == ' ' || *p == '\t')
+            p++;
+        size_t len = strcspn(p, ", \t");
+        const char *q = p + len;
+        while (*q == ' ' || *q == '\t')
+            q++;
+        if (!host_item_ok(p, len) || (*q && *q != ',') || n + len + 2 > cap)
+            return -1;
+        memcpy(out + n, p, len);
+        n += len;
+        out[n] = '\0';
+        if (!*q)
+            return 0;
+        out[n++] = ',';
+        p = q + 1;
+    }
+}
+
 static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
 {
     char *base = (char *)x->c + k->off, *end;
@@ -175,6 +225,9 @@ static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
         return parse_list(v, (double *)base, 16, &x->c->scan.n_incidence, k->lo, k->hi) ? fail(x, "%s%s", k->key, what)
                                                                                             : 1;
     }
+    if (k->type == T_HOSTS)
+        return parse_hosts(v, base, k->size) ? fail(x, "%s = '%.200s' is not a comma list of host names", k->key, v)
+                                             : 1;
     if (k->type == T_BOOL) {
         if (strcmp(v, "0") && strcmp(v, "1") && strcmp(v, "yes") && strcmp(v, "no"))
             return fail(x, "%s = '%s' is not 0, 1, yes or no", k->key, v);

@@ -45,6 +45,10 @@ typedef struct {
     int http_port;
     char token_file[GD_PATH];
     int read_requires_token;
+    char http_allowed_hosts[512]; /* more Host names tokenless reads may name (comma list) */
+    int http_max_connections;     /* open connections in all */
+    int http_per_address;         /* open connections from one client address */
+    int http_request_timeout_s;   /* to receive a whole request (headers and body) */
     /* [geometry] */
     double detector_radius_mm, detector_distance_mm, divergence_deg;
     double blind_zone_deg;        /* half-width of the blind zone around |a| = 180 */

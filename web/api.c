@@ -59,7 +59,8 @@ static int int_arg(const gd_req *q, const char *key, long def, long max, long *o
     errno = 0;
     long x = strtol(v, &end, 10);
     if (!*v || *end || errno || x < 0 || x > max) {
-        gd_reply_error(r, 400, "%s = '%.40s' must be an integer in [0, %ld]", key, v, max);
+        char e[48];
+        gd_reply_error(r, 400, "%s = '%s' must be an integer in [0, %ld]", key, gd_echo(e, sizeof e, v, 40), max);
         return -1;
     }
     *out = x;
@@ -133,7 +134,8 @@ static void points(gd_http *h, const gd_req *q, long id, gd_reply *r)
 {
     const char *fmt = arg(q, "format");
     if (fmt && strcmp(fmt, "json") && strcmp(fmt, "csv")) {
-        gd_reply_error(r, 400, "format = '%.20s': json or csv", fmt);
+        char e[28];
+        gd_reply_error(r, 400, "format = '%s': json or csv", gd_echo(e, sizeof e, fmt, 20));
         return;
     }
     gd_store *s = store(h, r);
@@ -279,24 +281,30 @@ void gd_route(gd_http *h, const gd_req *q, gd_reply *r)
     const char *what = "";
     const char *allowed = n < 0 ? "" : methods(n, seg, &id, &what);
     int get = !strcmp(q->method, "GET") || !strcmp(q->method, "HEAD"), post = !strcmp(q->method, "POST");
+    char e[208];
     if (!strcmp(allowed, "bad id")) {
-        gd_reply_error(r, 400, "'%.40s' is not a scan id (a positive integer)", seg[3]);
+        gd_reply_error(r, 400, "'%s' is not a scan id (a positive integer)", gd_echo(e, sizeof e, seg[3], 40));
         return;
     }
     if (!*allowed) {
-        gd_reply_error(r, 404, "no such resource: %.200s", q->path);
+        gd_reply_error(r, 404, "no such resource: %s", gd_echo(e, sizeof e, q->path, 200));
         return;
     }
     int can_get = strstr(allowed, "GET") != NULL, can_post = strstr(allowed, "POST") != NULL;
     if (!(get && can_get) && !(post && can_post)) {
         r->allow = allowed;
-        gd_reply_error(r, 405, "%.10s is not allowed here (%s)", q->method, allowed);
+        gd_reply_error(r, 405, "%s is not allowed here (%s)", gd_echo(e, sizeof e, q->method, 10), allowed);
         return;
     }
     int need_token = post || h->cfg->read_requires_token || !q->loopback;
     if (need_token && !q->authorized) {
         gd_reply_error(r, 401, "%s needs \"Authorization: Bearer TOKEN\" (the token file of goniod)",
                        post ? "control" : "reading from here");
+        return;
+    }
+    if (!q->authorized && !q->host_ok) { /* a tokenless read named by a foreign Host: DNS rebinding */
+        gd_reply_error(r, 421, "this server is not the Host named; give the token or use localhost, 127.0.0.1 "
+                               "or a name of [http] allowed_hosts");
         return;
     }
     char *page;

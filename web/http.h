@@ -5,8 +5,12 @@
  * rest comes from the store (each request its own SQLite connection, so a
  * reader never blocks the scan's writes in WAL mode). Control requests
  * need "Authorization: Bearer TOKEN"; reads need it too when the config
- * says so or the client is not on loopback. Every bad request gets a 4xx
- * with a JSON body {"error": "..."}. */
+ * says so or the client is not on loopback, and a tokenless read must
+ * name this server as its Host (421 otherwise). Every bad request gets a
+ * 4xx with a JSON body {"error": "..."}, except the malformed ones that
+ * libmicrohttpd answers itself (counted and logged all the same).
+ * Connections are limited per client address and in all, and each must
+ * deliver a whole request within [http] request_timeout_s. */
 #ifndef GD_HTTP_H
 #define GD_HTTP_H
 
@@ -18,7 +22,9 @@
 typedef struct gd_http gd_http;
 
 /* Read (or create, mode 0600) the token file, bind address:port from the
- * config (port 0: any free port) and serve on two threads. 0 or -1. */
+ * config (port 0: any free port) and serve on two threads (and a third
+ * that closes connections past their request deadline). 0 or -1 with a
+ * message. */
 int gd_http_start(gd_http **h, gd_daemon *d, const gd_config *c, char *err, size_t errlen);
 
 /* The port actually bound. */

@@ -54,12 +54,18 @@ void gd_metrics(gd_http *h, gd_reply *r)
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
         fprintf(f, "goniolab_driver_errors_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_errors[k]);
-    family(f, "goniolab_http_requests_total", "counter", "HTTP responses sent, by status code");
+    family(f, "goniolab_http_requests_total", "counter",
+           "HTTP responses sent, by status code (libmicrohttpd's own refusals included)");
     for (int code = 100; code < 600; code++) {
         long n = atomic_load(&h->by_code[code]);
         if (n)
             fprintf(f, "goniolab_http_requests_total{code=\"%d\"} %ld\n", code, n);
     }
+    family(f, "goniolab_http_connections_dropped_total", "counter",
+           "Connections closed without an answer: over the connection limits, or no whole request in time");
+    fprintf(f, "goniolab_http_connections_dropped_total{reason=\"limit\"} %ld\n", atomic_load(&h->dropped_limit));
+    fprintf(f, "goniolab_http_connections_dropped_total{reason=\"request_timeout\"} %ld\n",
+            atomic_load(&h->dropped_timeout));
     if (fclose(f)) {
         free(buf);
         gd_reply_error(r, 500, "out of memory");
