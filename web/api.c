@@ -85,13 +85,18 @@ static void status(gd_http *h, gd_reply *r)
     gd_status s;
     gd_status_get(h->d, &s);
     double pct = s.total > 0 ? 100.0 * (double)s.done / (double)s.total : 0;
+    /* reasons and errors carry drivers' and devices' words: never let a
+     * stray byte in them make the status unbuildable */
+    char reason[4 * sizeof s.reason], last_error[4 * sizeof s.last_error];
+    gd_echo(reason, sizeof reason, s.reason, sizeof s.reason);
+    gd_echo(last_error, sizeof last_error, s.last_error, sizeof s.last_error);
     json_t *o = json_pack(
         "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:s, s:f, s:o}",
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
         s.scan_id ? json_pack("{s:I, s:s, s:s}", "id", (json_int_t)s.scan_id, "state", s.scan_state, "reason",
-                              s.reason)
+                              reason)
                   : json_null(),
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
         s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg",
@@ -99,7 +104,7 @@ static void status(gd_http *h, gd_reply *r)
         s.angles_known ? json_real(s.arm_deg) : json_null(), "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "iteration",
         s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error",
-        s.last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
+        last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
     gd_reply_json(r, 200, o);
 }
 
