@@ -89,6 +89,18 @@ GONIOD_TOKEN_FILE=/dev/null "$G" scan abort "$id" 2>"$tmp/err"
 [ $? -eq 1 ] && grep -q 401 "$tmp/err" && ok || bad "abort without the token: $(cat "$tmp/err")"
 "$G" scan abort "$id" 2>"$tmp/err"
 [ $? -eq 1 ] && grep -q 409 "$tmp/err" && ok || bad "abort of a done scan: $(cat "$tmp/err")"
+# a refit of the done scan with another model, through the CLI and the API
+GONIOD_TOKEN_FILE=/dev/null "$G" scan fit "$id" --model cauchy 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q 401 "$tmp/err" && ok || bad "refit without the token: $(cat "$tmp/err")"
+"$G" scan fit "$id" --model spline 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q 400 "$tmp/err" && ok || bad "refit with an unknown model: $(cat "$tmp/err")"
+"$G" scan fit "$id" --model cauchy --hybrid off | grep -q "fit accepted" && ok || bad "refit"
+for i in $(seq 600); do
+    "$G" scan show "$id" >"$tmp/show2" 2>&1
+    grep -q "scan        $id: done" "$tmp/show2" && grep -q "gamma" "$tmp/show2" && break
+    sleep 0.5
+done
+grep -q "gamma" "$tmp/show2" && ok || bad "the refit's cauchy parameters are not shown: $(cat "$tmp/show2")"
 kill -TERM $pid
 wait $pid
 [ $? -eq 0 ] && ok || bad "goniod did not stop cleanly on SIGTERM: $(tail -3 "$tmp/goniod.log")"
