@@ -49,7 +49,7 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
 
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
  * outgoing hemisphere, by its own quadrature (not the table's grid),
- * within 1e-3 of it (kinks from facet-level TIR limit it from the glass). */
+ * within 2e-4 of it (kinks from facet-level TIR limit it from the glass). */
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
 /* The tables' grids (rad): incidences 0..85 by 5 and 89; radial angles

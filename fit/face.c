@@ -81,10 +81,10 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
     sim_vec s = fit_outgoing(f, from, type, ti, 0.0, 0.0), u = fit_outgoing(f, from, type, ti, 0.5 * M_PI, 0.0);
     for (int j = 0; j < NA; j++) {
         double a = (j + 0.5) * M_PI / NA, rmax = atan2(fabs(s.z), -cos(a) * fabs(u.z)), lo = 0.0;
-        /* radial panels doubling from the lobe width up to 5 deg (facet-level
+        /* radial panels doubling from the lobe width up to 1 deg (facet-level
          * TIR puts kinks in the lobe's flanks), the last cut at the horizon */
         for (double hi = fmin(fmax(f->width, 1e-4), rmax); lo < rmax;
-             lo = hi, hi = fmin(fmin(2.0 * hi, hi + 5.0 * DEG), rmax)) {
+             lo = hi, hi = fmin(fmin(2.0 * hi, hi + DEG), rmax)) {
             sim_gl(NR, lo, hi, x, w);
             for (int i = 0; i < NR; i++) {
                 sim_vec wo = fit_outgoing(f, from, type, ti, x[i], a);

@@ -235,11 +235,9 @@ static void zemax_reads_back(void **st)
                 double tis = atof(token(&rd, tok, sizeof tok));
                 if (!tu_light() || i < 3) {
                     double own = own_tis(&f, from, t, grid[i] * DEG);
-                    /* 1e-3: from the glass, facet-level TIR puts kinks in the
-                     * reflection lobe's flanks that both quadratures cross
-                     * (at 30 deg a 2000 x 4000 midpoint grid gives 0.096922,
-                     * the file 0.096961, the rings here 0.096944) */
-                    if (fabs(tis - own) > 1e-3 * own + 1e-9)
+                    /* 3e-4: from the glass, facet-level TIR puts kinks in the
+                     * reflection lobe's flanks that the rings here cross */
+                    if (fabs(tis - own) > 3e-4 * own + 1e-9)
                         fail_msg("TIS at %g deg: file %.7g, integral %.7g", grid[i], tis, own);
                 }
                 for (int a = 0; a < counts[1]; a++)
