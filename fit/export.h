@@ -47,18 +47,45 @@ sim_vec fit_incident(fit_from from, double ti);
  * hemisphere of the scatter type. */
 double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 
+/* The value a table holds: the BSDF, and 0 below FIT_VALUE_MIN (1/sr; over
+ * the whole hemisphere that carries less than 1e-8 of the light), which
+ * keeps the far tails of narrow lobes short. The files print it with six
+ * significant digits (FIT_VALUE_FMT). */
+#define FIT_VALUE_MIN 1e-9
+#define FIT_VALUE_FMT "%.6g"
+double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
+
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
  * outgoing hemisphere, by its own quadrature (not the table's grid),
  * within 2e-4 of it (kinks from facet-level TIR limit it from the glass). */
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
-/* The tables' grids (rad): incidences 0..85 by 5 and 89; radial angles
- * graded from the lobe width up to rmax; azimuths 0..180 by 5. Return the
- * counts; arrays hold at least FIT_GRID_MAX. */
-#define FIT_GRID_MAX 128
-int fit_grid_incidence(double *v);
-int fit_grid_radial(const fit_face *f, double rmax, double *v);
-int fit_grid_azimuth(double *v);
+/* The tables' grids (rad), chosen so that a reader's linear interpolation
+ * integrates to the model's TIS within 0.2 % in every block (grid.c says
+ * how): incidences 0..85 by 5, 87, 89, 89.5, and from the glass the
+ * critical angle and 0.5, 1, 2, 4 deg either side; radial angles 0..rmax
+ * graded from the lobe width; azimuths 0..180 graded from the facet tilt.
+ * Return the counts; arrays hold at least FIT_GRID_MAX. */
+#define FIT_GRID_MAX 512
+int fit_grid_incidence(const fit_face *f, fit_from from, double *v);
+int fit_grid_radial(const fit_face *f, fit_from from, double rmax, double *v);
+int fit_grid_azimuth(const fit_face *f, fit_from from, double *v);
+
+/* One scatter type's table for light from one side: the grids and the
+ * values (fit_face_table_value) at v[(i * na + a) * nr + r]. Radial nodes
+ * that are 0, with both neighbours, in every row are left out: they change
+ * no interpolated value. */
+typedef struct {
+    int ni, nr, na;
+    double inc[FIT_GRID_MAX], rad[FIT_GRID_MAX], az[FIT_GRID_MAX];
+    double *v;
+} fit_table;
+
+/* The table at incidences inc[0..ni) (rad) out to radial angle rmax. 0, or
+ * -1 when out of memory (nothing to free then). */
+int fit_table_build(const fit_face *f, fit_from from, fit_scatter type, const double *inc, int ni, double rmax,
+                    fit_table *t);
+void fit_table_free(fit_table *t);
 
 /* SSDD (libbsdf's open format, version 0.2): a BRDF and a BTDF block for
  * light arriving from one side, monochrome, specular coordinate system,
@@ -66,7 +93,9 @@ int fit_grid_azimuth(double *v);
 void fit_export_ssdd(const fit_face *f, fit_from from, const char *name, const char *date, fit_buf *out);
 
 /* Zemax OpticStudio tabular BSDF: one file per side and scatter type,
- * PlaneSymmetrical, Monochrome, one TIS line per incidence block. */
+ * PlaneSymmetrical, Monochrome, one TIS line per incidence block, radial
+ * angles out to 180 deg. AngleOfIncidence is the specular angle, as Zemax
+ * defines it (for BTDF the refracted angle). */
 void fit_export_zemax(const fit_face *f, fit_from from, fit_scatter type, const char *date, fit_buf *out);
 
 /* The measured and simulated in-plane curves side by side, as CSV:

@@ -20,27 +20,33 @@ static void list(fit_buf *out, const char *key, const double *v, int n, double u
 static void block(const fit_face *f, fit_from from, fit_scatter type, const char *name, const char *date,
                   fit_buf *out)
 {
-    double inc[FIT_GRID_MAX], rad[FIT_GRID_MAX], az[FIT_GRID_MAX], off[FIT_GRID_MAX];
-    int ni = fit_grid_incidence(inc), nr = fit_grid_radial(f, M_PI, rad), na = fit_grid_azimuth(az);
+    fit_table t; /* about 12 KB of grids, the values on the heap */
+    double inc[FIT_GRID_MAX], off[FIT_GRID_MAX];
+    int ni = fit_grid_incidence(f, from, inc);
+    if (fit_table_build(f, from, type, inc, ni, M_PI, &t)) {
+        out->oom = 1;
+        return;
+    }
     fit_buf_printf(out, "\nDATA_TYPE %s\nCOLOR_MODEL monochrome\nPARAM_TYPE specular_coordinate_system\n"
                         "REDUCTION_TYPE bilateral_symmetry\n", type == FIT_BRDF ? "brdf" : "btdf");
-    list(out, "PARAM0_LIST", inc, ni, DEG);
-    list(out, "PARAM2_LIST", rad, nr, DEG);
-    list(out, "PARAM3_LIST", az, na, DEG);
+    list(out, "PARAM0_LIST", t.inc, t.ni, DEG);
+    list(out, "PARAM2_LIST", t.rad, t.nr, DEG);
+    list(out, "PARAM3_LIST", t.az, t.na, DEG);
     if (type == FIT_BTDF) {
-        for (int i = 0; i < ni; i++)
-            off[i] = fit_specular_offset(f, from, type, inc[i]);
-        list(out, "PARAM4_LIST", off, ni, DEG);
+        for (int i = 0; i < t.ni; i++)
+            off[i] = fit_specular_offset(f, from, type, t.inc[i]);
+        list(out, "PARAM4_LIST", off, t.ni, DEG);
     }
     fit_buf_printf(out, "NAME %s\nSOURCE_TYPE generated\nDEVICE goniolab (fitted microfacet model)\n"
                         "CREATION_DATE %s\nDATA ascii\n", name, date);
     /* index = p0 + N0 (N1 = 1) p2 ... : incidence varies fastest */
-    for (int a = 0; a < na; a++) {
-        fit_buf_printf(out, "# PARAM3: %g\n", az[a] / DEG);
-        for (int r = 0; r < nr; r++)
-            for (int i = 0; i < ni; i++)
-                fit_buf_printf(out, "%.9g\n", fit_face_bsdf(f, from, type, inc[i], rad[r], az[a]));
+    for (int a = 0; a < t.na; a++) {
+        fit_buf_printf(out, "# PARAM3: %g\n", t.az[a] / DEG);
+        for (int r = 0; r < t.nr; r++)
+            for (int i = 0; i < t.ni; i++)
+                fit_buf_printf(out, FIT_VALUE_FMT "\n", t.v[((size_t)i * t.na + a) * t.nr + r]);
     }
+    fit_table_free(&t);
 }
 
 void fit_export_ssdd(const fit_face *f, fit_from from, const char *name, const char *date, fit_buf *out)

@@ -1,6 +1,6 @@
 /* face.c - the fitted rough face on its own: the geometry of the export
- * tables (specular coordinates), its BSDF there, its total integrated
- * scatter, and the grids the tables use. */
+ * tables (specular coordinates), its BSDF there and its total integrated
+ * scatter (the grids and the tables themselves are in grid.c). */
 #include <math.h>
 #include <string.h>
 
@@ -72,6 +72,12 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
     return sim_rough_bsdf(&f->rough, fit_incident(from, ti), wo);
 }
 
+double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
+{
+    double v = fit_face_bsdf(f, from, type, ti, r, a);
+    return v < FIT_VALUE_MIN ? 0.0 : v;
+}
+
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
 {
     enum { NR = 10, NA = 120 };
@@ -94,40 +100,4 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
         }
     }
     return sum;
-}
-
-int fit_grid_incidence(double *v)
-{
-    int k = 0;
-    for (int t = 0; t <= 85; t += 5)
-        v[k++] = t * DEG;
-    v[k++] = 89.0 * DEG;
-    return k;
-}
-
-/* deg rounded to 1e-6, in rad: the value a reader gets back from the
- * printed degrees is then the very one the table was computed at */
-static double printable(double rad)
-{
-    return round(rad / DEG * 1e6) / 1e6 * DEG;
-}
-
-int fit_grid_radial(const fit_face *f, double rmax, double *v)
-{
-    int k = 0;
-    v[k++] = 0.0;
-    /* geometric (25 %) from a quarter of the lobe width, at most 5 deg apart */
-    for (double r = fmax(0.25 * f->width, 0.005 * DEG); r < rmax - 1e-9 && k < FIT_GRID_MAX - 1;
-         r += fmin(0.25 * r, 5.0 * DEG))
-        v[k++] = printable(r);
-    v[k++] = rmax;
-    return k;
-}
-
-int fit_grid_azimuth(double *v)
-{
-    int k = 0;
-    for (int a = 0; a <= 180; a += 5)
-        v[k++] = a * DEG;
-    return k;
 }

@@ -1,68 +1,22 @@
-/* test_export.c - the BSDF files of the rough face read back: every value
- * equals the face's BSDF at the angles the file states (directions built
- * here from the documented convention, the BSDF from sim/ directly), and
- * every Zemax TIS line equals the integral of BSDF cos computed here by the
- * tests' own ring quadrature. */
+/* test_export.c - the BSDF files of the rough face as a reader sees them
+ * (tests/bsdf_reader.h parses them from the formats' documentation):
+ * every value equals the face's BSDF at the angles the file states
+ * (directions built here from the documented convention, the BSDF from
+ * sim/ directly); every Zemax TIS line equals the integral of BSDF cos by
+ * the tests' own ring quadrature; and the tables, linearly interpolated
+ * and integrated as an optical-design program does, give back the TIS of
+ * each block within 0.2 %. */
+#include "bsdf_reader.h"
 #include "export.h"
 #include "fresnel.h"
 #include "testutil.h"
 
-typedef struct {
-    const char *p;
-} reader;
+enum { MAXI = 256 }; /* incidence nodes a file may have here */
 
-/* Next whitespace-separated token, or NULL at the end. */
-static const char *token(reader *r, char *buf, size_t len)
+/* The outgoing direction at (r, a) about a specular direction of polar
+ * angle ts, the convention of export.h written out here independently. */
+static sim_vec direction(int from_glass, int btdf, double ts, double r, double a)
 {
-    for (;;) {
-        while (*r->p == ' ' || *r->p == '\t' || *r->p == '\n' || *r->p == '\r')
-            r->p++;
-        if (*r->p != '#')
-            break;
-        while (*r->p && *r->p != '\n') /* a comment line */
-            r->p++;
-    }
-    if (!*r->p)
-        return NULL;
-    size_t k = 0;
-    while (*r->p && *r->p != ' ' && *r->p != '\t' && *r->p != '\n' && *r->p != '\r') {
-        if (k + 1 < len)
-            buf[k++] = *r->p;
-        r->p++;
-    }
-    buf[k] = '\0';
-    return buf;
-}
-
-/* Numbers following key on its line. */
-static int line_list(const char *text, const char *key, double *v, int max)
-{
-    const char *at = strstr(text, key);
-    assert_non_null(at);
-    at += strlen(key);
-    int k = 0;
-    char *end;
-    while (k < max) {
-        double x = strtod(at, &end);
-        if (end == at)
-            break;
-        v[k++] = x;
-        at = end;
-        if (*at == '\n')
-            break;
-    }
-    return k;
-}
-
-/* The convention of export.h, written out here independently. */
-static sim_vec direction(int from_glass, int btdf, double n, double ti, double r, double a, double *spec_polar)
-{
-    double ts = ti;
-    if (btdf) {
-        double s = from_glass ? n * sin(ti) : sin(ti) / n;
-        ts = s >= 1 ? M_PI / 2 : asin(s);
-    }
-    *spec_polar = ts;
     int up = from_glass == btdf; /* outgoing on the air side */
     double z = up ? 1 : -1;
     sim_vec s = sim_v(-sin(ts), 0, z * cos(ts)), nrm = sim_v(0, 0, z);
@@ -72,10 +26,18 @@ static sim_vec direction(int from_glass, int btdf, double n, double ti, double r
     return sim_add(sim_scale(s, cos(r)), sim_add(sim_scale(u, sin(r) * cos(a)), sim_scale(v, sin(r) * sin(a))));
 }
 
-static double expected(const sim_rough *rough, int from_glass, int btdf, double ti, double r, double a)
+/* The specular polar angle by Snell (grazing where light cannot refract). */
+static double snell(int from_glass, int btdf, double n, double ti)
 {
-    double sp;
-    sim_vec wo = direction(from_glass, btdf, rough->n, ti, r, a, &sp);
+    if (!btdf)
+        return ti;
+    double s = from_glass ? n * sin(ti) : sin(ti) / n;
+    return s >= 1 ? M_PI / 2 : asin(s);
+}
+
+static double expected(const sim_rough *rough, int from_glass, int btdf, double ti, double ts, double r, double a)
+{
+    sim_vec wo = direction(from_glass, btdf, ts, r, a);
     int up = from_glass == btdf;
     if ((up ? wo.z : -wo.z) <= 1e-12)
         return 0.0;
@@ -83,9 +45,10 @@ static double expected(const sim_rough *rough, int from_glass, int btdf, double 
     return sim_rough_bsdf(rough, wi, wo);
 }
 
+/* Six significant digits; values below FIT_VALUE_MIN are written as 0. */
 static void close_enough(double got, double want, const char *what)
 {
-    if (fabs(got - want) > 2e-8 * fabs(want) + 1e-14)
+    if (fabs(got - want) > 1e-5 * fabs(want) + FIT_VALUE_MIN)
         fail_msg("%s: file %.9g, model %.9g", what, got, want);
 }
 
@@ -97,47 +60,40 @@ static void face_of(fit_face *f, const char *spec, double n)
     assert_int_equal(fit_face_init(f, &s, n, 1, err, sizeof err), 0);
 }
 
-/* One SSDD data block starting at text: check lists and every value. */
-static const char *check_ssdd_block(const char *text, const sim_rough *rough, int from_glass, int btdf)
+/* Every value of one table against the model; light at ti[i] (rad). */
+static void check_values(const br_table *t, const sim_rough *rough, int from_glass, const double *ti, const char *what)
 {
-    static double p0[200], p2[200], p3[200], p4[200];
-    const char *blk = strstr(text, "DATA_TYPE");
-    assert_non_null(blk);
-    assert_int_equal(strncmp(blk + 10, btdf ? "btdf" : "brdf", 4), 0);
-    const char *data = strstr(blk, "DATA ascii\n");
-    assert_non_null(data);
-    char meta[4096];
-    snprintf(meta, sizeof meta, "%.*s", (int)(data - blk), blk);
-    assert_non_null(strstr(meta, "COLOR_MODEL monochrome"));
-    assert_non_null(strstr(meta, "PARAM_TYPE specular_coordinate_system"));
-    assert_non_null(strstr(meta, "SOURCE_TYPE generated"));
-    assert_non_null(strstr(meta, "DEVICE"));
-    assert_non_null(strstr(meta, "CREATION_DATE"));
-    int n0 = line_list(meta, "PARAM0_LIST", p0, 200), n2 = line_list(meta, "PARAM2_LIST", p2, 200);
-    int n3 = line_list(meta, "PARAM3_LIST", p3, 200);
-    assert_true(n0 > 10 && n2 > 10 && n3 > 10);
-    assert_true(p2[n2 - 1] == 180 && p3[n3 - 1] == 180);
-    if (btdf) {
-        assert_int_equal(line_list(meta, "PARAM4_LIST", p4, 200), n0);
-        for (int i = 0; i < n0; i++) {
-            double sp;
-            direction(from_glass, 1, rough->n, p0[i] * DEG, 0, 0, &sp);
-            close_enough(p4[i], sp / DEG - p0[i], "PARAM4 offset");
-        }
-    }
-    reader rd = {data + strlen("DATA ascii\n")};
-    char tok[64];
     int count = 0;
-    for (int a = 0; a < n3; a++)
-        for (int r = 0; r < n2; r++)
-            for (int i = 0; i < n0; i++) {
-                assert_non_null(token(&rd, tok, sizeof tok));
-                double want = expected(rough, from_glass, btdf, p0[i] * DEG, p2[r] * DEG, p3[a] * DEG);
-                close_enough(atof(tok), want, "SSDD value");
+    for (int i = 0; i < t->ni; i++)
+        for (int a = 0; a < t->na; a++)
+            for (int r = 0; r < t->nr; r++) {
+                double want = expected(rough, from_glass, t->btdf, ti[i], t->spec[i] * DEG, t->rad[r] * DEG,
+                                       t->az[a] * DEG);
+                close_enough(t->v[((size_t)i * t->na + a) * t->nr + r], want, what);
                 count += want > 0;
             }
-    assert_true(count > n0 * n3); /* the lobes are in the table */
-    return rd.p;
+    assert_true(count > t->ni * t->na); /* the lobes are in the table */
+}
+
+/* The incidences a file must have, ascending: 0, 89 and 89.5 deg; from
+ * the glass the critical angle (to 1e-5 deg) and nodes 0.5 deg either side
+ * of it. */
+static void check_incidences(const double *deg, int n, int from_glass, double nglass)
+{
+    double tc = asin(1 / nglass) / DEG;
+    int have[6] = {0};
+    for (int i = 0; i < n; i++) {
+        if (i)
+            assert_true(deg[i] > deg[i - 1]);
+        have[0] |= deg[i] == 0;
+        have[1] |= fabs(deg[i] - 89) < 1e-6; /* Zemax BTDF: Snell backwards from grazing */
+        have[2] |= fabs(deg[i] - 89.5) < 1e-6;
+        have[3] |= fabs(deg[i] - tc) < 1e-5;
+        have[4] |= fabs(deg[i] - (tc - 0.5)) < 1e-5;
+        have[5] |= fabs(deg[i] - (tc + 0.5)) < 1e-5;
+    }
+    assert_true(have[0] && have[1] && have[2]);
+    assert_true(!from_glass || (have[3] && have[4] && have[5]));
 }
 
 static void ssdd_reads_back(void **st)
@@ -152,8 +108,34 @@ static void ssdd_reads_back(void **st)
             fit_export_ssdd(&f, (fit_from)from, specs[k], "2026-12-13", &b);
             assert_false(b.oom);
             assert_int_equal(strncmp(b.data, "VERSION 0.2\n", 12), 0);
-            const char *rest = check_ssdd_block(b.data, &f.rough, from, 0);
-            check_ssdd_block(rest, &f.rough, from, 1);
+            const char *p = b.data;
+            for (int t = 0; t < 2; t++) {
+                const char *blk = strstr(p, "DATA_TYPE"), *data = blk ? strstr(blk, "DATA ascii\n") : NULL;
+                assert_non_null(data);
+                char meta[16384];
+                snprintf(meta, sizeof meta, "%.*s", (int)(data - blk), blk);
+                static const char *keys[] = {"COLOR_MODEL monochrome", "PARAM_TYPE specular_coordinate_system",
+                                             "REDUCTION_TYPE bilateral_symmetry", "SOURCE_TYPE generated", "DEVICE",
+                                             "CREATION_DATE"};
+                for (size_t q = 0; q < sizeof keys / sizeof keys[0]; q++)
+                    assert_non_null(strstr(meta, keys[q]));
+                br_table tb;
+                assert_int_equal(br_read_ssdd(&p, &tb), 0);
+                assert_int_equal(tb.btdf, t);
+                assert_true(tb.ni > 10 && tb.nr > 10 && tb.na > 10);
+                assert_true(tb.rad[tb.nr - 1] == 180 && tb.az[tb.na - 1] == 180);
+                check_incidences(tb.inc, tb.ni, from, f.rough.n);
+                double ti[MAXI];
+                assert_true(tb.ni <= MAXI);
+                for (int i = 0; i < tb.ni; i++) { /* PARAM4: each incidence's refraction (Snell) */
+                    ti[i] = tb.inc[i] * DEG;
+                    if (fabs(tb.spec[i] * DEG - snell(from, t, f.rough.n, ti[i])) > 1e-9)
+                        fail_msg("offset at %g deg: specular %.9g, Snell %.9g", tb.inc[i], tb.spec[i],
+                                 snell(from, t, f.rough.n, ti[i]) / DEG);
+                }
+                check_values(&tb, &f.rough, from, ti, "SSDD value");
+                br_free(&tb);
+            }
             fit_buf_free(&b);
         }
         fit_face_free(&f);
@@ -173,20 +155,28 @@ static double tis_integrand(sim_vec d, double wt, void *vp)
     return sim_rough_bsdf(c->rough, c->wi, d) * fabs(d.z);
 }
 
-static double own_tis(const fit_face *f, int from_glass, int btdf, double ti)
+static double own_tis(const fit_face *f, int from_glass, int btdf, double ti, double ts)
 {
-    double sp;
-    sim_vec c = direction(from_glass, btdf, f->rough.n, ti, 0, 0, &sp);
+    sim_vec c = direction(from_glass, btdf, ts, 0, 0);
     struct tis_ctx ctx = {&f->rough, sim_v(sin(ti), 0, from_glass ? -cos(ti) : cos(ti)), from_glass == btdf};
     /* rings cut by the horizon converge slowly: this many nodes put the
      * reference within 3e-4 of a brute-force grid */
     return tu_sphere(tis_integrand, &ctx, c, fmax(f->width, 0.2 * DEG), 48, 512);
 }
 
+/* True incidence behind a Zemax AngleOfIncidence (the specular angle:
+ * for BTDF the refracted one, Snell backwards). */
+static double zemax_incidence(double spec_deg, int from_glass, int btdf, double n)
+{
+    if (!btdf)
+        return spec_deg;
+    double s = sin(spec_deg * DEG) * (from_glass ? 1.0 / n : n);
+    return asin(fmin(s, 1.0)) / DEG;
+}
+
 static void zemax_reads_back(void **st)
 {
     (void)st;
-    static double aoi[200], az[200], rad[200];
     fit_face f;
     face_of(&f, "gauss:sigma=6", 1.5);
     for (int from = 0; from < 2; from++)
@@ -198,56 +188,33 @@ static void zemax_reads_back(void **st)
                                           "SampleRotation 1", "DataBegin", "DataEnd"};
             for (size_t h = 0; h < sizeof heads / sizeof heads[0]; h++)
                 assert_non_null(strstr(b.data, heads[h]));
-            assert_non_null(strstr(b.data, t ? "ScatterType BTDF" : "ScatterType BRDF"));
-            /* each list: "Key count" then the values on the next line */
-            const char *keys[] = {"AngleOfIncidence", "ScatterAzimuth", "ScatterRadial"};
-            double *lists[] = {aoi, az, rad};
-            int counts[3];
-            for (int k = 0; k < 3; k++) {
-                const char *at = strstr(b.data, keys[k]);
-                assert_non_null(at);
-                counts[k] = atoi(at + strlen(keys[k]));
-                const char *nl = strchr(at, '\n');
-                assert_int_equal(line_list(nl, "\n", lists[k], 200), counts[k]);
+            br_table z;
+            assert_int_equal(br_read_zemax(b.data, &z), 0);
+            assert_int_equal(z.btdf, t);
+            assert_true(z.rad[z.nr - 1] == 180 && z.az[z.na - 1] == 180);
+            double ti[MAXI], deg[MAXI];
+            assert_true(z.ni <= MAXI);
+            for (int i = 0; i < z.ni; i++) {
+                deg[i] = zemax_incidence(z.spec[i], from, t, f.rough.n);
+                ti[i] = deg[i] * DEG;
             }
-            assert_true(rad[counts[2] - 1] == 90 && az[counts[1] - 1] == 180);
-            /* the incidences behind the specular angles: the grid 0..85, 89
-             * whose specular direction exists */
-            double grid[20];
-            int ng = 0;
-            for (int g = 0; g <= 85; g += 5)
-                grid[ng++] = g;
-            grid[ng++] = 89;
-            int ni = 0;
-            for (int g = 0; g < ng; g++) {
-                double sp;
-                direction(from, t, f.rough.n, grid[g] * DEG, 0, 0, &sp);
-                if (sp < M_PI / 2 - 1e-9) {
-                    close_enough(aoi[ni], sp / DEG, "AngleOfIncidence");
-                    grid[ni++] = grid[g];
-                }
+            if (from && t) { /* refraction from the glass ends at the critical angle, whose node is grazing */
+                double tc = asin(1 / f.rough.n) / DEG;
+                assert_true(fabs(deg[z.ni - 1] - tc) < 1e-5 && fabs(deg[z.ni - 2] - (tc - 0.5)) < 1e-5);
+                assert_true(z.spec[z.ni - 1] > 89.9 && z.spec[z.ni - 1] < 90);
+            } else
+                check_incidences(deg, z.ni, from, f.rough.n);
+            for (int i = 0; i < z.ni; i++) {
+                if (tu_light() && i >= 3)
+                    break;
+                double own = own_tis(&f, from, t, ti[i], z.spec[i] * DEG);
+                /* 3e-4: from the glass, facet-level TIR puts kinks in the
+                 * reflection lobe's flanks that the rings here cross */
+                if (fabs(z.tis[i] - own) > 3e-4 * own + 1e-9)
+                    fail_msg("TIS at %g deg: file %.7g, integral %.7g", deg[i], z.tis[i], own);
             }
-            assert_int_equal(ni, counts[0]);
-            reader rd = {strstr(b.data, "DataBegin") + 10};
-            char tok[64];
-            for (int i = 0; i < ni; i++) {
-                assert_string_equal(token(&rd, tok, sizeof tok), "TIS");
-                double tis = atof(token(&rd, tok, sizeof tok));
-                if (!tu_light() || i < 3) {
-                    double own = own_tis(&f, from, t, grid[i] * DEG);
-                    /* 3e-4: from the glass, facet-level TIR puts kinks in the
-                     * reflection lobe's flanks that the rings here cross */
-                    if (fabs(tis - own) > 3e-4 * own + 1e-9)
-                        fail_msg("TIS at %g deg: file %.7g, integral %.7g", grid[i], tis, own);
-                }
-                for (int a = 0; a < counts[1]; a++)
-                    for (int r = 0; r < counts[2]; r++) {
-                        assert_non_null(token(&rd, tok, sizeof tok));
-                        close_enough(atof(tok), expected(&f.rough, from, t, grid[i] * DEG, rad[r] * DEG, az[a] * DEG),
-                                     "Zemax value");
-                    }
-            }
-            assert_string_equal(token(&rd, tok, sizeof tok), "DataEnd");
+            check_values(&z, &f.rough, from, ti, "Zemax value");
+            br_free(&z);
             fit_buf_free(&b);
         }
     fit_face_free(&f);
@@ -266,6 +233,203 @@ static void tis_is_the_face_alone(void **st)
     print_message("smooth face: R %.6f (F %.6f), T %.6f (1 - F %.6f)\n", R, F, T, 1 - F);
     assert_true(fabs(R - F) < 1e-3 && fabs(T - (1 - F)) < 1e-3);
     fit_face_free(&f);
+}
+
+/* A reader's view of the exports: each block of each file, linearly
+ * interpolated in the file's own coordinates and integrated by the reader
+ * (bsdf_reader.h), against the TIS the file states (Zemax) or the model's
+ * TIS at the incidence the file states (SSDD). */
+/* Blocks carrying less than this (light from the glass far beyond the
+ * critical angle transmits 1e-6) are held to 0.2 % of it, 1e-5 of the
+ * incident power. */
+#define TIS_FLOOR 0.005
+
+typedef struct {
+    double worst[2][2]; /* [ssdd|zemax][brdf|btdf]: max |reader - reference| / reference */
+    double at[2][2];    /* incidence (deg, true) of the worst */
+    double energy;      /* max |R + T (reader) - R + T (model)| / model, SSDD */
+    double rmax;        /* the largest reflectance the reader integrates */
+} reader_errs;
+
+static void note(reader_errs *e, int kind, int btdf, double rel, double ti)
+{
+    if (rel > e->worst[kind][btdf]) {
+        e->worst[kind][btdf] = rel;
+        e->at[kind][btdf] = ti;
+    }
+}
+
+/* The Zemax TIS line whose specular angle is spec_deg, or -1. */
+static double zemax_tis_at(const br_table *z, double spec_deg)
+{
+    for (int i = 0; i < z->ni; i++)
+        if (fabs(z->spec[i] - spec_deg) < 1e-6)
+            return z->tis[i];
+    return -1.0;
+}
+
+static void reader_check_face(const fit_face *f, int from, reader_errs *e, int verbose)
+{
+    br_table z[2];
+    for (int t = 0; t < 2; t++) {
+        fit_buf b = {0};
+        fit_export_zemax(f, (fit_from)from, (fit_scatter)t, "2026-12-13", &b);
+        assert_false(b.oom);
+        assert_int_equal(br_read_zemax(b.data, &z[t]), 0);
+        fit_buf_free(&b);
+        assert_int_equal(z[t].btdf, t);
+        for (int i = 0; i < z[t].ni; i++) {
+            double got = br_block_tis(&z[t], i), want = z[t].tis[i];
+            double ti = zemax_incidence(z[t].spec[i], from, t, f->rough.n);
+            if (verbose)
+                print_message("zemax %s %s ti %8.4f spec %8.4f: file TIS %.6f reader %.6f (%+.3f %%)\n",
+                              from ? "glass" : "air", t ? "btdf" : "brdf", ti, z[t].spec[i], want, got,
+                              100 * (got - want) / want);
+            note(e, 1, t, fabs(got - want) / fmax(want, TIS_FLOOR), ti);
+            if (!t)
+                e->rmax = fmax(e->rmax, got);
+        }
+    }
+    fit_buf b = {0};
+    fit_export_ssdd(f, (fit_from)from, "test", "2026-12-13", &b);
+    assert_false(b.oom);
+    const char *p = b.data;
+    br_table s[2];
+    for (int t = 0; t < 2; t++) {
+        assert_int_equal(br_read_ssdd(&p, &s[t]), 0);
+        assert_int_equal(s[t].btdf, t);
+    }
+    assert_int_equal(s[0].ni, s[1].ni);
+    for (int i = 0; i < s[0].ni; i++) {
+        double got[2], want[2];
+        for (int t = 0; t < 2; t++) {
+            got[t] = br_block_tis(&s[t], i);
+            /* the Zemax file's TIS of the same block, or where Zemax has
+             * none (no refraction), the model's */
+            want[t] = zemax_tis_at(&z[t], s[t].spec[i]);
+            if (want[t] < 0)
+                want[t] = fit_face_tis(f, (fit_from)from, (fit_scatter)t, s[t].inc[i] * DEG);
+            if (verbose)
+                print_message("ssdd  %s %s ti %8.4f spec %8.4f: model TIS %.6f reader %.6f (%+.3f %%)\n",
+                              from ? "glass" : "air", t ? "btdf" : "brdf", s[t].inc[i], s[t].spec[i], want[t],
+                              got[t], 100 * (got[t] - want[t]) / want[t]);
+            note(e, 0, t, fabs(got[t] - want[t]) / fmax(want[t], TIS_FLOOR), s[t].inc[i]);
+        }
+        e->rmax = fmax(e->rmax, got[0]);
+        double rt = got[0] + got[1], mt = want[0] + want[1];
+        e->energy = fmax(e->energy, fabs(rt - mt) / mt);
+    }
+    for (int t = 0; t < 2; t++) {
+        br_free(&s[t]);
+        br_free(&z[t]);
+    }
+    fit_buf_free(&b);
+}
+
+/* A reader asked for an incidence between two SSDD nodes interpolates the
+ * two blocks: the midpoints of every pair from the glass, against the
+ * model's TIS there (fit_face_tis). Returns the worst |error| (fraction of
+ * the incident power) between nodes within 1 deg of the critical angle. */
+static double midpoints_from_glass(const fit_face *f, int verbose)
+{
+    fit_buf b = {0};
+    fit_export_ssdd(f, FIT_FROM_GLASS, "test", "2026-12-13", &b);
+    assert_false(b.oom);
+    const char *p = b.data;
+    br_table s[2];
+    for (int t = 0; t < 2; t++)
+        assert_int_equal(br_read_ssdd(&p, &s[t]), 0);
+    double tc = asin(1.0 / f->rough.n) / DEG, worst = 0.0;
+    for (int i = 0; i + 1 < s[0].ni; i++) {
+        double mid = 0.5 * (s[0].inc[i] + s[0].inc[i + 1]);
+        if (!verbose && (mid < tc - 1.0 || mid > tc + 1.0))
+            continue;
+        for (int t = 0; t < 2; t++) {
+            double got = br_between_tis(&s[t], i, 0.5);
+            double want = fit_face_tis(f, FIT_FROM_GLASS, (fit_scatter)t, mid * DEG);
+            if (verbose)
+                print_message("between %8.4f and %8.4f, %s at %8.4f: model %.5f reader %.5f (%+.5f)\n", s[0].inc[i],
+                              s[0].inc[i + 1], t ? "T" : "R", mid, want, got, got - want);
+            if (mid > tc - 1.0 && mid < tc + 1.0)
+                worst = fmax(worst, fabs(got - want));
+        }
+    }
+    br_free(&s[0]);
+    br_free(&s[1]);
+    fit_buf_free(&b);
+    return worst;
+}
+
+/* The tables as an optical-design program reads them: every block of
+ * every file, interpolated linearly and integrated, gives back its TIS
+ * within 0.2 % (before the grids were refined: 2.5 % everywhere, 15 % at
+ * 89 deg); R + T the model's within 0.2 %, so a reflectance under total
+ * reflection stays within 0.2 % of 1; and between the nodes around the
+ * critical angle a reader interpolating two blocks stays within 2 % of the
+ * incident power of the model (across the old 40 and 45 deg nodes: 19.5 %).
+ * A narrow lobe and two wide ones, both sides, both scatter types.
+ * GONIO_TEST_VERBOSE=1 prints every block. */
+static void tables_integrate_to_tis(void **st)
+{
+    (void)st;
+    static const char *specs[] = {"gauss:sigma=1", "gauss:sigma=20", "beckmann:alpha=0.3"};
+    int verbose = getenv("GONIO_TEST_VERBOSE") != NULL, nspec = tu_light() ? 1 : 3;
+    for (int k = 0; k < nspec; k++) {
+        fit_face f;
+        face_of(&f, specs[k], 1.5);
+        reader_errs e;
+        memset(&e, 0, sizeof e);
+        for (int from = 0; from < 2; from++)
+            reader_check_face(&f, from, &e, verbose);
+        print_message("%-20s worst |reader - TIS| / TIS: ssdd brdf %.3f %% (%g deg) btdf %.3f %% (%g deg), "
+                      "zemax brdf %.3f %% (%g deg) btdf %.3f %% (%g deg); R+T %.3f %%; max R %.4f\n",
+                      specs[k], 100 * e.worst[0][0], e.at[0][0], 100 * e.worst[0][1], e.at[0][1],
+                      100 * e.worst[1][0], e.at[1][0], 100 * e.worst[1][1], e.at[1][1], 100 * e.energy, e.rmax);
+        for (int kind = 0; kind < 2; kind++)
+            for (int t = 0; t < 2; t++)
+                assert_true(e.worst[kind][t] <= 2e-3);
+        assert_true(e.energy <= 2e-3 && e.rmax <= 1.002);
+        if (!tu_light()) {
+            double mid = midpoints_from_glass(&f, verbose);
+            print_message("%-20s between nodes near the critical angle: worst |reader - model| %.4f\n", specs[k], mid);
+            assert_true(mid <= 0.02);
+        }
+        fit_face_free(&f);
+    }
+}
+
+/* The reader itself, on a table written here by hand: a Lambertian BRDF
+ * (1/pi on a coarse grid) integrates to 1 at normal incidence and, with the
+ * specular direction at 60 deg, still to 1 (the table covers the whole
+ * hemisphere out to 180 deg). */
+static void reader_integrates_lambert(void **st)
+{
+    (void)st;
+    fit_buf b = {0};
+    fit_buf_printf(&b, "Source Measured\nSymmetry PlaneSymmetrical\nSpectralContent Monochrome\nScatterType BRDF\n"
+                       "SampleRotation 1\n0\nAngleOfIncidence 2\n0\t60\nScatterAzimuth 7\n");
+    for (int a = 0; a <= 180; a += 30)
+        fit_buf_printf(&b, "%d%s", a, a < 180 ? "\t" : "\n");
+    fit_buf_printf(&b, "ScatterRadial 13\n");
+    for (int r = 0; r <= 180; r += 15)
+        fit_buf_printf(&b, "%d%s", r, r < 180 ? "\t" : "\n");
+    fit_buf_printf(&b, "\nMonochrome\nDataBegin\n");
+    for (int i = 0; i < 2; i++) {
+        fit_buf_printf(&b, "TIS 1\n");
+        for (int k = 0; k < 7 * 13; k++)
+            fit_buf_printf(&b, "%.17g%s", 1 / M_PI, k % 13 == 12 ? "\n" : "\t");
+    }
+    fit_buf_printf(&b, "DataEnd\n");
+    assert_false(b.oom);
+    br_table z;
+    assert_int_equal(br_read_zemax(b.data, &z), 0);
+    assert_int_equal(z.ni, 2);
+    for (int i = 0; i < 2; i++)
+        if (fabs(br_block_tis(&z, i) - 1) > 1e-6)
+            fail_msg("Lambert at %g deg: %.9f", z.spec[i], br_block_tis(&z, i));
+    assert_true(fabs(br_between_tis(&z, 0, 0.5) - 1) < 1e-6);
+    br_free(&z);
+    fit_buf_free(&b);
 }
 
 static void curves_csv(void **st)
@@ -290,6 +454,8 @@ int main(void)
         cmocka_unit_test(ssdd_reads_back),
         cmocka_unit_test(zemax_reads_back),
         cmocka_unit_test(tis_is_the_face_alone),
+        cmocka_unit_test(reader_integrates_lambert),
+        cmocka_unit_test(tables_integrate_to_tis),
         cmocka_unit_test(curves_csv),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
