@@ -57,7 +57,7 @@ typedef struct {
     int exact2;             /* rough front: order 2 leaves through the rough face exactly */
 } fast_ctx;
 
-sim_fast_opts sim_fast_defaults(const sim_scene *s)
+sim_fast_opts sim_fast_defaults_v1(const sim_scene *s)
 {
     sim_fast_opts o;
     double w = sim_ndf_tilt_scale(&s->ndf);
@@ -75,6 +75,20 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     o.tol = 1e-6;
     o.splat = w < NARROW_LOBE ? 1 : -1;
     return o;
+}
+
+sim_fast_opts sim_fast_resolve_v1(const sim_scene *s, const sim_fast_opts *user)
+{
+    sim_fast_opts f = sim_fast_defaults_v1(s);
+    if (user->n_mu) f.n_mu = user->n_mu;
+    if (user->n_phi) f.n_phi = user->n_phi;
+    if (user->n_out) f.n_out = user->n_out;
+    if (user->n_tilt) f.n_tilt = user->n_tilt;
+    if (user->det_rule) f.det_rule = user->det_rule;
+    if (user->beam_rule) f.beam_rule = user->beam_rule;
+    if (user->tol > 0) f.tol = user->tol;
+    if (user->splat) f.splat = user->splat;
+    return f;
 }
 
 static void ctx_free(fast_ctx *c)

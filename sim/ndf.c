@@ -65,6 +65,13 @@ static double shape(const sim_ndf *d, double th)
     return base_shape(&d->spec, th, cos(th)) * correction(d, th);
 }
 
+double sim_ndf_D_tilt(const sim_ndf *d, double th)
+{
+    if (th > d->tilt_max || th < 0.0)
+        return 0.0;
+    return d->norm * base_shape(&d->spec, th, cos(th)) * correction(d, th);
+}
+
 double sim_ndf_D(const sim_ndf *d, double cos_m)
 {
     if (cos_m <= 0.0)
@@ -259,6 +266,28 @@ double sim_ndf_lambda(const sim_ndf *d, double cos_v)
 {
     double g1 = sim_ndf_g1(d, cos_v);
     return g1 > 0.0 ? 1.0 / g1 - 1.0 : INFINITY;
+}
+
+double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v)
+{
+    if (!d->shadowing || cos_v >= 1.0)
+        return 1.0;
+    if (cos_v <= 0.0)
+        return 0.0;
+    if (!d->lambda_table)
+        return sim_ndf_g1(d, cos_v);
+    if (th <= d->g_start)
+        return 1.0;
+    double x = (th - d->g_start) / (HALF_PI - d->g_start) * SIM_LAMBDA_N;
+    int i = (int)x;
+    if (i >= SIM_LAMBDA_N)
+        i = SIM_LAMBDA_N - 1;
+    double t = x - i;
+    double p0 = d->g[i > 0 ? i - 1 : 0], p1 = d->g[i], p2 = d->g[i + 1];
+    double p3 = d->g[i + 2 <= SIM_LAMBDA_N ? i + 2 : SIM_LAMBDA_N];
+    double g = p1 + 0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
+    double r = g > 0.0 ? cos_v / g : 0.0;
+    return r > 1.0 ? 1.0 : r;
 }
 
 double sim_ndf_g1(const sim_ndf *d, double cos_v)

@@ -37,6 +37,8 @@ void sim_ndf_free(sim_ndf *d);
 
 /* Density per solid angle of facet normals with cos(tilt) = cos_m. */
 double sim_ndf_D(const sim_ndf *d, double cos_m);
+/* The same at tilt th (rad) given directly: no acos in inner loops. */
+double sim_ndf_D_tilt(const sim_ndf *d, double th);
 
 /* Smith's Lambda for a direction with |cos theta_v| = cos_v (0 when
  * shadowing is off). */
@@ -44,6 +46,8 @@ double sim_ndf_lambda(const sim_ndf *d, double cos_v);
 
 /* 1 / (1 + Lambda): the masking probability of a front-facing facet. */
 double sim_ndf_g1(const sim_ndf *d, double cos_v);
+/* The same for a direction at polar angle th with cos th = cos_v (>= 0). */
+double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v);
 
 /* Build the sampling table (needed by sim_ndf_sample). 0 or -1. */
 int sim_ndf_prepare_sampling(sim_ndf *d, char *err, size_t errlen);

@@ -60,6 +60,11 @@ static inline double plate_det_solid_angle(double rho)
     return 2.0 * M_PI * (1.0 - cos(rho));
 }
 
+/* The path-series engine's own resolution (engine_fast.c): its defaults,
+ * user's non-zero fields on top. */
+sim_fast_opts sim_fast_defaults_v1(const sim_scene *s);
+sim_fast_opts sim_fast_resolve_v1(const sim_scene *s, const sim_fast_opts *user);
+
 int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf, const sim_point *pts,
                  size_t n, sim_result *res, char *err, size_t errlen);
 int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_point *pts, size_t n,

@@ -20,6 +20,12 @@ void sim_gl(int n, double a, double b, double *x, double *w)
     gsl_integration_glfixed_table_free(t);
 }
 
+void sim_gl_table_build(sim_gl_table *t)
+{
+    for (int n = 1; n <= SIM_GL_MAX; n++)
+        sim_gl(n, 0.0, 1.0, t->x[n], t->w[n]);
+}
+
 static void cap_add(sim_cap *rule, double r, double psi, double w)
 {
     int k = rule->n++;

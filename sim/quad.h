@@ -11,6 +11,13 @@
 /* n Gauss-Legendre nodes and weights on [a, b] (1 <= n <= SIM_GL_MAX). */
 void sim_gl(int n, double a, double b, double *x, double *w);
 
+/* Every Gauss-Legendre rule up to SIM_GL_MAX on [0, 1], made once: inner
+ * loops read them instead of asking GSL each time. */
+typedef struct {
+    double x[SIM_GL_MAX + 1][SIM_GL_MAX], w[SIM_GL_MAX + 1][SIM_GL_MAX];
+} sim_gl_table;
+void sim_gl_table_build(sim_gl_table *t);
+
 /* A rule on a spherical cap of angular radius rho: offsets from the centre
  * and weights summing to 1 (the mean over the cap, area-weighted). It
  * depends only on (code, rho), so it is built once and placed per point. */

@@ -10,6 +10,7 @@
 
 #include "ndf.h"
 #include "plate.h"
+#include "plan.h"
 
 #define DEG (M_PI / 180.0)
 
@@ -116,6 +117,8 @@ void sim_result_free(sim_result *r)
 
 sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
 {
+    if (plan_needs_v1(s))
+        return sim_fast_resolve_v1(s, user);
     sim_fast_opts f = sim_fast_defaults(s);
     if (user->n_mu) f.n_mu = user->n_mu;
     if (user->n_phi) f.n_phi = user->n_phi;
@@ -125,6 +128,7 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
     if (user->beam_rule) f.beam_rule = user->beam_rule;
     if (user->tol > 0) f.tol = user->tol;
     if (user->splat) f.splat = user->splat;
+    if (user->n_psi) f.n_psi = user->n_psi;
     return f;
 }
 
@@ -154,8 +158,16 @@ int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t 
     if (o->engine == SIM_ENGINE_MC)
         rc = sim_mc_run(s, o, &ndf, sp, n, &tmp, err, errlen);
     else {
-        sim_fast_opts fo = sim_fast_resolve(s, &o->fast);
-        rc = sim_fast_run(s, &fo, &ndf, sp, n, &tmp, err, errlen);
+        sim_fast_opts fo = o->fast; /* each engine resolves its own defaults */
+        {
+            sim_plan *pl;
+            rc = sim_plan_direct(s, sp, n, &fo, &pl, err, errlen);
+            if (rc == 0) {
+                rc = sim_plan_eval(pl, &s->ndf, v, tmp.energy, err, errlen);
+                tmp.n_energy = (size_t)pl->n_inc;
+                sim_plan_free(pl);
+            }
+        }
     }
     if (rc)
         goto done;

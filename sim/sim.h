@@ -67,6 +67,7 @@ typedef struct {
     int beam_rule; /* beam cone rule, same coding */
     double tol;    /* energy left when path orders stop (default 1e-6) */
     int splat;     /* 1: splat lobes onto the glass grid (narrow ones), -1: sample them */
+    int n_psi;     /* facet azimuth nodes per ring over [0, pi] */
 } sim_fast_opts;
 
 typedef struct {
@@ -108,6 +109,25 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s);
 /* The resolution sim_run uses with user's settings: the defaults, with
  * user's non-zero fields on top. */
 sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
+
+/* The fast engine as a plan (everything that does not depend on the
+ * density: grids, facet quadratures of every kernel row, the points'
+ * detector and beam nodes) and an evaluation of one density. The scene's
+ * own ndf sets the tilt range and grading of the plan's quadratures: a
+ * density far from it loses accuracy. */
+typedef struct sim_plan sim_plan;
+int sim_plan_new(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
+                 char *err, size_t errlen);
+/* bsdf[n] in the caller's point order; energy (NULL, or one per distinct
+ * incidence, in increasing incidence) gets the equivalent path orders. */
+int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy, char *err,
+                  size_t errlen);
+void sim_plan_free(sim_plan *p);
+
+/* 1 when density ndf is still within the plan's reach (the same
+ * resolution would be chosen for it, and its tilt scale within 25 % of the
+ * plan's own), else 0: build a new plan for it. */
+int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *ndf);
 
 /* Parse an ndf SPEC (angles in degrees) as documented in the README:
  * gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D] | beckmann:alpha=A |

@@ -98,7 +98,11 @@ static void rough_energy_bounded_and_counted(void **st)
 
 /* Reversing the light through the plate turns a rough-back plate into a
  * rough-front one: T_back(ti -> ts) = T_front(ts -> ti). Reflection is
- * reciprocal on one side: R(ti -> ts) = R(ts -> ti). */
+ * reciprocal on one side: R(ti -> ts) = R(ts -> ti). Within 1 %, and
+ * within 1e-5 /sr absolute (about 1e-5 of these curves' peaks): far in a
+ * curve's tail the fast engine's azimuthal sums cancel to that level
+ * (R(70 -> -50) is 2.4e-6 /sr; mc: 2.36e-6 +- 0.003e-6 and, reversed,
+ * 2.40e-6 +- 0.10e-6). */
 static void helmholtz_reciprocity(void **st)
 {
     (void)st;
@@ -120,9 +124,9 @@ static void helmholtz_reciprocity(void **st)
         sim_result ra = tu_run(&b, &hi, &q1, 1), rc = tu_run(&b, &hi, &q2, 1);
         print_message("(%g, %g): T %.6g vs %.6g, R %.6g vs %.6g\n", pairs[k][0], pairs[k][1], a.bsdf[0], c.bsdf[0],
                       ra.bsdf[0], rc.bsdf[0]);
-        if (fabs(a.bsdf[0] - c.bsdf[0]) > 0.01 * fmax(a.bsdf[0], c.bsdf[0]))
+        if (fabs(a.bsdf[0] - c.bsdf[0]) > 0.01 * fmax(a.bsdf[0], c.bsdf[0]) + 1e-5)
             fail_msg("T not reciprocal");
-        if (fabs(ra.bsdf[0] - rc.bsdf[0]) > 0.01 * fmax(ra.bsdf[0], rc.bsdf[0]))
+        if (fabs(ra.bsdf[0] - rc.bsdf[0]) > 0.01 * fmax(ra.bsdf[0], rc.bsdf[0]) + 1e-5)
             fail_msg("R not reciprocal");
         sim_result_free(&a);
         sim_result_free(&c);

@@ -1,0 +1,661 @@
+/* plan.c - building a plan (see plan.h): grids, kernel and exit rows in
+ * facet space, the points in incidence order. Nothing here depends on
+ * the density's values, only on the tilt range the plan's density needs. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fresnel.h"
+#include "plan.h"
+
+#define FNODES_MAX 400000
+
+sim_fast_opts sim_fast_defaults(const sim_scene *s)
+{
+    if (plan_needs_v1(s))
+        return sim_fast_defaults_v1(s);
+    sim_fast_opts o;
+    memset(&o, 0, sizeof o);
+    double w = sim_ndf_tilt_scale(&s->ndf);
+    o.n_mu = 24;
+    o.n_phi = 32;
+    o.n_out = 46;
+    o.n_tilt = 8;
+    o.n_psi = 24;
+    double wout = w * fmin(2.0, s->n - 1.0);
+    o.det_rule = sim_cap_code(s->detector, wout);
+    o.beam_rule = sim_cap_code(s->divergence, wout);
+    o.tol = 1e-6;
+    o.splat = -1;
+    return o;
+}
+
+double plan_polished_round_trip(const sim_scene *s, double mu)
+{
+    double a = plate_atten(s, mu);
+    return sim_fresnel(mu, s->n, 1.0) * a * a;
+}
+
+static int grow(void **buf, size_t *cap, size_t need, size_t size)
+{
+    if (need <= *cap)
+        return 0;
+    size_t c = *cap ? *cap : 1024;
+    while (c < need)
+        c *= 2;
+    void *q = realloc(*buf, c * size);
+    if (!q)
+        return -1;
+    *buf = q;
+    *cap = c;
+    return 0;
+}
+
+void sim_plan_free(sim_plan *p)
+{
+    if (!p)
+        return;
+    if (p->rows)
+        for (int i = 0; i < p->g.n + p->a.n; i++)
+            free(p->rows[i].b);
+    free(p->rows);
+    free(p->store);
+    free(p->pts);
+    free(p->order);
+    free(p->seed_at);
+    free(p->seed);
+    free(p->seed_phi);
+    free(p->pt);
+    free(p->term);
+    free(p->Ad);
+    free(p->Td);
+    free(p->gl);
+    sim_ndf_free(&p->shape);
+    free(p);
+}
+
+struct key {
+    double ti;
+    size_t i;
+};
+
+static int by_incidence(const void *a, const void *b)
+{
+    const struct key *x = a, *y = b;
+    if (x->ti != y->ti)
+        return x->ti < y->ti ? -1 : 1;
+    return (x->i > y->i) - (x->i < y->i);
+}
+
+static int sort_points(sim_plan *p, const sim_point *pts, size_t n)
+{
+    struct key *k = malloc(sizeof *k * (n ? n : 1));
+    p->pts = malloc(sizeof(sim_point) * (n ? n : 1));
+    p->order = malloc(sizeof(size_t) * (n ? n : 1));
+    if (!k || !p->pts || !p->order) {
+        free(k);
+        return -1;
+    }
+    for (size_t i = 0; i < n; i++)
+        k[i] = (struct key){pts[i].theta_i, i};
+    qsort(k, n, sizeof *k, by_incidence);
+    p->n_inc = 0;
+    for (size_t i = 0; i < n; i++) {
+        p->order[i] = k[i].i;
+        p->pts[i] = pts[k[i].i];
+        if (i == 0 || p->pts[i].theta_i != p->pts[i - 1].theta_i) {
+            if (p->n_inc == 64) {
+                free(k);
+                return -2;
+            }
+            p->inc[p->n_inc++] = (plan_inc){p->pts[i].theta_i, 0, sim_v(0, 0, 1), 0.0, 0};
+        }
+        p->inc[p->n_inc - 1].n_pts++;
+    }
+    p->n_pts = n;
+    free(k);
+    return 0;
+}
+
+/* The glass grid: panels split at the critical angle and, for a rough
+ * back, at each incidence's seed total reflection (the first scattering's
+ * facets turn totally reflecting at theta = 2 theta_c - theta_0). */
+static int glass_grid(sim_plan *p)
+{
+    double br[72];
+    int nb = 0;
+    double thc = acos(p->muc);
+    br[nb++] = thc;
+    for (int k = 0; k < p->n_inc && p->scene.rough == SIM_ROUGH_BACK; k++) {
+        double th0 = asin(sin(p->inc[k].ti) / p->n);
+        br[nb++] = 2.0 * thc - th0;
+    }
+    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, 2 * p->res.n_mu);
+}
+
+/* The air grid for light leaving through the rough face, up to the
+ * largest exit angle a point needs there. */
+static int air_grid(sim_plan *p)
+{
+    double top = 0.0;
+    for (size_t i = 0; i < p->n_pts; i++)
+        if (plate_side_of(&p->scene, p->pts[i].side) == PLATE_SIDE_A)
+            top = fmax(top, fabs(p->pts[i].theta_s) + p->scene.detector + 1e-3);
+    top = fmin(0.5 * M_PI - 1e-6, fmax(top, 10.0 * M_PI / 180.0));
+    return plan_grid_build(&p->a, 0.0, top, NULL, 0, p->res.n_out);
+}
+
+/* One facet node's contribution to a row, worked out once. */
+typedef struct {
+    double coef, c1, pole, lw[4];
+    int j0, ring;
+} row_node;
+
+/* One row: the light leaving along wo (a glass node going down, or an air
+ * node going up) per unit field, as blocks per ring of
+ * coef(ring, m, j) = sum over the ring's facets of weight * geometry *
+ * mu' * jacobian * polished round trip(mu') * cos(m phi') * L_j(theta'),
+ * so that the row is sum_r D(t_r) G1(wo) sum_j coef G1(mu_j) d_m,j.
+ * Inside the first glass node modes m > 0 go like sin^m theta (the field
+ * is regular at the pole): no extrapolation there. */
+static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, const double *tilt, const double *tw,
+                     int rings, plan_fnode *fn, row_node *rn, int *jlo, int *jhi)
+{
+    int N = p->g.n, M1 = p->M + 1;
+    int nf = plan_facet_nodes(p, wo, tilt, tw, rings, p->res.n_psi, fn, FNODES_MAX), nn = 0;
+    for (int r = 0; r < rings; r++)
+        jlo[r] = N, jhi[r] = -1;
+    for (int q = 0; q < nf; q++) {
+        sim_vec gen;
+        double jac;
+        if (!plan_facet_map(p->n, wo, fn[q].h, &gen, &jac))
+            continue;
+        double geo = plan_geo_factor(p->n, gen, wo, fn[q].h);
+        if (geo <= 0.0)
+            continue;
+        row_node *x = &rn[nn++];
+        double mu = -gen.z, th = acos(fmin(1.0, mu));
+        x->coef = fn[q].w * geo * mu * jac * plan_polished_round_trip(&p->scene, mu);
+        x->c1 = cos(atan2(-gen.y, -gen.x));
+        x->j0 = plan_grid_weights(&p->g, th, x->lw);
+        x->pole = th < p->g.th[0] ? sin(th) / sin(p->g.th[0]) : -1.0;
+        x->ring = fn[q].ring;
+        int r = x->ring, lo = x->pole >= 0.0 ? 0 : x->j0;
+        if (lo < jlo[r])
+            jlo[r] = lo;
+        if (x->j0 + 3 > jhi[r])
+            jhi[r] = x->j0 + 3;
+    }
+    /* a block per ring that touches anything, zeroed, then the deposits */
+    row->b = malloc(sizeof(plan_block) * (size_t)(rings ? rings : 1));
+    int *blk = malloc(sizeof(int) * (size_t)(rings ? rings : 1));
+    if (!row->b || !blk) {
+        free(blk);
+        return -1;
+    }
+    row->nb = 0;
+    for (int r = 0; r < rings; r++) {
+        blk[r] = -1;
+        if (jhi[r] < jlo[r])
+            continue;
+        int len = jhi[r] - jlo[r] + 1;
+        size_t need = p->store_len + (size_t)M1 * len;
+        if (grow((void **)&p->store, &p->store_cap, need, sizeof(double))) {
+            free(blk);
+            return -1;
+        }
+        memset(p->store + p->store_len, 0, sizeof(double) * (size_t)M1 * len);
+        blk[r] = row->nb;
+        row->b[row->nb++] = (plan_block){tilt[r], jlo[r], len, p->store_len};
+        p->store_len = need;
+    }
+    for (int q = 0; q < nn; q++) {
+        const row_node *x = &rn[q];
+        const plan_block *b = &row->b[blk[x->ring]];
+        double *d = p->store + b->off - b->j0, cm1 = 1.0, cm = 1.0, pm = 1.0; /* d[m * len + j] */
+        for (int m = 0; m < M1; m++) {
+            double c = x->coef * cm, *dm = d + (size_t)m * b->len;
+            if (m > 0 && x->pole >= 0.0) {
+                pm *= x->pole;
+                dm[0] += c * pm;
+            } else
+                for (int a = 0; a < 4; a++)
+                    dm[x->j0 + a] += c * x->lw[a];
+            double next = m == 0 ? x->c1 : 2.0 * x->c1 * cm - cm1;
+            cm1 = cm;
+            cm = next;
+        }
+    }
+    free(blk);
+    if (p->direct) { /* the scene's density now: straight into the kernel or exit rows */
+        int Na = p->a.n;
+        double gi = sim_ndf_g1_theta(&p->shape, acos(fmin(1.0, fabs(wo.z))), fabs(wo.z));
+        size_t NN = (size_t)N * N, AN = (size_t)Na * N;
+        for (int k = 0; k < row->nb; k++) {
+            const plan_block *b = &row->b[k];
+            double dv = sim_ndf_D_tilt(&p->shape, b->t) * gi;
+            for (int m = 0; m < M1 && dv != 0.0; m++) {
+                double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
+                                            : p->Td + m * AN + (size_t)(row_index - N) * N;
+                const double *src = p->store + b->off + (size_t)m * b->len;
+                for (int j = 0; j < b->len; j++)
+                    dst[b->j0 + j] += dv * src[j] * p->G[b->j0 + j];
+            }
+        }
+        p->store_len = 0; /* nothing kept: the next row reuses the space */
+        free(row->b);
+        row->b = NULL;
+        row->nb = 0;
+    }
+    return 0;
+}
+
+/* Tilts where a kink curve of the row toward wo (in the xz plane) touches
+ * a ring: there the ring's integral has a square-root kink in the tilt.
+ * Glass rows in closed form (h.wo = K, K constant or K = c0 / (2 cos t));
+ * air rows by scanning the refraction's crossing counts. */
+static int tangencies(const sim_plan *p, sim_vec wo, double tmax, double *br, int nb, int cap)
+{
+    double al = atan2(wo.x, wo.z);
+    if (wo.z < 0.0) {
+        const double K[3] = {-p->muc, 0.0, 2.0}; /* facet critical angle, facing; 2: marker */
+        for (int k = 0; k < 2; k++)
+            for (int sgn = -1; sgn <= 1; sgn += 2) {
+                double t = sgn * al + acos(K[k]);
+                for (int w = -2; w <= 2; w++) {
+                    double tt = t + 2.0 * M_PI * w;
+                    if (tt > 0.0 && tt < tmax && nb < cap)
+                        br[nb++] = tt;
+                    tt = -t + 2.0 * M_PI * w;
+                    if (tt > 0.0 && tt < tmax && nb < cap)
+                        br[nb++] = tt;
+                }
+            }
+        const double C[2] = {-p->muc, 0.0}; /* generated at -muc and at the horizon: cos(2t -+ al) = C */
+        for (int k = 0; k < 2; k++) {
+            double a = acos(C[k]);
+            for (int sgn = -1; sgn <= 1; sgn += 2)
+                for (int w = -2; w <= 2; w++) {
+                    double tt = 0.5 * (sgn * al + a + 2.0 * M_PI * w);
+                    if (tt > 0.0 && tt < tmax && nb < cap)
+                        br[nb++] = tt;
+                    tt = 0.5 * (sgn * al - a + 2.0 * M_PI * w);
+                    if (tt > 0.0 && tt < tmax && nb < cap)
+                        br[nb++] = tt;
+                }
+        }
+        return nb;
+    }
+    /* air: where the number of azimuth breaks on a ring changes */
+    enum { TS = 90 };
+    plan_fnode tmp[64];
+    double t1[1], w1[1] = {1.0};
+    int prev = -1;
+    for (int q = 0; q <= TS && nb < cap; q++) {
+        t1[0] = tmax * (q + 0.5) / (TS + 1);
+        int cnt = plan_facet_nodes(p, wo, t1, w1, 1, 1, tmp, 64);
+        if (prev >= 0 && cnt != prev)
+            br[nb++] = tmax * q / (TS + 1);
+        prev = cnt;
+    }
+    return nb;
+}
+
+static int cmp_dbl(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* The ring tilts of one row: the density's panels, split at the row's
+ * tangencies, Gauss-Legendre in each. */
+static int row_rings(const sim_plan *p, sim_vec wo, double *tilt, double *tw)
+{
+    double br[PLAN_RINGS];
+    int nb = 0;
+    for (int k = 0; k < p->nbt && nb < 120; k++)
+        br[nb++] = p->bt[k];
+    double tmax = p->bt[p->nbt - 1];
+    if (p->res.n_tilt > 0)
+        nb = tangencies(p, wo, tmax, br, nb, 200);
+    qsort(br, (size_t)nb, sizeof br[0], cmp_dbl);
+    int per = p->res.n_tilt > SIM_GL_MAX ? SIM_GL_MAX : p->res.n_tilt, k = 0;
+    const double *x = p->gl->x[per], *w = p->gl->w[per];
+    for (int b = 0; b + 1 < nb; b++) {
+        double lo = br[b], hi = br[b + 1];
+        if (hi - lo < 1e-9)
+            continue;
+        int m = per;
+        if (hi - lo < 0.25 * (tmax / p->nbt))
+            m = per / 2 > 2 ? per / 2 : 2; /* a sliver between close breaks */
+        const double *xx = p->gl->x[m], *ww = p->gl->w[m];
+        for (int q = 0; q < m && k < PLAN_RINGS; q++) {
+            double u = m == per ? x[q] : xx[q], wq = m == per ? w[q] : ww[q];
+            tilt[k] = lo + (hi - lo) * u;
+            tw[k++] = (hi - lo) * wq;
+        }
+    }
+    return k;
+}
+
+static int build_rows(sim_plan *p)
+{
+    int N = p->g.n, rows = N + p->a.n, M1 = p->M + 1;
+    double tilt[PLAN_RINGS], tw[PLAN_RINGS];
+    {   /* the density's tilt panels (one node per panel: centre and width) */
+        double tt[PLAN_RINGS], ww[PLAN_RINGS];
+        int nt = sim_ndf_tilt_nodes(&p->shape, 1, tt, ww, PLAN_RINGS);
+        p->nbt = 0;
+        p->bt[p->nbt++] = 0.0;
+        for (int k = 0; k < nt && p->nbt < 63; k++)
+            p->bt[p->nbt++] = tt[k] + 0.5 * ww[k];
+    }
+    p->rows = calloc((size_t)rows, sizeof(plan_row));
+    if (p->direct) {
+        p->Ad = calloc((size_t)M1 * N * N, sizeof(double));
+        p->Td = calloc((size_t)M1 * p->a.n * N + 1, sizeof(double));
+        if (!p->Ad || !p->Td)
+            return -1;
+        for (int j = 0; j < N; j++)
+            p->G[j] = sim_ndf_g1_theta(&p->shape, p->g.th[j], p->g.mu[j]);
+    }
+    plan_fnode *fn = malloc(sizeof(plan_fnode) * FNODES_MAX);
+    row_node *rn = malloc(sizeof(row_node) * FNODES_MAX);
+    int *jlo = malloc(sizeof(int) * 2 * (size_t)PLAN_RINGS), rc = 0;
+    if (!p->rows || !fn || !rn || !jlo)
+        rc = -1;
+    for (int i = 0; i < rows && rc == 0; i++) {
+        sim_vec wo = i < N ? sim_dir(p->g.mu[i], 0.0, 1) : sim_dir(p->a.mu[i - N], 0.0, 0);
+        int rings = row_rings(p, wo, tilt, tw);
+        rc = build_row(p, i, wo, &p->rows[i], tilt, tw, rings, fn, rn, jlo, jlo + rings);
+    }
+    (void)M1;
+    free(fn);
+    free(rn);
+    free(jlo);
+    return rc;
+}
+
+/* The closed form c D G1 G1 of Walter's BSDF from wi to wo times scale
+ * (0: nothing there). */
+static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *t)
+{
+    sim_vec h;
+    if (wi.z * wo.z > 0.0)
+        h = sim_unit(sim_add(wi, wo));
+    else {
+        double ei = wi.z > 0 ? 1.0 : n, eo = wo.z > 0 ? 1.0 : n;
+        h = sim_add(sim_scale(wi, ei), sim_scale(wo, eo));
+        double hl = sim_norm(h);
+        if (hl < 1e-12)
+            return 0;
+        h = sim_scale(h, -1.0 / hl);
+    }
+    if (h.z < 0)
+        h = sim_neg(h);
+    double g = plan_geo_factor(n, wi, wo, h) * scale;
+    if (!(g > 0.0))
+        return 0;
+    *t = (plan_term){acos(fmin(1.0, h.z)), acos(fmin(1.0, fabs(wi.z))), acos(fmin(1.0, fabs(wo.z))), g,
+                     fmin(1.0, fabs(wi.z)), fmin(1.0, fabs(wo.z))};
+    return 1;
+}
+
+static void first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0)
+{
+    sim_vec b = plate_to_local(s, beam);
+    if (s->rough == SIM_ROUGH_FRONT) {
+        *wi = sim_neg(b);
+        *e0 = 1.0;
+        return;
+    }
+    sim_vec d0 = plate_glass_from_beam(b, s->n);
+    *wi = sim_neg(d0);
+    *e0 = (1.0 - sim_fresnel(b.z, 1.0, s->n)) * plate_atten(s, d0.z);
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+
+/* The seed: the first scattering into the glass at every glass node, on
+ * azimuth nodes split where a rough back's facets turn totally reflecting
+ * (wi.wo = 2 muc^2 - 1), through a smoothstep map, with the weights of the
+ * cosine analysis (1/pi for mode 0, 2/pi above, the caller's). */
+static int build_seeds(sim_plan *p)
+{
+    int N = p->g.n;
+    size_t cap = 0, capp = 0;
+    p->seed_at = malloc(sizeof(size_t) * ((size_t)p->n_inc * N + 1));
+    if (!p->seed_at)
+        return -1;
+    for (int k = 0; k < p->n_inc; k++) {
+        plan_inc *in = &p->inc[k];
+        first_arrival(&p->scene, sim_neg(sim_incident_dir(in->ti)), &in->wi, &in->e0);
+        in->seed0 = (size_t)k * N;
+        for (int j = 0; j < N; j++) {
+            p->seed_at[(size_t)k * N + j] = p->n_seed;
+            double br[4], sj = sin(p->g.th[j]), mj = p->g.mu[j];
+            int nb = 0;
+            br[nb++] = 0.0;
+            br[nb++] = M_PI;
+            if (in->wi.z < 0.0 && fabs(in->wi.x * sj) > 1e-14) {
+                double c = (2.0 * p->muc * p->muc - 1.0 + in->wi.z * mj) / (in->wi.x * sj);
+                if (c > -1.0 && c < 1.0)
+                    br[nb++] = acos(c);
+            }
+            qsort(br, (size_t)nb, sizeof br[0], cmp_double);
+            for (int s = 0; s + 1 < nb; s++) {
+                double lo = br[s], hi = br[s + 1];
+                if (hi - lo < 1e-13)
+                    continue;
+                int m = (int)ceil(p->nseed * (hi - lo) / M_PI);
+                if (m < 4)
+                    m = 4;
+                if (m > SIM_GL_MAX)
+                    m = SIM_GL_MAX;
+                const double *gx = p->gl->x[m], *gw = p->gl->w[m];
+                for (int q = 0; q < m; q++) {
+                    double u = gx[q], phi = lo + (hi - lo) * u * u * (3.0 - 2.0 * u);
+                    double wq = gw[q] * (hi - lo) * 6.0 * u * (1.0 - u) / M_PI;
+                    plan_term t;
+                    if (!bsdf_term(p->n, in->wi, sim_dir(mj, phi, 1), in->e0 * wq, &t))
+                        continue;
+                    if (grow((void **)&p->seed, &cap, p->n_seed + 1, sizeof *p->seed) ||
+                        grow((void **)&p->seed_phi, &capp, p->n_seed + 1, sizeof *p->seed_phi))
+                        return -1;
+                    p->seed_phi[p->n_seed] = phi;
+                    p->seed[p->n_seed++] = t;
+                }
+            }
+        }
+    }
+    p->seed_at[(size_t)p->n_inc * N] = p->n_seed;
+    return 0;
+}
+
+static double delta_part(const sim_scene *s, double ti, sim_vec w, plate_side side)
+{
+    if (s->rough != SIM_ROUGH_BACK || side != PLATE_SIDE_P || s->detector <= 0.0)
+        return 0.0;
+    double dist = sim_angle(w, sim_scatter_dir(ti, 0.0, 0));
+    double frac = sim_cap_overlap(dist, s->detector, s->divergence);
+    if (frac <= 0.0)
+        return 0.0;
+    return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
+}
+
+/* Per point: the first order's terms over its beam and detector nodes
+ * (the detector's mean of f |cos| over the centre's |cos|), where it reads
+ * the multiply scattered light, and the delta. */
+static int build_points(sim_plan *p)
+{
+    const sim_scene *s = &p->scene;
+    size_t cap = 0;
+    p->pt = calloc(p->n_pts ? p->n_pts : 1, sizeof *p->pt);
+    if (!p->pt)
+        return -1;
+    for (size_t k = 0; k < p->n_pts; k++) {
+        const sim_point *q = &p->pts[k];
+        plan_pt *pt = &p->pt[k];
+        plate_side side = plate_side_of(s, q->side);
+        sim_vec wc = sim_scatter_dir(q->theta_s, q->phi, q->side == SIM_SIDE_T);
+        sim_vec bd[SIM_CAP_MAX], dd[SIM_CAP_MAX];
+        sim_cap_place(&p->beam, sim_neg(sim_incident_dir(q->theta_i)), bd);
+        sim_cap_place(&p->det, wc, dd);
+        pt->t0 = p->n_term;
+        for (int b = 0; b < p->beam.n; b++) {
+            sim_vec wib;
+            double e0b;
+            first_arrival(s, bd[b], &wib, &e0b);
+            for (int kk = 0; kk < p->det.n; kk++) {
+                sim_vec d = plate_to_local(s, dd[kk]);
+                double scale = p->beam.w[b] * p->det.w[kk] * fabs(dd[kk].z) / fabs(wc.z) * e0b;
+                plan_term t;
+                int ok;
+                if (side == PLATE_SIDE_A)
+                    ok = d.z > 0 && bsdf_term(p->n, wib, d, scale, &t);
+                else {
+                    sim_vec dg = plate_glass_from_air(d, s->n);
+                    ok = d.z < 0 && bsdf_term(p->n, wib, dg, scale * plate_polished_out(s, -dg.z), &t);
+                }
+                if (!ok)
+                    continue;
+                if (grow((void **)&p->term, &cap, p->n_term + 1, sizeof *p->term))
+                    return -1;
+                p->term[p->n_term++] = t;
+            }
+        }
+        pt->nt = p->n_term - pt->t0;
+        sim_vec d = plate_to_local(s, wc);
+        pt->glass = side == PLATE_SIDE_P;
+        if (side == PLATE_SIDE_A) {
+            pt->exit = d.z > 0 ? 1.0 : 0.0;
+            pt->phi = atan2(d.y, d.x);
+            double th = acos(fmin(1.0, fabs(d.z)));
+            pt->j0 = plan_grid_weights(&p->a, th, pt->lw);
+            pt->pole = th < p->a.th[0] ? sin(th) / sin(p->a.th[0]) : -1.0;
+        } else {
+            sim_vec dg = plate_glass_from_air(d, s->n);
+            pt->exit = d.z < 0 ? plate_polished_out(s, -dg.z) : 0.0;
+            pt->phi = atan2(dg.y, dg.x);
+            double th = acos(fmin(1.0, -dg.z));
+            pt->j0 = plan_grid_weights(&p->g, th, pt->lw);
+            pt->pole = th < p->g.th[0] ? sin(th) / sin(p->g.th[0]) : -1.0;
+        }
+        pt->delta = delta_part(s, q->theta_i, wc, side);
+    }
+    return 0;
+}
+
+static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, int direct,
+                     sim_plan **out, char *err, size_t errlen);
+
+int sim_plan_new(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
+                 char *err, size_t errlen)
+{
+    return plan_make(s, pts, n, res, 0, out, err, errlen);
+}
+
+int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
+                    char *err, size_t errlen)
+{
+    return plan_make(s, pts, n, res, 1, out, err, errlen);
+}
+
+/* Scenes the facet-space kernel does not do well yet: a rough front (its
+ * second pass leaves through the face it entered, as narrow as the
+ * transmission lobe twice over) and lobes narrower than the glass grid. */
+static int same_res(const sim_fast_opts *a, const sim_fast_opts *b)
+{
+    return a->n_mu == b->n_mu && a->n_phi == b->n_phi && a->n_out == b->n_out && a->n_tilt == b->n_tilt &&
+           a->det_rule == b->det_rule && a->beam_rule == b->beam_rule && a->splat == b->splat &&
+           a->n_psi == b->n_psi;
+}
+
+int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
+{
+    sim_scene s = p->scene;
+    s.ndf = *spec;
+    if (plan_needs_v1(&s) != p->v1)
+        return 0;
+    sim_fast_opts r = sim_fast_resolve(&s, &p->user);
+    if (!same_res(&r, &p->res))
+        return 0;
+    if (p->v1)
+        return 1;
+    double w = sim_ndf_tilt_scale(spec), w0 = sim_ndf_tilt_scale(&p->scene.ndf);
+    return w <= 1.25 * w0 && w >= 0.8 * w0;
+}
+
+int plan_needs_v1(const sim_scene *s)
+{
+    return s->rough == SIM_ROUGH_FRONT || sim_ndf_tilt_scale(&s->ndf) < 3.0 * M_PI / 180.0;
+}
+
+static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, int direct,
+                     sim_plan **out, char *err, size_t errlen)
+{
+    *out = NULL;
+    sim_plan *p = calloc(1, sizeof *p);
+    if (!p) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    p->scene = *s;
+    p->direct = direct;
+    p->user = *res;
+    p->gl = malloc(sizeof *p->gl);
+    if (!p->gl) {
+        snprintf(err, errlen, "out of memory");
+        free(p);
+        return -1;
+    }
+    sim_gl_table_build(p->gl);
+    if (plan_needs_v1(s)) {
+        p->v1 = 1;
+        p->res = sim_fast_resolve_v1(s, res);
+        if (sort_points(p, pts, n)) {
+            snprintf(err, errlen, "out of memory");
+            sim_plan_free(p);
+            return -1;
+        }
+        *out = p;
+        return 0;
+    }
+    p->res = sim_fast_resolve(s, res);
+    p->n = s->n;
+    p->muc = sqrt(1.0 - 1.0 / (s->n * s->n));
+    p->M = p->res.n_phi - 1;
+    if (p->M < 0 || p->M > 255)
+        p->M = p->M < 0 ? 0 : 255;
+    p->nseed = 2 * (p->M + 1) > 32 ? 2 * (p->M + 1) : 32; /* fewer than 2 per mode alias the high modes */
+    if (sim_ndf_init(&p->shape, &s->ndf, s->shadowing, err, errlen)) {
+        free(p);
+        return -1;
+    }
+    int rc = sort_points(p, pts, n);
+    if (rc == -2) {
+        snprintf(err, errlen, "at most 64 incidences in one evaluation");
+        sim_plan_free(p);
+        return -1;
+    }
+    if (rc || glass_grid(p) || air_grid(p)) {
+        snprintf(err, errlen, rc ? "out of memory" : "the engine's grid is too fine (resolution)");
+        sim_plan_free(p);
+        return -1;
+    }
+    sim_cap_build(&p->det, p->res.det_rule, s->detector);
+    sim_cap_build(&p->beam, p->res.beam_rule, s->divergence);
+    if (build_rows(p) || build_seeds(p) || build_points(p)) {
+        snprintf(err, errlen, "out of memory building the engine's plan");
+        sim_plan_free(p);
+        return -1;
+    }
+    *out = p;
+    return 0;
+}

@@ -1,0 +1,153 @@
+/* plan.h - the fast engine as a plan and an evaluation (internal to sim/).
+ *
+ * A plan holds everything that does not depend on the density: the glass
+ * and air grids, the facet-space quadratures of every kernel row with the
+ * geometry folded in (so a row is a sum over tilt rings of D(ring) times a
+ * stored block), the seed quadratures, and per point its detector and
+ * beam nodes. An evaluation takes one density: D on the rings, G1 on the
+ * grids, the kernel assembled, one LU per azimuthal mode, and per
+ * incidence one solve; the points read the solution. */
+#ifndef SIM_PLAN_H
+#define SIM_PLAN_H
+
+#include "plate.h"
+#include "quad.h"
+
+#define PLAN_NMAX 512 /* glass or air nodes */
+#define PLAN_PANELS 96
+#define PLAN_RINGS 1024
+
+/* A grid of polar angles in panels, each Gauss-Legendre through a
+ * smoothstep map (a square-root kink at a panel end is smooth in the
+ * panel variable); fields on it are interpolated by 4 points of a panel. */
+typedef struct {
+    int n, np;
+    double th[PLAN_NMAX], mu[PLAN_NMAX], s[PLAN_NMAX]; /* angle, cosine, panel variable */
+    double w[PLAN_NMAX];                               /* quadrature weight in mu (d omega = 2 pi ... dmu) */
+    double pa[PLAN_PANELS], pb[PLAN_PANELS];
+    int pstart[PLAN_PANELS + 1];
+} plan_grid;
+
+/* Kernel or exit row storage: per (row, ring) a block of modes x nodes
+ * [j0, j0 + len). */
+typedef struct {
+    double t;      /* the ring's tilt */
+    int j0, len;
+    size_t off;    /* into the row store: (M+1) x len values */
+} plan_block;
+
+typedef struct {
+    int nb;        /* rings */
+    plan_block *b;
+} plan_row;
+
+typedef struct {
+    double ti;
+    int n_pts;     /* points of this incidence */
+    sim_vec wi;    /* the central beam's first arrival at the rough face (Walter's wi) */
+    double e0;     /* irradiance arriving there per unit incident */
+    size_t seed0;  /* its seed nodes: seed_at[seed0 + j] .. per glass node j */
+} plan_inc;
+
+/* A closed-form BSDF value as the density sees it: c D(th) G1(ta) G1(tb)
+ * (ta, tb the polar angles of the two directions; c the geometry, the
+ * weights and whatever multiplies it). */
+typedef struct {
+    double th, ta, tb, c;
+    double ca, cb; /* cos ta, cos tb */
+} plan_term;
+
+/* How a point reads the multiply scattered light, and its closed forms. */
+typedef struct {
+    size_t t0, nt;       /* its first-order terms */
+    int glass;           /* 1: leaves through the polished face (glass grid), 0: the rough face (air grid) */
+    int j0;              /* interpolation on that grid */
+    double lw[4], phi, exit;
+    double pole;         /* >= 0: inside the grid's first node, sin th / sin th_1 (modes m > 0 go like its power) */
+    double delta;        /* the polished face's delta, density-free */
+} plan_pt;
+
+struct sim_plan {
+    int v1;              /* the path-series engine (engine_fast.c) does this scene: the plan keeps only its points */
+    sim_scene scene;     /* its ndf: the density the quadratures were adapted to */
+    sim_fast_opts res, user; /* resolved, and as asked */
+    double n, muc;
+    plan_grid g;         /* glass polar angles */
+    plan_grid a;         /* air polar angles (light leaving through the rough face) */
+    int M;               /* highest azimuthal mode */
+    plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
+    double *store;
+    size_t store_len, store_cap;
+    int nseed;           /* seed azimuth nodes over [0, pi] */
+    int n_inc;
+    plan_inc inc[64];
+    sim_point *pts;      /* the points, in plan order (sorted by incidence) */
+    size_t *order;       /* plan position -> caller's index */
+    size_t n_pts;
+    sim_cap det, beam;
+    sim_ndf shape;       /* the plan's density, prepared (tilt panels) */
+    /* seed nodes: per incidence, per glass node, nodes in phi */
+    size_t *seed_at;     /* n_inc * g.n + 1 offsets into seed */
+    plan_term *seed;     /* ta = the incidence's wi, tb = the node */
+    double *seed_phi;
+    size_t n_seed;
+    /* per point (plan order) */
+    plan_pt *pt;
+    plan_term *term;
+    size_t n_term;
+    int direct;          /* evaluated for the scene's own density only: A and T kept, not the rows */
+    double *Ad, *Td;
+    double G[PLAN_NMAX]; /* direct: G1 at the glass nodes */
+    sim_gl_table *gl;    /* Gauss-Legendre rules on [0, 1] */
+    int nbt;             /* the density's tilt panels: breaks */
+    double bt[64];
+};
+
+/* ---- grids (plan_grid.c) ---- */
+
+/* Panels between the sorted breaks in [lo, hi] (breaks outside ignored,
+ * closer than min_gap merged), about total nodes over [0, pi/2] spread by
+ * width, at least 4 per panel. 0, or -1 when the grid would be too large. */
+int plan_grid_build(plan_grid *g, double lo, double hi, const double *breaks, int nbreaks, int total);
+
+/* 4-point Lagrange weights at polar angle th (within its panel); returns
+ * the first node. */
+int plan_grid_weights(const plan_grid *g, double th, double *lw);
+
+/* ---- facet geometry (plan_facet.c) ---- */
+
+/* The direction facet h makes of v (refracted into the glass when v is in
+ * the air, mirrored when v is in the glass) and d omega_gen / d omega_h; 0
+ * where h does not face v or gen does not go into the glass. */
+int plan_facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac);
+
+/* Walter's BSDF (rough.c) without D and the two G1. */
+double plan_geo_factor(double n, sim_vec wi, sim_vec wo, sim_vec h);
+
+/* Facet nodes seen from an in-plane output wo (wo.y = 0): on the rings
+ * of the plan's tilt nodes, azimuth [0, pi] (mirror weight 2) split at
+ * every kink of the integrand: facet-level total reflection (glass side)
+ * or the facet's horizon (air side), the generated direction at the
+ * polished face's critical cosine and at the glass horizon. */
+typedef struct {
+    sim_vec h;
+    double w;
+    int ring;
+} plan_fnode;
+int plan_facet_nodes(const sim_plan *p, sim_vec wo, const double *tilt, const double *tw, int rings, int kpsi,
+                     plan_fnode *out, int max);
+
+/* ---- build and evaluation (plan.c, plan_eval.c) ---- */
+
+double plan_polished_round_trip(const sim_scene *s, double mu);
+
+/* The scene is done by the path-series engine (a rough front, a lobe
+ * narrower than the glass grid). */
+int plan_needs_v1(const sim_scene *s);
+
+/* A plan for one evaluation of the scene's own density (sim_run): the
+ * kernel is summed as the rows are built, nothing stored per ring. */
+int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
+                    char *err, size_t errlen);
+
+#endif

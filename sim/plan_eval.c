@@ -1,0 +1,410 @@
+/* plan_eval.c - one density through a plan (see plan.h).
+ *
+ * D on the rings and G1 on the grids make the kernel A_m (glass to glass,
+ * per azimuthal mode) and the exit rows T_m (glass to air through the
+ * rough face). Per incidence the first scattering into the glass, d1, is
+ * analysed into modes at the glass nodes (its azimuth split where its
+ * facets turn totally reflecting), and the field leaving the rough face
+ * into the glass, all path orders at once, is d = (I - A)^-1 d1: one LU
+ * per mode for every incidence. Points read the first order in closed
+ * form over their detector and beam nodes, the multiply scattered light
+ * from d (through the polished face) or from T d (through the rough
+ * face), and a rough back's delta. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fresnel.h"
+#include "plan.h"
+
+/* ---- a small dense LU with partial pivoting (GSL's would call the error
+ * handler on a singular matrix) ---- */
+
+static int lu_factor(double *a, int n, int *piv)
+{
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double big = fabs(a[(size_t)k * n + k]);
+        for (int i = k + 1; i < n; i++)
+            if (fabs(a[(size_t)i * n + k]) > big)
+                big = fabs(a[(size_t)i * n + k]), p = i;
+        if (!(big > 0.0))
+            return -1;
+        piv[k] = p;
+        if (p != k)
+            for (int j = 0; j < n; j++) {
+                double t = a[(size_t)k * n + j];
+                a[(size_t)k * n + j] = a[(size_t)p * n + j];
+                a[(size_t)p * n + j] = t;
+            }
+        double d = a[(size_t)k * n + k];
+        for (int i = k + 1; i < n; i++) {
+            double f = a[(size_t)i * n + k] /= d;
+            if (f == 0.0)
+                continue;
+            double *ri = a + (size_t)i * n, *rk = a + (size_t)k * n;
+            for (int j = k + 1; j < n; j++)
+                ri[j] -= f * rk[j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *a, int n, const int *piv, double *b)
+{
+    for (int k = 0; k < n; k++) {
+        double t = b[piv[k]];
+        b[piv[k]] = b[k];
+        b[k] = t;
+        for (int i = k + 1; i < n; i++)
+            b[i] -= a[(size_t)i * n + k] * b[k];
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        double s = b[k];
+        for (int j = k + 1; j < n; j++)
+            s -= a[(size_t)k * n + j] * b[j];
+        b[k] = s / a[(size_t)k * n + k];
+    }
+}
+
+/* ---- pieces ---- */
+
+static double term_value(const sim_ndf *d, const plan_term *t)
+{
+    double D = sim_ndf_D_tilt(d, t->th);
+    if (D == 0.0)
+        return 0.0;
+    return t->c * D * sim_ndf_g1_theta(d, t->ta, t->ca) * sim_ndf_g1_theta(d, t->tb, t->cb);
+}
+
+/* Modes of the first scattering into the glass at every glass node. */
+static void seed_modes(const sim_plan *p, const sim_ndf *d, const double *G, int k, double *a)
+{
+    int N = p->g.n, M1 = p->M + 1;
+    memset(a, 0, sizeof(double) * (size_t)M1 * N);
+    const plan_term *t0 = p->seed_at[(size_t)k * N] < p->n_seed ? &p->seed[p->seed_at[(size_t)k * N]] : NULL;
+    double gwi = t0 ? sim_ndf_g1_theta(d, t0->ta, t0->ca) : 0.0;
+    for (int j = 0; j < N; j++) {
+        size_t q0 = p->seed_at[(size_t)k * N + j], q1 = p->seed_at[(size_t)k * N + j + 1];
+        double gj = gwi * G[j];
+        for (size_t q = q0; q < q1; q++) {
+            double D = sim_ndf_D_tilt(d, p->seed[q].th);
+            if (D == 0.0)
+                continue;
+            double f = p->seed[q].c * D * gj;
+            if (f == 0.0)
+                continue;
+            double c1 = cos(p->seed_phi[q]), cm1 = 1.0, cm = 1.0;
+            a[j] += f;
+            for (int m = 1; m < M1; m++) {
+                double next = m == 1 ? c1 : 2.0 * c1 * cm - cm1;
+                cm1 = cm;
+                cm = next;
+                a[(size_t)m * N + j] += 2.0 * f * cm;
+            }
+        }
+    }
+}
+
+/* The spectral radius of the energy mode's kernel by power iteration: the
+ * series of path orders converges (and the solve is the physical sum)
+ * only below 1. */
+static double spectral_radius(const double *A0, int N, double *x, double *y)
+{
+    for (int i = 0; i < N; i++)
+        x[i] = 1.0;
+    double rho = 0.0;
+    for (int it = 0; it < 200; it++) {
+        double nx = 0.0, ny = 0.0;
+        for (int i = 0; i < N; i++) {
+            double s = 0.0;
+            for (int j = 0; j < N; j++)
+                s += A0[(size_t)i * N + j] * x[j];
+            y[i] = s;
+            ny += fabs(s);
+            nx += fabs(x[i]);
+        }
+        double r = nx > 0 ? ny / nx : 0.0;
+        if (!(ny > 0))
+            return 0.0;
+        for (int i = 0; i < N; i++)
+            x[i] = y[i] / ny;
+        if (it > 10 && fabs(r - rho) < 1e-7 * r)
+            return r;
+        rho = r;
+    }
+    return rho;
+}
+
+/* The energy light going up toward the rough face along p gets back into
+ * the glass after one scattering and the polished face's round trip, by
+ * facet quadrature: F D G1 G1 |wi.h| / |wi.z| P(mu_out) over facets. With
+ * shadowing on it stays below 1; without masking it passes 1 toward
+ * grazing, where trapped light then gains at every bounce: the series has
+ * no finite sum, whatever a discretised kernel's spectral radius says. */
+static double glass_albedo(const sim_plan *p, const sim_ndf *d, sim_vec up)
+{
+    double th[PLAN_RINGS], tw[PLAN_RINGS], sum = 0.0;
+    int nt = sim_ndf_tilt_nodes(d, 8, th, tw, PLAN_RINGS);
+    sim_vec wi = sim_neg(up);
+    enum { NPSI = 256 };
+    for (int r = 0; r < nt; r++)
+        for (int q = 0; q < NPSI; q++) {
+            double psi = 2.0 * M_PI * (q + 0.5) / NPSI;
+            sim_vec h = sim_v(sin(th[r]) * cos(psi), sin(th[r]) * sin(psi), cos(th[r]));
+            double ih = sim_dot(wi, h);
+            if (ih >= 0.0)
+                continue;
+            sim_vec wo = sim_add(sim_scale(h, 2.0 * ih), sim_neg(wi));
+            if (wo.z >= 0.0)
+                continue;
+            double f = sim_fresnel(-ih, p->n, 1.0) * sim_ndf_D_tilt(d, th[r]) * sim_ndf_g1(d, -wi.z) *
+                       sim_ndf_g1(d, -wo.z) * -ih / -wi.z * plan_polished_round_trip(&p->scene, -wo.z);
+            sum += f * tw[r] * sin(th[r]) * 2.0 * M_PI / NPSI;
+        }
+    return sum;
+}
+
+/* The largest of it over the glass directions nearest grazing. */
+static double max_albedo(const sim_plan *p, const sim_ndf *d)
+{
+    double worst = 0.0;
+    for (int k = 0; k < 3; k++) {
+        double th = 0.5 * M_PI - (k == 0 ? 1e-3 : k == 1 ? 0.01 : 0.05);
+        worst = fmax(worst, glass_albedo(p, d, sim_v(sin(th), 0.0, cos(th))));
+    }
+    return worst;
+}
+
+/* ---- the evaluation ---- */
+
+/* The path-series engine on the plan's points (sorted by incidence). */
+static int plan_eval_v1(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
+                        size_t errlen)
+{
+    sim_ndf ndf;
+    if (sim_ndf_init(&ndf, spec, p->scene.shadowing, err, errlen))
+        return -1;
+    sim_scene s = p->scene;
+    s.ndf = *spec;
+    size_t n = p->n_pts ? p->n_pts : 1;
+    double *v = malloc(sizeof(double) * n);
+    sim_energy *e = calloc(n, sizeof *e);
+    int rc = -1;
+    if (!v || !e)
+        snprintf(err, errlen, "out of memory");
+    else {
+        sim_result r = {.n = p->n_pts, .bsdf = v, .energy = e};
+        rc = sim_fast_run(&s, &p->res, &ndf, p->pts, p->n_pts, &r, err, errlen);
+        if (rc == 0) {
+            for (size_t k = 0; k < p->n_pts; k++)
+                bsdf[p->order[k]] = v[k];
+            if (energy)
+                memcpy(energy, e, sizeof *e * r.n_energy);
+        }
+    }
+    free(v);
+    free(e);
+    sim_ndf_free(&ndf);
+    return rc;
+}
+
+typedef struct {
+    sim_ndf ndf;
+    sim_rough rough;
+    double G[PLAN_NMAX]; /* G1 at the glass nodes */
+    double *A, *T, *lu, *d1, *dt, *ta, *work;
+    int *piv;
+    double rho;
+} eval_ws;
+
+static void ws_free(eval_ws *w)
+{
+    free(w->A);
+    free(w->T);
+    free(w->lu);
+    free(w->d1);
+    free(w->dt);
+    free(w->ta);
+    free(w->work);
+    free(w->piv);
+    sim_ndf_free(&w->ndf);
+}
+
+/* A and T from the rows: D on each block's ring, G1 at both ends. */
+static void assemble(const sim_plan *p, eval_ws *w)
+{
+    int N = p->g.n, Na = p->a.n, M1 = p->M + 1;
+    for (int j = 0; j < N; j++)
+        w->G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
+    if (p->direct) {
+        memcpy(w->A, p->Ad, sizeof(double) * M1 * (size_t)N * N);
+        memcpy(w->T, p->Td, sizeof(double) * M1 * (size_t)Na * N);
+        return;
+    }
+    double *G = w->G, Ga[PLAN_NMAX];
+    for (int j = 0; j < N; j++)
+        G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
+    for (int a = 0; a < Na; a++)
+        Ga[a] = sim_ndf_g1_theta(&w->ndf, p->a.th[a], p->a.mu[a]);
+    size_t NN = (size_t)N * N, AN = (size_t)Na * N;
+    memset(w->A, 0, sizeof(double) * M1 * NN);
+    memset(w->T, 0, sizeof(double) * M1 * AN);
+
+    for (int i = 0; i < N + Na; i++) {
+        const plan_row *row = &p->rows[i];
+        double gi = i < N ? G[i] : Ga[i - N];
+        for (int b = 0; b < row->nb; b++) {
+            const plan_block *bl = &row->b[b];
+            double dv = sim_ndf_D_tilt(&w->ndf, bl->t) * gi;
+            if (dv == 0.0)
+                continue;
+            const double *c = p->store + bl->off;
+            for (int m = 0; m < M1; m++) {
+                double *dst = (i < N ? w->A + m * NN + (size_t)i * N : w->T + m * AN + (size_t)(i - N) * N) + bl->j0;
+                const double *cm = c + (size_t)m * bl->len;
+                const double *gj = G + bl->j0;
+                for (int j = 0; j < bl->len; j++)
+                    dst[j] += dv * cm[j] * gj[j];
+            }
+        }
+    }
+}
+
+static int factor(const sim_plan *p, eval_ws *w)
+{
+    int N = p->g.n, M1 = p->M + 1;
+    size_t NN = (size_t)N * N;
+    for (int m = 0; m < M1; m++) {
+        double *l = w->lu + m * NN;
+        for (size_t x = 0; x < NN; x++)
+            l[x] = -w->A[m * NN + x];
+        for (int i = 0; i < N; i++)
+            l[(size_t)i * N + i] += 1.0;
+        if (lu_factor(l, N, w->piv + (size_t)m * N))
+            return -1;
+    }
+    return 0;
+}
+
+static void diverged_message(const sim_scene *s, double rho, char *err, size_t errlen)
+{
+    if (!s->shadowing)
+        snprintf(err, errlen, "shadowing off: the light trapped in the plate grows from bounce to bounce "
+                 "(without masking the rough face returns more light than it receives at oblique directions: "
+                 "%.4f times, near grazing), so the path series diverges; turn shadowing on", rho);
+    else
+        snprintf(err, errlen, "the path series does not converge (spectral radius %.4f)", rho);
+}
+
+/* The points of one incidence. */
+static void incidence_points(const sim_plan *p, eval_ws *w, size_t first, size_t count, double *out)
+{
+    int M1 = p->M + 1;
+    for (size_t k = first; k < first + count; k++) {
+        const plan_pt *pt = &p->pt[k];
+        double v = 0.0;
+        for (size_t t = pt->t0; t < pt->t0 + pt->nt; t++)
+            v += term_value(&w->ndf, &p->term[t]);
+        if (pt->exit > 0.0) {
+            int n = pt->glass ? p->g.n : p->a.n;
+            const double *f = pt->glass ? w->dt : w->ta, *f1 = w->d1;
+            double ms = 0.0, c1 = cos(pt->phi), cm1 = 1.0, cm = 1.0;
+            double pm = 1.0;
+            for (int m = 0; m < M1; m++) {
+                const double *fm = f + (size_t)m * n + pt->j0, *gm = f1 + (size_t)m * n + pt->j0;
+                double x;
+                if (m > 0 && pt->pole >= 0.0) { /* near the pole: regular in sin^m, from the first node */
+                    pm *= pt->pole;
+                    x = pm * (f[(size_t)m * n] - (pt->glass ? f1[(size_t)m * n] : 0.0));
+                } else {
+                    x = pt->lw[0] * fm[0] + pt->lw[1] * fm[1] + pt->lw[2] * fm[2] + pt->lw[3] * fm[3];
+                    if (pt->glass) /* the first scattering is in the closed form already */
+                        x -= pt->lw[0] * gm[0] + pt->lw[1] * gm[1] + pt->lw[2] * gm[2] + pt->lw[3] * gm[3];
+                }
+                ms += cm * x;
+                double next = m == 0 ? c1 : 2.0 * c1 * cm - cm1;
+                cm1 = cm;
+                cm = next;
+            }
+            v += pt->exit * ms;
+        }
+        v += pt->delta;
+        out[p->order[k]] = v > 0.0 ? v : 0.0; /* interpolation ringing never makes light negative */
+    }
+}
+
+int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
+                  size_t errlen)
+{
+    if (p->v1)
+        return plan_eval_v1(p, spec, bsdf, energy, err, errlen);
+    eval_ws w;
+    memset(&w, 0, sizeof w);
+    int N = p->g.n, Na = p->a.n, M1 = p->M + 1;
+    size_t NN = (size_t)N * N;
+    if (p->direct && memcmp(spec, &p->scene.ndf, sizeof *spec)) {
+        snprintf(err, errlen, "internal error: a one-evaluation plan asked for another density");
+        return -1;
+    }
+    if (sim_ndf_init(&w.ndf, spec, p->scene.shadowing, err, errlen))
+        return -1;
+    w.rough.ndf = &w.ndf;
+    w.rough.n = p->n;
+    w.A = malloc(sizeof(double) * M1 * NN);
+    w.T = malloc(sizeof(double) * M1 * (size_t)Na * N);
+    w.lu = malloc(sizeof(double) * M1 * NN);
+    w.d1 = malloc(sizeof(double) * M1 * N);
+    w.dt = malloc(sizeof(double) * M1 * N);
+    w.ta = malloc(sizeof(double) * M1 * (Na > 0 ? Na : 1));
+    w.work = malloc(sizeof(double) * 2 * N);
+    w.piv = malloc(sizeof(int) * M1 * N);
+    int rc = -1;
+    if (!w.A || !w.T || !w.lu || !w.d1 || !w.dt || !w.ta || !w.work || !w.piv) {
+        snprintf(err, errlen, "out of memory in the fast engine");
+        goto done;
+    }
+    assemble(p, &w);
+    w.rho = spectral_radius(w.A, N, w.work, w.work + N);
+    if (!p->scene.shadowing) /* near grazing without masking: more back than came */
+        w.rho = fmax(w.rho, max_albedo(p, &w.ndf));
+    if (!(w.rho < 1.0 - 1e-9)) {
+        diverged_message(&p->scene, w.rho, err, errlen);
+        goto done;
+    }
+    if (factor(p, &w)) {
+        diverged_message(&p->scene, w.rho, err, errlen);
+        goto done;
+    }
+    size_t first = 0;
+    for (int k = 0; k < p->n_inc; k++) {
+        seed_modes(p, &w.ndf, w.G, k, w.d1);
+        memcpy(w.dt, w.d1, sizeof(double) * M1 * N);
+        for (int m = 0; m < M1; m++)
+            lu_solve(w.lu + m * NN, N, w.piv + (size_t)m * N, w.dt + (size_t)m * N);
+        for (int m = 0; m < M1; m++)
+            for (int a = 0; a < Na; a++) {
+                const double *t = w.T + ((size_t)m * Na + a) * N, *x = w.dt + (size_t)m * N;
+                double s = 0.0;
+                for (int j = 0; j < N; j++)
+                    s += t[j] * x[j];
+                w.ta[(size_t)m * Na + a] = s;
+            }
+        incidence_points(p, &w, first, (size_t)p->inc[k].n_pts, bsdf);
+        if (energy) {
+            sim_energy *e = &energy[k];
+            memset(e, 0, sizeof *e);
+            e->theta_i = p->inc[k].ti;
+            double tol = p->res.tol > 0 ? p->res.tol : 1e-6;
+            /* the orders a series would need to leave tol: the solve sums them all */
+            e->orders = w.rho > 0 ? 2 + (int)ceil(log(tol) / log(w.rho)) : 2;
+            e->r = e->t = e->absorbed = e->lost = -1.0; /* not tracked by this engine */
+        }
+        first += (size_t)p->inc[k].n_pts;
+    }
+    rc = 0;
+done:
+    ws_free(&w);
+    return rc;
+}
