@@ -77,11 +77,6 @@ static sim_fast_opts resolve_fast(const sim_scene *s, const sim_ndf_spec *ndf, c
     return sim_fast_resolve(&t, user);
 }
 
-static int same_fast(const sim_fast_opts *a, const sim_fast_opts *b)
-{
-    return a->n_mu == b->n_mu && a->n_phi == b->n_phi && a->n_out == b->n_out && a->n_tilt == b->n_tilt &&
-           a->det_rule == b->det_rule && a->beam_rule == b->beam_rule && a->splat == b->splat;
-}
 
 /* Scales that best match the data at x (least squares per incidence). */
 static int start_scales(fit_problem *p, candidate *c)
@@ -112,23 +107,32 @@ static int start_scales(fit_problem *p, candidate *c)
     return 0;
 }
 
-/* Fit c from its start; refit once at the resolution the result asks for. */
+/* Fit c from its start on a plan built for the start's density; refit
+ * once on a new plan when the result has moved out of the first plan's
+ * reach (another resolution, or a width the plan's quadratures were not
+ * adapted to): within a run the model is one smooth function. */
 static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
 {
     int max_iter = o->max_iter > 0 ? o->max_iter : 60;
     sim_ndf_spec spec;
     fit_model_apply(&c->m, c->x, &spec, NULL);
-    c->fast = resolve_fast(&p->scene, &spec, &o->fast);
     for (int pass = 0; pass < 2; pass++) {
-        p->sim.engine = SIM_ENGINE_FAST;
-        p->sim.fast = c->fast;
-        if ((pass == 0 && start_scales(p, c)) || fit_lsq(p, &c->m, c->x, max_iter, &c->out))
+        sim_scene s = p->scene;
+        s.ndf = spec;
+        sim_plan *plan;
+        if (sim_plan_new(&s, p->pts, p->n, &o->fast, &plan, p->err, sizeof p->err))
             return -1;
+        c->fast = sim_fast_resolve(&s, &o->fast);
+        p->plan = plan;
+        int rc = (pass == 0 && start_scales(p, c)) || fit_lsq(p, &c->m, c->x, max_iter, &c->out);
+        p->plan = NULL;
         fit_model_apply(&c->m, c->x, &spec, NULL);
-        sim_fast_opts again = resolve_fast(&p->scene, &spec, &o->fast);
-        if (same_fast(&again, &c->fast))
+        int suits = sim_plan_suits(plan, &spec);
+        sim_plan_free(plan);
+        if (rc)
+            return -1;
+        if (suits)
             break;
-        c->fast = again;
     }
     c->ok = 1;
     return 0;

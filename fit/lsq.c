@@ -7,6 +7,7 @@
  * threads. The engine resolution is fixed by the caller, so the model is
  * smooth in x. */
 #include <pthread.h>
+#include <unistd.h>
 
 #include <gsl/gsl_blas.h>
 #include <gsl/gsl_errno.h>
@@ -19,7 +20,7 @@
 #include "lsq.h"
 
 #define H_DF 1e-4
-#define FIT_THREADS 2 /* the machines have two cores */
+#define JAC_THREADS_MAX 16
 #define REJECT 1e6 /* residual of a point the simulator could not evaluate */
 #define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
 
@@ -103,6 +104,20 @@ int fit_cancelled(const fit_problem *p)
     return p->cancel && atomic_load(p->cancel);
 }
 
+/* The model's BSDF at every point (problem order): on the run's plan, else
+ * by sim_run at the problem's resolution. */
+static int simulate(fit_problem *p, const sim_scene *s, double *v)
+{
+    if (p->plan)
+        return sim_plan_eval(p->plan, &s->ndf, v, NULL, p->err, sizeof p->err);
+    sim_result res;
+    if (sim_run(s, &p->sim, p->pts, p->n, &res, p->err, sizeof p->err))
+        return -1;
+    memcpy(v, res.bsdf, sizeof(double) * p->n);
+    sim_result_free(&res);
+    return 0;
+}
+
 int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r, double *sim)
 {
     if (fit_cancelled(p)) {
@@ -113,15 +128,18 @@ int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r
     sim_scene s = p->scene;
     double scales[FIT_CURVE_MAX];
     fit_model_apply(m, x, &s.ndf, scales);
-    sim_result res;
+    double *bsdf = malloc(sizeof(double) * (p->n ? p->n : 1));
     p->evaluations++;
-    if (sim_run(&s, &p->sim, p->pts, p->n, &res, p->err, sizeof p->err)) {
+    if (!bsdf || simulate(p, &s, bsdf)) {
+        if (!bsdf)
+            snprintf(p->err, sizeof p->err, "out of memory in the fit");
+        free(bsdf);
         p->failed = 1;
         return -1;
     }
     for (size_t k = 0; k < p->n; k++) {
         int si = fit_model_scale_index(m, p->pts[k].theta_i);
-        double v = res.bsdf[k] * (si >= 0 ? scales[si] : 1.0), y = p->meas[k];
+        double v = bsdf[k] * (si >= 0 ? scales[si] : 1.0), y = p->meas[k];
         if (p->residual == FIT_RESID_LOG) {
             double e = LOG_FLOOR * p->peak[k];
             /* d ln(y + e) = dy / (y + e): the std carries over */
@@ -131,7 +149,7 @@ int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r
         if (sim)
             sim[k] = v;
     }
-    sim_result_free(&res);
+    free(bsdf);
     if (p->progress) {
         double ss = 0;
         for (size_t k = 0; k < p->n; k++)
@@ -146,6 +164,7 @@ struct lsq_ctx {
     const fit_model *m;
     int started;
     double *r;                 /* residuals of the last evaluation, at xlast */
+    double *sim;               /* and its scaled simulation */
     double xlast[FIT_PARAM_MAX];
     int have_last;
 };
@@ -157,7 +176,7 @@ static int residual_fn(const gsl_vector *xv, void *vp, gsl_vector *f)
     for (int j = 0; j < c->m->np; j++)
         x[j] = gsl_vector_get(xv, (size_t)j);
     /* f may be a strided view (a Jacobian column): fill it element-wise */
-    if (fit_residuals(c->p, c->m, x, c->r, NULL)) {
+    if (fit_residuals(c->p, c->m, x, c->r, c->sim)) {
         if (!c->started || fit_cancelled(c->p))
             return GSL_EDOM; /* the start itself, or cancelled: stops the driver, p->failed says why */
         /* a trial step the simulator cannot evaluate: a residual so large
@@ -194,7 +213,8 @@ static void *jac_worker(void *vp)
 {
     struct jac_job *jb = vp;
     double xx[FIT_PARAM_MAX];
-    for (int j = jb->j0; j < jb->m->np; j += jb->step) {
+    int nd = jb->m->np - jb->m->n_scales; /* the density's columns; scales are analytic */
+    for (int j = jb->j0; j < nd; j += jb->step) {
         memcpy(xx, jb->x, sizeof(double) * (size_t)jb->m->np);
         double h = H_DF * fmax(1.0, fabs(xx[j]));
         xx[j] += h;
@@ -207,22 +227,54 @@ static void *jac_worker(void *vp)
     return NULL;
 }
 
+/* A scale s = exp(x) multiplies the simulation v of its points: dr/dx is
+ * v / sig (linear residuals) or v / (v + e) (y + e) / sig (log). */
+static void scale_columns(const fit_problem *p, const fit_model *m, const double *sim, gsl_matrix *J)
+{
+    int first = m->np - m->n_scales;
+    for (int j = first; j < m->np; j++)
+        for (size_t k = 0; k < p->n; k++) {
+            double d = 0.0;
+            if (fit_model_scale_index(m, p->pts[k].theta_i) == j - first) {
+                double v = sim[k], y = p->meas[k];
+                if (p->residual == FIT_RESID_LOG) {
+                    double e = LOG_FLOOR * p->peak[k];
+                    d = v / (v + e) * (y + e) / p->sig[k];
+                } else
+                    d = v / p->sig[k];
+            }
+            gsl_matrix_set(J, k, (size_t)j, d);
+        }
+}
+
+/* The number of threads for the Jacobian's columns: the CPUs this process
+ * may use, at most the columns. */
+static int jac_threads(int columns)
+{
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    int n = cpus > 0 ? (int)cpus : 1;
+    if (n > JAC_THREADS_MAX)
+        n = JAC_THREADS_MAX;
+    return columns < n ? columns : n;
+}
+
 static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
 {
     struct lsq_ctx *c = vp;
-    int np = c->m->np, nt = np < FIT_THREADS ? np : FIT_THREADS;
+    int np = c->m->np, nd = np - c->m->n_scales, nt = jac_threads(nd);
     double x[FIT_PARAM_MAX];
     for (int j = 0; j < np; j++)
         x[j] = gsl_vector_get(xv, (size_t)j);
     if (!c->have_last || memcmp(x, c->xlast, sizeof(double) * (size_t)np)) {
-        if (fit_residuals(c->p, c->m, x, c->r, NULL))
+        if (fit_residuals(c->p, c->m, x, c->r, c->sim))
             return GSL_EDOM;
         memcpy(c->xlast, x, sizeof(double) * (size_t)np);
         c->have_last = 1;
     }
-    struct jac_job jobs[FIT_THREADS];
-    pthread_t tid[FIT_THREADS];
-    int started[FIT_THREADS] = {0}, rc = GSL_SUCCESS;
+    scale_columns(c->p, c->m, c->sim, J);
+    struct jac_job jobs[JAC_THREADS_MAX];
+    pthread_t tid[JAC_THREADS_MAX];
+    int started[JAC_THREADS_MAX] = {0}, rc = GSL_SUCCESS;
     for (int t = 0; t < nt; t++) {
         jobs[t] = (struct jac_job){*c->p, c->m, x, c->r, J, t, nt, malloc(sizeof(double) * c->p->n)};
         jobs[t].p.evaluations = 0;
@@ -231,7 +283,7 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
     }
     for (int t = 1; t < nt && rc == GSL_SUCCESS; t++)
         started[t] = pthread_create(&tid[t], NULL, jac_worker, &jobs[t]) == 0;
-    if (rc == GSL_SUCCESS)
+    if (rc == GSL_SUCCESS && nt > 0)
         jac_worker(&jobs[0]);
     for (int t = 1; t < nt; t++)
         if (started[t])
@@ -278,7 +330,8 @@ static void iteration_done(const size_t iter, void *vp, const gsl_multifit_nline
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
 {
     memset(out, 0, sizeof *out);
-    struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * (p->n ? p->n : 1)), {0}, 0};
+    struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * (p->n ? p->n : 1)), malloc(sizeof(double) * (p->n ? p->n : 1)),
+                        {0}, 0};
     gsl_multifit_nlinear_fdf fdf;
     memset(&fdf, 0, sizeof fdf);
     fdf.f = residual_fn;
@@ -289,11 +342,12 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     gsl_multifit_nlinear_parameters par = gsl_multifit_nlinear_default_parameters();
     gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, p->n, fdf.p);
     gsl_vector *xv = gsl_vector_alloc(fdf.p);
-    if (!w || !xv || !c.r) {
+    if (!w || !xv || !c.r || !c.sim) {
         snprintf(p->err, sizeof p->err, "out of memory in the fit");
         gsl_multifit_nlinear_free(w);
         gsl_vector_free(xv);
         free(c.r);
+        free(c.sim);
         return -1;
     }
     for (int j = 0; j < m->np; j++)
@@ -321,5 +375,6 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     gsl_multifit_nlinear_free(w);
     gsl_vector_free(xv);
     free(c.r);
+    free(c.sim);
     return rc;
 }

@@ -17,6 +17,7 @@ typedef struct {
     fit_residual residual;
     int all_std;           /* every point came with its std: rms ~ 1 means a good fit */
     sim_opts sim;          /* fast engine at a fixed resolution */
+    const sim_plan *plan;  /* when set: every evaluation on it (the resolution fixed as a type) */
     int evaluations;
     void (*progress)(void *ctx, double rms); /* fit_opts' hook, may be NULL */
     void *progress_ctx;
