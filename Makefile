@@ -97,10 +97,10 @@ $(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/web/token.o $(BA)/libfit.a $(BA)/lib
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
 TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
-$(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h tests/daemonutil.h
+$(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h tests/daemonutil.h tests/tmpdir.h
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Icli -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)
-$(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) tests/testutil.h tests/daemonutil.h
+$(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) tests/testutil.h tests/daemonutil.h tests/tmpdir.h
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
 EMU_TESTS := $(filter test_emu_%,$(TESTS))

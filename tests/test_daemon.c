@@ -19,6 +19,8 @@
 
 #include <cmocka.h>
 
+#include "tmpdir.h"
+
 #include "daemonutil.h"
 #include "mock/mock_io.h"
 #include "sim.h"
@@ -548,8 +550,7 @@ static void goniod_notifies_systemd(void **s)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/goniod-test-XXXXXX");
-    if (!mkdtemp(dir))
+    if (td_make(dir, sizeof dir, "goniod-test"))
         return 1;
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(plans_are_serpentine_and_avoid_the_blind_zone),
@@ -567,9 +568,6 @@ int main(void)
         cmocka_unit_test(goniod_notifies_systemd),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-    if (system(cmd))
-        fprintf(stderr, "could not remove %s\n", dir);
+    td_remove(dir);
     return rc;
 }

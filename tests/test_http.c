@@ -24,6 +24,8 @@
 
 #include <cmocka.h>
 
+#include "tmpdir.h"
+
 #include "daemon.h"
 #include "http.h"
 #include "measure_csv.h"
@@ -554,8 +556,7 @@ static void load_during_a_scan_changes_nothing(void **st)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/goniod-http-XXXXXX");
-    if (!mkdtemp(dir))
+    if (td_make(dir, sizeof dir, "goniod-http"))
         return 1;
     curl_global_init(CURL_GLOBAL_DEFAULT);
     const struct CMUnitTest tests[] = {
@@ -565,9 +566,6 @@ int main(void)
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     curl_global_cleanup();
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-    if (system(cmd))
-        fprintf(stderr, "could not remove %s\n", dir);
+    td_remove(dir);
     return rc;
 }

@@ -33,6 +33,8 @@
 
 #include <cmocka.h>
 
+#include "tmpdir.h"
+
 #include "daemon.h"
 #include "http.h"
 
@@ -646,8 +648,7 @@ static void expect_100_needs_the_token(void **st)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/goniod-hostile-XXXXXX");
-    if (!mkdtemp(dir))
+    if (td_make(dir, sizeof dir, "goniod-hostile"))
         return 1;
     curl_global_init(CURL_GLOBAL_DEFAULT);
     const struct CMUnitTest tests[] = {
@@ -659,9 +660,6 @@ int main(void)
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     curl_global_cleanup();
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-    if (system(cmd))
-        fprintf(stderr, "could not remove %s\n", dir);
+    td_remove(dir);
     return rc;
 }

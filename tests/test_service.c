@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 
 #include "daemonutil.h"
+#include "tmpdir.h"
 #include "http.h"
 #include "mock/stage_peer.h"
 
@@ -504,8 +505,7 @@ static void a_scan_completes_on_modbus_stages_whose_status_lags(void **s)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "/tmp/goniod-service-XXXXXX");
-    if (!mkdtemp(dir))
+    if (td_make(dir, sizeof dir, "goniod-service"))
         return 1;
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup_teardown(a_second_daemon_on_the_database_is_refused, setup_nofit, teardown),
@@ -524,9 +524,6 @@ int main(void)
         cmocka_unit_test(a_scan_completes_on_modbus_stages_whose_status_lags),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-    if (system(cmd))
-        fprintf(stderr, "could not remove %s\n", dir);
+    td_remove(dir);
     return rc;
 }
