@@ -46,6 +46,10 @@ $(BF)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer-no-link -c $< -o $@
 
+# The fast engine's evaluation is a few long multiply-adds over the plan's
+# store: -O3 lets GCC vectorise them (-O2's cost model does not), 9 -> 7 ms.
+$(B)/sim/plan_eval.o: CFLAGS += -O3
+
 # The libraries of one build ($(1): $(B), $(BA) or $(BF)).
 define LIBRARIES
 $(1)/libsim.a: $(SIM_SRC:%.c=$(1)/%.o)

@@ -79,15 +79,8 @@ sim_fast_opts sim_fast_defaults_v1(const sim_scene *s)
 
 sim_fast_opts sim_fast_resolve_v1(const sim_scene *s, const sim_fast_opts *user)
 {
-    sim_fast_opts f = sim_fast_defaults_v1(s);
-    if (user->n_mu) f.n_mu = user->n_mu;
-    if (user->n_phi) f.n_phi = user->n_phi;
-    if (user->n_out) f.n_out = user->n_out;
-    if (user->n_tilt) f.n_tilt = user->n_tilt;
-    if (user->det_rule) f.det_rule = user->det_rule;
-    if (user->beam_rule) f.beam_rule = user->beam_rule;
-    if (user->tol > 0) f.tol = user->tol;
-    if (user->splat) f.splat = user->splat;
+    sim_fast_opts f = sim_fast_overlay(sim_fast_defaults_v1(s), user);
+    f.n_psi = 0; /* not a setting of this engine */
     return f;
 }
 

@@ -19,10 +19,16 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     memset(&o, 0, sizeof o);
     double w = sim_ndf_tilt_scale(&s->ndf);
     o.n_mu = 24;
-    o.n_phi = 32;
+    /* azimuthal modes: a narrow lobe needs more (measured: 24 for a 5.7 deg
+     * tilt scale, 12 to 16 from 10 deg on, for 0.3 % of peak) */
+    o.n_phi = (int)ceil(140.0 / (w * 180.0 / M_PI));
+    if (o.n_phi < 12)
+        o.n_phi = 12;
+    if (o.n_phi > 64)
+        o.n_phi = 64;
     o.n_out = 46;
-    o.n_tilt = 8;
-    o.n_psi = 24;
+    o.n_tilt = 10; /* 8 leaves 0.35 % of peak on GGX alpha 0.3 (odd-even ringing up to 8) */
+    o.n_psi = 48;  /* costs only the plan: 24 left 0.5 % on alpha 0.3 */
     double wout = w * fmin(2.0, s->n - 1.0);
     o.det_rule = sim_cap_code(s->detector, wout);
     o.beam_rule = sim_cap_code(s->divergence, wout);
@@ -61,11 +67,12 @@ void sim_plan_free(sim_plan *p)
             free(p->rows[i].b);
     free(p->rows);
     free(p->store);
+    free(p->scratch);
     free(p->pts);
     free(p->order);
     free(p->seed_at);
     free(p->seed);
-    free(p->seed_phi);
+    free(p->seed_c1);
     free(p->pt);
     free(p->term);
     free(p->Ad);
@@ -187,7 +194,9 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         if (x->j0 + 3 > jhi[r])
             jhi[r] = x->j0 + 3;
     }
-    /* a block per ring that touches anything, zeroed, then the deposits */
+    /* a block per ring that touches anything, zeroed, then the deposits
+     * (summed in double in the scratch, kept as float: the evaluation
+     * reads the store once per call and is bound by its size) */
     row->b = malloc(sizeof(plan_block) * (size_t)(rings ? rings : 1));
     int *blk = malloc(sizeof(int) * (size_t)(rings ? rings : 1));
     if (!row->b || !blk) {
@@ -195,33 +204,36 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         return -1;
     }
     row->nb = 0;
+    size_t row_len = 0;
     for (int r = 0; r < rings; r++) {
         blk[r] = -1;
         if (jhi[r] < jlo[r])
             continue;
         int len = jhi[r] - jlo[r] + 1;
-        size_t need = p->store_len + (size_t)M1 * len;
-        if (grow((void **)&p->store, &p->store_cap, need, sizeof(double))) {
-            free(blk);
-            return -1;
-        }
-        memset(p->store + p->store_len, 0, sizeof(double) * (size_t)M1 * len);
         blk[r] = row->nb;
-        row->b[row->nb++] = (plan_block){tilt[r], jlo[r], len, p->store_len};
-        p->store_len = need;
+        row->b[row->nb++] = (plan_block){tilt[r], jlo[r], len, p->store_len + row_len};
+        row_len += (size_t)M1 * len;
     }
+    if (grow((void **)&p->scratch, &p->scratch_cap, row_len, sizeof(double))) {
+        free(blk);
+        return -1;
+    }
+    memset(p->scratch, 0, sizeof(double) * row_len);
+    size_t base = p->store_len;
     for (int q = 0; q < nn; q++) {
         const row_node *x = &rn[q];
         const plan_block *b = &row->b[blk[x->ring]];
-        double *d = p->store + b->off - b->j0, cm1 = 1.0, cm = 1.0, pm = 1.0; /* d[m * len + j] */
+        /* d[(j - j0) * M1 + m]: a block is contiguous in the kernel's [i][j][m] order */
+        double *d = p->scratch + (b->off - base), cm1 = 1.0, cm = 1.0, pm = 1.0;
+        double *d0 = d + (size_t)(x->j0 - b->j0) * M1;
         for (int m = 0; m < M1; m++) {
-            double c = x->coef * cm, *dm = d + (size_t)m * b->len;
+            double c = x->coef * cm;
             if (m > 0 && x->pole >= 0.0) {
                 pm *= x->pole;
-                dm[0] += c * pm;
+                d[m] += c * pm; /* the block of a ring that reaches the pole starts at node 0 */
             } else
                 for (int a = 0; a < 4; a++)
-                    dm[x->j0 + a] += c * x->lw[a];
+                    d0[(size_t)a * M1 + m] += c * x->lw[a];
             double next = m == 0 ? x->c1 : 2.0 * x->c1 * cm - cm1;
             cm1 = cm;
             cm = next;
@@ -238,16 +250,21 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
             for (int m = 0; m < M1 && dv != 0.0; m++) {
                 double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
                                             : p->Td + m * AN + (size_t)(row_index - N) * N;
-                const double *src = p->store + b->off + (size_t)m * b->len;
+                const double *src = p->scratch + (b->off - base) + m;
                 for (int j = 0; j < b->len; j++)
-                    dst[b->j0 + j] += dv * src[j] * p->G[b->j0 + j];
+                    dst[b->j0 + j] += dv * src[(size_t)j * M1] * p->G[b->j0 + j];
             }
         }
-        p->store_len = 0; /* nothing kept: the next row reuses the space */
         free(row->b);
         row->b = NULL;
         row->nb = 0;
+        return 0;
     }
+    if (grow((void **)&p->store, &p->store_cap, base + row_len, sizeof(float)))
+        return -1;
+    for (size_t k = 0; k < row_len; k++)
+        p->store[base + k] = (float)p->scratch[k];
+    p->store_len = base + row_len;
     return 0;
 }
 
@@ -459,16 +476,21 @@ static int build_seeds(sim_plan *p)
                 if (m > SIM_GL_MAX)
                     m = SIM_GL_MAX;
                 const double *gx = p->gl->x[m], *gw = p->gl->w[m];
+                int smooth = nb == 2; /* no kink: the midpoint rule is spectral for an even periodic integrand */
                 for (int q = 0; q < m; q++) {
                     double u = gx[q], phi = lo + (hi - lo) * u * u * (3.0 - 2.0 * u);
                     double wq = gw[q] * (hi - lo) * 6.0 * u * (1.0 - u) / M_PI;
+                    if (smooth) {
+                        phi = M_PI * (q + 0.5) / m;
+                        wq = 1.0 / m;
+                    }
                     plan_term t;
                     if (!bsdf_term(p->n, in->wi, sim_dir(mj, phi, 1), in->e0 * wq, &t))
                         continue;
                     if (grow((void **)&p->seed, &cap, p->n_seed + 1, sizeof *p->seed) ||
-                        grow((void **)&p->seed_phi, &capp, p->n_seed + 1, sizeof *p->seed_phi))
+                        grow((void **)&p->seed_c1, &capp, p->n_seed + 1, sizeof *p->seed_c1))
                         return -1;
-                    p->seed_phi[p->n_seed] = phi;
+                    p->seed_c1[p->n_seed] = cos(phi);
                     p->seed[p->n_seed++] = t;
                 }
             }
@@ -531,6 +553,9 @@ static int build_points(sim_plan *p)
             }
         }
         pt->nt = p->n_term - pt->t0;
+        pt->delta = delta_part(s, q->theta_i, wc, side);
+        if (p->first)
+            continue;
         sim_vec d = plate_to_local(s, wc);
         pt->glass = side == PLATE_SIDE_P;
         if (side == PLATE_SIDE_A) {
@@ -547,7 +572,6 @@ static int build_points(sim_plan *p)
             pt->j0 = plan_grid_weights(&p->g, th, pt->lw);
             pt->pole = th < p->g.th[0] ? sin(th) / sin(p->g.th[0]) : -1.0;
         }
-        pt->delta = delta_part(s, q->theta_i, wc, side);
     }
     return 0;
 }
@@ -597,6 +621,28 @@ int plan_needs_v1(const sim_scene *s)
     return s->rough == SIM_ROUGH_FRONT || sim_ndf_tilt_scale(&s->ndf) < 3.0 * M_PI / 180.0;
 }
 
+/* The first-order plan: the points' closed forms and deltas. */
+static int plan_first(sim_plan *p, const sim_point *pts, size_t n, sim_plan **out, char *err, size_t errlen)
+{
+    p->first = 1;
+    p->res = sim_fast_overlay(sim_fast_defaults(&p->scene), &p->user);
+    p->n = p->scene.n;
+    p->muc = sqrt(1.0 - 1.0 / (p->n * p->n));
+    int rc = sort_points(p, pts, n);
+    if (rc == 0) {
+        sim_cap_build(&p->det, p->res.det_rule, p->scene.detector);
+        sim_cap_build(&p->beam, p->res.beam_rule, p->scene.divergence);
+        rc = build_points(p);
+    }
+    if (rc) {
+        snprintf(err, errlen, rc == -2 ? "at most 64 incidences in one evaluation" : "out of memory");
+        sim_plan_free(p);
+        return -1;
+    }
+    *out = p;
+    return 0;
+}
+
 static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, int direct,
                      sim_plan **out, char *err, size_t errlen)
 {
@@ -616,6 +662,8 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
         return -1;
     }
     sim_gl_table_build(p->gl);
+    if (res->orders == 1) /* closed forms only: no grids, no kernel, any density */
+        return plan_first(p, pts, n, out, err, errlen);
     if (plan_needs_v1(s)) {
         p->v1 = 1;
         p->res = sim_fast_resolve_v1(s, res);
@@ -635,7 +683,7 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
         p->M = p->M < 0 ? 0 : 255;
     p->nseed = 2 * (p->M + 1) > 32 ? 2 * (p->M + 1) : 32; /* fewer than 2 per mode alias the high modes */
     if (sim_ndf_init(&p->shape, &s->ndf, s->shadowing, err, errlen)) {
-        free(p);
+        sim_plan_free(p);
         return -1;
     }
     int rc = sort_points(p, pts, n);

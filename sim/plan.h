@@ -17,14 +17,16 @@
 #define PLAN_PANELS 96
 #define PLAN_RINGS 1024
 
-/* A grid of polar angles in panels, each Gauss-Legendre through a
- * smoothstep map (a square-root kink at a panel end is smooth in the
- * panel variable); fields on it are interpolated by 4 points of a panel. */
+/* A grid of polar angles in panels, each Gauss-Legendre through a map
+ * flat at the panel's kinked ends (a square-root kink there is smooth in
+ * the panel variable); fields on it are interpolated by 4 points of a
+ * panel. */
 typedef struct {
     int n, np;
     double th[PLAN_NMAX], mu[PLAN_NMAX], s[PLAN_NMAX]; /* angle, cosine, panel variable */
     double w[PLAN_NMAX];                               /* quadrature weight in mu (d omega = 2 pi ... dmu) */
     double pa[PLAN_PANELS], pb[PLAN_PANELS];
+    int kind[PLAN_PANELS];  /* which ends are kinks (plan_grid.c) */
     int pstart[PLAN_PANELS + 1];
 } plan_grid;
 
@@ -69,6 +71,7 @@ typedef struct {
 
 struct sim_plan {
     int v1;              /* the path-series engine (engine_fast.c) does this scene: the plan keeps only its points */
+    int first;           /* the first scattering only (res.orders 1): the points' terms, nothing else */
     sim_scene scene;     /* its ndf: the density the quadratures were adapted to */
     sim_fast_opts res, user; /* resolved, and as asked */
     double n, muc;
@@ -76,8 +79,10 @@ struct sim_plan {
     plan_grid a;         /* air polar angles (light leaving through the rough face) */
     int M;               /* highest azimuthal mode */
     plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
-    double *store;
+    float *store;        /* the rows' blocks; float: the evaluation is bound by reading it */
     size_t store_len, store_cap;
+    double *scratch;     /* one row's deposits while it is built */
+    size_t scratch_cap;
     int nseed;           /* seed azimuth nodes over [0, pi] */
     int n_inc;
     plan_inc inc[64];
@@ -89,7 +94,7 @@ struct sim_plan {
     /* seed nodes: per incidence, per glass node, nodes in phi */
     size_t *seed_at;     /* n_inc * g.n + 1 offsets into seed */
     plan_term *seed;     /* ta = the incidence's wi, tb = the node */
-    double *seed_phi;
+    double *seed_c1;     /* cos of each seed node's azimuth */
     size_t n_seed;
     /* per point (plan order) */
     plan_pt *pt;

@@ -95,7 +95,7 @@ static void seed_modes(const sim_plan *p, const sim_ndf *d, const double *G, int
             double f = p->seed[q].c * D * gj;
             if (f == 0.0)
                 continue;
-            double c1 = cos(p->seed_phi[q]), cm1 = 1.0, cm = 1.0;
+            double c1 = p->seed_c1[q], cm1 = 1.0, cm = 1.0;
             a[j] += f;
             for (int m = 1; m < M1; m++) {
                 double next = m == 1 ? c1 : 2.0 * c1 * cm - cm1;
@@ -210,11 +210,32 @@ static int plan_eval_v1(const sim_plan *p, const sim_ndf_spec *spec, double *bsd
     return rc;
 }
 
+/* The first scattering alone: each point's closed forms and delta. */
+static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
+                           size_t errlen)
+{
+    sim_ndf ndf;
+    if (sim_ndf_init(&ndf, spec, p->scene.shadowing, err, errlen))
+        return -1;
+    for (size_t k = 0; k < p->n_pts; k++) {
+        const plan_pt *pt = &p->pt[k];
+        double v = pt->delta;
+        for (size_t t = pt->t0; t < pt->t0 + pt->nt; t++)
+            v += term_value(&ndf, &p->term[t]);
+        bsdf[p->order[k]] = v;
+    }
+    for (int k = 0; energy && k < p->n_inc; k++)
+        energy[k] = (sim_energy){.theta_i = p->inc[k].ti, .r = -1.0, .t = -1.0, .absorbed = -1.0, .lost = -1.0,
+                                 .orders = 1};
+    sim_ndf_free(&ndf);
+    return 0;
+}
+
 typedef struct {
     sim_ndf ndf;
     sim_rough rough;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
-    double *A, *T, *lu, *d1, *dt, *ta, *work;
+    double *A, *T, *K, *lu, *d1, *dt, *ta, *work;
     int *piv;
     double rho;
 } eval_ws;
@@ -223,6 +244,7 @@ static void ws_free(eval_ws *w)
 {
     free(w->A);
     free(w->T);
+    free(w->K);
     free(w->lu);
     free(w->d1);
     free(w->dt);
@@ -232,7 +254,10 @@ static void ws_free(eval_ws *w)
     sim_ndf_free(&w->ndf);
 }
 
-/* A and T from the rows: D on each block's ring, G1 at both ends. */
+/* A and T from the rows: D on each block's ring times the row's G1, summed
+ * in the kernel's [row][column][mode] order (a block is one contiguous
+ * run there), then spread into one matrix per mode with the columns' G1
+ * (the same for every block). */
 static void assemble(const sim_plan *p, eval_ws *w)
 {
     int N = p->g.n, Na = p->a.n, M1 = p->M + 1;
@@ -243,32 +268,37 @@ static void assemble(const sim_plan *p, eval_ws *w)
         memcpy(w->T, p->Td, sizeof(double) * M1 * (size_t)Na * N);
         return;
     }
-    double *G = w->G, Ga[PLAN_NMAX];
-    for (int j = 0; j < N; j++)
-        G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
+    const double *G = w->G;
+    double Ga[PLAN_NMAX];
     for (int a = 0; a < Na; a++)
         Ga[a] = sim_ndf_g1_theta(&w->ndf, p->a.th[a], p->a.mu[a]);
-    size_t NN = (size_t)N * N, AN = (size_t)Na * N;
-    memset(w->A, 0, sizeof(double) * M1 * NN);
-    memset(w->T, 0, sizeof(double) * M1 * AN);
-
+    size_t NM = (size_t)N * M1, NN = (size_t)N * N, AN = (size_t)Na * N;
+    double *K = w->K;
+    memset(K, 0, sizeof(double) * (size_t)(N + Na) * NM);
     for (int i = 0; i < N + Na; i++) {
         const plan_row *row = &p->rows[i];
         double gi = i < N ? G[i] : Ga[i - N];
+        if (gi == 0.0)
+            continue;
         for (int b = 0; b < row->nb; b++) {
             const plan_block *bl = &row->b[b];
             double dv = sim_ndf_D_tilt(&w->ndf, bl->t) * gi;
             if (dv == 0.0)
                 continue;
-            const double *c = p->store + bl->off;
-            for (int m = 0; m < M1; m++) {
-                double *dst = (i < N ? w->A + m * NN + (size_t)i * N : w->T + m * AN + (size_t)(i - N) * N) + bl->j0;
-                const double *cm = c + (size_t)m * bl->len;
-                const double *gj = G + bl->j0;
-                for (int j = 0; j < bl->len; j++)
-                    dst[j] += dv * cm[j] * gj[j];
-            }
+            const float *c = p->store + bl->off;
+            double *dst = K + (size_t)i * NM + (size_t)bl->j0 * M1;
+            size_t len = (size_t)bl->len * M1;
+            for (size_t x = 0; x < len; x++)
+                dst[x] += dv * c[x];
         }
+    }
+    for (int i = 0; i < N + Na; i++) {
+        const double *src = K + (size_t)i * NM;
+        double *out = i < N ? w->A + (size_t)i * N : w->T + (size_t)(i - N) * N;
+        size_t stride = i < N ? NN : AN;
+        for (int j = 0; j < N; j++)
+            for (int m = 0; m < M1; m++)
+                out[m * stride + j] = src[(size_t)j * M1 + m] * G[j];
     }
 }
 
@@ -338,6 +368,8 @@ static void incidence_points(const sim_plan *p, eval_ws *w, size_t first, size_t
 int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
                   size_t errlen)
 {
+    if (p->first)
+        return plan_eval_first(p, spec, bsdf, energy, err, errlen);
     if (p->v1)
         return plan_eval_v1(p, spec, bsdf, energy, err, errlen);
     eval_ws w;
@@ -354,6 +386,7 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     w.rough.n = p->n;
     w.A = malloc(sizeof(double) * M1 * NN);
     w.T = malloc(sizeof(double) * M1 * (size_t)Na * N);
+    w.K = p->direct ? malloc(1) : malloc(sizeof(double) * M1 * (size_t)(N + Na) * N);
     w.lu = malloc(sizeof(double) * M1 * NN);
     w.d1 = malloc(sizeof(double) * M1 * N);
     w.dt = malloc(sizeof(double) * M1 * N);
@@ -361,7 +394,7 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     w.work = malloc(sizeof(double) * 2 * N);
     w.piv = malloc(sizeof(int) * M1 * N);
     int rc = -1;
-    if (!w.A || !w.T || !w.lu || !w.d1 || !w.dt || !w.ta || !w.work || !w.piv) {
+    if (!w.A || !w.T || !w.K || !w.lu || !w.d1 || !w.dt || !w.ta || !w.work || !w.piv) {
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }

@@ -1,7 +1,7 @@
 /* plan_grid.c - polar-angle grids in panels for the plan engine: where a
  * field has a kink (the polished face's critical angle, a seed's facet
- * total reflection) a panel ends, and a smoothstep map clusters the nodes
- * at panel ends so square-root behaviour there interpolates smoothly. */
+ * total reflection) a panel ends, and the panel's map clusters the nodes
+ * at that end so square-root behaviour there interpolates smoothly. */
 #include <math.h>
 #include <stdlib.h>
 
@@ -13,37 +13,66 @@ static int cmp_double(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-static double smoothstep(double u)
+/* A panel's map from its variable u in [0, 1] to [0, 1]: flat (zero
+ * slope) at each end that is a kink, so a square-root kink there is smooth
+ * in u; straight at an end that is not one (the pole, the grid's top, a
+ * piece of a long panel), where clustering would only waste nodes. */
+enum { END_LO = 1, END_HI = 2 };
+
+static double panel_map(int kind, double u, double *slope)
 {
-    return u * u * (3.0 - 2.0 * u);
+    switch (kind) {
+    case END_LO | END_HI:
+        *slope = 6.0 * u * (1.0 - u);
+        return u * u * (3.0 - 2.0 * u);
+    case END_LO:
+        *slope = 2.0 * u;
+        return u * u;
+    case END_HI:
+        *slope = 2.0 * (1.0 - u);
+        return u * (2.0 - u);
+    default:
+        *slope = 1.0;
+        return u;
+    }
 }
 
-/* The root s in [0, 1] of s^2 (3 - 2 s) = x. */
-static double inv_smoothstep(double x)
+/* Its inverse. */
+static double panel_unmap(int kind, double x)
 {
     if (x <= 0.0)
         return 0.0;
     if (x >= 1.0)
         return 1.0;
-    return 0.5 - sin(asin(1.0 - 2.0 * x) / 3.0);
+    switch (kind) {
+    case END_LO | END_HI:
+        return 0.5 - sin(asin(1.0 - 2.0 * x) / 3.0);
+    case END_LO:
+        return sqrt(x);
+    case END_HI:
+        return 1.0 - sqrt(1.0 - x);
+    default:
+        return x;
+    }
 }
 
 /* One panel [a, b] of m nodes. 0, or -1 when the grid is full. */
-static int add_panel(plan_grid *g, double a, double b, int m)
+static int add_panel(plan_grid *g, double a, double b, int m, int kind)
 {
     double x[SIM_GL_MAX], w[SIM_GL_MAX];
     if (m > SIM_GL_MAX || g->n + m > PLAN_NMAX || g->np >= PLAN_PANELS)
         return -1;
     g->pa[g->np] = a;
     g->pb[g->np] = b;
+    g->kind[g->np] = kind;
     g->pstart[g->np] = g->n;
     sim_gl(m, 0.0, 1.0, x, w);
     for (int i = 0; i < m; i++, g->n++) {
-        double th = a + (b - a) * smoothstep(x[i]);
+        double slope, th = a + (b - a) * panel_map(kind, x[i], &slope);
         g->s[g->n] = x[i];
         g->th[g->n] = th;
         g->mu[g->n] = cos(th);
-        g->w[g->n] = sin(th) * (b - a) * 6.0 * x[i] * (1.0 - x[i]) * w[i];
+        g->w[g->n] = sin(th) * (b - a) * slope * w[i];
     }
     g->np++;
     return 0;
@@ -69,17 +98,19 @@ int plan_grid_build(plan_grid *g, double lo, double hi, const double *breaks, in
         int m = (int)ceil(total * (b - a) / (0.5 * M_PI));
         if (m < 4)
             m = 4;
+        int kink_lo = a > lo ? END_LO : 0, kink_hi = b < hi ? END_HI : 0;
         if (m > 24) { /* long panels in pieces: the interpolation stays local, GL stays small */
             int pieces = (m + 23) / 24;
             double step = (b - a) / pieces;
             for (int q = 0; q < pieces - 1; q++) {
-                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces))
+                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces, q == 0 ? kink_lo : 0))
                     return -1;
                 a += step;
+                kink_lo = 0;
             }
             m = (m + pieces - 1) / pieces;
         }
-        if (add_panel(g, a, b, m))
+        if (add_panel(g, a, b, m, kink_lo | kink_hi))
             return -1;
         a = b;
     }
@@ -93,7 +124,7 @@ int plan_grid_weights(const plan_grid *g, double th, double *lw)
     while (k < g->np - 1 && th > g->pb[k])
         k++;
     int base = g->pstart[k], n = g->pstart[k + 1] - base;
-    double v = inv_smoothstep((th - g->pa[k]) / (g->pb[k] - g->pa[k]));
+    double v = panel_unmap(g->kind[k], (th - g->pa[k]) / (g->pb[k] - g->pa[k]));
     const double *x = g->s + base;
     int j = 0;
     while (j < n && x[j] < v)

@@ -64,6 +64,8 @@ static inline double plate_det_solid_angle(double rho)
  * user's non-zero fields on top. */
 sim_fast_opts sim_fast_defaults_v1(const sim_scene *s);
 sim_fast_opts sim_fast_resolve_v1(const sim_scene *s, const sim_fast_opts *user);
+/* defaults with user's non-zero fields on top (sim.c) */
+sim_fast_opts sim_fast_overlay(sim_fast_opts defaults, const sim_fast_opts *user);
 
 int sim_fast_run(const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf, const sim_point *pts,
                  size_t n, sim_result *res, char *err, size_t errlen);

@@ -119,7 +119,11 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
 {
     if (plan_needs_v1(s))
         return sim_fast_resolve_v1(s, user);
-    sim_fast_opts f = sim_fast_defaults(s);
+    return sim_fast_overlay(sim_fast_defaults(s), user);
+}
+
+sim_fast_opts sim_fast_overlay(sim_fast_opts f, const sim_fast_opts *user)
+{
     if (user->n_mu) f.n_mu = user->n_mu;
     if (user->n_phi) f.n_phi = user->n_phi;
     if (user->n_out) f.n_out = user->n_out;
@@ -129,6 +133,7 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
     if (user->tol > 0) f.tol = user->tol;
     if (user->splat) f.splat = user->splat;
     if (user->n_psi) f.n_psi = user->n_psi;
+    if (user->orders) f.orders = user->orders;
     return f;
 }
 

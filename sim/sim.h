@@ -68,6 +68,8 @@ typedef struct {
     double tol;    /* energy left when path orders stop (default 1e-6) */
     int splat;     /* 1: splat lobes onto the glass grid (narrow ones), -1: sample them */
     int n_psi;     /* facet azimuth nodes per ring over [0, pi] */
+    int orders;    /* 1: the first scattering alone, in closed form (a quick approximation: a fit's
+                    * start); 0: every path order */
 } sim_fast_opts;
 
 typedef struct {
