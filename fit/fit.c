@@ -69,15 +69,6 @@ static int check_obs(const fit_obs *obs, size_t n, char *err, size_t errlen)
     return 0;
 }
 
-/* The engine resolution for a density, the caller's settings on top. */
-static sim_fast_opts resolve_fast(const sim_scene *s, const sim_ndf_spec *ndf, const sim_fast_opts *user)
-{
-    sim_scene t = *s;
-    t.ndf = *ndf;
-    return sim_fast_resolve(&t, user);
-}
-
-
 /* Scales that best match the data at x (least squares per incidence). */
 static int start_scales(fit_problem *p, candidate *c)
 {
@@ -119,8 +110,8 @@ static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
     for (int pass = 0; pass < 2; pass++) {
         sim_scene s = p->scene;
         s.ndf = spec;
-        sim_plan *plan;
-        if (sim_plan_new(&s, p->pts, p->n, &o->fast, &plan, p->err, sizeof p->err))
+        const sim_plan *plan = fit_problem_plan(p, &spec);
+        if (!plan)
             return -1;
         c->fast = sim_fast_resolve(&s, &o->fast);
         p->plan = plan;
@@ -128,7 +119,6 @@ static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
         p->plan = NULL;
         fit_model_apply(&c->m, c->x, &spec, NULL);
         int suits = sim_plan_suits(plan, &spec);
-        sim_plan_free(plan);
         if (rc)
             return -1;
         if (suits)
@@ -139,25 +129,29 @@ static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
 }
 
 /* The start: the misfit at widths from a sixteenth to sixteen times the
- * first guess, each at its own resolution; the best goes to the optimiser.
+ * first guess, on one plan of the first scattering alone (closed forms:
+ * any width, a millisecond each; it has the lobe's shape, which is what
+ * picks the basin, and the multiply scattered rest is a broad background).
  * The misfit is measured in log residuals, whatever the fit uses: with
  * relative errors a far too narrow lobe costs a bounded amount per point
  * and a too wide one an unbounded amount, so linear chi2 has a false basin
  * at small widths, while log ratios treat both alike. */
-static int scan_start(fit_problem *p, const fit_opts *o, candidate *c, double width)
+static int scan_start(fit_problem *p, candidate *c, double width)
 {
     static const double factor[] = {1.0, 1.0 / 16, 0.125, 0.25, 0.5, 2.0, 4.0, 8.0, 16.0};
-    fit_residual kept = p->residual;
-    p->residual = FIT_RESID_LOG;
+    const sim_plan *plan = fit_problem_first_plan(p);
+    if (!plan)
+        return -1;
     double *r = malloc(sizeof(double) * p->n), best = INFINITY, bw = width;
     if (!r)
         return -1;
+    fit_residual kept = p->residual;
+    p->residual = FIT_RESID_LOG;
+    p->plan = plan;
     for (size_t k = 0; k < sizeof factor / sizeof factor[0]; k++) {
         sim_ndf_spec spec;
         fit_model_start(&c->m, width * factor[k], 0.0, c->x);
         fit_model_apply(&c->m, c->x, &spec, NULL);
-        p->sim.engine = SIM_ENGINE_FAST;
-        p->sim.fast = resolve_fast(&p->scene, &spec, &o->fast);
         if (start_scales(p, c) || fit_residuals(p, &c->m, c->x, r, NULL))
             continue; /* a width the engine cannot do: not a start */
         double chi2 = 0.0;
@@ -169,6 +163,7 @@ static int scan_start(fit_problem *p, const fit_opts *o, candidate *c, double wi
         }
     }
     free(r);
+    p->plan = NULL;
     p->failed = 0;
     p->residual = kept;
     fit_model_start(&c->m, bw, 0.0, c->x);
@@ -185,7 +180,7 @@ static int fit_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const d
         return -1;
     }
     fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);
-    if (scan_start(p, o, c, width))
+    if (scan_start(p, c, width))
         return -1;
     return run_candidate(p, o, c);
 }
@@ -246,6 +241,14 @@ static int with_nodes(fit_problem *p, const fit_opts *o, const candidate *base, 
     return run_candidate(p, o, c);
 }
 
+/* The kept plan that suits candidate c's density. */
+static const sim_plan *plan_of(fit_problem *p, const candidate *c)
+{
+    sim_ndf_spec spec;
+    fit_model_apply(&c->m, c->x, &spec, NULL);
+    return fit_problem_plan(p, &spec);
+}
+
 /* Hybrid refinement from the best base: returns the model to keep in *best. */
 static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reason, size_t rlen)
 {
@@ -255,7 +258,7 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
     }
     double *r = malloc(sizeof(double) * p->n);
     int *core = malloc(sizeof(int) * 2 * p->n);
-    if (!r || !core || fit_residuals(p, &best->m, best->x, r, NULL)) {
+    if (!r || !core || !(p->plan = plan_of(p, best)) || fit_residuals(p, &best->m, best->x, r, NULL)) {
         free(r);
         free(core);
         return -1;
@@ -351,8 +354,7 @@ static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
     res->scale = res->sim + p->n;
     double *sim = r + p->n, scales[FIT_CURVE_MAX];
     fit_model_apply(&c->m, c->x, &res->ndf, scales);
-    p->sim.fast = c->fast;
-    if (fit_residuals(p, &c->m, c->x, r, sim)) {
+    if (!(p->plan = plan_of(p, c)) || fit_residuals(p, &c->m, c->x, r, sim)) {
         free(r);
         return -1;
     }
@@ -439,6 +441,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     p.progress_ctx = o->progress_ctx;
     p.iteration = o->iteration;
     p.cancel = o->cancel;
+    p.fast = o->fast;
     sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
     int nf = 2;
     if (o->model != FIT_MODEL_AUTO) {

@@ -26,6 +26,9 @@
 
 void fit_problem_free(fit_problem *p)
 {
+    for (int k = 0; k < p->n_plans; k++)
+        sim_plan_free(p->plans[k]);
+    sim_plan_free(p->first);
     free(p->pts);
     free(p->order);
     free(p->meas);
@@ -97,6 +100,38 @@ int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs,
         p->peak[k] = peak;
     }
     return 0;
+}
+
+const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec)
+{
+    for (int k = p->n_plans - 1; k >= 0; k--)
+        if (sim_plan_suits(p->plans[k], spec))
+            return p->plans[k];
+    sim_scene s = p->scene;
+    s.ndf = *spec;
+    sim_plan *plan;
+    if (sim_plan_new(&s, p->pts, p->n, &p->fast, &plan, p->err, sizeof p->err))
+        return NULL;
+    if (p->n_plans == FIT_PLANS) {
+        if (p->plan == p->plans[0])
+            p->plan = NULL;
+        sim_plan_free(p->plans[0]);
+        memmove(p->plans, p->plans + 1, sizeof p->plans[0] * (FIT_PLANS - 1));
+        p->n_plans--;
+    }
+    p->plans[p->n_plans++] = plan;
+    return plan;
+}
+
+const sim_plan *fit_problem_first_plan(fit_problem *p)
+{
+    if (!p->first) {
+        sim_fast_opts first = p->fast;
+        first.orders = 1;
+        if (sim_plan_new(&p->scene, p->pts, p->n, &first, &p->first, p->err, sizeof p->err))
+            return NULL;
+    }
+    return p->first;
 }
 
 int fit_cancelled(const fit_problem *p)

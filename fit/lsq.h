@@ -6,6 +6,8 @@
 
 #include "model.h"
 
+#define FIT_PLANS 4
+
 /* The data as the residual function sees it: points sorted by incidence
  * (the engine does one incidence at a time), each with its normaliser. */
 typedef struct {
@@ -18,6 +20,10 @@ typedef struct {
     int all_std;           /* every point came with its std: rms ~ 1 means a good fit */
     sim_opts sim;          /* fast engine at a fixed resolution */
     const sim_plan *plan;  /* when set: every evaluation on it (the resolution fixed as a type) */
+    sim_fast_opts fast;    /* the caller's engine settings, for the plans */
+    sim_plan *plans[FIT_PLANS]; /* kept plans, oldest first: bases, tables and the result share them */
+    int n_plans;
+    sim_plan *first;       /* the first-scattering plan of the start scans (any density) */
     int evaluations;
     void (*progress)(void *ctx, double rms); /* fit_opts' hook, may be NULL */
     void *progress_ctx;
@@ -33,6 +39,13 @@ typedef struct {
  * or -1 when out of memory. */
 int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs, size_t n, fit_residual r);
 void fit_problem_free(fit_problem *p);
+
+/* A plan of the problem's points at its engine settings that suits
+ * density spec (sim_plan_suits): a kept one, else a new one (the oldest
+ * kept is dropped when FIT_PLANS are); first: the first-scattering plan.
+ * The problem owns it. NULL on error (message in p->err). */
+const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec);
+const sim_plan *fit_problem_first_plan(fit_problem *p);
 
 /* Residuals at x into r (n values); sim receives the scaled simulation
  * (may be NULL). Returns 0 or -1 (message in p->err; "cancelled", without

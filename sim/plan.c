@@ -18,10 +18,14 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     sim_fast_opts o;
     memset(&o, 0, sizeof o);
     double w = sim_ndf_tilt_scale(&s->ndf);
-    o.n_mu = 24;
+    /* glass directions: 24 from a 3 deg tilt scale on; a narrower lobe's
+     * field needs more near the critical angle (measured: 37 at 1.5 deg,
+     * 48 at 1 deg for 0.3 % of peak) */
+    double wd = w * 180.0 / M_PI;
+    o.n_mu = wd >= 3.0 ? 24 : (int)ceil(24.0 * pow(3.0 / wd, 0.63));
     /* azimuthal modes: a narrow lobe needs more (measured: 24 for a 5.7 deg
      * tilt scale, 12 to 16 from 10 deg on, for 0.3 % of peak) */
-    o.n_phi = (int)ceil(140.0 / (w * 180.0 / M_PI));
+    o.n_phi = (int)ceil(140.0 / wd);
     if (o.n_phi < 12)
         o.n_phi = 12;
     if (o.n_phi > 64)
@@ -591,9 +595,6 @@ int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const si
     return plan_make(s, pts, n, res, 1, out, err, errlen);
 }
 
-/* Scenes the facet-space kernel does not do well yet: a rough front (its
- * second pass leaves through the face it entered, as narrow as the
- * transmission lobe twice over) and lobes narrower than the glass grid. */
 static int same_res(const sim_fast_opts *a, const sim_fast_opts *b)
 {
     return a->n_mu == b->n_mu && a->n_phi == b->n_phi && a->n_out == b->n_out && a->n_tilt == b->n_tilt &&
@@ -616,9 +617,12 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     return w <= 1.25 * w0 && w >= 0.8 * w0;
 }
 
+/* Scenes the facet-space kernel does not do yet: a rough front (its
+ * second pass leaves through the face it entered, as narrow as the
+ * transmission lobe twice over) and lobes under PLAN_NARROWEST. */
 int plan_needs_v1(const sim_scene *s)
 {
-    return s->rough == SIM_ROUGH_FRONT || sim_ndf_tilt_scale(&s->ndf) < 3.0 * M_PI / 180.0;
+    return s->rough == SIM_ROUGH_FRONT || sim_ndf_tilt_scale(&s->ndf) < PLAN_NARROWEST;
 }
 
 /* The first-order plan: the points' closed forms and deltas. */

@@ -16,6 +16,11 @@
 #define PLAN_NMAX 512 /* glass or air nodes */
 #define PLAN_PANELS 96
 #define PLAN_RINGS 1024
+/* Lobes narrower (tilt scale) go to the path-series engine, which splats
+ * them onto its grid; from here on the plan is the more accurate of the
+ * two (cauchy gamma 1.77 deg: 0.04 % of peak against 3.6 %; gauss sigma
+ * 1 deg: 0.32 % against 0.72 %, measured against x2 and mc) */
+#define PLAN_NARROWEST (0.9 * M_PI / 180.0)
 
 /* A grid of polar angles in panels, each Gauss-Legendre through a map
  * flat at the panel's kinked ends (a square-root kink there is smooth in
@@ -147,7 +152,7 @@ int plan_facet_nodes(const sim_plan *p, sim_vec wo, const double *tilt, const do
 double plan_polished_round_trip(const sim_scene *s, double mu);
 
 /* The scene is done by the path-series engine (a rough front, a lobe
- * narrower than the glass grid). */
+ * under PLAN_NARROWEST). */
 int plan_needs_v1(const sim_scene *s);
 
 /* A plan for one evaluation of the scene's own density (sim_run): the
