@@ -110,7 +110,8 @@ static void print_summary(const fit_result *r)
     sim_ndf_format(&r->ndf, spec, sizeof spec);
     printf("status      %s: %s\n", fit_status_name(r->status), r->message);
     if (r->status != FIT_FAILED) {
-        printf("model       %s%s\nndf         %s\n", r->model, r->hybrid_nodes ? " with a hybrid table" : "", spec);
+        printf("model       %s%s: %s\nndf         %s\n", r->model, r->hybrid_nodes ? " with a hybrid table" : "",
+               r->model_reason, spec);
         for (int j = 0; j < r->n_params; j++)
             printf("  %-10s %.6g +- %.2g%s\n", r->params[j].name, r->params[j].value, r->params[j].std,
                    strcmp(r->params[j].name, "sigma") && strcmp(r->params[j].name, "gamma") &&

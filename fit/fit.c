@@ -300,6 +300,46 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
     return 0;
 }
 
+/* Every family (or the one asked for) fitted from its own start; the
+ * lowest BIC is kept (the families have the same parameters, so this is
+ * the lowest chi2 unless theta0 is fitted). reason gets every family's
+ * chi2 and BIC; why the last failure. */
+static void choose_family(fit_problem *p, const fit_opts *o, const double *incid, int n_incid, const fit_obs *obs,
+                          size_t n, candidate *best, char *why, char *reason, size_t rlen)
+{
+    static const sim_ndf_family all[] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY, SIM_NDF_BECKMANN, SIM_NDF_GGX};
+    sim_ndf_family fams[4];
+    int nf = 0;
+    if (o->model == FIT_MODEL_AUTO)
+        for (size_t k = 0; k < sizeof all / sizeof all[0]; k++)
+            fams[nf++] = all[k];
+    else
+        fams[nf++] = (sim_ndf_family)o->model;
+    double bic[4] = {0}, chi2[4] = {0};
+    int ok[4] = {0}, kept = -1;
+    for (int k = 0; k < nf && !fit_cancelled(p); k++) {
+        candidate c;
+        if (fit_base(p, o, fams[k], incid, n_incid, obs, n, &c)) {
+            snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
+            continue;
+        }
+        ok[k] = 1;
+        chi2[k] = c.out.chi2;
+        bic[k] = fit_bic(c.out.chi2, p->n, c.m.np);
+        if (kept < 0 || bic[k] < bic[kept]) {
+            *best = c;
+            kept = k;
+        }
+    }
+    int len = snprintf(reason, rlen, nf > 1 ? "lowest BIC of every family:" : "as asked:");
+    for (int k = 0; k < nf && len >= 0 && (size_t)len < rlen; k++)
+        len += ok[k] ? snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.1f BIC %.1f%s;", fit_family_name(fams[k]),
+                                chi2[k], bic[k], k == kept ? " (kept)" : "")
+                     : snprintf(reason + len, rlen - (size_t)len, " %s failed;", fit_family_name(fams[k]));
+    if (len > 0 && (size_t)len < rlen && reason[len - 1] == ';')
+        reason[len - 1] = '\0';
+}
+
 static double ms_since(const struct timespec *t0)
 {
     struct timespec t1;
@@ -442,24 +482,11 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     p.iteration = o->iteration;
     p.cancel = o->cancel;
     p.fast = o->fast;
-    sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
-    int nf = 2;
-    if (o->model != FIT_MODEL_AUTO) {
-        fams[0] = (sim_ndf_family)o->model;
-        nf = 1;
-    }
-    candidate best, c;
+    candidate best;
     memset(&best, 0, sizeof best);
     int rc = 0;
     char why[FIT_ERRLEN] = "";
-    for (int k = 0; k < nf && !fit_cancelled(&p); k++) {
-        if (fit_base(&p, o, fams[k], incid, n_incid, obs, n, &c)) {
-            snprintf(why, sizeof why, "%s: %.200s", fit_family_name(fams[k]), p.err);
-            continue;
-        }
-        if (!best.ok || c.out.chi2 < best.out.chi2)
-            best = c;
-    }
+    choose_family(&p, o, incid, n_incid, obs, n, &best, why, res->model_reason, sizeof res->model_reason);
     if (!best.ok)
         fail_result(res, why);
     else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason))

@@ -54,7 +54,7 @@ typedef enum { FIT_SCALE_NONE, FIT_SCALE_GLOBAL, FIT_SCALE_PER_INCIDENCE } fit_s
 #define FIT_HYBRID_AUTO (-1)
 
 typedef struct {
-    int model;             /* FIT_MODEL_AUTO (gauss and cauchy) or a sim_ndf_family */
+    int model;             /* FIT_MODEL_AUTO (every family, the lowest BIC kept) or a sim_ndf_family */
     int hybrid;            /* FIT_HYBRID_AUTO, 0 (off) or a fixed number of nodes */
     fit_residual residual;
     fit_scale scale;       /* data in relative units: a free factor per incidence or global */
@@ -109,6 +109,7 @@ typedef struct {
     fit_curve_rms curves[FIT_CURVE_MAX];
     int hybrid_nodes;       /* free table nodes kept (0: pure base) */
     char hybrid_reason[FIT_ERRLEN];
+    char model_reason[FIT_ERRLEN]; /* why this family: each family's chi2 and BIC */
     int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
     double time_ms;
     size_t n_obs;

@@ -38,7 +38,8 @@ char *fit_result_json(const fit_result *r)
 {
     char spec[512];
     sim_ndf_format(&r->ndf, spec, sizeof spec);
-    json_t *root = json_pack("{s:s,s:s,s:o,s:o,s:o,s:i,s:s,s:i,s:i,s:o,s:s,s:s}", "model", r->model, "ndf",
+    json_t *root = json_pack("{s:s,s:s,s:s,s:o,s:o,s:o,s:i,s:s,s:i,s:i,s:o,s:s,s:s}", "model", r->model,
+                             "model_reason", r->model_reason, "ndf",
                              r->status == FIT_FAILED ? "" : spec, "params", params_object(r), "rms", number(r->rms),
                              "rms_by_curve", curves_array(r), "hybrid_nodes", r->hybrid_nodes, "hybrid_reason",
                              r->hybrid_reason, "iterations", r->iterations, "evaluations", r->evaluations,
