@@ -30,7 +30,8 @@ typedef struct {
     size_t n;
     sim_vec *centre, *u, *v; /* detector centres and their bases */
     double *tmp;             /* this photon's estimates */
-    gsl_rng *rng;
+    gsl_rng *rng;            /* &rng_own */
+    gsl_rng rng_own;
     sim_energy e;
     int runaway; /* a photon outgrew WEIGHT_MAX or MAX_EVENTS */
 } mc_ctx;
@@ -186,9 +187,14 @@ int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_po
     c.rough.n = s->n;
     c.centre = malloc(sizeof(sim_vec) * 3 * (n ? n : 1));
     c.tmp = malloc(sizeof(double) * (n ? n : 1));
-    c.rng = gsl_rng_alloc(gsl_rng_mt19937);
+    /* The generator's state is allocated here rather than by
+     * gsl_rng_alloc, which reaches GSL's error handler when out of memory
+     * (gsl_rng is a public struct: a type and its state). */
+    c.rng_own.type = gsl_rng_mt19937;
+    c.rng_own.state = calloc(1, gsl_rng_mt19937->size);
+    c.rng = &c.rng_own;
     int rc = -1;
-    if (!c.centre || !c.tmp || !c.rng) {
+    if (!c.centre || !c.tmp || !c.rng_own.state) {
         snprintf(err, errlen, "out of memory in the mc engine");
         goto done;
     }
@@ -222,7 +228,7 @@ int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_po
     }
     rc = 0;
 done:
-    gsl_rng_free(c.rng);
+    free(c.rng_own.state);
     free(c.centre);
     free(c.tmp);
     return rc;

@@ -6,8 +6,6 @@
 
 #include "quad.h"
 
-#include <gsl/gsl_interp.h>
-#include <gsl/gsl_sf_erf.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -43,6 +41,37 @@ static double base_shape(const sim_ndf_spec *s, double th, double c)
     return 0.0;
 }
 
+/* Steffen's monotone cubic (Steffen 1990, "A simple method for monotonic
+ * interpolation in one dimension"): at each inner node the slope is the
+ * least of the two secants and half the slope of the parabola through the
+ * three nodes, with the secants' sign, and 0 where their signs differ, so
+ * the curve never overshoots the data; at the ends the one-sided secant
+ * (the paper's simplest choice, as GSL's gsl_interp_steffen). Computed here
+ * rather than by gsl_interp, which allocates and so can reach GSL's error
+ * handler. */
+static void steffen_slopes(const double *x, const double *y, int n, double *dy)
+{
+    for (int i = 1; i + 1 < n; i++) {
+        double h0 = x[i] - x[i - 1], h1 = x[i + 1] - x[i];
+        double s0 = (y[i] - y[i - 1]) / h0, s1 = (y[i + 1] - y[i]) / h1;
+        double p = (s0 * h1 + s1 * h0) / (h0 + h1);
+        dy[i] = (copysign(1.0, s0) + copysign(1.0, s1)) * fmin(fabs(s0), fmin(fabs(s1), 0.5 * fabs(p)));
+    }
+    dy[0] = (y[1] - y[0]) / (x[1] - x[0]);
+    dy[n - 1] = (y[n - 1] - y[n - 2]) / (x[n - 1] - x[n - 2]);
+}
+
+/* The cubic Hermite between the nodes around t (x[0] < t < x[n-1]). */
+static double steffen_eval(const double *x, const double *y, const double *dy, int n, double t)
+{
+    int i = 0;
+    while (i + 2 < n && t >= x[i + 1])
+        i++;
+    double h = x[i + 1] - x[i], u = t - x[i], s = (y[i + 1] - y[i]) / h;
+    double a = (dy[i] + dy[i + 1] - 2.0 * s) / (h * h), b = (3.0 * s - 2.0 * dy[i] - dy[i + 1]) / h;
+    return y[i] + u * (dy[i] + u * (b + u * a));
+}
+
 static double correction(const sim_ndf *d, double th)
 {
     const sim_ndf_spec *s = &d->spec;
@@ -53,8 +82,8 @@ static double correction(const sim_ndf *d, double th)
         return 1.0;
     if (th <= s->node_tilt[0])
         return exp(s->node_logmul[0]);
-    if (d->corr)
-        return exp(gsl_interp_eval((const gsl_interp *)d->corr, s->node_tilt, s->node_logmul, th, NULL));
+    if (k > 2)
+        return exp(steffen_eval(s->node_tilt, s->node_logmul, d->node_slope, k, th));
     /* two nodes: linear in the log-multiplier */
     double f = (th - s->node_tilt[0]) / (s->node_tilt[1] - s->node_tilt[0]);
     return exp((1.0 - f) * s->node_logmul[0] + f * s->node_logmul[1]);
@@ -222,15 +251,8 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
         d->tilt_max = fmin(HALF_PI, spec->theta0 + 8.4 * spec->width);
     else if (spec->family == SIM_NDF_BECKMANN)
         d->tilt_max = fmin(HALF_PI, atan(spec->width * 5.9));
-    if (spec->n_nodes > 2) {
-        gsl_interp *ip = gsl_interp_alloc(gsl_interp_steffen, (size_t)spec->n_nodes);
-        if (!ip || gsl_interp_init(ip, spec->node_tilt, spec->node_logmul, (size_t)spec->n_nodes)) {
-            gsl_interp_free(ip);
-            snprintf(err, errlen, "out of memory preparing the hybrid table");
-            return -1;
-        }
-        d->corr = ip;
-    }
+    if (spec->n_nodes > 2)
+        steffen_slopes(spec->node_tilt, spec->node_logmul, spec->n_nodes, d->node_slope);
     d->norm = 1.0;
     double z = sim_ndf_integrate(d, norm_integrand, d, -1.0);
     if (!(z > 0.0) || !isfinite(z)) {
@@ -247,11 +269,8 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
 
 void sim_ndf_free(sim_ndf *d)
 {
-    if (d->corr)
-        gsl_interp_free(d->corr);
     free(d->cdf_theta);
     free(d->cdf);
-    d->corr = NULL;
     d->cdf_theta = d->cdf = NULL;
 }
 
@@ -276,7 +295,7 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v)
             lam = 0.5 * (-1.0 + sqrt(1.0 + a * a * t * t));
         else {
             double x = 1.0 / (a * t);
-            lam = x > 26.0 ? 0.0 : 0.5 * (gsl_sf_erf(x) - 1.0) + exp(-x * x) / (2.0 * x * sqrt(M_PI));
+            lam = x > 26.0 ? 0.0 : 0.5 * (erf(x) - 1.0) + exp(-x * x) / (2.0 * x * sqrt(M_PI));
         }
         return 1.0 / (1.0 + fmax(0.0, lam));
     }

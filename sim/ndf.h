@@ -24,14 +24,15 @@ typedef struct {
      * cancellation near normal incidence, finite at grazing. */
     double g[SIM_LAMBDA_N + 1];
     double g_start;    /* the table spans [g_start, pi/2]; below, Lambda = 0 */
-    void *corr;        /* hybrid log-multiplier interpolant (gsl_interp) */
+    double node_slope[SIM_HYBRID_MAX]; /* hybrid: the log multiplier's slope at each node (Steffen) */
     double glx[16], glw[16]; /* Gauss-Legendre reference nodes for panels */
     size_t n_cdf;      /* sampling table, built on demand */
     double *cdf_theta, *cdf;
 } sim_ndf;
 
-/* Prepare d for spec. Returns 0, or -1 with a message (bad parameters,
- * out of memory). A prepared ndf is read-only and safe to share. */
+/* Prepare d for spec. Returns 0, or -1 with a message (parameters out of
+ * range). Allocates nothing (only sim_ndf_prepare_sampling does). A
+ * prepared ndf is read-only and safe to share. */
 int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err, size_t errlen);
 void sim_ndf_free(sim_ndf *d);
 

@@ -1,23 +1,44 @@
 /* quad.c - Gauss-Legendre nodes and spherical-cap rules. */
 #include "quad.h"
 
-#include <gsl/gsl_integration.h>
 #include <math.h>
 
+/* P_n(z) by the three-term recurrence, and P_n'(z) into *dp (|z| < 1). */
+static double legendre(int n, double z, double *dp)
+{
+    double p0 = 1.0, p1 = z;
+    for (int k = 2; k <= n; k++) {
+        double p2 = ((2.0 * k - 1.0) * z * p1 - (k - 1.0) * p0) / k;
+        p0 = p1;
+        p1 = p2;
+    }
+    *dp = n * (z * p1 - p0) / (z * z - 1.0);
+    return p1;
+}
+
+/* The roots of P_n by Newton's method from the asymptotic guess
+ * cos(pi (i + 3/4) / (n + 1/2)); weights 2 / ((1 - x^2) P_n'(x)^2).
+ * Newton converges in a few steps to rounding for every n up to
+ * SIM_GL_MAX. Computed here rather than by GSL's glfixed tables, which
+ * allocate for most orders and so can reach GSL's error handler. */
 void sim_gl(int n, double a, double b, double *x, double *w)
 {
-    /* GSL tabulates the common orders and computes others; the table is
-     * tiny, so allocate per call rather than keep global state. */
-    gsl_integration_glfixed_table *t = gsl_integration_glfixed_table_alloc((size_t)n);
-    for (int i = 0; i < n; i++) {
-        if (t)
-            gsl_integration_glfixed_point(a, b, (size_t)i, &x[i], &w[i], t);
-        else { /* allocation failed: fall back to the midpoint rule */
-            x[i] = a + (b - a) * (i + 0.5) / n;
-            w[i] = (b - a) / n;
+    double mid = 0.5 * (a + b), half = 0.5 * (b - a);
+    for (int i = 0; i < (n + 1) / 2; i++) {
+        double z = cos(M_PI * (i + 0.75) / (n + 0.5)), dp;
+        for (int it = 0; it < 50; it++) {
+            double dz = legendre(n, z, &dp) / dp;
+            z -= dz;
+            if (fabs(dz) <= 1e-15)
+                break;
         }
+        legendre(n, z, &dp);
+        double wi = half * 2.0 / ((1.0 - z * z) * dp * dp);
+        /* z is the i-th largest root: the nodes ascend from a to b */
+        x[n - 1 - i] = mid + half * z;
+        x[i] = mid - half * z;
+        w[n - 1 - i] = w[i] = wi;
     }
-    gsl_integration_glfixed_table_free(t);
 }
 
 static void cap_add(sim_cap *rule, double r, double psi, double w)

@@ -1,4 +1,4 @@
-/* quad.h - quadrature nodes: Gauss-Legendre (from GSL) and the rules for a
+/* quad.h - quadrature nodes: Gauss-Legendre and the rules for a
  * small spherical cap (detector aperture, beam cone). */
 #ifndef SIM_QUAD_H
 #define SIM_QUAD_H
@@ -8,7 +8,8 @@
 #define SIM_GL_MAX 64
 #define SIM_CAP_MAX 1024
 
-/* n Gauss-Legendre nodes and weights on [a, b] (1 <= n <= SIM_GL_MAX). */
+/* n Gauss-Legendre nodes (ascending) and weights on [a, b] (1 <= n <=
+ * SIM_GL_MAX; n <= 0 writes nothing). No allocation, no failure. */
 void sim_gl(int n, double a, double b, double *x, double *w);
 
 /* A rule on a spherical cap of angular radius rho: offsets from the centre

@@ -1,8 +1,10 @@
 /* test_ndf.c - normal densities: normalisation against GSL's adaptive
  * integrator, numerical Smith masking against the closed forms, the Smith
  * identity for a density without one, sampling against the density, the
- * hybrid join, and the SPEC syntax. */
+ * hybrid join and its interpolation against GSL's Steffen, the
+ * Gauss-Legendre nodes against GSL's tables, and the SPEC syntax. */
 #include <gsl/gsl_integration.h>
+#include <gsl/gsl_interp.h>
 
 #include "ndf.h"
 #include "testutil.h"
@@ -188,6 +190,80 @@ static void spec_round_trip_and_errors(void **st)
     }
 }
 
+/* sim_gl against GSL's tabulated orders (high-precision constants), and
+ * exact, as a Gauss rule must be, on every polynomial up to degree 2n - 1
+ * for every order the library uses. */
+static void gauss_legendre_matches_gsl_and_is_exact(void **st)
+{
+    (void)st;
+    static const int tabled[] = {2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 32, 64};
+    double x[SIM_GL_MAX], w[SIM_GL_MAX];
+    for (size_t k = 0; k < sizeof tabled / sizeof tabled[0]; k++) {
+        int n = tabled[k];
+        gsl_integration_glfixed_table *t = gsl_integration_glfixed_table_alloc((size_t)n);
+        assert_non_null(t);
+        sim_gl(n, -1.0, 3.0, x, w);
+        for (int i = 0; i < n; i++) {
+            double xg, wg;
+            gsl_integration_glfixed_point(-1.0, 3.0, (size_t)i, &xg, &wg, t);
+            if (fabs(x[i] - xg) > 4e-15 || fabs(w[i] - wg) > 4e-15)
+                fail_msg("n %d node %d: %.17g %.17g, GSL %.17g %.17g", n, i, x[i], w[i], xg, wg);
+        }
+        gsl_integration_glfixed_table_free(t);
+    }
+    for (int n = 1; n <= SIM_GL_MAX; n++) {
+        sim_gl(n, 0.0, 2.0, x, w);
+        for (int i = 1; i < n; i++)
+            assert_true(x[i] > x[i - 1]);
+        for (int d = 0; d <= 2 * n - 1; d++) {
+            double sum = 0.0, exact = pow(2.0, d + 1) / (d + 1);
+            for (int i = 0; i < n; i++)
+                sum += w[i] * pow(x[i], d);
+            if (fabs(sum - exact) > 1e-13 * exact)
+                fail_msg("n %d: integral of x^%d = %.17g, exact %.17g", n, d, sum, exact);
+        }
+    }
+}
+
+/* A hybrid's multiplier is exp of Steffen's monotone interpolation of the
+ * log multipliers: checked against GSL's gsl_interp_steffen on the same
+ * nodes, as the ratio to the pure base (normalised beyond the table). */
+static void hybrid_multiplier_is_steffen(void **st)
+{
+    (void)st;
+    const char *which[] = {"hybrid:gauss:sigma=4;0:2,1:1.2,2.5:0.4,5:0",
+                           "hybrid:cauchy:gamma=3;0:-1,1:0.5,3:0.2,6:0",
+                           "hybrid:gauss:sigma=2;0:0.3,0.001:0.5,0.002:-0.2,0.5:0.1,1:0.1,3:0",
+                           "hybrid:beckmann:alpha=0.1;0:-3,0.5:2,1:-1,1.5:3,2:-2,2.5:1,3:0.5,4:0.5,5:0"};
+    for (size_t k = 0; k < sizeof which / sizeof which[0]; k++) {
+        sim_ndf_spec s = spec(which[k]), b = s;
+        b.n_nodes = 0;
+        sim_ndf d, base;
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_ndf_init(&d, &s, 1, err, sizeof err), 0);
+        assert_int_equal(sim_ndf_init(&base, &b, 1, err, sizeof err), 0);
+        int n = s.n_nodes;
+        gsl_interp *ip = gsl_interp_alloc(gsl_interp_steffen, (size_t)n);
+        assert_non_null(ip);
+        assert_int_equal(gsl_interp_init(ip, s.node_tilt, s.node_logmul, (size_t)n), 0);
+        double beyond = s.node_tilt[n - 1] + 0.5 * DEG;
+        double r_end = sim_ndf_D(&d, cos(beyond)) / sim_ndf_D(&base, cos(beyond));
+        for (int i = 1; i < 2000; i++) {
+            /* the library sees the tilt through acos(cos): compare there */
+            double th = acos(cos(s.node_tilt[n - 1] * i / 2000.0));
+            if (th <= s.node_tilt[0] || th >= s.node_tilt[n - 1])
+                continue;
+            double got = sim_ndf_D(&d, cos(th)) / sim_ndf_D(&base, cos(th)) / r_end;
+            double want = exp(gsl_interp_eval(ip, s.node_tilt, s.node_logmul, th, NULL));
+            if (fabs(got - want) > 1e-11 * want)
+                fail_msg("%s at %.6f deg: multiplier %.15g, GSL's Steffen %.15g", which[k], th / DEG, got, want);
+        }
+        gsl_interp_free(ip);
+        sim_ndf_free(&d);
+        sim_ndf_free(&base);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -198,6 +274,8 @@ int main(void)
         cmocka_unit_test(sampling_matches_density),
         cmocka_unit_test(hybrid_join_is_continuous),
         cmocka_unit_test(spec_round_trip_and_errors),
+        cmocka_unit_test(gauss_legendre_matches_gsl_and_is_exact),
+        cmocka_unit_test(hybrid_multiplier_is_steffen),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
