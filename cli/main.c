@@ -1,4 +1,5 @@
 /* main.c - the gonio command line: dispatch to a subcommand. */
+#include <gsl/gsl_errno.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -8,6 +9,9 @@ static const char usage[] = "usage: gonio sim|fit|scan [options]   (gonio sim --
 
 int main(int argc, char **argv)
 {
+    /* The program's choice, not a library's (see goniod.c): GSL's errors
+     * (only its own out-of-memory can reach them) come back as status codes. */
+    gsl_set_error_handler_off();
     if (argc < 2) {
         fputs(usage, stderr);
         return 2;

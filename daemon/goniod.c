@@ -6,6 +6,7 @@
  * closes the shutter, stops the stages, keeps its points and becomes
  * interrupted; the store is closed. */
 #include <errno.h>
+#include <gsl/gsl_errno.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -252,6 +253,11 @@ int main(int argc, char **argv)
 {
     options o;
     char err[GD_ERRLEN];
+    /* The process's choice, not a library's: GSL reports its errors as
+     * status codes instead of aborting. sim/ and fit/ never reach GSL's
+     * error paths except when GSL itself runs out of memory, and then the
+     * fit fails with a message rather than killing the daemon. */
+    gsl_set_error_handler_off();
     if (parse_args(argc, argv, &o))
         return 2;
     gd_config cfg;

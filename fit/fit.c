@@ -412,7 +412,6 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     struct timespec t0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     memset(res, 0, sizeof *res);
-    gsl_set_error_handler_off(); /* GSL's default handler aborts; a library must not */
     double incid[FIT_CURVE_MAX];
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))

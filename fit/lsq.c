@@ -5,7 +5,14 @@
  * x, far above the engine's own granularity (path orders stop at 1e-6 of
  * the energy) and far below the parameters' scale; its columns run on two
  * threads. The engine resolution is fixed by the caller, so the model is
- * smooth in x. */
+ * smooth in x.
+ *
+ * GSL's error handler (which by default aborts the process) is left alone:
+ * what GSL complains about here, short of running out of memory, is
+ * excluded before the call: fewer points than parameters (the workspace),
+ * and a Jacobian that is zero at the start, which sets the
+ * Levenberg-Marquardt parameter to 0, so that the QR solver asks for the
+ * least-squares solution of rank 0 and GSL raises an error. */
 #include <pthread.h>
 
 #include <gsl/gsl_blas.h>
@@ -248,12 +255,12 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
 static void standard_errors(gsl_multifit_nlinear_workspace *w, int np, size_t n, double chi2, double *xstd)
 {
     gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
-    if (!cov) {
+    if (!cov || gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, cov)) {
         for (int j = 0; j < np; j++)
             xstd[j] = NAN;
+        gsl_matrix_free(cov);
         return;
     }
-    gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, cov);
     double dof = n > (size_t)np ? (double)(n - (size_t)np) : 1.0;
     for (int j = 0; j < np; j++)
         xstd[j] = sqrt(fmax(0.0, gsl_matrix_get(cov, (size_t)j, (size_t)j) * chi2 / dof));
@@ -275,9 +282,23 @@ static void iteration_done(const size_t iter, void *vp, const gsl_multifit_nline
     }
 }
 
+/* Whether every entry of J is 0: no parameter moves the model. */
+static int jacobian_zero(const gsl_matrix *J)
+{
+    for (size_t i = 0; i < J->size1; i++)
+        for (size_t j = 0; j < J->size2; j++)
+            if (gsl_matrix_get(J, i, j) != 0.0)
+                return 0;
+    return 1;
+}
+
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
 {
     memset(out, 0, sizeof *out);
+    if (p->n < (size_t)m->np) {
+        snprintf(p->err, sizeof p->err, "%zu points cannot fix %d parameters", p->n, m->np);
+        return -1;
+    }
     struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * (p->n ? p->n : 1)), {0}, 0};
     gsl_multifit_nlinear_fdf fdf;
     memset(&fdf, 0, sizeof fdf);
@@ -301,7 +322,10 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     int info = 0, rc = 0;
     p->failed = 0;
     int st = gsl_multifit_nlinear_init(xv, &fdf, w);
-    if (st == GSL_SUCCESS)
+    if (st == GSL_SUCCESS && !p->failed && jacobian_zero(gsl_multifit_nlinear_jac(w))) {
+        snprintf(p->err, sizeof p->err, "no parameter changes the simulation at the start (the model is flat there)");
+        p->failed = 1;
+    } else if (st == GSL_SUCCESS)
         st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, iteration_done, &c, &info, w);
     out->gsl_status = st;
     out->iterations = (int)gsl_multifit_nlinear_niter(w);

@@ -49,7 +49,10 @@ typedef struct {
 } fit_lsq_out;
 
 /* Minimise from x (updated in place). Returns 0, or -1 when the simulator
- * failed (p->err) or GSL could not start. */
+ * failed, there are fewer points than parameters, no parameter changes the
+ * model at the start, or GSL could not start (message in p->err). Its
+ * inputs never reach GSL's error handler (only GSL running out of memory
+ * can), so it works under GSL's default, aborting handler. */
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out);
 
 #endif
