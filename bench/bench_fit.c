@@ -15,6 +15,7 @@
 #include <time.h>
 
 #include "benchutil.h"
+#include "family.h"
 #include "fit.h"
 
 #define DEG (M_PI / 180.0)
@@ -101,7 +102,7 @@ int main(void)
             o.hybrid = 0;
             fit_result r;
             double tm = timed_fit(&s, obs, n, &o, &r);
-            double w = s.ndf.family <= SIM_NDF_CAUCHY ? s.ndf.width / DEG : s.ndf.width;
+            double w = sim_family_of(s.ndf.family)->unit == SIM_WIDTH_ANGLE ? s.ndf.width / DEG : s.ndf.width;
             double e = r.params[0].value - w;
             printf("  %-20s %-4s %8.0f ms %7d %11.3f%% %10.2f   %s\n", truth[t], both ? "T,R" : "T", 1e3 * tm,
                    r.evaluations, 100.0 * e / w, fabs(e) / r.params[0].std, fit_status_name(r.status));

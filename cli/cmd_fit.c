@@ -10,15 +10,17 @@
 
 #include "commands.h"
 #include "export.h"
+#include "family.h"
 #include "measure_csv.h"
 #include "settings.h"
 
 #define DEG (M_PI / 180.0)
 
+/* %s: the family table's names (sim/family.h), joined by | */
 static const char usage[] =
     "usage: gonio fit --data MEAS.csv [--scene FILE.ini] [--n ..] [--thickness ..] [--absorption ..]\n"
     "                 [--rough back|front] [--shadowing on|off] [--detector ..] [--divergence ..]\n"
-    "                 [--model auto|gauss|cauchy|beckmann|ggx] [--hybrid auto|off|K] [--residual linear|log]\n"
+    "                 [--model auto|%s] [--hybrid auto|off|K] [--residual linear|log]\n"
     "                 [--sides T|R|T,R] [--theta0 off|on] [--scale none|global|incidence]\n"
     "                 [--json OUT.json] [--curves OUT.csv] [--ssdd OUT.ssdd] [--zemax OUT_PREFIX]\n";
 
@@ -41,17 +43,19 @@ static int pick(const char *v, const char *const *names, int *out)
 /* The fit options from the extra values. 0 or -1 with a message. */
 static int fit_options(char **xv, fit_opts *o, char *err, size_t errlen)
 {
-    static const char *models[] = {"auto", "gauss", "cauchy", "beckmann", "ggx", NULL};
     static const char *resid[] = {"linear", "log", NULL}, *onoff[] = {"off", "on", NULL};
     static const char *scales[] = {"none", "global", "incidence", NULL};
     static const char *sides[] = {"T", "R", "T,R", "R,T", NULL};
     memset(o, 0, sizeof *o);
     int k, s;
-    if (xv[X_MODEL] && pick(xv[X_MODEL], models, &k)) {
-        snprintf(err, errlen, "--model '%s': use auto, gauss, cauchy, beckmann or ggx", xv[X_MODEL]);
+    const sim_family *fam = xv[X_MODEL] ? sim_family_find(xv[X_MODEL]) : NULL;
+    if (xv[X_MODEL] && !fam && strcmp(xv[X_MODEL], "auto")) {
+        char families[128];
+        snprintf(err, errlen, "--model '%s': use auto or a family (%s)", xv[X_MODEL],
+                 sim_family_list(families, sizeof families, ", "));
         return -1;
     }
-    o->model = xv[X_MODEL] && k > 0 ? k - 1 : FIT_MODEL_AUTO;
+    o->model = fam ? (int)fam->id : FIT_MODEL_AUTO;
     o->hybrid = FIT_HYBRID_AUTO;
     if (xv[X_HYBRID] && strcmp(xv[X_HYBRID], "auto")) {
         char *end;
@@ -197,7 +201,8 @@ int cmd_fit(int argc, char **argv)
 {
     char err[SIM_ERRLEN + 400];
     if (argc > 0 && (!strcmp(argv[0], "--help") || !strcmp(argv[0], "-h"))) {
-        fputs(usage, stdout);
+        char families[128];
+        printf(usage, sim_family_list(families, sizeof families, "|"));
         return 0;
     }
     settings st;

@@ -9,20 +9,24 @@
 #include <string.h>
 
 #include "commands.h"
+#include "family.h"
 #include "http.h"
 
-static const char usage[] =
+/* %s: the family table's names (sim/family.h), joined by |; usage below
+ * is this with them filled in (cmd_scan does it first) */
+static const char usage_fmt[] =
     "usage: gonio scan [--url URL] [--token-file FILE] COMMAND\n"
     "  start REQUEST.json     start a scan (prints its id)\n"
     "  status [--json]        the daemon's state and progress\n"
     "  pause ID | resume ID | abort ID\n"
-    "  fit ID [--model auto|gauss|cauchy|beckmann|ggx] [--hybrid auto|off|2|4|8]\n"
+    "  fit ID [--model auto|%s] [--hybrid auto|off|2|4|8]\n"
     "                         fit a done scan again (default: the daemon's fit_model, fit_hybrid)\n"
     "  list [--limit N] [--offset N]\n"
     "  show ID                a scan and its fit (with the virtual sample's truth on a mock lab)\n"
     "  export ID [--format csv|ssdd|zemax] [--dir air-glass|glass-air] [--type brdf|btdf] [-o FILE]\n"
     "URL defaults to $GONIOD_URL or http://127.0.0.1:8750, the token file to $GONIOD_TOKEN_FILE or\n"
     "/var/lib/goniolab/token.\n";
+static char usage[sizeof usage_fmt + 128];
 
 typedef struct {
     char *data;
@@ -371,6 +375,8 @@ static int run(client *c, int argc, char **argv)
 
 int cmd_scan(int argc, char **argv)
 {
+    char families[128];
+    snprintf(usage, sizeof usage, usage_fmt, sim_family_list(families, sizeof families, "|"));
     client c = {getenv("GONIOD_URL"), getenv("GONIOD_TOKEN_FILE"), ""};
     if (!c.url)
         c.url = "http://127.0.0.1:8750";

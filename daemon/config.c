@@ -19,6 +19,7 @@
 #include <sys/stat.h>
 
 #include "detector.h"
+#include "family.h"
 #include "io.h"
 #include "mock/mock_detector.h"
 #include "mock/mock_io.h"
@@ -427,8 +428,15 @@ static int one_of(const char *v, const char *const *set)
 
 int gd_config_fit_model_ok(const char *model)
 {
-    static const char *const models[] = {"auto", "gauss", "cauchy", "beckmann", "ggx", "off", NULL};
-    return one_of(model, models);
+    static const char *const models[] = {"auto", "off", NULL};
+    return one_of(model, models) || sim_family_find(model);
+}
+
+const char *gd_config_fit_models(char *buf, size_t len)
+{
+    char families[128];
+    snprintf(buf, len, "auto, off or a family: %s", sim_family_list(families, sizeof families, ", "));
+    return buf;
 }
 
 int gd_config_fit_hybrid_ok(const char *hybrid)
@@ -445,8 +453,9 @@ static int check_whole(gd_config *c, char *err, size_t errlen)
         return -1;
     }
     if (!gd_config_fit_model_ok(c->fit_model)) {
-        snprintf(err, errlen, "%s: [daemon] fit_model = '%s' (auto, gauss, cauchy, beckmann, ggx or off)", c->path,
-                 c->fit_model);
+        char models[160];
+        snprintf(err, errlen, "%s: [daemon] fit_model = '%s' (%s)", c->path, c->fit_model,
+                 gd_config_fit_models(models, sizeof models));
         return -1;
     }
     if (!gd_config_fit_hybrid_ok(c->fit_hybrid)) {

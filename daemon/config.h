@@ -38,7 +38,7 @@ typedef struct {
     /* [daemon] */
     char database[GD_PATH];
     int log_level;                /* 0 error, 1 warning, 2 info, 3 debug */
-    char fit_model[16];           /* auto, gauss, cauchy, beckmann, ggx, or off */
+    char fit_model[16];           /* auto, off, or a family of sim/family.h's table */
     char fit_hybrid[8];           /* auto, off, 2, 4, 8 */
     /* [http] */
     char http_address[64];
@@ -70,8 +70,13 @@ int gd_config_load(gd_config *c, const char *path, const char *text, char *err, 
 void gd_config_free(gd_config *c);
 
 /* fit_model and fit_hybrid values the config (and a refit request) takes:
- * auto, gauss, cauchy, beckmann, ggx, off; auto, off, 2, 4, 8. 1 or 0. */
+ * auto, off or a family's name from sim/family.h's table; auto, off, 2, 4,
+ * 8. 1 or 0. */
 int gd_config_fit_model_ok(const char *model);
+
+/* The fit_model values in words, for messages ("auto, off or a family:
+ * gauss, cauchy, ..." from the table) into buf; returns buf. */
+const char *gd_config_fit_models(char *buf, size_t len);
 int gd_config_fit_hybrid_ok(const char *hybrid);
 
 /* The built-in mock lab (daemon/mocklab.ini, compiled in). */

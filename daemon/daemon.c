@@ -8,6 +8,7 @@
 #include <time.h>
 
 #include "daemon_int.h"
+#include "family.h"
 #include "lock.h"
 #include "log.h"
 
@@ -363,9 +364,14 @@ static int fit_pending(gd_daemon *d, long id)
 
 int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen)
 {
-    if ((model && *model && (!gd_config_fit_model_ok(model) || !strcmp(model, "off"))) ||
-        (hybrid && *hybrid && !gd_config_fit_hybrid_ok(hybrid))) {
-        snprintf(err, errlen, "model must be auto, gauss, cauchy, beckmann or ggx and hybrid auto, off, 2, 4 or 8");
+    if (model && *model && (!gd_config_fit_model_ok(model) || !strcmp(model, "off"))) {
+        char families[128];
+        snprintf(err, errlen, "model '%.32s' is not auto or a family (%s)", model,
+                 sim_family_list(families, sizeof families, ", "));
+        return GD_EINVAL;
+    }
+    if (hybrid && *hybrid && !gd_config_fit_hybrid_ok(hybrid)) {
+        snprintf(err, errlen, "hybrid '%.32s' is not auto, off, 2, 4 or 8", hybrid);
         return GD_EINVAL;
     }
     char state[16];

@@ -85,7 +85,8 @@ int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
  * fit_model (not off) and fit_hybrid (NULL or "": the config's), or fit a
  * scan whose fit was never stored (left "fitting"). The scan reads
  * "fitting" until the new fit is stored; the older fits stay in the
- * store, the API shows the latest. GD_OK, GD_EINVAL (an unknown model),
+ * store, the API shows the latest. GD_OK, GD_EINVAL (an unknown model:
+ * the message lists the family table's names; or an unknown hybrid),
  * GD_ENOENT, GD_ESTATE (not done, or a fit of it waits or runs), GD_EBUSY
  * (the fit queue is full), GD_EIO. */
 int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen);

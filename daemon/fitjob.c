@@ -15,6 +15,7 @@
 
 #include "daemon_int.h"
 #include "export.h"
+#include "family.h"
 #include "log.h"
 
 #define DEG (M_PI / 180.0)
@@ -23,13 +24,9 @@
 static void fit_options(const gd_config *c, const gd_fit_job *job, fit_opts *o)
 {
     memset(o, 0, sizeof *o);
-    static const char *const fam[] = {"gauss", "cauchy", "beckmann", "ggx"};
-    static const sim_ndf_family fams[] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY, SIM_NDF_BECKMANN, SIM_NDF_GGX};
     const char *model = job->model[0] ? job->model : c->fit_model, *hybrid = job->hybrid[0] ? job->hybrid : c->fit_hybrid;
-    o->model = FIT_MODEL_AUTO;
-    for (int i = 0; i < 4; i++)
-        if (!strcmp(model, fam[i]))
-            o->model = (int)fams[i];
+    const sim_family *fam = sim_family_find(model); /* else auto: the config check let nothing else in */
+    o->model = fam ? (int)fam->id : FIT_MODEL_AUTO;
     o->hybrid = !strcmp(hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(hybrid, "off") ? 0 : atoi(hybrid);
     o->residual = FIT_RESID_LINEAR;
     o->scale = FIT_SCALE_NONE;

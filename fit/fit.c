@@ -13,6 +13,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "family.h"
 #include "hybrid.h"
 #include "lsq.h"
 
@@ -38,8 +39,8 @@ const char *fit_status_name(fit_status s)
 
 const char *fit_family_name(sim_ndf_family f)
 {
-    static const char *names[] = {"gauss", "cauchy", "beckmann", "ggx"};
-    return f >= SIM_NDF_GAUSS && f <= SIM_NDF_GGX ? names[f] : "unknown";
+    const sim_family *fam = sim_family_of(f);
+    return fam ? fam->name : "unknown";
 }
 
 void fit_result_free(fit_result *res)
@@ -417,7 +418,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
     if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO ||
-        (o->model != FIT_MODEL_AUTO && (o->model < SIM_NDF_GAUSS || o->model > SIM_NDF_GGX))) {
+        (o->model != FIT_MODEL_AUTO && !sim_family_of((sim_ndf_family)o->model))) {
         snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family", SIM_HYBRID_MAX - 1);
         return -1;
     }

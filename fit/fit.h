@@ -54,7 +54,7 @@ typedef enum { FIT_SCALE_NONE, FIT_SCALE_GLOBAL, FIT_SCALE_PER_INCIDENCE } fit_s
 #define FIT_HYBRID_AUTO (-1)
 
 typedef struct {
-    int model;             /* FIT_MODEL_AUTO (gauss and cauchy) or a sim_ndf_family */
+    int model;             /* FIT_MODEL_AUTO (gauss and cauchy) or a sim_ndf_family of sim/family.h's table */
     int hybrid;            /* FIT_HYBRID_AUTO, 0 (off) or a fixed number of nodes */
     fit_residual residual;
     fit_scale scale;       /* data in relative units: a free factor per incidence or global */
@@ -101,7 +101,7 @@ typedef struct {
     fit_status status;
     char message[FIT_ERRLEN];
     sim_ndf_spec ndf;       /* the fitted density (hybrid table included) */
-    char model[16];         /* "gauss", "cauchy", "beckmann", "ggx" (the base) */
+    char model[16];         /* the base's name in the family table ("gauss", "cauchy", ...) */
     int n_params;
     fit_param params[FIT_PARAM_MAX];
     double rms;             /* over all points, normalised residuals */
@@ -133,7 +133,8 @@ void fit_result_free(fit_result *res);
  * -1 when no curve shows a lobe. */
 int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_ndf_family family, double *width);
 
-/* Text name of a status and of a family. */
+/* Text name of a status and of a family (the family table's name;
+ * "unknown" for a value that is none). */
 const char *fit_status_name(fit_status s);
 const char *fit_family_name(sim_ndf_family f);
 

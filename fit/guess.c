@@ -3,13 +3,15 @@
  * A facet tilted by tau turns reflected light by 2 tau (and by 2 n tau for
  * light reflected inside the glass and refracted out through the polished
  * face), and refracted light by about (n - 1) tau, so a lobe's half width
- * at half maximum, less the instrument's own width, gives the density's.
- * Each curve near normal incidence (where these factors hold) votes; the
+ * at half maximum, less the instrument's own width, gives the density's;
+ * the family table's guess rule (sim/family.h) turns that half width into
+ * the family's width. Each curve near normal incidence (where these factors hold) votes; the
  * median wins, so one odd curve cannot spoil the start. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "family.h"
 #include "fit.h"
 
 #define DEG (M_PI / 180.0)
@@ -88,24 +90,11 @@ static double tilt_hwhm(const sim_scene *s, sim_side side, double hw)
     return s->rough == SIM_ROUGH_FRONT ? hw / 2.0 : hw / (2.0 * s->n);
 }
 
-/* A family's width parameter from the tilt half width. */
-static double width_of(sim_ndf_family f, double ht)
-{
-    ht = fmin(ht, 1.4);
-    switch (f) {
-    case SIM_NDF_GAUSS:
-        return ht / sqrt(2.0 * log(2.0));
-    case SIM_NDF_CAUCHY:
-        return ht;
-    case SIM_NDF_BECKMANN: /* exp(-tan^2 / alpha^2): half at tan = alpha sqrt(ln 2) */
-        return tan(ht) / sqrt(log(2.0));
-    default: /* ggx: (alpha^2 + tan^2)^-2 halves at tan = alpha sqrt(sqrt 2 - 1) */
-        return tan(ht) / sqrt(sqrt(2.0) - 1.0);
-    }
-}
-
 int fit_guess_width(const sim_scene *s, const fit_obs *obs, size_t n, sim_ndf_family family, double *width)
 {
+    const sim_family *fam = sim_family_of(family);
+    if (!fam)
+        return -1;
     size_t *idx = malloc(sizeof(size_t) * (n ? n : 1));
     double *votes = malloc(sizeof(double) * (n ? n : 1));
     if (!idx || !votes) {
@@ -129,8 +118,8 @@ int fit_guess_width(const sim_scene *s, const fit_obs *obs, size_t n, sim_ndf_fa
             continue;
         size_t k = curve_points(obs, n, side, ti, idx);
         double hw = k >= 3 ? curve_hwhm(s, obs, idx, k) : -1.0;
-        if (hw > 0)
-            votes[nv++] = width_of(family, tilt_hwhm(s, side, hw));
+        if (hw > 0) /* the family's rule (the table's), on a half width short of grazing */
+            votes[nv++] = fam->guess(fmin(tilt_hwhm(s, side, hw), 1.4));
     }
     int rc = -1;
     if (nv > 0) {

@@ -1,40 +1,40 @@
 /* model.c - the fit's parameterisation.
  *
- * Widths move on a log scale squeezed by a logistic into a physical range
- * (0.02 to 60 deg for gauss and cauchy, alpha 5e-4 to 3), theta0 by a
- * logistic into [0, 60 deg], hybrid log multipliers by tanh into +-6, and
- * scales as exp(x). Every map is smooth and bounded, so a trust-region step
- * of any size gives a valid density. */
+ * Widths move on a log scale squeezed by a logistic into the family
+ * table's fit range (sim/family.h: 0.02 to 60 deg for gauss and cauchy,
+ * alpha 5e-4 to 3), theta0 by a logistic into the table's [0, 60 deg],
+ * hybrid log multipliers by tanh into +-6, and scales as exp(x). Every map
+ * is smooth and bounded, so a trust-region step of any size gives a valid
+ * density. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
+#include "family.h"
 #include "model.h"
 
 #define DEG (M_PI / 180.0)
-#define THETA0_MAX (60.0 * DEG)
 #define LOGMUL_MAX 6.0
 #define BOUND_EDGE 1e-3 /* logistic within this of 0 or 1: at the bound */
 
 static double logistic(double x) { return 1.0 / (1.0 + exp(-x)); }
 
+/* The log of the width's fit range (fit_model_init has checked f). */
 static void width_range(sim_ndf_family f, double *lo, double *hi)
 {
-    if (f == SIM_NDF_GAUSS || f == SIM_NDF_CAUCHY) {
-        *lo = log(0.02 * DEG);
-        *hi = log(60.0 * DEG);
-    } else {
-        *lo = log(5e-4);
-        *hi = log(3.0);
-    }
+    const sim_family *fam = sim_family_of(f);
+    *lo = log(fam->fit_min);
+    *hi = log(fam->fit_max);
 }
+
+static double theta0_max(const fit_model *m) { return sim_family_of(m->family)->theta0_fit_max; }
 
 void fit_model_init(fit_model *m, sim_ndf_family f, int theta0, int n_nodes, double span, fit_scale scale,
                     const double *incid, int n_incid)
 {
     memset(m, 0, sizeof *m);
     m->family = f;
-    m->theta0 = theta0 && (f == SIM_NDF_GAUSS || f == SIM_NDF_CAUCHY);
+    m->theta0 = theta0 && sim_family_of(f)->theta0_fit_max > 0;
     m->n_nodes = n_nodes;
     m->span = span;
     m->n_scales = scale == FIT_SCALE_NONE ? 0 : scale == FIT_SCALE_GLOBAL ? 1 : n_incid;
@@ -56,9 +56,9 @@ double fit_model_value(const fit_model *m, const double *x, int j, double *deriv
         v = exp(lo + (hi - lo) * s);
         d = v * (hi - lo) * s * (1.0 - s);
     } else if (m->theta0 && j == 1) {
-        double s = logistic(x[1]);
-        v = THETA0_MAX * s;
-        d = THETA0_MAX * s * (1.0 - s);
+        double s = logistic(x[1]), t0 = theta0_max(m);
+        v = t0 * s;
+        d = t0 * s * (1.0 - s);
     } else if (j < first_scale(m)) {
         double t = tanh(x[j]);
         v = LOGMUL_MAX * t;
@@ -104,7 +104,7 @@ void fit_model_start(const fit_model *m, double width, double theta0, double *x)
     x[0] = log(s / (1.0 - s));
     if (m->theta0) {
         /* never exactly 0: the logistic's edge would hold it there */
-        double t = fmin(0.95, fmax(0.02, theta0 / THETA0_MAX));
+        double t = fmin(0.95, fmax(0.02, theta0 / theta0_max(m)));
         x[1] = log(t / (1.0 - t));
     }
     for (int j = first_node(m); j < m->np; j++)
@@ -113,11 +113,11 @@ void fit_model_start(const fit_model *m, double width, double theta0, double *x)
 
 void fit_model_name(const fit_model *m, int j, char *buf, size_t len, int *is_angle)
 {
-    static const char *width_name[] = {"sigma", "gamma", "alpha", "alpha"};
     *is_angle = 0;
     if (j == 0) {
-        snprintf(buf, len, "%s", width_name[m->family]);
-        *is_angle = m->family == SIM_NDF_GAUSS || m->family == SIM_NDF_CAUCHY;
+        const sim_family *fam = sim_family_of(m->family);
+        snprintf(buf, len, "%s", fam->width_name);
+        *is_angle = fam->unit == SIM_WIDTH_ANGLE;
     } else if (m->theta0 && j == 1) {
         snprintf(buf, len, "theta0");
         *is_angle = 1;

@@ -18,7 +18,9 @@ typedef struct {
     int np;
 } fit_model;
 
-/* Lay out the parameters; n_incid distinct incidences for per-incidence scales. */
+/* Lay out the parameters; n_incid distinct incidences for per-incidence
+ * scales. f must be a family of the table (sim/family.h), whose ranges the
+ * width and theta0 move in. */
 void fit_model_init(fit_model *m, sim_ndf_family f, int theta0, int n_nodes, double span, fit_scale scale,
                     const double *incid, int n_incid);
 

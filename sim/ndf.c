@@ -4,6 +4,7 @@
  * sampling by a tabulated inverse CDF. */
 #include "ndf.h"
 
+#include "family.h"
 #include "quad.h"
 
 #include <math.h>
@@ -16,29 +17,9 @@
 #define MAX_BREAKS 48
 
 /* The shape before normalisation, as a function of the tilt. */
-static double base_shape(const sim_ndf_spec *s, double th, double c)
+static double base_shape(const sim_ndf *d, double th, double c)
 {
-    double w = s->width, u, s2, a2;
-    switch (s->family) {
-    case SIM_NDF_GAUSS:
-        u = (th - s->theta0) / w;
-        return exp(-0.5 * u * u);
-    case SIM_NDF_CAUCHY:
-        u = (th - s->theta0) / w;
-        return 1.0 / (1.0 + u * u);
-    case SIM_NDF_BECKMANN:
-        s2 = 1.0 - c * c;
-        a2 = w * w;
-        if (c * c * a2 * 700.0 < s2)
-            return 0.0;
-        return exp(-s2 / (c * c * a2)) / (M_PI * a2 * c * c * c * c);
-    case SIM_NDF_GGX:
-        s2 = 1.0 - c * c;
-        a2 = w * w;
-        u = a2 * c * c + s2;
-        return a2 / (M_PI * u * u);
-    }
-    return 0.0;
+    return d->fam->shape(th, c, d->spec.width, d->spec.theta0);
 }
 
 /* Steffen's monotone cubic (Steffen 1990, "A simple method for monotonic
@@ -91,7 +72,7 @@ static double correction(const sim_ndf *d, double th)
 
 static double shape(const sim_ndf *d, double th)
 {
-    return base_shape(&d->spec, th, cos(th)) * correction(d, th);
+    return base_shape(d, th, cos(th)) * correction(d, th);
 }
 
 double sim_ndf_D(const sim_ndf *d, double cos_m)
@@ -103,7 +84,7 @@ double sim_ndf_D(const sim_ndf *d, double cos_m)
     double th = acos(cos_m);
     if (th > d->tilt_max)
         return 0.0;
-    return d->norm * base_shape(&d->spec, th, cos_m) * correction(d, th);
+    return d->norm * base_shape(d, th, cos_m) * correction(d, th);
 }
 
 static int cmp_double(const void *a, const void *b)
@@ -207,10 +188,16 @@ static void build_lambda_table(sim_ndf *d)
 
 static int check_spec(const sim_ndf_spec *s, char *err, size_t errlen)
 {
-    int analytic_alpha = s->family == SIM_NDF_BECKMANN || s->family == SIM_NDF_GGX;
-    if (!(s->width > 0.0) || !isfinite(s->width) || (!analytic_alpha && s->width > HALF_PI) ||
-        (analytic_alpha && s->width > 100.0)) {
-        snprintf(err, errlen, "ndf width %g out of range", s->width);
+    const sim_family *f = sim_family_of(s->family);
+    if (!f) {
+        snprintf(err, errlen, "ndf family %d is not one of the table's", (int)s->family);
+        return -1;
+    }
+    if (!(s->width > 0.0) || !(s->width <= f->width_max)) {
+        snprintf(err, errlen, "ndf %s %g out of range (0, %g]%s", f->width_name,
+                 f->unit == SIM_WIDTH_ANGLE ? s->width * 180.0 / M_PI : s->width,
+                 f->unit == SIM_WIDTH_ANGLE ? f->width_max * 180.0 / M_PI : f->width_max,
+                 f->unit == SIM_WIDTH_ANGLE ? " deg" : "");
         return -1;
     }
     if (!isfinite(s->theta0) || s->theta0 < 0.0 || s->theta0 >= HALF_PI) {
@@ -242,15 +229,13 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
     if (check_spec(spec, err, errlen) < 0)
         return -1;
     d->spec = *spec;
+    d->fam = sim_family_of(spec->family);
     d->shadowing = shadowing;
     sim_gl(PANEL_GL, -1.0, 1.0, d->glx, d->glw);
-    int alpha = spec->family == SIM_NDF_BECKMANN || spec->family == SIM_NDF_GGX;
     d->tilt_scale = sim_ndf_tilt_scale(spec);
     d->tilt_max = HALF_PI;
-    if (spec->family == SIM_NDF_GAUSS)
-        d->tilt_max = fmin(HALF_PI, spec->theta0 + 8.4 * spec->width);
-    else if (spec->family == SIM_NDF_BECKMANN)
-        d->tilt_max = fmin(HALF_PI, atan(spec->width * 5.9));
+    if (d->fam->support)
+        d->tilt_max = fmin(HALF_PI, d->fam->support(spec->width, spec->theta0));
     if (spec->n_nodes > 2)
         steffen_slopes(spec->node_tilt, spec->node_logmul, spec->n_nodes, d->node_slope);
     d->norm = 1.0;
@@ -261,7 +246,7 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
         return -1;
     }
     d->norm = 1.0 / z;
-    d->lambda_table = shadowing && !(alpha && spec->n_nodes == 0);
+    d->lambda_table = shadowing && !(d->fam->lambda && spec->n_nodes == 0);
     if (d->lambda_table)
         build_lambda_table(d);
     return 0;
@@ -290,13 +275,7 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v)
     if (cos_v <= 0.0)
         return 0.0;
     if (!d->lambda_table) {
-        double a = d->spec.width, t = sqrt(1.0 - cos_v * cos_v) / cos_v, lam;
-        if (d->spec.family == SIM_NDF_GGX)
-            lam = 0.5 * (-1.0 + sqrt(1.0 + a * a * t * t));
-        else {
-            double x = 1.0 / (a * t);
-            lam = x > 26.0 ? 0.0 : 0.5 * (erf(x) - 1.0) + exp(-x * x) / (2.0 * x * sqrt(M_PI));
-        }
+        double lam = d->fam->lambda(d->spec.width, sqrt(1.0 - cos_v * cos_v) / cos_v);
         return 1.0 / (1.0 + fmax(0.0, lam));
     }
     double th = acos(cos_v);

@@ -8,6 +8,7 @@
 
 #include <stddef.h>
 
+#include "family.h"
 #include "geom.h"
 #include "sim.h"
 
@@ -15,6 +16,7 @@
 
 typedef struct {
     sim_ndf_spec spec;
+    const sim_family *fam; /* the spec's row of the family table */
     int shadowing;
     double norm;       /* multiplies the unnormalised shape */
     double tilt_scale; /* typical facet tilt, rad (sigma, gamma or atan(alpha)) */
@@ -30,9 +32,10 @@ typedef struct {
     double *cdf_theta, *cdf;
 } sim_ndf;
 
-/* Prepare d for spec. Returns 0, or -1 with a message (parameters out of
- * range). Allocates nothing (only sim_ndf_prepare_sampling does). A
- * prepared ndf is read-only and safe to share. */
+/* Prepare d for spec. Returns 0, or -1 with a message (a family not in the
+ * table, parameters out of range). Allocates nothing (only
+ * sim_ndf_prepare_sampling does). A prepared ndf is read-only and safe to
+ * share. */
 int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err, size_t errlen);
 void sim_ndf_free(sim_ndf *d);
 

@@ -4,16 +4,14 @@
 #include <ctype.h>
 #include <errno.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "sim.h"
+#include "family.h"
 
 #define DEG (M_PI / 180.0)
-
-static const char *family_name[] = {"gauss", "cauchy", "beckmann", "ggx"};
-static const char *width_key[] = {"sigma", "gamma", "alpha", "alpha"};
 
 static int parse_number(const char *s, size_t len, double *out)
 {
@@ -31,20 +29,59 @@ static int parse_number(const char *s, size_t len, double *out)
     return 0;
 }
 
+/* The family named by the first len bytes of s, or NULL with a message
+ * listing the table's names. */
+static const sim_family *family_named(const char *s, size_t len, char *err, size_t errlen)
+{
+    char name[32], known[128];
+    const sim_family *f = NULL;
+    if (len < sizeof name) {
+        memcpy(name, s, len);
+        name[len] = '\0';
+        f = sim_family_find(name);
+    }
+    if (!f)
+        snprintf(err, errlen, "unknown ndf family '%.*s' (%s, hybrid)", (int)len, s,
+                 sim_family_list(known, sizeof known, ", "));
+    return f;
+}
+
+/* One key=value of a base into out; the width's range is the table's. */
+static int parse_param(const sim_family *fam, const char *key, size_t klen, double v, sim_ndf_spec *out,
+                       int *have_width, char *err, size_t errlen)
+{
+    int angle = fam->unit == SIM_WIDTH_ANGLE;
+    if (klen == strlen(fam->width_name) && strncmp(key, fam->width_name, klen) == 0) {
+        double w = angle ? v * DEG : v;
+        if (!(w > 0 && w <= fam->width_max)) {
+            snprintf(err, errlen, "ndf %s = %g out of range (0, %g]%s", fam->width_name, v,
+                     angle ? fam->width_max / DEG : fam->width_max, angle ? " deg" : "");
+            return -1;
+        }
+        out->width = w;
+        *have_width = 1;
+    } else if (fam->theta0_fit_max > 0 && klen == 6 && strncmp(key, "theta0", 6) == 0) {
+        if (!(v >= 0 && v < 90)) {
+            snprintf(err, errlen, "ndf theta0 = %g out of range [0, 90) deg", v);
+            return -1;
+        }
+        out->theta0 = v * DEG;
+    } else {
+        snprintf(err, errlen, "unknown ndf parameter '%.*s' for %s (%s%s)", (int)klen, key, fam->name,
+                 fam->width_name, fam->theta0_fit_max > 0 ? ", theta0" : "");
+        return -1;
+    }
+    return 0;
+}
+
 /* "family:key=value[,key=value]" into out (width, theta0). */
 static int parse_base(const char *s, size_t len, sim_ndf_spec *out, char *err, size_t errlen)
 {
     const char *colon = memchr(s, ':', len);
-    size_t flen = colon ? (size_t)(colon - s) : len;
-    int fam = -1;
-    for (int f = 0; f < 4; f++)
-        if (strlen(family_name[f]) == flen && strncmp(s, family_name[f], flen) == 0)
-            fam = f;
-    if (fam < 0) {
-        snprintf(err, errlen, "unknown ndf family '%.*s' (gauss, cauchy, beckmann, ggx, hybrid)", (int)flen, s);
+    const sim_family *fam = family_named(s, colon ? (size_t)(colon - s) : len, err, errlen);
+    if (!fam)
         return -1;
-    }
-    out->family = (sim_ndf_family)fam;
+    out->family = fam->id;
     out->theta0 = 0.0;
     int have_width = 0;
     const char *p = colon ? colon + 1 : s + len, *end = s + len;
@@ -57,30 +94,12 @@ static int parse_base(const char *s, size_t len, sim_ndf_spec *out, char *err, s
             snprintf(err, errlen, "ndf parameter '%.*s' is not key=number", (int)(item_end - p), p);
             return -1;
         }
-        size_t klen = (size_t)(eq - p);
-        if (klen == strlen(width_key[fam]) && strncmp(p, width_key[fam], klen) == 0) {
-            int is_alpha = fam >= 2;
-            if (is_alpha ? !(v > 0 && v <= 100) : !(v > 0 && v <= 90)) {
-                snprintf(err, errlen, "ndf %s = %g out of range %s", width_key[fam], v,
-                         is_alpha ? "(0, 100]" : "(0, 90] deg");
-                return -1;
-            }
-            out->width = is_alpha ? v : v * DEG;
-            have_width = 1;
-        } else if (fam < 2 && klen == 6 && strncmp(p, "theta0", 6) == 0) {
-            if (!(v >= 0 && v < 90)) {
-                snprintf(err, errlen, "ndf theta0 = %g out of range [0, 90) deg", v);
-                return -1;
-            }
-            out->theta0 = v * DEG;
-        } else {
-            snprintf(err, errlen, "unknown ndf parameter '%.*s' for %s", (int)klen, p, family_name[fam]);
+        if (parse_param(fam, p, (size_t)(eq - p), v, out, &have_width, err, errlen))
             return -1;
-        }
         p = comma ? comma + 1 : end;
     }
     if (!have_width) {
-        snprintf(err, errlen, "ndf %s needs %s=", family_name[fam], width_key[fam]);
+        snprintf(err, errlen, "ndf %s needs %s=", fam->name, fam->width_name);
         return -1;
     }
     return 0;
@@ -148,26 +167,43 @@ int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen)
     return 0;
 }
 
+/* snprintf at buf + *k, never past len (a cut stays terminated). */
+static void append(char *buf, size_t len, int *k, const char *fmt, ...)
+{
+    if ((size_t)*k >= len)
+        return;
+    va_list ap;
+    va_start(ap, fmt);
+    int w = vsnprintf(buf + *k, len - (size_t)*k, fmt, ap);
+    va_end(ap);
+    if (w > 0)
+        *k += w;
+}
+
 void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len)
 {
-    int f = (int)s->family, k = 0;
-    if (s->n_nodes)
-        k += snprintf(buf + k, len - (size_t)k, "hybrid:");
-    if (f >= 2)
-        k += snprintf(buf + k, len - (size_t)k, "%s:alpha=%.10g", family_name[f], s->width);
-    else {
-        k += snprintf(buf + k, len - (size_t)k, "%s:%s=%.10g", family_name[f], width_key[f], s->width / DEG);
-        if (s->theta0 != 0.0 && (size_t)k < len)
-            k += snprintf(buf + k, len - (size_t)k, ",theta0=%.10g", s->theta0 / DEG);
+    const sim_family *f = sim_family_of(s->family);
+    int k = 0;
+    if (len == 0)
+        return;
+    buf[0] = '\0';
+    if (!f) { /* not a family: nothing sim_ndf_parse would take back */
+        snprintf(buf, len, "unknown");
+        return;
     }
-    for (int i = 0; i < s->n_nodes && (size_t)k < len; i++)
-        k += snprintf(buf + k, len - (size_t)k, "%s%.10g:%.10g", i ? "," : ";", s->node_tilt[i] / DEG,
-                      s->node_logmul[i]);
+    if (s->n_nodes)
+        append(buf, len, &k, "hybrid:");
+    append(buf, len, &k, "%s:%s=%.10g", f->name, f->width_name, f->unit == SIM_WIDTH_ANGLE ? s->width / DEG : s->width);
+    if (f->theta0_fit_max > 0 && s->theta0 != 0.0)
+        append(buf, len, &k, ",theta0=%.10g", s->theta0 / DEG);
+    for (int i = 0; i < s->n_nodes; i++)
+        append(buf, len, &k, "%s%.10g:%.10g", i ? "," : ";", s->node_tilt[i] / DEG, s->node_logmul[i]);
 }
 
 double sim_ndf_tilt_scale(const sim_ndf_spec *s)
 {
-    double w = s->family == SIM_NDF_BECKMANN || s->family == SIM_NDF_GGX ? atan(s->width) : s->width;
+    const sim_family *f = sim_family_of(s->family);
+    double w = f ? f->tilt_scale(s->width) : s->width;
     for (int i = 1; i < s->n_nodes; i++) {
         double dc = fabs(s->node_logmul[i] - s->node_logmul[i - 1]);
         w = fmin(w, (s->node_tilt[i] - s->node_tilt[i - 1]) / fmax(1.0, dc));

@@ -13,6 +13,8 @@
 #define SIM_ERRLEN 256
 #define SIM_HYBRID_MAX 16
 
+/* The density families; sim/family.h's table says each one's name,
+ * parameters, ranges and rules. */
 typedef enum {
     SIM_NDF_GAUSS,    /* D ~ exp(-(th-th0)^2 / (2 w^2)), w = sigma */
     SIM_NDF_CAUCHY,   /* D ~ 1 / (1 + ((th-th0)/w)^2), w = gamma */
@@ -110,13 +112,16 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s);
 sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
 
 /* Parse an ndf SPEC (angles in degrees) as documented in the README:
- * gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D] | beckmann:alpha=A |
- * ggx:alpha=A | hybrid:BASE;T1:L1,T2:L2,... Returns 0 or -1 with a message. */
+ * FAMILY:WIDTH=W[,theta0=D] with the family table's names, width
+ * parameters and ranges (gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D]
+ * | beckmann:alpha=A | ggx:alpha=A), or hybrid:BASE;T1:L1,T2:L2,...
+ * Returns 0 or -1 with a message (an unknown family's lists the table's). */
 int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen);
 
-/* The typical facet tilt of a density (rad): sigma or gamma, atan(alpha),
- * or narrower where a hybrid table changes fast (node spacing over the
- * change of log multiplier). Resolution choices scale with it. */
+/* The typical facet tilt of a density (rad): the family table's tilt_scale
+ * (sigma or gamma, atan(alpha)), or narrower where a hybrid table changes
+ * fast (node spacing over the change of log multiplier). Resolution choices
+ * scale with it. A family not in the table: its width. */
 double sim_ndf_tilt_scale(const sim_ndf_spec *s);
 
 /* Write spec back in the same syntax (degrees). */

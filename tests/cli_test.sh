@@ -142,6 +142,14 @@ grep -q "d12.csv:60: bsdf = -0.0051 is negative beyond 5 std" "$tmp/err" && ok |
 expect_exit2 fit --data "$tmp/missing.csv"
 expect_exit2 fit
 expect_exit2 fit --data "$tmp/m.csv" --model lorentz
+# the family names come from one table (sim/families.c): the refusals of an
+# unknown one list its names, and so do the usage texts
+families="gauss, cauchy, beckmann, ggx"
+grep -qF "($families)" "$tmp/err" && ok || bad "--model lorentz does not list the families: $(cat "$tmp/err")"
+expect_exit2 sim --ndf lorentz:gamma=2
+grep -qF "$families" "$tmp/err" && ok || bad "--ndf lorentz does not list the families: $(cat "$tmp/err")"
+"$G" fit --help | grep -qF -- "--model auto|gauss|cauchy|beckmann|ggx]" && ok || bad "gonio fit --help lacks the families"
+"$G" scan --help | grep -qF -- "--model auto|gauss|cauchy|beckmann|ggx]" && ok || bad "gonio scan --help lacks the families"
 expect_exit2 fit --data "$tmp/m.csv" --hybrid 99
 expect_exit2 fit --data "$tmp/m.csv" --residual cubic
 expect_exit2 fit --data "$tmp/m.csv" --ndf gauss:sigma=3

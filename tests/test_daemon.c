@@ -20,6 +20,7 @@
 #include <cmocka.h>
 
 #include "daemonutil.h"
+#include "family.h"
 #include "mock/mock_io.h"
 #include "sim.h"
 
@@ -143,6 +144,44 @@ static void bad_configs_name_file_and_line(void **s)
     assert_non_null(strstr(err, "No such file"));
     assert_int_equal(gd_config_load(&c, "mock", gd_mocklab_ini, err, sizeof err), 0); /* the shipped one is good */
     gd_config_free(&c);
+}
+
+/* fit_model (the config) and a refit's model (the API) take exactly auto
+ * and the family table's names (off: the config only), and refuse any
+ * other with a message listing the table's. */
+static void the_family_table_names_the_models(void **state)
+{
+    lab_fixture *f = *state;
+    char list[256], err[GD_ERRLEN], text[4096];
+    sim_family_list(list, sizeof list, ", ");
+    for (int i = 0; i < sim_family_count(); i++) {
+        const char *name = sim_family_at(i)->name;
+        gd_config c;
+        assert_true(gd_config_fit_model_ok(name));
+        config_text(text, sizeof text, "unused.db", name, "");
+        if (gd_config_load(&c, "test.ini", text, err, sizeof err))
+            fail_msg("fit_model = %s: %s", name, err);
+        assert_string_equal(c.fit_model, name);
+        gd_config_free(&c);
+        /* accepted: the refit goes on to look for the scan */
+        assert_int_equal(gd_scan_fit(f->d, 99, name, "off", err, sizeof err), GD_ENOENT);
+    }
+    assert_int_equal(gd_scan_fit(f->d, 99, "auto", NULL, err, sizeof err), GD_ENOENT);
+    const char *bad[] = {"spline", "Gauss", "hybrid"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        gd_config c;
+        config_text(text, sizeof text, "unused.db", bad[i], "");
+        if (gd_config_load(&c, "test.ini", text, err, sizeof err) == 0)
+            fail_msg("fit_model = '%s' was taken", bad[i]);
+        if (!strstr(err, list))
+            fail_msg("fit_model = '%s': '%s' does not list the families '%s'", bad[i], err, list);
+        assert_int_equal(gd_scan_fit(f->d, 1, bad[i], NULL, err, sizeof err), GD_EINVAL);
+        if (!strstr(err, list))
+            fail_msg("refit model '%s': '%s' does not list the families '%s'", bad[i], err, list);
+    }
+    assert_int_equal(gd_scan_fit(f->d, 1, "off", NULL, err, sizeof err), GD_EINVAL);
+    assert_int_equal(gd_scan_fit(f->d, 1, "gauss", "7", err, sizeof err), GD_EINVAL);
+    assert_non_null(strstr(err, "hybrid"));
 }
 
 /* ---- scans ---- */
@@ -555,6 +594,7 @@ int main(void)
         cmocka_unit_test(plans_are_serpentine_and_avoid_the_blind_zone),
         cmocka_unit_test(bad_requests_are_named),
         cmocka_unit_test(bad_configs_name_file_and_line),
+        cmocka_unit_test_setup_teardown(the_family_table_names_the_models, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_scan_measures_stores_and_fits_the_virtual_sample, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),

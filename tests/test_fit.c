@@ -1,11 +1,13 @@
 /* test_fit.c - reconstruction: known densities recovered from synthetic
  * plate data with seeded noise (tolerances scale with the noise), hybrid
  * nodes found where the truth has a near-specular bump and only there, the
- * hard cases ending in a clear status, never NaN, and the same result for
- * the same input. */
+ * hard cases ending in a clear status, never NaN, the same result for the
+ * same input, and the family table's bounds. */
 #include <jansson.h>
 
+#include "family.h"
 #include "fit.h"
+#include "model.h"
 #include "testutil.h"
 
 /* A light plan: incidences 0, 30, 60 (or one), angles -88..88 by 2. */
@@ -77,7 +79,7 @@ static fit_result fit_ok(const sim_scene *s, const fit_obs *obs, size_t n, const
 /* The width parameter in the spec's units (deg or alpha). */
 static double true_width(const sim_ndf_spec *s)
 {
-    return s->family <= SIM_NDF_CAUCHY ? s->width / DEG : s->width;
+    return sim_family_of(s->family)->unit == SIM_WIDTH_ANGLE ? s->width / DEG : s->width;
 }
 
 static void recovers_known_parameters(void **st)
@@ -312,6 +314,9 @@ static void bad_input_is_refused(void **st)
     o.hybrid = SIM_HYBRID_MAX; /* one node too many for the table */
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     o.hybrid = 0;
+    o.model = 1000; /* not a family of the table */
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    o.model = FIT_MODEL_AUTO;
     obs[2].p.theta_i = -0.1;
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     /* flat data: no lobe to start from: a failed result, not a crash */
@@ -441,6 +446,53 @@ static void hooks_cancel_and_count(void **st)
     free(obs);
 }
 
+/* The fit moves each family's width (and theta0 where it applies) within
+ * the family table's range, names them as the table does, and reports the
+ * table's name. */
+static void fit_bounds_are_the_tables(void **st)
+{
+    (void)st;
+    double incid[1] = {0.0};
+    for (int i = 0; i < sim_family_count(); i++) {
+        const sim_family *f = sim_family_at(i);
+        fit_model m;
+        fit_model_init(&m, f->id, 1, 0, 0.0, FIT_SCALE_NONE, incid, 1);
+        assert_int_equal(m.theta0, f->theta0_fit_max > 0);
+        double x[FIT_PARAM_MAX] = {0}, lo, hi;
+        x[0] = -60;
+        lo = fit_model_value(&m, x, 0, NULL);
+        assert_true(fit_model_at_bound(&m, x, 0));
+        x[0] = 60;
+        hi = fit_model_value(&m, x, 0, NULL);
+        assert_true(fit_model_at_bound(&m, x, 0));
+        if (fabs(lo - f->fit_min) > 1e-9 * f->fit_min || fabs(hi - f->fit_max) > 1e-9 * f->fit_max)
+            fail_msg("%s: the fit's width runs over [%g, %g], the table's is [%g, %g]", f->name, lo, hi, f->fit_min,
+                     f->fit_max);
+        x[0] = 0;
+        assert_false(fit_model_at_bound(&m, x, 0));
+        char name[24];
+        int angle;
+        fit_model_name(&m, 0, name, sizeof name, &angle);
+        assert_string_equal(name, f->width_name);
+        assert_int_equal(angle, f->unit == SIM_WIDTH_ANGLE);
+        if (m.theta0) {
+            x[1] = 60;
+            assert_true(fabs(fit_model_value(&m, x, 1, NULL) - f->theta0_fit_max) < 1e-9);
+            x[1] = -60;
+            assert_true(fit_model_value(&m, x, 1, NULL) < 1e-9);
+        }
+        /* a start far outside the range lands inside it, at its edge */
+        fit_model_start(&m, 100 * f->fit_max, 0.0, x);
+        double w = fit_model_value(&m, x, 0, NULL);
+        assert_true(w <= f->fit_max && w > 0.99 * f->fit_max);
+        sim_ndf_spec spec;
+        fit_model_apply(&m, x, &spec, NULL);
+        assert_int_equal(spec.family, f->id);
+        assert_string_equal(fit_family_name(f->id), f->name);
+    }
+    assert_string_equal(fit_family_name((sim_ndf_family)1000), "unknown");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -452,6 +504,7 @@ int main(void)
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
         cmocka_unit_test(hooks_cancel_and_count),
+        cmocka_unit_test(fit_bounds_are_the_tables),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

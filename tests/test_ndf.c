@@ -2,10 +2,12 @@
  * integrator, numerical Smith masking against the closed forms, the Smith
  * identity for a density without one, sampling against the density, the
  * hybrid join and its interpolation against GSL's Steffen, the
- * Gauss-Legendre nodes against GSL's tables, and the SPEC syntax. */
+ * Gauss-Legendre nodes against GSL's tables, the SPEC syntax, and the
+ * family table (round trips, refusals that list it, each row's rules). */
 #include <gsl/gsl_integration.h>
 #include <gsl/gsl_interp.h>
 
+#include "family.h"
 #include "ndf.h"
 #include "testutil.h"
 
@@ -264,6 +266,118 @@ static void hybrid_multiplier_is_steffen(void **st)
     }
 }
 
+/* A width of the family in its text unit (degrees or alpha). */
+static double text_width(const sim_family *f, double w) { return f->unit == SIM_WIDTH_ANGLE ? w / DEG : w; }
+
+/* Every row: found by its name and its enum, listed in table order, its
+ * SPEC round-trips (name -> family -> name), its ranges hold; names not in
+ * the table are refused with a message listing the table. */
+static void family_table_round_trips(void **st)
+{
+    (void)st;
+    char list[256], err[SIM_ERRLEN], text[160], back[160];
+    sim_family_list(list, sizeof list, ", ");
+    int n = sim_family_count();
+    assert_true(n >= 1);
+    size_t at = 0;
+    for (int i = 0; i < n; i++) {
+        const sim_family *f = sim_family_at(i);
+        assert_non_null(f);
+        assert_ptr_equal(sim_family_find(f->name), f);
+        assert_ptr_equal(sim_family_of(f->id), f);
+        for (int j = 0; j < i; j++) {
+            assert_string_not_equal(sim_family_at(j)->name, f->name);
+            assert_int_not_equal(sim_family_at(j)->id, f->id);
+        }
+        const char *p = strstr(list + at, f->name);
+        if (!p || (i > 0 && strncmp(p - 2, ", ", 2)))
+            fail_msg("'%s' does not list %s in table order", list, f->name);
+        at = (size_t)(p - list) + strlen(f->name);
+        assert_true(0 < f->fit_min && f->fit_min < f->fit_max && f->fit_max <= f->width_max);
+        /* name -> family -> name, with theta0 where it applies */
+        double w = sqrt(f->fit_min * f->fit_max);
+        int th0 = f->theta0_fit_max > 0;
+        snprintf(text, sizeof text, "%s:%s=%.17g%s", f->name, f->width_name, text_width(f, w), th0 ? ",theta0=7" : "");
+        sim_ndf_spec s = spec(text), s2;
+        assert_int_equal(s.family, f->id);
+        assert_true(fabs(s.width - w) < 1e-12 * w);
+        assert_true(fabs(s.theta0 - (th0 ? 7 * DEG : 0)) < 1e-12);
+        assert_true(fabs(sim_ndf_tilt_scale(&s) - f->tilt_scale(w)) < 1e-15);
+        sim_ndf_format(&s, back, sizeof back);
+        assert_int_equal(strncmp(back, f->name, strlen(f->name)), 0);
+        assert_int_equal(sim_ndf_parse(back, &s2, err, sizeof err), 0);
+        assert_int_equal(s2.family, f->id);
+        assert_true(fabs(s2.width - w) < 1e-9 * w);
+        /* the SPEC range is the table's: the largest width in, beyond it out */
+        snprintf(text, sizeof text, "%s:%s=%.17g", f->name, f->width_name, text_width(f, f->width_max));
+        assert_int_equal(sim_ndf_parse(text, &s2, err, sizeof err), 0);
+        snprintf(text, sizeof text, "%s:%s=%.17g", f->name, f->width_name, 1.01 * text_width(f, f->width_max));
+        assert_int_equal(sim_ndf_parse(text, &s2, err, sizeof err), -1);
+        assert_non_null(strstr(err, f->width_name));
+        snprintf(text, sizeof text, "%s:%s=1,theta0=5", f->name, f->width_name);
+        assert_int_equal(sim_ndf_parse(text, &s2, err, sizeof err), th0 ? 0 : -1);
+    }
+    assert_null(sim_family_at(-1));
+    assert_null(sim_family_at(n));
+    assert_null(sim_family_find("nosuch"));
+    assert_null(sim_family_find(""));
+    assert_null(sim_family_find(NULL));
+    assert_null(sim_family_find("GAUSS"));
+    assert_null(sim_family_of((sim_ndf_family)1000));
+    /* unknown: refused, the message lists the table */
+    sim_ndf_spec s;
+    const char *unknown[] = {"nosuch:w=1", "lorentz:gamma=2", "hybrid:spline:k=1;0:1,2:0"};
+    for (size_t i = 0; i < sizeof unknown / sizeof unknown[0]; i++) {
+        assert_int_equal(sim_ndf_parse(unknown[i], &s, err, sizeof err), -1);
+        if (!strstr(err, list))
+            fail_msg("'%s': '%s' does not list the families '%s'", unknown[i], err, list);
+    }
+    /* a struct naming no family is refused too, not read past the table */
+    s = spec("gauss:sigma=3");
+    s.family = (sim_ndf_family)1000;
+    sim_ndf d;
+    assert_int_equal(sim_ndf_init(&d, &s, 1, err, sizeof err), -1);
+    assert_true(strlen(err) > 5);
+    char buf[64];
+    sim_ndf_format(&s, buf, sizeof buf);
+    assert_int_equal(sim_ndf_parse(buf, &s, err, sizeof err), -1);
+}
+
+/* Each row's rules, checked on its own shape: the guess rule's width puts
+ * the density at half its peak at the half width (in slope space, D cos^4,
+ * for slope widths), the support cuts where the shape is below 1e-15 of its
+ * peak, and the shape is finite and >= 0 over the whole SPEC range. */
+static void family_rules_hold_on_their_shapes(void **st)
+{
+    (void)st;
+    for (int i = 0; i < sim_family_count(); i++) {
+        const sim_family *f = sim_family_at(i);
+        int slope = f->unit == SIM_WIDTH_SLOPE;
+        for (double hw = 0.1; hw <= 40; hw *= 2) {
+            double w = f->guess(hw * DEG), c = cos(hw * DEG);
+            double r = f->shape(hw * DEG, c, w, 0.0) / f->shape(0.0, 1.0, w, 0.0) * (slope ? pow(c, 4) : 1.0);
+            if (fabs(r - 0.5) > 1e-9)
+                fail_msg("%s: guess(%g deg) = %g, the density there is %g of its peak", f->name, hw, w, r);
+        }
+        double widths[] = {f->fit_min, sqrt(f->fit_min * f->fit_max), f->fit_max, f->width_max};
+        for (int k = 0; k < 4; k++) {
+            double w = widths[k], peak = f->shape(0.0, 1.0, w, 0.0);
+            assert_true(isfinite(peak) && peak > 0);
+            for (double th = 0; th <= 90.0; th += 0.25) {
+                double v = f->shape(th * DEG, cos(th * DEG), w, 0.0);
+                if (!isfinite(v) || v < 0)
+                    fail_msg("%s width %g: shape %g at %g deg", f->name, w, v, th);
+            }
+            if (f->support && f->support(w, 0.0) < 0.5 * M_PI) {
+                double t = f->support(w, 0.0), c = cos(t);
+                double r = f->shape(t, c, w, 0.0) / peak * (slope ? pow(c, 4) : 1.0);
+                if (!(r < 1e-15))
+                    fail_msg("%s width %g: %g of the peak at the support %g deg", f->name, w, r, t / DEG);
+            }
+        }
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -276,6 +390,8 @@ int main(void)
         cmocka_unit_test(spec_round_trip_and_errors),
         cmocka_unit_test(gauss_legendre_matches_gsl_and_is_exact),
         cmocka_unit_test(hybrid_multiplier_is_steffen),
+        cmocka_unit_test(family_table_round_trips),
+        cmocka_unit_test(family_rules_hold_on_their_shapes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
