@@ -417,9 +417,10 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
-    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO ||
+    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO || o->threads < 0 ||
         (o->model != FIT_MODEL_AUTO && !sim_family_of((sim_ndf_family)o->model))) {
-        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family", SIM_HYBRID_MAX - 1);
+        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family, threads >= 0",
+                 SIM_HYBRID_MAX - 1);
         return -1;
     }
     if ((n_incid = distinct_incidences(obs, n, incid)) < 0) {
@@ -435,6 +436,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     p.progress_ctx = o->progress_ctx;
     p.iteration = o->iteration;
     p.cancel = o->cancel;
+    p.threads = o->threads > 0 ? o->threads : fit_machine_threads();
     sim_ndf_family fams[2] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY};
     int nf = 2;
     if (o->model != FIT_MODEL_AUTO) {

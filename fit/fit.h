@@ -61,6 +61,8 @@ typedef struct {
     int theta0;            /* 1: fit theta0 too (gauss, cauchy) */
     int max_iter;          /* per least-squares run; 0: 60 */
     double start_width;    /* > 0: start every base here (rad or alpha) instead of at the lobe guess */
+    int threads;           /* Jacobian columns simulated at once: 0 = the CPUs this process may run on
+                            * (fit_machine_threads); never more than the fit has parameters */
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
     /* optional: told the rms of every model evaluation (trial steps and
      * Jacobian columns too), from the fit's threads at once: for progress
@@ -137,6 +139,10 @@ int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_nd
  * "unknown" for a value that is none). */
 const char *fit_status_name(fit_status s);
 const char *fit_family_name(sim_ndf_family f);
+
+/* The number of CPUs this process may run on (its affinity mask, else the
+ * CPUs online), at least 1: what fit_opts.threads = 0 means. Never fails. */
+int fit_machine_threads(void);
 
 /* The result as a JSON object (model, params {name: {value, std}}, rms,
  * rms_by_curve, hybrid_nodes, iterations, time_ms, status, message, ndf).

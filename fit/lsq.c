@@ -3,9 +3,9 @@
  * GSL's trust-region solver (Levenberg-Marquardt with More's scaling) does
  * the optimisation; its forward-difference Jacobian uses a step of 1e-4 in
  * x, far above the engine's own granularity (path orders stop at 1e-6 of
- * the energy) and far below the parameters' scale; its columns run on two
- * threads. The engine resolution is fixed by the caller, so the model is
- * smooth in x.
+ * the energy) and far below the parameters' scale; its columns run on
+ * p->threads threads. The engine resolution is fixed by the caller, so the
+ * model is smooth in x.
  *
  * GSL's error handler (which by default aborts the process) is left alone:
  * what GSL complains about here, short of running out of memory, is
@@ -26,7 +26,6 @@
 #include "lsq.h"
 
 #define H_DF 1e-4
-#define FIT_THREADS 2 /* the machines have two cores */
 #define REJECT 1e6 /* residual of a point the simulator could not evaluate */
 #define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
 
@@ -217,7 +216,7 @@ static void *jac_worker(void *vp)
 static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
 {
     struct lsq_ctx *c = vp;
-    int np = c->m->np, nt = np < FIT_THREADS ? np : FIT_THREADS;
+    int np = c->m->np, nt = np < c->p->threads ? np : c->p->threads;
     double x[FIT_PARAM_MAX];
     for (int j = 0; j < np; j++)
         x[j] = gsl_vector_get(xv, (size_t)j);
@@ -227,9 +226,11 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
         memcpy(c->xlast, x, sizeof(double) * (size_t)np);
         c->have_last = 1;
     }
-    struct jac_job jobs[FIT_THREADS];
-    pthread_t tid[FIT_THREADS];
-    int started[FIT_THREADS] = {0}, rc = GSL_SUCCESS;
+    if (nt < 1)
+        nt = 1;
+    struct jac_job jobs[FIT_PARAM_MAX];
+    pthread_t tid[FIT_PARAM_MAX];
+    int started[FIT_PARAM_MAX] = {0}, rc = GSL_SUCCESS;
     for (int t = 0; t < nt; t++) {
         jobs[t] = (struct jac_job){*c->p, c->m, x, c->r, J, t, nt, malloc(sizeof(double) * c->p->n)};
         jobs[t].p.evaluations = 0;

@@ -2,8 +2,12 @@
  * plate data with seeded noise (tolerances scale with the noise), hybrid
  * nodes found where the truth has a near-specular bump and only there, the
  * hard cases ending in a clear status, never NaN, the same result for the
- * same input, and the family table's bounds. */
+ * same input, the family table's bounds, and the Jacobian's threads. */
+#define _GNU_SOURCE /* gettid, sched_setaffinity */
 #include <jansson.h>
+#include <pthread.h>
+#include <sched.h>
+#include <unistd.h>
 
 #include "family.h"
 #include "fit.h"
@@ -314,6 +318,9 @@ static void bad_input_is_refused(void **st)
     o.hybrid = SIM_HYBRID_MAX; /* one node too many for the table */
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     o.hybrid = 0;
+    o.threads = -1;
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    o.threads = 0;
     o.model = 1000; /* not a family of the table */
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     o.model = FIT_MODEL_AUTO;
@@ -416,6 +423,7 @@ static void hooks_cancel_and_count(void **st)
     fit_opts o = {0};
     o.model = SIM_NDF_GAUSS;
     o.hybrid = 0;
+    o.threads = 2; /* the evaluations in flight when the flag goes up */
     o.progress = raise_at_12;
     o.progress_ctx = &c;
     o.cancel = &c.flag;
@@ -493,6 +501,105 @@ static void fit_bounds_are_the_tables(void **st)
     assert_string_equal(fit_family_name((sim_ndf_family)1000), "unknown");
 }
 
+/* The threads that evaluated the model during a fit (the progress hook
+ * runs on whichever thread evaluates). */
+typedef struct {
+    pthread_mutex_t mu;
+    pid_t tid[512];
+    int n;
+} thread_set;
+
+static void note_thread(void *ctx, double rms)
+{
+    (void)rms;
+    thread_set *t = ctx;
+    pid_t me = gettid();
+    pthread_mutex_lock(&t->mu);
+    int seen = 0;
+    for (int i = 0; i < t->n && !seen; i++)
+        seen = t->tid[i] == me;
+    if (!seen && t->n < 512)
+        t->tid[t->n++] = me;
+    pthread_mutex_unlock(&t->mu);
+}
+
+/* Fit with threads, and count the threads other than this one that
+ * evaluated the model. */
+static int other_threads(const sim_scene *s, const fit_obs *obs, size_t n, fit_opts o, int threads, fit_result *r)
+{
+    thread_set t = {PTHREAD_MUTEX_INITIALIZER, {0}, 0};
+    o.threads = threads;
+    o.progress = note_thread;
+    o.progress_ctx = &t;
+    *r = fit_ok(s, obs, n, &o);
+    int others = 0;
+    for (int i = 0; i < t.n; i++)
+        others += t.tid[i] != gettid();
+    return others;
+}
+
+/* The Jacobian's columns run on fit_opts.threads threads, never more than
+ * the fit has parameters; 0 means the CPUs this process may run on (its
+ * affinity, which taskset, systemd or a container can make fewer than the
+ * machine has). The result does not depend on them. */
+static void threads_from_opts_and_affinity(void **st)
+{
+    (void)st;
+    sim_point p[200];
+    sim_scene s = tu_scene();
+    s.ndf.width = 6 * DEG;
+    size_t n = tu_curve(p, SIM_SIDE_T, 0, -88, 88, tu_light() ? 8 : 2);
+    fit_obs *obs = synthesize(&s, p, n, 0.01, 7);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    o.theta0 = 1;
+    o.scale = FIT_SCALE_GLOBAL; /* 3 parameters: width, theta0, scale */
+    o.max_iter = 4;
+    fit_result a, b;
+    assert_int_equal(other_threads(&s, obs, n, o, 1, &a), 0);
+    assert_int_equal(a.n_params, 3);
+    int others = other_threads(&s, obs, n, o, 3, &b);
+    print_message("threads 3: %d other threads evaluated\n", others);
+    assert_true(others > 0);
+    assert_int_equal(a.evaluations, b.evaluations);
+    for (int j = 0; j < a.n_params; j++)
+        assert_true(a.params[j].value == b.params[j].value && a.params[j].std == b.params[j].std);
+    fit_result_free(&a);
+    fit_result_free(&b);
+    /* one parameter: one column, no other thread however many are allowed */
+    fit_opts one = o;
+    one.theta0 = 0;
+    one.scale = FIT_SCALE_NONE;
+    assert_int_equal(other_threads(&s, obs, n, one, 8, &a), 0);
+    assert_int_equal(a.n_params, 1);
+    fit_result_free(&a);
+    /* 0: the affinity's CPUs; pinned to one, the fit stays on this thread */
+    cpu_set_t all, first;
+    assert_int_equal(sched_getaffinity(0, sizeof all, &all), 0);
+    int cpus = CPU_COUNT(&all);
+    assert_int_equal(fit_machine_threads(), cpus);
+    CPU_ZERO(&first);
+    for (int c = 0; c < CPU_SETSIZE; c++)
+        if (CPU_ISSET(c, &all)) {
+            CPU_SET(c, &first);
+            break;
+        }
+    assert_int_equal(sched_setaffinity(0, sizeof first, &first), 0);
+    assert_int_equal(fit_machine_threads(), 1);
+    others = other_threads(&s, obs, n, o, 0, &a);
+    assert_int_equal(sched_setaffinity(0, sizeof all, &all), 0);
+    assert_int_equal(others, 0);
+    fit_result_free(&a);
+    if (cpus > 1) {
+        others = other_threads(&s, obs, n, o, 0, &a);
+        print_message("threads 0 on %d CPUs: %d other threads evaluated\n", cpus, others);
+        assert_true(others > 0);
+        fit_result_free(&a);
+    }
+    free(obs);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -505,6 +612,7 @@ int main(void)
         cmocka_unit_test(deterministic_and_json),
         cmocka_unit_test(hooks_cancel_and_count),
         cmocka_unit_test(fit_bounds_are_the_tables),
+        cmocka_unit_test(threads_from_opts_and_affinity),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
