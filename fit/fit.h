@@ -16,8 +16,10 @@
 #include "sim.h"
 
 #define FIT_ERRLEN 256
-#define FIT_PARAM_MAX 48
 #define FIT_CURVE_MAX 64
+/* the most parameters a fit can have: width, theta0, SIM_HYBRID_MAX - 1
+ * free table nodes and a scale per incidence (FIT_CURVE_MAX of them) */
+#define FIT_PARAM_MAX (2 + (SIM_HYBRID_MAX - 1) + FIT_CURVE_MAX)
 
 /* One measured point; std <= 0 means "not given". */
 typedef struct {

@@ -501,6 +501,34 @@ static void fit_bounds_are_the_tables(void **st)
     assert_string_equal(fit_family_name((sim_ndf_family)1000), "unknown");
 }
 
+/* The most parameters a fit can have (width, theta0, the largest table,
+ * a scale per incidence for the most incidences) fit in its arrays: the
+ * sanitizer build sees any write past them. A coarse engine keeps it quick. */
+static void the_most_parameters_fit(void **st)
+{
+    (void)st;
+    static fit_obs obs[2 * FIT_CURVE_MAX];
+    sim_scene s = tu_scene();
+    size_t n = 0;
+    for (int i = 0; i < FIT_CURVE_MAX; i++)
+        for (int k = 0; k < 2; k++)
+            obs[n++] = (fit_obs){{SIM_SIDE_T, i * 1.25 * DEG, (i * 1.25 + 4 * k) * DEG, 0}, 2.0 - k, 0.1};
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.theta0 = 1;
+    o.hybrid = SIM_HYBRID_MAX - 1;
+    o.scale = FIT_SCALE_PER_INCIDENCE;
+    o.max_iter = 1;
+    o.start_width = 0.3;
+    o.fast = (sim_fast_opts){4, 8, 8, 2, 1, 1, 1e-3, -1};
+    fit_result r = fit_ok(&s, obs, n, &o);
+    print_message("%d parameters: %s\n", r.n_params, r.message);
+    assert_int_equal(r.n_params, 2 + SIM_HYBRID_MAX - 1 + FIT_CURVE_MAX);
+    assert_true(r.n_params <= FIT_PARAM_MAX);
+    assert_int_equal(r.hybrid_nodes, SIM_HYBRID_MAX - 1);
+    fit_result_free(&r);
+}
+
 /* The threads that evaluated the model during a fit (the progress hook
  * runs on whichever thread evaluates). */
 typedef struct {
@@ -612,6 +640,7 @@ int main(void)
         cmocka_unit_test(deterministic_and_json),
         cmocka_unit_test(hooks_cancel_and_count),
         cmocka_unit_test(fit_bounds_are_the_tables),
+        cmocka_unit_test(the_most_parameters_fit),
         cmocka_unit_test(threads_from_opts_and_affinity),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
