@@ -13,6 +13,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "family.h"
 #include "hybrid.h"
 #include "lsq.h"
 
@@ -38,8 +39,8 @@ const char *fit_status_name(fit_status s)
 
 const char *fit_family_name(sim_ndf_family f)
 {
-    static const char *names[] = {"gauss", "cauchy", "beckmann", "ggx"};
-    return f >= SIM_NDF_GAUSS && f <= SIM_NDF_GGX ? names[f] : "unknown";
+    const sim_family *fam = sim_family_of(f);
+    return fam ? fam->name : "unknown";
 }
 
 void fit_result_free(fit_result *res)
@@ -98,11 +99,12 @@ static int start_scales(fit_problem *p, candidate *c)
     return 0;
 }
 
-/* Fit c from its start on a plan built for the start's density; refit
- * once on a new plan when the result has moved out of the first plan's
- * reach (another resolution, or a width the plan's quadratures were not
- * adapted to): within a run the model is one smooth function. */
-static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
+/* Fit c from where it stands on a plan at resolution res built for its
+ * density (scales first when start); refit once on a new plan when the
+ * result has moved out of the first plan's reach (a width the plan's
+ * quadratures were not adapted to): within a run the model is one smooth
+ * function. */
+static int run_candidate(fit_problem *p, const fit_opts *o, const sim_fast_opts *res, int start, candidate *c)
 {
     int max_iter = o->max_iter > 0 ? o->max_iter : 60;
     sim_ndf_spec spec;
@@ -110,12 +112,12 @@ static int run_candidate(fit_problem *p, const fit_opts *o, candidate *c)
     for (int pass = 0; pass < 2; pass++) {
         sim_scene s = p->scene;
         s.ndf = spec;
-        const sim_plan *plan = fit_problem_plan(p, &spec);
+        const sim_plan *plan = fit_problem_plan(p, &spec, res);
         if (!plan)
             return -1;
-        c->fast = sim_fast_resolve(&s, &o->fast);
+        c->fast = sim_fast_resolve(&s, res);
         p->plan = plan;
-        int rc = (pass == 0 && start_scales(p, c)) || fit_lsq(p, &c->m, c->x, max_iter, &c->out);
+        int rc = (pass == 0 && start && start_scales(p, c)) || fit_lsq(p, &c->m, c->x, max_iter, &c->out);
         p->plan = NULL;
         fit_model_apply(&c->m, c->x, &spec, NULL);
         int suits = sim_plan_suits(plan, &spec);
@@ -182,7 +184,7 @@ static int fit_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const d
     fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);
     if (scan_start(p, c, width))
         return -1;
-    return run_candidate(p, o, c);
+    return run_candidate(p, o, &o->fast, 1, c);
 }
 
 /* The lobe cores: points at or above a tenth of their curve's peak, away
@@ -208,18 +210,14 @@ static double node_span(const candidate *base)
     return fmin(sim_ndf_tilt_scale(&spec), 80.0 * DEG);
 }
 
-/* base's table (all multipliers 1 without one) at tilt t: linear
- * between its nodes, a start for a finer table. */
+/* base's table (all multipliers 1 without one) at tilt t, as its density
+ * has it: a larger table started there is the smaller one's curve
+ * sampled at more nodes, so it starts where the smaller one ended. */
 static double table_at(const candidate *base, double t)
 {
     sim_ndf_spec spec;
     fit_model_apply(&base->m, base->x, &spec, NULL);
-    for (int j = 1; j < spec.n_nodes; j++)
-        if (t <= spec.node_tilt[j]) {
-            double u = (t - spec.node_tilt[j - 1]) / (spec.node_tilt[j] - spec.node_tilt[j - 1]);
-            return spec.node_logmul[j - 1] + u * (spec.node_logmul[j] - spec.node_logmul[j - 1]);
-        }
-    return 0.0;
+    return sim_ndf_logmul(&spec, t);
 }
 
 /* base refitted with K free nodes, starting from base's own table. */
@@ -238,7 +236,7 @@ static int with_nodes(fit_problem *p, const fit_opts *o, const candidate *base, 
     }
     for (int k = 0; k < base->m.n_scales; k++)
         c->x[nb + K + k] = base->x[nb + base->m.n_nodes + k];
-    return run_candidate(p, o, c);
+    return run_candidate(p, o, &o->fast, 0, c);
 }
 
 /* The kept plan that suits candidate c's density. */
@@ -246,12 +244,29 @@ static const sim_plan *plan_of(fit_problem *p, const candidate *c)
 {
     sim_ndf_spec spec;
     fit_model_apply(&c->m, c->x, &spec, NULL);
-    return fit_problem_plan(p, &spec);
+    return fit_problem_plan(p, &spec, &p->fast);
 }
 
 /* Hybrid refinement from the best base: returns the model to keep in *best. */
-static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reason, size_t rlen)
+static void note_table(fit_result *res, const fit_problem *p, const candidate *c, int kept)
 {
+    if (res->n_tables == FIT_TRIED_MAX)
+        return;
+    fit_tried *t = &res->tables[res->n_tables++];
+    *t = (fit_tried){.nodes = c->m.n_nodes, .ok = 1, .chi2 = c->out.chi2, .bic = fit_bic(c->out.chi2, p->n, c->m.np),
+                     .kept = kept};
+    snprintf(t->model, sizeof t->model, "%s", fit_family_name(c->m.family));
+}
+
+/* Hybrid refinement from the best base: the kept model in *best; every
+ * step in res (tables, runs_z) and in words in res->hybrid_reason. Each
+ * larger table starts from the last kept one's solution, so its chi2 can
+ * only go down from there. */
+static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result *res)
+{
+    char *reason = res->hybrid_reason;
+    size_t rlen = sizeof res->hybrid_reason;
+    res->runs_z = NAN;
     if (o->hybrid == 0) {
         snprintf(reason, rlen, "hybrid refinement off");
         return 0;
@@ -267,11 +282,15 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
     double z = fit_runs_z(r, core, core + p->n, p->n);
     free(r);
     free(core);
+    res->runs_z = z;
+    note_table(res, p, best, 1);
     if (o->hybrid > 0) {
         candidate c;
         if (with_nodes(p, o, best, o->hybrid, &c))
             return -1;
+        res->tables[0].kept = 0;
         *best = c;
+        note_table(res, p, best, 1);
         snprintf(reason, rlen, "%d nodes as asked (runs test in the lobe cores: z = %.2f)", o->hybrid, z);
         return 0;
     }
@@ -289,11 +308,14 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
             return -1;
         double b = fit_bic(c.out.chi2, p->n, c.m.np);
         int keep = b < bic - BIC_GAIN;
+        note_table(res, p, &c, keep);
         if (len >= 0 && (size_t)len < rlen)
             len += snprintf(reason + len, rlen - (size_t)len, "; %d nodes: BIC %.1f (%s)", steps[s], b,
                             keep ? "kept" : "not worth it, stop");
         if (!keep)
             break;
+        for (int k = 0; k + 1 < res->n_tables; k++)
+            res->tables[k].kept = 0;
         *best = c;
         bic = b;
     }
@@ -305,18 +327,21 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, char *reas
  * the lowest chi2 unless theta0 is fitted). reason gets every family's
  * chi2 and BIC; why the last failure. */
 static void choose_family(fit_problem *p, const fit_opts *o, const double *incid, int n_incid, const fit_obs *obs,
-                          size_t n, candidate *best, char *why, char *reason, size_t rlen)
+                          size_t n, candidate *best, char *why, fit_result *res)
 {
+    char *reason = res->model_reason;
+    size_t rlen = sizeof res->model_reason;
     static const sim_ndf_family all[] = {SIM_NDF_GAUSS, SIM_NDF_CAUCHY, SIM_NDF_BECKMANN, SIM_NDF_GGX};
-    sim_ndf_family fams[4];
+    enum { NF = sizeof all / sizeof all[0] };
+    sim_ndf_family fams[NF];
     int nf = 0;
     if (o->model == FIT_MODEL_AUTO)
-        for (size_t k = 0; k < sizeof all / sizeof all[0]; k++)
+        for (int k = 0; k < NF; k++)
             fams[nf++] = all[k];
     else
         fams[nf++] = (sim_ndf_family)o->model;
-    double bic[4] = {0}, chi2[4] = {0};
-    int ok[4] = {0}, kept = -1;
+    double bic[NF] = {0}, chi2[NF] = {0};
+    int ok[NF] = {0}, kept = -1;
     for (int k = 0; k < nf && !fit_cancelled(p); k++) {
         candidate c;
         if (fit_base(p, o, fams[k], incid, n_incid, obs, n, &c)) {
@@ -330,6 +355,12 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
             *best = c;
             kept = k;
         }
+    }
+    res->n_families = nf;
+    for (int k = 0; k < nf; k++) {
+        fit_tried *t = &res->families[k];
+        *t = (fit_tried){.nodes = 0, .ok = ok[k], .chi2 = chi2[k], .bic = bic[k], .kept = k == kept};
+        snprintf(t->model, sizeof t->model, "%s", fit_family_name(fams[k]));
     }
     int len = snprintf(reason, rlen, nf > 1 ? "lowest BIC of every family:" : "as asked:");
     for (int k = 0; k < nf && len >= 0 && (size_t)len < rlen; k++)
@@ -373,6 +404,7 @@ static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
 {
     fit_model_apply(&c->m, c->x, &res->ndf, NULL);
     snprintf(res->model, sizeof res->model, "%s", fit_family_name(c->m.family));
+    res->engine = c->fast;
     res->n_params = c->m.np;
     for (int j = 0; j < c->m.np; j++) {
         fit_param *q = &res->params[j];
@@ -458,14 +490,14 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     struct timespec t0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     memset(res, 0, sizeof *res);
-    gsl_set_error_handler_off(); /* GSL's default handler aborts; a library must not */
     double incid[FIT_CURVE_MAX];
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
-    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO ||
-        (o->model != FIT_MODEL_AUTO && (o->model < SIM_NDF_GAUSS || o->model > SIM_NDF_GGX))) {
-        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family", SIM_HYBRID_MAX - 1);
+    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO || o->threads < 0 ||
+        (o->model != FIT_MODEL_AUTO && !sim_family_of((sim_ndf_family)o->model))) {
+        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family, threads >= 0",
+                 SIM_HYBRID_MAX - 1);
         return -1;
     }
     if ((n_incid = distinct_incidences(obs, n, incid)) < 0) {
@@ -482,14 +514,15 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     p.iteration = o->iteration;
     p.cancel = o->cancel;
     p.fast = o->fast;
+    p.threads = o->threads > 0 ? o->threads : fit_machine_threads();
     candidate best;
     memset(&best, 0, sizeof best);
     int rc = 0;
     char why[FIT_ERRLEN] = "";
-    choose_family(&p, o, incid, n_incid, obs, n, &best, why, res->model_reason, sizeof res->model_reason);
+    choose_family(&p, o, incid, n_incid, obs, n, &best, why, res);
     if (!best.ok)
         fail_result(res, why);
-    else if (refine(&p, o, &best, res->hybrid_reason, sizeof res->hybrid_reason))
+    else if (refine(&p, o, &best, res))
         /* the base stands; say why it has no nodes */
         snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p.err);
     if (fit_cancelled(&p)) { /* whatever stands is half a fit: no result */

@@ -16,8 +16,10 @@
 #include "sim.h"
 
 #define FIT_ERRLEN 256
-#define FIT_PARAM_MAX 48
 #define FIT_CURVE_MAX 64
+/* the most parameters a fit can have: width, theta0, SIM_HYBRID_MAX - 1
+ * free table nodes and a scale per incidence (FIT_CURVE_MAX of them) */
+#define FIT_PARAM_MAX (2 + (SIM_HYBRID_MAX - 1) + FIT_CURVE_MAX)
 
 /* One measured point; std <= 0 means "not given". */
 typedef struct {
@@ -54,13 +56,16 @@ typedef enum { FIT_SCALE_NONE, FIT_SCALE_GLOBAL, FIT_SCALE_PER_INCIDENCE } fit_s
 #define FIT_HYBRID_AUTO (-1)
 
 typedef struct {
-    int model;             /* FIT_MODEL_AUTO (every family, the lowest BIC kept) or a sim_ndf_family */
+    int model;             /* FIT_MODEL_AUTO (every family of sim/family.h's table, the lowest BIC kept) or
+                            * a sim_ndf_family */
     int hybrid;            /* FIT_HYBRID_AUTO, 0 (off) or a fixed number of nodes */
     fit_residual residual;
     fit_scale scale;       /* data in relative units: a free factor per incidence or global */
     int theta0;            /* 1: fit theta0 too (gauss, cauchy) */
     int max_iter;          /* per least-squares run; 0: 60 */
     double start_width;    /* > 0: start every base here (rad or alpha) instead of at the lobe guess */
+    int threads;           /* Jacobian columns simulated at once: 0 = the CPUs this process may run on
+                            * (fit_machine_threads); never more than the fit has parameters */
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
     /* optional: told the rms of every model evaluation (trial steps and
      * Jacobian columns too), from the fit's threads at once: for progress
@@ -97,11 +102,22 @@ typedef struct {
     int n;
 } fit_curve_rms;
 
+/* One model the fit weighed: a family's base, or a hybrid table of it. */
+typedef struct {
+    char model[16];  /* family name */
+    int nodes;       /* free table nodes (0: the pure base) */
+    int ok;          /* 0: its fit failed */
+    double chi2, bic;
+    int kept;
+} fit_tried;
+
+#define FIT_TRIED_MAX 8
+
 typedef struct {
     fit_status status;
     char message[FIT_ERRLEN];
     sim_ndf_spec ndf;       /* the fitted density (hybrid table included) */
-    char model[16];         /* "gauss", "cauchy", "beckmann", "ggx" (the base) */
+    char model[16];         /* the base's name in the family table ("gauss", "cauchy", ...) */
     int n_params;
     fit_param params[FIT_PARAM_MAX];
     double rms;             /* over all points, normalised residuals */
@@ -110,6 +126,11 @@ typedef struct {
     int hybrid_nodes;       /* free table nodes kept (0: pure base) */
     char hybrid_reason[FIT_ERRLEN];
     char model_reason[FIT_ERRLEN]; /* why this family: each family's chi2 and BIC */
+    int n_families, n_tables;
+    fit_tried families[FIT_TRIED_MAX]; /* every base fitted, in the order tried */
+    fit_tried tables[FIT_TRIED_MAX];   /* the refinement: the kept base, then each table tried */
+    double runs_z;          /* the runs test of the base's residuals in the lobe cores (NAN: not run) */
+    sim_fast_opts engine;   /* the resolution the result was fitted at */
     int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
     double time_ms;
     size_t n_obs;
@@ -134,9 +155,14 @@ void fit_result_free(fit_result *res);
  * -1 when no curve shows a lobe. */
 int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_ndf_family family, double *width);
 
-/* Text name of a status and of a family. */
+/* Text name of a status and of a family (the family table's name;
+ * "unknown" for a value that is none). */
 const char *fit_status_name(fit_status s);
 const char *fit_family_name(sim_ndf_family f);
+
+/* The number of CPUs this process may run on (its affinity mask, else the
+ * CPUs online), at least 1: what fit_opts.threads = 0 means. Never fails. */
+int fit_machine_threads(void);
 
 /* The result as a JSON object (model, params {name: {value, std}}, rms,
  * rms_by_curve, hybrid_nodes, iterations, time_ms, status, message, ndf).

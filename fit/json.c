@@ -34,6 +34,27 @@ static json_t *curves_array(const fit_result *r)
     return a;
 }
 
+static json_t *tried_array(const fit_tried *t, int n)
+{
+    json_t *a = json_array();
+    for (int k = 0; a && k < n; k++)
+        json_array_append_new(a, t[k].ok ? json_pack("{s:s,s:i,s:o,s:o,s:b}", "model", t[k].model, "nodes", t[k].nodes,
+                                                     "chi2", number(t[k].chi2), "bic", number(t[k].bic), "kept",
+                                                     t[k].kept)
+                                         : json_pack("{s:s,s:i,s:s}", "model", t[k].model, "nodes", t[k].nodes,
+                                                     "failed", "fit failed"));
+    return a;
+}
+
+/* What the fit modelled and why: the families, the tables, the engine. */
+static json_t *selection_object(const fit_result *r)
+{
+    const sim_fast_opts *e = &r->engine;
+    return json_pack("{s:o,s:o,s:o,s:{s:i,s:i,s:i,s:i,s:i}}", "families", tried_array(r->families, r->n_families),
+                     "tables", tried_array(r->tables, r->n_tables), "runs_z", number(r->runs_z), "engine", "n_mu",
+                     e->n_mu, "n_phi", e->n_phi, "n_out", e->n_out, "n_tilt", e->n_tilt, "n_psi", e->n_psi);
+}
+
 char *fit_result_json(const fit_result *r)
 {
     char spec[512];
@@ -47,6 +68,7 @@ char *fit_result_json(const fit_result *r)
                              r->message);
     if (!root)
         return NULL;
+    json_object_set_new(root, "selection", selection_object(r));
     char *s = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(10));
     json_decref(root);
     return s;

@@ -3,9 +3,16 @@
  * GSL's trust-region solver (Levenberg-Marquardt with More's scaling) does
  * the optimisation; its forward-difference Jacobian uses a step of 1e-4 in
  * x, far above the engine's own granularity (path orders stop at 1e-6 of
- * the energy) and far below the parameters' scale; its columns run on two
- * threads. The engine resolution is fixed by the caller, so the model is
- * smooth in x. */
+ * the energy) and far below the parameters' scale; its columns run on
+ * p->threads threads. The engine resolution is fixed by the caller, so the
+ * model is smooth in x.
+ *
+ * GSL's error handler (which by default aborts the process) is left alone:
+ * what GSL complains about here, short of running out of memory, is
+ * excluded before the call: fewer points than parameters (the workspace),
+ * and a Jacobian that is zero at the start, which sets the
+ * Levenberg-Marquardt parameter to 0, so that the QR solver asks for the
+ * least-squares solution of rank 0 and GSL raises an error. */
 #include <pthread.h>
 #include <unistd.h>
 
@@ -20,7 +27,6 @@
 #include "lsq.h"
 
 #define H_DF 1e-4
-#define JAC_THREADS_MAX 16
 #define REJECT 1e6 /* residual of a point the simulator could not evaluate */
 #define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
 
@@ -102,23 +108,25 @@ int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs,
     return 0;
 }
 
-const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec)
+const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec, const sim_fast_opts *res)
 {
     for (int k = p->n_plans - 1; k >= 0; k--)
-        if (sim_plan_suits(p->plans[k], spec))
+        if (!memcmp(&p->plan_res[k], res, sizeof *res) && sim_plan_suits(p->plans[k], spec))
             return p->plans[k];
     sim_scene s = p->scene;
     s.ndf = *spec;
     sim_plan *plan;
-    if (sim_plan_new(&s, p->pts, p->n, &p->fast, &plan, p->err, sizeof p->err))
+    if (sim_plan_new(&s, p->pts, p->n, res, &plan, p->err, sizeof p->err))
         return NULL;
     if (p->n_plans == FIT_PLANS) {
         if (p->plan == p->plans[0])
             p->plan = NULL;
         sim_plan_free(p->plans[0]);
         memmove(p->plans, p->plans + 1, sizeof p->plans[0] * (FIT_PLANS - 1));
+        memmove(p->plan_res, p->plan_res + 1, sizeof p->plan_res[0] * (FIT_PLANS - 1));
         p->n_plans--;
     }
+    p->plan_res[p->n_plans] = *res;
     p->plans[p->n_plans++] = plan;
     return plan;
 }
@@ -284,19 +292,11 @@ static void scale_columns(const fit_problem *p, const fit_model *m, const double
 
 /* The number of threads for the Jacobian's columns: the CPUs this process
  * may use, at most the columns. */
-static int jac_threads(int columns)
-{
-    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-    int n = cpus > 0 ? (int)cpus : 1;
-    if (n > JAC_THREADS_MAX)
-        n = JAC_THREADS_MAX;
-    return columns < n ? columns : n;
-}
-
 static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
 {
     struct lsq_ctx *c = vp;
-    int np = c->m->np, nd = np - c->m->n_scales, nt = jac_threads(nd);
+    int np = c->m->np, nd = np - c->m->n_scales; /* the scales' columns are analytic */
+    int nt = nd < c->p->threads ? nd : c->p->threads;
     double x[FIT_PARAM_MAX];
     for (int j = 0; j < np; j++)
         x[j] = gsl_vector_get(xv, (size_t)j);
@@ -307,9 +307,11 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
         c->have_last = 1;
     }
     scale_columns(c->p, c->m, c->sim, J);
-    struct jac_job jobs[JAC_THREADS_MAX];
-    pthread_t tid[JAC_THREADS_MAX];
-    int started[JAC_THREADS_MAX] = {0}, rc = GSL_SUCCESS;
+    if (nt < 1)
+        nt = 1;
+    struct jac_job jobs[FIT_PARAM_MAX];
+    pthread_t tid[FIT_PARAM_MAX];
+    int started[FIT_PARAM_MAX] = {0}, rc = GSL_SUCCESS;
     for (int t = 0; t < nt; t++) {
         jobs[t] = (struct jac_job){*c->p, c->m, x, c->r, J, t, nt, malloc(sizeof(double) * c->p->n)};
         jobs[t].p.evaluations = 0;
@@ -335,12 +337,12 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
 static void standard_errors(gsl_multifit_nlinear_workspace *w, int np, size_t n, double chi2, double *xstd)
 {
     gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
-    if (!cov) {
+    if (!cov || gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, cov)) {
         for (int j = 0; j < np; j++)
             xstd[j] = NAN;
+        gsl_matrix_free(cov);
         return;
     }
-    gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, cov);
     double dof = n > (size_t)np ? (double)(n - (size_t)np) : 1.0;
     for (int j = 0; j < np; j++)
         xstd[j] = sqrt(fmax(0.0, gsl_matrix_get(cov, (size_t)j, (size_t)j) * chi2 / dof));
@@ -362,9 +364,23 @@ static void iteration_done(const size_t iter, void *vp, const gsl_multifit_nline
     }
 }
 
+/* Whether every entry of J is 0: no parameter moves the model. */
+static int jacobian_zero(const gsl_matrix *J)
+{
+    for (size_t i = 0; i < J->size1; i++)
+        for (size_t j = 0; j < J->size2; j++)
+            if (gsl_matrix_get(J, i, j) != 0.0)
+                return 0;
+    return 1;
+}
+
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
 {
     memset(out, 0, sizeof *out);
+    if (p->n < (size_t)m->np) {
+        snprintf(p->err, sizeof p->err, "%zu points cannot fix %d parameters", p->n, m->np);
+        return -1;
+    }
     struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * (p->n ? p->n : 1)), malloc(sizeof(double) * (p->n ? p->n : 1)),
                         {0}, 0};
     gsl_multifit_nlinear_fdf fdf;
@@ -390,7 +406,10 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     int info = 0, rc = 0;
     p->failed = 0;
     int st = gsl_multifit_nlinear_init(xv, &fdf, w);
-    if (st == GSL_SUCCESS)
+    if (st == GSL_SUCCESS && !p->failed && jacobian_zero(gsl_multifit_nlinear_jac(w))) {
+        snprintf(p->err, sizeof p->err, "no parameter changes the simulation at the start (the model is flat there)");
+        p->failed = 1;
+    } else if (st == GSL_SUCCESS)
         st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, iteration_done, &c, &info, w);
     out->gsl_status = st;
     out->iterations = (int)gsl_multifit_nlinear_niter(w);

@@ -22,6 +22,7 @@ typedef struct {
     const sim_plan *plan;  /* when set: every evaluation on it (the resolution fixed as a type) */
     sim_fast_opts fast;    /* the caller's engine settings, for the plans */
     sim_plan *plans[FIT_PLANS]; /* kept plans, oldest first: bases, tables and the result share them */
+    sim_fast_opts plan_res[FIT_PLANS]; /* the settings each was built with */
     int n_plans;
     sim_plan *first;       /* the first-scattering plan of the start scans (any density) */
     int evaluations;
@@ -30,6 +31,7 @@ typedef struct {
     void (*iteration)(void *ctx, int iterations, double rms); /* fit_opts' hook, may be NULL */
     int iterations;            /* of every run on this problem */
     const atomic_int *cancel;  /* fit_opts' flag, may be NULL */
+    int threads;               /* Jacobian columns at once (>= 1; capped by the parameters) */
     int failed;
     char err[FIT_ERRLEN];
 } fit_problem;
@@ -40,11 +42,11 @@ typedef struct {
 int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs, size_t n, fit_residual r);
 void fit_problem_free(fit_problem *p);
 
-/* A plan of the problem's points at its engine settings that suits
+/* A plan of the problem's points at engine settings res that suits
  * density spec (sim_plan_suits): a kept one, else a new one (the oldest
  * kept is dropped when FIT_PLANS are); first: the first-scattering plan.
  * The problem owns it. NULL on error (message in p->err). */
-const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec);
+const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec, const sim_fast_opts *res);
 const sim_plan *fit_problem_first_plan(fit_problem *p);
 
 /* Residuals at x into r (n values); sim receives the scaled simulation
@@ -63,7 +65,10 @@ typedef struct {
 } fit_lsq_out;
 
 /* Minimise from x (updated in place). Returns 0, or -1 when the simulator
- * failed (p->err) or GSL could not start. */
+ * failed, there are fewer points than parameters, no parameter changes the
+ * model at the start, or GSL could not start (message in p->err). Its
+ * inputs never reach GSL's error handler (only GSL running out of memory
+ * can), so it works under GSL's default, aborting handler. */
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out);
 
 #endif

@@ -60,6 +60,7 @@ typedef struct {
 sim_fast_opts sim_fast_defaults_v1(const sim_scene *s)
 {
     sim_fast_opts o;
+    memset(&o, 0, sizeof o);
     double w = sim_ndf_tilt_scale(&s->ndf);
     double deg = w * 180.0 / M_PI;
     /* Multiply scattered light is at least twice as wide as one lobe; the

@@ -4,10 +4,9 @@
  * sampling by a tabulated inverse CDF. */
 #include "ndf.h"
 
+#include "family.h"
 #include "quad.h"
 
-#include <gsl/gsl_interp.h>
-#include <gsl/gsl_sf_erf.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,58 +17,80 @@
 #define MAX_BREAKS 48
 
 /* The shape before normalisation, as a function of the tilt. */
-static double base_shape(const sim_ndf_spec *s, double th, double c)
+static double base_shape(const sim_ndf *d, double th, double c)
 {
-    double w = s->width, u, s2, a2;
-    switch (s->family) {
-    case SIM_NDF_GAUSS:
-        u = (th - s->theta0) / w;
-        return exp(-0.5 * u * u);
-    case SIM_NDF_CAUCHY:
-        u = (th - s->theta0) / w;
-        return 1.0 / (1.0 + u * u);
-    case SIM_NDF_BECKMANN:
-        s2 = 1.0 - c * c;
-        a2 = w * w;
-        if (c * c * a2 * 700.0 < s2)
-            return 0.0;
-        return exp(-s2 / (c * c * a2)) / (M_PI * a2 * c * c * c * c);
-    case SIM_NDF_GGX:
-        s2 = 1.0 - c * c;
-        a2 = w * w;
-        u = a2 * c * c + s2;
-        return a2 / (M_PI * u * u);
+    return d->fam->shape(th, c, d->spec.width, d->spec.theta0);
+}
+
+/* Steffen's monotone cubic (Steffen 1990, "A simple method for monotonic
+ * interpolation in one dimension"): at each inner node the slope is the
+ * least of the two secants and half the slope of the parabola through the
+ * three nodes, with the secants' sign, and 0 where their signs differ, so
+ * the curve never overshoots the data; at the ends the one-sided secant
+ * (the paper's simplest choice, as GSL's gsl_interp_steffen). Computed here
+ * rather than by gsl_interp, which allocates and so can reach GSL's error
+ * handler. */
+static void steffen_slopes(const double *x, const double *y, int n, double *dy)
+{
+    for (int i = 1; i + 1 < n; i++) {
+        double h0 = x[i] - x[i - 1], h1 = x[i + 1] - x[i];
+        double s0 = (y[i] - y[i - 1]) / h0, s1 = (y[i + 1] - y[i]) / h1;
+        double p = (s0 * h1 + s1 * h0) / (h0 + h1);
+        dy[i] = (copysign(1.0, s0) + copysign(1.0, s1)) * fmin(fabs(s0), fmin(fabs(s1), 0.5 * fabs(p)));
     }
-    return 0.0;
+    dy[0] = (y[1] - y[0]) / (x[1] - x[0]);
+    dy[n - 1] = (y[n - 1] - y[n - 2]) / (x[n - 1] - x[n - 2]);
+}
+
+/* The cubic Hermite between the nodes around t (x[0] < t < x[n-1]). */
+static double steffen_eval(const double *x, const double *y, const double *dy, int n, double t)
+{
+    int i = 0;
+    while (i + 2 < n && t >= x[i + 1])
+        i++;
+    double h = x[i + 1] - x[i], u = t - x[i], s = (y[i + 1] - y[i]) / h;
+    double a = (dy[i] + dy[i + 1] - 2.0 * s) / (h * h), b = (3.0 * s - 2.0 * dy[i] - dy[i + 1]) / h;
+    return y[i] + u * (dy[i] + u * (b + u * a));
+}
+
+/* The table's log multiplier at th, the slopes given. */
+static double logmul_at(const sim_ndf_spec *s, const double *slope, double th)
+{
+    int k = s->n_nodes;
+    if (k == 0 || th >= s->node_tilt[k - 1])
+        return 0.0;
+    if (th <= s->node_tilt[0])
+        return s->node_logmul[0];
+    if (k > 2)
+        return steffen_eval(s->node_tilt, s->node_logmul, slope, k, th);
+    /* two nodes: linear in the log-multiplier */
+    double f = (th - s->node_tilt[0]) / (s->node_tilt[1] - s->node_tilt[0]);
+    return (1.0 - f) * s->node_logmul[0] + f * s->node_logmul[1];
 }
 
 static double correction(const sim_ndf *d, double th)
 {
-    const sim_ndf_spec *s = &d->spec;
-    if (s->n_nodes == 0)
-        return 1.0;
-    int k = s->n_nodes;
-    if (th >= s->node_tilt[k - 1])
-        return 1.0;
-    if (th <= s->node_tilt[0])
-        return exp(s->node_logmul[0]);
-    if (d->corr)
-        return exp(gsl_interp_eval((const gsl_interp *)d->corr, s->node_tilt, s->node_logmul, th, NULL));
-    /* two nodes: linear in the log-multiplier */
-    double f = (th - s->node_tilt[0]) / (s->node_tilt[1] - s->node_tilt[0]);
-    return exp((1.0 - f) * s->node_logmul[0] + f * s->node_logmul[1]);
+    return d->spec.n_nodes ? exp(logmul_at(&d->spec, d->node_slope, th)) : 1.0;
+}
+
+double sim_ndf_logmul(const sim_ndf_spec *s, double th)
+{
+    double slope[SIM_HYBRID_MAX];
+    if (s->n_nodes > 2)
+        steffen_slopes(s->node_tilt, s->node_logmul, s->n_nodes, slope);
+    return logmul_at(s, slope, th);
 }
 
 static double shape(const sim_ndf *d, double th)
 {
-    return base_shape(&d->spec, th, cos(th)) * correction(d, th);
+    return base_shape(d, th, cos(th)) * correction(d, th);
 }
 
 double sim_ndf_D_tilt(const sim_ndf *d, double th)
 {
     if (th > d->tilt_max || th < 0.0)
         return 0.0;
-    return d->norm * base_shape(&d->spec, th, cos(th)) * correction(d, th);
+    return d->norm * base_shape(d, th, cos(th)) * correction(d, th);
 }
 
 double sim_ndf_D(const sim_ndf *d, double cos_m)
@@ -81,7 +102,7 @@ double sim_ndf_D(const sim_ndf *d, double cos_m)
     double th = acos(cos_m);
     if (th > d->tilt_max)
         return 0.0;
-    return d->norm * base_shape(&d->spec, th, cos_m) * correction(d, th);
+    return d->norm * base_shape(d, th, cos_m) * correction(d, th);
 }
 
 static int cmp_double(const void *a, const void *b)
@@ -113,7 +134,9 @@ static int breakpoints(const sim_ndf *d, double kink, double *br)
     return nb;
 }
 
-double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink)
+/* Panel quadrature with the rule x, w of m nodes on [-1, 1]. */
+static double integrate_rule(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink,
+                             const double *x, const double *w, int m)
 {
     double br[MAX_BREAKS];
     int nb = breakpoints(d, kink, br);
@@ -122,11 +145,16 @@ double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), vo
         double a = br[p], b = br[p + 1];
         if (b - a <= 1e-15)
             continue;
-        double h = 0.5 * (b - a), m = 0.5 * (a + b);
-        for (int i = 0; i < PANEL_GL; i++)
-            sum += d->glw[i] * h * f(m + h * d->glx[i], ctx);
+        double h = 0.5 * (b - a), c = 0.5 * (a + b);
+        for (int i = 0; i < m; i++)
+            sum += w[i] * h * f(c + h * x[i], ctx);
     }
     return sum;
+}
+
+double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink)
+{
+    return integrate_rule(d, f, ctx, kink, d->glx, d->glw, PANEL_GL);
 }
 
 int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max)
@@ -179,16 +207,24 @@ static void build_lambda_table(sim_ndf *d)
     for (int i = 0; i <= SIM_LAMBDA_N; i++) {
         double tv = d->g_start + (HALF_PI - d->g_start) * i / SIM_LAMBDA_N;
         struct proj_ctx p = {d, cos(tv), sin(tv)};
-        d->g[i] = i == 0 ? cos(tv) : sim_ndf_integrate(d, proj_integrand, &p, HALF_PI - tv);
+        /* 8 nodes a panel: the table is made at every evaluation of a fit,
+         * and G1 agrees with 16 nodes' to 7e-7 (gauss 1 to 40 deg, cauchy) */
+        d->g[i] = i == 0 ? cos(tv) : integrate_rule(d, proj_integrand, &p, HALF_PI - tv, d->glx8, d->glw8, 8);
     }
 }
 
 static int check_spec(const sim_ndf_spec *s, char *err, size_t errlen)
 {
-    int analytic_alpha = s->family == SIM_NDF_BECKMANN || s->family == SIM_NDF_GGX;
-    if (!(s->width > 0.0) || !isfinite(s->width) || (!analytic_alpha && s->width > HALF_PI) ||
-        (analytic_alpha && s->width > 100.0)) {
-        snprintf(err, errlen, "ndf width %g out of range", s->width);
+    const sim_family *f = sim_family_of(s->family);
+    if (!f) {
+        snprintf(err, errlen, "ndf family %d is not one of the table's", (int)s->family);
+        return -1;
+    }
+    if (!(s->width > 0.0) || !(s->width <= f->width_max)) {
+        snprintf(err, errlen, "ndf %s %g out of range (0, %g]%s", f->width_name,
+                 f->unit == SIM_WIDTH_ANGLE ? s->width * 180.0 / M_PI : s->width,
+                 f->unit == SIM_WIDTH_ANGLE ? f->width_max * 180.0 / M_PI : f->width_max,
+                 f->unit == SIM_WIDTH_ANGLE ? " deg" : "");
         return -1;
     }
     if (!isfinite(s->theta0) || s->theta0 < 0.0 || s->theta0 >= HALF_PI) {
@@ -220,24 +256,16 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
     if (check_spec(spec, err, errlen) < 0)
         return -1;
     d->spec = *spec;
+    d->fam = sim_family_of(spec->family);
     d->shadowing = shadowing;
     sim_gl(PANEL_GL, -1.0, 1.0, d->glx, d->glw);
-    int alpha = spec->family == SIM_NDF_BECKMANN || spec->family == SIM_NDF_GGX;
+    sim_gl(8, -1.0, 1.0, d->glx8, d->glw8);
     d->tilt_scale = sim_ndf_tilt_scale(spec);
     d->tilt_max = HALF_PI;
-    if (spec->family == SIM_NDF_GAUSS)
-        d->tilt_max = fmin(HALF_PI, spec->theta0 + 8.4 * spec->width);
-    else if (spec->family == SIM_NDF_BECKMANN)
-        d->tilt_max = fmin(HALF_PI, atan(spec->width * 5.9));
-    if (spec->n_nodes > 2) {
-        gsl_interp *ip = gsl_interp_alloc(gsl_interp_steffen, (size_t)spec->n_nodes);
-        if (!ip || gsl_interp_init(ip, spec->node_tilt, spec->node_logmul, (size_t)spec->n_nodes)) {
-            gsl_interp_free(ip);
-            snprintf(err, errlen, "out of memory preparing the hybrid table");
-            return -1;
-        }
-        d->corr = ip;
-    }
+    if (d->fam->support)
+        d->tilt_max = fmin(HALF_PI, d->fam->support(spec->width, spec->theta0));
+    if (spec->n_nodes > 2)
+        steffen_slopes(spec->node_tilt, spec->node_logmul, spec->n_nodes, d->node_slope);
     d->norm = 1.0;
     double z = sim_ndf_integrate(d, norm_integrand, d, -1.0);
     if (!(z > 0.0) || !isfinite(z)) {
@@ -246,7 +274,7 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
         return -1;
     }
     d->norm = 1.0 / z;
-    d->lambda_table = shadowing && !(alpha && spec->n_nodes == 0);
+    d->lambda_table = shadowing && !(d->fam->lambda && spec->n_nodes == 0);
     if (d->lambda_table)
         build_lambda_table(d);
     return 0;
@@ -254,11 +282,8 @@ int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err,
 
 void sim_ndf_free(sim_ndf *d)
 {
-    if (d->corr)
-        gsl_interp_free(d->corr);
     free(d->cdf_theta);
     free(d->cdf);
-    d->corr = NULL;
     d->cdf_theta = d->cdf = NULL;
 }
 
@@ -300,13 +325,7 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v)
     if (cos_v <= 0.0)
         return 0.0;
     if (!d->lambda_table) {
-        double a = d->spec.width, t = sqrt(1.0 - cos_v * cos_v) / cos_v, lam;
-        if (d->spec.family == SIM_NDF_GGX)
-            lam = 0.5 * (-1.0 + sqrt(1.0 + a * a * t * t));
-        else {
-            double x = 1.0 / (a * t);
-            lam = x > 26.0 ? 0.0 : 0.5 * (gsl_sf_erf(x) - 1.0) + exp(-x * x) / (2.0 * x * sqrt(M_PI));
-        }
+        double lam = d->fam->lambda(d->spec.width, sqrt(1.0 - cos_v * cos_v) / cos_v);
         return 1.0 / (1.0 + fmax(0.0, lam));
     }
     double th = acos(cos_v);

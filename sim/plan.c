@@ -186,9 +186,9 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         if (geo <= 0.0)
             continue;
         row_node *x = &rn[nn++];
-        double mu = -gen.z, th = acos(fmin(1.0, mu));
+        double mu = -gen.z, th = acos(fmin(1.0, mu)), rho = hypot(gen.x, gen.y);
         x->coef = fn[q].w * geo * mu * jac * plan_polished_round_trip(&p->scene, mu);
-        x->c1 = cos(atan2(-gen.y, -gen.x));
+        x->c1 = rho > 0.0 ? -gen.x / rho : 1.0; /* cos of the azimuth of -gen */
         x->j0 = plan_grid_weights(&p->g, th, x->lw);
         x->pole = th < p->g.th[0] ? sin(th) / sin(p->g.th[0]) : -1.0;
         x->ring = fn[q].ring;

@@ -122,8 +122,24 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user)
     return sim_fast_overlay(sim_fast_defaults(s), user);
 }
 
+/* n times s, at least lo. */
+static int scaled(int n, double s, int lo)
+{
+    int v = (int)ceil(n * s - 1e-9);
+    return v < lo ? lo : v;
+}
+
 sim_fast_opts sim_fast_overlay(sim_fast_opts f, const sim_fast_opts *user)
 {
+    if (user->scale > 0.0 && user->scale != 1.0) {
+        double s = user->scale;
+        f.n_mu = scaled(f.n_mu, s, 4);
+        f.n_phi = scaled(f.n_phi, s, 2);
+        f.n_out = scaled(f.n_out, s, 8);
+        f.n_tilt = scaled(f.n_tilt, s, 2);
+        f.n_psi = f.n_psi ? scaled(f.n_psi, s, 8) : 0;
+    }
+    f.scale = 0.0;
     if (user->n_mu) f.n_mu = user->n_mu;
     if (user->n_phi) f.n_phi = user->n_phi;
     if (user->n_out) f.n_out = user->n_out;

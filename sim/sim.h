@@ -13,6 +13,8 @@
 #define SIM_ERRLEN 256
 #define SIM_HYBRID_MAX 16
 
+/* The density families; sim/family.h's table says each one's name,
+ * parameters, ranges and rules. */
 typedef enum {
     SIM_NDF_GAUSS,    /* D ~ exp(-(th-th0)^2 / (2 w^2)), w = sigma */
     SIM_NDF_CAUCHY,   /* D ~ 1 / (1 + ((th-th0)/w)^2), w = gamma */
@@ -70,6 +72,8 @@ typedef struct {
     int n_psi;     /* facet azimuth nodes per ring over [0, pi] */
     int orders;    /* 1: the first scattering alone, in closed form (a quick approximation: a fit's
                     * start); 0: every path order */
+    double scale;  /* > 0: every count of the defaults times this (a resolution ladder, a fit's
+                    * coarse pass), before the non-zero counts above; 0: 1 */
 } sim_fast_opts;
 
 typedef struct {
@@ -131,14 +135,21 @@ void sim_plan_free(sim_plan *p);
  * plan's own), else 0: build a new plan for it. */
 int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *ndf);
 
+/* A hybrid density's log multiplier at tilt th (rad), as the density uses
+ * it (0 beyond the table, and without one). */
+double sim_ndf_logmul(const sim_ndf_spec *s, double th);
+
 /* Parse an ndf SPEC (angles in degrees) as documented in the README:
- * gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D] | beckmann:alpha=A |
- * ggx:alpha=A | hybrid:BASE;T1:L1,T2:L2,... Returns 0 or -1 with a message. */
+ * FAMILY:WIDTH=W[,theta0=D] with the family table's names, width
+ * parameters and ranges (gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D]
+ * | beckmann:alpha=A | ggx:alpha=A), or hybrid:BASE;T1:L1,T2:L2,...
+ * Returns 0 or -1 with a message (an unknown family's lists the table's). */
 int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen);
 
-/* The typical facet tilt of a density (rad): sigma or gamma, atan(alpha),
- * or narrower where a hybrid table changes fast (node spacing over the
- * change of log multiplier). Resolution choices scale with it. */
+/* The typical facet tilt of a density (rad): the family table's tilt_scale
+ * (sigma or gamma, atan(alpha)), or narrower where a hybrid table changes
+ * fast (node spacing over the change of log multiplier). Resolution choices
+ * scale with it. A family not in the table: its width. */
 double sim_ndf_tilt_scale(const sim_ndf_spec *s);
 
 /* Write spec back in the same syntax (degrees). */

@@ -1,11 +1,17 @@
 /* test_fit.c - reconstruction: known densities recovered from synthetic
  * plate data with seeded noise (tolerances scale with the noise), hybrid
  * nodes found where the truth has a near-specular bump and only there, the
- * hard cases ending in a clear status, never NaN, and the same result for
- * the same input. */
+ * hard cases ending in a clear status, never NaN, the same result for the
+ * same input, the family table's bounds, and the Jacobian's threads. */
+#define _GNU_SOURCE /* gettid, sched_setaffinity */
 #include <jansson.h>
+#include <pthread.h>
+#include <sched.h>
+#include <unistd.h>
 
+#include "family.h"
 #include "fit.h"
+#include "model.h"
 #include "testutil.h"
 
 /* A light plan: incidences 0, 30, 60 (or one), angles -88..88 by 2. */
@@ -77,7 +83,7 @@ static fit_result fit_ok(const sim_scene *s, const fit_obs *obs, size_t n, const
 /* The width parameter in the spec's units (deg or alpha). */
 static double true_width(const sim_ndf_spec *s)
 {
-    return s->family <= SIM_NDF_CAUCHY ? s->width / DEG : s->width;
+    return sim_family_of(s->family)->unit == SIM_WIDTH_ANGLE ? s->width / DEG : s->width;
 }
 
 static void recovers_known_parameters(void **st)
@@ -312,6 +318,12 @@ static void bad_input_is_refused(void **st)
     o.hybrid = SIM_HYBRID_MAX; /* one node too many for the table */
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     o.hybrid = 0;
+    o.threads = -1;
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    o.threads = 0;
+    o.model = 1000; /* not a family of the table */
+    assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
+    o.model = FIT_MODEL_AUTO;
     obs[2].p.theta_i = -0.1;
     assert_int_equal(fit_run(&s, obs, 4, &o, &r, err, sizeof err), -1);
     /* flat data: no lobe to start from: a failed result, not a crash */
@@ -411,6 +423,7 @@ static void hooks_cancel_and_count(void **st)
     fit_opts o = {0};
     o.model = SIM_NDF_GAUSS;
     o.hybrid = 0;
+    o.threads = 2; /* the evaluations in flight when the flag goes up */
     o.progress = raise_at_12;
     o.progress_ctx = &c;
     o.cancel = &c.flag;
@@ -441,6 +454,180 @@ static void hooks_cancel_and_count(void **st)
     free(obs);
 }
 
+/* The fit moves each family's width (and theta0 where it applies) within
+ * the family table's range, names them as the table does, and reports the
+ * table's name. */
+static void fit_bounds_are_the_tables(void **st)
+{
+    (void)st;
+    double incid[1] = {0.0};
+    for (int i = 0; i < sim_family_count(); i++) {
+        const sim_family *f = sim_family_at(i);
+        fit_model m;
+        fit_model_init(&m, f->id, 1, 0, 0.0, FIT_SCALE_NONE, incid, 1);
+        assert_int_equal(m.theta0, f->theta0_fit_max > 0);
+        double x[FIT_PARAM_MAX] = {0}, lo, hi;
+        x[0] = -60;
+        lo = fit_model_value(&m, x, 0, NULL);
+        assert_true(fit_model_at_bound(&m, x, 0));
+        x[0] = 60;
+        hi = fit_model_value(&m, x, 0, NULL);
+        assert_true(fit_model_at_bound(&m, x, 0));
+        if (fabs(lo - f->fit_min) > 1e-9 * f->fit_min || fabs(hi - f->fit_max) > 1e-9 * f->fit_max)
+            fail_msg("%s: the fit's width runs over [%g, %g], the table's is [%g, %g]", f->name, lo, hi, f->fit_min,
+                     f->fit_max);
+        x[0] = 0;
+        assert_false(fit_model_at_bound(&m, x, 0));
+        char name[24];
+        int angle;
+        fit_model_name(&m, 0, name, sizeof name, &angle);
+        assert_string_equal(name, f->width_name);
+        assert_int_equal(angle, f->unit == SIM_WIDTH_ANGLE);
+        if (m.theta0) {
+            x[1] = 60;
+            assert_true(fabs(fit_model_value(&m, x, 1, NULL) - f->theta0_fit_max) < 1e-9);
+            x[1] = -60;
+            assert_true(fit_model_value(&m, x, 1, NULL) < 1e-9);
+        }
+        /* a start far outside the range lands inside it, at its edge */
+        fit_model_start(&m, 100 * f->fit_max, 0.0, x);
+        double w = fit_model_value(&m, x, 0, NULL);
+        assert_true(w <= f->fit_max && w > 0.99 * f->fit_max);
+        sim_ndf_spec spec;
+        fit_model_apply(&m, x, &spec, NULL);
+        assert_int_equal(spec.family, f->id);
+        assert_string_equal(fit_family_name(f->id), f->name);
+    }
+    assert_string_equal(fit_family_name((sim_ndf_family)1000), "unknown");
+}
+
+/* The most parameters a fit can have (width, theta0, the largest table,
+ * a scale per incidence for the most incidences) fit in its arrays: the
+ * sanitizer build sees any write past them. A coarse engine keeps it quick. */
+static void the_most_parameters_fit(void **st)
+{
+    (void)st;
+    static fit_obs obs[2 * FIT_CURVE_MAX];
+    sim_scene s = tu_scene();
+    size_t n = 0;
+    for (int i = 0; i < FIT_CURVE_MAX; i++)
+        for (int k = 0; k < 2; k++)
+            obs[n++] = (fit_obs){{SIM_SIDE_T, i * 1.25 * DEG, (i * 1.25 + 4 * k) * DEG, 0}, 2.0 - k, 0.1};
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.theta0 = 1;
+    o.hybrid = SIM_HYBRID_MAX - 1;
+    o.scale = FIT_SCALE_PER_INCIDENCE;
+    o.max_iter = 1;
+    o.start_width = 0.3;
+    o.fast = (sim_fast_opts){.n_mu = 4, .n_phi = 8, .n_out = 8, .n_tilt = 2, .det_rule = 1, .beam_rule = 1, .tol = 1e-3, .splat = -1, .n_psi = 8};
+    fit_result r = fit_ok(&s, obs, n, &o);
+    print_message("%d parameters: %s\n", r.n_params, r.message);
+    assert_int_equal(r.n_params, 2 + SIM_HYBRID_MAX - 1 + FIT_CURVE_MAX);
+    assert_true(r.n_params <= FIT_PARAM_MAX);
+    assert_int_equal(r.hybrid_nodes, SIM_HYBRID_MAX - 1);
+    fit_result_free(&r);
+}
+
+/* The threads that evaluated the model during a fit (the progress hook
+ * runs on whichever thread evaluates). */
+typedef struct {
+    pthread_mutex_t mu;
+    pid_t tid[512];
+    int n;
+} thread_set;
+
+static void note_thread(void *ctx, double rms)
+{
+    (void)rms;
+    thread_set *t = ctx;
+    pid_t me = gettid();
+    pthread_mutex_lock(&t->mu);
+    int seen = 0;
+    for (int i = 0; i < t->n && !seen; i++)
+        seen = t->tid[i] == me;
+    if (!seen && t->n < 512)
+        t->tid[t->n++] = me;
+    pthread_mutex_unlock(&t->mu);
+}
+
+/* Fit with threads, and count the threads other than this one that
+ * evaluated the model. */
+static int other_threads(const sim_scene *s, const fit_obs *obs, size_t n, fit_opts o, int threads, fit_result *r)
+{
+    thread_set t = {PTHREAD_MUTEX_INITIALIZER, {0}, 0};
+    o.threads = threads;
+    o.progress = note_thread;
+    o.progress_ctx = &t;
+    *r = fit_ok(s, obs, n, &o);
+    int others = 0;
+    for (int i = 0; i < t.n; i++)
+        others += t.tid[i] != gettid();
+    return others;
+}
+
+/* The Jacobian's columns run on fit_opts.threads threads, never more than
+ * the fit has parameters; 0 means the CPUs this process may run on (its
+ * affinity, which taskset, systemd or a container can make fewer than the
+ * machine has). The result does not depend on them. */
+static void threads_from_opts_and_affinity(void **st)
+{
+    (void)st;
+    sim_point p[200];
+    sim_scene s = tu_scene();
+    s.ndf.width = 6 * DEG;
+    size_t n = tu_curve(p, SIM_SIDE_T, 0, -88, 88, tu_light() ? 8 : 2);
+    fit_obs *obs = synthesize(&s, p, n, 0.01, 7);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    o.theta0 = 1;
+    o.scale = FIT_SCALE_GLOBAL; /* 3 parameters: width, theta0, scale */
+    o.max_iter = 4;
+    fit_result a, b;
+    assert_int_equal(other_threads(&s, obs, n, o, 1, &a), 0);
+    assert_int_equal(a.n_params, 3);
+    int others = other_threads(&s, obs, n, o, 3, &b);
+    print_message("threads 3: %d other threads evaluated\n", others);
+    assert_true(others > 0);
+    assert_int_equal(a.evaluations, b.evaluations);
+    for (int j = 0; j < a.n_params; j++)
+        assert_true(a.params[j].value == b.params[j].value && a.params[j].std == b.params[j].std);
+    fit_result_free(&a);
+    fit_result_free(&b);
+    /* one parameter: one column, no other thread however many are allowed */
+    fit_opts one = o;
+    one.theta0 = 0;
+    one.scale = FIT_SCALE_NONE;
+    assert_int_equal(other_threads(&s, obs, n, one, 8, &a), 0);
+    assert_int_equal(a.n_params, 1);
+    fit_result_free(&a);
+    /* 0: the affinity's CPUs; pinned to one, the fit stays on this thread */
+    cpu_set_t all, first;
+    assert_int_equal(sched_getaffinity(0, sizeof all, &all), 0);
+    int cpus = CPU_COUNT(&all);
+    assert_int_equal(fit_machine_threads(), cpus);
+    CPU_ZERO(&first);
+    for (int c = 0; c < CPU_SETSIZE; c++)
+        if (CPU_ISSET(c, &all)) {
+            CPU_SET(c, &first);
+            break;
+        }
+    assert_int_equal(sched_setaffinity(0, sizeof first, &first), 0);
+    assert_int_equal(fit_machine_threads(), 1);
+    others = other_threads(&s, obs, n, o, 0, &a);
+    assert_int_equal(sched_setaffinity(0, sizeof all, &all), 0);
+    assert_int_equal(others, 0);
+    fit_result_free(&a);
+    if (cpus > 1) {
+        others = other_threads(&s, obs, n, o, 0, &a);
+        print_message("threads 0 on %d CPUs: %d other threads evaluated\n", cpus, others);
+        assert_true(others > 0);
+        fit_result_free(&a);
+    }
+    free(obs);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -452,6 +639,9 @@ int main(void)
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
         cmocka_unit_test(hooks_cancel_and_count),
+        cmocka_unit_test(fit_bounds_are_the_tables),
+        cmocka_unit_test(the_most_parameters_fit),
+        cmocka_unit_test(threads_from_opts_and_affinity),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
