@@ -36,13 +36,16 @@ FUZZ := $(patsubst tests/fuzz/%.c,%,$(wildcard tests/fuzz/fuzz_*.c))
 .PHONY: all test check bench run fuzz install deps clean
 all: $(B)/gonio $(B)/goniod $(B)/mock-stage-server
 
-$(B)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
+# Every header: a change to one rebuilds what may include it (tests too).
+HDRS := $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h) $(wildcard tests/*.h)
+
+$(B)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -c $< -o $@
-$(BA)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
+$(BA)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
-$(BF)/%.o: %.c $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h)
+$(BF)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer-no-link -c $< -o $@
 
@@ -101,10 +104,10 @@ $(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/web/token.o $(BA)/libfit.a $(BA)/lib
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
 TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
-$(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) tests/testutil.h tests/daemonutil.h tests/tmpdir.h
+$(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) $(HDRS)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Icli -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)
-$(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) tests/testutil.h tests/daemonutil.h tests/tmpdir.h
+$(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) $(HDRS)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
 EMU_TESTS := $(filter test_emu_%,$(TESTS))

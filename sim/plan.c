@@ -1,4 +1,4 @@
-/* plan.c - building a plan (see plan.h): grids, kernel and exit rows in
+/* plan.c - building a plan (see sim_plan.h): grids, kernel and exit rows in
  * facet space, the points in incidence order. Nothing here depends on
  * the density's values, only on the tilt range the plan's density needs. */
 #include <math.h>
@@ -7,7 +7,7 @@
 #include <string.h>
 
 #include "fresnel.h"
-#include "plan.h"
+#include "sim_plan.h"
 
 #define FNODES_MAX 400000
 

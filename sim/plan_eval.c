@@ -1,4 +1,4 @@
-/* plan_eval.c - one density through a plan (see plan.h).
+/* plan_eval.c - one density through a plan (see sim_plan.h).
  *
  * D on the rings and G1 on the grids make the kernel A_m (glass to glass,
  * per azimuthal mode) and the exit rows T_m (glass to air through the
@@ -16,7 +16,7 @@
 #include <string.h>
 
 #include "fresnel.h"
-#include "plan.h"
+#include "sim_plan.h"
 
 /* ---- a small dense LU with partial pivoting (GSL's would call the error
  * handler on a singular matrix) ---- */

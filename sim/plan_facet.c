@@ -15,7 +15,7 @@
 #include <stdlib.h>
 
 #include "fresnel.h"
-#include "plan.h"
+#include "sim_plan.h"
 
 int plan_facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac)
 {

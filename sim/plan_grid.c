@@ -5,7 +5,7 @@
 #include <math.h>
 #include <stdlib.h>
 
-#include "plan.h"
+#include "sim_plan.h"
 
 static int cmp_double(const void *a, const void *b)
 {

@@ -10,7 +10,7 @@
 
 #include "ndf.h"
 #include "plate.h"
-#include "plan.h"
+#include "sim_plan.h"
 
 #define DEG (M_PI / 180.0)
 

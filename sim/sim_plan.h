@@ -1,4 +1,4 @@
-/* plan.h - the fast engine as a plan and an evaluation (internal to sim/).
+/* sim_plan.h - the fast engine as a plan and an evaluation (internal to sim/).
  *
  * A plan holds everything that does not depend on the density: the glass
  * and air grids, the facet-space quadratures of every kernel row with the
