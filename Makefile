@@ -114,6 +114,20 @@ $(EMU_TESTS:%=$(BA)/tests/%): $(BA)/tests/%: tests/%.c $(EMU_SRC:%.c=$(BA)/%.o) 
 $(FUZZ:%=$(BF)/%): $(BF)/%: tests/fuzz/%.c tests/fuzz/fuzz.h $(call TEST_DEPS,$(BF))
 	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer -Icli -o $@ $< $(call TEST_DEPS,$(BF)) $(LDLIBS)
 
+# The independent reference solver of the plate (tests/ref/plate_ref.h):
+# build/plate-ref prints its diffuse BSDF for gonio sim's scene options, for
+# benches; not part of `make all`. test_plate_ref runs in `make test`.
+REF_OBJ = $(1)/tests/ref/plate_ref.o
+$(B)/tests/ref/plate_ref.o $(BA)/tests/ref/plate_ref.o: tests/ref/plate_ref.h
+$(B)/plate-ref: tests/ref/plate_ref_main.c tests/ref/plate_ref.h $(call REF_OBJ,$(B)) $(B)/cli/cmd_sim.o \
+                $(B)/cli/settings.o $(B)/libsim.a
+	$(CC) $(CFLAGS) -Icli -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)
+
+# the reference's convergence study (README, "Reference solver")
+$(B)/ref-study: tests/ref/ref_study.c tests/ref/plate_ref.h $(call REF_OBJ,$(B)) $(B)/cli/cmd_sim.o \
+                $(B)/cli/settings.o $(B)/libsim.a
+	$(CC) $(CFLAGS) -Icli -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)
+
 $(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
 $(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a

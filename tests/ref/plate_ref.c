@@ -1,0 +1,1085 @@
+/* plate_ref.c - the reference solver of plate_ref.h.
+ *
+ * Frame: the rough face's own, +z into its air side, the glass below (for a
+ * rough-front plate the sample frame; for a rough-back plate z is flipped,
+ * which an isotropic density does not see). A glass direction omega (z < 0)
+ * has polar angle th from -z and azimuth ph.
+ *
+ * Unknown: g(omega), the radiance leaving the rough face into the glass, per
+ * unit irradiance of the plate. Light leaving at omega comes back after the
+ * polished face as incident from R_pi(omega) (azimuth + pi), scaled by the
+ * round trip P(th) = F(cos th) exp(-2 a t / cos th). So
+ *     g(o) = S(o) + int k(o, w) P(th_w) g(w) dw,
+ *     k(o, w) = f_gg(R_pi w -> o) cos th_w,
+ * with S the beam's first scattering into the glass (rough back: the
+ * refracted beam reflected by the rough face; rough front: the beam
+ * transmitted by it). S is narrow (a transmission lobe is (n-1)/n times the
+ * facet tilt wide), so it stays in closed form and only h = g - S is put on
+ * a grid: h = K P S + K P h.
+ *
+ * Grid: Gauss-Legendre panels in th (the critical angle is a breakpoint,
+ * where P has its square-root kink), Lagrange interpolation inside a panel;
+ * in azimuth 2M equispaced nodes with trigonometric interpolation, of which
+ * the M + 1 in [0, pi] are unknowns (h is even in ph). Collocation at the
+ * nodes, with every kernel integral done against the interpolant (product
+ * integration) by adaptive cubature, gives the linear system of all path
+ * orders. Because the grid and the kernel are invariant under rotation about
+ * the normal, the 2D collocation matrix is exactly block-diagonal in the
+ * discrete cosine transform of the azimuth nodes: it is solved as M + 1
+ * dense n_theta x n_theta LU systems (the same solution as a dense solve of
+ * the full nodal system, at a fraction of the cost).
+ *
+ * Integrals: tensor 7-point Kronrod cells in (th, ph) with sin th, refined
+ * where a cell and its two halves disagree (largest first), after cells near
+ * each lobe centre are cut to the lobe's width so that no narrow lobe is
+ * missed. Output points: the first scattering in closed form; through the
+ * polished face g = S + (K P (S + h)) at the point's own glass direction;
+ * through the rough face the integral of its glass-to-air BSDF against
+ * P (S + h). */
+#include "plate_ref.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fresnel.h"
+#include "geom.h"
+#include "ndf.h"
+#include "quad.h"
+#include "rough.h"
+
+#define HALF_PI (0.5 * M_PI)
+#define KN 7
+#define KN2 49
+#define MAX_P 16
+#define MAX_NT 800
+#define MAX_M 600
+#define MAX_UNKNOWNS 60000
+
+/* The 7-point Kronrod rule on [-1, 1] (of the Gauss 3 / Kronrod 7 pair), exact to degree 11. */
+static const double kx[KN] = {-0.960491268708020283423507092629080, -0.774596669241483377035853079956480,
+                              -0.434243749346802558002071502844628, 0.0,
+                              0.434243749346802558002071502844628,  0.774596669241483377035853079956480,
+                              0.960491268708020283423507092629080};
+static const double kw[KN] = {0.104656226026467265193823857192073, 0.268488089868333440728569280920630,
+                              0.401397414775962222905051818618432, 0.450916538658474142345110087045571,
+                              0.401397414775962222905051818618432, 0.268488089868333440728569280920630,
+                              0.104656226026467265193823857192073};
+
+typedef struct { double t0, t1, p0, p1; } box;
+typedef struct { box b[4]; double v[4], err; int nb; } region;
+typedef struct { sim_vec d; double w; } center;
+
+/* Integrand of one cell: f[i * KN + j] at th[i], ph[j], direction w[...]
+ * (without the area element, which the cubature adds). */
+typedef void (*cell_fn)(void *ctx, const sim_vec *w, const double *th, const double *ph, double *f);
+
+typedef struct {
+    int cap;        /* regions */
+    region *r;
+    double *wf;     /* 4 * KN2 weighted values per region */
+    int *heap, *freel;
+    int n, nfree;
+    box *stack;
+    int nstack, capstack;
+} cubature;
+
+typedef struct {
+    /* scene */
+    double n, thick, absorb;
+    int front;
+    sim_ndf ndf;
+    int ndf_ok;
+    sim_rough rough;
+    double thc;           /* critical angle in the glass */
+    double wr, wt;        /* lobe widths: glass reflection, transmission seen from the glass */
+    /* resolution */
+    double eps;           /* relative tolerance of each integral */
+    int np1, np2, np, p, nt, M;
+    double *pb;           /* np + 1 panel breakpoints */
+    double *th;           /* nt polar nodes */
+    double *bw;           /* barycentric weights of the nodes inside their panel */
+    double *lu;           /* (M + 1) LU factors of I - C[k] */
+    int *piv;
+    /* one incidence */
+    double ti;
+    sim_vec wib;          /* where the beam comes from at the rough face (glass or air) */
+    double gib;           /* its Smith G1 */
+    double seedscale;
+    sim_vec sc;           /* seed lobe centre (glass) */
+    double sw;
+    double *H;            /* nt x (M + 1): eps_k hhat_c[k], the cosine series of h at node c */
+    double *work;         /* scratch */
+    cubature cub;
+    long evals, integrals, capped;
+} ref;
+
+/* ---------- small helpers ---------- */
+
+static inline sim_vec rot_pi(sim_vec w) { return sim_v(-w.x, -w.y, w.z); }
+
+static inline sim_vec glass_dir(double th, double ph)
+{
+    double s = sin(th);
+    return sim_v(s * cos(ph), s * sin(ph), -cos(th));
+}
+
+static double theta_of(sim_vec w) { return atan2(sqrt(w.x * w.x + w.y * w.y), -w.z); }
+
+/* The polished face's round trip for glass light at cos ct. */
+static double round_trip(const ref *x, double ct)
+{
+    if (ct <= 1e-300)
+        return 0.0;
+    double F = sim_fresnel(ct, x->n, 1.0);
+    return x->absorb > 0.0 ? F * exp(-2.0 * x->absorb * x->thick / ct) : F;
+}
+
+/* chi+ of Smith masking: the facet m (m.z > 0) must face v on v's side. */
+static inline double chi(sim_vec v, sim_vec m) { return sim_dot(v, m) * v.z > 0.0 ? 1.0 : 0.0; }
+
+/* sim_rough_bsdf with the Smith G1 of each direction given: they depend on
+ * |cos| alone, so a cell needs 7 instead of 98 (erf dominated the cost).
+ * The same formulas as sim/rough.c; setup holds them equal to it. */
+static double bsdf_g(const ref *x, sim_vec wi, sim_vec wo, double gi, double go)
+{
+    double ci = wi.z, co = wo.z;
+    if (ci == 0.0 || co == 0.0)
+        return 0.0;
+    double n = x->n, eta_i = ci > 0 ? 1.0 : n, eta_o = co > 0 ? 1.0 : n;
+    if (ci * co > 0.0) {
+        sim_vec h = sim_unit(sim_add(wi, wo));
+        if (h.z < 0)
+            h = sim_neg(h);
+        double D = sim_ndf_D(&x->ndf, h.z);
+        if (D <= 0.0)
+            return 0.0;
+        double G = chi(wi, h) * gi * chi(wo, h) * go;
+        if (G <= 0.0)
+            return 0.0;
+        double F = sim_fresnel(fabs(sim_dot(wi, h)), eta_i, eta_i == 1.0 ? n : 1.0);
+        return F * D * G / (4.0 * fabs(ci) * fabs(co));
+    }
+    sim_vec h = sim_add(sim_scale(wi, eta_i), sim_scale(wo, eta_o));
+    double hl = sim_norm(h);
+    if (hl < 1e-12)
+        return 0.0;
+    h = sim_scale(h, -1.0 / hl);
+    if (h.z < 0)
+        h = sim_neg(h);
+    double ih = sim_dot(wi, h), oh = sim_dot(wo, h);
+    if (ih * oh >= 0.0)
+        return 0.0;
+    double D = sim_ndf_D(&x->ndf, h.z);
+    if (D <= 0.0)
+        return 0.0;
+    double G = chi(wi, h) * gi * chi(wo, h) * go;
+    if (G <= 0.0)
+        return 0.0;
+    double F = sim_fresnel(fabs(ih), eta_i, eta_o);
+    if (F >= 1.0)
+        return 0.0;
+    double den = eta_i * ih + eta_o * oh;
+    return fabs(ih) * fabs(oh) / (fabs(ci) * fabs(co)) * eta_o * eta_o * (1.0 - F) * D * G / (den * den);
+}
+
+static inline double g1(const ref *x, double c) { return sim_ndf_g1(&x->ndf, c); }
+
+/* bsdf_g must be sim_rough_bsdf: compared on pseudo-random pairs of every
+ * kind (air/glass, reflection/transmission). 0, or -1 if they differ. */
+static int check_bsdf(const ref *x)
+{
+    unsigned long long s = 88172645463325252ULL;
+    for (int i = 0; i < 4000; i++) {
+        double u[4];
+        for (int k = 0; k < 4; k++) {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            u[k] = (s >> 11) * (1.0 / 9007199254740992.0);
+        }
+        /* directions concentrated near mirror and refraction pairs, where the lobes are */
+        sim_vec wi = sim_dir(u[0], 2.0 * M_PI * u[1], i & 1);
+        sim_vec wo = sim_dir(fmin(1.0, u[2] * 1.02), 2.0 * M_PI * u[3], (i >> 1) & 1);
+        if (i % 3 == 0)
+            wo = sim_unit(sim_v(-wi.x + 0.05 * (u[2] - 0.5), -wi.y + 0.05 * (u[3] - 0.5), (i >> 1) & 1 ? -fabs(wi.z) : fabs(wi.z)));
+        double a = sim_rough_bsdf(&x->rough, wi, wo), b = bsdf_g(x, wi, wo, g1(x, wi.z), g1(x, wo.z));
+        if (!(fabs(a - b) <= 1e-12 * fabs(a) + 1e-300))
+            return -1;
+    }
+    return 0;
+}
+
+static double seed(const ref *x, sim_vec w, double gw)
+{
+    return x->seedscale * bsdf_g(x, x->wib, w, x->gib, gw);
+}
+
+static int panel_of(const ref *x, double th)
+{
+    int i;
+    if (th < x->thc)
+        i = (int)(th / x->thc * x->np1);
+    else
+        i = x->np1 + (int)((th - x->thc) / (HALF_PI - x->thc) * x->np2);
+    if (i < 0)
+        i = 0;
+    if (i >= x->np)
+        i = x->np - 1;
+    /* guard the rounding at breakpoints */
+    while (i > 0 && th < x->pb[i])
+        i--;
+    while (i + 1 < x->np && th >= x->pb[i + 1])
+        i++;
+    return i;
+}
+
+/* Lagrange weights l[0..p-1] of panel i at th (barycentric form). */
+static void lagrange(const ref *x, int i, double th, double *l)
+{
+    const double *t = x->th + i * x->p, *b = x->bw + i * x->p;
+    double s = 0.0;
+    for (int j = 0; j < x->p; j++) {
+        double d = th - t[j];
+        if (d == 0.0) {
+            for (int k = 0; k < x->p; k++)
+                l[k] = k == j;
+            return;
+        }
+        l[j] = b[j] / d;
+        s += l[j];
+    }
+    for (int j = 0; j < x->p; j++)
+        l[j] /= s;
+}
+
+/* cos(k ph), k = 0..M, into c. */
+static void cos_table(int M, double ph, double *c)
+{
+    double c1 = cos(ph);
+    c[0] = 1.0;
+    if (M >= 1)
+        c[1] = c1;
+    for (int k = 2; k <= M; k++)
+        c[k] = 2.0 * c1 * c[k - 1] - c[k - 2];
+}
+
+/* h at the 7 x 7 nodes of a cell, from the cosine series (H). */
+static void field_cell(ref *x, const double *th, const double *ph, double *hv)
+{
+    int M = x->M, p = x->p;
+    double *ct = x->work; /* KN * (M + 1) */
+    for (int j = 0; j < KN; j++)
+        cos_table(M, ph[j], ct + j * (M + 1));
+    int last = -1;
+    double G[MAX_P][KN];
+    for (int i = 0; i < KN; i++) {
+        int pi = panel_of(x, th[i]);
+        if (pi != last) {
+            for (int c = 0; c < p; c++) {
+                const double *Hc = x->H + (size_t)(pi * p + c) * (M + 1);
+                for (int j = 0; j < KN; j++) {
+                    const double *cj = ct + j * (M + 1);
+                    double s = 0.0;
+                    for (int k = 0; k <= M; k++)
+                        s += Hc[k] * cj[k];
+                    G[c][j] = s;
+                }
+            }
+            last = pi;
+        }
+        double l[MAX_P];
+        lagrange(x, pi, th[i], l);
+        for (int j = 0; j < KN; j++) {
+            double s = 0.0;
+            for (int c = 0; c < p; c++)
+                s += l[c] * G[c][j];
+            hv[i * KN + j] = s;
+        }
+    }
+}
+
+/* ---------- adaptive cubature ---------- */
+
+static int cub_init(cubature *c, int cap)
+{
+    memset(c, 0, sizeof *c);
+    c->cap = cap;
+    c->r = malloc(sizeof(region) * (size_t)cap);
+    c->wf = malloc(sizeof(double) * 4 * KN2 * (size_t)cap);
+    c->heap = malloc(sizeof(int) * (size_t)cap);
+    c->freel = malloc(sizeof(int) * (size_t)cap);
+    c->capstack = 1024;
+    c->stack = malloc(sizeof(box) * (size_t)c->capstack);
+    return c->r && c->wf && c->heap && c->freel && c->stack ? 0 : -1;
+}
+
+static void cub_free(cubature *c)
+{
+    free(c->r);
+    free(c->wf);
+    free(c->heap);
+    free(c->freel);
+    free(c->stack);
+    memset(c, 0, sizeof *c);
+}
+
+static int push_box(cubature *c, box b)
+{
+    if (c->nstack == c->capstack) {
+        int nc = c->capstack * 2;
+        box *s = realloc(c->stack, sizeof(box) * (size_t)nc);
+        if (!s)
+            return -1;
+        c->stack = s;
+        c->capstack = nc;
+    }
+    c->stack[c->nstack++] = b;
+    return 0;
+}
+
+static void heap_up(cubature *c, int i)
+{
+    while (i > 0) {
+        int p = (i - 1) / 2;
+        if (c->r[c->heap[p]].err >= c->r[c->heap[i]].err)
+            break;
+        int t = c->heap[p];
+        c->heap[p] = c->heap[i];
+        c->heap[i] = t;
+        i = p;
+    }
+}
+
+static void heap_down(cubature *c, int i)
+{
+    for (;;) {
+        int l = 2 * i + 1, r = l + 1, m = i;
+        if (l < c->n && c->r[c->heap[l]].err > c->r[c->heap[m]].err)
+            m = l;
+        if (r < c->n && c->r[c->heap[r]].err > c->r[c->heap[m]].err)
+            m = r;
+        if (m == i)
+            return;
+        int t = c->heap[m];
+        c->heap[m] = c->heap[i];
+        c->heap[i] = t;
+        i = m;
+    }
+}
+
+/* Arc lengths of a cell: polar, and azimuthal at its widest. */
+static double arc_t(const box *b) { return b->t1 - b->t0; }
+static double arc_p(const box *b) { return (b->p1 - b->p0) * sin(fmin(b->t1, HALF_PI)); }
+
+static void split(const box *b, box *c1, box *c2)
+{
+    *c1 = *b;
+    *c2 = *b;
+    if (arc_t(b) >= arc_p(b))
+        c1->t1 = c2->t0 = 0.5 * (b->t0 + b->t1);
+    else
+        c1->p1 = c2->p0 = 0.5 * (b->p0 + b->p1);
+}
+
+/* Angle from d to the nearest point of the cell (near enough: d's polar
+ * coordinates clamped into the cell). */
+static double box_dist(const box *b, sim_vec d)
+{
+    double th = theta_of(d), ph = atan2(d.y, d.x);
+    double t = fmin(fmax(th, b->t0), b->t1);
+    double best = 1e9;
+    for (int s = -1; s <= 1; s++) {
+        double q = ph + 2.0 * M_PI * s, pc = fmin(fmax(q, b->p0), b->p1);
+        double a = sim_angle(d, glass_dir(t, pc));
+        if (a < best)
+            best = a;
+    }
+    return best;
+}
+
+static double eval_box(ref *x, cell_fn fn, void *fc, const box *b, double *wf)
+{
+    double th[KN], ph[KN], st[KN], ctt[KN], sp[KN], cp[KN], f[KN2];
+    sim_vec w[KN2];
+    double tm = 0.5 * (b->t0 + b->t1), th_ = 0.5 * (b->t1 - b->t0);
+    double pm = 0.5 * (b->p0 + b->p1), ph_ = 0.5 * (b->p1 - b->p0);
+    for (int i = 0; i < KN; i++) {
+        th[i] = tm + th_ * kx[i];
+        ph[i] = pm + ph_ * kx[i];
+        st[i] = sin(th[i]);
+        ctt[i] = cos(th[i]);
+        sp[i] = sin(ph[i]);
+        cp[i] = cos(ph[i]);
+    }
+    for (int i = 0; i < KN; i++)
+        for (int j = 0; j < KN; j++)
+            w[i * KN + j] = sim_v(st[i] * cp[j], st[i] * sp[j], -ctt[i]);
+    fn(fc, w, th, ph, f);
+    x->evals += KN2;
+    double s = 0.0, a = th_ * ph_;
+    for (int i = 0; i < KN; i++)
+        for (int j = 0; j < KN; j++) {
+            double v = f[i * KN + j] * st[i] * kw[i] * kw[j] * a;
+            wf[i * KN + j] = v;
+            s += v;
+        }
+    return s;
+}
+
+/* A region is a cell evaluated alone (nb = 1; its error bound is its
+ * absolute integral, so only negligible cells stay so) or a cell whose four
+ * quadrants are evaluated (nb = 4; their disagreement with the cell's own
+ * value is the error estimate, in both directions: a split along one only
+ * is blind to a cliff across the other). Returns the id, or -1 when the
+ * pool is full. */
+static int region_id(cubature *c)
+{
+    if (c->nfree == 0 && c->n >= c->cap)
+        return -1;
+    return c->nfree ? c->freel[--c->nfree] : c->n;
+}
+
+static void region_push(cubature *c, int id)
+{
+    c->heap[c->n++] = id;
+    heap_up(c, c->n - 1);
+}
+
+static int single_region(ref *x, cell_fn fn, void *fc, const box *b)
+{
+    cubature *c = &x->cub;
+    int id = region_id(c);
+    if (id < 0)
+        return -1;
+    region *r = &c->r[id];
+    double *wf = c->wf + (size_t)id * 4 * KN2, a = 0.0;
+    r->nb = 1;
+    r->b[0] = *b;
+    r->v[0] = eval_box(x, fn, fc, b, wf);
+    for (int k = 0; k < KN2; k++)
+        a += fabs(wf[k]);
+    r->err = a;
+    region_push(c, id);
+    return id;
+}
+
+static int quad_region(ref *x, cell_fn fn, void *fc, const box *b, double parent)
+{
+    cubature *c = &x->cub;
+    int id = region_id(c);
+    if (id < 0)
+        return -1;
+    region *r = &c->r[id];
+    double tm = 0.5 * (b->t0 + b->t1), pm = 0.5 * (b->p0 + b->p1);
+    r->nb = 4;
+    r->b[0] = (box){b->t0, tm, b->p0, pm};
+    r->b[1] = (box){b->t0, tm, pm, b->p1};
+    r->b[2] = (box){tm, b->t1, b->p0, pm};
+    r->b[3] = (box){tm, b->t1, pm, b->p1};
+    double *wf = c->wf + (size_t)id * 4 * KN2, sum = 0.0;
+    for (int k = 0; k < 4; k++) {
+        r->v[k] = eval_box(x, fn, fc, &r->b[k], wf + k * KN2);
+        sum += r->v[k];
+    }
+    r->err = fabs(parent - sum);
+    region_push(c, id);
+    return id;
+}
+
+static double region_value(const region *r)
+{
+    double s = 0.0;
+    for (int k = 0; k < r->nb; k++)
+        s += r->v[k];
+    return s;
+}
+
+/* Integrate over th breakpoints tb[0..ntb] x ph in [p0, p1] (nph0 cells).
+ * Leaves stay in x->cub for callers that accumulate moments. Returns 0, -1
+ * out of memory, -2 more starting cells than the pool holds. */
+static int cubature_run(ref *x, cell_fn fn, void *fc, const double *tb, int ntb, double p0, double p1, int nph0,
+                        const center *cen, int ncen, double floor_abs, double *res)
+{
+    cubature *c = &x->cub;
+    c->n = c->nfree = c->nstack = 0;
+    x->integrals++;
+    for (int i = 0; i < ntb; i++)
+        for (int j = 0; j < nph0; j++) {
+            box b = {tb[i], tb[i + 1], p0 + (p1 - p0) * j / nph0, p0 + (p1 - p0) * (j + 1) / nph0};
+            if (push_box(c, b))
+                return -1;
+        }
+    /* cut cells near lobe centres down to the lobe width */
+    int full = 0;
+    while (c->nstack > 0) {
+        box b = c->stack[--c->nstack];
+        int cut = 0;
+        double size = fmax(arc_t(&b), arc_p(&b));
+        for (int k = 0; k < ncen && !cut; k++)
+            if (size > 2.0 * cen[k].w && box_dist(&b, cen[k].d) < 2.0 * cen[k].w)
+                cut = 1;
+        if (cut && size > 1e-7) {
+            box b1, b2;
+            split(&b, &b1, &b2);
+            if (push_box(c, b1) || push_box(c, b2))
+                return -1;
+            continue;
+        }
+        if (single_region(x, fn, fc, &b) < 0)
+            return -2; /* the starting cells alone exceed the pool */
+    }
+    double sv = 0.0, se = 0.0;
+    for (int i = 0; i < c->n; i++) {
+        region *r = &c->r[c->heap[i]];
+        sv += region_value(r);
+        se += r->err;
+    }
+    while (se > fmax(x->eps * fabs(sv), floor_abs) && c->n > 0) {
+        if (c->n + 4 > c->cap) {
+            full = 1;
+            break;
+        }
+        int id = c->heap[0];
+        c->heap[0] = c->heap[--c->n];
+        heap_down(c, 0);
+        region r = c->r[id];
+        c->freel[c->nfree++] = id;
+        sv -= region_value(&r);
+        se -= r.err;
+        for (int k = 0; k < r.nb; k++) {
+            int q = quad_region(x, fn, fc, &r.b[k], r.v[k]);
+            if (q < 0)
+                return -1; /* cannot happen: room was checked */
+            sv += region_value(&c->r[q]);
+            se += c->r[q].err;
+        }
+    }
+    if (full)
+        x->capped++;
+    sv = 0.0;
+    for (int i = 0; i < c->n; i++)
+        sv += region_value(&c->r[c->heap[i]]);
+    *res = sv;
+    return 0;
+}
+
+/* ---------- integrands ---------- */
+
+enum { I_ROW, I_B, I_POINT, I_GATHER, I_FLUX };
+
+typedef struct {
+    ref *x;
+    int kind;
+    sim_vec o;                           /* output direction (glass, or air for I_GATHER) */
+    double go;                           /* its Smith G1 */
+    double (*wfun)(const ref *, double); /* I_FLUX: weight of g cos th, by th */
+} icx;
+
+static icx make_icx(ref *x, int kind, sim_vec o)
+{
+    icx c = {x, kind, o, g1(x, o.z), NULL};
+    return c;
+}
+
+static void cell_integrand(void *vc, const sim_vec *w, const double *th, const double *ph, double *f)
+{
+    icx *c = vc;
+    ref *x = c->x;
+    double hv[KN2];
+    int need_h = c->kind == I_POINT || c->kind == I_GATHER || c->kind == I_FLUX;
+    if (need_h)
+        field_cell(x, th, ph, hv);
+    for (int i = 0; i < KN; i++) {
+        double ct = cos(th[i]), gw = g1(x, ct);
+        double P = c->kind == I_FLUX ? c->wfun(x, th[i]) : round_trip(x, ct) * ct;
+        for (int j = 0; j < KN; j++) {
+            int q = i * KN + j;
+            sim_vec v = w[q];
+            double k, s;
+            if (P == 0.0) {
+                f[q] = 0.0;
+                continue;
+            }
+            switch (c->kind) {
+            case I_ROW: /* k(o, w) P: the rough face's glass reflection after the round trip */
+                f[q] = bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P;
+                break;
+            case I_B:
+                s = seed(x, v, gw);
+                f[q] = s > 0.0 ? bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P * s : 0.0;
+                break;
+            case I_POINT:
+                k = bsdf_g(x, rot_pi(v), c->o, gw, c->go);
+                f[q] = k > 0.0 ? k * P * (seed(x, v, gw) + hv[q]) : 0.0;
+                break;
+            case I_GATHER: /* the rough face's glass-to-air transmission */
+                k = bsdf_g(x, rot_pi(v), c->o, gw, c->go);
+                f[q] = k > 0.0 ? k * P * (seed(x, v, gw) + hv[q]) : 0.0;
+                break;
+            default: /* I_FLUX: P already holds the weight times cos */
+                f[q] = P * (seed(x, v, gw) + hv[q]);
+                break;
+            }
+        }
+    }
+}
+
+/* ---------- resolution and grid ---------- */
+
+static void free_ref(ref *x)
+{
+    if (x->ndf_ok)
+        sim_ndf_free(&x->ndf);
+    free(x->pb);
+    free(x->th);
+    free(x->bw);
+    free(x->lu);
+    free(x->piv);
+    free(x->H);
+    free(x->work);
+    cub_free(&x->cub);
+    memset(x, 0, sizeof *x);
+}
+
+/* The ladder: each level refines the polar panels and the azimuth grid by
+ * 1.3 and tightens the cubature by 3.3. */
+static void level_params(ref *x, int level, const ref_opts *o)
+{
+    double r = pow(1.3, level - 1) * (o && o->grid > 0.0 ? o->grid : 1.0);
+    double ht = 1.5 * x->wr / r;
+    x->p = o && o->p >= 2 && o->p <= MAX_P ? o->p : 6;
+    x->np1 = (int)ceil(x->thc / ht);
+    x->np2 = (int)ceil((HALF_PI - x->thc) / ht);
+    x->np = x->np1 + x->np2;
+    x->nt = x->np * x->p;
+    x->M = (int)ceil(M_PI * r / x->wr);
+    if (x->M < 4)
+        x->M = 4;
+    x->eps = o && o->eps > 0.0 ? o->eps : 1e-3 * pow(0.3, level - 1);
+}
+
+static int build_grid(ref *x)
+{
+    x->pb = malloc(sizeof(double) * (size_t)(x->np + 1));
+    x->th = malloc(sizeof(double) * (size_t)x->nt);
+    x->bw = malloc(sizeof(double) * (size_t)x->nt);
+    if (!x->pb || !x->th || !x->bw)
+        return -1;
+    for (int i = 0; i <= x->np1; i++)
+        x->pb[i] = x->thc * i / x->np1;
+    for (int i = 1; i <= x->np2; i++)
+        x->pb[x->np1 + i] = x->thc + (HALF_PI - x->thc) * i / x->np2;
+    x->pb[x->np1] = x->thc;
+    x->pb[x->np] = HALF_PI;
+    for (int i = 0; i < x->np; i++) {
+        double t[MAX_P], w[MAX_P];
+        sim_gl(x->p, x->pb[i], x->pb[i + 1], t, w);
+        double h = 0.5 * (x->pb[i + 1] - x->pb[i]);
+        for (int j = 0; j < x->p; j++) {
+            double b = 1.0;
+            for (int k = 0; k < x->p; k++)
+                if (k != j)
+                    b *= (t[j] - t[k]) / h;
+            x->th[i * x->p + j] = t[j];
+            x->bw[i * x->p + j] = 1.0 / b;
+        }
+    }
+    return 0;
+}
+
+/* In-place LU with partial pivoting of an n x n row-major matrix. 0, or -1
+ * when singular. */
+static int lu_factor(double *a, int n, int *piv)
+{
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        for (int i = k + 1; i < n; i++)
+            if (fabs(a[(size_t)i * n + k]) > fabs(a[(size_t)p * n + k]))
+                p = i;
+        piv[k] = p;
+        if (a[(size_t)p * n + k] == 0.0)
+            return -1;
+        if (p != k)
+            for (int j = 0; j < n; j++) {
+                double t = a[(size_t)k * n + j];
+                a[(size_t)k * n + j] = a[(size_t)p * n + j];
+                a[(size_t)p * n + j] = t;
+            }
+        double d = a[(size_t)k * n + k];
+        for (int i = k + 1; i < n; i++) {
+            double *ri = a + (size_t)i * n, *rk = a + (size_t)k * n;
+            double m = ri[k] / d;
+            ri[k] = m;
+            if (m != 0.0)
+                for (int j = k + 1; j < n; j++)
+                    ri[j] -= m * rk[j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *a, int n, const int *piv, double *b)
+{
+    for (int k = 0; k < n; k++) {
+        double t = b[piv[k]];
+        b[piv[k]] = b[k];
+        b[k] = t;
+    }
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int j = 0; j < i; j++)
+            s -= a[(size_t)i * n + j] * b[j];
+        b[i] = s;
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = b[i];
+        for (int j = i + 1; j < n; j++)
+            s -= a[(size_t)i * n + j] * b[j];
+        b[i] = s / a[(size_t)i * n + i];
+    }
+}
+
+/* Add the leaves of the last cubature to row a of the moments
+ * C[k][a][c] = int k(o_a, w) P(th) l_c(th) cos(k ph) dw (x2: half range). */
+static void accumulate_row(ref *x, int a, double *C)
+{
+    cubature *cb = &x->cub;
+    int M = x->M, p = x->p, nt = x->nt;
+    double *ct = x->work, S[MAX_M + 1];
+    for (int h = 0; h < cb->n; h++) {
+        int id = cb->heap[h];
+        for (int s = 0; s < cb->r[id].nb; s++) {
+            const box *b = &cb->r[id].b[s];
+            const double *wf = cb->wf + (size_t)id * 4 * KN2 + s * KN2;
+            double tm = 0.5 * (b->t0 + b->t1), th_ = 0.5 * (b->t1 - b->t0);
+            double pm = 0.5 * (b->p0 + b->p1), ph_ = 0.5 * (b->p1 - b->p0);
+            for (int j = 0; j < KN; j++)
+                cos_table(M, pm + ph_ * kx[j], ct + j * (M + 1));
+            for (int i = 0; i < KN; i++) {
+                double th = tm + th_ * kx[i];
+                for (int k = 0; k <= M; k++)
+                    S[k] = 0.0;
+                for (int j = 0; j < KN; j++) {
+                    double v = 2.0 * wf[i * KN + j];
+                    const double *cj = ct + j * (M + 1);
+                    for (int k = 0; k <= M; k++)
+                        S[k] += v * cj[k];
+                }
+                int pi = panel_of(x, th);
+                double l[MAX_P];
+                lagrange(x, pi, th, l);
+                for (int c = 0; c < p; c++) {
+                    size_t col = (size_t)pi * p + c;
+                    for (int k = 0; k <= M; k++)
+                        C[((size_t)k * nt + a) * nt + col] += l[c] * S[k];
+                }
+            }
+        }
+    }
+}
+
+/* Largest eigenvalue of the mode-0 operator (it bounds all modes: the
+ * kernel is positive), by power iteration. */
+static double spectral_radius(const double *C0, int n, double *v, double *u)
+{
+    for (int i = 0; i < n; i++)
+        v[i] = 1.0;
+    double lam = 0.0;
+    for (int it = 0; it < 400; it++) {
+        double nu = 0.0, nv = 0.0;
+        for (int i = 0; i < n; i++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++)
+                s += C0[(size_t)i * n + j] * v[j];
+            u[i] = s;
+            nu += s * s;
+            nv += v[i] * v[i];
+        }
+        if (nu == 0.0)
+            return 0.0;
+        lam = sqrt(nu / nv);
+        double sc = 1.0 / sqrt(nu);
+        for (int i = 0; i < n; i++)
+            v[i] = u[i] * sc;
+    }
+    return lam;
+}
+
+/* The kernel moments row by row and the LU factors of every mode. */
+static int build_modes(ref *x, char *err, size_t errlen)
+{
+    int nt = x->nt, M = x->M;
+    size_t sz = (size_t)(M + 1) * nt * nt;
+    x->lu = calloc(sz, sizeof(double));
+    x->piv = malloc(sizeof(int) * (size_t)(M + 1) * nt);
+    if (!x->lu || !x->piv) {
+        snprintf(err, errlen, "out of memory for the mode matrices");
+        return -1;
+    }
+    for (int a = 0; a < nt; a++) {
+        icx c = make_icx(x, I_ROW, glass_dir(x->th[a], 0.0));
+        center cen = {c.o, x->wr};
+        double v;
+        int nph0 = M / 2 > 4 ? M / 2 : 4;
+        int rc = cubature_run(x, cell_integrand, &c, x->pb, x->np, 0.0, M_PI, nph0, &cen, 1, 1e-3 * x->eps, &v);
+        if (rc) {
+            snprintf(err, errlen, rc == -2 ? "kernel row needs more cells than the pool holds" : "out of memory");
+            return -1;
+        }
+        accumulate_row(x, a, x->lu);
+    }
+    double *v = malloc(sizeof(double) * 2 * (size_t)nt);
+    if (!v) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    double rho = spectral_radius(x->lu, nt, v, v + nt);
+    free(v);
+    if (!(rho < 1.0 - 1e-9)) {
+        snprintf(err, errlen,
+                 "energy grows bounce after bounce (spectral radius %.6f >= 1): the face's albedo exceeds 1 "
+                 "(shadowing off on a rough face?)",
+                 rho);
+        return -1;
+    }
+    for (int k = 0; k <= M; k++) {
+        double *A = x->lu + (size_t)k * nt * nt;
+        for (size_t i = 0; i < (size_t)nt * nt; i++)
+            A[i] = -A[i];
+        for (int i = 0; i < nt; i++)
+            A[(size_t)i * nt + i] += 1.0;
+        if (lu_factor(A, nt, x->piv + (size_t)k * nt)) {
+            snprintf(err, errlen, "singular mode matrix %d", k);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static int setup(ref *x, const sim_scene *s, int level, const ref_opts *o, char *err, size_t errlen)
+{
+    memset(x, 0, sizeof *x);
+    x->n = s->n;
+    x->thick = s->thickness;
+    x->absorb = s->absorption;
+    x->front = s->rough == SIM_ROUGH_FRONT;
+    if (sim_ndf_init(&x->ndf, &s->ndf, s->shadowing, err, errlen))
+        return -1;
+    x->ndf_ok = 1;
+    x->rough.ndf = &x->ndf;
+    x->rough.n = s->n;
+    if (check_bsdf(x)) {
+        snprintf(err, errlen, "internal: the reference's BSDF departs from sim_rough_bsdf");
+        return -1;
+    }
+    x->thc = asin(1.0 / s->n);
+    double tau = sim_ndf_tilt_scale(&s->ndf);
+    x->wr = fmin(fmax(2.0 * tau, 0.2 * M_PI / 180.0), 0.6);
+    x->wt = fmin(fmax(tau * (1.0 - 1.0 / s->n), 0.02 * M_PI / 180.0), 0.6);
+    level_params(x, level, o);
+    if (x->nt > MAX_NT || x->M > MAX_M || (double)x->nt * x->nt * (x->M + 1) > 2.0e7 ||
+        (size_t)x->nt * (x->M + 1) > MAX_UNKNOWNS) {
+        snprintf(err, errlen,
+                 "the density is too narrow for the reference at level %d (%d x %d glass nodes); use a lower level",
+                 level, x->nt, x->M + 1);
+        return -1;
+    }
+    x->work = malloc(sizeof(double) * KN * (size_t)(x->M + 1));
+    x->H = calloc((size_t)x->nt * (x->M + 1), sizeof(double));
+    if (!x->work || !x->H || build_grid(x) || cub_init(&x->cub, 30000)) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    return build_modes(x, err, errlen);
+}
+
+/* ---------- one incidence ---------- */
+
+static int set_incidence(ref *x, double ti, char *err, size_t errlen)
+{
+    int nt = x->nt, M = x->M;
+    double sr = sin(ti) / x->n, cr = sqrt(1.0 - sr * sr);
+    x->ti = ti;
+    if (x->front) {
+        x->wib = sim_incident_dir(ti);
+        x->seedscale = 1.0;
+        x->sw = x->wt;
+    } else {
+        x->wib = sim_v(sr, 0.0, -cr);
+        x->seedscale = (1.0 - sim_fresnel(cos(ti), 1.0, x->n)) * exp(-x->absorb * x->thick / cr);
+        x->sw = x->wr;
+    }
+    x->gib = g1(x, x->wib.z);
+    x->sc = sim_v(-sr, 0.0, -cr);
+    size_t N = (size_t)nt * (M + 1);
+    double *b = malloc(sizeof(double) * N), *bh = malloc(sizeof(double) * (size_t)(M + 1) * nt);
+    double *cs = malloc(sizeof(double) * (size_t)(M + 1) * (M + 1));
+    if (!b || !bh || !cs) {
+        free(b);
+        free(bh);
+        free(cs);
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    double tb[3] = {0.0, x->thc, HALF_PI};
+    int rc = 0;
+    for (int a = 0; a < nt && !rc; a++)
+        for (int j = 0; j <= M && !rc; j++) {
+            icx c = make_icx(x, I_B, glass_dir(x->th[a], j * M_PI / M));
+            center cen[2] = {{c.o, x->wr}, {x->sc, x->sw}};
+            rc = cubature_run(x, cell_integrand, &c, tb, 2, -M_PI, M_PI, 8, cen, 2, 1e-5 * x->eps,
+                              &b[(size_t)a * (M + 1) + j]);
+        }
+    if (rc) {
+        free(b);
+        free(bh);
+        free(cs);
+        snprintf(err, errlen, rc == -2 ? "seed integral needs more cells than the pool holds" : "out of memory");
+        return -1;
+    }
+    /* discrete cosine transform of the azimuth nodes: bhat[k][a] */
+    for (int k = 0; k <= M; k++)
+        for (int j = 0; j <= M; j++)
+            cs[k * (M + 1) + j] = cos(M_PI * (double)k * j / M) * ((j == 0 || j == M) ? 0.5 : 1.0) / M;
+    for (int k = 0; k <= M; k++)
+        for (int a = 0; a < nt; a++) {
+            double s = 0.0;
+            for (int j = 0; j <= M; j++)
+                s += cs[k * (M + 1) + j] * b[(size_t)a * (M + 1) + j];
+            bh[(size_t)k * nt + a] = s;
+        }
+    for (int k = 0; k <= M; k++) {
+        double *v = bh + (size_t)k * nt;
+        lu_solve(x->lu + (size_t)k * nt * nt, nt, x->piv + (size_t)k * nt, v);
+        double e = (k == 0 || k == M) ? 1.0 : 2.0;
+        for (int a = 0; a < nt; a++)
+            x->H[(size_t)a * (M + 1) + k] = e * v[a];
+    }
+    free(b);
+    free(bh);
+    free(cs);
+    return 0;
+}
+
+/* Glass direction that leaves through the polished face toward air
+ * direction o (sample frame), in the rough face's frame: tangential part
+ * o_t / n, heading away from the rough face. */
+static sim_vec exit_dir(const ref *x, sim_vec o)
+{
+    double tx = o.x / x->n, ty = o.y / x->n;
+    return sim_v(tx, ty, -sqrt(fmax(0.0, 1.0 - tx * tx - ty * ty)));
+}
+
+static int point_value(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
+{
+    int T = pt->side == SIM_SIDE_T;
+    sim_vec os = sim_scatter_dir(pt->theta_s, pt->phi, T);
+    int inplane = sin(pt->phi) == 0.0;
+    double p0 = inplane ? 0.0 : -M_PI, fold = inplane ? 2.0 : 1.0;
+    int nph = inplane ? 4 : 8;
+    double tb[3] = {0.0, x->thc, HALF_PI}, I;
+    int rc;
+    if (T == x->front) { /* through the polished face */
+        sim_vec og = exit_dir(x, os);
+        double cg = -og.z;
+        icx c = make_icx(x, I_POINT, og);
+        center cen[2] = {{og, x->wr}, {x->sc, x->sw}};
+        rc = cubature_run(x, cell_integrand, &c, tb, 2, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        double g = seed(x, og, g1(x, og.z)) + fold * I;
+        double tr = (1.0 - sim_fresnel(cg, x->n, 1.0)) / (x->n * x->n);
+        if (x->absorb > 0.0)
+            tr *= exp(-x->absorb * x->thick / cg);
+        *val = tr * g;
+    } else { /* through the rough face */
+        sim_vec ol = x->front ? os : sim_v(os.x, os.y, -os.z);
+        double first = x->seedscale * sim_rough_bsdf(&x->rough, x->wib, ol); /* the closed-form first order */
+        icx c = make_icx(x, I_GATHER, ol);
+        center cen[2] = {{exit_dir(x, ol), x->wt}, {x->sc, x->sw}};
+        rc = cubature_run(x, cell_integrand, &c, tb, 2, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        *val = first + fold * I;
+    }
+    if (rc) {
+        snprintf(err, errlen, rc == -2 ? "output integral needs more cells than the pool holds" : "out of memory");
+        return -1;
+    }
+    if (!(*val > 0.0)) /* ringing of the interpolated remainder in a far tail */
+        *val = 0.0;
+    return 0;
+}
+
+/* ---------- the public functions ---------- */
+
+static int check_input(const sim_scene *s, const ref_opts *o, int *level, char *err, size_t errlen)
+{
+    if (sim_scene_check(s, err, errlen))
+        return -1;
+    if (s->detector != 0.0 || s->divergence != 0.0) {
+        snprintf(err, errlen, "the reference models a point detector and a collimated beam (detector and divergence 0)");
+        return -1;
+    }
+    *level = o && o->level ? o->level : 2;
+    if (*level < 1 || *level > REF_LEVEL_MAX) {
+        snprintf(err, errlen, "level %d out of range 1..%d", *level, REF_LEVEL_MAX);
+        return -1;
+    }
+    return 0;
+}
+
+static void fill_stats(const ref *x, const ref_opts *o)
+{
+    if (!o || !o->stats)
+        return;
+    ref_stats *st = o->stats;
+    st->n_theta = x->nt;
+    st->n_modes = x->M;
+    st->unknowns = (size_t)x->nt * (x->M + 1);
+    st->evals = x->evals;
+    st->integrals = x->integrals;
+    st->capped = x->capped;
+}
+
+int ref_plate_run(const sim_scene *s, const sim_point *pts, size_t n, const ref_opts *o, double *bsdf, char *err,
+                  size_t errlen)
+{
+    int level;
+    if (check_input(s, o, &level, err, errlen))
+        return -1;
+    for (size_t i = 0; i < n; i++) {
+        const sim_point *p = &pts[i];
+        if (!(p->theta_i >= 0.0 && p->theta_i < HALF_PI) || !(fabs(p->theta_s) < HALF_PI) || !isfinite(p->phi) ||
+            (p->side != SIM_SIDE_T && p->side != SIM_SIDE_R)) {
+            snprintf(err, errlen, "point %zu: incidence in [0, 90), scattering angle in (-90, 90) deg, side T or R",
+                     i + 1);
+            return -1;
+        }
+    }
+    ref x;
+    if (setup(&x, s, level, o, err, errlen)) {
+        free_ref(&x);
+        return -1;
+    }
+    char *done = calloc(n ? n : 1, 1);
+    if (!done) {
+        free_ref(&x);
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    int rc = 0;
+    for (size_t i = 0; i < n && !rc; i++) {
+        if (done[i])
+            continue;
+        rc = set_incidence(&x, pts[i].theta_i, err, errlen);
+        for (size_t j = i; j < n && !rc; j++)
+            if (!done[j] && pts[j].theta_i == pts[i].theta_i) {
+                rc = point_value(&x, &pts[j], &bsdf[j], err, errlen);
+                done[j] = 1;
+            }
+    }
+    if (!rc)
+        fill_stats(&x, o);
+    free(done);
+    free_ref(&x);
+    return rc ? -1 : 0;
+}
