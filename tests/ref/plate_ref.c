@@ -91,6 +91,8 @@ typedef struct {
     int front;
     sim_ndf ndf;
     int ndf_ok;
+    int fast_d;           /* beckmann or ggx: D from the cosine alone */
+    double cos_tmax, a2;
     sim_rough rough;
     double thc;           /* critical angle in the glass */
     double wr, wt;        /* lobe widths: glass reflection, transmission seen from the glass */
@@ -98,12 +100,13 @@ typedef struct {
     double eps;           /* relative tolerance of each integral */
     int np1, np2, np, p, nt, M;
     double *pb;           /* np + 1 panel breakpoints */
+    double *tb;           /* np + 3: scratch for a row's breakpoints */
     double *th;           /* nt polar nodes */
     double *bw;           /* barycentric weights of the nodes inside their panel */
     double *lu;           /* (M + 1) LU factors of I - C[k] */
     int *piv;
     /* one incidence */
-    double ti;
+    double ti, th_r;      /* incidence; the beam's polar angle in the glass */
     sim_vec wib;          /* where the beam comes from at the rough face (glass or air) */
     double gib;           /* its Smith G1 */
     double seedscale;
@@ -112,7 +115,7 @@ typedef struct {
     double *H;            /* nt x (M + 1): eps_k hhat_c[k], the cosine series of h at node c */
     double *work;         /* scratch */
     cubature cub;
-    long evals, integrals, capped;
+    long evals, integrals, capped, evals_rows, evals_source;
 } ref;
 
 /* ---------- small helpers ---------- */
@@ -136,6 +139,29 @@ static double round_trip(const ref *x, double ct)
     return x->absorb > 0.0 ? F * exp(-2.0 * x->absorb * x->thick / ct) : F;
 }
 
+/* sim_ndf_D without its acos for the slope-space families (their shape needs
+ * only the cosine; acos was a third of the time); check_bsdf holds bsdf_g,
+ * and so this, to sim_rough_bsdf. */
+static inline double ndf_D(const ref *x, double c)
+{
+    if (!x->fast_d)
+        return sim_ndf_D(&x->ndf, c);
+    if (c <= 0.0)
+        return 0.0;
+    if (c > 1.0)
+        c = 1.0;
+    if (c < x->cos_tmax)
+        return 0.0;
+    double c2 = c * c, s2 = 1.0 - c2, a2 = x->a2;
+    if (x->ndf.spec.family == SIM_NDF_BECKMANN) {
+        if (c2 * a2 * 700.0 < s2)
+            return 0.0;
+        return x->ndf.norm * exp(-s2 / (c2 * a2)) / (M_PI * a2 * c2 * c2);
+    }
+    double u = a2 * c2 + s2;
+    return x->ndf.norm * a2 / (M_PI * u * u);
+}
+
 /* chi+ of Smith masking: the facet m (m.z > 0) must face v on v's side. */
 static inline double chi(sim_vec v, sim_vec m) { return sim_dot(v, m) * v.z > 0.0 ? 1.0 : 0.0; }
 
@@ -152,7 +178,7 @@ static double bsdf_g(const ref *x, sim_vec wi, sim_vec wo, double gi, double go)
         sim_vec h = sim_unit(sim_add(wi, wo));
         if (h.z < 0)
             h = sim_neg(h);
-        double D = sim_ndf_D(&x->ndf, h.z);
+        double D = ndf_D(x, h.z);
         if (D <= 0.0)
             return 0.0;
         double G = chi(wi, h) * gi * chi(wo, h) * go;
@@ -171,7 +197,7 @@ static double bsdf_g(const ref *x, sim_vec wi, sim_vec wo, double gi, double go)
     double ih = sim_dot(wi, h), oh = sim_dot(wo, h);
     if (ih * oh >= 0.0)
         return 0.0;
-    double D = sim_ndf_D(&x->ndf, h.z);
+    double D = ndf_D(x, h.z);
     if (D <= 0.0)
         return 0.0;
     double G = chi(wi, h) * gi * chi(wo, h) * go;
@@ -626,6 +652,8 @@ static void cell_integrand(void *vc, const sim_vec *w, const double *th, const d
     }
 }
 
+static int breaks(const ref *x, const double *base, int nb, double th_o, int seeded, double *tb);
+
 /* ---------- resolution and grid ---------- */
 
 static void free_ref(ref *x)
@@ -633,6 +661,7 @@ static void free_ref(ref *x)
     if (x->ndf_ok)
         sim_ndf_free(&x->ndf);
     free(x->pb);
+    free(x->tb);
     free(x->th);
     free(x->bw);
     free(x->lu);
@@ -647,7 +676,7 @@ static void free_ref(ref *x)
  * 1.3 and tightens the cubature by 3.3. */
 static void level_params(ref *x, int level, const ref_opts *o)
 {
-    double r = pow(1.3, level - 1) * (o && o->grid > 0.0 ? o->grid : 1.0);
+    double r = pow(1.25, level - 1) * (o && o->grid > 0.0 ? o->grid : 1.0);
     double ht = 1.5 * x->wr / r;
     x->p = o && o->p >= 2 && o->p <= MAX_P ? o->p : 6;
     x->np1 = (int)ceil(x->thc / ht);
@@ -657,15 +686,16 @@ static void level_params(ref *x, int level, const ref_opts *o)
     x->M = (int)ceil(M_PI * r / x->wr);
     if (x->M < 4)
         x->M = 4;
-    x->eps = o && o->eps > 0.0 ? o->eps : 1e-3 * pow(0.3, level - 1);
+    x->eps = o && o->eps > 0.0 ? o->eps : 1e-3 * pow(0.4, level - 1);
 }
 
 static int build_grid(ref *x)
 {
     x->pb = malloc(sizeof(double) * (size_t)(x->np + 1));
+    x->tb = malloc(sizeof(double) * (size_t)(x->np + 3));
     x->th = malloc(sizeof(double) * (size_t)x->nt);
     x->bw = malloc(sizeof(double) * (size_t)x->nt);
-    if (!x->pb || !x->th || !x->bw)
+    if (!x->pb || !x->tb || !x->th || !x->bw)
         return -1;
     for (int i = 0; i <= x->np1; i++)
         x->pb[i] = x->thc * i / x->np1;
@@ -823,7 +853,8 @@ static int build_modes(ref *x, char *err, size_t errlen)
         center cen = {c.o, x->wr};
         double v;
         int nph0 = M / 2 > 4 ? M / 2 : 4;
-        int rc = cubature_run(x, cell_integrand, &c, x->pb, x->np, 0.0, M_PI, nph0, &cen, 1, 1e-3 * x->eps, &v);
+        int nb = breaks(x, x->pb, x->np, x->th[a], 0, x->tb);
+        int rc = cubature_run(x, cell_integrand, &c, x->tb, nb, 0.0, M_PI, nph0, &cen, 1, 1e-3 * x->eps, &v);
         if (rc) {
             snprintf(err, errlen, rc == -2 ? "kernel row needs more cells than the pool holds" : "out of memory");
             return -1;
@@ -870,6 +901,9 @@ static int setup(ref *x, const sim_scene *s, int level, const ref_opts *o, char 
     x->ndf_ok = 1;
     x->rough.ndf = &x->ndf;
     x->rough.n = s->n;
+    x->fast_d = (s->ndf.family == SIM_NDF_BECKMANN || s->ndf.family == SIM_NDF_GGX) && s->ndf.n_nodes == 0;
+    x->cos_tmax = cos(x->ndf.tilt_max);
+    x->a2 = s->ndf.width * s->ndf.width;
     if (check_bsdf(x)) {
         snprintf(err, errlen, "internal: the reference's BSDF departs from sim_rough_bsdf");
         return -1;
@@ -892,16 +926,114 @@ static int setup(ref *x, const sim_scene *s, int level, const ref_opts *o, char 
         snprintf(err, errlen, "out of memory");
         return -1;
     }
-    return build_modes(x, err, errlen);
+    int rc = build_modes(x, err, errlen);
+    x->evals_rows = x->evals;
+    return rc;
 }
 
 /* ---------- one incidence ---------- */
+
+/* Polar breakpoints of an integral: base[0..nb] and the in-plane positions
+ * of the kinks a lobe there has: where the rough face's glass reflection
+ * reaches total internal reflection at the facet (the kernel's for output
+ * polar angle th_o: a circle of radius 2 thc about R_pi o, nearest the
+ * output's azimuth at 2 thc - th_o; the seed's for a rough back at
+ * 2 thc - th_r). Near the plane where the lobes are the circles hug
+ * these lines; adaptivity does the rest. Returns the number of cells. */
+static int breaks(const ref *x, const double *base, int nb, double th_o, int seeded, double *tb)
+{
+    int n = 0;
+    double ex[2];
+    int ne = 0;
+    if (th_o >= 0.0)
+        ex[ne++] = 2.0 * x->thc - th_o;
+    if (seeded && !x->front)
+        ex[ne++] = 2.0 * x->thc - x->th_r;
+    for (int i = 0; i <= nb; i++)
+        tb[n++] = base[i];
+    for (int k = 0; k < ne; k++)
+        if (ex[k] > 1e-6 && ex[k] < HALF_PI - 1e-6)
+            tb[n++] = ex[k];
+    /* insertion sort, then merge near-duplicates */
+    for (int i = 1; i < n; i++)
+        for (int j = i; j > 0 && tb[j] < tb[j - 1]; j--) {
+            double t = tb[j];
+            tb[j] = tb[j - 1];
+            tb[j - 1] = t;
+        }
+    int m = 1;
+    for (int i = 1; i < n; i++)
+        if (tb[i] - tb[m - 1] > 1e-6)
+            tb[m++] = tb[i];
+    tb[m - 1] = HALF_PI;
+    return m - 1;
+}
+
+/* The largest of f over d and four points a width w around it. */
+static double around_max(ref *x, sim_vec d, double w, double (*f)(ref *, const icx *, sim_vec), const icx *c)
+{
+    double th = theta_of(d), ph = atan2(d.y, d.x), m = f(x, c, d);
+    double dp = w / fmax(sin(th), w);
+    sim_vec q[4] = {glass_dir(fmax(th - w, 0.0), ph), glass_dir(fmin(th + w, HALF_PI - 1e-9), ph),
+                    glass_dir(th, ph - dp), glass_dir(th, ph + dp)};
+    for (int k = 0; k < 4; k++)
+        m = fmax(m, f(x, c, q[k]));
+    return m;
+}
+
+/* What multiplies the kernel lobe of a source integral: P cos S. */
+static double ps_at(ref *x, const icx *c, sim_vec w)
+{
+    (void)c;
+    double ct = -w.z;
+    return round_trip(x, ct) * ct * seed(x, w, g1(x, ct));
+}
+
+/* What multiplies the seed lobe: k(o, w) P cos. */
+static double kp_at(ref *x, const icx *c, sim_vec w)
+{
+    double ct = -w.z;
+    return bsdf_g(x, rot_pi(w), c->o, g1(x, ct), c->go) * round_trip(x, ct) * ct;
+}
+
+/* b = K P S at every node. The in-plane column phi = pi first, at full
+ * accuracy: it holds b's largest values, which set the absolute floor of
+ * the others (1e-3 eps of the largest). A lobe centre forces refinement
+ * only where the other factors can make it count. */
+static int seed_source(ref *x, double *b)
+{
+    int nt = x->nt, M = x->M;
+    double base[3] = {0.0, x->thc, HALF_PI}, tb[8], bmax = 0.0;
+    for (int pass = 0; pass < 2; pass++)
+        for (int a = 0; a < nt; a++)
+            for (int j = 0; j <= M; j++) {
+                if ((pass == 0) != (j == M))
+                    continue;
+                icx c = make_icx(x, I_B, glass_dir(x->th[a], j * M_PI / M));
+                double floor_abs = pass == 0 ? 1e-5 * x->eps : 1e-3 * x->eps * bmax;
+                center cen[2];
+                int nc = 0;
+                if (pass == 0 || around_max(x, c.o, x->wr, ps_at, &c) > floor_abs)
+                    cen[nc++] = (center){c.o, x->wr};
+                if (pass == 0 || around_max(x, x->sc, x->sw, kp_at, &c) > floor_abs)
+                    cen[nc++] = (center){x->sc, x->sw};
+                double *v = &b[(size_t)a * (M + 1) + j];
+                int nb = breaks(x, base, 2, x->th[a], 1, tb);
+                int rc = cubature_run(x, cell_integrand, &c, tb, nb, -M_PI, M_PI, 8, cen, nc, floor_abs, v);
+                if (rc)
+                    return rc;
+                if (pass == 0)
+                    bmax = fmax(bmax, fabs(*v));
+            }
+    return 0;
+}
 
 static int set_incidence(ref *x, double ti, char *err, size_t errlen)
 {
     int nt = x->nt, M = x->M;
     double sr = sin(ti) / x->n, cr = sqrt(1.0 - sr * sr);
     x->ti = ti;
+    x->th_r = asin(sr);
     if (x->front) {
         x->wib = sim_incident_dir(ti);
         x->seedscale = 1.0;
@@ -923,15 +1055,9 @@ static int set_incidence(ref *x, double ti, char *err, size_t errlen)
         snprintf(err, errlen, "out of memory");
         return -1;
     }
-    double tb[3] = {0.0, x->thc, HALF_PI};
-    int rc = 0;
-    for (int a = 0; a < nt && !rc; a++)
-        for (int j = 0; j <= M && !rc; j++) {
-            icx c = make_icx(x, I_B, glass_dir(x->th[a], j * M_PI / M));
-            center cen[2] = {{c.o, x->wr}, {x->sc, x->sw}};
-            rc = cubature_run(x, cell_integrand, &c, tb, 2, -M_PI, M_PI, 8, cen, 2, 1e-5 * x->eps,
-                              &b[(size_t)a * (M + 1) + j]);
-        }
+    long e0 = x->evals;
+    int rc = seed_source(x, b);
+    x->evals_source += x->evals - e0;
     if (rc) {
         free(b);
         free(bh);
@@ -972,21 +1098,22 @@ static sim_vec exit_dir(const ref *x, sim_vec o)
     return sim_v(tx, ty, -sqrt(fmax(0.0, 1.0 - tx * tx - ty * ty)));
 }
 
-static int point_value(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
+static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
 {
     int T = pt->side == SIM_SIDE_T;
     sim_vec os = sim_scatter_dir(pt->theta_s, pt->phi, T);
     int inplane = sin(pt->phi) == 0.0;
     double p0 = inplane ? 0.0 : -M_PI, fold = inplane ? 2.0 : 1.0;
     int nph = inplane ? 4 : 8;
-    double tb[3] = {0.0, x->thc, HALF_PI}, I;
+    double base[3] = {0.0, x->thc, HALF_PI}, tb[8], I;
     int rc;
     if (T == x->front) { /* through the polished face */
         sim_vec og = exit_dir(x, os);
         double cg = -og.z;
         icx c = make_icx(x, I_POINT, og);
         center cen[2] = {{og, x->wr}, {x->sc, x->sw}};
-        rc = cubature_run(x, cell_integrand, &c, tb, 2, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        int nb = breaks(x, base, 2, theta_of(og), 1, tb);
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
         double g = seed(x, og, g1(x, og.z)) + fold * I;
         double tr = (1.0 - sim_fresnel(cg, x->n, 1.0)) / (x->n * x->n);
         if (x->absorb > 0.0)
@@ -997,7 +1124,8 @@ static int point_value(ref *x, const sim_point *pt, double *val, char *err, size
         double first = x->seedscale * sim_rough_bsdf(&x->rough, x->wib, ol); /* the closed-form first order */
         icx c = make_icx(x, I_GATHER, ol);
         center cen[2] = {{exit_dir(x, ol), x->wt}, {x->sc, x->sw}};
-        rc = cubature_run(x, cell_integrand, &c, tb, 2, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        int nb = breaks(x, base, 2, -1.0, 1, tb);
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
         *val = first + fold * I;
     }
     if (rc) {
@@ -1007,6 +1135,17 @@ static int point_value(ref *x, const sim_point *pt, double *val, char *err, size
     if (!(*val > 0.0)) /* ringing of the interpolated remainder in a far tail */
         *val = 0.0;
     return 0;
+}
+
+/* Outputs are few and cheap, and their cubature error goes straight into
+ * the answer: they get a tenth of the tolerance. */
+static int point_value(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
+{
+    double eps = x->eps;
+    x->eps = 0.1 * eps;
+    int rc = point_value_eps(x, pt, val, err, errlen);
+    x->eps = eps;
+    return rc;
 }
 
 /* ---------- the public functions ---------- */
@@ -1036,6 +1175,8 @@ static void fill_stats(const ref *x, const ref_opts *o)
     st->n_modes = x->M;
     st->unknowns = (size_t)x->nt * (x->M + 1);
     st->evals = x->evals;
+    st->evals_rows = x->evals_rows;
+    st->evals_source = x->evals_source;
     st->integrals = x->integrals;
     st->capped = x->capped;
 }

@@ -36,7 +36,9 @@ typedef struct {
     int n_theta;      /* polar nodes of the glass grid */
     int n_modes;      /* M: 2M azimuth nodes on the circle, M + 1 by symmetry */
     size_t unknowns;  /* n_theta * (M + 1) */
-    long evals;       /* integrand evaluations (cubature nodes) */
+    long evals;       /* integrand evaluations (cubature nodes), of which: */
+    long evals_rows;  /* the kernel moments (once per run) */
+    long evals_source;/* the source K P S at the nodes (once per incidence) */
     long integrals;   /* adaptive integrals done */
     long capped;      /* integrals that stopped at the cell limit (should be 0) */
 } ref_stats;

@@ -108,8 +108,10 @@ int main(int argc, char **argv)
             fprintf(stderr, "ref-study: level %d: %s\n", o.level, v[l] ? err : "out of memory");
             return 1;
         }
-        printf("level %d: %.2f s, %d x %d nodes (%zu unknowns), %ld integrals, %.3g evaluations, %ld capped\n",
+        printf("level %d: %.2f s, %d x %d nodes (%zu unknowns), %ld integrals, %.3g evaluations "
+               "(rows %.2g, sources %.2g, outputs %.2g), %ld capped\n",
                o.level, now() - t0, rs.n_theta, rs.n_modes + 1, rs.unknowns, rs.integrals, (double)rs.evals,
+               (double)rs.evals_rows, (double)rs.evals_source, (double)(rs.evals - rs.evals_rows - rs.evals_source),
                rs.capped);
         if (l > 0) {
             printf("  level %d - level %d:\n", (int)lv[l - 1], o.level);
