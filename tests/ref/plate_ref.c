@@ -114,6 +114,7 @@ typedef struct {
     double sw;
     double *H;            /* nt x (M + 1): eps_k hhat_c[k], the cosine series of h at node c */
     double *work;         /* scratch */
+    void *alb;            /* albedo_tables, for the energy bookkeeping */
     cubature cub;
     long evals, integrals, capped, evals_rows, evals_source;
 } ref;
@@ -668,6 +669,7 @@ static void free_ref(ref *x)
     free(x->piv);
     free(x->H);
     free(x->work);
+    free(x->alb);
     cub_free(&x->cub);
     memset(x, 0, sizeof *x);
 }
@@ -1148,6 +1150,179 @@ static int point_value(ref *x, const sim_point *pt, double *val, char *err, size
     return rc;
 }
 
+/* ---------- energy bookkeeping ---------- */
+
+#define ALB_N 360
+
+/* The rough face's albedo for light from wi, in facet space (the normal m
+ * of the facet that reflects or refracts it, like sim_rough_sample but
+ * integrated): what = 0 the reflected fraction, 1 the transmitted one,
+ * 2 the part of the visible facets' measure neither keeps (positive, so
+ * the loss, a small difference of the first two, comes out to its own
+ * relative accuracy), 3 that measure itself (the projected area over
+ * cos, 1 + Lambda). */
+typedef struct { ref *x; sim_vec wi; double gi; int what; sim_vec e1, e2, a; } acx;
+
+static void albedo_cell(void *vc, const sim_vec *w, const double *th, const double *ph, double *f)
+{
+    (void)ph;
+    acx *c = vc;
+    ref *x = c->x;
+    sim_vec wi = c->wi;
+    double eta_i = wi.z > 0 ? 1.0 : x->n, eta_t = wi.z > 0 ? x->n : 1.0;
+    (void)th;
+    for (int i = 0; i < KN; i++) {
+        for (int j = 0; j < KN; j++) {
+            int q = i * KN + j;
+            /* polar coordinates about a = the visible side's axis: F and
+             * visibility depend on the polar angle alone */
+            sim_vec m = sim_add(sim_add(sim_scale(c->e1, w[q].x), sim_scale(c->e2, w[q].y)), sim_scale(c->a, -w[q].z));
+            double im = sim_dot(wi, m), D = ndf_D(x, m.z);
+            f[q] = 0.0;
+            if (D <= 0.0 || im * wi.z <= 0.0)
+                continue;
+            double cc = fabs(im), base = D * cc / fabs(wi.z);
+            if (c->what == 3) {
+                f[q] = base;
+                continue;
+            }
+            double F = sim_fresnel(cc, eta_i, eta_t), kr = 0.0, kt = 0.0;
+            sim_vec mf = im > 0 ? m : sim_neg(m);
+            sim_vec o = sim_add(sim_scale(mf, 2.0 * cc), sim_neg(wi));
+            if (o.z * wi.z > 0.0 && chi(o, m) > 0.0)
+                kr = F * g1(x, o.z);
+            double e = eta_i / eta_t, k = 1.0 - e * e * (1.0 - cc * cc);
+            if (k >= 0.0) {
+                o = sim_unit(sim_add(sim_scale(wi, -e), sim_scale(mf, e * cc - sqrt(k))));
+                if (o.z * wi.z < 0.0 && chi(o, m) > 0.0)
+                    kt = (1.0 - F) * g1(x, o.z);
+            }
+            f[q] = base * c->gi * (c->what == 0 ? kr : c->what == 1 ? kt : 1.0 - kr - kt);
+        }
+    }
+}
+
+static int albedo(ref *x, sim_vec wi, double *rho, double *tr, double *lost)
+{
+    /* wi in the xz-plane; a = wi on the air side, -wi on the glass side */
+    sim_vec a = wi.z > 0 ? wi : sim_neg(wi), e1 = sim_v(a.z, 0.0, -a.x), e2 = sim_v(0.0, 1.0, 0.0);
+    double bn = acos(fmin(1.0, a.z)); /* where m = n lies: polar angle bn, azimuth pi */
+    double tb[4] = {0.0, x->thc, HALF_PI}, eps = x->eps, v[4];
+    int nb = wi.z < 0 ? 2 : 1;
+    if (nb == 1)
+        tb[1] = HALF_PI;
+    center cen = {glass_dir(bn, M_PI), fmax(0.5 * x->wr, 1e-3)};
+    for (int what = 0; what < 4; what++) {
+        acx c = {x, wi, g1(x, wi.z), what, e1, e2, a};
+        x->eps = 1e-5;
+        int rc = cubature_run(x, albedo_cell, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, 1e-7, &v[what]);
+        x->eps = eps;
+        if (rc)
+            return rc;
+    }
+    /* the half range in facet azimuth: wi lies in the xz-plane */
+    *rho = 2.0 * v[0];
+    *tr = 2.0 * v[1];
+    *lost = 2.0 * v[2] + (1.0 - g1(x, wi.z) * 2.0 * v[3]);
+    return 0;
+}
+
+static double table_at(const double *t, double th)
+{
+    double u = th / HALF_PI * ALB_N;
+    int i = (int)u;
+    if (i < 0)
+        i = 0;
+    if (i >= ALB_N)
+        i = ALB_N - 1;
+    double s = u - i, p0 = t[i > 0 ? i - 1 : 0], p1 = t[i], p2 = t[i + 1], p3 = t[i + 2 <= ALB_N ? i + 2 : ALB_N];
+    return p1 + 0.5 * s * (p2 - p0 + s * (2 * p0 - 5 * p1 + 4 * p2 - p3 + s * (3 * (p1 - p2) + p3 - p0)));
+}
+
+typedef struct { double rho[ALB_N + 1], tr[ALB_N + 1], lost[ALB_N + 1]; } albedo_tables;
+
+/* Weights of g cos over the glass field for the energy terms. */
+static const albedo_tables *tables_of(const ref *x) { return (const albedo_tables *)x->alb; }
+
+static double w_exit_polished(const ref *x, double th)
+{
+    double c = cos(th);
+    if (c <= 1e-300)
+        return 0.0;
+    double T = 1.0 - sim_fresnel(c, x->n, 1.0);
+    return c * T * (x->absorb > 0.0 ? exp(-x->absorb * x->thick / c) : 1.0);
+}
+
+static double w_absorbed(const ref *x, double th)
+{
+    double c = cos(th);
+    if (c <= 1e-300 || x->absorb == 0.0)
+        return 0.0;
+    double a = exp(-x->absorb * x->thick / c);
+    return c * (1.0 - a) * (1.0 + sim_fresnel(c, x->n, 1.0) * a);
+}
+
+static double w_exit_rough(const ref *x, double th)
+{
+    double c = cos(th);
+    return c * round_trip(x, c) * table_at(tables_of(x)->tr, th);
+}
+
+static double w_lost(const ref *x, double th)
+{
+    double c = cos(th);
+    const albedo_tables *t = tables_of(x);
+    return c * round_trip(x, c) * table_at(t->lost, th);
+}
+
+static int flux(ref *x, double (*wfun)(const ref *, double), double *v)
+{
+    double base[3] = {0.0, x->thc, HALF_PI}, tb[8];
+    icx c = make_icx(x, I_FLUX, x->sc);
+    c.wfun = wfun;
+    center cen = {x->sc, x->sw};
+    int nb = breaks(x, base, 2, -1.0, 1, tb);
+    int rc = cubature_run(x, cell_integrand, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, 1e-12, v);
+    *v *= 2.0;
+    return rc;
+}
+
+static int energy_terms(ref *x, ref_energy *e)
+{
+    albedo_tables *t = x->alb;
+    for (int i = 0; i <= ALB_N; i++) {
+        double th = fmin(HALF_PI * i / ALB_N, HALF_PI - 1e-9);
+        int rc = albedo(x, glass_dir(th, 0.0), &t->rho[i], &t->tr[i], &t->lost[i]);
+        if (rc)
+            return rc;
+    }
+    double rho, tr, ls, T0 = 1.0 - sim_fresnel(cos(x->ti), 1.0, x->n);
+    int rc = albedo(x, x->wib, &rho, &tr, &ls);
+    if (rc)
+        return rc;
+    memset(e, 0, sizeof *e);
+    double first_r = 0.0, first_t = 0.0;
+    if (x->front) {
+        first_r = rho;
+        e->lost = ls;
+    } else {
+        e->delta = 1.0 - T0;
+        e->absorbed = T0 - x->seedscale;
+        first_t = x->seedscale * tr;
+        e->lost = x->seedscale * ls;
+    }
+    double pol, rough, ab, lost;
+    if ((rc = flux(x, w_exit_polished, &pol)) || (rc = flux(x, w_exit_rough, &rough)) ||
+        (rc = flux(x, w_absorbed, &ab)) || (rc = flux(x, w_lost, &lost)))
+        return rc;
+    e->absorbed += ab;
+    e->lost += lost;
+    e->r = first_r + (x->front ? rough : pol);
+    e->t = first_t + (x->front ? pol : rough);
+    e->balance = 1.0 - (e->r + e->t + e->delta + e->absorbed + e->lost);
+    return 0;
+}
+
 /* ---------- the public functions ---------- */
 
 static int check_input(const sim_scene *s, const ref_opts *o, int *level, char *err, size_t errlen)
@@ -1221,6 +1396,33 @@ int ref_plate_run(const sim_scene *s, const sim_point *pts, size_t n, const ref_
     if (!rc)
         fill_stats(&x, o);
     free(done);
+    free_ref(&x);
+    return rc ? -1 : 0;
+}
+
+int ref_plate_energy(const sim_scene *s, double theta_i, const ref_opts *o, ref_energy *e, char *err, size_t errlen)
+{
+    int level;
+    if (check_input(s, o, &level, err, errlen))
+        return -1;
+    if (!(theta_i >= 0.0 && theta_i < HALF_PI)) {
+        snprintf(err, errlen, "incidence %g deg out of range [0, 90)", theta_i * 180.0 / M_PI);
+        return -1;
+    }
+    ref x;
+    int rc = setup(&x, s, level, o, err, errlen);
+    if (!rc)
+        rc = set_incidence(&x, theta_i, err, errlen);
+    if (!rc) {
+        x.alb = malloc(sizeof(albedo_tables));
+        int r2 = x.alb ? energy_terms(&x, e) : -1;
+        if (r2) {
+            snprintf(err, errlen, r2 == -2 ? "energy integral needs more cells than the pool holds" : "out of memory");
+            rc = -1;
+        }
+    }
+    if (!rc)
+        fill_stats(&x, o);
     free_ref(&x);
     return rc ? -1 : 0;
 }
