@@ -67,12 +67,29 @@ static const double kw[KN] = {0.104656226026467265193823857192073, 0.26848808986
                               0.401397414775962222905051818618432, 0.268488089868333440728569280920630,
                               0.104656226026467265193823857192073};
 
-typedef struct { double t0, t1, p0, p1; } box;
+/* A kink of an integrand: the circle angle(w, c) = acos(cosr) on the sphere
+ * of glass directions (c at polar angle tc, azimuth pc). Fresnel's
+ * square root at a facet's critical angle lies on such circles. */
+typedef struct { sim_vec c; double cosr, tc, pc; } kink;
+#define MAX_KINKS 4
+
+/* A cell: azimuth [p0, p1]; in polar angle the part s in [s0, s1] of the
+ * way from a lower bound L(ph) to an upper one U(ph), each either the
+ * constant t0 / t1 (lo, hi = -1) or the root of kink lo / hi (branch
+ * lob / hib) inside [t0, t1]: cells are cut along kinks, so each side is
+ * smooth and the rule converges fast there. Transposed (tr = 1) where a
+ * kink runs steeply: polar angle [t0, t1] outside, and s the way from
+ * L(th) to U(th) in azimuth, bounded by p0 / p1 or a kink. */
+typedef struct {
+    double t0, t1, p0, p1, s0, s1;
+    signed char lo, hi, lob, hib, tr;
+} box;
 typedef struct { box b[4]; double v[4], err; int nb; } region;
 typedef struct { sim_vec d; double w; } center;
 
-/* Integrand of one cell: f[i * KN + j] at th[i], ph[j], direction w[...]
- * (without the area element, which the cubature adds). */
+/* Integrand of one cell: f[q] at direction w[q], polar angle th[q],
+ * azimuth ph[q], q = i * KN + j for 7 x 7 nodes (without the area
+ * element, which the cubature adds). */
 typedef void (*cell_fn)(void *ctx, const sim_vec *w, const double *th, const double *ph, double *f);
 
 typedef struct {
@@ -81,8 +98,10 @@ typedef struct {
     double *wf;     /* 4 * KN2 weighted values per region */
     int *heap, *freel;
     int n, nfree;
-    box *stack;
+    struct pending { box b; int kink_from, centred; } *stack; /* starting cells still to prepare */
     int nstack, capstack;
+    kink k[MAX_KINKS]; /* of the integral being done */
+    int nk;
 } cubature;
 
 typedef struct {
@@ -100,7 +119,6 @@ typedef struct {
     double eps;           /* relative tolerance of each integral */
     int np1, np2, np, p, nt, M;
     double *pb;           /* np + 1 panel breakpoints */
-    double *tb;           /* np + 3: scratch for a row's breakpoints */
     double *th;           /* nt polar nodes */
     double *bw;           /* barycentric weights of the nodes inside their panel */
     double *lu;           /* (M + 1) LU factors of I - C[k] */
@@ -292,37 +310,39 @@ static void cos_table(int M, double ph, double *c)
         c[k] = 2.0 * c1 * c[k - 1] - c[k - 2];
 }
 
-/* h at the 7 x 7 nodes of a cell, from the cosine series (H). */
+/* h at the 7 x 7 nodes of a cell, from the cosine series (H). Plain and
+ * polar-curved cells share the azimuth down a column, transposed ones the
+ * polar angle along a row; the cosines are redone only when it changes. */
 static void field_cell(ref *x, const double *th, const double *ph, double *hv)
 {
     int M = x->M, p = x->p;
-    double *ct = x->work; /* KN * (M + 1) */
-    for (int j = 0; j < KN; j++)
-        cos_table(M, ph[j], ct + j * (M + 1));
-    int last = -1;
-    double G[MAX_P][KN];
-    for (int i = 0; i < KN; i++) {
-        int pi = panel_of(x, th[i]);
-        if (pi != last) {
-            for (int c = 0; c < p; c++) {
-                const double *Hc = x->H + (size_t)(pi * p + c) * (M + 1);
-                for (int j = 0; j < KN; j++) {
-                    const double *cj = ct + j * (M + 1);
+    double *ct = x->work; /* M + 1 */
+    int col = ph[0] == ph[KN]; /* azimuth constant down columns */
+    for (int a = 0; a < KN; a++) {
+        int last = -1;
+        double G[MAX_P], lastph = NAN;
+        for (int b = 0; b < KN; b++) {
+            int q = col ? b * KN + a : a * KN + b, pi = panel_of(x, th[q]);
+            if (ph[q] != lastph) {
+                cos_table(M, ph[q], ct);
+                lastph = ph[q];
+                last = -1;
+            }
+            if (pi != last) {
+                for (int c = 0; c < p; c++) {
+                    const double *Hc = x->H + (size_t)(pi * p + c) * (M + 1);
                     double s = 0.0;
                     for (int k = 0; k <= M; k++)
-                        s += Hc[k] * cj[k];
-                    G[c][j] = s;
+                        s += Hc[k] * ct[k];
+                    G[c] = s;
                 }
+                last = pi;
             }
-            last = pi;
-        }
-        double l[MAX_P];
-        lagrange(x, pi, th[i], l);
-        for (int j = 0; j < KN; j++) {
-            double s = 0.0;
+            double l[MAX_P], s = 0.0;
+            lagrange(x, pi, th[q], l);
             for (int c = 0; c < p; c++)
-                s += l[c] * G[c][j];
-            hv[i * KN + j] = s;
+                s += l[c] * G[c];
+            hv[q] = s;
         }
     }
 }
@@ -338,7 +358,7 @@ static int cub_init(cubature *c, int cap)
     c->heap = malloc(sizeof(int) * (size_t)cap);
     c->freel = malloc(sizeof(int) * (size_t)cap);
     c->capstack = 1024;
-    c->stack = malloc(sizeof(box) * (size_t)c->capstack);
+    c->stack = malloc(sizeof(*c->stack) * (size_t)c->capstack);
     return c->r && c->wf && c->heap && c->freel && c->stack ? 0 : -1;
 }
 
@@ -352,17 +372,17 @@ static void cub_free(cubature *c)
     memset(c, 0, sizeof *c);
 }
 
-static int push_box(cubature *c, box b)
+static int push_box(cubature *c, box b, int kink_from, int centred)
 {
     if (c->nstack == c->capstack) {
         int nc = c->capstack * 2;
-        box *s = realloc(c->stack, sizeof(box) * (size_t)nc);
+        struct pending *s = realloc(c->stack, sizeof(*s) * (size_t)nc);
         if (!s)
             return -1;
         c->stack = s;
         c->capstack = nc;
     }
-    c->stack[c->nstack++] = b;
+    c->stack[c->nstack++] = (struct pending){b, kink_from, centred};
     return 0;
 }
 
@@ -396,9 +416,15 @@ static void heap_down(cubature *c, int i)
     }
 }
 
-/* Arc lengths of a cell: polar, and azimuthal at its widest. */
+/* Arc lengths of a plain cell: polar, and azimuthal at its widest. */
 static double arc_t(const box *b) { return b->t1 - b->t0; }
 static double arc_p(const box *b) { return (b->p1 - b->p0) * sin(fmin(b->t1, HALF_PI)); }
+
+static box plain_box(double t0, double t1, double p0, double p1)
+{
+    box b = {t0, t1, p0, p1, 0.0, 1.0, -1, -1, 0, 0, 0};
+    return b;
+}
 
 static void split(const box *b, box *c1, box *c2)
 {
@@ -410,8 +436,8 @@ static void split(const box *b, box *c1, box *c2)
         c1->p1 = c2->p0 = 0.5 * (b->p0 + b->p1);
 }
 
-/* Angle from d to the nearest point of the cell (near enough: d's polar
- * coordinates clamped into the cell). */
+/* Angle from d to the nearest point of a plain cell (near enough: d's
+ * polar coordinates clamped into the cell). */
 static double box_dist(const box *b, sim_vec d)
 {
     double th = theta_of(d), ph = atan2(d.y, d.x);
@@ -426,33 +452,161 @@ static double box_dist(const box *b, sim_vec d)
     return best;
 }
 
+static kink make_kink(sim_vec c, double radius)
+{
+    kink k = {c, cos(radius), theta_of(c), atan2(c.y, c.x)};
+    return k;
+}
+
+/* The two polar angles where kink k meets azimuth ph (the circle in
+ * cos th A + sin th B = cos r form); 0 if it does not. */
+static int kink_roots(const kink *k, double ph, double *r0, double *r1, double *half)
+{
+    double A = cos(k->tc), B = sin(k->tc) * cos(ph - k->pc), r = hypot(A, B);
+    if (r < 1e-15 || fabs(k->cosr) > r)
+        return 0;
+    double d = atan2(B, A), al = acos(k->cosr / r);
+    *r0 = d - al;
+    *r1 = d + al;
+    *half = al;
+    return 1;
+}
+
+static double kink_root(const kink *k, double ph, int branch)
+{
+    double r0, r1, h;
+    if (!kink_roots(k, ph, &r0, &r1, &h))
+        return 0.0; /* cannot happen for a cell that was cut along it */
+    return branch > 0 ? r1 : r0;
+}
+
+/* The two azimuths where kink k meets polar angle th, brought nearest to
+ * [p0, p1] by whole turns; 0 if it does not. */
+static int kink_az_roots(const kink *k, double th, double p0, double p1, double *r0, double *r1, double *half)
+{
+    double d = sin(th) * sin(k->tc);
+    if (fabs(d) < 1e-15)
+        return 0;
+    double C = (k->cosr - cos(th) * cos(k->tc)) / d;
+    if (fabs(C) > 1.0)
+        return 0;
+    double al = acos(C), mid = 0.5 * (p0 + p1), r[2] = {k->pc - al, k->pc + al};
+    for (int i = 0; i < 2; i++)
+        r[i] += 2.0 * M_PI * round((mid - r[i]) / (2.0 * M_PI));
+    *r0 = r[0];
+    *r1 = r[1];
+    *half = fmin(al, M_PI - al);
+    return 1;
+}
+
+static double kink_az_root(const kink *k, double th, const box *b, int branch)
+{
+    double r0, r1, h;
+    if (!kink_az_roots(k, th, b->p0, b->p1, &r0, &r1, &h))
+        return 0.0; /* cannot happen for a cell that was cut along it */
+    return branch > 0 ? r1 : r0;
+}
+
+/* The inner variable's bounds at outer value u (azimuth, or polar angle
+ * for a transposed cell). */
+static void bounds(const cubature *c, const box *b, double u, double *L, double *U)
+{
+    if (b->tr) {
+        *L = b->lo < 0 ? b->p0 : kink_az_root(&c->k[(int)b->lo], u, b, b->lob);
+        *U = b->hi < 0 ? b->p1 : kink_az_root(&c->k[(int)b->hi], u, b, b->hib);
+    } else {
+        *L = b->lo < 0 ? b->t0 : kink_root(&c->k[(int)b->lo], u, b->lob);
+        *U = b->hi < 0 ? b->t1 : kink_root(&c->k[(int)b->hi], u, b->hib);
+    }
+}
+
+/* Nodes of a cell (7 x 7 Kronrod in the outer variable and s), their
+ * directions and weights with the area element. */
+static void cell_nodes(const cubature *c, const box *b, double *th, double *ph, double *wt, sim_vec *w)
+{
+    double sm = 0.5 * (b->s0 + b->s1), sh = 0.5 * (b->s1 - b->s0);
+    if (b->tr) {
+        double tm = 0.5 * (b->t0 + b->t1), th_ = 0.5 * (b->t1 - b->t0);
+        for (int i = 0; i < KN; i++) {
+            double t = tm + th_ * kx[i], st = sin(t), ctt = cos(t), L, U;
+            bounds(c, b, t, &L, &U);
+            for (int j = 0; j < KN; j++) {
+                int q = i * KN + j;
+                th[q] = t;
+                ph[q] = L + (U - L) * (sm + sh * kx[j]);
+                w[q] = sim_v(st * cos(ph[q]), st * sin(ph[q]), -ctt);
+                wt[q] = kw[i] * kw[j] * th_ * sh * (U - L) * st;
+            }
+        }
+        return;
+    }
+    double pm = 0.5 * (b->p0 + b->p1), ph_ = 0.5 * (b->p1 - b->p0);
+    for (int j = 0; j < KN; j++) {
+        double p = pm + ph_ * kx[j], L, U, cp = cos(p), sp = sin(p);
+        bounds(c, b, p, &L, &U);
+        for (int i = 0; i < KN; i++) {
+            int q = i * KN + j;
+            ph[q] = p;
+            th[q] = L + (U - L) * (sm + sh * kx[i]);
+            double st = sin(th[q]);
+            w[q] = sim_v(st * cp, st * sp, -cos(th[q]));
+            wt[q] = kw[i] * kw[j] * sh * ph_ * (U - L) * st;
+        }
+    }
+}
+
 static double eval_box(ref *x, cell_fn fn, void *fc, const box *b, double *wf)
 {
-    double th[KN], ph[KN], st[KN], ctt[KN], sp[KN], cp[KN], f[KN2];
+    double th[KN2], ph[KN2], wt[KN2], f[KN2];
     sim_vec w[KN2];
-    double tm = 0.5 * (b->t0 + b->t1), th_ = 0.5 * (b->t1 - b->t0);
-    double pm = 0.5 * (b->p0 + b->p1), ph_ = 0.5 * (b->p1 - b->p0);
-    for (int i = 0; i < KN; i++) {
-        th[i] = tm + th_ * kx[i];
-        ph[i] = pm + ph_ * kx[i];
-        st[i] = sin(th[i]);
-        ctt[i] = cos(th[i]);
-        sp[i] = sin(ph[i]);
-        cp[i] = cos(ph[i]);
-    }
-    for (int i = 0; i < KN; i++)
-        for (int j = 0; j < KN; j++)
-            w[i * KN + j] = sim_v(st[i] * cp[j], st[i] * sp[j], -ctt[i]);
+    cell_nodes(&x->cub, b, th, ph, wt, w);
     fn(fc, w, th, ph, f);
     x->evals += KN2;
-    double s = 0.0, a = th_ * ph_;
-    for (int i = 0; i < KN; i++)
-        for (int j = 0; j < KN; j++) {
-            double v = f[i * KN + j] * st[i] * kw[i] * kw[j] * a;
-            wf[i * KN + j] = v;
-            s += v;
-        }
+    double s = 0.0;
+    for (int q = 0; q < KN2; q++) {
+        wf[q] = f[q] * wt[q];
+        s += wf[q];
+    }
     return s;
+}
+
+/* Does kink k cross cell b as one smooth branch from one end of its outer
+ * range to the other, strictly inside its inner bounds (tr: as a graph
+ * over the polar angle)? 1 yes (the branch in *br), 0 it stays out, -1 it
+ * crosses otherwise (a corner, a turn, two branches). */
+static int kink_cut(const cubature *c, const box *b, int k, int tr, signed char *br)
+{
+    int inside = 0, outside = 0, branch = 0, bad = 0;
+    double u0 = tr ? b->t0 : b->p0, u1 = tr ? b->t1 : b->p1;
+    for (int j = -1; j <= KN; j++) {
+        double u = j < 0 ? u0 : j == KN ? u1 : 0.5 * (u0 + u1) + 0.5 * (u1 - u0) * kx[j];
+        double L, U, r0, r1, h;
+        bounds(c, b, u, &L, &U);
+        double m = 1e-9 * (1.0 + U - L);
+        int n = 0, which = 0, got = tr ? kink_az_roots(&c->k[k], u, b->p0, b->p1, &r0, &r1, &h)
+                                       : kink_roots(&c->k[k], u, &r0, &r1, &h);
+        if (got) {
+            if (r0 > L + m && r0 < U - m)
+                n++, which = -1;
+            if (r1 > L + m && r1 < U - m)
+                n++, which = 1;
+            if (n && h < 0.02) /* near where the two branches meet */
+                bad = 1;
+        }
+        if (n == 0)
+            outside++;
+        else if (n == 1 && (branch == 0 || branch == which)) {
+            inside++;
+            branch = which;
+        } else
+            bad = 1;
+    }
+    if (bad || (inside && outside))
+        return -1;
+    if (!inside)
+        return 0;
+    *br = (signed char)branch;
+    return 1;
 }
 
 /* A region is a cell evaluated alone (nb = 1; its error bound is its
@@ -499,12 +653,28 @@ static int quad_region(ref *x, cell_fn fn, void *fc, const box *b, double parent
     if (id < 0)
         return -1;
     region *r = &c->r[id];
-    double tm = 0.5 * (b->t0 + b->t1), pm = 0.5 * (b->p0 + b->p1);
+    double sm = 0.5 * (b->s0 + b->s1), pm = 0.5 * (b->p0 + b->p1), tm = 0.5 * (b->t0 + b->t1);
     r->nb = 4;
-    r->b[0] = (box){b->t0, tm, b->p0, pm};
-    r->b[1] = (box){b->t0, tm, pm, b->p1};
-    r->b[2] = (box){tm, b->t1, b->p0, pm};
-    r->b[3] = (box){tm, b->t1, pm, b->p1};
+    for (int k = 0; k < 4; k++) {
+        if (b->lo < 0 && b->hi < 0) { /* plain cells stay plain: s spans [t0, t1] */
+            r->b[k] = plain_box(k & 2 ? tm : b->t0, k & 2 ? b->t1 : tm, k & 1 ? pm : b->p0, k & 1 ? b->p1 : pm);
+            continue;
+        }
+        r->b[k] = *b;
+        if (k & 2)
+            r->b[k].s0 = sm;
+        else
+            r->b[k].s1 = sm;
+        if (b->tr) { /* the outer variable is the polar angle */
+            if (k & 1)
+                r->b[k].t0 = tm;
+            else
+                r->b[k].t1 = tm;
+        } else if (k & 1)
+            r->b[k].p0 = pm;
+        else
+            r->b[k].p1 = pm;
+    }
     double *wf = c->wf + (size_t)id * 4 * KN2, sum = 0.0;
     for (int k = 0; k < 4; k++) {
         r->v[k] = eval_box(x, fn, fc, &r->b[k], wf + k * KN2);
@@ -513,6 +683,42 @@ static int quad_region(ref *x, cell_fn fn, void *fc, const box *b, double parent
     r->err = fabs(parent - sum);
     region_push(c, id);
     return id;
+}
+
+/* Refine one cell whose integral is known: cut it along a kink that
+ * crosses it as one smooth branch (a region of two, compared with the
+ * cell), or, crossed otherwise and still large, or not crossed, into
+ * quadrants. Returns the new region's id, or -1 when the pool is full. */
+static int refine(ref *x, cell_fn fn, void *fc, const box *b, double parent)
+{
+    cubature *c = &x->cub;
+    int plain = b->lo < 0 && b->hi < 0;
+    for (int k = 0; k < c->nk && b->s0 == 0.0 && b->s1 == 1.0; k++) {
+        if ((b->lo >= 0 && b->lo == k) || (b->hi >= 0 && b->hi == k))
+            continue;
+        signed char br;
+        int tr = b->tr, cut = kink_cut(c, b, k, tr, &br);
+        if (cut < 0 && plain && kink_cut(c, b, k, !tr, &br) == 1)
+            cut = 1, tr = !tr; /* steep there: a graph over the other variable */
+        if (cut != 1)
+            continue;
+        int id = region_id(c);
+        if (id < 0)
+            return -1;
+        region *r = &c->r[id];
+        r->nb = 2;
+        r->b[0] = r->b[1] = *b;
+        r->b[0].tr = r->b[1].tr = (signed char)tr;
+        r->b[0].hi = (signed char)k, r->b[0].hib = br;
+        r->b[1].lo = (signed char)k, r->b[1].lob = br;
+        double *wf = c->wf + (size_t)id * 4 * KN2;
+        r->v[0] = eval_box(x, fn, fc, &r->b[0], wf);
+        r->v[1] = eval_box(x, fn, fc, &r->b[1], wf + KN2);
+        r->err = fabs(parent - r->v[0] - r->v[1]);
+        region_push(c, id);
+        return id;
+    }
+    return quad_region(x, fn, fc, b, parent);
 }
 
 static double region_value(const region *r)
@@ -527,32 +733,38 @@ static double region_value(const region *r)
  * Leaves stay in x->cub for callers that accumulate moments. Returns 0, -1
  * out of memory, -2 more starting cells than the pool holds. */
 static int cubature_run(ref *x, cell_fn fn, void *fc, const double *tb, int ntb, double p0, double p1, int nph0,
-                        const center *cen, int ncen, double floor_abs, double *res)
+                        const center *cen, int ncen, const kink *kinks, int nk, double floor_abs, double *res)
 {
     cubature *c = &x->cub;
     c->n = c->nfree = c->nstack = 0;
+    c->nk = nk;
+    for (int k = 0; k < nk; k++)
+        c->k[k] = kinks[k];
     x->integrals++;
     for (int i = 0; i < ntb; i++)
-        for (int j = 0; j < nph0; j++) {
-            box b = {tb[i], tb[i + 1], p0 + (p1 - p0) * j / nph0, p0 + (p1 - p0) * (j + 1) / nph0};
-            if (push_box(c, b))
+        for (int j = 0; j < nph0; j++)
+            if (push_box(c, plain_box(tb[i], tb[i + 1], p0 + (p1 - p0) * j / nph0, p0 + (p1 - p0) * (j + 1) / nph0),
+                         0, 0))
                 return -1;
-        }
-    /* cut cells near lobe centres down to the lobe width */
     int full = 0;
+    /* Prepare the starting cells: plain cells near lobe centres are cut
+     * down to the lobe width. */
     while (c->nstack > 0) {
-        box b = c->stack[--c->nstack];
-        int cut = 0;
-        double size = fmax(arc_t(&b), arc_p(&b));
-        for (int k = 0; k < ncen && !cut; k++)
-            if (size > 2.0 * cen[k].w && box_dist(&b, cen[k].d) < 2.0 * cen[k].w)
-                cut = 1;
-        if (cut && size > 1e-7) {
-            box b1, b2;
-            split(&b, &b1, &b2);
-            if (push_box(c, b1) || push_box(c, b2))
-                return -1;
-            continue;
+        struct pending pd = c->stack[--c->nstack];
+        box b = pd.b;
+        if (!pd.centred) {
+            int cut = 0;
+            double size = fmax(arc_t(&b), arc_p(&b));
+            for (int k = 0; k < ncen && !cut; k++)
+                if (size > 2.0 * cen[k].w && box_dist(&b, cen[k].d) < 2.0 * cen[k].w)
+                    cut = 1;
+            if (cut && size > 1e-7) {
+                box b1, b2;
+                split(&b, &b1, &b2);
+                if (push_box(c, b1, 0, 0) || push_box(c, b2, 0, 0))
+                    return -1;
+                continue;
+            }
         }
         if (single_region(x, fn, fc, &b) < 0)
             return -2; /* the starting cells alone exceed the pool */
@@ -576,7 +788,7 @@ static int cubature_run(ref *x, cell_fn fn, void *fc, const double *tb, int ntb,
         sv -= region_value(&r);
         se -= r.err;
         for (int k = 0; k < r.nb; k++) {
-            int q = quad_region(x, fn, fc, &r.b[k], r.v[k]);
+            int q = refine(x, fn, fc, &r.b[k], r.v[k]);
             if (q < 0)
                 return -1; /* cannot happen: room was checked */
             sv += region_value(&c->r[q]);
@@ -612,48 +824,55 @@ static icx make_icx(ref *x, int kind, sim_vec o)
 
 static void cell_integrand(void *vc, const sim_vec *w, const double *th, const double *ph, double *f)
 {
+    (void)ph;
     icx *c = vc;
     ref *x = c->x;
-    double hv[KN2];
+    double hv[KN2], ct = 0.0, gw = 0.0, P = 0.0, last = -1.0;
     int need_h = c->kind == I_POINT || c->kind == I_GATHER || c->kind == I_FLUX;
     if (need_h)
         field_cell(x, th, ph, hv);
-    for (int i = 0; i < KN; i++) {
-        double ct = cos(th[i]), gw = g1(x, ct);
-        double P = c->kind == I_FLUX ? c->wfun(x, th[i]) : round_trip(x, ct) * ct;
-        for (int j = 0; j < KN; j++) {
-            int q = i * KN + j;
-            sim_vec v = w[q];
-            double k, s;
-            if (P == 0.0) {
-                f[q] = 0.0;
-                continue;
-            }
-            switch (c->kind) {
-            case I_ROW: /* k(o, w) P: the rough face's glass reflection after the round trip */
-                f[q] = bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P;
-                break;
-            case I_B:
-                s = seed(x, v, gw);
-                f[q] = s > 0.0 ? bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P * s : 0.0;
-                break;
-            case I_POINT:
-                k = bsdf_g(x, rot_pi(v), c->o, gw, c->go);
-                f[q] = k > 0.0 ? k * P * (seed(x, v, gw) + hv[q]) : 0.0;
-                break;
-            case I_GATHER: /* the rough face's glass-to-air transmission */
-                k = bsdf_g(x, rot_pi(v), c->o, gw, c->go);
-                f[q] = k > 0.0 ? k * P * (seed(x, v, gw) + hv[q]) : 0.0;
-                break;
-            default: /* I_FLUX: P already holds the weight times cos */
-                f[q] = P * (seed(x, v, gw) + hv[q]);
-                break;
-            }
+    for (int q = 0; q < KN2; q++) {
+        if (th[q] != last) { /* plain cells share the polar angle along a row */
+            last = th[q];
+            ct = cos(th[q]);
+            gw = g1(x, ct);
+            P = c->kind == I_FLUX ? c->wfun(x, th[q]) : round_trip(x, ct) * ct;
+        }
+        sim_vec v = w[q];
+        double k, s;
+        if (P == 0.0) {
+            f[q] = 0.0;
+            continue;
+        }
+        switch (c->kind) {
+        case I_ROW: /* k(o, w) P: the rough face's glass reflection after the round trip */
+            f[q] = bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P;
+            break;
+        case I_B:
+            s = seed(x, v, gw);
+            f[q] = s > 0.0 ? bsdf_g(x, rot_pi(v), c->o, gw, c->go) * P * s : 0.0;
+            break;
+        case I_POINT:
+        case I_GATHER: /* the glass reflection, or the glass-to-air transmission */
+            k = bsdf_g(x, rot_pi(v), c->o, gw, c->go);
+            f[q] = k > 0.0 ? k * P * (seed(x, v, gw) + hv[q]) : 0.0;
+            break;
+        default: /* I_FLUX: P already holds the weight times cos */
+            f[q] = P * (seed(x, v, gw) + hv[q]);
+            break;
         }
     }
 }
 
-static int breaks(const ref *x, const double *base, int nb, double th_o, int seeded, double *tb);
+/* The kinks of the integrands: the rough face's glass reflection k(o, .)
+ * reaches total internal reflection at the facet where the angle between
+ * R_pi w and o is 2 thc; the seed of a rough back (the beam's glass
+ * reflection) where the angle between w and the beam's wi is 2 thc; the
+ * glass-to-air transmission toward air direction o stops where the angle
+ * between R_pi w and -o is acos(1/n). */
+static kink kink_reflect(const ref *x, sim_vec o) { return make_kink(rot_pi(o), 2.0 * x->thc); }
+static kink kink_seed(const ref *x) { return make_kink(x->wib, 2.0 * x->thc); }
+static kink kink_exit(const ref *x, sim_vec o) { return make_kink(rot_pi(sim_neg(o)), acos(1.0 / x->n)); }
 
 /* ---------- resolution and grid ---------- */
 
@@ -662,7 +881,6 @@ static void free_ref(ref *x)
     if (x->ndf_ok)
         sim_ndf_free(&x->ndf);
     free(x->pb);
-    free(x->tb);
     free(x->th);
     free(x->bw);
     free(x->lu);
@@ -675,29 +893,29 @@ static void free_ref(ref *x)
 }
 
 /* The ladder: each level refines the polar panels and the azimuth grid by
- * 1.3 and tightens the cubature by 3.3. */
+ * 1.25 and tightens the cubature by 2.5. The grid follows the glass
+ * reflection lobe (2 tilts wide), but never coarser than 12 deg panels of
+ * 6 nodes and 0.3 rad in azimuth: a wide lobe still meets the kink of the
+ * polished face at the critical angle and the falling albedo near grazing. */
 static void level_params(ref *x, int level, const ref_opts *o)
 {
     double r = pow(1.25, level - 1) * (o && o->grid > 0.0 ? o->grid : 1.0);
-    double ht = 1.5 * x->wr / r;
+    double ht = fmin(1.5 * x->wr, 12.0 * M_PI / 180.0) / r;
     x->p = o && o->p >= 2 && o->p <= MAX_P ? o->p : 6;
     x->np1 = (int)ceil(x->thc / ht);
     x->np2 = (int)ceil((HALF_PI - x->thc) / ht);
     x->np = x->np1 + x->np2;
     x->nt = x->np * x->p;
-    x->M = (int)ceil(M_PI * r / x->wr);
-    if (x->M < 4)
-        x->M = 4;
+    x->M = (int)ceil(M_PI * r / fmin(x->wr, 0.3));
     x->eps = o && o->eps > 0.0 ? o->eps : 1e-3 * pow(0.4, level - 1);
 }
 
 static int build_grid(ref *x)
 {
     x->pb = malloc(sizeof(double) * (size_t)(x->np + 1));
-    x->tb = malloc(sizeof(double) * (size_t)(x->np + 3));
     x->th = malloc(sizeof(double) * (size_t)x->nt);
     x->bw = malloc(sizeof(double) * (size_t)x->nt);
-    if (!x->pb || !x->tb || !x->th || !x->bw)
+    if (!x->pb || !x->th || !x->bw)
         return -1;
     for (int i = 0; i <= x->np1; i++)
         x->pb[i] = x->thc * i / x->np1;
@@ -779,33 +997,28 @@ static void accumulate_row(ref *x, int a, double *C)
 {
     cubature *cb = &x->cub;
     int M = x->M, p = x->p, nt = x->nt;
-    double *ct = x->work, S[MAX_M + 1];
+    double *ct = x->work;
     for (int h = 0; h < cb->n; h++) {
         int id = cb->heap[h];
         for (int s = 0; s < cb->r[id].nb; s++) {
-            const box *b = &cb->r[id].b[s];
             const double *wf = cb->wf + (size_t)id * 4 * KN2 + s * KN2;
-            double tm = 0.5 * (b->t0 + b->t1), th_ = 0.5 * (b->t1 - b->t0);
-            double pm = 0.5 * (b->p0 + b->p1), ph_ = 0.5 * (b->p1 - b->p0);
-            for (int j = 0; j < KN; j++)
-                cos_table(M, pm + ph_ * kx[j], ct + j * (M + 1));
-            for (int i = 0; i < KN; i++) {
-                double th = tm + th_ * kx[i];
-                for (int k = 0; k <= M; k++)
-                    S[k] = 0.0;
-                for (int j = 0; j < KN; j++) {
-                    double v = 2.0 * wf[i * KN + j];
-                    const double *cj = ct + j * (M + 1);
-                    for (int k = 0; k <= M; k++)
-                        S[k] += v * cj[k];
-                }
-                int pi = panel_of(x, th);
-                double l[MAX_P];
-                lagrange(x, pi, th, l);
-                for (int c = 0; c < p; c++) {
-                    size_t col = (size_t)pi * p + c;
-                    for (int k = 0; k <= M; k++)
-                        C[((size_t)k * nt + a) * nt + col] += l[c] * S[k];
+            double th[KN2], ph[KN2], wt[KN2];
+            sim_vec w[KN2];
+            cell_nodes(cb, &cb->r[id].b[s], th, ph, wt, w);
+            for (int j = 0; j < KN; j++) {
+                for (int i = 0; i < KN; i++) {
+                    int q = i * KN + j, pi = panel_of(x, th[q]);
+                    if (i == 0 || ph[q] != ph[q - KN])
+                        cos_table(M, ph[q], ct);
+                    double l[MAX_P], v = 2.0 * wf[q];
+                    if (v == 0.0)
+                        continue;
+                    lagrange(x, pi, th[q], l);
+                    for (int c = 0; c < p; c++) {
+                        double *row = C + (size_t)a * nt + (size_t)pi * p + c, lv = l[c] * v;
+                        for (int k = 0; k <= M; k++)
+                            row[(size_t)k * nt * nt] += lv * ct[k];
+                    }
                 }
             }
         }
@@ -855,8 +1068,8 @@ static int build_modes(ref *x, char *err, size_t errlen)
         center cen = {c.o, x->wr};
         double v;
         int nph0 = M / 2 > 4 ? M / 2 : 4;
-        int nb = breaks(x, x->pb, x->np, x->th[a], 0, x->tb);
-        int rc = cubature_run(x, cell_integrand, &c, x->tb, nb, 0.0, M_PI, nph0, &cen, 1, 1e-3 * x->eps, &v);
+        kink kk = kink_reflect(x, c.o);
+        int rc = cubature_run(x, cell_integrand, &c, x->pb, x->np, 0.0, M_PI, nph0, &cen, 1, &kk, 1, 1e-3 * x->eps, &v);
         if (rc) {
             snprintf(err, errlen, rc == -2 ? "kernel row needs more cells than the pool holds" : "out of memory");
             return -1;
@@ -922,7 +1135,7 @@ static int setup(ref *x, const sim_scene *s, int level, const ref_opts *o, char 
                  level, x->nt, x->M + 1);
         return -1;
     }
-    x->work = malloc(sizeof(double) * KN * (size_t)(x->M + 1));
+    x->work = malloc(sizeof(double) * (size_t)(x->M + 1));
     x->H = calloc((size_t)x->nt * (x->M + 1), sizeof(double));
     if (!x->work || !x->H || build_grid(x) || cub_init(&x->cub, 30000)) {
         snprintf(err, errlen, "out of memory");
@@ -935,41 +1148,31 @@ static int setup(ref *x, const sim_scene *s, int level, const ref_opts *o, char 
 
 /* ---------- one incidence ---------- */
 
-/* Polar breakpoints of an integral: base[0..nb] and the in-plane positions
- * of the kinks a lobe there has: where the rough face's glass reflection
- * reaches total internal reflection at the facet (the kernel's for output
- * polar angle th_o: a circle of radius 2 thc about R_pi o, nearest the
- * output's azimuth at 2 thc - th_o; the seed's for a rough back at
- * 2 thc - th_r). Near the plane where the lobes are the circles hug
- * these lines; adaptivity does the rest. Returns the number of cells. */
-static int breaks(const ref *x, const double *base, int nb, double th_o, int seeded, double *tb)
+/* Polar breakpoints {0, thc, extras, pi/2}, sorted (n_extra <= 2).
+ * Returns the number of cells. */
+static int polar_breaks(const ref *x, const double *extra, int n_extra, double *tb)
 {
     int n = 0;
-    double ex[2];
-    int ne = 0;
-    if (th_o >= 0.0)
-        ex[ne++] = 2.0 * x->thc - th_o;
-    if (seeded && !x->front)
-        ex[ne++] = 2.0 * x->thc - x->th_r;
-    for (int i = 0; i <= nb; i++)
-        tb[n++] = base[i];
-    for (int k = 0; k < ne; k++)
-        if (ex[k] > 1e-6 && ex[k] < HALF_PI - 1e-6)
-            tb[n++] = ex[k];
-    /* insertion sort, then merge near-duplicates */
+    tb[n++] = 0.0;
+    tb[n++] = x->thc;
+    for (int k = 0; k < n_extra; k++)
+        if (extra[k] > 1e-6 && extra[k] < HALF_PI - 1e-6 && fabs(extra[k] - x->thc) > 1e-6)
+            tb[n++] = extra[k];
+    tb[n++] = HALF_PI;
     for (int i = 1; i < n; i++)
         for (int j = i; j > 0 && tb[j] < tb[j - 1]; j--) {
             double t = tb[j];
             tb[j] = tb[j - 1];
             tb[j - 1] = t;
         }
-    int m = 1;
-    for (int i = 1; i < n; i++)
-        if (tb[i] - tb[m - 1] > 1e-6)
-            tb[m++] = tb[i];
-    tb[m - 1] = HALF_PI;
-    return m - 1;
+    return n - 1;
 }
+
+/* Where a transmission between air direction a and the glass needs facets
+ * tilted 90 deg (the half vector in the surface): the polar angle acos(a.z
+ * / n) of the glass direction. A density that does not vanish there (ggx)
+ * makes the kernel jump; the breakpoint puts the jump on a cell edge. */
+static double upright(const ref *x, sim_vec a) { return acos(fabs(a.z) / x->n); }
 
 /* The largest of f over d and four points a width w around it. */
 static double around_max(ref *x, sim_vec d, double w, double (*f)(ref *, const icx *, sim_vec), const icx *c)
@@ -1005,7 +1208,8 @@ static double kp_at(ref *x, const icx *c, sim_vec w)
 static int seed_source(ref *x, double *b)
 {
     int nt = x->nt, M = x->M;
-    double base[3] = {0.0, x->thc, HALF_PI}, tb[8], bmax = 0.0;
+    double tb[5], bmax = 0.0, ex = upright(x, x->wib);
+    int nb = polar_breaks(x, &ex, x->front, tb);
     for (int pass = 0; pass < 2; pass++)
         for (int a = 0; a < nt; a++)
             for (int j = 0; j <= M; j++) {
@@ -1020,8 +1224,9 @@ static int seed_source(ref *x, double *b)
                 if (pass == 0 || around_max(x, x->sc, x->sw, kp_at, &c) > floor_abs)
                     cen[nc++] = (center){x->sc, x->sw};
                 double *v = &b[(size_t)a * (M + 1) + j];
-                int nb = breaks(x, base, 2, x->th[a], 1, tb);
-                int rc = cubature_run(x, cell_integrand, &c, tb, nb, -M_PI, M_PI, 8, cen, nc, floor_abs, v);
+                kink kk[2] = {kink_reflect(x, c.o), kink_seed(x)};
+                int rc = cubature_run(x, cell_integrand, &c, tb, nb, -M_PI, M_PI, 8, cen, nc, kk, x->front ? 1 : 2,
+                                      floor_abs, v);
                 if (rc)
                     return rc;
                 if (pass == 0)
@@ -1107,15 +1312,17 @@ static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, 
     int inplane = sin(pt->phi) == 0.0;
     double p0 = inplane ? 0.0 : -M_PI, fold = inplane ? 2.0 : 1.0;
     int nph = inplane ? 4 : 8;
-    double base[3] = {0.0, x->thc, HALF_PI}, tb[8], I;
+    double tb[5], I, ex[2] = {upright(x, x->wib), 0.0};
+    int nks = x->front ? 0 : 1;
     int rc;
     if (T == x->front) { /* through the polished face */
         sim_vec og = exit_dir(x, os);
         double cg = -og.z;
         icx c = make_icx(x, I_POINT, og);
         center cen[2] = {{og, x->wr}, {x->sc, x->sw}};
-        int nb = breaks(x, base, 2, theta_of(og), 1, tb);
-        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        kink kk[2] = {kink_reflect(x, og), kink_seed(x)};
+        int nb = polar_breaks(x, ex, x->front, tb);
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, 1e-5 * x->eps, &I);
         double g = seed(x, og, g1(x, og.z)) + fold * I;
         double tr = (1.0 - sim_fresnel(cg, x->n, 1.0)) / (x->n * x->n);
         if (x->absorb > 0.0)
@@ -1126,8 +1333,10 @@ static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, 
         double first = x->seedscale * sim_rough_bsdf(&x->rough, x->wib, ol); /* the closed-form first order */
         icx c = make_icx(x, I_GATHER, ol);
         center cen[2] = {{exit_dir(x, ol), x->wt}, {x->sc, x->sw}};
-        int nb = breaks(x, base, 2, -1.0, 1, tb);
-        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, 1e-5 * x->eps, &I);
+        kink kk[2] = {kink_exit(x, ol), kink_seed(x)};
+        ex[x->front] = upright(x, ol);
+        int nb = polar_breaks(x, ex, 1 + x->front, tb);
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, 1e-5 * x->eps, &I);
         *val = first + fold * I;
     }
     if (rc) {
@@ -1215,7 +1424,7 @@ static int albedo(ref *x, sim_vec wi, double *rho, double *tr, double *lost)
     for (int what = 0; what < 4; what++) {
         acx c = {x, wi, g1(x, wi.z), what, e1, e2, a};
         x->eps = 1e-5;
-        int rc = cubature_run(x, albedo_cell, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, 1e-7, &v[what]);
+        int rc = cubature_run(x, albedo_cell, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, NULL, 0, 1e-7, &v[what]);
         x->eps = eps;
         if (rc)
             return rc;
@@ -1277,12 +1486,13 @@ static double w_lost(const ref *x, double th)
 
 static int flux(ref *x, double (*wfun)(const ref *, double), double *v)
 {
-    double base[3] = {0.0, x->thc, HALF_PI}, tb[8];
+    double tb[5], ex = upright(x, x->wib);
+    int nb = polar_breaks(x, &ex, x->front, tb);
     icx c = make_icx(x, I_FLUX, x->sc);
     c.wfun = wfun;
     center cen = {x->sc, x->sw};
-    int nb = breaks(x, base, 2, -1.0, 1, tb);
-    int rc = cubature_run(x, cell_integrand, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, 1e-12, v);
+    kink ks = kink_seed(x);
+    int rc = cubature_run(x, cell_integrand, &c, tb, nb, 0.0, M_PI, 4, &cen, 1, &ks, x->front ? 0 : 1, 1e-12, v);
     *v *= 2.0;
     return rc;
 }
