@@ -1203,8 +1203,10 @@ static double kp_at(ref *x, const icx *c, sim_vec w)
 
 /* b = K P S at every node. The in-plane column phi = pi first, at full
  * accuracy: it holds b's largest values, which set the absolute floor of
- * the others (1e-3 eps of the largest). A lobe centre forces refinement
- * only where the other factors can make it count. */
+ * the others (a tenth of eps of the largest: a source is spread over the
+ * whole field by the solve, and its errors with it; measured, a floor 100
+ * times lower changes no output by 1e-5 of its curve's peak). A lobe
+ * centre forces refinement only where the other factors can make it count. */
 static int seed_source(ref *x, double *b)
 {
     int nt = x->nt, M = x->M;
@@ -1216,7 +1218,7 @@ static int seed_source(ref *x, double *b)
                 if ((pass == 0) != (j == M))
                     continue;
                 icx c = make_icx(x, I_B, glass_dir(x->th[a], j * M_PI / M));
-                double floor_abs = pass == 0 ? 1e-5 * x->eps : 1e-3 * x->eps * bmax;
+                double floor_abs = pass == 0 ? 1e-5 * x->eps : 0.1 * x->eps * bmax;
                 center cen[2];
                 int nc = 0;
                 if (pass == 0 || around_max(x, c.o, x->wr, ps_at, &c) > floor_abs)
@@ -1305,7 +1307,7 @@ static sim_vec exit_dir(const ref *x, sim_vec o)
     return sim_v(tx, ty, -sqrt(fmax(0.0, 1.0 - tx * tx - ty * ty)));
 }
 
-static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
+static int point_value_eps(ref *x, const sim_point *pt, double floor_abs, double *val, char *err, size_t errlen)
 {
     int T = pt->side == SIM_SIDE_T;
     sim_vec os = sim_scatter_dir(pt->theta_s, pt->phi, T);
@@ -1322,11 +1324,13 @@ static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, 
         center cen[2] = {{og, x->wr}, {x->sc, x->sw}};
         kink kk[2] = {kink_reflect(x, og), kink_seed(x)};
         int nb = polar_breaks(x, ex, x->front, tb);
-        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, 1e-5 * x->eps, &I);
-        double g = seed(x, og, g1(x, og.z)) + fold * I;
         double tr = (1.0 - sim_fresnel(cg, x->n, 1.0)) / (x->n * x->n);
         if (x->absorb > 0.0)
             tr *= exp(-x->absorb * x->thick / cg);
+        /* the floor is on the output: on the integral it is floor / (fold tr) */
+        double fl = tr > 0.0 ? floor_abs / (fold * tr) : 0.0;
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, fl, &I);
+        double g = seed(x, og, g1(x, og.z)) + fold * I;
         *val = tr * g;
     } else { /* through the rough face */
         sim_vec ol = x->front ? os : sim_v(os.x, os.y, -os.z);
@@ -1336,7 +1340,7 @@ static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, 
         kink kk[2] = {kink_exit(x, ol), kink_seed(x)};
         ex[x->front] = upright(x, ol);
         int nb = polar_breaks(x, ex, 1 + x->front, tb);
-        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, 1e-5 * x->eps, &I);
+        rc = cubature_run(x, cell_integrand, &c, tb, nb, p0, M_PI, nph, cen, 2, kk, 1 + nks, floor_abs / fold, &I);
         *val = first + fold * I;
     }
     if (rc) {
@@ -1348,13 +1352,27 @@ static int point_value_eps(ref *x, const sim_point *pt, double *val, char *err, 
     return 0;
 }
 
-/* Outputs are few and cheap, and their cubature error goes straight into
- * the answer: they get a tenth of the tolerance. */
-static int point_value(ref *x, const sim_point *pt, double *val, char *err, size_t errlen)
+/* The points of one incidence. Outputs are few and their cubature error
+ * goes straight into the answer: they get a tenth of the tolerance,
+ * relative to their own value, but no finer than 1e-3 of that in units of
+ * their curve's peak (side and incidence; from a first pass at 30 times
+ * the tolerance): the tails of a curve would cost most and matter least. */
+static int incidence_points(ref *x, const sim_point *pts, const size_t *idx, size_t m, double *bsdf, char *err,
+                            size_t errlen)
 {
-    double eps = x->eps;
+    double eps = x->eps, peak[2] = {0.0, 0.0};
+    int rc = 0;
+    x->eps = 3.0 * eps;
+    for (size_t k = 0; k < m && !rc; k++) {
+        const sim_point *p = &pts[idx[k]];
+        rc = point_value_eps(x, p, 0.0, &bsdf[idx[k]], err, errlen);
+        peak[p->side == SIM_SIDE_R] = fmax(peak[p->side == SIM_SIDE_R], bsdf[idx[k]]);
+    }
     x->eps = 0.1 * eps;
-    int rc = point_value_eps(x, pt, val, err, errlen);
+    for (size_t k = 0; k < m && !rc; k++) {
+        const sim_point *p = &pts[idx[k]];
+        rc = point_value_eps(x, p, 1e-3 * x->eps * peak[p->side == SIM_SIDE_R], &bsdf[idx[k]], err, errlen);
+    }
     x->eps = eps;
     return rc;
 }
@@ -1587,7 +1605,10 @@ int ref_plate_run(const sim_scene *s, const sim_point *pts, size_t n, const ref_
         return -1;
     }
     char *done = calloc(n ? n : 1, 1);
-    if (!done) {
+    size_t *idx = malloc(sizeof(size_t) * (n ? n : 1));
+    if (!done || !idx) {
+        free(done);
+        free(idx);
         free_ref(&x);
         snprintf(err, errlen, "out of memory");
         return -1;
@@ -1596,16 +1617,20 @@ int ref_plate_run(const sim_scene *s, const sim_point *pts, size_t n, const ref_
     for (size_t i = 0; i < n && !rc; i++) {
         if (done[i])
             continue;
-        rc = set_incidence(&x, pts[i].theta_i, err, errlen);
-        for (size_t j = i; j < n && !rc; j++)
+        size_t m = 0;
+        for (size_t j = i; j < n; j++)
             if (!done[j] && pts[j].theta_i == pts[i].theta_i) {
-                rc = point_value(&x, &pts[j], &bsdf[j], err, errlen);
+                idx[m++] = j;
                 done[j] = 1;
             }
+        rc = set_incidence(&x, pts[i].theta_i, err, errlen);
+        if (!rc)
+            rc = incidence_points(&x, pts, idx, m, bsdf, err, errlen);
     }
     if (!rc)
         fill_stats(&x, o);
     free(done);
+    free(idx);
     free_ref(&x);
     return rc ? -1 : 0;
 }
