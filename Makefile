@@ -17,7 +17,7 @@ CLI_SRC := $(wildcard cli/*.c)
 # the daemon's library (goniod.c is its program) and the HTTP server's
 DMN_SRC := $(filter-out daemon/goniod.c,$(wildcard daemon/*.c))
 WEB_SRC := $(wildcard web/*.c)
-TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c))
+TESTS   := $(patsubst tests/%.c,%,$(wildcard tests/test_*.c)) test_plate_ref
 # emulated devices for the real USB and GPIO drivers (umockdev; the
 # test_emu_* programs run under umockdev-wrapper)
 EMU_SRC := $(wildcard tests/emu/*.c)
@@ -119,6 +119,14 @@ $(FUZZ:%=$(BF)/%): $(BF)/%: tests/fuzz/%.c tests/fuzz/fuzz.h $(call TEST_DEPS,$(
 # benches; not part of `make all`. test_plate_ref runs in `make test`.
 REF_OBJ = $(1)/tests/ref/plate_ref.o
 $(B)/tests/ref/plate_ref.o $(BA)/tests/ref/plate_ref.o: tests/ref/plate_ref.h
+$(B)/tests/test_plate_ref: tests/ref/test_plate_ref.c tests/ref/plate_ref.h tests/testutil.h $(call REF_OBJ,$(B)) \
+                          $(B)/libsim.a
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS) $(TEST_LIBS)
+$(BA)/tests/test_plate_ref: tests/ref/test_plate_ref.c tests/ref/plate_ref.h tests/testutil.h $(call REF_OBJ,$(BA)) \
+                           $(BA)/libsim.a
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -O1 $(SAN) -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS) $(TEST_LIBS)
 $(B)/plate-ref: tests/ref/plate_ref_main.c tests/ref/plate_ref.h $(call REF_OBJ,$(B)) $(B)/cli/cmd_sim.o \
                 $(B)/cli/settings.o $(B)/libsim.a
 	$(CC) $(CFLAGS) -Icli -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)

@@ -685,16 +685,13 @@ static int quad_region(ref *x, cell_fn fn, void *fc, const box *b, double parent
     return id;
 }
 
-/* Refine one cell whose integral is known: cut it along a kink that
- * crosses it as one smooth branch (a region of two, compared with the
- * cell), or, crossed otherwise and still large, or not crossed, into
- * quadrants. Returns the new region's id, or -1 when the pool is full. */
-static int refine(ref *x, cell_fn fn, void *fc, const box *b, double parent)
+/* Cut cell b along the kinks (from k0 on) that cross it as one smooth
+ * branch, into at most 4 pieces. Returns their number (1: none crosses). */
+static int cut_along_kinks(const cubature *c, const box *b, int k0, box *out, int room)
 {
-    cubature *c = &x->cub;
     int plain = b->lo < 0 && b->hi < 0;
-    for (int k = 0; k < c->nk && b->s0 == 0.0 && b->s1 == 1.0; k++) {
-        if ((b->lo >= 0 && b->lo == k) || (b->hi >= 0 && b->hi == k))
+    for (int k = k0; k < c->nk && room >= 2 && b->s0 == 0.0 && b->s1 == 1.0; k++) {
+        if (b->lo == k || b->hi == k)
             continue;
         signed char br;
         int tr = b->tr, cut = kink_cut(c, b, k, tr, &br);
@@ -702,23 +699,43 @@ static int refine(ref *x, cell_fn fn, void *fc, const box *b, double parent)
             cut = 1, tr = !tr; /* steep there: a graph over the other variable */
         if (cut != 1)
             continue;
-        int id = region_id(c);
-        if (id < 0)
-            return -1;
-        region *r = &c->r[id];
-        r->nb = 2;
-        r->b[0] = r->b[1] = *b;
-        r->b[0].tr = r->b[1].tr = (signed char)tr;
-        r->b[0].hi = (signed char)k, r->b[0].hib = br;
-        r->b[1].lo = (signed char)k, r->b[1].lob = br;
-        double *wf = c->wf + (size_t)id * 4 * KN2;
-        r->v[0] = eval_box(x, fn, fc, &r->b[0], wf);
-        r->v[1] = eval_box(x, fn, fc, &r->b[1], wf + KN2);
-        r->err = fabs(parent - r->v[0] - r->v[1]);
-        region_push(c, id);
-        return id;
+        box lo = *b, hi = *b;
+        lo.tr = hi.tr = (signed char)tr;
+        lo.hi = (signed char)k, lo.hib = br;
+        hi.lo = (signed char)k, hi.lob = br;
+        int n = cut_along_kinks(c, &lo, k + 1, out, room - 1);
+        return n + cut_along_kinks(c, &hi, k + 1, out + n, room - n);
     }
-    return quad_region(x, fn, fc, b, parent);
+    out[0] = *b;
+    return 1;
+}
+
+/* Refine one cell whose integral is known: cut it along the kinks that
+ * cross it, or else into quadrants. A cut is not trusted by its agreement
+ * with the uncut cell (both can miss the same cusp): its error is at least
+ * a hundredth of its size, so a cut that matters is refined once more. */
+static int refine(ref *x, cell_fn fn, void *fc, const box *b, double parent)
+{
+    cubature *c = &x->cub;
+    box piece[4];
+    int np = cut_along_kinks(c, b, 0, piece, 4);
+    if (np == 1)
+        return quad_region(x, fn, fc, b, parent);
+    int id = region_id(c);
+    if (id < 0)
+        return -1;
+    region *r = &c->r[id];
+    r->nb = np;
+    double *wf = c->wf + (size_t)id * 4 * KN2, sum = 0.0, mag = 0.0;
+    for (int k = 0; k < np; k++) {
+        r->b[k] = piece[k];
+        r->v[k] = eval_box(x, fn, fc, &r->b[k], wf + k * KN2);
+        sum += r->v[k];
+        mag += fabs(r->v[k]);
+    }
+    r->err = fmax(fabs(parent - sum), 0.01 * mag);
+    region_push(c, id);
+    return id;
 }
 
 static double region_value(const region *r)
@@ -1557,6 +1574,12 @@ static int check_input(const sim_scene *s, const ref_opts *o, int *level, char *
 {
     if (sim_scene_check(s, err, errlen))
         return -1;
+    if (!s->shadowing) {
+        /* without masking the face's BSDF grows like 1/cos toward grazing,
+         * so does the glass field, and no grid holds it */
+        snprintf(err, errlen, "the reference needs shadowing on (without masking the glass radiance diverges at grazing)");
+        return -1;
+    }
     if (s->detector != 0.0 || s->divergence != 0.0) {
         snprintf(err, errlen, "the reference models a point detector and a collimated beam (detector and divergence 0)");
         return -1;

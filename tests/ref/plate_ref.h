@@ -63,11 +63,13 @@ typedef struct {
 } ref_energy;
 
 /* The diffuse BSDF (1/sr) of the plate at the n points, into bsdf[n].
- * Needs a point detector and no divergence (s->detector = s->divergence = 0).
+ * Needs a point detector and no divergence (s->detector = s->divergence = 0),
+ * and shadowing on (without masking the face's BSDF, and the glass field,
+ * grow like 1/cos toward grazing).
  * Points may have any phi (out of the plane of incidence too).
  * Returns 0, or -1 with a message: a bad scene or point, a density too
- * narrow for the grid limit at this level, energy growing without bound
- * (shadowing off on a rough face), out of memory. Never NaN or negative. */
+ * narrow for the grid limit at this level, out of memory. Never NaN or
+ * negative. */
 int ref_plate_run(const sim_scene *s, const sim_point *pts, size_t n, const ref_opts *o, double *bsdf,
                   char *err, size_t errlen);
 
