@@ -6,7 +6,7 @@
  * ignored so that one argument list serves both) plus --level L (default 2)
  * and --stats on|off (grid size, integrals and time on stderr). The
  * detector defaults to 0 here (a point): the reference models no aperture
- * and no divergence, and refuses either. Output: CSV side,theta_i,theta_s,bsdf
+ * and no divergence, and refuses either, and shadowing off. Output: CSV side,theta_i,theta_s,bsdf
  * (the diffuse BSDF, 1/sr; the rough-back plate's first-surface delta is not
  * in it), in gonio sim's order. Exit 0, 1 (runtime failure) or 2 (bad input). */
 #include <math.h>
@@ -71,9 +71,12 @@ int main(int argc, char **argv)
     if (scene_build(&st, &su, err, sizeof err))
         goto bad;
     settings_free(&st);
-    if (su.scene.detector != 0.0 || su.scene.divergence != 0.0) {
-        fprintf(stderr, "plate-ref: the reference models a point detector and a collimated beam: "
-                        "--detector and --divergence must be 0\n");
+    if (su.scene.detector != 0.0 || su.scene.divergence != 0.0 || !su.scene.shadowing) {
+        fprintf(stderr, "plate-ref: %s\n",
+                su.scene.shadowing ? "the reference models a point detector and a collimated beam: "
+                                     "--detector and --divergence must be 0"
+                                   : "the reference needs --shadowing on (without masking the glass radiance "
+                                     "diverges at grazing)");
         scene_setup_free(&su);
         return 2;
     }

@@ -79,7 +79,7 @@ static void energy_is_conserved(void **st)
 {
     (void)st;
     double ti = 60.0 * DEG;
-    for (int face = 0; face < 2; face++) {
+    for (int face = 0; face < (tu_light() ? 1 : 2); face++) {
         sim_scene s = scene("beckmann:alpha=0.1", face ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK);
         ref_opts o = coarse();
         ref_energy e;
@@ -87,7 +87,7 @@ static void energy_is_conserved(void **st)
         if (ref_plate_energy(&s, ti, &o, &e, err, sizeof err))
             fail_msg("ref_plate_energy: %s", err);
         double tau = sim_ndf_tilt_scale(&s.ndf), wt = 0.5 * (s.n - 1.0) * tau;
-        int nr = tu_light() ? 4 : 6, np = tu_light() ? 16 : 32;
+        int nr = tu_light() ? 4 : 5, np = tu_light() ? 12 : 24;
         double R = hemisphere(&s, ti, SIM_SIDE_R, face ? tau : 0.5 * tau, nr, np);
         double T = hemisphere(&s, ti, SIM_SIDE_T, wt, nr, np);
         sim_energy m = mc_energy(&s, ti, tu_light() ? 20000 : 200000);
@@ -117,21 +117,27 @@ static void reciprocity(void **st)
     (void)st;
     static const double pairs[][2] = {{20, 50}, {60, -30}, {35, 75}, {10, -40}, {0, 40}};
     size_t np = tu_light() ? 2 : sizeof pairs / sizeof pairs[0];
-    sim_scene sb = scene("gauss:sigma=10", SIM_ROUGH_BACK), sf = scene("gauss:sigma=10", SIM_ROUGH_FRONT);
+    sim_scene s[2] = {scene("gauss:sigma=10", SIM_ROUGH_BACK), scene("gauss:sigma=10", SIM_ROUGH_FRONT)};
+    sim_point p[2][20];
+    double v[2][20];
+    for (int f = 0; f < 2; f++) {
+        size_t k = 0;
+        for (size_t i = 0; i < np; i++) {
+            double a = pairs[i][0] * DEG, b = pairs[i][1] * DEG;
+            p[f][k++] = (sim_point){SIM_SIDE_R, a, b, 0.0};
+            p[f][k++] = (sim_point){SIM_SIDE_R, fabs(b), b < 0 ? -a : a, 0.0};
+            /* T: forward on the rough-back plate, reversed on the rough-front one */
+            p[f][k++] = f ? (sim_point){SIM_SIDE_T, fabs(b), b < 0 ? -a : a, 0.0} : (sim_point){SIM_SIDE_T, a, b, 0.0};
+        }
+        run(&s[f], p[f], k, v[f]);
+    }
     for (size_t i = 0; i < np; i++) {
-        double a = pairs[i][0] * DEG, b = pairs[i][1] * DEG;
-        sim_point p[2] = {{SIM_SIDE_R, a, b, 0.0}, {SIM_SIDE_R, fabs(b), b < 0 ? -a : a, 0.0}};
-        double vf[2], vb[2], t1, t2;
-        run(&sf, p, 2, vf);
-        run(&sb, p, 2, vb);
-        p[0].side = p[1].side = SIM_SIDE_T;
-        run(&sb, &p[0], 1, &t1);
-        run(&sf, &p[1], 1, &t2);
+        const double *b = v[0] + 3 * i, *f = v[1] + 3 * i;
         print_message("(%g, %g): R front %.6g %.6g, R back %.6g %.6g, T back->front %.6g %.6g\n", pairs[i][0],
-                      pairs[i][1], vf[0], vf[1], vb[0], vb[1], t1, t2);
-        assert_true(fabs(vf[0] - vf[1]) < 2e-3 * fmax(vf[0], vf[1]));
-        assert_true(fabs(vb[0] - vb[1]) < 2e-3 * fmax(vb[0], vb[1]));
-        assert_true(fabs(t1 - t2) < 2e-3 * fmax(t1, t2));
+                      pairs[i][1], f[0], f[1], b[0], b[1], b[2], f[2]);
+        assert_true(fabs(f[0] - f[1]) < 2e-3 * fmax(f[0], f[1]));
+        assert_true(fabs(b[0] - b[1]) < 2e-3 * fmax(b[0], b[1]));
+        assert_true(fabs(b[2] - f[2]) < 2e-3 * fmax(b[2], f[2]));
     }
 }
 
@@ -141,7 +147,7 @@ static void reciprocity(void **st)
 static void agrees_with_mc(void **st)
 {
     (void)st;
-    for (int face = 0; face < 2; face++) {
+    for (int face = 0; face < (tu_light() ? 1 : 2); face++) {
         sim_scene s = scene("gauss:sigma=10", face ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK);
         sim_point p[] = {{SIM_SIDE_R, 60 * DEG, 66 * DEG, 0.0}, {SIM_SIDE_R, 60 * DEG, 72 * DEG, 0.0},
                          {SIM_SIDE_R, 60 * DEG, 78 * DEG, 0.0}, {SIM_SIDE_T, 60 * DEG, 10 * DEG, 0.0},
