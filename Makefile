@@ -143,8 +143,8 @@ $(B)/ref-study: tests/ref/ref_study.c tests/ref/plate_ref.h $(call REF_OBJ,$(B))
                 $(B)/cli/settings.o $(B)/libsim.a
 	$(CC) $(CFLAGS) -Icli -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)
 
-$(B)/bench_sim: bench/bench_sim.c bench/benchutil.h $(B)/libsim.a
-	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
+$(B)/bench_sim: bench/bench_sim.c bench/benchutil.h tests/ref/plate_ref.h $(call REF_OBJ,$(B)) $(B)/libsim.a
+	$(CC) $(CFLAGS) -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)
 $(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
 

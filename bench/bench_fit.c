@@ -3,10 +3,13 @@
  *
  * Synthetic plate data of the standard scene's plan (6 incidences x 179
  * angles, T only or T and R) from each model with 1 % relative noise and
- * its std; each fit is timed (median of repeats, the work is deterministic
- * so repeats differ only by the machine's noise) with its count of forward
- * evaluations and its parameter error. Then the full auto fit (both bases
- * and hybrid refinement) on the same data, the goal being under 1 s. */
+ * its std, made by the engine at x3 resolution (not the fit's own engine:
+ * data the fit's engine made would hide its error); each fit is timed
+ * (median of repeats, the work is deterministic so repeats differ only by
+ * the machine's noise) with its count of forward evaluations and its
+ * parameter error in units of its std. Then the full auto fit (every
+ * family, the coarse screening, hybrid refinement) of a pure gauss and of
+ * a gauss with a near-specular bump, the goal being under 1 s. */
 #define _XOPEN_SOURCE 700
 #include <math.h>
 #include <stdio.h>
@@ -42,6 +45,7 @@ static size_t make_data(const sim_scene *s, int both, fit_obs *obs)
             for (int a = 0; a < NA; a++)
                 pts[n++] = (sim_point){(sim_side)side, 15.0 * i * DEG, (-89 + a) * DEG, 0.0};
     sim_opts o = {0};
+    o.fast.scale = 3;
     sim_result r;
     char err[SIM_ERRLEN];
     if (sim_run(s, &o, pts, n, &r, err, sizeof err)) {
@@ -108,7 +112,7 @@ int main(void)
                    r.evaluations, 100.0 * e / w, fabs(e) / r.params[0].std, fit_status_name(r.status));
             fit_result_free(&r);
         }
-    /* the full auto fit: gauss and cauchy, then hybrid refinement */
+    /* the full auto fit: every family, then hybrid refinement */
     for (int h = 0; h < 2; h++) {
         sim_scene s;
         sim_scene_default(&s);
@@ -124,8 +128,9 @@ int main(void)
         fit_result r;
         double tm = timed_fit(&s, obs, n, &o, &r);
         sim_ndf_format(&r.ndf, got, sizeof got);
-        printf("  auto fit of %s (T,R): %.0f ms, %d evals, %d nodes, rms %.3f, %s\n    -> %s\n", spec, 1e3 * tm,
-               r.evaluations, r.hybrid_nodes, r.rms, fit_status_name(r.status), got);
+        printf("  auto fit of %s (T,R): %.0f ms, %d evals, %d nodes, rms %.3f, %s\n    -> %s\n    %s\n    %s\n",
+               spec, 1e3 * tm, r.evaluations, r.hybrid_nodes, r.rms, fit_status_name(r.status), got, r.model_reason,
+               r.hybrid_reason);
         fit_result_free(&r);
     }
     return 0;

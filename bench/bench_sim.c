@@ -15,6 +15,10 @@
  *   evaluation) and of the evaluation alone on a kept plan (what a fit pays
  *   per call), the time as a ratio to the default's in the same run, the
  *   max and rms error in percent of each curve's peak and the worst point;
+ * - on point-detector scenes, the default and the ladder's top against the
+ *   independent reference solver (tests/ref, level 3: a different method,
+ *   adaptive cubature on its own grid), which shows that the ladder
+ *   converges to the right answer and not only to its own;
  * - last, the default engine against the Monte Carlo engine at many photons
  *   on R curves near the escape cone, where the old engine erred most.
  *
@@ -29,6 +33,7 @@
 #include <string.h>
 
 #include "benchutil.h"
+#include "plate_ref.h"
 #include "sim.h"
 
 #define DEG (M_PI / 180.0)
@@ -171,6 +176,20 @@ static void scene_bench(const char *title, const sim_scene *s, int rungs)
     errs er = compare(s, ref, lad[rungs - 2]);
     printf("    reference x%d (%.1f s), its error estimated by x%d against x%d: max %.3f %% of peak\n", rungs,
            tl[rungs - 1], rungs, rungs - 1, 100 * er.max);
+    if (s->detector == 0.0 && s->divergence == 0.0) {
+        static double rv[NP];
+        ref_opts ro = {0};
+        ro.level = 3;
+        char err[SIM_ERRLEN];
+        double t0 = bench_now();
+        if (ref_plate_run(s, pts, NP, &ro, rv, err, sizeof err))
+            die(err);
+        double tr = bench_now() - t0;
+        errs e1 = compare(s, rv, lad[0]), e4 = compare(s, rv, ref);
+        printf("    against the independent reference (tests/ref, level 3, %.0f s): default max %.3f %% rms %.4f %% "
+               "(worst %s), x%d max %.3f %%\n", tr, 100 * e1.max, 100 * e1.rms, where(e1.worst), rungs,
+               100 * e4.max);
+    }
     printf("  %-18s %10s %11s %7s %9s %10s   %s\n", "setting", "sim_run", "eval alone", "ratio", "max err",
            "rms err", "worst point");
     static const double sc[] = {0.5, 0.75, 1.0, 1.5, 2.0};

@@ -172,8 +172,8 @@ static int scan_start(fit_problem *p, candidate *c, double width)
     return 0;
 }
 
-static int fit_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const double *incid, int n_incid,
-                    const fit_obs *obs, size_t n, candidate *c)
+static int fit_base(fit_problem *p, const fit_opts *o, const sim_fast_opts *res, sim_ndf_family f,
+                    const double *incid, int n_incid, const fit_obs *obs, size_t n, candidate *c)
 {
     memset(c, 0, sizeof *c);
     double width = o->start_width;
@@ -184,7 +184,7 @@ static int fit_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const d
     fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);
     if (scan_start(p, c, width))
         return -1;
-    return run_candidate(p, o, &o->fast, 1, c);
+    return run_candidate(p, o, res, 1, c);
 }
 
 /* The lobe cores: points at or above a tenth of their curve's peak, away
@@ -322,6 +322,23 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
     return 0;
 }
 
+/* An auto fit at the default resolution weighs every family twice: a
+ * coarse pass (x0.5, four times cheaper) from each family's own start, then
+ * the default from where the coarse pass ended, for the families within
+ * SCREEN_MARGIN of the coarse pass's lowest chi2 only. The coarse engine's
+ * error inflates every chi2 alike (gauss data: 50 times at 1 % noise), so
+ * it cannot rank close families, but a family 10 times worse there is
+ * hopeless (gauss data: cauchy 2800 times, ggx 300 times, the next family
+ * 1.7 times). Measured: the auto fit 3.5 -> 1.5 s on the standard scene. */
+#define SCREEN_MARGIN 10.0
+
+static int default_resolution(const sim_fast_opts *f)
+{
+    sim_fast_opts zero;
+    memset(&zero, 0, sizeof zero);
+    return memcmp(f, &zero, sizeof zero) == 0;
+}
+
 /* Every family (or the one asked for) fitted from its own start; the
  * lowest BIC is kept (the families have the same parameters, so this is
  * the lowest chi2 unless theta0 is fitted). reason gets every family's
@@ -340,33 +357,53 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
             fams[nf++] = all[k];
     else
         fams[nf++] = (sim_ndf_family)o->model;
-    double bic[NF] = {0}, chi2[NF] = {0};
-    int ok[NF] = {0}, kept = -1;
+    int screen = nf > 1 && default_resolution(&o->fast);
+    sim_fast_opts coarse = o->fast;
+    if (screen)
+        coarse.scale = 0.5;
+    double bic[NF] = {0}, chi2[NF] = {0}, low = INFINITY;
+    int ok[NF] = {0}, out[NF] = {0}, kept = -1;
+    candidate c[NF];
     for (int k = 0; k < nf && !fit_cancelled(p); k++) {
-        candidate c;
-        if (fit_base(p, o, fams[k], incid, n_incid, obs, n, &c)) {
+        if (fit_base(p, o, &coarse, fams[k], incid, n_incid, obs, n, &c[k])) {
             snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
             continue;
         }
         ok[k] = 1;
-        chi2[k] = c.out.chi2;
-        bic[k] = fit_bic(c.out.chi2, p->n, c.m.np);
-        if (kept < 0 || bic[k] < bic[kept]) {
-            *best = c;
+        chi2[k] = c[k].out.chi2;
+        low = fmin(low, chi2[k]);
+    }
+    for (int k = 0; k < nf && !fit_cancelled(p); k++) {
+        if (!ok[k])
+            continue;
+        if (screen && chi2[k] > SCREEN_MARGIN * low)
+            out[k] = 1;
+        else if (screen && run_candidate(p, o, &o->fast, 0, &c[k])) {
+            snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
+            ok[k] = 0;
+            continue;
+        }
+        chi2[k] = c[k].out.chi2;
+        bic[k] = fit_bic(c[k].out.chi2, p->n, c[k].m.np);
+        if (!out[k] && (kept < 0 || bic[k] < bic[kept])) {
+            *best = c[k];
             kept = k;
         }
     }
     res->n_families = nf;
     for (int k = 0; k < nf; k++) {
         fit_tried *t = &res->families[k];
-        *t = (fit_tried){.nodes = 0, .ok = ok[k], .chi2 = chi2[k], .bic = bic[k], .kept = k == kept};
+        *t = (fit_tried){.nodes = 0, .ok = ok[k], .chi2 = chi2[k], .bic = bic[k], .kept = k == kept,
+                         .screened = out[k]};
         snprintf(t->model, sizeof t->model, "%s", fit_family_name(fams[k]));
     }
     int len = snprintf(reason, rlen, nf > 1 ? "lowest BIC of every family:" : "as asked:");
     for (int k = 0; k < nf && len >= 0 && (size_t)len < rlen; k++)
-        len += ok[k] ? snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.1f BIC %.1f%s;", fit_family_name(fams[k]),
-                                chi2[k], bic[k], k == kept ? " (kept)" : "")
-                     : snprintf(reason + len, rlen - (size_t)len, " %s failed;", fit_family_name(fams[k]));
+        len += !ok[k]   ? snprintf(reason + len, rlen - (size_t)len, " %s failed;", fit_family_name(fams[k]))
+               : out[k] ? snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.3g at x0.5 (screened out);",
+                                   fit_family_name(fams[k]), chi2[k])
+                        : snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.1f BIC %.1f%s;",
+                                   fit_family_name(fams[k]), chi2[k], bic[k], k == kept ? " (kept)" : "");
     if (len > 0 && (size_t)len < rlen && reason[len - 1] == ';')
         reason[len - 1] = '\0';
 }

@@ -109,6 +109,7 @@ typedef struct {
     int ok;          /* 0: its fit failed */
     double chi2, bic;
     int kept;
+    int screened;    /* 1: left out after the coarse pass of an auto fit (chi2, bic are that pass's) */
 } fit_tried;
 
 #define FIT_TRIED_MAX 8

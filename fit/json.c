@@ -38,9 +38,9 @@ static json_t *tried_array(const fit_tried *t, int n)
 {
     json_t *a = json_array();
     for (int k = 0; a && k < n; k++)
-        json_array_append_new(a, t[k].ok ? json_pack("{s:s,s:i,s:o,s:o,s:b}", "model", t[k].model, "nodes", t[k].nodes,
-                                                     "chi2", number(t[k].chi2), "bic", number(t[k].bic), "kept",
-                                                     t[k].kept)
+        json_array_append_new(a, t[k].ok ? json_pack("{s:s,s:i,s:o,s:o,s:b,s:b}", "model", t[k].model, "nodes",
+                                                     t[k].nodes, "chi2", number(t[k].chi2), "bic", number(t[k].bic),
+                                                     "kept", t[k].kept, "screened", t[k].screened)
                                          : json_pack("{s:s,s:i,s:s}", "model", t[k].model, "nodes", t[k].nodes,
                                                      "failed", "fit failed"));
     return a;

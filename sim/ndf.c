@@ -93,6 +93,13 @@ double sim_ndf_D_tilt(const sim_ndf *d, double th)
     return d->norm * base_shape(d, th, cos(th)) * correction(d, th);
 }
 
+double sim_ndf_D_tilt_cos(const sim_ndf *d, double th, double cos_th)
+{
+    if (th > d->tilt_max || th < 0.0)
+        return 0.0;
+    return d->norm * base_shape(d, th, cos_th) * correction(d, th);
+}
+
 double sim_ndf_D(const sim_ndf *d, double cos_m)
 {
     if (cos_m <= 0.0)

@@ -44,6 +44,9 @@ void sim_ndf_free(sim_ndf *d);
 double sim_ndf_D(const sim_ndf *d, double cos_m);
 /* The same at tilt th (rad) given directly: no acos in inner loops. */
 double sim_ndf_D_tilt(const sim_ndf *d, double th);
+/* The same with cos th given (an engine's fixed nodes keep it: cos was 8 %
+ * of an evaluation's time). */
+double sim_ndf_D_tilt_cos(const sim_ndf *d, double th, double cos_th);
 
 /* Smith's Lambda for a direction with |cos theta_v| = cos_v (0 when
  * shadowing is off). */

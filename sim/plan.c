@@ -17,7 +17,7 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
         return sim_fast_defaults_v1(s);
     sim_fast_opts o;
     memset(&o, 0, sizeof o);
-    double w = sim_ndf_tilt_scale(&s->ndf);
+    double w = plan_lobe_scale(s);
     /* glass directions: 24 from a 3 deg tilt scale on; a narrower lobe's
      * field needs more near the critical angle (measured: 37 at 1.5 deg,
      * 48 at 1 deg for 0.3 % of peak) */
@@ -26,14 +26,23 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     /* azimuthal modes: a narrow lobe needs more (measured: 24 for a 5.7 deg
      * tilt scale, 12 to 16 from 10 deg on, for 0.3 % of peak) */
     o.n_phi = (int)ceil(140.0 / wd);
+    if (s->rough == SIM_ROUGH_FRONT) {
+        /* measured on alpha 0.3 against the reference solver: the field is
+         * narrow in the polar angle (near the critical angle above all)
+         * but half the modes do (24: 0.13 % of peak, 51: the same) */
+        o.n_mu = (int)ceil(1.4 * o.n_mu);
+        o.n_phi = (int)ceil(70.0 / wd);
+    }
     if (o.n_phi < 12)
         o.n_phi = 12;
     if (o.n_phi > 64)
         o.n_phi = 64;
-    o.n_out = 46;
+    /* the light a rough front sends back out through itself is as narrow
+     * as its transmission lobe (alpha 0.2: 0.59 % of peak at 46, 0.10 % at 92) */
+    o.n_out = s->rough == SIM_ROUGH_FRONT ? 92 : 46;
     o.n_tilt = 10; /* 8 leaves 0.35 % of peak on GGX alpha 0.3 (odd-even ringing up to 8) */
     o.n_psi = 48;  /* costs only the plan: 24 left 0.5 % on alpha 0.3 */
-    double wout = w * fmin(2.0, s->n - 1.0);
+    double wout = sim_ndf_tilt_scale(&s->ndf) * fmin(2.0, s->n - 1.0);
     o.det_rule = sim_cap_code(s->detector, wout);
     o.beam_rule = sim_cap_code(s->divergence, wout);
     o.tol = 1e-6;
@@ -215,7 +224,7 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
             continue;
         int len = jhi[r] - jlo[r] + 1;
         blk[r] = row->nb;
-        row->b[row->nb++] = (plan_block){tilt[r], jlo[r], len, p->store_len + row_len};
+        row->b[row->nb++] = (plan_block){tilt[r], cos(tilt[r]), jlo[r], len, p->store_len + row_len};
         row_len += (size_t)M1 * len;
     }
     if (grow((void **)&p->scratch, &p->scratch_cap, row_len, sizeof(double))) {
@@ -250,7 +259,7 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         size_t NN = (size_t)N * N, AN = (size_t)Na * N;
         for (int k = 0; k < row->nb; k++) {
             const plan_block *b = &row->b[k];
-            double dv = sim_ndf_D_tilt(&p->shape, b->t) * gi;
+            double dv = sim_ndf_D_tilt_cos(&p->shape, b->t, b->ct) * gi;
             for (int m = 0; m < M1 && dv != 0.0; m++) {
                 double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
                                             : p->Td + m * AN + (size_t)(row_index - N) * N;
@@ -419,7 +428,7 @@ static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *
     if (!(g > 0.0))
         return 0;
     *t = (plan_term){acos(fmin(1.0, h.z)), acos(fmin(1.0, fabs(wi.z))), acos(fmin(1.0, fabs(wo.z))), g,
-                     fmin(1.0, fabs(wi.z)), fmin(1.0, fabs(wo.z))};
+                     fmin(1.0, fabs(wi.z)), fmin(1.0, fabs(wo.z)), fmin(1.0, h.z)};
     return 1;
 }
 
@@ -617,12 +626,24 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     return w <= 1.25 * w0 && w >= 0.8 * w0;
 }
 
-/* Scenes the facet-space kernel does not do yet: a rough front (its
- * second pass leaves through the face it entered, as narrow as the
- * transmission lobe twice over) and lobes under PLAN_NARROWEST. */
+/* The glass field's narrowest feature as a tilt scale: a rough back's seed
+ * is the reflection lobe (about twice the tilt wide in the glass), a rough
+ * front's the transmission lobe, (1 - 1/n) times the tilt: six times
+ * narrower at n 1.5, and its grids must be as fine as for such a lobe. */
+double plan_lobe_scale(const sim_scene *s)
+{
+    double w = sim_ndf_tilt_scale(&s->ndf);
+    return s->rough == SIM_ROUGH_FRONT ? w * 0.5 * (1.0 - 1.0 / s->n) : w;
+}
+
+/* Scenes the facet-space kernel does not do: glass fields narrower than
+ * PLAN_NARROWEST's lobe, and a rough front's under PLAN_NARROWEST_FRONT
+ * (its light crosses the rough face twice, and the grid would have to
+ * resolve the transmission lobe at both crossings). */
 int plan_needs_v1(const sim_scene *s)
 {
-    return s->rough == SIM_ROUGH_FRONT || sim_ndf_tilt_scale(&s->ndf) < PLAN_NARROWEST;
+    double w = plan_lobe_scale(s);
+    return w < (s->rough == SIM_ROUGH_FRONT ? PLAN_NARROWEST_FRONT : PLAN_NARROWEST);
 }
 
 /* The first-order plan: the points' closed forms and deltas. */

@@ -70,12 +70,39 @@ static void lu_solve(const double *a, int n, const int *piv, double *b)
 
 /* ---- pieces ---- */
 
-static double term_value(const sim_ndf *d, const plan_term *t)
+/* A point's first-order terms: beam nodes outer, detector nodes inner,
+ * so consecutive terms share ta, and every beam node sees the same few
+ * detector directions tb: their G1 is worked out once per point (G1 was
+ * 15 % of an evaluation's time). */
+static double terms_value(const sim_ndf *d, const plan_term *t, size_t n)
 {
-    double D = sim_ndf_D_tilt(d, t->th);
-    if (D == 0.0)
-        return 0.0;
-    return t->c * D * sim_ndf_g1_theta(d, t->ta, t->ca) * sim_ndf_g1_theta(d, t->tb, t->cb);
+    enum { KEEP = 16 };
+    double v = 0.0, ta = -1.0, ga = 0.0, tbk[KEEP], gbk[KEEP];
+    int nk = 0;
+    for (size_t k = 0; k < n; k++, t++) {
+        double D = sim_ndf_D_tilt_cos(d, t->th, t->ct);
+        if (D == 0.0)
+            continue;
+        if (t->ta != ta) {
+            ta = t->ta;
+            ga = sim_ndf_g1_theta(d, t->ta, t->ca);
+        }
+        double gb = -1.0;
+        for (int q = 0; q < nk; q++)
+            if (tbk[q] == t->tb) {
+                gb = gbk[q];
+                break;
+            }
+        if (gb < 0.0) {
+            gb = sim_ndf_g1_theta(d, t->tb, t->cb);
+            if (nk < KEEP) {
+                tbk[nk] = t->tb;
+                gbk[nk++] = gb;
+            }
+        }
+        v += t->c * D * ga * gb;
+    }
+    return v;
 }
 
 /* Modes of the first scattering into the glass at every glass node. */
@@ -89,7 +116,7 @@ static void seed_modes(const sim_plan *p, const sim_ndf *d, const double *G, int
         size_t q0 = p->seed_at[(size_t)k * N + j], q1 = p->seed_at[(size_t)k * N + j + 1];
         double gj = gwi * G[j];
         for (size_t q = q0; q < q1; q++) {
-            double D = sim_ndf_D_tilt(d, p->seed[q].th);
+            double D = sim_ndf_D_tilt_cos(d, p->seed[q].th, p->seed[q].ct);
             if (D == 0.0)
                 continue;
             double f = p->seed[q].c * D * gj;
@@ -219,9 +246,7 @@ static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, double *
         return -1;
     for (size_t k = 0; k < p->n_pts; k++) {
         const plan_pt *pt = &p->pt[k];
-        double v = pt->delta;
-        for (size_t t = pt->t0; t < pt->t0 + pt->nt; t++)
-            v += term_value(&ndf, &p->term[t]);
+        double v = pt->delta + terms_value(&ndf, p->term + pt->t0, pt->nt);
         bsdf[p->order[k]] = v;
     }
     for (int k = 0; energy && k < p->n_inc; k++)
@@ -282,7 +307,7 @@ static void assemble(const sim_plan *p, eval_ws *w)
             continue;
         for (int b = 0; b < row->nb; b++) {
             const plan_block *bl = &row->b[b];
-            double dv = sim_ndf_D_tilt(&w->ndf, bl->t) * gi;
+            double dv = sim_ndf_D_tilt_cos(&w->ndf, bl->t, bl->ct) * gi;
             if (dv == 0.0)
                 continue;
             const float *c = p->store + bl->off;
@@ -334,9 +359,7 @@ static void incidence_points(const sim_plan *p, eval_ws *w, size_t first, size_t
     int M1 = p->M + 1;
     for (size_t k = first; k < first + count; k++) {
         const plan_pt *pt = &p->pt[k];
-        double v = 0.0;
-        for (size_t t = pt->t0; t < pt->t0 + pt->nt; t++)
-            v += term_value(&w->ndf, &p->term[t]);
+        double v = terms_value(&w->ndf, p->term + pt->t0, pt->nt);
         if (pt->exit > 0.0) {
             int n = pt->glass ? p->g.n : p->a.n;
             const double *f = pt->glass ? w->dt : w->ta, *f1 = w->d1;

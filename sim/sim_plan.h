@@ -21,6 +21,11 @@
  * two (cauchy gamma 1.77 deg: 0.04 % of peak against 3.6 %; gauss sigma
  * 1 deg: 0.32 % against 0.72 %, measured against x2 and mc) */
 #define PLAN_NARROWEST (0.9 * M_PI / 180.0)
+/* A rough front's (as plan_lobe_scale): measured against the reference
+ * solver, alpha 0.3 (2.8 deg here) and 0.2 (1.9 deg) 0.1 to 0.5 % of peak
+ * in 10 to 30 ms against the path series' 0.6 to 0.9 % in 100 to 150 ms;
+ * alpha 0.1 (0.95 deg) 1 to 4 % against 0.25 % */
+#define PLAN_NARROWEST_FRONT (1.5 * M_PI / 180.0)
 
 /* A grid of polar angles in panels, each Gauss-Legendre through a map
  * flat at the panel's kinked ends (a square-root kink there is smooth in
@@ -38,7 +43,7 @@ typedef struct {
 /* Kernel or exit row storage: per (row, ring) a block of modes x nodes
  * [j0, j0 + len). */
 typedef struct {
-    double t;      /* the ring's tilt */
+    double t, ct;  /* the ring's tilt, its cosine */
     int j0, len;
     size_t off;    /* into the row store: (M+1) x len values */
 } plan_block;
@@ -61,7 +66,7 @@ typedef struct {
  * weights and whatever multiplies it). */
 typedef struct {
     double th, ta, tb, c;
-    double ca, cb; /* cos ta, cos tb */
+    double ca, cb, ct; /* cos ta, cos tb, cos th */
 } plan_term;
 
 /* How a point reads the multiply scattered light, and its closed forms. */
@@ -151,8 +156,12 @@ int plan_facet_nodes(const sim_plan *p, sim_vec wo, const double *tilt, const do
 
 double plan_polished_round_trip(const sim_scene *s, double mu);
 
-/* The scene is done by the path-series engine (a rough front, a lobe
- * under PLAN_NARROWEST). */
+/* The glass field's lobe width as the tilt scale of a rough back's
+ * equivalent (the defaults and the thresholds judge by it). */
+double plan_lobe_scale(const sim_scene *s);
+
+/* The scene is done by the path-series engine (a glass field under
+ * PLAN_NARROWEST, a rough front's under PLAN_NARROWEST_FRONT). */
 int plan_needs_v1(const sim_scene *s);
 
 /* A plan for one evaluation of the scene's own density (sim_run): the

@@ -71,7 +71,9 @@ static fit_result auto_fit(const fit_obs *obs, size_t n, int model)
     return r;
 }
 
-/* The kept family has the lowest BIC of those tried, and is marked so. */
+/* The kept family has the lowest BIC of those refitted at the default
+ * resolution, and is marked so; a family screened out by the coarse pass
+ * is never the one kept, and its coarse chi2 is far above the kept one's. */
 static void assert_lowest_bic_kept(const fit_result *r)
 {
     int kept = -1;
@@ -81,10 +83,16 @@ static void assert_lowest_bic_kept(const fit_result *r)
             kept = k;
         }
     assert_true(kept >= 0);
+    assert_false(r->families[kept].screened);
     assert_string_equal(r->families[kept].model, r->model);
-    for (int k = 0; k < r->n_families; k++)
-        if (r->families[k].ok)
+    for (int k = 0; k < r->n_families; k++) {
+        if (!r->families[k].ok)
+            continue;
+        if (r->families[k].screened)
+            assert_true(r->families[k].chi2 > 10.0 * r->families[kept].chi2);
+        else
             assert_true(r->families[kept].bic <= r->families[k].bic);
+    }
 }
 
 /* A detector's dark floor on top of the Monte Carlo std, which counts

@@ -5,7 +5,8 @@
  * reciprocity of R on either plate and of T across the two (which holds
  * only with the n^2 of radiance right at both faces), agreement with the mc
  * engine at points near the escape cone, refusals, and no NaN or negative
- * value on hard cases. */
+ * value on hard cases. Then the fast engine, at its defaults, judged by
+ * the reference on the scenes the issue tracker named hardest. */
 #include "fresnel.h"
 #include "plate_ref.h"
 #include "testutil.h"
@@ -248,6 +249,59 @@ static void hard_cases_are_sane(void **st)
     }
 }
 
+/* The fast engine's defaults against the reference (level 2: within
+ * 0.003 % of peak of level 4 on these scenes, README "Reference solver")
+ * where it is weakest: R and T at ti 45 and 60, point detector, -89 to 89
+ * deg. The error is in units of each curve's peak. The bounds are the
+ * README's accuracy table: 0.3 % on a rough back; 0.6 % on a rough front
+ * (GGX alpha 0.3 leaves 0.5 % at grazing exits, the rest under 0.2 %). */
+static void fast_engine_within_reference(void **st)
+{
+    (void)st;
+    struct { const char *ndf; int front; double bound; } sc[] = {
+        {"beckmann:alpha=0.1", 0, 3e-3}, {"ggx:alpha=0.3", 0, 3e-3},
+        {"beckmann:alpha=0.3", 1, 6e-3}, {"ggx:alpha=0.3", 1, 6e-3},
+    };
+    enum { NA = 90, NP = 2 * 2 * NA };
+    size_t nc = tu_light() ? 1 : sizeof sc / sizeof sc[0];
+    for (size_t c = 0; c < nc; c++) {
+        sim_scene s = scene(sc[c].ndf, sc[c].front ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK);
+        s.divergence = 0.0;
+        sim_point p[NP];
+        size_t n = 0;
+        for (int k = 0; k < 2; k++)
+            for (int side = 0; side < 2; side++)
+                for (int a = 0; a < NA; a++)
+                    p[n++] = (sim_point){side ? SIM_SIDE_R : SIM_SIDE_T, (45.0 + 15.0 * k) * DEG,
+                                         (-89.0 + 2.0 * a) * DEG, 0.0};
+        static double ref[NP];
+        ref_opts o = {0};
+        o.level = 2;
+        char err[SIM_ERRLEN];
+        if (ref_plate_run(&s, p, n, &o, ref, err, sizeof err))
+            fail_msg("ref_plate_run: %s", err);
+        sim_opts fo = {0};
+        sim_result r = tu_run(&s, &fo, p, n);
+        double worst = 0.0;
+        size_t at = 0;
+        for (size_t c0 = 0; c0 < n; c0 += NA) {
+            double peak = 0.0;
+            for (size_t i = c0; i < c0 + NA; i++)
+                peak = fmax(peak, ref[i]);
+            for (size_t i = c0; i < c0 + NA; i++)
+                if (fabs(r.bsdf[i] - ref[i]) / peak > worst) {
+                    worst = fabs(r.bsdf[i] - ref[i]) / peak;
+                    at = i;
+                }
+        }
+        print_message("%s rough %s: max error %.3f %% of peak at %c ti %g ts %g (fast %.5g, reference %.5g)\n",
+                      sc[c].ndf, sc[c].front ? "front" : "back", 100.0 * worst, p[at].side == SIM_SIDE_R ? 'R' : 'T',
+                      p[at].theta_i / DEG, p[at].theta_s / DEG, r.bsdf[at], ref[at]);
+        assert_true(worst < sc[c].bound);
+        sim_result_free(&r);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -256,6 +310,7 @@ int main(void)
         cmocka_unit_test(agrees_with_mc),
         cmocka_unit_test(refuses_bad_input),
         cmocka_unit_test(hard_cases_are_sane),
+        cmocka_unit_test(fast_engine_within_reference),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
