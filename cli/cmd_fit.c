@@ -57,6 +57,7 @@ static int fit_options(char **xv, fit_opts *o, char *err, size_t errlen)
     }
     o->model = fam ? (int)fam->id : FIT_MODEL_AUTO;
     o->hybrid = FIT_HYBRID_AUTO;
+    o->check_engine = 1; /* the summary says how far off the engine is here */
     if (xv[X_HYBRID] && strcmp(xv[X_HYBRID], "auto")) {
         char *end;
         long K = strtol(xv[X_HYBRID], &end, 10);
@@ -127,6 +128,13 @@ static void print_summary(const fit_result *r)
             printf("  %c %5.1f deg %.4g (%d points)\n", r->curves[c].side == SIM_SIDE_T ? 'T' : 'R',
                    r->curves[c].theta_i / DEG, r->curves[c].rms, r->curves[c].n);
         printf("hybrid      %d nodes: %s\n", r->hybrid_nodes, r->hybrid_reason);
+        printf("engine      n_mu %d n_phi %d n_out %d n_tilt %d n_psi %d; ", r->engine.n_mu, r->engine.n_phi,
+               r->engine.n_out, r->engine.n_tilt, r->engine.n_psi);
+        if (isfinite(r->engine_error))
+            printf("against twice that: %.3f %% of a curve's peak at most (%.1f s)\n", 100.0 * r->engine_error,
+                   1e-3 * r->check_ms);
+        else
+            printf("its error was not estimated\n");
     }
     printf("work        %d iterations, %d evaluations, %.0f ms\n", r->iterations, r->evaluations, r->time_ms);
 }

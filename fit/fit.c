@@ -572,6 +572,15 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     res->iterations = p.iterations;
     res->evaluations = p.evaluations;
     res->time_ms = ms_since(&t0);
+    res->engine_error = NAN;
+    if (rc == 0 && best.ok && o->check_engine) {
+        struct timespec t1;
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        char why2[FIT_ERRLEN];
+        if (fit_engine_error(scene, obs, n, res, &res->engine_error, why2, sizeof why2))
+            res->engine_error = NAN; /* the fit stands; the estimate is missing */
+        res->check_ms = ms_since(&t1);
+    }
     fit_problem_free(&p);
     if (rc) {
         fit_result_free(res);

@@ -67,6 +67,8 @@ typedef struct {
     int threads;           /* Jacobian columns simulated at once: 0 = the CPUs this process may run on
                             * (fit_machine_threads); never more than the fit has parameters */
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
+    int check_engine;      /* 1: after the fit, its density once more at twice the resolution on the same
+                            * points (fit_result.engine_error; costs about a second on the standard plan) */
     /* optional: told the rms of every model evaluation (trial steps and
      * Jacobian columns too), from the fit's threads at once: for progress
      * displays, so it must be thread-safe and quick */
@@ -132,6 +134,10 @@ typedef struct {
     fit_tried tables[FIT_TRIED_MAX];   /* the refinement: the kept base, then each table tried */
     double runs_z;          /* the runs test of the base's residuals in the lobe cores (NAN: not run) */
     sim_fast_opts engine;   /* the resolution the result was fitted at */
+    double engine_error;    /* check_engine: the largest difference between the fitted simulation and the
+                             * same at twice the resolution, in units of each curve's peak (what the
+                             * engine's error is on this scene, in the ladder's estimate); NAN: unchecked */
+    double check_ms;        /* its time, not in time_ms */
     int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
     double time_ms;
     size_t n_obs;
@@ -150,6 +156,12 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
             char *err, size_t errlen);
 
 void fit_result_free(fit_result *res);
+
+/* The engine's error on a fitted scene: res's density and scales at twice
+ * res->engine's resolution on the observation points, against res->sim
+ * (see engine_error). 0 with *out set, or -1 with a message. */
+int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res, double *out,
+                     char *err, size_t errlen);
 
 /* The initial width guess (rad for gauss and cauchy, alpha for beckmann and
  * ggx) from the measured lobe widths, never a fixed constant. Returns 0, or

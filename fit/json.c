@@ -50,9 +50,10 @@ static json_t *tried_array(const fit_tried *t, int n)
 static json_t *selection_object(const fit_result *r)
 {
     const sim_fast_opts *e = &r->engine;
-    return json_pack("{s:o,s:o,s:o,s:{s:i,s:i,s:i,s:i,s:i}}", "families", tried_array(r->families, r->n_families),
-                     "tables", tried_array(r->tables, r->n_tables), "runs_z", number(r->runs_z), "engine", "n_mu",
-                     e->n_mu, "n_phi", e->n_phi, "n_out", e->n_out, "n_tilt", e->n_tilt, "n_psi", e->n_psi);
+    return json_pack("{s:o,s:o,s:o,s:{s:i,s:i,s:i,s:i,s:i,s:o}}", "families",
+                     tried_array(r->families, r->n_families), "tables", tried_array(r->tables, r->n_tables), "runs_z",
+                     number(r->runs_z), "engine", "n_mu", e->n_mu, "n_phi", e->n_phi, "n_out", e->n_out, "n_tilt",
+                     e->n_tilt, "n_psi", e->n_psi, "error_vs_x2", number(r->engine_error));
 }
 
 char *fit_result_json(const fit_result *r)

@@ -299,6 +299,71 @@ static void deterministic_and_json(void **st)
     free(obs);
 }
 
+/* selection.engine.error_vs_x2 of r's JSON: 1 when null, else 0 with *v. */
+static int engine_error_json(const fit_result *r, double *v)
+{
+    char *js = fit_result_json(r);
+    assert_non_null(js);
+    json_error_t e;
+    json_t *root = json_loads(js, 0, &e);
+    free(js);
+    assert_non_null(root);
+    json_t *x = json_object_get(json_object_get(json_object_get(root, "selection"), "engine"), "error_vs_x2");
+    assert_non_null(x);
+    int null = json_is_null(x);
+    *v = json_real_value(x);
+    json_decref(root);
+    return null;
+}
+
+/* check_engine: the fit's own estimate of the engine's error on its scene
+ * (x1 against x2) is near what a finer rung (x3) says that error is, and
+ * the JSON carries it; without check_engine it is NAN and null. */
+static void engine_error_estimated(void **st)
+{
+    (void)st;
+    static const double inc[] = {0, 30, 60};
+    sim_point p[600];
+    sim_scene s = tu_scene();
+    size_t n = plan(p, inc, tu_light() ? 1 : 3, 3);
+    fit_obs *obs = synthesize(&s, p, n, 0.01, 5);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    fit_result plain = fit_ok(&s, obs, n, &o);
+    assert_true(isnan(plain.engine_error));
+    double jv;
+    assert_true(engine_error_json(&plain, &jv));
+    fit_result_free(&plain);
+    o.check_engine = 1;
+    fit_result r = fit_ok(&s, obs, n, &o);
+    print_message("engine error estimate %.4f %% of peak (%.0f ms)\n", 100 * r.engine_error, r.check_ms);
+    assert_true(isfinite(r.engine_error) && r.engine_error > 0.0 && r.engine_error < 0.01);
+    assert_false(engine_error_json(&r, &jv));
+    assert_true(fabs(jv - r.engine_error) < 1e-12);
+    if (!tu_light()) {
+        sim_scene f = s;
+        f.ndf = r.ndf;
+        sim_opts x3 = {0};
+        x3.fast.scale = 3;
+        sim_result fine = tu_run(&f, &x3, p, n);
+        double worst = 0.0, reach = s.detector + s.divergence + 1e-9;
+        for (size_t c0 = 0; c0 < n; c0 += 89) { /* each curve: 89 angles */
+            double peak = 0.0;
+            for (size_t i = c0; i < c0 + 89; i++)
+                if (!(p[i].side == SIM_SIDE_R && fabs(p[i].theta_s - p[i].theta_i) <= reach))
+                    peak = fmax(peak, r.sim[i]);
+            for (size_t i = c0; i < c0 + 89; i++)
+                if (!(p[i].side == SIM_SIDE_R && fabs(p[i].theta_s - p[i].theta_i) <= reach))
+                    worst = fmax(worst, fabs(fine.bsdf[i] * r.scale[i] - r.sim[i]) / peak);
+        }
+        print_message("x1 against x3: %.4f %% of peak\n", 100 * worst);
+        assert_true(r.engine_error > 0.5 * worst && r.engine_error < 2.0 * worst);
+        sim_result_free(&fine);
+    }
+    fit_result_free(&r);
+    free(obs);
+}
+
 /* Unusable input is an error, not a result. */
 static void bad_input_is_refused(void **st)
 {
@@ -638,6 +703,7 @@ int main(void)
         cmocka_unit_test(hard_cases_end_clearly),
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
+        cmocka_unit_test(engine_error_estimated),
         cmocka_unit_test(hooks_cancel_and_count),
         cmocka_unit_test(fit_bounds_are_the_tables),
         cmocka_unit_test(the_most_parameters_fit),

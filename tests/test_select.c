@@ -1,7 +1,8 @@
 /* test_select.c - the fit's model selection on data the default engine
  * did not make: Monte Carlo measurements (tests/data, made by
- * tests/data/make_mc.sh; their std is the noise) and the fast engine at
- * four times every resolution with noise added. A fit of data its own
+ * tests/data/make_mc.sh; their std is the noise), the independent
+ * reference solver's plate (tests/data/make_ref.sh) and the fast engine at
+ * four times every resolution, both with noise added. A fit of data its own
  * engine made passes while the engine's error hides in the noise; here the
  * engine's error is part of what the fit sees, as with a real sample. */
 #include "testutil.h"
@@ -54,9 +55,9 @@ static fit_obs *engine_data(const char *truth, double scale, double eps, unsigne
     return obs;
 }
 
-static fit_result auto_fit(const fit_obs *obs, size_t n, int model)
+static fit_result auto_fit_scene(const sim_scene *sc, const fit_obs *obs, size_t n, int model)
 {
-    sim_scene s = tu_scene();
+    sim_scene s = *sc;
     fit_opts o = {0};
     o.model = model;
     o.hybrid = FIT_HYBRID_AUTO;
@@ -69,6 +70,32 @@ static fit_result auto_fit(const fit_obs *obs, size_t n, int model)
                   r.evaluations, r.time_ms, r.model_reason, r.hybrid_reason);
     assert_int_not_equal(r.status, FIT_FAILED);
     return r;
+}
+
+static fit_result auto_fit(const fit_obs *obs, size_t n, int model)
+{
+    sim_scene s = tu_scene();
+    return auto_fit_scene(&s, obs, n, model);
+}
+
+/* A fixture's noiseless values with relative noise eps added and the std
+ * engine_data gives. */
+static fit_obs *fixture_data(const char *file, double eps, unsigned long long seed, size_t *n)
+{
+    fit_obs *obs;
+    char err[256];
+    if (measure_csv_read(file, "T,R", &obs, n, err, sizeof err))
+        fail_msg("%s", err);
+    double peak = 0.0;
+    for (size_t i = 0; i < *n; i++)
+        peak = fmax(peak, obs[i].value);
+    unsigned long long x = seed;
+    for (size_t i = 0; i < *n; i++) {
+        double v = obs[i].value;
+        obs[i].std = eps * v + 1e-3 * eps * peak;
+        obs[i].value = fmax(0.0, v * (1.0 + eps * gauss_noise(&x)));
+    }
+    return obs;
 }
 
 /* The kept family has the lowest BIC of those refitted at the default
@@ -176,21 +203,34 @@ static void a_bump_is_kept_and_recovered(void **st)
 
 /* Independent data of a Beckmann alpha 0.3 face, 1 % noise: auto finds the
  * family (a gauss and cauchy only fit ended at 15.7 times the noise and
- * patched it with a table) and needs no table. */
+ * patched it with a table) and needs no table; alpha within 1 %. First the
+ * engine at x4, then the reference solver's plate (point detector, as the
+ * reference models it), which shares no kernel code with the engine. */
 static void auto_finds_the_family(void **st)
 {
     (void)st;
     if (tu_light())
         skip();
-    size_t n;
-    fit_obs *obs = engine_data("beckmann:alpha=0.3", 4.0, 0.01, 5, &n);
-    fit_result r = auto_fit(obs, n, FIT_MODEL_AUTO);
-    assert_string_equal(r.model, "beckmann");
-    assert_int_equal(r.hybrid_nodes, 0);
-    assert_true(r.rms < 1.3);
-    assert_lowest_bic_kept(&r);
-    fit_result_free(&r);
-    free(obs);
+    for (int src = 0; src < 2; src++) {
+        size_t n;
+        sim_scene s = tu_scene();
+        fit_obs *obs;
+        if (src == 0)
+            obs = engine_data("beckmann:alpha=0.3", 4.0, 0.01, 5, &n);
+        else {
+            s.detector = 0.0;
+            obs = fixture_data("tests/data/ref_beckmann_alpha_0.3.csv", 0.01, 5, &n);
+        }
+        print_message("%s ", src ? "reference solver" : "x4");
+        fit_result r = auto_fit_scene(&s, obs, n, FIT_MODEL_AUTO);
+        assert_string_equal(r.model, "beckmann");
+        assert_int_equal(r.hybrid_nodes, 0);
+        assert_true(r.rms < 1.3);
+        assert_true(fabs(r.params[0].value - 0.3) < 0.003);
+        assert_lowest_bic_kept(&r);
+        fit_result_free(&r);
+        free(obs);
+    }
 }
 
 /* A family that cannot describe the data (gauss on the Beckmann face)
