@@ -35,8 +35,8 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     }
     if (o.n_phi < 12)
         o.n_phi = 12;
-    if (o.n_phi > 64)
-        o.n_phi = 64;
+    if (o.n_phi > 128) /* gauss sigma 1 (140): 64 left 0.42 % of peak, 96 0.32 %, 128 0.13 % */
+        o.n_phi = 128;
     /* the light a rough front sends back out through itself is as narrow
      * as its transmission lobe (alpha 0.2: 0.59 % of peak at 46, 0.10 % at 92) */
     o.n_out = s->rough == SIM_ROUGH_FRONT ? 92 : 46;
