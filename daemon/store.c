@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "store_int.h"
 
@@ -117,15 +118,25 @@ static int pragma_int(gd_store *s, const char *sql, int *v)
 }
 
 /* Ours, empty, or a version we know: checked with reads only, so a file
- * that is refused is left exactly as it was. */
+ * that is refused is left exactly as it was. The reads are one snapshot (a
+ * read transaction): read one by one, a goniod creating the schema between
+ * them made a new file look foreign to a second opener (version 0 read
+ * before the creation committed, its 9 tables after). */
 static int check_owner(gd_store *s, char *err, size_t errlen)
 {
     int version, app, tables, ours;
-    if (pragma_int(s, "PRAGMA user_version", &version) || pragma_int(s, "PRAGMA application_id", &app) ||
-        pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table'", &tables) ||
-        pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name IN ('scans', 'points')",
-                   &ours))
-        return sql_error(s, "reading the header", err, errlen);
+    char e2[64];
+    if (exec(s, "BEGIN", err, errlen))
+        return -1;
+    int bad = pragma_int(s, "PRAGMA user_version", &version) || pragma_int(s, "PRAGMA application_id", &app) ||
+              pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table'", &tables) ||
+              pragma_int(s, "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name IN ('scans', 'points')",
+                         &ours);
+    if (bad)
+        sql_error(s, "reading the header", err, errlen);
+    exec(s, "COMMIT", e2, sizeof e2);
+    if (bad)
+        return -1;
     if (app != 0 && app != GD_STORE_APP_ID) {
         snprintf(err, errlen, "not a goniolab database (application_id 0x%08X): left untouched", (unsigned)app);
         return -1;
@@ -143,6 +154,33 @@ static int check_owner(gd_store *s, char *err, size_t errlen)
     return 0;
 }
 
+/* WAL mode, persistent in the file. Turning a new file to WAL needs it to
+ * itself: a second opener reading it at that moment makes the pragma fail
+ * at once with "database is locked" (SQLite does not wait in the busy
+ * handler there), or leave the mode as it was; so it is tried again for up
+ * to the busy timeout, 10 s. */
+static int set_wal(gd_store *s, char *err, size_t errlen)
+{
+    for (int attempt = 0; attempt < 1000; attempt++) {
+        sqlite3_stmt *st;
+        int rc = sqlite3_prepare_v2(s->db, "PRAGMA journal_mode = WAL", -1, &st, NULL), wal = 0;
+        if (rc == SQLITE_OK && (rc = sqlite3_step(st)) == SQLITE_ROW) {
+            const unsigned char *mode = sqlite3_column_text(st, 0);
+            wal = mode && !strcmp((const char *)mode, "wal");
+            rc = SQLITE_OK;
+        }
+        sqlite3_finalize(st);
+        if (rc == SQLITE_OK && wal)
+            return 0;
+        if (rc != SQLITE_OK && rc != SQLITE_BUSY && rc != SQLITE_LOCKED)
+            return sql_error(s, "turning on WAL", err, errlen);
+        struct timespec ten_ms = {0, 10000000};
+        nanosleep(&ten_ms, NULL);
+    }
+    snprintf(err, errlen, "database: turning on WAL: still locked by another connection after 10 s");
+    return -1;
+}
+
 int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
 {
     gd_store *s = calloc(1, sizeof *s);
@@ -157,9 +195,8 @@ int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
         return -1;
     }
     sqlite3_busy_timeout(s->db, 10000);
-    if (check_owner(s, err, errlen) ||
-        exec(s, "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) ||
-        migrate(s, err, errlen)) {
+    if (check_owner(s, err, errlen) || set_wal(s, err, errlen) ||
+        exec(s, "PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) || migrate(s, err, errlen)) {
         char inner[512];
         snprintf(inner, sizeof inner, "%s", err);
         snprintf(err, errlen, "%s: %s", path, inner);

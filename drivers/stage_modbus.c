@@ -18,6 +18,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "stage.h"
 
@@ -72,6 +73,24 @@ static int reconnect(mb_stage *m)
     return set_rs485(m, e2, sizeof e2) ? EIO : 0;
 }
 
+/* After a timeout or a reply that was not ours: the late answer to the
+ * request given up on is still on its way, and read by the retry it
+ * would be taken for the retry's answer's (a wrong transaction id:
+ * "Invalid data") and cost the retry too. Discard what arrives for one
+ * response timeout before asking again. */
+static void drain(mb_stage *m)
+{
+    uint32_t sec = 0, usec = 0;
+    modbus_get_response_timeout(m->ctx, &sec, &usec);
+    double until = drv_now() + sec + 1e-6 * usec;
+    struct timespec tick = {0, 10000000};
+    do {
+        modbus_flush(m->ctx);
+        nanosleep(&tick, NULL);
+    } while (drv_now() < until);
+    modbus_flush(m->ctx);
+}
+
 static int with_retries(mb_stage *m, mb_op op, void *arg, const char *what, char *err, size_t errlen)
 {
     int e = 0, lost = 0;
@@ -88,7 +107,7 @@ static int with_retries(mb_stage *m, mb_op op, void *arg, const char *what, char
         if (link) /* the link broke: reconnect */
             lost = reconnect(m);
         else
-            modbus_flush(m->ctx);
+            drain(m);
     }
     if (lost)
         snprintf(err, errlen, "modbus %s: connection lost, reconnecting: %s", what, modbus_strerror(lost));

@@ -4,7 +4,9 @@
  * that leaves a scan interrupted or fitting, a database that is not ours
  * or is newer, config files with the mistakes people make, and the mock
  * detector's noise across restarts. */
+#include <pthread.h>
 #include <sqlite3.h>
+#include <stdatomic.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 
@@ -304,6 +306,56 @@ static void the_store_refuses_a_foreign_or_newer_database_untouched(void **s)
     refused_untouched(path, "newer than this goniod");
 }
 
+/* A new database opened by two at once (a goniod creating it while a
+ * second opener, another goniod or a tool, opens it): both see it as
+ * goniolab's. The owner check once read the version before the creation
+ * committed and the tables after, and refused the new file as foreign. */
+struct opener {
+    const char *path;
+    atomic_int done;
+    char err[GD_ERRLEN];
+    int rc;
+};
+
+static void *open_once(void *vp)
+{
+    struct opener *o = vp;
+    gd_store *s;
+    o->rc = gd_store_open(&s, o->path, o->err, sizeof o->err);
+    if (o->rc == 0)
+        gd_store_close(s);
+    atomic_store(&o->done, 1);
+    return NULL;
+}
+
+static void a_new_database_opened_by_two_at_once_is_ours_to_both(void **s)
+{
+    (void)s;
+    int rounds = getenv("GONIO_TEST_LIGHT") && *getenv("GONIO_TEST_LIGHT") ? 10 : 40, refused = 0;
+    for (int k = 0; k < rounds; k++) {
+        char path[160], err[GD_ERRLEN] = "";
+        snprintf(path, sizeof path, "%s/race-%d.db", dir, k);
+        struct opener o = {.path = path};
+        pthread_t t;
+        assert_int_equal(pthread_create(&t, NULL, open_once, &o), 0);
+        while (!atomic_load(&o.done)) { /* open again and again while the other creates it */
+            gd_store *st;
+            if (gd_store_open(&st, path, err, sizeof err) == 0)
+                gd_store_close(st);
+            else {
+                refused++;
+                print_message("round %d: %s\n", k, err);
+                break;
+            }
+        }
+        pthread_join(t, NULL);
+        if (o.rc)
+            print_message("round %d, the creator: %s\n", k, o.err);
+        refused += o.rc != 0;
+    }
+    assert_int_equal(refused, 0);
+}
+
 /* ---- the config check is the start's check ---- */
 
 static void configs_with_the_usual_mistakes_are_named(void **s)
@@ -517,6 +569,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(a_restart_during_a_fit_shows_it_fitting, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(goniod_resume_and_exit_status_say_what_happened, setup_fit, teardown),
         cmocka_unit_test(the_store_refuses_a_foreign_or_newer_database_untouched),
+        cmocka_unit_test(a_new_database_opened_by_two_at_once_is_ours_to_both),
         cmocka_unit_test(configs_with_the_usual_mistakes_are_named),
         cmocka_unit_test(goniod_check_refuses_what_the_start_refuses),
         cmocka_unit_test_setup_teardown(a_resumed_segment_reads_new_noise, setup_nofit, teardown),
