@@ -44,6 +44,7 @@ static const key_spec keys[] = {
     I("daemon", "log_level", log_level, 0, 3),
     S("daemon", "fit_model", fit_model),
     S("daemon", "fit_hybrid", fit_hybrid),
+    {"daemon", "fit_engine_check", T_BOOL, offsetof(gd_config, fit_engine_check), 0, 0, 1},
     {"http", "address", T_ADDR, offsetof(gd_config, http_address), sizeof(((gd_config *)0)->http_address), 0, 0},
     I("http", "port", http_port, 0, 65535),
     S("http", "token_file", token_file),
@@ -89,6 +90,7 @@ static void defaults(gd_config *c)
     c->log_level = 2;
     snprintf(c->fit_model, sizeof c->fit_model, "auto");
     snprintf(c->fit_hybrid, sizeof c->fit_hybrid, "auto");
+    c->fit_engine_check = 1;
     snprintf(c->http_address, sizeof c->http_address, "127.0.0.1");
     c->http_port = 8750;
     snprintf(c->token_file, sizeof c->token_file, "token");

@@ -40,6 +40,7 @@ typedef struct {
     int log_level;                /* 0 error, 1 warning, 2 info, 3 debug */
     char fit_model[16];           /* auto, off, or a family of sim/family.h's table */
     char fit_hybrid[8];           /* auto, off, 2, 4, 8 */
+    int fit_engine_check;         /* 1: each fit also estimates the engine's error on it (fit_opts.check_engine) */
     /* [http] */
     char http_address[64];
     int http_port;

@@ -30,7 +30,7 @@ static void fit_options(const gd_config *c, const gd_fit_job *job, fit_opts *o)
     o->hybrid = !strcmp(hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(hybrid, "off") ? 0 : atoi(hybrid);
     o->residual = FIT_RESID_LINEAR;
     o->scale = FIT_SCALE_NONE;
-    o->check_engine = 1; /* the stored fit says how far off the engine is on it */
+    o->check_engine = c->fit_engine_check; /* the stored fit says how far off the engine is on it */
 }
 
 static void scene_of(const gd_config *c, const gd_request *r, sim_scene *s)

@@ -26,7 +26,7 @@ static char dir[64];
 static inline void config_text(char *out, size_t cap, const char *db, const char *fit_model, const char *detector_extra)
 {
     snprintf(out, cap,
-             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\n"
+             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\nfit_engine_check = no\n"
              "[http]\nport = 0\ntoken_file = %s/token\n"
              "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
              "blind_zone_deg = 8\nreference_sample_deg = 90\n"

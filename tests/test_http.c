@@ -424,6 +424,13 @@ static void a_scan_over_http(void **st)
                   json_string_value(json_object_get(o, "status")));
     assert_true(fabs(sigma - 10) < 0.1);
     assert_int_equal(json_array_size(json_object_get(o, "files")), 6);
+    /* the stored result says how far off the engine is on this scene
+     * (fit_engine_check's default) */
+    json_t *ee = json_object_get(json_object_get(json_object_get(json_object_get(o, "result"), "selection"), "engine"),
+                                 "error_vs_x2");
+    assert_true(json_is_number(ee));
+    print_message("engine error on the fit: %.4f %% of peak\n", 100 * json_number_value(ee));
+    assert_true(json_number_value(ee) > 0.0 && json_number_value(ee) < 0.01);
     /* the status ends on the result's iterations */
     long iterations = (long)json_integer_value(json_object_get(json_object_get(o, "result"), "iterations"));
     json_decref(o);

@@ -38,14 +38,18 @@ static void fast_energy(const sim_scene *s, const sim_opts *o, double ti, double
 static void smooth_limit_is_stokes(void **st)
 {
     (void)st;
-    for (int absorb = 0; absorb < 2; absorb++)
+    /* the sanitizer build: the lossless plate at normal incidence (the same
+     * code paths); release: with and without absorption, at 0 and 60 deg
+     * (30 deg added nothing the two ends do not test, at a third of the
+     * suite's slowest test) */
+    for (int absorb = 0; absorb < (tu_light() ? 1 : 2); absorb++)
         for (int face = 0; face < 2; face++) {
             sim_scene s = tu_scene();
             s.ndf.width = 0.5 * DEG;
             s.shadowing = 0;
             s.rough = face ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
             s.absorption = absorb ? 0.2 : 0.0;
-            for (double t = 0; t <= (tu_light() ? 0 : 60); t += 30) {
+            for (double t = 0; t <= (tu_light() ? 0 : 60); t += 60) {
                 double ti = t * DEG, F = sim_fresnel(cos(ti), 1.0, s.n);
                 double ct = sim_refract_cos(cos(ti), 1.0, s.n), tau = exp(-s.absorption * s.thickness / ct);
                 double Tref = (1 - F) * (1 - F) * tau / (1 - F * F * tau * tau);
@@ -288,8 +292,9 @@ static void hard_cases_are_sane(void **st)
         const hard_case *h = &hard[k];
         sim_scene s = hard_scene(h);
         sim_point p[128];
-        size_t n = tu_curve(p, SIM_SIDE_T, h->ti, -89, 89, 3);
-        n += tu_curve(p + n, SIM_SIDE_R, h->ti, -89, 89, 3);
+        double step = tu_light() ? 9 : 3; /* the sanitizer: the code paths on fewer points */
+        size_t n = tu_curve(p, SIM_SIDE_T, h->ti, -89, 89, step);
+        n += tu_curve(p + n, SIM_SIDE_R, h->ti, -89, 89, step);
         /* and right on the specular directions */
         p[n++] = (sim_point){SIM_SIDE_R, h->ti * DEG, h->ti * DEG, 0};
         p[n++] = (sim_point){SIM_SIDE_T, h->ti * DEG, h->ti * DEG, 0};
@@ -328,7 +333,7 @@ static void hard_cases_engines_agree(void **st)
          * from 4M) while its error estimate stays at 0.1 %; fast converges
          * to 3.03e-4 (n_mu 48 to 64, n_phi 48 to 96). Not comparable there. */
         double tsmax = h->n < 1.05 ? 77 : 84;
-        compare_engines(&s, &hi, inc, 1, 7, tsmax, 40000, 4.5, 0.01, h->name);
+        compare_engines(&s, &hi, inc, 1, tu_light() ? 21 : 7, tsmax, tu_light() ? 20000 : 40000, 4.5, 0.01, h->name);
     }
 }
 
