@@ -210,6 +210,17 @@ static int print_show(client *c, long id, json_t *scan)
         printf("  fitted    %-10s %.6g +- %.2g\n", name, json_number_value(json_object_get(p, "value")),
                json_number_value(json_object_get(p, "std")));
     }
+    /* what the fit modelled and why (the stored result) */
+    json_t *res = json_object_get(f, "result"), *sel = json_object_get(res, "selection");
+    if (json_is_string(json_object_get(res, "model_reason")))
+        printf("  family    %s\n", json_string_value(json_object_get(res, "model_reason")));
+    if (json_is_string(json_object_get(res, "hybrid_reason")))
+        printf("  hybrid    %lld nodes: %s\n", (long long)json_integer_value(json_object_get(res, "hybrid_nodes")),
+               json_string_value(json_object_get(res, "hybrid_reason")));
+    json_t *ee = json_object_get(json_object_get(sel, "engine"), "error_vs_x2");
+    if (json_is_number(ee))
+        printf("  engine    within %.3f %% of a curve's peak (against twice its resolution)\n",
+               100.0 * json_number_value(ee));
     json_t *lab = json_object_get(st, "lab");
     if (json_is_string(json_object_get(lab, "virtual_sample")))
         printf("  true      %s (the mock lab's virtual sample)\n",

@@ -53,6 +53,7 @@ int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const
         p[k] = obs[k].p;
     sim_opts o = {0};
     o.fast = doubled(&res->engine);
+    o.fast.threads = fit_machine_threads();
     sim_result r;
     int rc = sim_run(&s, &o, p, n, &r, err, errlen);
     if (rc == 0) {

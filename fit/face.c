@@ -81,7 +81,9 @@ double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, 
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
 {
     enum { NR = 10, NA = 120 };
-    double x[NR], w[NR], sum = 0.0;
+    double x0[NR], w0[NR], sum = 0.0;
+    sim_gl(NR, 0.0, 1.0, x0, w0); /* once: the nodes' Newton iterations were a fifth of an export */
+    sim_vec wi = fit_incident(from, ti);
     /* the horizon in specular coordinates: d.z = cos r s_z + sin r cos a u_z
      * (v is horizontal), zero at r = atan2(s_z, -cos a u_z) */
     sim_vec s = fit_outgoing(f, from, type, ti, 0.0, 0.0), u = fit_outgoing(f, from, type, ti, 0.5 * M_PI, 0.0);
@@ -91,11 +93,13 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
          * TIR puts kinks in the lobe's flanks), the last cut at the horizon */
         for (double hi = fmin(fmax(f->width, 1e-4), rmax); lo < rmax;
              lo = hi, hi = fmin(fmin(2.0 * hi, hi + DEG), rmax)) {
-            sim_gl(NR, lo, hi, x, w);
             for (int i = 0; i < NR; i++) {
-                sim_vec wo = fit_outgoing(f, from, type, ti, x[i], a);
-                double v = fit_face_bsdf(f, from, type, ti, x[i], a);
-                sum += 2.0 * v * fabs(wo.z) * sin(x[i]) * w[i] * M_PI / NA; /* both halves in a */
+                double r = lo + (hi - lo) * x0[i];
+                sim_vec wo = fit_outgoing(f, from, type, ti, r, a);
+                if ((out_up(from, type) ? wo.z : -wo.z) <= 1e-12) /* as fit_face_bsdf */
+                    continue;
+                double v = sim_rough_bsdf(&f->rough, wi, wo);
+                sum += 2.0 * v * fabs(wo.z) * sin(r) * (hi - lo) * w0[i] * M_PI / NA; /* both halves in a */
             }
         }
     }

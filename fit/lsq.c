@@ -116,7 +116,9 @@ const sim_plan *fit_problem_plan(fit_problem *p, const sim_ndf_spec *spec, const
     sim_scene s = p->scene;
     s.ndf = *spec;
     sim_plan *plan;
-    if (sim_plan_new(&s, p->pts, p->n, res, &plan, p->err, sizeof p->err))
+    sim_fast_opts r = *res;
+    r.threads = p->threads; /* the plan's rows on the fit's threads: half a single fit was its plan */
+    if (sim_plan_new(&s, p->pts, p->n, &r, &plan, p->err, sizeof p->err))
         return NULL;
     if (p->n_plans == FIT_PLANS) {
         if (p->plan == p->plans[0])

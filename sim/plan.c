@@ -2,6 +2,7 @@
  * facet space, the points in incidence order. Nothing here depends on
  * the density's values, only on the tilt range the plan's density needs. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -80,7 +81,6 @@ void sim_plan_free(sim_plan *p)
             free(p->rows[i].b);
     free(p->rows);
     free(p->store);
-    free(p->scratch);
     free(p->pts);
     free(p->order);
     free(p->seed_at);
@@ -179,9 +179,24 @@ typedef struct {
  * so that the row is sum_r D(t_r) G1(wo) sum_j coef G1(mu_j) d_m,j.
  * Inside the first glass node modes m > 0 go like sin^m theta (the field
  * is regular at the pole): no extrapolation there. */
-static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, const double *tilt, const double *tw,
-                     int rings, plan_fnode *fn, row_node *rn, int *jlo, int *jhi)
+/* One thread's rows while they are built: their blocks' values (offsets
+ * into this store until build_rows gathers them) and the work space. */
+typedef struct {
+    float *store;
+    size_t len, cap;
+    double *scratch;
+    size_t scratch_cap;
+    plan_fnode *fn;
+    row_node *rn;
+    int *jlo;
+} row_sink;
+
+static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, plan_row *row, const double *tilt,
+                     const double *tw, int rings)
 {
+    plan_fnode *fn = k->fn;
+    row_node *rn = k->rn;
+    int *jlo = k->jlo, *jhi = k->jlo + rings;
     int N = p->g.n, M1 = p->M + 1;
     int nf = plan_facet_nodes(p, wo, tilt, tw, rings, p->res.n_psi, fn, FNODES_MAX), nn = 0;
     for (int r = 0; r < rings; r++)
@@ -224,20 +239,20 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
             continue;
         int len = jhi[r] - jlo[r] + 1;
         blk[r] = row->nb;
-        row->b[row->nb++] = (plan_block){tilt[r], cos(tilt[r]), jlo[r], len, p->store_len + row_len};
+        row->b[row->nb++] = (plan_block){tilt[r], cos(tilt[r]), jlo[r], len, k->len + row_len};
         row_len += (size_t)M1 * len;
     }
-    if (grow((void **)&p->scratch, &p->scratch_cap, row_len, sizeof(double))) {
+    if (grow((void **)&k->scratch, &k->scratch_cap, row_len, sizeof(double))) {
         free(blk);
         return -1;
     }
-    memset(p->scratch, 0, sizeof(double) * row_len);
-    size_t base = p->store_len;
+    memset(k->scratch, 0, sizeof(double) * row_len);
+    size_t base = k->len;
     for (int q = 0; q < nn; q++) {
         const row_node *x = &rn[q];
         const plan_block *b = &row->b[blk[x->ring]];
         /* d[(j - j0) * M1 + m]: a block is contiguous in the kernel's [i][j][m] order */
-        double *d = p->scratch + (b->off - base), cm1 = 1.0, cm = 1.0, pm = 1.0;
+        double *d = k->scratch + (b->off - base), cm1 = 1.0, cm = 1.0, pm = 1.0;
         double *d0 = d + (size_t)(x->j0 - b->j0) * M1;
         for (int m = 0; m < M1; m++) {
             double c = x->coef * cm;
@@ -257,13 +272,13 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         int Na = p->a.n;
         double gi = sim_ndf_g1_theta(&p->shape, acos(fmin(1.0, fabs(wo.z))), fabs(wo.z));
         size_t NN = (size_t)N * N, AN = (size_t)Na * N;
-        for (int k = 0; k < row->nb; k++) {
-            const plan_block *b = &row->b[k];
+        for (int q = 0; q < row->nb; q++) {
+            const plan_block *b = &row->b[q];
             double dv = sim_ndf_D_tilt_cos(&p->shape, b->t, b->ct) * gi;
             for (int m = 0; m < M1 && dv != 0.0; m++) {
                 double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
                                             : p->Td + m * AN + (size_t)(row_index - N) * N;
-                const double *src = p->scratch + (b->off - base) + m;
+                const double *src = k->scratch + (b->off - base) + m;
                 for (int j = 0; j < b->len; j++)
                     dst[b->j0 + j] += dv * src[(size_t)j * M1] * p->G[b->j0 + j];
             }
@@ -273,11 +288,11 @@ static int build_row(sim_plan *p, int row_index, sim_vec wo, plan_row *row, cons
         row->nb = 0;
         return 0;
     }
-    if (grow((void **)&p->store, &p->store_cap, base + row_len, sizeof(float)))
+    if (grow((void **)&k->store, &k->cap, base + row_len, sizeof(float)))
         return -1;
-    for (size_t k = 0; k < row_len; k++)
-        p->store[base + k] = (float)p->scratch[k];
-    p->store_len = base + row_len;
+    for (size_t x = 0; x < row_len; x++)
+        k->store[base + x] = (float)k->scratch[x];
+    k->len = base + row_len;
     return 0;
 }
 
@@ -369,10 +384,59 @@ static int row_rings(const sim_plan *p, sim_vec wo, double *tilt, double *tw)
     return k;
 }
 
+/* The rows t, t + step, ... into one sink (a thread of build_rows). */
+typedef struct {
+    sim_plan *p;
+    int t, step, rc;
+    row_sink sink;
+} row_job;
+
+static void *rows_worker(void *vp)
+{
+    row_job *j = vp;
+    sim_plan *p = j->p;
+    int N = p->g.n, rows = N + p->a.n;
+    double tilt[PLAN_RINGS], tw[PLAN_RINGS];
+    for (int i = j->t; i < rows && j->rc == 0; i += j->step) {
+        sim_vec wo = i < N ? sim_dir(p->g.mu[i], 0.0, 1) : sim_dir(p->a.mu[i - N], 0.0, 0);
+        int rings = row_rings(p, wo, tilt, tw);
+        j->rc = build_row(p, &j->sink, i, wo, &p->rows[i], tilt, tw, rings);
+    }
+    return NULL;
+}
+
+/* The sinks' rows into the plan's store, row after row in the kernel's
+ * order (the evaluation reads them so), the blocks' offsets moved along. */
+static int gather_rows(sim_plan *p, const row_job *jobs, int nt)
+{
+    int rows = p->g.n + p->a.n, M1 = p->M + 1;
+    size_t total = 0;
+    for (int t = 0; t < nt; t++)
+        total += jobs[t].sink.len;
+    p->store = malloc(sizeof(float) * (total ? total : 1));
+    if (!p->store)
+        return -1;
+    p->store_len = p->store_cap = total;
+    size_t at = 0;
+    for (int i = 0; i < rows; i++) {
+        plan_row *row = &p->rows[i];
+        if (row->nb == 0)
+            continue;
+        const row_sink *k = &jobs[i % nt].sink;
+        size_t from = row->b[0].off, len = 0;
+        for (int b = 0; b < row->nb; b++)
+            len += (size_t)M1 * row->b[b].len;
+        memcpy(p->store + at, k->store + from, sizeof(float) * len);
+        for (int b = 0; b < row->nb; b++)
+            row->b[b].off = row->b[b].off - from + at;
+        at += len;
+    }
+    return 0;
+}
+
 static int build_rows(sim_plan *p)
 {
     int N = p->g.n, rows = N + p->a.n, M1 = p->M + 1;
-    double tilt[PLAN_RINGS], tw[PLAN_RINGS];
     {   /* the density's tilt panels (one node per panel: centre and width) */
         double tt[PLAN_RINGS], ww[PLAN_RINGS];
         int nt = sim_ndf_tilt_nodes(&p->shape, 1, tt, ww, PLAN_RINGS);
@@ -390,20 +454,46 @@ static int build_rows(sim_plan *p)
         for (int j = 0; j < N; j++)
             p->G[j] = sim_ndf_g1_theta(&p->shape, p->g.th[j], p->g.mu[j]);
     }
-    plan_fnode *fn = malloc(sizeof(plan_fnode) * FNODES_MAX);
-    row_node *rn = malloc(sizeof(row_node) * FNODES_MAX);
-    int *jlo = malloc(sizeof(int) * 2 * (size_t)PLAN_RINGS), rc = 0;
-    if (!p->rows || !fn || !rn || !jlo)
-        rc = -1;
-    for (int i = 0; i < rows && rc == 0; i++) {
-        sim_vec wo = i < N ? sim_dir(p->g.mu[i], 0.0, 1) : sim_dir(p->a.mu[i - N], 0.0, 0);
-        int rings = row_rings(p, wo, tilt, tw);
-        rc = build_row(p, i, wo, &p->rows[i], tilt, tw, rings, fn, rn, jlo, jlo + rings);
+    int nt = p->user.threads > 1 ? p->user.threads : 1, rc = 0;
+    if (nt > PLAN_THREADS)
+        nt = PLAN_THREADS;
+    if (nt > rows)
+        nt = rows > 0 ? rows : 1;
+    row_job jobs[PLAN_THREADS];
+    pthread_t tid[PLAN_THREADS];
+    int started[PLAN_THREADS] = {0};
+    for (int t = 0; t < nt; t++) {
+        jobs[t] = (row_job){p, t, nt, 0, {0}};
+        row_sink *k = &jobs[t].sink;
+        k->fn = malloc(sizeof(plan_fnode) * FNODES_MAX);
+        k->rn = malloc(sizeof(row_node) * FNODES_MAX);
+        k->jlo = malloc(sizeof(int) * 2 * (size_t)PLAN_RINGS);
+        if (!k->fn || !k->rn || !k->jlo)
+            rc = -1;
     }
-    (void)M1;
-    free(fn);
-    free(rn);
-    free(jlo);
+    if (!p->rows)
+        rc = -1;
+    for (int t = 1; t < nt && rc == 0; t++)
+        started[t] = pthread_create(&tid[t], NULL, rows_worker, &jobs[t]) == 0;
+    if (rc == 0)
+        rows_worker(&jobs[0]);
+    for (int t = 1; t < nt; t++)
+        if (started[t])
+            pthread_join(tid[t], NULL);
+        else if (rc == 0)
+            rows_worker(&jobs[t]); /* no thread: its rows here */
+    for (int t = 0; t < nt; t++)
+        rc = rc || jobs[t].rc;
+    if (rc == 0 && !p->direct)
+        rc = gather_rows(p, jobs, nt);
+    for (int t = 0; t < nt; t++) {
+        row_sink *k = &jobs[t].sink;
+        free(k->store);
+        free(k->scratch);
+        free(k->fn);
+        free(k->rn);
+        free(k->jlo);
+    }
     return rc;
 }
 

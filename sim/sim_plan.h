@@ -16,6 +16,7 @@
 #define PLAN_NMAX 512 /* glass or air nodes */
 #define PLAN_PANELS 96
 #define PLAN_RINGS 1024
+#define PLAN_THREADS 16 /* the most a plan's rows are built on */
 /* Lobes narrower (tilt scale) go to the path-series engine, which splats
  * them onto its grid; from here on the plan is the more accurate of the
  * two (cauchy gamma 1.77 deg: 0.04 % of peak against 3.6 %; gauss sigma
@@ -91,8 +92,6 @@ struct sim_plan {
     plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
     float *store;        /* the rows' blocks; float: the evaluation is bound by reading it */
     size_t store_len, store_cap;
-    double *scratch;     /* one row's deposits while it is built */
-    size_t scratch_cap;
     int nseed;           /* seed azimuth nodes over [0, pi] */
     int n_inc;
     plan_inc inc[64];

@@ -19,5 +19,9 @@ grep -q "^scan        1: done, 195 of 195 points" "$tmp/out" && ok || bad "scan 
 sigma=$(sed -n 's/^  fitted    sigma *\([0-9.]*\).*/\1/p' "$tmp/out")
 awk -v s="$sigma" 'BEGIN { exit !(s > 9.8 && s < 10.2) }' && ok || bad "fitted sigma '$sigma', true 10"
 grep -q "^  true      gauss:sigma=10 " "$tmp/out" && ok || bad "the true parameters are not printed"
+# a pure gauss: the fit keeps the gauss family and no hybrid nodes, and says why
+grep -q "^  family    lowest BIC of every family: gauss .*(kept)" "$tmp/out" && ok || bad "family: $(grep '^  family' "$tmp/out")"
+grep -q "^  hybrid    0 nodes: " "$tmp/out" && ok || bad "nodes kept for a pure gauss: $(grep '^  hybrid' "$tmp/out")"
+grep -q "^  engine    within 0\.[0-9]* % of a curve's peak" "$tmp/out" && ok || bad "no engine error: $(grep '^  engine' "$tmp/out")"
 grep -q "^demo: measured and fitted curves: http://127.0.0.1:[0-9]*/?scan=1" "$tmp/out" && ok || bad "no curves URL"
 summary demo

@@ -337,6 +337,42 @@ static void hard_cases_engines_agree(void **st)
     }
 }
 
+/* A plan's rows built on several threads make the same plan: every output
+ * of its evaluation bit for bit as from one thread (the gathering keeps
+ * the rows' order), for a kept plan and a one-evaluation one alike. */
+static void plan_threads_change_nothing(void **st)
+{
+    (void)st;
+    sim_scene s = tu_scene();
+    s.divergence = 0.1 * DEG;
+    sim_point p[4 * 90];
+    size_t n = 0;
+    for (int i = 0; i < 2; i++)
+        for (int side = 0; side < 2; side++)
+            n += tu_curve(p + n, (sim_side)side, 30.0 * i + 15.0, -89, 89, 2);
+    double v[3][4 * 90], d[3][4 * 90];
+    for (int t = 0; t < 3; t++) {
+        sim_fast_opts f = {0};
+        f.threads = t + 1;
+        sim_plan *plan;
+        char err[SIM_ERRLEN];
+        if (sim_plan_new(&s, p, n, &f, &plan, err, sizeof err))
+            fail_msg("%s", err);
+        if (sim_plan_eval(plan, &s.ndf, v[t], NULL, err, sizeof err))
+            fail_msg("%s", err);
+        sim_plan_free(plan);
+        sim_opts o = {0};
+        o.fast.threads = t + 1;
+        sim_result r = tu_run(&s, &o, p, n);
+        memcpy(d[t], r.bsdf, sizeof(double) * n);
+        sim_result_free(&r);
+    }
+    for (int t = 1; t < 3; t++) {
+        assert_memory_equal(v[t], v[0], sizeof(double) * n);
+        assert_memory_equal(d[t], d[0], sizeof(double) * n);
+    }
+}
+
 /* Without masking a face's albedo P(th) / cos(th) exceeds 1 and grows
  * without bound toward grazing: light trapped by TIR, which escapes only
  * rarely, gains at every bounce and the path series has no finite sum (a
@@ -375,6 +411,7 @@ int main(void)
         cmocka_unit_test(hard_cases_are_sane),
         cmocka_unit_test(hard_cases_engines_agree),
         cmocka_unit_test(shadowing_off_diverges),
+        cmocka_unit_test(plan_threads_change_nothing),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
