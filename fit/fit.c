@@ -332,11 +332,12 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
  * 1.7 times). Measured: the auto fit 3.5 -> 1.5 s on the standard scene. */
 #define SCREEN_MARGIN 10.0
 
+/* Nothing of the resolution asked for (threads aside): the defaults, which
+ * the coarse pass may halve. */
 static int default_resolution(const sim_fast_opts *f)
 {
-    sim_fast_opts zero;
-    memset(&zero, 0, sizeof zero);
-    return memcmp(f, &zero, sizeof zero) == 0;
+    return !f->n_mu && !f->n_phi && !f->n_out && !f->n_tilt && !f->det_rule && !f->beam_rule && !(f->tol > 0) &&
+           !f->splat && !f->n_psi && !f->orders && (f->scale == 0.0 || f->scale == 1.0);
 }
 
 /* Every family (or the one asked for) fitted from its own start; the

@@ -172,13 +172,6 @@ typedef struct {
     int j0, ring;
 } row_node;
 
-/* One row: the light leaving along wo (a glass node going down, or an air
- * node going up) per unit field, as blocks per ring of
- * coef(ring, m, j) = sum over the ring's facets of weight * geometry *
- * mu' * jacobian * polished round trip(mu') * cos(m phi') * L_j(theta'),
- * so that the row is sum_r D(t_r) G1(wo) sum_j coef G1(mu_j) d_m,j.
- * Inside the first glass node modes m > 0 go like sin^m theta (the field
- * is regular at the pole): no extrapolation there. */
 /* One thread's rows while they are built: their blocks' values (offsets
  * into this store until build_rows gathers them) and the work space. */
 typedef struct {
@@ -191,6 +184,13 @@ typedef struct {
     int *jlo;
 } row_sink;
 
+/* One row: the light leaving along wo (a glass node going down, or an air
+ * node going up) per unit field, as blocks per ring of
+ * coef(ring, m, j) = sum over the ring's facets of weight * geometry *
+ * mu' * jacobian * polished round trip(mu') * cos(m phi') * L_j(theta'),
+ * so that the row is sum_r D(t_r) G1(wo) sum_j coef G1(mu_j) d_m,j.
+ * Inside the first glass node modes m > 0 go like sin^m theta (the field
+ * is regular at the pole): no extrapolation there. */
 static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, plan_row *row, const double *tilt,
                      const double *tw, int rings)
 {

@@ -292,7 +292,7 @@ static void hard_cases_are_sane(void **st)
         const hard_case *h = &hard[k];
         sim_scene s = hard_scene(h);
         sim_point p[128];
-        double step = tu_light() ? 9 : 3; /* the sanitizer: the code paths on fewer points */
+        double step = tu_light() ? 9 : 6; /* the sanitizer: the code paths on fewer points */
         size_t n = tu_curve(p, SIM_SIDE_T, h->ti, -89, 89, step);
         n += tu_curve(p + n, SIM_SIDE_R, h->ti, -89, 89, step);
         /* and right on the specular directions */

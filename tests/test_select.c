@@ -36,9 +36,20 @@ static fit_obs *engine_data(const char *truth, double scale, double eps, unsigne
     sim_scene s = tu_scene();
     char err[SIM_ERRLEN];
     assert_int_equal(sim_ndf_parse(truth, &s.ndf, err, sizeof err), 0);
-    sim_opts o = {0};
-    o.fast.scale = scale;
-    sim_result r = tu_run(&s, &o, p, *n);
+    /* the last truth's values are kept: two tests fit the same x4 data */
+    static char last[128];
+    static double lastscale, kept[600];
+    sim_result r = {0};
+    if (strcmp(last, truth) || lastscale != scale) {
+        sim_opts o = {0};
+        o.fast.scale = scale;
+        sim_result fresh = tu_run(&s, &o, p, *n);
+        memcpy(kept, fresh.bsdf, sizeof(double) * *n);
+        sim_result_free(&fresh);
+        snprintf(last, sizeof last, "%s", truth);
+        lastscale = scale;
+    }
+    r.bsdf = kept;
     fit_obs *obs = malloc(sizeof(fit_obs) * *n);
     assert_non_null(obs);
     double peak = 0.0, reach = s.detector + s.divergence + 1e-9;
@@ -51,7 +62,6 @@ static fit_obs *engine_data(const char *truth, double scale, double eps, unsigne
         obs[i].std = eps * r.bsdf[i] + 1e-3 * eps * peak;
         obs[i].value = fmax(0.0, r.bsdf[i] * (1.0 + eps * gauss_noise(&x)));
     }
-    sim_result_free(&r);
     return obs;
 }
 
