@@ -97,11 +97,6 @@ static void ctx_free(fast_ctx *c)
 }
 
 /* Back from the rough face, off the polished face and back again. */
-static double polished_round_trip(const sim_scene *s, double mu)
-{
-    double a = plate_atten(s, mu);
-    return sim_fresnel(mu, s->n, 1.0) * a * a;
-}
 
 static void build_grid(fast_ctx *c, int n_mu)
 {
@@ -124,7 +119,7 @@ static void build_grid(fast_ctx *c, int n_mu)
         c->mw[c->N] = c->mu[c->N] * w[i] * 2.0 * (1.0 - muc) * x[i];
     }
     for (int i = 0; i < c->N; i++)
-        c->pol[i] = polished_round_trip(c->s, c->mu[i]);
+        c->pol[i] = plate_round_trip(c->s, c->mu[i]);
 }
 
 static int build_fourier(fast_ctx *c)
@@ -257,29 +252,6 @@ static int interp_weights(const fast_ctx *c, double mu, double *lw)
     return base + start;
 }
 
-/* The direction a facet h makes of v: refracted into the glass when v is
- * in the air, mirrored when v is in the glass; with the Jacobian
- * d omega_gen / d omega_h. Returns 0 where h does not face v or the result
- * does not go into the glass. Used both ways: from the light's arrival
- * (splatting) and back from an output direction (reciprocal paths). */
-static int facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac)
-{
-    double vh = sim_dot(v, h);
-    if (v.z > 0.0) {
-        if (vh <= 0.0)
-            return 0;
-        double e = 1.0 / n, kk = 1.0 - e * e * (1.0 - vh * vh);
-        *gen = sim_unit(sim_add(sim_scale(v, -e), sim_scale(h, e * vh - sqrt(kk))));
-        double gh = sim_dot(*gen, h), den = vh + n * gh;
-        *jac = den * den / (n * n * fabs(gh)); /* inverse of Walter's eq. 17 */
-    } else {
-        if (vh >= 0.0)
-            return 0;
-        *gen = sim_add(sim_scale(h, 2.0 * vh), sim_neg(v));
-        *jac = 4.0 * fabs(vh);
-    }
-    return gen->z < 0.0;
-}
 
 /* The last scattering in facet-normal space: for side A the transmission
  * kernel is narrow in the glass direction (it moves a third as fast as the
@@ -297,7 +269,7 @@ static void facet_out(const fast_ctx *c, sim_vec wo, double weight, double mirro
         const double *q = c->hq + 4 * k;
         sim_vec wi;
         double jac;
-        if (!facet_map(c->s->n, wo, sim_v(q[0], mirror * q[1], q[2]), &wi, &jac))
+        if (!plate_facet_map(c->s->n, wo, sim_v(q[0], mirror * q[1], q[2]), &wi, &jac))
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
         if (f > 0.0)
@@ -436,7 +408,7 @@ static void scatter_into_glass(const fast_ctx *c, sim_vec wi, splat_fn fn, void 
         const double *q = c->hq + 4 * k;
         sim_vec wo;
         double jac;
-        if (!facet_map(c->s->n, wi, sim_v(q[0], q[1], q[2]), &wo, &jac))
+        if (!plate_facet_map(c->s->n, wi, sim_v(q[0], q[1], q[2]), &wo, &jac))
             continue;
         double f = sim_rough_bsdf(&c->rough, wi, wo);
         if (f > 0.0)
@@ -454,7 +426,7 @@ static void deposit_fn(void *vp, sim_vec wo, double flux)
     struct deposit *d = vp;
     const fast_ctx *c = d->c;
     int N = c->N;
-    double mu = -wo.z, hw[2], phi = atan2(wo.y, wo.x), pol = polished_round_trip(c->s, mu);
+    double mu = -wo.z, hw[2], phi = atan2(wo.y, wo.x), pol = plate_round_trip(c->s, mu);
     int j = splat_weights(c, mu, hw);
     double c1 = cos(phi), cm1 = 1.0, cm = 1.0;
     for (int m = 0; m <= c->M; m++) {
@@ -537,20 +509,6 @@ static void conserve_reflection(fast_ctx *c)
     }
 }
 
-/* The beam's first arrival: Walter's wi for the rough face and the
- * irradiance (per unit incident irradiance) that arrives there. */
-static void first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0)
-{
-    sim_vec b = plate_to_local(s, beam);
-    if (s->rough == SIM_ROUGH_FRONT) {
-        *wi = sim_neg(b);
-        *e0 = 1.0;
-        return;
-    }
-    sim_vec d0 = plate_glass_from_beam(b, s->n);
-    *wi = sim_neg(d0);
-    *e0 = (1.0 - sim_fresnel(b.z, 1.0, s->n)) * plate_atten(s, d0.z);
-}
 
 /* First-order radiance toward detector direction w (sample frame) on side. */
 static double first_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w, plate_side side)
@@ -569,7 +527,7 @@ static double first_order(const fast_ctx *c, sim_vec wi, double e0, sim_vec w, p
  * e0, and the polished face's round trip (a mirror in z). */
 static double seed_radiance(const fast_ctx *c, sim_vec wi, double e0, sim_vec p)
 {
-    return e0 * polished_round_trip(c->s, p.z) * sim_rough_bsdf(&c->rough, wi, sim_v(p.x, p.y, -p.z));
+    return e0 * plate_round_trip(c->s, p.z) * sim_rough_bsdf(&c->rough, wi, sim_v(p.x, p.y, -p.z));
 }
 
 /* Order 2 leaving a rough front face toward d (local frame): the seed in
@@ -629,7 +587,7 @@ static int multiple_scattering(const fast_ctx *c, sim_vec beam, double *S[2], in
     double *t = a + (size_t)M1 * N;
     sim_vec wi;
     double e0;
-    first_arrival(c->s, beam, &wi, &e0);
+    plate_first_arrival(c->s, beam, &wi, &e0);
     seed_field(c, wi, e0, a);
     memset(S[0], 0, sizeof(double) * (size_t)M1 * N);
     memset(S[1], 0, sizeof(double) * (size_t)M1 * N);
@@ -729,17 +687,6 @@ static double side_out_eval(const fast_ctx *c, const side_out *so, sim_vec w, pl
     return v > 0.0 ? v : 0.0; /* spline or Fourier ringing never makes light negative */
 }
 
-/* The polished face's delta (rough back only: the first-surface reflection). */
-static double delta_part(const sim_scene *s, double ti, sim_vec w, plate_side side)
-{
-    if (s->rough != SIM_ROUGH_BACK || side != PLATE_SIDE_P || s->detector <= 0.0)
-        return 0.0;
-    double dist = sim_angle(w, sim_scatter_dir(ti, 0.0, 0));
-    double frac = sim_cap_overlap(dist, s->detector, s->divergence);
-    if (frac <= 0.0)
-        return 0.0;
-    return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
-}
 
 static double point_value(const fast_ctx *c, const sim_point *p, const side_out *so)
 {
@@ -754,7 +701,7 @@ static double point_value(const fast_ctx *c, const sim_point *p, const side_out 
     for (int b = 0; b < c->beam.n; b++) {
         sim_vec wi;
         double e0, sb = 0.0;
-        first_arrival(s, bd[b], &wi, &e0);
+        plate_first_arrival(s, bd[b], &wi, &e0);
         int two = c->exact2 && side == PLATE_SIDE_A;
         for (int k = 0; k < c->det.n; k++) {
             double v = first_order(c, wi, e0, dd[k], side) + (two ? second_order(c, wi, e0, dd[k]) : 0.0);
@@ -763,7 +710,7 @@ static double point_value(const fast_ctx *c, const sim_point *p, const side_out 
         sum += c->beam.w[b] * sb;
     }
     double v = sum / fabs(wc.z) + side_out_eval(c, so, wc, side);
-    return v + delta_part(s, p->theta_i, wc, side);
+    return v + plate_delta(s, p->theta_i, wc, side);
 }
 
 static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, const sim_ndf *ndf,

@@ -310,6 +310,7 @@ double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v)
         return sim_ndf_g1(d, cos_v);
     if (th <= d->g_start)
         return 1.0;
+    /* cubic (Catmull-Rom) in the table: G1 turns fast near grazing */
     double x = (th - d->g_start) / (HALF_PI - d->g_start) * SIM_LAMBDA_N;
     int i = (int)x;
     if (i >= SIM_LAMBDA_N)
@@ -335,20 +336,7 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v)
         double lam = d->fam->lambda(d->spec.width, sqrt(1.0 - cos_v * cos_v) / cos_v);
         return 1.0 / (1.0 + fmax(0.0, lam));
     }
-    double th = acos(cos_v);
-    if (th <= d->g_start)
-        return 1.0;
-    /* cubic (Catmull-Rom) in the table: G1 turns fast near grazing */
-    double x = (th - d->g_start) / (HALF_PI - d->g_start) * SIM_LAMBDA_N;
-    int i = (int)x;
-    if (i >= SIM_LAMBDA_N)
-        i = SIM_LAMBDA_N - 1;
-    double t = x - i;
-    double p0 = d->g[i > 0 ? i - 1 : 0], p1 = d->g[i], p2 = d->g[i + 1];
-    double p3 = d->g[i + 2 <= SIM_LAMBDA_N ? i + 2 : SIM_LAMBDA_N];
-    double g = p1 + 0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
-    double r = g > 0.0 ? cos_v / g : 0.0;
-    return r > 1.0 ? 1.0 : r;
+    return sim_ndf_g1_theta(d, acos(cos_v), cos_v);
 }
 
 /* ---- sampling ---- */

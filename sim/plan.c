@@ -51,11 +51,6 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     return o;
 }
 
-double plan_polished_round_trip(const sim_scene *s, double mu)
-{
-    double a = plate_atten(s, mu);
-    return sim_fresnel(mu, s->n, 1.0) * a * a;
-}
 
 static int grow(void **buf, size_t *cap, size_t need, size_t size)
 {
@@ -204,14 +199,14 @@ static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, 
     for (int q = 0; q < nf; q++) {
         sim_vec gen;
         double jac;
-        if (!plan_facet_map(p->n, wo, fn[q].h, &gen, &jac))
+        if (!plate_facet_map(p->n, wo, fn[q].h, &gen, &jac))
             continue;
         double geo = plan_geo_factor(p->n, gen, wo, fn[q].h);
         if (geo <= 0.0)
             continue;
         row_node *x = &rn[nn++];
         double mu = -gen.z, th = acos(fmin(1.0, mu)), rho = hypot(gen.x, gen.y);
-        x->coef = fn[q].w * geo * mu * jac * plan_polished_round_trip(&p->scene, mu);
+        x->coef = fn[q].w * geo * mu * jac * plate_round_trip(&p->scene, mu);
         x->c1 = rho > 0.0 ? -gen.x / rho : 1.0; /* cos of the azimuth of -gen */
         x->j0 = plan_grid_weights(&p->g, th, x->lw);
         x->pole = th < p->g.th[0] ? sin(th) / sin(p->g.th[0]) : -1.0;
@@ -522,18 +517,6 @@ static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *
     return 1;
 }
 
-static void first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0)
-{
-    sim_vec b = plate_to_local(s, beam);
-    if (s->rough == SIM_ROUGH_FRONT) {
-        *wi = sim_neg(b);
-        *e0 = 1.0;
-        return;
-    }
-    sim_vec d0 = plate_glass_from_beam(b, s->n);
-    *wi = sim_neg(d0);
-    *e0 = (1.0 - sim_fresnel(b.z, 1.0, s->n)) * plate_atten(s, d0.z);
-}
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -555,7 +538,7 @@ static int build_seeds(sim_plan *p)
         return -1;
     for (int k = 0; k < p->n_inc; k++) {
         plan_inc *in = &p->inc[k];
-        first_arrival(&p->scene, sim_neg(sim_incident_dir(in->ti)), &in->wi, &in->e0);
+        plate_first_arrival(&p->scene, sim_neg(sim_incident_dir(in->ti)), &in->wi, &in->e0);
         in->seed0 = (size_t)k * N;
         for (int j = 0; j < N; j++) {
             p->seed_at[(size_t)k * N + j] = p->n_seed;
@@ -603,16 +586,6 @@ static int build_seeds(sim_plan *p)
     return 0;
 }
 
-static double delta_part(const sim_scene *s, double ti, sim_vec w, plate_side side)
-{
-    if (s->rough != SIM_ROUGH_BACK || side != PLATE_SIDE_P || s->detector <= 0.0)
-        return 0.0;
-    double dist = sim_angle(w, sim_scatter_dir(ti, 0.0, 0));
-    double frac = sim_cap_overlap(dist, s->detector, s->divergence);
-    if (frac <= 0.0)
-        return 0.0;
-    return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
-}
 
 /* Per point: the first order's terms over its beam and detector nodes
  * (the detector's mean of f |cos| over the centre's |cos|), where it reads
@@ -636,7 +609,7 @@ static int build_points(sim_plan *p)
         for (int b = 0; b < p->beam.n; b++) {
             sim_vec wib;
             double e0b;
-            first_arrival(s, bd[b], &wib, &e0b);
+            plate_first_arrival(s, bd[b], &wib, &e0b);
             for (int kk = 0; kk < p->det.n; kk++) {
                 sim_vec d = plate_to_local(s, dd[kk]);
                 double scale = p->beam.w[b] * p->det.w[kk] * fabs(dd[kk].z) / fabs(wc.z) * e0b;
@@ -656,7 +629,7 @@ static int build_points(sim_plan *p)
             }
         }
         pt->nt = p->n_term - pt->t0;
-        pt->delta = delta_part(s, q->theta_i, wc, side);
+        pt->delta = plate_delta(s, q->theta_i, wc, side);
         if (p->first)
             continue;
         sim_vec d = plate_to_local(s, wc);

@@ -187,7 +187,7 @@ static double glass_albedo(const sim_plan *p, const sim_ndf *d, sim_vec up)
             if (wo.z >= 0.0)
                 continue;
             double f = sim_fresnel(-ih, p->n, 1.0) * sim_ndf_D_tilt(d, th[r]) * sim_ndf_g1(d, -wi.z) *
-                       sim_ndf_g1(d, -wo.z) * -ih / -wi.z * plan_polished_round_trip(&p->scene, -wo.z);
+                       sim_ndf_g1(d, -wo.z) * -ih / -wi.z * plate_round_trip(&p->scene, -wo.z);
             sum += f * tw[r] * sin(th[r]) * 2.0 * M_PI / NPSI;
         }
     return sum;

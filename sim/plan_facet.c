@@ -17,24 +17,6 @@
 #include "fresnel.h"
 #include "sim_plan.h"
 
-int plan_facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac)
-{
-    double vh = sim_dot(v, h);
-    if (v.z > 0.0) {
-        if (vh <= 0.0)
-            return 0;
-        double e = 1.0 / n, kk = 1.0 - e * e * (1.0 - vh * vh);
-        *gen = sim_unit(sim_add(sim_scale(v, -e), sim_scale(h, e * vh - sqrt(kk))));
-        double gh = sim_dot(*gen, h), den = vh + n * gh;
-        *jac = den * den / (n * n * fabs(gh)); /* inverse of Walter's eq. 17 */
-    } else {
-        if (vh >= 0.0)
-            return 0;
-        *gen = sim_add(sim_scale(h, 2.0 * vh), sim_neg(v));
-        *jac = 4.0 * fabs(vh);
-    }
-    return gen->z < 0.0;
-}
 
 double plan_geo_factor(double n, sim_vec wi, sim_vec wo, sim_vec h)
 {

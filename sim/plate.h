@@ -38,6 +38,25 @@ static inline double plate_atten(const sim_scene *s, double mu)
  * the traverse, and the n^2 of radiance across an index step). */
 double plate_polished_out(const sim_scene *s, double mu);
 
+/* What the polished face returns of light going toward it at |cos| mu:
+ * Fresnel reflection and the bulk attenuation both ways. */
+double plate_round_trip(const sim_scene *s, double mu);
+
+/* The direction facet h makes of v (refracted into the glass when v is in
+ * the air, mirrored when v is in the glass) and d omega_gen / d omega_h; 0
+ * where h does not face v or gen does not go into the glass. Used both
+ * ways: from the light's arrival and back from an output direction. */
+int plate_facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac);
+
+/* The beam (direction of travel, sample frame) at its first arrival on the
+ * rough face: Walter's wi (local frame) and the irradiance arriving there
+ * per unit incident. */
+void plate_first_arrival(const sim_scene *s, sim_vec beam, sim_vec *wi, double *e0);
+
+/* The polished face's delta (a rough back's first-surface reflection) as
+ * the detector disk centred on w sees it through the beam cone, in 1/sr. */
+double plate_delta(const sim_scene *s, double ti, sim_vec w, plate_side side);
+
 /* Air direction d (local frame, leaving through the polished face, d.z < 0)
  * -> the glass direction that refracts into it (d.z < 0 too). */
 static inline sim_vec plate_glass_from_air(sim_vec d, double n)

@@ -130,11 +130,6 @@ int plan_grid_weights(const plan_grid *g, double th, double *lw);
 
 /* ---- facet geometry (plan_facet.c) ---- */
 
-/* The direction facet h makes of v (refracted into the glass when v is in
- * the air, mirrored when v is in the glass) and d omega_gen / d omega_h; 0
- * where h does not face v or gen does not go into the glass. */
-int plan_facet_map(double n, sim_vec v, sim_vec h, sim_vec *gen, double *jac);
-
 /* Walter's BSDF (rough.c) without D and the two G1. */
 double plan_geo_factor(double n, sim_vec wi, sim_vec wo, sim_vec h);
 
@@ -152,8 +147,6 @@ int plan_facet_nodes(const sim_plan *p, sim_vec wo, const double *tilt, const do
                      plan_fnode *out, int max);
 
 /* ---- build and evaluation (plan.c, plan_eval.c) ---- */
-
-double plan_polished_round_trip(const sim_scene *s, double mu);
 
 /* The glass field's lobe width as the tilt scale of a rough back's
  * equivalent (the defaults and the thresholds judge by it). */
