@@ -51,7 +51,7 @@ $(BF)/%.o: %.c $(HDRS)
 
 # The fast engine's evaluation is a few long multiply-adds over the plan's
 # store: -O3 lets GCC vectorise them (-O2's cost model does not), 9 -> 7 ms.
-$(B)/sim/plan_eval.o: CFLAGS += -O3
+$(B)/sim/plan_eval.o $(B)/sim/lu.o: CFLAGS += -O3
 
 # The libraries of one build ($(1): $(B), $(BA) or $(BF)).
 define LIBRARIES

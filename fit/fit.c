@@ -21,6 +21,7 @@
 #define RUNS_Z_STRUCTURED (-3.0)
 #define POOR_RMS 3.0 /* rms of std-normalised residuals beyond which a fit is poor */
 #define BIC_GAIN 2.0 /* Kass and Raftery's "positive evidence" */
+#define FIRST_ORDER_ITER 20 /* the start's refinement: it converges in 6 to 8 */
 
 /* One fitted model. */
 typedef struct {
@@ -172,8 +173,37 @@ static int scan_start(fit_problem *p, candidate *c, double width)
     return 0;
 }
 
-static int fit_base(fit_problem *p, const fit_opts *o, const sim_fast_opts *res, sim_ndf_family f,
-                    const double *incid, int n_incid, const fit_obs *obs, size_t n, candidate *c)
+/* The start refined by a least-squares fit of the first scattering alone
+ * (on scan_start's plan, the fit's own residuals): its optimum lies 2 to
+ * 14 % below the full engine's (measured: cauchy 6 -> 5.2, gauss 10 ->
+ * 9.8, beckmann 0.15 -> 0.148, ggx 0.1 -> 0.095), so the plan built for it
+ * is the one the fit ends on (a plan serves wider densities up to 25 %;
+ * scan_start's factor-2 grid alone was up to 1.8 times off: a second
+ * plan) and the full engine's run is short. Returns its chi2; NAN when it
+ * failed, and c keeps scan_start's start. */
+static double first_order_start(fit_problem *p, const fit_opts *o, candidate *c)
+{
+    const sim_plan *plan = fit_problem_first_plan(p);
+    if (!plan)
+        return NAN;
+    double x[FIT_PARAM_MAX], chi2 = NAN;
+    memcpy(x, c->x, sizeof x);
+    p->plan = plan;
+    fit_lsq_out out;
+    int max_iter = o->max_iter > 0 && o->max_iter < FIRST_ORDER_ITER ? o->max_iter : FIRST_ORDER_ITER;
+    if (start_scales(p, c) == 0 && fit_lsq(p, &c->m, c->x, max_iter, &out) == 0 && !fit_cancelled(p))
+        chi2 = out.chi2;
+    else
+        memcpy(c->x, x, sizeof x);
+    p->plan = NULL;
+    p->failed = 0;
+    return chi2;
+}
+
+/* Family f's start (scan_start, then first_order_start) in c; *first gets
+ * the first-order fit's chi2 (NAN when it failed). */
+static int start_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const double *incid, int n_incid,
+                      const fit_obs *obs, size_t n, candidate *c, double *first)
 {
     memset(c, 0, sizeof *c);
     double width = o->start_width;
@@ -184,7 +214,8 @@ static int fit_base(fit_problem *p, const fit_opts *o, const sim_fast_opts *res,
     fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);
     if (scan_start(p, c, width))
         return -1;
-    return run_candidate(p, o, res, 1, c);
+    *first = first_order_start(p, o, c);
+    return 0;
 }
 
 /* The lobe cores: points at or above a tenth of their curve's peak, away
@@ -254,7 +285,7 @@ static void note_table(fit_result *res, const fit_problem *p, const candidate *c
         return;
     fit_tried *t = &res->tables[res->n_tables++];
     *t = (fit_tried){.nodes = c->m.n_nodes, .ok = 1, .chi2 = c->out.chi2, .bic = fit_bic(c->out.chi2, p->n, c->m.np),
-                     .kept = kept};
+                     .kept = kept, .first_chi2 = NAN};
     snprintf(t->model, sizeof t->model, "%s", fit_family_name(c->m.family));
 }
 
@@ -331,6 +362,17 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
  * hopeless (gauss data: cauchy 2800 times, ggx 300 times, the next family
  * 1.7 times). Measured: the auto fit 3.5 -> 1.5 s on the standard scene. */
 #define SCREEN_MARGIN 10.0
+/* Before that, the first-order starts (first_order_start) already tell
+ * the hopeless: the first scattering alone misses a fifth of the light
+ * for every family alike, which compresses the families' chi2 ratios but
+ * keeps their order. Measured on data of each family (gauss 3 and 10,
+ * cauchy 3 and 6, beckmann 0.15, ggx 0.1 deg/alpha): the true family's
+ * first-order chi2 was the lowest or within 2 % of it; the others were 1.0
+ * to 14 times the lowest, or 52 to 154 (cauchy on the gaussian-like data,
+ * which runs to gamma 0.4 to 1.8 deg, the costliest widths: 1.2 of the
+ * auto fit's 1.6 s). A family 25 times worse there is left out before its
+ * coarse pass. */
+#define SCREEN_FIRST 25.0
 
 /* Nothing of the resolution asked for (threads aside): the defaults, which
  * the coarse pass may halve. */
@@ -362,31 +404,49 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
     sim_fast_opts coarse = o->fast;
     if (screen)
         coarse.scale = 0.5;
-    double bic[NF] = {0}, chi2[NF] = {0}, low = INFINITY;
+    double bic[NF] = {0}, chi2[NF] = {0}, first[NF], low = INFINITY, first_low = INFINITY;
     int ok[NF] = {0}, out[NF] = {0}, kept = -1;
     candidate c[NF];
     for (int k = 0; k < nf && !fit_cancelled(p); k++) {
-        if (fit_base(p, o, &coarse, fams[k], incid, n_incid, obs, n, &c[k])) {
+        first[k] = NAN;
+        if (start_base(p, o, fams[k], incid, n_incid, obs, n, &c[k], &first[k])) {
             snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
             continue;
         }
         ok[k] = 1;
-        chi2[k] = c[k].out.chi2;
-        low = fmin(low, chi2[k]);
+        first_low = fmin(first_low, first[k]);
     }
     for (int k = 0; k < nf && !fit_cancelled(p); k++) {
         if (!ok[k])
             continue;
-        if (screen && chi2[k] > SCREEN_MARGIN * low)
-            out[k] = 1;
-        else if (screen && run_candidate(p, o, &o->fast, 0, &c[k])) {
+        if (screen && first[k] > SCREEN_FIRST * first_low) {
+            out[k] = FIT_SCREEN_FIRST;
+            chi2[k] = first[k];
+            continue;
+        }
+        if (run_candidate(p, o, &coarse, 1, &c[k])) {
+            snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
+            ok[k] = 0;
+            continue;
+        }
+        chi2[k] = c[k].out.chi2;
+        low = fmin(low, chi2[k]);
+    }
+    for (int k = 0; k < nf && !fit_cancelled(p); k++) {
+        if (!ok[k] || out[k])
+            continue;
+        if (screen && chi2[k] > SCREEN_MARGIN * low) {
+            out[k] = FIT_SCREEN_COARSE;
+            continue;
+        }
+        if (screen && run_candidate(p, o, &o->fast, 0, &c[k])) {
             snprintf(why, FIT_ERRLEN, "%s: %.200s", fit_family_name(fams[k]), p->err);
             ok[k] = 0;
             continue;
         }
         chi2[k] = c[k].out.chi2;
         bic[k] = fit_bic(c[k].out.chi2, p->n, c[k].m.np);
-        if (!out[k] && (kept < 0 || bic[k] < bic[kept])) {
+        if (kept < 0 || bic[k] < bic[kept]) {
             *best = c[k];
             kept = k;
         }
@@ -395,14 +455,15 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
     for (int k = 0; k < nf; k++) {
         fit_tried *t = &res->families[k];
         *t = (fit_tried){.nodes = 0, .ok = ok[k], .chi2 = chi2[k], .bic = bic[k], .kept = k == kept,
-                         .screened = out[k]};
+                         .screened = out[k], .first_chi2 = first[k]};
         snprintf(t->model, sizeof t->model, "%s", fit_family_name(fams[k]));
     }
     int len = snprintf(reason, rlen, nf > 1 ? "lowest BIC of every family:" : "as asked:");
     for (int k = 0; k < nf && len >= 0 && (size_t)len < rlen; k++)
         len += !ok[k]   ? snprintf(reason + len, rlen - (size_t)len, " %s failed;", fit_family_name(fams[k]))
-               : out[k] ? snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.3g at x0.5 (screened out);",
-                                   fit_family_name(fams[k]), chi2[k])
+               : out[k] ? snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.3g %s (screened out);",
+                                   fit_family_name(fams[k]), chi2[k],
+                                   out[k] == FIT_SCREEN_FIRST ? "at first order" : "at x0.5")
                         : snprintf(reason + len, rlen - (size_t)len, " %s chi2 %.1f BIC %.1f%s;",
                                    fit_family_name(fams[k]), chi2[k], bic[k], k == kept ? " (kept)" : "");
     if (len > 0 && (size_t)len < rlen && reason[len - 1] == ';')

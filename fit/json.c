@@ -37,12 +37,19 @@ static json_t *curves_array(const fit_result *r)
 static json_t *tried_array(const fit_tried *t, int n)
 {
     json_t *a = json_array();
-    for (int k = 0; a && k < n; k++)
-        json_array_append_new(a, t[k].ok ? json_pack("{s:s,s:i,s:o,s:o,s:b,s:b}", "model", t[k].model, "nodes",
-                                                     t[k].nodes, "chi2", number(t[k].chi2), "bic", number(t[k].bic),
-                                                     "kept", t[k].kept, "screened", t[k].screened)
-                                         : json_pack("{s:s,s:i,s:s}", "model", t[k].model, "nodes", t[k].nodes,
-                                                     "failed", "fit failed"));
+    for (int k = 0; a && k < n; k++) {
+        json_t *o = t[k].ok ? json_pack("{s:s,s:i,s:o,s:o,s:b,s:b}", "model", t[k].model, "nodes", t[k].nodes, "chi2",
+                                        number(t[k].chi2), "bic", number(t[k].bic), "kept", t[k].kept, "screened",
+                                        t[k].screened != 0)
+                            : json_pack("{s:s,s:i,s:s}", "model", t[k].model, "nodes", t[k].nodes, "failed",
+                                        "fit failed");
+        if (o && t[k].ok && t[k].screened)
+            json_object_set_new(o, "screened_at",
+                                json_string(t[k].screened == FIT_SCREEN_FIRST ? "first order" : "x0.5"));
+        if (o && isfinite(t[k].first_chi2))
+            json_object_set_new(o, "first_order_chi2", number(t[k].first_chi2));
+        json_array_append_new(a, o);
+    }
     return a;
 }
 

@@ -667,11 +667,14 @@ int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const si
     return plan_make(s, pts, n, res, 1, out, err, errlen);
 }
 
-static int same_res(const sim_fast_opts *a, const sim_fast_opts *b)
+/* Whether plan resolution a is at least as fine as b in every count and
+ * rule (the defaults grow finer as a lobe narrows, so a plan built for a
+ * narrower start serves a wider result). */
+static int as_fine(const sim_fast_opts *a, const sim_fast_opts *b)
 {
-    return a->n_mu == b->n_mu && a->n_phi == b->n_phi && a->n_out == b->n_out && a->n_tilt == b->n_tilt &&
-           a->det_rule == b->det_rule && a->beam_rule == b->beam_rule && a->splat == b->splat &&
-           a->n_psi == b->n_psi;
+    return a->n_mu >= b->n_mu && a->n_phi >= b->n_phi && a->n_out >= b->n_out && a->n_tilt >= b->n_tilt &&
+           a->det_rule >= b->det_rule && a->beam_rule >= b->beam_rule && a->splat == b->splat &&
+           a->n_psi >= b->n_psi;
 }
 
 int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
@@ -681,7 +684,7 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     if (plan_needs_v1(&s) != p->v1)
         return 0;
     sim_fast_opts r = sim_fast_resolve(&s, &p->user);
-    if (!same_res(&r, &p->res))
+    if (!as_fine(&p->res, &r))
         return 0;
     if (p->v1)
         return 1;

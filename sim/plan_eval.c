@@ -16,57 +16,8 @@
 #include <string.h>
 
 #include "fresnel.h"
+#include "lu.h"
 #include "sim_plan.h"
-
-/* ---- a small dense LU with partial pivoting (GSL's would call the error
- * handler on a singular matrix) ---- */
-
-static int lu_factor(double *a, int n, int *piv)
-{
-    for (int k = 0; k < n; k++) {
-        int p = k;
-        double big = fabs(a[(size_t)k * n + k]);
-        for (int i = k + 1; i < n; i++)
-            if (fabs(a[(size_t)i * n + k]) > big)
-                big = fabs(a[(size_t)i * n + k]), p = i;
-        if (!(big > 0.0))
-            return -1;
-        piv[k] = p;
-        if (p != k)
-            for (int j = 0; j < n; j++) {
-                double t = a[(size_t)k * n + j];
-                a[(size_t)k * n + j] = a[(size_t)p * n + j];
-                a[(size_t)p * n + j] = t;
-            }
-        double d = a[(size_t)k * n + k];
-        for (int i = k + 1; i < n; i++) {
-            double f = a[(size_t)i * n + k] /= d;
-            if (f == 0.0)
-                continue;
-            double *ri = a + (size_t)i * n, *rk = a + (size_t)k * n;
-            for (int j = k + 1; j < n; j++)
-                ri[j] -= f * rk[j];
-        }
-    }
-    return 0;
-}
-
-static void lu_solve(const double *a, int n, const int *piv, double *b)
-{
-    for (int k = 0; k < n; k++) {
-        double t = b[piv[k]];
-        b[piv[k]] = b[k];
-        b[k] = t;
-        for (int i = k + 1; i < n; i++)
-            b[i] -= a[(size_t)i * n + k] * b[k];
-    }
-    for (int k = n - 1; k >= 0; k--) {
-        double s = b[k];
-        for (int j = k + 1; j < n; j++)
-            s -= a[(size_t)k * n + j] * b[j];
-        b[k] = s / a[(size_t)k * n + k];
-    }
-}
 
 /* ---- pieces ---- */
 
@@ -260,7 +211,9 @@ typedef struct {
     sim_ndf ndf;
     sim_rough rough;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
-    double *A, *T, *K, *lu, *d1, *dt, *ta, *work;
+    double *A, *T, *K, *lu, *work;
+    double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
+    const double *d1, *dt, *ta;       /* the incidence incidence_points reads */
     int *piv;
     double rho;
 } eval_ws;
@@ -271,9 +224,9 @@ static void ws_free(eval_ws *w)
     free(w->T);
     free(w->K);
     free(w->lu);
-    free(w->d1);
-    free(w->dt);
-    free(w->ta);
+    free(w->d1_all);
+    free(w->dt_all);
+    free(w->ta_all);
     free(w->work);
     free(w->piv);
     sim_ndf_free(&w->ndf);
@@ -337,10 +290,45 @@ static int factor(const sim_plan *p, eval_ws *w)
             l[x] = -w->A[m * NN + x];
         for (int i = 0; i < N; i++)
             l[(size_t)i * N + i] += 1.0;
-        if (lu_factor(l, N, w->piv + (size_t)m * N))
+        if (sim_lu_factor(l, N, w->piv + (size_t)m * N))
             return -1;
     }
     return 0;
+}
+
+/* Every incidence's seed, its field d = (I - A_m)^-1 d1 and the exit rows
+ * times it, mode by mode with the incidences as the sides of one solve. */
+static void solve_all(const sim_plan *p, eval_ws *w)
+{
+    int N = p->g.n, Na = p->a.n, M1 = p->M + 1, R = p->n_inc;
+    size_t NN = (size_t)N * N, MN = (size_t)M1 * N, MA = (size_t)M1 * Na;
+    double *B = w->work + 2 * (size_t)(N > Na ? N : Na), *TB = B + (size_t)R * (N > Na ? N : Na);
+    for (int k = 0; k < R; k++)
+        seed_modes(p, &w->ndf, w->G, k, w->d1_all + (size_t)k * MN);
+    for (int m = 0; m < M1; m++) {
+        for (int j = 0; j < N; j++)
+            for (int k = 0; k < R; k++)
+                B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j];
+        sim_lu_solve(w->lu + m * NN, N, w->piv + (size_t)m * N, B, R);
+        for (int j = 0; j < N; j++)
+            for (int k = 0; k < R; k++)
+                w->dt_all[(size_t)k * MN + (size_t)m * N + j] = B[(size_t)j * R + k];
+        for (int a = 0; a < Na; a++) {
+            const double *t = w->T + ((size_t)m * Na + a) * N;
+            double *tb = TB + (size_t)a * R;
+            for (int k = 0; k < R; k++)
+                tb[k] = 0.0;
+            for (int j = 0; j < N; j++) {
+                double tj = t[j];
+                const double *bj = B + (size_t)j * R;
+                for (int k = 0; k < R; k++)
+                    tb[k] += tj * bj[k];
+            }
+        }
+        for (int a = 0; a < Na; a++)
+            for (int k = 0; k < R; k++)
+                w->ta_all[(size_t)k * MA + (size_t)m * Na + a] = TB[(size_t)a * R + k];
+    }
 }
 
 static void diverged_message(const sim_scene *s, double rho, char *err, size_t errlen)
@@ -411,13 +399,14 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     w.T = malloc(sizeof(double) * M1 * (size_t)Na * N);
     w.K = p->direct ? malloc(1) : malloc(sizeof(double) * M1 * (size_t)(N + Na) * N);
     w.lu = malloc(sizeof(double) * M1 * NN);
-    w.d1 = malloc(sizeof(double) * M1 * N);
-    w.dt = malloc(sizeof(double) * M1 * N);
-    w.ta = malloc(sizeof(double) * M1 * (Na > 0 ? Na : 1));
-    w.work = malloc(sizeof(double) * 2 * N);
+    size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
+    w.d1_all = malloc(sizeof(double) * R * M1 * N);
+    w.dt_all = malloc(sizeof(double) * R * M1 * N);
+    w.ta_all = malloc(sizeof(double) * R * M1 * (Na > 0 ? Na : 1));
+    w.work = malloc(sizeof(double) * (2 + 2 * R) * (size_t)(N > Na ? N : Na));
     w.piv = malloc(sizeof(int) * M1 * N);
     int rc = -1;
-    if (!w.A || !w.T || !w.K || !w.lu || !w.d1 || !w.dt || !w.ta || !w.work || !w.piv) {
+    if (!w.A || !w.T || !w.K || !w.lu || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.piv) {
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
@@ -433,20 +422,12 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
         diverged_message(&p->scene, w.rho, err, errlen);
         goto done;
     }
+    solve_all(p, &w);
     size_t first = 0;
     for (int k = 0; k < p->n_inc; k++) {
-        seed_modes(p, &w.ndf, w.G, k, w.d1);
-        memcpy(w.dt, w.d1, sizeof(double) * M1 * N);
-        for (int m = 0; m < M1; m++)
-            lu_solve(w.lu + m * NN, N, w.piv + (size_t)m * N, w.dt + (size_t)m * N);
-        for (int m = 0; m < M1; m++)
-            for (int a = 0; a < Na; a++) {
-                const double *t = w.T + ((size_t)m * Na + a) * N, *x = w.dt + (size_t)m * N;
-                double s = 0.0;
-                for (int j = 0; j < N; j++)
-                    s += t[j] * x[j];
-                w.ta[(size_t)m * Na + a] = s;
-            }
+        w.d1 = w.d1_all + (size_t)k * M1 * N;
+        w.dt = w.dt_all + (size_t)k * M1 * N;
+        w.ta = w.ta_all + (size_t)k * M1 * Na;
         incidence_points(p, &w, first, (size_t)p->inc[k].n_pts, bsdf);
         if (energy) {
             sim_energy *e = &energy[k];

@@ -131,9 +131,10 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *ndf, double *bsdf, sim_
                   size_t errlen);
 void sim_plan_free(sim_plan *p);
 
-/* 1 when density ndf is still within the plan's reach (the same
- * resolution would be chosen for it, and its tilt scale within 25 % of the
- * plan's own), else 0: build a new plan for it. */
+/* 1 when density ndf is still within the plan's reach (the resolution
+ * that would be chosen for it is nowhere finer than the plan's, and its
+ * tilt scale within 25 % of the plan's own), else 0: build a new plan for
+ * it. */
 int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *ndf);
 
 /* A hybrid density's log multiplier at tilt th (rad), as the density uses

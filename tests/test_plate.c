@@ -4,6 +4,7 @@
  * reciprocity, the two engines against each other, path orders following
  * the tolerance, and the hard cases of DESIGN.md section 4. */
 #include "fresnel.h"
+#include "lu.h"
 #include "testutil.h"
 
 static const sim_opts FAST = {0};
@@ -399,6 +400,38 @@ static void shadowing_off_diverges(void **st)
     sim_result_free(&r);
 }
 
+/* The engine's LU solves the system it factored, also when pivots move
+ * rows (its solve once applied the swaps LINPACK's way to a factorisation
+ * that swaps whole rows, LAPACK's: a different system whenever a pivot
+ * moved; gauss sigma 1 deg hit it). Checked by multiplying the solution
+ * back with the matrix, for two right-hand sides at once. */
+static void lu_solves_what_it_factored(void **st)
+{
+    (void)st;
+    enum { N = 5, R = 2 };
+    const double A[N * N] = {0, 2, 1, 3, 1, 1, 1, 0, 2, 0, 4, 0, 1, 1, 2, 2, 3, 5, 0, 1, 1, 7, 0, 2, 3};
+    double a[N * N], b[N * R], x[N * R];
+    int piv[N], moved = 0;
+    for (int i = 0; i < N * R; i++)
+        b[i] = x[i] = 1.0 + i % 3 - 0.5 * (i / 3);
+    memcpy(a, A, sizeof a);
+    assert_int_equal(sim_lu_factor(a, N, piv), 0);
+    for (int k = 0; k < N; k++)
+        moved += piv[k] != k;
+    assert_true(moved >= 2);
+    sim_lu_solve(a, N, piv, x, R);
+    for (int r = 0; r < R; r++)
+        for (int i = 0; i < N; i++) {
+            double s = 0.0;
+            for (int j = 0; j < N; j++)
+                s += A[i * N + j] * x[j * R + r];
+            assert_float_equal(s, b[i * R + r], 1e-12);
+        }
+    const double S[4] = {1, 2, 2, 4}; /* singular: said, not divided by zero */
+    memcpy(a, S, sizeof S);
+    assert_int_equal(sim_lu_factor(a, 2, piv), -1);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -412,6 +445,7 @@ int main(void)
         cmocka_unit_test(hard_cases_engines_agree),
         cmocka_unit_test(shadowing_off_diverges),
         cmocka_unit_test(plan_threads_change_nothing),
+        cmocka_unit_test(lu_solves_what_it_factored),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
