@@ -31,14 +31,17 @@ static double gauss_noise(unsigned long long *x)
     return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
 }
 
-/* Synthetic measurement of truth: relative noise eps (a detector's gain
- * noise; never negative below 20 sigma); the std reported adds a dark floor
- * of eps / 1000 of the peak, as a detector's would, so that points near
- * zero do not weigh without bound. */
+/* Synthetic measurement of truth by the engine at resolution scale (0: the
+ * defaults): relative noise eps (a detector's gain noise; never negative
+ * below 20 sigma); the std reported adds a dark floor of eps / 1000 of the
+ * peak, as a detector's would, so that points near zero do not weigh
+ * without bound, and at least 1e-5 of the peak, the engine's absolute
+ * accuracy in the far tails (README: accuracy). */
 static fit_obs *synthesize_rms(const sim_scene *truth, const sim_point *p, size_t n, double eps,
-                               unsigned long long seed, double *expect_rms)
+                               unsigned long long seed, double scale, double *expect_rms)
 {
     sim_opts o = {0};
+    o.fast.scale = scale;
     sim_result r = tu_run(truth, &o, p, n);
     fit_obs *obs = malloc(sizeof(fit_obs) * n);
     assert_non_null(obs);
@@ -52,7 +55,7 @@ static fit_obs *synthesize_rms(const sim_scene *truth, const sim_point *p, size_
     double e2 = 0.0;
     for (size_t i = 0; i < n; i++) {
         obs[i].p = p[i];
-        obs[i].std = eps * r.bsdf[i] + 1e-3 * eps * peak;
+        obs[i].std = eps * r.bsdf[i] + fmax(1e-3 * eps, 1e-5) * peak;
         obs[i].value = fmax(0.0, r.bsdf[i] * (1.0 + eps * gauss_noise(&x)));
         e2 += pow(eps * r.bsdf[i] / obs[i].std, 2); /* the noise's share of each std */
     }
@@ -64,7 +67,7 @@ static fit_obs *synthesize_rms(const sim_scene *truth, const sim_point *p, size_
 
 static fit_obs *synthesize(const sim_scene *truth, const sim_point *p, size_t n, double eps, unsigned long long seed)
 {
-    return synthesize_rms(truth, p, n, eps, seed, NULL);
+    return synthesize_rms(truth, p, n, eps, seed, 0.0, NULL);
 }
 
 static fit_result fit_ok(const sim_scene *s, const fit_obs *obs, size_t n, const fit_opts *o)
@@ -104,7 +107,7 @@ static void recovers_known_parameters(void **st)
                 s.divergence = (t % 2) ? 0.2 * DEG : 0.0; /* with and without divergence */
                 size_t n = plan(p, inc, 2, sides);
                 double expect;
-                fit_obs *obs = synthesize_rms(&s, p, n, noise[k], 1000 + t * 10 + sides + k, &expect);
+                fit_obs *obs = synthesize_rms(&s, p, n, noise[k], 1000 + t * 10 + sides + k, 2.0, &expect);
                 fit_opts o = {0};
                 o.model = s.ndf.family;
                 o.hybrid = 0;
@@ -119,11 +122,19 @@ static void recovers_known_parameters(void **st)
                     fail_msg("%s %s: width %.6g, truth %.6g (allowed %.3g)", truth[t], side_name[sides], got, w, tol);
                 /* the reported error means something: the miss is a few of them */
                 assert_true(fabs(got - w) < 5.0 * r.params[0].std + 0.003 * w);
-                /* normalised by the given std, the residuals are the noise:
-                 * their rms is the noise's share of the std (the dark floor
-                 * of the std carries none) */
-                if (fabs(r.rms - expect) > 0.2 * expect)
-                    fail_msg("rms %.3f, the noise gives %.3f", r.rms, expect);
+                /* normalised by the given std, the residuals are the noise
+                 * (its share of the std: the dark floor carries none) and
+                 * the engine's own error, for the data come from the engine
+                 * at x2, which the fit's default resolution does not share
+                 * (from its own plan at the truth they were the noise by
+                 * construction, and hid that error): at 5 % noise the
+                 * noise alone, within 20 %; at 0.5 % the engine's error of
+                 * 0.1 to 0.2 % of a value adds in quadrature (measured: up
+                 * to 1.24 times the noise's share, GGX on T and R), so
+                 * from 0.8 to 1.35 times the noise's share */
+                double hi = noise[k] < 0.01 ? 1.35 : 1.2;
+                if (r.rms < 0.8 * expect || r.rms > hi * expect)
+                    fail_msg("rms %.3f, the noise gives %.3f (allowed 0.8 to %.2f times)", r.rms, expect, hi);
                 fit_result_free(&r);
                 free(obs);
             }

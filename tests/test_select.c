@@ -109,8 +109,10 @@ static fit_obs *fixture_data(const char *file, double eps, unsigned long long se
 }
 
 /* The kept family has the lowest BIC of those refitted at the default
- * resolution, and is marked so; a family screened out by the coarse pass
- * is never the one kept, and its coarse chi2 is far above the kept one's. */
+ * resolution, and is marked so; a family screened out is never the one
+ * kept: by its first-order start when that chi2 is far above the lowest
+ * family's there, by the coarse pass when its coarse chi2 is far above the
+ * kept one's. */
 static void assert_lowest_bic_kept(const fit_result *r)
 {
     int kept = -1;
@@ -122,10 +124,16 @@ static void assert_lowest_bic_kept(const fit_result *r)
     assert_true(kept >= 0);
     assert_false(r->families[kept].screened);
     assert_string_equal(r->families[kept].model, r->model);
+    double first_low = INFINITY;
+    for (int k = 0; k < r->n_families; k++)
+        if (r->families[k].ok && isfinite(r->families[k].first_chi2))
+            first_low = fmin(first_low, r->families[k].first_chi2);
     for (int k = 0; k < r->n_families; k++) {
         if (!r->families[k].ok)
             continue;
-        if (r->families[k].screened)
+        if (r->families[k].screened == FIT_SCREEN_FIRST)
+            assert_true(r->families[k].first_chi2 > 25.0 * first_low);
+        else if (r->families[k].screened)
             assert_true(r->families[k].chi2 > 10.0 * r->families[kept].chi2);
         else
             assert_true(r->families[kept].bic <= r->families[k].bic);
