@@ -29,6 +29,7 @@
 #define H_DF 1e-4
 #define REJECT 1e6 /* residual of a point the simulator could not evaluate */
 #define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
+#define STEP_STD 0.01  /* a step this far below every standard error ends a run */
 
 void fit_problem_free(fit_problem *p)
 {
@@ -138,6 +139,15 @@ const sim_plan *fit_problem_first_plan(fit_problem *p)
     if (!p->first) {
         sim_fast_opts first = p->fast;
         first.orders = 1;
+        /* a start needs the lobe's shape, not the aperture's fine
+         * structure: the rules of the scene's own density (a hybrid's
+         * table asks for rings of nodes) made every first-order
+         * evaluation 9 ms instead of 1 to 3, for every family */
+        sim_fast_opts d = sim_fast_defaults(&p->scene);
+        if (first.det_rule == 0)
+            first.det_rule = d.det_rule < 7 ? d.det_rule : 7;
+        if (first.beam_rule == 0)
+            first.beam_rule = d.beam_rule < 7 ? d.beam_rule : 7;
         if (sim_plan_new(&p->scene, p->pts, p->n, &first, &p->first, p->err, sizeof p->err))
             return NULL;
     }
@@ -376,6 +386,56 @@ static int jacobian_zero(const gsl_matrix *J)
     return 1;
 }
 
+/* Whether the Gauss-Newton step from here would lower chi2 by less than
+ * STEP_STD^2 times chi2 / dof: every parameter is within STEP_STD of its
+ * standard error of the optimum. 0 when it cannot tell. */
+static int near_optimum(gsl_multifit_nlinear_workspace *w, int np, size_t n)
+{
+    const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
+    const gsl_vector *f = gsl_multifit_nlinear_residual(w);
+    gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
+    gsl_vector *g = gsl_vector_alloc((size_t)np), *s = gsl_vector_alloc((size_t)np);
+    int near = 0;
+    if (cov && g && s && gsl_multifit_nlinear_covar(J, 0.0, cov) == GSL_SUCCESS) {
+        double chi2, gain;
+        gsl_blas_ddot(f, f, &chi2);
+        gsl_blas_dgemv(CblasTrans, 1.0, J, f, 0.0, g);
+        gsl_blas_dgemv(CblasNoTrans, 1.0, cov, g, 0.0, s);
+        gsl_blas_ddot(g, s, &gain);
+        double dof = n > (size_t)np ? (double)(n - (size_t)np) : 1.0;
+        near = isfinite(gain) && gain < STEP_STD * STEP_STD * chi2 / dof;
+    }
+    gsl_matrix_free(cov);
+    gsl_vector_free(g);
+    gsl_vector_free(s);
+    return near;
+}
+
+/* GSL's driver, with one more way to stop: once the next step would gain
+ * less than the parameters' standard errors can tell (near_optimum) the
+ * fit is as good as it gets. GSL's own tests ask for 1e-6 of x, which the
+ * engine's rounding never settles at: its trust region then shrinks
+ * through 15 rejected trial steps, and its driver starts another such
+ * round after each (10 to 15 of the 20 to 35 evaluations of a run started
+ * near its optimum were such). No step improving the fit (GSL_ENOPROG) is
+ * convergence too. */
+static int drive(gsl_multifit_nlinear_workspace *w, int max_iter, struct lsq_ctx *c, int np, size_t n)
+{
+    iteration_done(0, c, w);
+    for (int it = 0; it < max_iter; it++) {
+        if (near_optimum(w, np, n))
+            return GSL_SUCCESS;
+        int st = gsl_multifit_nlinear_iterate(w);
+        if (st != GSL_SUCCESS)
+            return st;
+        iteration_done((size_t)it + 1, c, w);
+        int info;
+        if (gsl_multifit_nlinear_test(1e-6, 1e-6, 1e-9, &info, w) == GSL_SUCCESS)
+            return GSL_SUCCESS;
+    }
+    return GSL_EMAXITER;
+}
+
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out)
 {
     memset(out, 0, sizeof *out);
@@ -405,14 +465,14 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     }
     for (int j = 0; j < m->np; j++)
         gsl_vector_set(xv, (size_t)j, x[j]);
-    int info = 0, rc = 0;
+    int rc = 0;
     p->failed = 0;
     int st = gsl_multifit_nlinear_init(xv, &fdf, w);
     if (st == GSL_SUCCESS && !p->failed && jacobian_zero(gsl_multifit_nlinear_jac(w))) {
         snprintf(p->err, sizeof p->err, "no parameter changes the simulation at the start (the model is flat there)");
         p->failed = 1;
     } else if (st == GSL_SUCCESS)
-        st = gsl_multifit_nlinear_driver((size_t)max_iter, 1e-6, 1e-6, 1e-9, iteration_done, &c, &info, w);
+        st = drive(w, max_iter, &c, m->np, p->n);
     out->gsl_status = st;
     out->iterations = (int)gsl_multifit_nlinear_niter(w);
     if (p->failed || (st != GSL_SUCCESS && st != GSL_EMAXITER && st != GSL_ENOPROG)) {

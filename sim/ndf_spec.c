@@ -210,3 +210,15 @@ double sim_ndf_tilt_scale(const sim_ndf_spec *s)
     }
     return w;
 }
+
+double sim_ndf_slope_scale(const sim_ndf_spec *s)
+{
+    const sim_family *f = sim_family_of(s->family);
+    double w = f ? f->tilt_scale(s->width) : s->width;
+    for (int i = 1; i < s->n_nodes; i++) {
+        double dc = fabs(s->node_logmul[i] - s->node_logmul[i - 1]);
+        if (dc > 0.0)
+            w = fmin(w, (s->node_tilt[i] - s->node_tilt[i - 1]) / dc);
+    }
+    return w;
+}

@@ -18,7 +18,11 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
         return sim_fast_defaults_v1(s);
     sim_fast_opts o;
     memset(&o, 0, sizeof o);
-    double w = plan_lobe_scale(s);
+    /* the glass grid and the modes resolve how fast D changes (measured on
+     * the fitted 8-node table of a gauss 10 with a near-specular bump:
+     * 1.2 deg by the node spacing, 3.8 by the slope; 0.042 and 0.038 % of
+     * peak against x3, 124 and 44 ms per evaluation) */
+    double w = plan_lobe_scale(s) * sim_ndf_slope_scale(&s->ndf) / sim_ndf_tilt_scale(&s->ndf);
     /* glass directions: 24 from a 3 deg tilt scale on; a narrower lobe's
      * field needs more near the critical angle (measured: 37 at 1.5 deg,
      * 48 at 1 deg for 0.3 % of peak) */

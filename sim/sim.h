@@ -154,6 +154,14 @@ int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen)
  * scale with it. A family not in the table: its width. */
 double sim_ndf_tilt_scale(const sim_ndf_spec *s);
 
+/* The tilt over which log D changes by 1 (rad): the family's tilt scale,
+ * or a hybrid table's node spacing over its change of log multiplier,
+ * without sim_ndf_tilt_scale's floor at the spacing: a flat table over
+ * fine nodes is no narrower than its base. The glass grid and the
+ * azimuthal modes follow this one (the detector and beam rules, which see
+ * the table's kink at normal, and the tilt panels the other). */
+double sim_ndf_slope_scale(const sim_ndf_spec *s);
+
 /* Write spec back in the same syntax (degrees). */
 void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len);
 
