@@ -8,7 +8,7 @@
  * (median of repeats, the work is deterministic so repeats differ only by
  * the machine's noise) with its count of forward evaluations and its
  * parameter error in units of its std. Then the full auto fit (every
- * family, the coarse screening, hybrid refinement) of a pure gauss and of
+ * family, the screenings, hybrid refinement) of each family's data and of
  * a gauss with a near-specular bump, the goal being under 1 s. */
 #define _XOPEN_SOURCE 700
 #include <math.h>
@@ -112,12 +112,15 @@ int main(void)
                    r.evaluations, 100.0 * e / w, fabs(e) / r.params[0].std, fit_status_name(r.status));
             fit_result_free(&r);
         }
-    /* the full auto fit: every family, then hybrid refinement */
-    for (int h = 0; h < 2; h++) {
+    /* the full auto fit: every family, then hybrid refinement, of each
+     * family's data and of a gauss with a near-specular bump */
+    static const char *autos[] = {"gauss:sigma=10", "cauchy:gamma=6", "beckmann:alpha=0.15", "ggx:alpha=0.1",
+                                  "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0"};
+    for (size_t h = 0; h < sizeof autos / sizeof autos[0]; h++) {
         sim_scene s;
         sim_scene_default(&s);
         s.divergence = 0.1 * DEG;
-        const char *spec = h ? "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0" : "gauss:sigma=10";
+        const char *spec = autos[h];
         char err[SIM_ERRLEN], got[512];
         if (sim_ndf_parse(spec, &s.ndf, err, sizeof err))
             return 1;

@@ -43,6 +43,21 @@ double fit_specular_offset(const fit_face *f, fit_from from, fit_scatter type, d
 sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 sim_vec fit_incident(fit_from from, double ti);
 
+/* The specular frame of one incidence, worked out once for the many
+ * directions of a table or a TIS: the specular direction s, u from it
+ * toward the normal, v = s x u, the incident direction, and whether the
+ * light goes out on the air side. fit_frame_dir is the direction at
+ * (r, a) from their cosines and sines (what fit_outgoing returns);
+ * fit_frame_bsdf the face's BSDF toward it (as fit_face_bsdf). Cannot
+ * fail. */
+typedef struct {
+    sim_vec s, u, v, wi;
+    int up;
+} fit_frame;
+void fit_face_frame(const fit_face *f, fit_from from, fit_scatter type, double ti, fit_frame *fr);
+sim_vec fit_frame_dir(const fit_frame *fr, double cr, double sr, double ca, double sa);
+double fit_frame_bsdf(const fit_face *f, const fit_frame *fr, sim_vec wo);
+
 /* BSDF of the face alone (1/sr) for that geometry; 0 outside the
  * hemisphere of the scatter type. */
 double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);

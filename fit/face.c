@@ -52,24 +52,45 @@ static int out_up(fit_from from, fit_scatter type)
     return (from == FIT_FROM_AIR) == (type == FIT_BRDF);
 }
 
-sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
+void fit_face_frame(const fit_face *f, fit_from from, fit_scatter type, double ti, fit_frame *fr)
 {
-    double ts = specular_polar(f, from, type, ti), z = out_up(from, type) ? 1.0 : -1.0;
-    sim_vec s = sim_v(-sin(ts), 0.0, z * cos(ts)), nrm = sim_v(0.0, 0.0, z);
+    double ts = specular_polar(f, from, type, ti);
+    fr->up = out_up(from, type);
+    double z = fr->up ? 1.0 : -1.0;
+    fr->s = sim_v(-sin(ts), 0.0, z * cos(ts));
+    sim_vec nrm = sim_v(0.0, 0.0, z);
     /* u: from the specular direction toward the normal; at normal
      * incidence its limit, +x */
-    sim_vec u = sim_add(nrm, sim_scale(s, -sim_dot(nrm, s)));
-    u = sim_norm(u) > 1e-12 ? sim_unit(u) : sim_v(1.0, 0.0, 0.0);
-    sim_vec v = sim_cross(s, u);
-    return sim_add(sim_scale(s, cos(r)), sim_add(sim_scale(u, sin(r) * cos(a)), sim_scale(v, sin(r) * sin(a))));
+    sim_vec u = sim_add(nrm, sim_scale(fr->s, -sim_dot(nrm, fr->s)));
+    fr->u = sim_norm(u) > 1e-12 ? sim_unit(u) : sim_v(1.0, 0.0, 0.0);
+    fr->v = sim_cross(fr->s, fr->u);
+    fr->wi = fit_incident(from, ti);
+}
+
+sim_vec fit_frame_dir(const fit_frame *fr, double cr, double sr, double ca, double sa)
+{
+    return sim_add(sim_scale(fr->s, cr), sim_add(sim_scale(fr->u, sr * ca), sim_scale(fr->v, sr * sa)));
+}
+
+double fit_frame_bsdf(const fit_face *f, const fit_frame *fr, sim_vec wo)
+{
+    if ((fr->up ? wo.z : -wo.z) <= 1e-12)
+        return 0.0;
+    return sim_rough_bsdf(&f->rough, fr->wi, wo);
+}
+
+sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
+{
+    fit_frame fr;
+    fit_face_frame(f, from, type, ti, &fr);
+    return fit_frame_dir(&fr, cos(r), sin(r), cos(a), sin(a));
 }
 
 double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
 {
-    sim_vec wo = fit_outgoing(f, from, type, ti, r, a);
-    if ((out_up(from, type) ? wo.z : -wo.z) <= 1e-12)
-        return 0.0;
-    return sim_rough_bsdf(&f->rough, fit_incident(from, ti), wo);
+    fit_frame fr;
+    fit_face_frame(f, from, type, ti, &fr);
+    return fit_frame_bsdf(f, &fr, fit_frame_dir(&fr, cos(r), sin(r), cos(a), sin(a)));
 }
 
 double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
@@ -83,23 +104,22 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
     enum { NR = 10, NA = 120 };
     double x0[NR], w0[NR], sum = 0.0;
     sim_gl(NR, 0.0, 1.0, x0, w0); /* once: the nodes' Newton iterations were a fifth of an export */
-    sim_vec wi = fit_incident(from, ti);
+    fit_frame fr;
+    fit_face_frame(f, from, type, ti, &fr);
     /* the horizon in specular coordinates: d.z = cos r s_z + sin r cos a u_z
      * (v is horizontal), zero at r = atan2(s_z, -cos a u_z) */
-    sim_vec s = fit_outgoing(f, from, type, ti, 0.0, 0.0), u = fit_outgoing(f, from, type, ti, 0.5 * M_PI, 0.0);
     for (int j = 0; j < NA; j++) {
-        double a = (j + 0.5) * M_PI / NA, rmax = atan2(fabs(s.z), -cos(a) * fabs(u.z)), lo = 0.0;
+        double a = (j + 0.5) * M_PI / NA, ca = cos(a), sa = sin(a), lo = 0.0;
+        double rmax = atan2(fabs(fr.s.z), -ca * fabs(fr.u.z));
         /* radial panels doubling from the lobe width up to 1 deg (facet-level
          * TIR puts kinks in the lobe's flanks), the last cut at the horizon */
         for (double hi = fmin(fmax(f->width, 1e-4), rmax); lo < rmax;
              lo = hi, hi = fmin(fmin(2.0 * hi, hi + DEG), rmax)) {
             for (int i = 0; i < NR; i++) {
-                double r = lo + (hi - lo) * x0[i];
-                sim_vec wo = fit_outgoing(f, from, type, ti, r, a);
-                if ((out_up(from, type) ? wo.z : -wo.z) <= 1e-12) /* as fit_face_bsdf */
-                    continue;
-                double v = sim_rough_bsdf(&f->rough, wi, wo);
-                sum += 2.0 * v * fabs(wo.z) * sin(r) * (hi - lo) * w0[i] * M_PI / NA; /* both halves in a */
+                double r = lo + (hi - lo) * x0[i], sr = sin(r);
+                sim_vec wo = fit_frame_dir(&fr, cos(r), sr, ca, sa);
+                double v = fit_frame_bsdf(f, &fr, wo);
+                sum += 2.0 * v * fabs(wo.z) * sr * (hi - lo) * w0[i] * M_PI / NA; /* both halves in a */
             }
         }
     }

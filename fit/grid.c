@@ -210,11 +210,29 @@ int fit_table_build(const fit_face *f, fit_from from, fit_scatter type, const do
     t->v = malloc(sizeof(double) * (size_t)t->ni * t->na * t->nr);
     if (!t->v)
         return -1;
-    for (int i = 0; i < t->ni; i++)
+    double *cs = malloc(sizeof(double) * 2 * (size_t)(t->nr + t->na));
+    if (!cs) {
+        fit_table_free(t);
+        return -1;
+    }
+    /* the grid's sines and cosines once, the frame once per incidence (as
+     * fit_face_table_value, which worked them out per value: a third of an
+     * export) */
+    double *cr = cs, *sr = cs + t->nr, *ca = sr + t->nr, *sa = ca + t->na;
+    for (int r = 0; r < t->nr; r++)
+        cr[r] = cos(t->rad[r]), sr[r] = sin(t->rad[r]);
+    for (int a = 0; a < t->na; a++)
+        ca[a] = cos(t->az[a]), sa[a] = sin(t->az[a]);
+    for (int i = 0; i < t->ni; i++) {
+        fit_frame fr;
+        fit_face_frame(f, from, type, t->inc[i], &fr);
         for (int a = 0; a < t->na; a++)
-            for (int r = 0; r < t->nr; r++)
-                t->v[((size_t)i * t->na + a) * t->nr + r] =
-                    fit_face_table_value(f, from, type, t->inc[i], t->rad[r], t->az[a]);
+            for (int r = 0; r < t->nr; r++) {
+                double v = fit_frame_bsdf(f, &fr, fit_frame_dir(&fr, cr[r], sr[r], ca[a], sa[a]));
+                t->v[((size_t)i * t->na + a) * t->nr + r] = v < FIT_VALUE_MIN ? 0.0 : v;
+            }
+    }
+    free(cs);
     prune_radial(t);
     return 0;
 }

@@ -28,8 +28,8 @@ static void fast_energy(const sim_scene *s, const sim_opts *o, double ti, double
     /* ring grading from the lobe widths: T is (n - 1) times narrower */
     double w = fmax(sim_ndf_tilt_scale(&s->ndf), 0.3 * DEG) * 0.5;
     double wt = fmax(0.02 * DEG, fmin(w, (s->n - 1) * w));
-    *T = tu_hemisphere(s, o, ti, SIM_SIDE_T, tu_specular(ti, SIM_SIDE_T), wt, 8, 64);
-    *R = tu_hemisphere(s, o, ti, SIM_SIDE_R, tu_specular(ti, SIM_SIDE_R), w, 8, 64);
+    *T = tu_hemisphere(s, o, ti, SIM_SIDE_T, tu_specular(ti, SIM_SIDE_T), wt, 6, 32);
+    *R = tu_hemisphere(s, o, ti, SIM_SIDE_R, tu_specular(ti, SIM_SIDE_R), w, 6, 32);
     if (s->rough == SIM_ROUGH_BACK)
         *R += sim_fresnel(cos(ti), 1.0, s->n);
 }
