@@ -44,10 +44,16 @@ $(B)/%.o: %.c $(HDRS)
 	$(CC) $(CFLAGS) -c $< -o $@
 $(BA)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -O1 $(SAN) -c $< -o $@
+	$(CC) $(CFLAGS) $(SAN_OPT) $(SAN) -c $< -o $@
 $(BF)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(CFLAGS) -O1 $(SAN) -fsanitize=fuzzer-no-link -c $< -o $@
+
+# The sanitizer build at -O1 (its stacks read best), but the simulator and
+# the fit, whose tests are numerical work, at -O2 (the same checks, 30 %
+# less time: test_plate's sanitizer run 137 -> 90 s).
+SAN_OPT := -O1
+$(BA)/sim/%.o $(BA)/fit/%.o: SAN_OPT := -O2
 
 # The fast engine's evaluation is a few long multiply-adds over the plan's
 # store: -O3 lets GCC vectorise them (-O2's cost model does not), 9 -> 7 ms.

@@ -75,11 +75,6 @@ void sim_plan_free(sim_plan *p)
 {
     if (!p)
         return;
-    if (p->rows)
-        for (int i = 0; i < p->g.n + p->a.n; i++)
-            free(p->rows[i].b);
-    free(p->rows);
-    free(p->store);
     free(p->pts);
     free(p->order);
     free(p->seed_at);
@@ -87,6 +82,15 @@ void sim_plan_free(sim_plan *p)
     free(p->seed_c1);
     free(p->pt);
     free(p->term);
+    if (p->base) { /* the rest is its base's */
+        free(p);
+        return;
+    }
+    if (p->rows)
+        for (int i = 0; i < p->g.n + p->a.n; i++)
+            free(p->rows[i].b);
+    free(p->rows);
+    free(p->store);
     free(p->Ad);
     free(p->Td);
     free(p->gl);
@@ -669,6 +673,59 @@ int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const si
                     char *err, size_t errlen)
 {
     return plan_make(s, pts, n, res, 1, out, err, errlen);
+}
+
+int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_plan **out, char *err, size_t errlen)
+{
+    if (base->direct || base->base) {
+        snprintf(err, errlen, "internal error: new points on a one-evaluation or a borrowed plan");
+        return -1;
+    }
+    for (size_t i = 0; i < n; i++) {
+        int k = 0;
+        while (k < base->n_inc && base->inc[k].ti != pts[i].theta_i)
+            k++;
+        if (k == base->n_inc) {
+            snprintf(err, errlen, "point %zu: incidence %.6g deg is not one of the plan's", i + 1,
+                     pts[i].theta_i * 180.0 / M_PI);
+            return -1;
+        }
+        /* the air grid reaches as far as base's points needed (air_grid) */
+        if (!base->v1 && !base->first && plate_side_of(&base->scene, pts[i].side) == PLATE_SIDE_A &&
+            fmin(0.5 * M_PI - 1e-6, fabs(pts[i].theta_s) + base->scene.detector + 1e-3) > base->a.pb[base->a.np - 1]) {
+            snprintf(err, errlen, "point %zu: exit angle %.6g deg beyond the plan's", i + 1,
+                     pts[i].theta_s * 180.0 / M_PI);
+            return -1;
+        }
+    }
+    sim_plan *p = malloc(sizeof *p);
+    if (!p) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    *p = *base;
+    p->base = base;
+    p->pts = NULL;
+    p->order = NULL;
+    p->seed_at = NULL;
+    p->seed = NULL;
+    p->seed_c1 = NULL;
+    p->n_seed = 0;
+    p->pt = NULL;
+    p->term = NULL;
+    p->n_term = 0;
+    int rc = sort_points(p, pts, n);
+    if (rc == 0 && !p->v1 && !p->first)
+        rc = build_seeds(p);
+    if (rc == 0 && !p->v1)
+        rc = build_points(p);
+    if (rc) {
+        snprintf(err, errlen, "out of memory");
+        sim_plan_free(p);
+        return -1;
+    }
+    *out = p;
+    return 0;
 }
 
 /* Whether plan resolution a is at least as fine as b in every count and

@@ -129,7 +129,23 @@ int sim_plan_new(const sim_scene *s, const sim_point *pts, size_t n, const sim_f
  * incidence, in increasing incidence) gets the equivalent path orders. */
 int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy, char *err,
                   size_t errlen);
+/* Frees what the plan owns (a plan from sim_plan_points: its points, not
+ * its base's rows). */
 void sim_plan_free(sim_plan *p);
+
+/* A plan of other points on base's grids and rows (no row is built again:
+ * a few milliseconds where a plan takes 100): every point's incidence
+ * must be one of base's (the glass grid is split where each incidence's
+ * seed turns totally reflecting), and light leaving through the rough
+ * face no more oblique than base's points reached (its air grid ends
+ * there: base points at +-89.9 deg on both sides serve any). Evaluates
+ * exactly as a plan built for these points together with base's (a
+ * path-series plan, which keeps only its points: as one of these). It
+ * borrows base, which must outlive it. Fails (message in err) on a point
+ * base cannot serve, a base from sim_run's one-evaluation path or itself
+ * borrowed, or out of memory. */
+int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_plan **out, char *err,
+                    size_t errlen);
 
 /* 1 when density ndf is still within the plan's reach (the resolution
  * that would be chosen for it is nowhere finer than the plan's, and its

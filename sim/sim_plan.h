@@ -81,6 +81,7 @@ typedef struct {
 } plan_pt;
 
 struct sim_plan {
+    const sim_plan *base; /* sim_plan_points: rows, store, shape and gl are base's, not its own */
     int v1;              /* the path-series engine (engine_fast.c) does this scene: the plan keeps only its points */
     int first;           /* the first scattering only (res.orders 1): the points' terms, nothing else */
     sim_scene scene;     /* its ndf: the density the quadratures were adapted to */

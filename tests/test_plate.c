@@ -400,6 +400,60 @@ static void shadowing_off_diverges(void **st)
     sim_result_free(&r);
 }
 
+/* A plan moved to other points (sim_plan_points: base's rows, new seeds
+ * and point terms) evaluates as a plan built for those points and base's
+ * together (the same grids), bit for bit; on the path series (which
+ * keeps only points) as a plan of the new points; an incidence the base
+ * lacks, or an exit beyond its air grid, is refused. */
+static void plan_points_are_a_plan_of_them(void **st)
+{
+    (void)st;
+    static const char *ndf[] = {"gauss:sigma=10", "gauss:sigma=0.5"};
+    for (int c = 0; c < 2; c++) {
+        sim_scene s = tu_scene();
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_ndf_parse(ndf[c], &s.ndf, err, sizeof err), 0);
+        s.divergence = 0.1 * DEG;
+        sim_point a[8], b[6];
+        for (int k = 0; k < 8; k++) /* the base: incidences 0 and 45 */
+            a[k] = (sim_point){(sim_side)(k % 2), (k < 4 ? 0 : 45) * DEG, (-89 + 25 * k) * DEG, 0.0};
+        for (int k = 0; k < 6; k++) /* others at the same two, in another order, one off the plane */
+            b[k] = (sim_point){(sim_side)((k + 1) % 2), (k % 2 ? 0 : 45) * DEG, (-80 + 31 * k) * DEG,
+                               k == 3 ? 0.2 : 0.0};
+        sim_fast_opts o = {0};
+        sim_plan *base, *moved, *fresh;
+        assert_int_equal(sim_plan_new(&s, a, 8, &o, &base, err, sizeof err), 0);
+        assert_int_equal(sim_plan_points(base, b, 6, &moved, err, sizeof err), 0);
+        sim_point ab[14];
+        memcpy(ab, b, sizeof b);
+        memcpy(ab + 6, a, sizeof a);
+        /* the path series (gauss 0.5) keeps only points: its plan of b alone */
+        assert_int_equal(sim_plan_new(&s, ab, c == 0 ? 14 : 6, &o, &fresh, err, sizeof err), 0);
+        double vm[6], vf[14];
+        assert_int_equal(sim_plan_eval(moved, &s.ndf, vm, NULL, err, sizeof err), 0);
+        assert_int_equal(sim_plan_eval(fresh, &s.ndf, vf, NULL, err, sizeof err), 0);
+        assert_memory_equal(vm, vf, sizeof vm);
+        for (int k = 0; k < 6; k++)
+            assert_true(isfinite(vm[k]) && vm[k] >= 0); /* a 0.5 deg lobe far off: 0 */
+        sim_point off = {SIM_SIDE_T, 30 * DEG, 0.0, 0.0};
+        sim_plan *none = NULL;
+        assert_int_equal(sim_plan_points(base, &off, 1, &none, err, sizeof err), -1);
+        assert_null(none);
+        assert_non_null(strstr(err, "not one of the plan's"));
+        if (c == 0) { /* a base whose T reached 30 deg: its air grid ends there */
+            sim_point near = {SIM_SIDE_T, 0.0, 30 * DEG, 0.0}, far = {SIM_SIDE_T, 0.0, 75 * DEG, 0.0};
+            sim_plan *small;
+            assert_int_equal(sim_plan_new(&s, &near, 1, &o, &small, err, sizeof err), 0);
+            assert_int_equal(sim_plan_points(small, &far, 1, &none, err, sizeof err), -1);
+            assert_non_null(strstr(err, "beyond the plan's"));
+            sim_plan_free(small);
+        }
+        sim_plan_free(moved);
+        sim_plan_free(fresh);
+        sim_plan_free(base);
+    }
+}
+
 /* The engine's LU solves the system it factored, also when pivots move
  * rows (its solve once applied the swaps LINPACK's way to a factorisation
  * that swaps whole rows, LAPACK's: a different system whenever a pivot
@@ -446,6 +500,7 @@ int main(void)
         cmocka_unit_test(shadowing_off_diverges),
         cmocka_unit_test(plan_threads_change_nothing),
         cmocka_unit_test(lu_solves_what_it_factored),
+        cmocka_unit_test(plan_points_are_a_plan_of_them),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -32,17 +32,38 @@ static int fault(mock_detector *m, char *err, size_t errlen)
     return 0;
 }
 
+/* The kept plan of incidence ti: points at +-89.9 deg on both sides, so
+ * that its air grid serves every angle. */
+static int plan_for(mock_detector *m, double ti, char *err, size_t errlen)
+{
+    if (m->plan && m->plan_ti == ti && !memcmp(&m->plan_scene, &m->sample, sizeof m->sample))
+        return 0;
+    sim_plan_free(m->plan);
+    m->plan = NULL;
+    sim_point edge[4];
+    for (int k = 0; k < 4; k++)
+        edge[k] = (sim_point){(sim_side)(k / 2), ti, (k % 2 ? 89.9 : -89.9) * DEG, 0.0};
+    sim_fast_opts o = {0};
+    if (sim_plan_new(&m->sample, edge, 4, &o, &m->plan, err, errlen))
+        return -1;
+    m->plan_ti = ti;
+    m->plan_scene = m->sample;
+    return 0;
+}
+
 static double expected(mock_detector *m, sim_point p, char *err, size_t errlen, int *rc)
 {
-    sim_opts o = {0};
-    sim_result r;
-    *rc = sim_run(&m->sample, &o, &p, 1, &r, err, errlen);
+    sim_plan *at = NULL;
+    double bsdf = 0.0;
+    *rc = plan_for(m, p.theta_i, err, errlen) || sim_plan_points(m->plan, &p, 1, &at, err, errlen) ||
+                  sim_plan_eval(at, &m->sample.ndf, &bsdf, NULL, err, errlen)
+              ? -1
+              : 0;
+    sim_plan_free(at);
     if (*rc)
         return 0.0;
     double omega = 2.0 * M_PI * (1.0 - cos(m->sample.detector));
-    double w = m->beam_w * r.bsdf[0] * cos(p.theta_s) * omega;
-    sim_result_free(&r);
-    return w;
+    return m->beam_w * bsdf * cos(p.theta_s) * omega;
 }
 
 /* The power reaching the detector where the mock lab's stages put it. */
@@ -139,7 +160,9 @@ static int md_read(void *hw, drv_reading *r, char *err, size_t errlen)
 
 static void md_close(void *hw)
 {
-    free(hw);
+    mock_detector *m = hw;
+    sim_plan_free(m->plan);
+    free(m);
 }
 
 static const drv_detector_hw mock_det_ops = {md_identify, md_wavelength, md_averaging, md_range,

@@ -26,6 +26,13 @@ typedef struct {
     int (*geometry)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen);
     void *geometry_ctx;
     double clear_deg;        /* sample stage angle at which the mount clears the beam */
+    /* the simulator's plan of the current incidence (its rows for every
+     * angle on both sides), moved to each reading's point
+     * (sim_plan_points): a reading was a whole simulation, every kernel
+     * row built for one point (70 ms; now about 5) */
+    sim_plan *plan;
+    double plan_ti;
+    sim_scene plan_scene;
 } mock_detector;
 
 /* Settings: ndf (gauss:sigma=10), n, thickness, absorption (0), rough
