@@ -422,6 +422,7 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
         if (screen && first[k] > SCREEN_FIRST * first_low) {
             out[k] = FIT_SCREEN_FIRST;
             chi2[k] = first[k];
+            bic[k] = fit_bic(chi2[k], p->n, c[k].m.np);
             continue;
         }
         if (run_candidate(p, o, &coarse, 1, &c[k])) {
@@ -437,6 +438,7 @@ static void choose_family(fit_problem *p, const fit_opts *o, const double *incid
             continue;
         if (screen && chi2[k] > SCREEN_MARGIN * low) {
             out[k] = FIT_SCREEN_COARSE;
+            bic[k] = fit_bic(chi2[k], p->n, c[k].m.np);
             continue;
         }
         if (screen && run_candidate(p, o, &o->fast, 0, &c[k])) {

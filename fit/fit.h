@@ -111,8 +111,9 @@ typedef struct {
     int ok;          /* 0: its fit failed */
     double chi2, bic;
     int kept;
-    int screened;    /* an auto fit left it out: FIT_SCREEN_FIRST after its first-order start (chi2 is
-                        first_chi2), FIT_SCREEN_COARSE after the coarse pass (chi2, bic are that pass's) */
+    int screened;    /* an auto fit left it out: FIT_SCREEN_FIRST after its first-order start (chi2, bic
+                        are that fit's: chi2 is first_chi2), FIT_SCREEN_COARSE after the coarse pass (chi2,
+                        bic are that pass's) */
     double first_chi2; /* its first-order start's chi2 (NAN: that fit failed) */
 } fit_tried;
 
