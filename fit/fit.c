@@ -366,13 +366,15 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
  * the hopeless: the first scattering alone misses a fifth of the light
  * for every family alike, which compresses the families' chi2 ratios but
  * keeps their order. Measured on data of each family (gauss 3 and 10,
- * cauchy 3 and 6, beckmann 0.15, ggx 0.1 deg/alpha): the true family's
- * first-order chi2 was the lowest or within 2 % of it; the others were 1.0
- * to 14 times the lowest, or 52 to 154 (cauchy on the gaussian-like data,
- * which runs to gamma 0.4 to 1.8 deg, the costliest widths: 1.2 of the
- * auto fit's 1.6 s). A family 25 times worse there is left out before its
- * coarse pass. */
-#define SCREEN_FIRST 25.0
+ * cauchy 3 and 6, beckmann 0.15, ggx 0.1 deg/alpha, a gauss with a bump):
+ * the true family's first-order chi2 was the lowest or within 2 % of it,
+ * and every other family's ratio to the lowest was smaller there than
+ * after the coarse pass (1.1 -> 84, 3.7 -> 3250, 5.6 -> 15000, 8.3 ->
+ * 7700, 10.2 -> 19600, 12.9 -> 90, 52 -> 2800 times). A family 10 times
+ * worse at first order is left out before its coarse pass: cauchy on
+ * gauss data runs to gamma 1.8 deg, the costliest width, and was 1.2 of
+ * the auto fit's 1.6 s. */
+#define SCREEN_FIRST 10.0
 
 /* Nothing of the resolution asked for (threads aside): the defaults, which
  * the coarse pass may halve. */

@@ -132,7 +132,7 @@ static void assert_lowest_bic_kept(const fit_result *r)
         if (!r->families[k].ok)
             continue;
         if (r->families[k].screened == FIT_SCREEN_FIRST)
-            assert_true(r->families[k].first_chi2 > 25.0 * first_low);
+            assert_true(r->families[k].first_chi2 > 10.0 * first_low);
         else if (r->families[k].screened)
             assert_true(r->families[k].chi2 > 10.0 * r->families[kept].chi2);
         else
