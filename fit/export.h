@@ -69,6 +69,8 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
 #define FIT_VALUE_MIN 1e-9
 #define FIT_VALUE_FMT "%.6g"
 double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
+/* The same toward wo in a frame (fit_face_frame). Cannot fail. */
+double fit_frame_table_value(const fit_face *f, const fit_frame *fr, sim_vec wo);
 
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
  * outgoing hemisphere, by its own quadrature (not the table's grid),

@@ -93,10 +93,17 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
     return fit_frame_bsdf(f, &fr, fit_frame_dir(&fr, cos(r), sin(r), cos(a), sin(a)));
 }
 
+double fit_frame_table_value(const fit_face *f, const fit_frame *fr, sim_vec wo)
+{
+    double v = fit_frame_bsdf(f, fr, wo);
+    return v < FIT_VALUE_MIN ? 0.0 : v;
+}
+
 double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)
 {
-    double v = fit_face_bsdf(f, from, type, ti, r, a);
-    return v < FIT_VALUE_MIN ? 0.0 : v;
+    fit_frame fr;
+    fit_face_frame(f, from, type, ti, &fr);
+    return fit_frame_table_value(f, &fr, fit_frame_dir(&fr, cos(r), sin(r), cos(a), sin(a)));
 }
 
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)

@@ -215,8 +215,8 @@ int fit_table_build(const fit_face *f, fit_from from, fit_scatter type, const do
         fit_table_free(t);
         return -1;
     }
-    /* the grid's sines and cosines once, the frame once per incidence (as
-     * fit_face_table_value, which worked them out per value: a third of an
+    /* the grid's sines and cosines once, the frame once per incidence
+     * (fit_face_table_value works them out per value: a third of an
      * export) */
     double *cr = cs, *sr = cs + t->nr, *ca = sr + t->nr, *sa = ca + t->na;
     for (int r = 0; r < t->nr; r++)
@@ -227,10 +227,9 @@ int fit_table_build(const fit_face *f, fit_from from, fit_scatter type, const do
         fit_frame fr;
         fit_face_frame(f, from, type, t->inc[i], &fr);
         for (int a = 0; a < t->na; a++)
-            for (int r = 0; r < t->nr; r++) {
-                double v = fit_frame_bsdf(f, &fr, fit_frame_dir(&fr, cr[r], sr[r], ca[a], sa[a]));
-                t->v[((size_t)i * t->na + a) * t->nr + r] = v < FIT_VALUE_MIN ? 0.0 : v;
-            }
+            for (int r = 0; r < t->nr; r++)
+                t->v[((size_t)i * t->na + a) * t->nr + r] =
+                    fit_frame_table_value(f, &fr, fit_frame_dir(&fr, cr[r], sr[r], ca[a], sa[a]));
     }
     free(cs);
     prune_radial(t);

@@ -6,7 +6,8 @@
  * the elimination, as LINPACK's dgesl does, belongs to a factorisation
  * that leaves the stored multipliers in place: with this one it solved a
  * different system whenever a pivot moved (gauss sigma 1 deg, 128 modes:
- * 0.2 % of some points' values). */
+ * 0.2 % of some points' values). The reference solver (tests/ref) has its
+ * own LU on purpose: it shares no code with the engine it judges. */
 #include <math.h>
 #include <stddef.h>
 

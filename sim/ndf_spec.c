@@ -200,25 +200,29 @@ void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len)
         append(buf, len, &k, "%s%.10g:%.10g", i ? "," : ";", s->node_tilt[i] / DEG, s->node_logmul[i]);
 }
 
-double sim_ndf_tilt_scale(const sim_ndf_spec *s)
+/* The family's tilt scale, or narrower where a hybrid table changes log D
+ * by dc over a node spacing h: h / dc, and h itself as a floor when
+ * spacing_floor (a table's nodes as features in their own right). */
+static double table_scale(const sim_ndf_spec *s, int spacing_floor)
 {
     const sim_family *f = sim_family_of(s->family);
     double w = f ? f->tilt_scale(s->width) : s->width;
     for (int i = 1; i < s->n_nodes; i++) {
         double dc = fabs(s->node_logmul[i] - s->node_logmul[i - 1]);
-        w = fmin(w, (s->node_tilt[i] - s->node_tilt[i - 1]) / fmax(1.0, dc));
-    }
-    return w;
-}
-
-double sim_ndf_slope_scale(const sim_ndf_spec *s)
-{
-    const sim_family *f = sim_family_of(s->family);
-    double w = f ? f->tilt_scale(s->width) : s->width;
-    for (int i = 1; i < s->n_nodes; i++) {
-        double dc = fabs(s->node_logmul[i] - s->node_logmul[i - 1]);
+        if (spacing_floor)
+            dc = fmax(1.0, dc);
         if (dc > 0.0)
             w = fmin(w, (s->node_tilt[i] - s->node_tilt[i - 1]) / dc);
     }
     return w;
+}
+
+double sim_ndf_tilt_scale(const sim_ndf_spec *s)
+{
+    return table_scale(s, 1);
+}
+
+double sim_ndf_slope_scale(const sim_ndf_spec *s)
+{
+    return table_scale(s, 0);
 }

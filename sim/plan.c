@@ -55,7 +55,6 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     return o;
 }
 
-
 static int grow(void **buf, size_t *cap, size_t need, size_t size)
 {
     if (need <= *cap)
@@ -157,15 +156,22 @@ static int glass_grid(sim_plan *p)
     return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, 2 * p->res.n_mu);
 }
 
+/* How far the air grid must reach for point q: its exit angle and the
+ * detector's radius when it leaves through the rough face, else 0. */
+static double air_reach(const sim_scene *s, const sim_point *q)
+{
+    if (plate_side_of(s, q->side) != PLATE_SIDE_A)
+        return 0.0;
+    return fmin(0.5 * M_PI - 1e-6, fabs(q->theta_s) + s->detector + 1e-3);
+}
+
 /* The air grid for light leaving through the rough face, up to the
  * largest exit angle a point needs there. */
 static int air_grid(sim_plan *p)
 {
-    double top = 0.0;
+    double top = 10.0 * M_PI / 180.0;
     for (size_t i = 0; i < p->n_pts; i++)
-        if (plate_side_of(&p->scene, p->pts[i].side) == PLATE_SIDE_A)
-            top = fmax(top, fabs(p->pts[i].theta_s) + p->scene.detector + 1e-3);
-    top = fmin(0.5 * M_PI - 1e-6, fmax(top, 10.0 * M_PI / 180.0));
+        top = fmax(top, air_reach(&p->scene, &p->pts[i]));
     return plan_grid_build(&p->a, 0.0, top, NULL, 0, p->res.n_out);
 }
 
@@ -525,13 +531,11 @@ static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *
     return 1;
 }
 
-
 static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
     return (x > y) - (x < y);
 }
-
 
 /* The seed: the first scattering into the glass at every glass node, on
  * azimuth nodes split where a rough back's facets turn totally reflecting
@@ -593,7 +597,6 @@ static int build_seeds(sim_plan *p)
     p->seed_at[(size_t)p->n_inc * N] = p->n_seed;
     return 0;
 }
-
 
 /* Per point: the first order's terms over its beam and detector nodes
  * (the detector's mean of f |cos| over the centre's |cos|), where it reads
@@ -691,8 +694,7 @@ int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_pl
             return -1;
         }
         /* the air grid reaches as far as base's points needed (air_grid) */
-        if (!base->v1 && !base->first && plate_side_of(&base->scene, pts[i].side) == PLATE_SIDE_A &&
-            fmin(0.5 * M_PI - 1e-6, fabs(pts[i].theta_s) + base->scene.detector + 1e-3) > base->a.pb[base->a.np - 1]) {
+        if (!base->v1 && !base->first && air_reach(&base->scene, &pts[i]) > base->a.pb[base->a.np - 1]) {
             snprintf(err, errlen, "point %zu: exit angle %.6g deg beyond the plan's", i + 1,
                      pts[i].theta_s * 180.0 / M_PI);
             return -1;

@@ -213,7 +213,7 @@ typedef struct {
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
     double *A, *T, *K, *lu, *work;
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
-    const double *d1, *dt, *ta;       /* the incidence incidence_points reads */
+    double *B, *TB;                   /* one mode's field and exit rows, the incidences innermost */
     int *piv;
     double rho;
 } eval_ws;
@@ -228,6 +228,8 @@ static void ws_free(eval_ws *w)
     free(w->dt_all);
     free(w->ta_all);
     free(w->work);
+    free(w->B);
+    free(w->TB);
     free(w->piv);
     sim_ndf_free(&w->ndf);
 }
@@ -302,7 +304,7 @@ static void solve_all(const sim_plan *p, eval_ws *w)
 {
     int N = p->g.n, Na = p->a.n, M1 = p->M + 1, R = p->n_inc;
     size_t NN = (size_t)N * N, MN = (size_t)M1 * N, MA = (size_t)M1 * Na;
-    double *B = w->work + 2 * (size_t)(N > Na ? N : Na), *TB = B + (size_t)R * (N > Na ? N : Na);
+    double *B = w->B, *TB = w->TB;
     for (int k = 0; k < R; k++)
         seed_modes(p, &w->ndf, w->G, k, w->d1_all + (size_t)k * MN);
     for (int m = 0; m < M1; m++) {
@@ -341,16 +343,18 @@ static void diverged_message(const sim_scene *s, double rho, char *err, size_t e
         snprintf(err, errlen, "the path series does not converge (spectral radius %.4f)", rho);
 }
 
-/* The points of one incidence. */
-static void incidence_points(const sim_plan *p, eval_ws *w, size_t first, size_t count, double *out)
+/* The points of incidence i (plan positions first .. first + count). */
+static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first, size_t count, double *out)
 {
     int M1 = p->M + 1;
+    const double *d1 = w->d1_all + (size_t)i * M1 * p->g.n, *dt = w->dt_all + (size_t)i * M1 * p->g.n;
+    const double *ta = w->ta_all + (size_t)i * M1 * p->a.n;
     for (size_t k = first; k < first + count; k++) {
         const plan_pt *pt = &p->pt[k];
         double v = terms_value(&w->ndf, p->term + pt->t0, pt->nt);
         if (pt->exit > 0.0) {
             int n = pt->glass ? p->g.n : p->a.n;
-            const double *f = pt->glass ? w->dt : w->ta, *f1 = w->d1;
+            const double *f = pt->glass ? dt : ta, *f1 = d1;
             double ms = 0.0, c1 = cos(pt->phi), cm1 = 1.0, cm = 1.0;
             double pm = 1.0;
             for (int m = 0; m < M1; m++) {
@@ -403,10 +407,12 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     w.d1_all = malloc(sizeof(double) * R * M1 * N);
     w.dt_all = malloc(sizeof(double) * R * M1 * N);
     w.ta_all = malloc(sizeof(double) * R * M1 * (Na > 0 ? Na : 1));
-    w.work = malloc(sizeof(double) * (2 + 2 * R) * (size_t)(N > Na ? N : Na));
+    w.work = malloc(sizeof(double) * 2 * N);
+    w.B = malloc(sizeof(double) * R * N);
+    w.TB = malloc(sizeof(double) * R * (Na > 0 ? Na : 1));
     w.piv = malloc(sizeof(int) * M1 * N);
     int rc = -1;
-    if (!w.A || !w.T || !w.K || !w.lu || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.piv) {
+    if (!w.A || !w.T || !w.K || !w.lu || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.B || !w.TB || !w.piv) {
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
@@ -425,10 +431,7 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     solve_all(p, &w);
     size_t first = 0;
     for (int k = 0; k < p->n_inc; k++) {
-        w.d1 = w.d1_all + (size_t)k * M1 * N;
-        w.dt = w.dt_all + (size_t)k * M1 * N;
-        w.ta = w.ta_all + (size_t)k * M1 * Na;
-        incidence_points(p, &w, first, (size_t)p->inc[k].n_pts, bsdf);
+        incidence_points(p, &w, k, first, (size_t)p->inc[k].n_pts, bsdf);
         if (energy) {
             sim_energy *e = &energy[k];
             memset(e, 0, sizeof *e);

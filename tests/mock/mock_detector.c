@@ -33,10 +33,10 @@ static int fault(mock_detector *m, char *err, size_t errlen)
 }
 
 /* The kept plan of incidence ti: points at +-89.9 deg on both sides, so
- * that its air grid serves every angle. */
+ * that its air grid serves every angle (the sample is fixed at open). */
 static int plan_for(mock_detector *m, double ti, char *err, size_t errlen)
 {
-    if (m->plan && m->plan_ti == ti && !memcmp(&m->plan_scene, &m->sample, sizeof m->sample))
+    if (m->plan && m->plan_ti == ti)
         return 0;
     sim_plan_free(m->plan);
     m->plan = NULL;
@@ -47,7 +47,6 @@ static int plan_for(mock_detector *m, double ti, char *err, size_t errlen)
     if (sim_plan_new(&m->sample, edge, 4, &o, &m->plan, err, errlen))
         return -1;
     m->plan_ti = ti;
-    m->plan_scene = m->sample;
     return 0;
 }
 

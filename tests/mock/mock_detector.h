@@ -32,7 +32,6 @@ typedef struct {
      * row built for one point (70 ms; now about 5) */
     sim_plan *plan;
     double plan_ti;
-    sim_scene plan_scene;
 } mock_detector;
 
 /* Settings: ndf (gauss:sigma=10), n, thickness, absorption (0), rough
