@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "family.h"
 #include "fresnel.h"
 #include "sim_plan.h"
 
@@ -140,18 +141,38 @@ static int sort_points(sim_plan *p, const sim_point *pts, size_t n)
     return 0;
 }
 
+/* Does a rough front's seed end in a jump? Light refracted into the glass
+ * by facets of tilt up to 90 deg reaches exactly mu >= cos(theta_i) / n
+ * (the half-vector of the steeper directions points down), so where D is
+ * not zero at 90 deg (GGX, Cauchy, a wide gauss) the seed drops to zero
+ * there: 3 % of its peak for GGX alpha 0.3 at 45 deg. */
+static int seed_jumps(const sim_scene *s)
+{
+    if (s->rough != SIM_ROUGH_FRONT)
+        return 0;
+    const sim_family *f = sim_family_of(s->ndf.family);
+    return f && (!f->support || f->support(s->ndf.width, s->ndf.theta0) >= 0.5 * M_PI);
+}
+
 /* The glass grid: panels split at the critical angle and, for a rough
  * back, at each incidence's seed total reflection (the first scattering's
- * facets turn totally reflecting at theta = 2 theta_c - theta_0). */
+ * facets turn totally reflecting at theta = 2 theta_c - theta_0); for a
+ * rough front whose seed jumps, at each incidence's jump (measured on GGX
+ * alpha 0.3: 0.48 % of peak without, swinging from -0.8 to +0.6 % as n_mu
+ * moved a node across the jump; 0.10 % with, converging; a kink's
+ * clustering there instead cost the critical angle's nodes: 0.65 %). */
 static int glass_grid(sim_plan *p)
 {
-    double br[72];
+    plan_break br[72];
     int nb = 0;
     double thc = acos(p->muc);
-    br[nb++] = thc;
-    for (int k = 0; k < p->n_inc && p->scene.rough == SIM_ROUGH_BACK; k++) {
-        double th0 = asin(sin(p->inc[k].ti) / p->n);
-        br[nb++] = 2.0 * thc - th0;
+    br[nb++] = (plan_break){thc, 1};
+    int jumps = seed_jumps(&p->scene);
+    for (int k = 0; k < p->n_inc; k++) {
+        if (p->scene.rough == SIM_ROUGH_BACK)
+            br[nb++] = (plan_break){2.0 * thc - asin(sin(p->inc[k].ti) / p->n), 1};
+        else if (jumps)
+            br[nb++] = (plan_break){acos(cos(p->inc[k].ti) / p->n), 0};
     }
     return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, 2 * p->res.n_mu);
 }
@@ -744,7 +765,7 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
 {
     sim_scene s = p->scene;
     s.ndf = *spec;
-    if (plan_needs_v1(&s) != p->v1)
+    if (plan_needs_v1(&s) != p->v1 || seed_jumps(&s) != seed_jumps(&p->scene))
         return 0;
     sim_fast_opts r = sim_fast_resolve(&s, &p->user);
     if (!as_fine(&p->res, &r))

@@ -1,22 +1,23 @@
 /* plan_grid.c - polar-angle grids in panels for the plan engine: where a
  * field has a kink (the polished face's critical angle, a seed's facet
  * total reflection) a panel ends, and the panel's map clusters the nodes
- * at that end so square-root behaviour there interpolates smoothly. */
+ * at that end so square-root behaviour there interpolates smoothly; where
+ * it jumps (a rough front's seed) a panel ends without clustering. */
 #include <math.h>
 #include <stdlib.h>
 
 #include "sim_plan.h"
 
-static int cmp_double(const void *a, const void *b)
+static int by_angle(const void *a, const void *b)
 {
-    double x = *(const double *)a, y = *(const double *)b;
+    double x = ((const plan_break *)a)->th, y = ((const plan_break *)b)->th;
     return (x > y) - (x < y);
 }
 
 /* A panel's map from its variable u in [0, 1] to [0, 1]: flat (zero
  * slope) at each end that is a kink, so a square-root kink there is smooth
  * in u; straight at an end that is not one (the pole, the grid's top, a
- * piece of a long panel), where clustering would only waste nodes. */
+ * jump, a piece of a long panel), where clustering would only waste nodes. */
 enum { END_LO = 1, END_HI = 2 };
 
 static double panel_map(int kind, double u, double *slope)
@@ -78,32 +79,33 @@ static int add_panel(plan_grid *g, double a, double b, int m, int kind)
     return 0;
 }
 
-int plan_grid_build(plan_grid *g, double lo, double hi, const double *breaks, int nbreaks, int total)
+int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total)
 {
-    double br[PLAN_PANELS + 2];
+    plan_break br[PLAN_PANELS + 2];
     int nb = 0;
-    br[nb++] = lo;
-    br[nb++] = hi;
+    br[nb++] = (plan_break){lo, 0};
+    br[nb++] = (plan_break){hi, 0};
     for (int k = 0; k < nbreaks && nb < PLAN_PANELS; k++)
-        if (breaks[k] > lo && breaks[k] < hi)
+        if (breaks[k].th > lo && breaks[k].th < hi)
             br[nb++] = breaks[k];
-    qsort(br, (size_t)nb, sizeof br[0], cmp_double);
+    qsort(br, (size_t)nb, sizeof br[0], by_angle);
     const double min_gap = 0.3 * M_PI / 180.0;
     g->n = g->np = 0;
-    double a = br[0];
+    double a = br[0].th;
+    int kink_lo = 0;
     for (int k = 1; k < nb; k++) {
-        double b = br[k];
+        double b = br[k].th;
         if (b - a < min_gap && k < nb - 1)
             continue; /* merged into the next panel */
         int m = (int)ceil(total * (b - a) / (0.5 * M_PI));
         if (m < 4)
             m = 4;
-        int kink_lo = a > lo ? END_LO : 0, kink_hi = b < hi ? END_HI : 0;
+        int kink_hi = br[k].kink ? END_HI : 0;
         if (m > 24) { /* long panels in pieces: the interpolation stays local, GL stays small */
             int pieces = (m + 23) / 24;
             double step = (b - a) / pieces;
             for (int q = 0; q < pieces - 1; q++) {
-                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces, q == 0 ? kink_lo : 0))
+                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces, kink_lo))
                     return -1;
                 a += step;
                 kink_lo = 0;
@@ -113,6 +115,7 @@ int plan_grid_build(plan_grid *g, double lo, double hi, const double *breaks, in
         if (add_panel(g, a, b, m, kink_lo | kink_hi))
             return -1;
         a = b;
+        kink_lo = br[k].kink ? END_LO : 0;
     }
     g->pstart[g->np] = g->n;
     return 0;

@@ -120,10 +120,17 @@ struct sim_plan {
 
 /* ---- grids (plan_grid.c) ---- */
 
+/* Where a field changes character: a kink (square-root behaviour, the
+ * panel's nodes cluster there) or a jump (the panel just ends there). */
+typedef struct {
+    double th;
+    int kink;
+} plan_break;
+
 /* Panels between the sorted breaks in [lo, hi] (breaks outside ignored,
  * closer than min_gap merged), about total nodes over [0, pi/2] spread by
  * width, at least 4 per panel. 0, or -1 when the grid would be too large. */
-int plan_grid_build(plan_grid *g, double lo, double hi, const double *breaks, int nbreaks, int total);
+int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total);
 
 /* 4-point Lagrange weights at polar angle th (within its panel); returns
  * the first node. */

@@ -252,15 +252,16 @@ static void hard_cases_are_sane(void **st)
 /* The fast engine's defaults against the reference (level 2: within
  * 0.003 % of peak of level 4 on these scenes, README "Reference solver")
  * where it is weakest: R and T at ti 45 and 60, point detector, -89 to 89
- * deg. The error is in units of each curve's peak. The bounds are the
- * README's accuracy table: 0.3 % on a rough back; 0.6 % on a rough front
- * (GGX alpha 0.3 leaves 0.5 % at grazing exits, the rest under 0.2 %). */
+ * deg. The error is in units of each curve's peak; the bound is the
+ * engine's goal, 0.3 % (README's accuracy table: 0.1 to 0.2 % here). GGX
+ * on a rough front is the case of the seed's jump (sim/plan.c seed_jumps):
+ * without its panel break R at ti 45 erred by 0.48 % at grazing exits. */
 static void fast_engine_within_reference(void **st)
 {
     (void)st;
     struct { const char *ndf; int front; double bound; } sc[] = {
         {"beckmann:alpha=0.1", 0, 3e-3}, {"ggx:alpha=0.3", 0, 3e-3},
-        {"beckmann:alpha=0.3", 1, 6e-3}, {"ggx:alpha=0.3", 1, 6e-3},
+        {"beckmann:alpha=0.3", 1, 3e-3}, {"ggx:alpha=0.3", 1, 3e-3},
     };
     enum { NA = 90, NP = 2 * 2 * NA };
     size_t nc = tu_light() ? 1 : sizeof sc / sizeof sc[0];
