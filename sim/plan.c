@@ -281,17 +281,17 @@ static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, 
     for (int q = 0; q < nn; q++) {
         const row_node *x = &rn[q];
         const plan_block *b = &row->b[blk[x->ring]];
-        /* d[(j - j0) * M1 + m]: a block is contiguous in the kernel's [i][j][m] order */
+        /* d[m * len + j - j0]: a block is a run of columns of each mode's matrix */
         double *d = k->scratch + (b->off - base), cm1 = 1.0, cm = 1.0, pm = 1.0;
-        double *d0 = d + (size_t)(x->j0 - b->j0) * M1;
+        size_t len = (size_t)b->len, at = (size_t)(x->j0 - b->j0);
         for (int m = 0; m < M1; m++) {
-            double c = x->coef * cm;
+            double c = x->coef * cm, *dm = d + (size_t)m * len;
             if (m > 0 && x->pole >= 0.0) {
                 pm *= x->pole;
-                d[m] += c * pm; /* the block of a ring that reaches the pole starts at node 0 */
+                dm[0] += c * pm; /* the block of a ring that reaches the pole starts at node 0 */
             } else
                 for (int a = 0; a < 4; a++)
-                    d0[(size_t)a * M1 + m] += c * x->lw[a];
+                    dm[at + a] += c * x->lw[a];
             double next = m == 0 ? x->c1 : 2.0 * x->c1 * cm - cm1;
             cm1 = cm;
             cm = next;
@@ -308,9 +308,9 @@ static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, 
             for (int m = 0; m < M1 && dv != 0.0; m++) {
                 double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
                                             : p->Td + m * AN + (size_t)(row_index - N) * N;
-                const double *src = k->scratch + (b->off - base) + m;
+                const double *src = k->scratch + (b->off - base) + (size_t)m * b->len;
                 for (int j = 0; j < b->len; j++)
-                    dst[b->j0 + j] += dv * src[(size_t)j * M1] * p->G[b->j0 + j];
+                    dst[b->j0 + j] += dv * src[j] * p->G[b->j0 + j];
             }
         }
         free(row->b);
@@ -435,8 +435,9 @@ static void *rows_worker(void *vp)
     return NULL;
 }
 
-/* The sinks' rows into the plan's store, row after row in the kernel's
- * order (the evaluation reads them so), the blocks' offsets moved along. */
+/* The sinks' rows into the plan's store, mode after mode and in each mode
+ * row after row (the evaluation assembles one mode's matrices from one
+ * contiguous run), the blocks' offsets moved along. */
 static int gather_rows(sim_plan *p, const row_job *jobs, int nt)
 {
     int rows = p->g.n + p->a.n, M1 = p->M + 1;
@@ -446,20 +447,22 @@ static int gather_rows(sim_plan *p, const row_job *jobs, int nt)
     p->store = malloc(sizeof(float) * (total ? total : 1));
     if (!p->store)
         return -1;
-    p->store_len = p->store_cap = total;
-    size_t at = 0;
+    size_t S = total / (size_t)M1, at = 0;
+    p->store_stride = S;
+    p->n_blocks = 0;
     for (int i = 0; i < rows; i++) {
         plan_row *row = &p->rows[i];
-        if (row->nb == 0)
-            continue;
         const row_sink *k = &jobs[i % nt].sink;
-        size_t from = row->b[0].off, len = 0;
-        for (int b = 0; b < row->nb; b++)
-            len += (size_t)M1 * row->b[b].len;
-        memcpy(p->store + at, k->store + from, sizeof(float) * len);
-        for (int b = 0; b < row->nb; b++)
-            row->b[b].off = row->b[b].off - from + at;
-        at += len;
+        for (int b = 0; b < row->nb; b++) {
+            plan_block *bl = &row->b[b];
+            size_t len = (size_t)bl->len;
+            const float *src = k->store + bl->off; /* the sink's block: [m][len] */
+            for (int m = 0; m < M1; m++)
+                memcpy(p->store + (size_t)m * S + at, src + (size_t)m * len, sizeof(float) * len);
+            bl->off = at;
+            at += len;
+        }
+        p->n_blocks += (size_t)row->nb;
     }
     return 0;
 }

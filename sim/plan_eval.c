@@ -211,7 +211,7 @@ typedef struct {
     sim_ndf ndf;
     sim_rough rough;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
-    double *A, *T, *K, *lu, *work;
+    double *A, *T, *lu, *work, *dv; /* dv: D times the row's G1 per block */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
     double *B, *TB;                   /* one mode's field and exit rows, the incidences innermost */
     int *piv;
@@ -222,8 +222,8 @@ static void ws_free(eval_ws *w)
 {
     free(w->A);
     free(w->T);
-    free(w->K);
     free(w->lu);
+    free(w->dv);
     free(w->d1_all);
     free(w->dt_all);
     free(w->ta_all);
@@ -234,103 +234,97 @@ static void ws_free(eval_ws *w)
     sim_ndf_free(&w->ndf);
 }
 
-/* A and T from the rows: D on each block's ring times the row's G1, summed
- * in the kernel's [row][column][mode] order (a block is one contiguous
- * run there), then spread into one matrix per mode with the columns' G1
- * (the same for every block). */
-static void assemble(const sim_plan *p, eval_ws *w)
+/* G1 at the glass nodes, and per block D on its ring times its row's G1:
+ * what every mode's assembly shares. */
+static void block_weights(const sim_plan *p, eval_ws *w)
 {
-    int N = p->g.n, Na = p->a.n, M1 = p->M + 1;
+    int N = p->g.n, Na = p->a.n;
     for (int j = 0; j < N; j++)
         w->G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
-    if (p->direct) {
-        memcpy(w->A, p->Ad, sizeof(double) * M1 * (size_t)N * N);
-        memcpy(w->T, p->Td, sizeof(double) * M1 * (size_t)Na * N);
+    if (p->direct)
         return;
-    }
-    const double *G = w->G;
-    double Ga[PLAN_NMAX];
-    for (int a = 0; a < Na; a++)
-        Ga[a] = sim_ndf_g1_theta(&w->ndf, p->a.th[a], p->a.mu[a]);
-    size_t NM = (size_t)N * M1, NN = (size_t)N * N, AN = (size_t)Na * N;
-    double *K = w->K;
-    memset(K, 0, sizeof(double) * (size_t)(N + Na) * NM);
+    size_t q = 0;
     for (int i = 0; i < N + Na; i++) {
         const plan_row *row = &p->rows[i];
-        double gi = i < N ? G[i] : Ga[i - N];
-        if (gi == 0.0)
-            continue;
-        for (int b = 0; b < row->nb; b++) {
-            const plan_block *bl = &row->b[b];
-            double dv = sim_ndf_D_tilt_cos(&w->ndf, bl->t, bl->ct) * gi;
+        double gi = i < N ? w->G[i] : sim_ndf_g1_theta(&w->ndf, p->a.th[i - N], p->a.mu[i - N]);
+        for (int b = 0; b < row->nb; b++, q++)
+            w->dv[q] = gi == 0.0 ? 0.0 : sim_ndf_D_tilt_cos(&w->ndf, row->b[b].t, row->b[b].ct) * gi;
+    }
+}
+
+/* Mode m's kernel A and exit rows T: the blocks' runs of that mode times
+ * their weights and the columns' G1, added into one mode's matrices (the
+ * store is read once, in order, and the matrices stay in cache through
+ * the factorisation that follows); a one-evaluation plan's own. */
+static void assemble_mode(const sim_plan *p, eval_ws *w, int m, const double **A, const double **T)
+{
+    int N = p->g.n, Na = p->a.n;
+    size_t NN = (size_t)N * N, AN = (size_t)Na * N;
+    if (p->direct) {
+        *A = p->Ad + m * NN;
+        *T = p->Td + m * AN;
+        return;
+    }
+    const float *cm = p->store + (size_t)m * p->store_stride;
+    memset(w->A, 0, sizeof(double) * NN);
+    memset(w->T, 0, sizeof(double) * AN);
+    size_t q = 0;
+    for (int i = 0; i < N + Na; i++) {
+        const plan_row *row = &p->rows[i];
+        double *out = i < N ? w->A + (size_t)i * N : w->T + (size_t)(i - N) * N;
+        for (int b = 0; b < row->nb; b++, q++) {
+            double dv = w->dv[q];
             if (dv == 0.0)
                 continue;
-            const float *c = p->store + bl->off;
-            double *dst = K + (size_t)i * NM + (size_t)bl->j0 * M1;
-            size_t len = (size_t)bl->len * M1;
-            for (size_t x = 0; x < len; x++)
-                dst[x] += dv * c[x];
+            const plan_block *bl = &row->b[b];
+            const float *c = cm + bl->off;
+            const double *g = w->G + bl->j0;
+            double *dst = out + bl->j0;
+            for (int x = 0; x < bl->len; x++)
+                dst[x] += dv * c[x] * g[x];
         }
     }
-    for (int i = 0; i < N + Na; i++) {
-        const double *src = K + (size_t)i * NM;
-        double *out = i < N ? w->A + (size_t)i * N : w->T + (size_t)(i - N) * N;
-        size_t stride = i < N ? NN : AN;
-        for (int j = 0; j < N; j++)
-            for (int m = 0; m < M1; m++)
-                out[m * stride + j] = src[(size_t)j * M1 + m] * G[j];
-    }
+    *A = w->A;
+    *T = w->T;
 }
 
-static int factor(const sim_plan *p, eval_ws *w)
-{
-    int N = p->g.n, M1 = p->M + 1;
-    size_t NN = (size_t)N * N;
-    for (int m = 0; m < M1; m++) {
-        double *l = w->lu + m * NN;
-        for (size_t x = 0; x < NN; x++)
-            l[x] = -w->A[m * NN + x];
-        for (int i = 0; i < N; i++)
-            l[(size_t)i * N + i] += 1.0;
-        if (sim_lu_factor(l, N, w->piv + (size_t)m * N))
-            return -1;
-    }
-    return 0;
-}
-
-/* Every incidence's seed, its field d = (I - A_m)^-1 d1 and the exit rows
- * times it, mode by mode with the incidences as the sides of one solve. */
-static void solve_all(const sim_plan *p, eval_ws *w)
+/* Mode m of every incidence's field d = (I - A)^-1 d1 and of the exit
+ * rows times it, the incidences as the sides of one solve. -1 when
+ * I - A is singular. */
+static int solve_mode(const sim_plan *p, eval_ws *w, int m, const double *A, const double *T)
 {
     int N = p->g.n, Na = p->a.n, M1 = p->M + 1, R = p->n_inc;
     size_t NN = (size_t)N * N, MN = (size_t)M1 * N, MA = (size_t)M1 * Na;
-    double *B = w->B, *TB = w->TB;
-    for (int k = 0; k < R; k++)
-        seed_modes(p, &w->ndf, w->G, k, w->d1_all + (size_t)k * MN);
-    for (int m = 0; m < M1; m++) {
-        for (int j = 0; j < N; j++)
+    double *l = w->lu, *B = w->B, *TB = w->TB;
+    for (size_t x = 0; x < NN; x++)
+        l[x] = -A[x];
+    for (int i = 0; i < N; i++)
+        l[(size_t)i * N + i] += 1.0;
+    if (sim_lu_factor(l, N, w->piv))
+        return -1;
+    for (int j = 0; j < N; j++)
+        for (int k = 0; k < R; k++)
+            B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j];
+    sim_lu_solve(l, N, w->piv, B, R);
+    for (int j = 0; j < N; j++)
+        for (int k = 0; k < R; k++)
+            w->dt_all[(size_t)k * MN + (size_t)m * N + j] = B[(size_t)j * R + k];
+    for (int a = 0; a < Na; a++) {
+        const double *t = T + (size_t)a * N;
+        double *tb = TB + (size_t)a * R;
+        for (int k = 0; k < R; k++)
+            tb[k] = 0.0;
+        for (int j = 0; j < N; j++) {
+            double tj = t[j];
+            const double *bj = B + (size_t)j * R;
             for (int k = 0; k < R; k++)
-                B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j];
-        sim_lu_solve(w->lu + m * NN, N, w->piv + (size_t)m * N, B, R);
-        for (int j = 0; j < N; j++)
-            for (int k = 0; k < R; k++)
-                w->dt_all[(size_t)k * MN + (size_t)m * N + j] = B[(size_t)j * R + k];
-        for (int a = 0; a < Na; a++) {
-            const double *t = w->T + ((size_t)m * Na + a) * N;
-            double *tb = TB + (size_t)a * R;
-            for (int k = 0; k < R; k++)
-                tb[k] = 0.0;
-            for (int j = 0; j < N; j++) {
-                double tj = t[j];
-                const double *bj = B + (size_t)j * R;
-                for (int k = 0; k < R; k++)
-                    tb[k] += tj * bj[k];
-            }
+                tb[k] += tj * bj[k];
         }
-        for (int a = 0; a < Na; a++)
-            for (int k = 0; k < R; k++)
-                w->ta_all[(size_t)k * MA + (size_t)m * Na + a] = TB[(size_t)a * R + k];
     }
+    for (int a = 0; a < Na; a++)
+        for (int k = 0; k < R; k++)
+            w->ta_all[(size_t)k * MA + (size_t)m * Na + a] = TB[(size_t)a * R + k];
+    return 0;
 }
 
 static void diverged_message(const sim_scene *s, double rho, char *err, size_t errlen)
@@ -399,10 +393,10 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
         return -1;
     w.rough.ndf = &w.ndf;
     w.rough.n = p->n;
-    w.A = malloc(sizeof(double) * M1 * NN);
-    w.T = malloc(sizeof(double) * M1 * (size_t)Na * N);
-    w.K = p->direct ? malloc(1) : malloc(sizeof(double) * M1 * (size_t)(N + Na) * N);
-    w.lu = malloc(sizeof(double) * M1 * NN);
+    w.A = malloc(sizeof(double) * NN);
+    w.T = malloc(sizeof(double) * (size_t)(Na > 0 ? Na : 1) * N);
+    w.lu = malloc(sizeof(double) * NN);
+    w.dv = malloc(sizeof(double) * (p->n_blocks ? p->n_blocks : 1));
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
     w.d1_all = malloc(sizeof(double) * R * M1 * N);
     w.dt_all = malloc(sizeof(double) * R * M1 * N);
@@ -410,25 +404,32 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
     w.work = malloc(sizeof(double) * 2 * N);
     w.B = malloc(sizeof(double) * R * N);
     w.TB = malloc(sizeof(double) * R * (Na > 0 ? Na : 1));
-    w.piv = malloc(sizeof(int) * M1 * N);
+    w.piv = malloc(sizeof(int) * N);
     int rc = -1;
-    if (!w.A || !w.T || !w.K || !w.lu || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.B || !w.TB || !w.piv) {
+    if (!w.A || !w.T || !w.lu || !w.dv || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.B || !w.TB || !w.piv) {
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
-    assemble(p, &w);
-    w.rho = spectral_radius(w.A, N, w.work, w.work + N);
-    if (!p->scene.shadowing) /* near grazing without masking: more back than came */
-        w.rho = fmax(w.rho, max_albedo(p, &w.ndf));
-    if (!(w.rho < 1.0 - 1e-9)) {
-        diverged_message(&p->scene, w.rho, err, errlen);
-        goto done;
+    block_weights(p, &w);
+    for (int k = 0; k < p->n_inc; k++)
+        seed_modes(p, &w.ndf, w.G, k, w.d1_all + (size_t)k * M1 * N);
+    for (int m = 0; m < M1; m++) {
+        const double *A, *T;
+        assemble_mode(p, &w, m, &A, &T);
+        if (m == 0) { /* the energy mode decides whether the series has a sum at all */
+            w.rho = spectral_radius(A, N, w.work, w.work + N);
+            if (!p->scene.shadowing) /* near grazing without masking: more back than came */
+                w.rho = fmax(w.rho, max_albedo(p, &w.ndf));
+            if (!(w.rho < 1.0 - 1e-9)) {
+                diverged_message(&p->scene, w.rho, err, errlen);
+                goto done;
+            }
+        }
+        if (solve_mode(p, &w, m, A, T)) {
+            diverged_message(&p->scene, w.rho, err, errlen);
+            goto done;
+        }
     }
-    if (factor(p, &w)) {
-        diverged_message(&p->scene, w.rho, err, errlen);
-        goto done;
-    }
-    solve_all(p, &w);
     size_t first = 0;
     for (int k = 0; k < p->n_inc; k++) {
         incidence_points(p, &w, k, first, (size_t)p->inc[k].n_pts, bsdf);

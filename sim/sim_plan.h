@@ -46,7 +46,7 @@ typedef struct {
 typedef struct {
     double t, ct;  /* the ring's tilt, its cosine */
     int j0, len;
-    size_t off;    /* into the row store: (M+1) x len values */
+    size_t off;    /* mode m's len values at store + m * store_stride + off */
 } plan_block;
 
 typedef struct {
@@ -91,8 +91,10 @@ struct sim_plan {
     plan_grid a;         /* air polar angles (light leaving through the rough face) */
     int M;               /* highest azimuthal mode */
     plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
-    float *store;        /* the rows' blocks; float: the evaluation is bound by reading it */
-    size_t store_len, store_cap;
+    float *store;        /* the rows' blocks, mode after mode (each mode's matrices are assembled
+                          * from one run); float: the evaluation is bound by reading it */
+    size_t store_stride; /* one mode's values: every block's len, summed */
+    size_t n_blocks;     /* every row's blocks */
     int nseed;           /* seed azimuth nodes over [0, pi] */
     int n_inc;
     plan_inc inc[64];
