@@ -13,6 +13,18 @@
 
 #include "lu.h"
 
+/* The factorisation is compute bound once a mode's matrix is in cache
+ * (the memory-bound assembly gains nothing from it): on x86-64 GCC builds
+ * an AVX2+FMA copy next to the baseline one and picks at load time (gauss
+ * 1 deg: the factorisation 15 -> 8 % of an evaluation, about 5 % in all);
+ * the two copies round differently, a plan is the same on one machine. */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#define LU_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define LU_CLONES
+#endif
+
+LU_CLONES
 int sim_lu_factor(double *a, int n, int *piv)
 {
     for (int k = 0; k < n; k++) {
@@ -46,6 +58,7 @@ int sim_lu_factor(double *a, int n, int *piv)
 /* Row by row with the sides innermost: every inner loop runs over
  * contiguous, independent values (a single side's column walk and dot
  * products were a third of an evaluation with 128 modes). */
+LU_CLONES
 void sim_lu_solve(const double *a, int n, const int *piv, double *b, int R)
 {
     for (int k = 0; k < n; k++)

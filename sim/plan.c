@@ -13,22 +13,29 @@
 
 #define FNODES_MAX 400000
 
+/* How narrow the glass field is, as a tilt: the lobe's (plan_lobe_scale),
+ * resolving how fast D changes (measured on the fitted 8-node table of a
+ * gauss 10 with a near-specular bump: 1.2 deg by the node spacing, 3.8 by
+ * the slope; 0.042 and 0.038 % of peak against x3, 124 and 44 ms per
+ * evaluation). */
+static double field_scale(const sim_scene *s)
+{
+    return plan_lobe_scale(s) * sim_ndf_slope_scale(&s->ndf) / sim_ndf_tilt_scale(&s->ndf);
+}
+
 sim_fast_opts sim_fast_defaults(const sim_scene *s)
 {
     if (plan_needs_v1(s))
         return sim_fast_defaults_v1(s);
     sim_fast_opts o;
     memset(&o, 0, sizeof o);
-    /* the glass grid and the modes resolve how fast D changes (measured on
-     * the fitted 8-node table of a gauss 10 with a near-specular bump:
-     * 1.2 deg by the node spacing, 3.8 by the slope; 0.042 and 0.038 % of
-     * peak against x3, 124 and 44 ms per evaluation) */
-    double w = plan_lobe_scale(s) * sim_ndf_slope_scale(&s->ndf) / sim_ndf_tilt_scale(&s->ndf);
-    /* glass directions: 24 from a 3 deg tilt scale on; a narrower lobe's
-     * field needs more near the critical angle (measured: 37 at 1.5 deg,
-     * 48 at 1 deg for 0.3 % of peak) */
-    double wd = w * 180.0 / M_PI;
-    o.n_mu = wd >= 3.0 ? 24 : (int)ceil(24.0 * pow(3.0 / wd, 0.63));
+    double wd = field_scale(s) * 180.0 / M_PI;
+    /* glass directions: 24; a rough back's narrower lobe gets its nodes
+     * where its field needs them, in a band at the critical angle
+     * (glass_grid); a rough front's more everywhere (below) */
+    o.n_mu = wd >= PLAN_BAND_FROM * 180.0 / M_PI || s->rough == SIM_ROUGH_BACK
+                 ? 24
+                 : (int)ceil(24.0 * pow(3.0 / wd, 0.63));
     /* azimuthal modes: a narrow lobe needs more (measured: 24 for a 5.7 deg
      * tilt scale, 12 to 16 from 10 deg on, for 0.3 % of peak) */
     o.n_phi = (int)ceil(140.0 / wd);
@@ -160,21 +167,36 @@ static int seed_jumps(const sim_scene *s)
  * rough front whose seed jumps, at each incidence's jump (measured on GGX
  * alpha 0.3: 0.48 % of peak without, swinging from -0.8 to +0.6 % as n_mu
  * moved a node across the jump; 0.10 % with, converging; a kink's
- * clustering there instead cost the critical angle's nodes: 0.65 %). */
+ * clustering there instead cost the critical angle's nodes: 0.65 %).
+ * A rough back's lobe under PLAN_BAND_FROM gets a band of 3 nodes per
+ * field scale w (times n_mu / 24) from theta_c - 6 w to theta_c + 3 w,
+ * where R near grazing reads light the polished face's critical angle has
+ * shaped at every bounce: gauss 1 deg 0.27 % of peak at 103 nodes (n_mu
+ * 48; the same anywhere from 24 to 48, 0.50 % at 28: luck, not
+ * convergence), 0.10 % at 78 nodes with the band; 6 w and 3 w, not 5 and
+ * 2: 0.31 %. From 3 deg on the plain grid does (gauss 3 deg 0.135 %,
+ * 0.102 % with a band at 35 % more time). */
 static int glass_grid(sim_plan *p)
 {
     plan_break br[72];
     int nb = 0;
     double thc = acos(p->muc);
-    br[nb++] = (plan_break){thc, 1};
+    br[nb++] = (plan_break){thc, PLAN_BREAK_KINK};
     int jumps = seed_jumps(&p->scene);
     for (int k = 0; k < p->n_inc; k++) {
         if (p->scene.rough == SIM_ROUGH_BACK)
-            br[nb++] = (plan_break){2.0 * thc - asin(sin(p->inc[k].ti) / p->n), 1};
+            br[nb++] = (plan_break){2.0 * thc - asin(sin(p->inc[k].ti) / p->n), PLAN_BREAK_KINK};
         else if (jumps)
-            br[nb++] = (plan_break){acos(cos(p->inc[k].ti) / p->n), 0};
+            br[nb++] = (plan_break){acos(cos(p->inc[k].ti) / p->n), PLAN_BREAK_JUMP};
     }
-    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, 2 * p->res.n_mu);
+    int total = 2 * p->res.n_mu;
+    double w = field_scale(&p->scene);
+    plan_band band = {thc - 6.0 * w, thc + 3.0 * w, 0.5 * M_PI * 3.0 / w * p->res.n_mu / 24.0};
+    if (p->scene.rough != SIM_ROUGH_BACK || w >= PLAN_BAND_FROM || band.total <= total)
+        return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, NULL);
+    br[nb++] = (plan_break){band.lo, PLAN_BREAK_SOFT};
+    br[nb++] = (plan_break){band.hi, PLAN_BREAK_SOFT};
+    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, &band);
 }
 
 /* How far the air grid must reach for point q: its exit angle and the
@@ -193,7 +215,7 @@ static int air_grid(sim_plan *p)
     double top = 10.0 * M_PI / 180.0;
     for (size_t i = 0; i < p->n_pts; i++)
         top = fmax(top, air_reach(&p->scene, &p->pts[i]));
-    return plan_grid_build(&p->a, 0.0, top, NULL, 0, p->res.n_out);
+    return plan_grid_build(&p->a, 0.0, top, NULL, 0, p->res.n_out, NULL);
 }
 
 /* One facet node's contribution to a row, worked out once. */

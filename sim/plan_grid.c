@@ -2,7 +2,9 @@
  * field has a kink (the polished face's critical angle, a seed's facet
  * total reflection) a panel ends, and the panel's map clusters the nodes
  * at that end so square-root behaviour there interpolates smoothly; where
- * it jumps (a rough front's seed) a panel ends without clustering. */
+ * it jumps (a rough front's seed) a panel ends without clustering; where
+ * only the node density changes (a band) the field's interpolation
+ * crosses the panel end. */
 #include <math.h>
 #include <stdlib.h>
 
@@ -57,8 +59,9 @@ static double panel_unmap(int kind, double x)
     }
 }
 
-/* One panel [a, b] of m nodes. 0, or -1 when the grid is full. */
-static int add_panel(plan_grid *g, double a, double b, int m, int kind)
+/* One panel [a, b] of m nodes, joined to the next or not. 0, or -1 when
+ * the grid is full. */
+static int add_panel(plan_grid *g, double a, double b, int m, int kind, int joined)
 {
     double x[SIM_GL_MAX], w[SIM_GL_MAX];
     if (m > SIM_GL_MAX || g->n + m > PLAN_NMAX || g->np >= PLAN_PANELS)
@@ -66,6 +69,7 @@ static int add_panel(plan_grid *g, double a, double b, int m, int kind)
     g->pa[g->np] = a;
     g->pb[g->np] = b;
     g->kind[g->np] = kind;
+    g->joined[g->np] = joined;
     g->pstart[g->np] = g->n;
     sim_gl(m, 0.0, 1.0, x, w);
     for (int i = 0; i < m; i++, g->n++) {
@@ -79,12 +83,13 @@ static int add_panel(plan_grid *g, double a, double b, int m, int kind)
     return 0;
 }
 
-int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total)
+int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total,
+                    const plan_band *band)
 {
     plan_break br[PLAN_PANELS + 2];
     int nb = 0;
-    br[nb++] = (plan_break){lo, 0};
-    br[nb++] = (plan_break){hi, 0};
+    br[nb++] = (plan_break){lo, PLAN_BREAK_JUMP};
+    br[nb++] = (plan_break){hi, PLAN_BREAK_JUMP};
     for (int k = 0; k < nbreaks && nb < PLAN_PANELS; k++)
         if (breaks[k].th > lo && breaks[k].th < hi)
             br[nb++] = breaks[k];
@@ -97,28 +102,41 @@ int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks
         double b = br[k].th;
         if (b - a < min_gap && k < nb - 1)
             continue; /* merged into the next panel */
-        int m = (int)ceil(total * (b - a) / (0.5 * M_PI));
+        int in_band = band && a >= band->lo - 1e-12 && b <= band->hi + 1e-12;
+        int m = (int)ceil((in_band ? band->total : total) * (b - a) / (0.5 * M_PI));
         if (m < 4)
             m = 4;
-        int kink_hi = br[k].kink ? END_HI : 0;
+        int kink_hi = br[k].kind == PLAN_BREAK_KINK ? END_HI : 0;
         if (m > 24) { /* long panels in pieces: the interpolation stays local, GL stays small */
             int pieces = (m + 23) / 24;
             double step = (b - a) / pieces;
             for (int q = 0; q < pieces - 1; q++) {
-                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces, kink_lo))
+                if (add_panel(g, a, a + step, (m + pieces - 1) / pieces, q == 0 ? kink_lo : 0, 1))
                     return -1;
                 a += step;
                 kink_lo = 0;
             }
             m = (m + pieces - 1) / pieces;
         }
-        if (add_panel(g, a, b, m, kink_lo | kink_hi))
+        if (add_panel(g, a, b, m, kink_lo | kink_hi, br[k].kind == PLAN_BREAK_SOFT))
             return -1;
         a = b;
-        kink_lo = br[k].kink ? END_LO : 0;
+        kink_lo = br[k].kind == PLAN_BREAK_KINK ? END_LO : 0;
     }
     g->pstart[g->np] = g->n;
     return 0;
+}
+
+/* Lagrange weights at v over the 4 abscissae x[0..3]. */
+static void lagrange4(const double *x, double v, double *lw)
+{
+    for (int i = 0; i < 4; i++) {
+        double l = 1.0;
+        for (int b = 0; b < 4; b++)
+            if (b != i)
+                l *= (v - x[b]) / (x[i] - x[b]);
+        lw[i] = l;
+    }
 }
 
 int plan_grid_weights(const plan_grid *g, double th, double *lw)
@@ -129,6 +147,14 @@ int plan_grid_weights(const plan_grid *g, double th, double *lw)
     int base = g->pstart[k], n = g->pstart[k + 1] - base;
     double v = panel_unmap(g->kind[k], (th - g->pa[k]) / (g->pb[k] - g->pa[k]));
     const double *x = g->s + base;
+    if (v > x[n - 1] && k + 1 < g->np && g->joined[k]) { /* between this panel's last node and the next's first */
+        lagrange4(g->th + base + n - 2, th, lw);
+        return base + n - 2;
+    }
+    if (v < x[0] && k > 0 && g->joined[k - 1]) {
+        lagrange4(g->th + base - 2, th, lw);
+        return base - 2;
+    }
     int j = 0;
     while (j < n && x[j] < v)
         j++;
@@ -137,12 +163,6 @@ int plan_grid_weights(const plan_grid *g, double th, double *lw)
         start = n - 4;
     if (start < 0)
         start = 0;
-    for (int i = 0; i < 4; i++) {
-        double l = 1.0;
-        for (int b = 0; b < 4; b++)
-            if (b != i)
-                l *= (v - x[start + b]) / (x[start + i] - x[start + b]);
-        lw[i] = l;
-    }
+    lagrange4(x + start, v, lw);
     return base + start;
 }

@@ -27,17 +27,22 @@
  * in 10 to 30 ms against the path series' 0.6 to 0.9 % in 100 to 150 ms;
  * alpha 0.1 (0.95 deg) 1 to 4 % against 0.25 % */
 #define PLAN_NARROWEST_FRONT (1.5 * M_PI / 180.0)
+/* Glass fields narrower (sim/plan.c field_scale) need more glass nodes:
+ * a rough back's in a band at the critical angle, a rough front's
+ * everywhere. */
+#define PLAN_BAND_FROM (3.0 * M_PI / 180.0)
 
 /* A grid of polar angles in panels, each Gauss-Legendre through a map
  * flat at the panel's kinked ends (a square-root kink there is smooth in
  * the panel variable); fields on it are interpolated by 4 points of a
- * panel. */
+ * panel, or across a panel end where the field is smooth. */
 typedef struct {
     int n, np;
     double th[PLAN_NMAX], mu[PLAN_NMAX], s[PLAN_NMAX]; /* angle, cosine, panel variable */
     double w[PLAN_NMAX];                               /* quadrature weight in mu (d omega = 2 pi ... dmu) */
     double pa[PLAN_PANELS], pb[PLAN_PANELS];
-    int kind[PLAN_PANELS];  /* which ends are kinks (plan_grid.c) */
+    int kind[PLAN_PANELS];   /* which ends are kinks (plan_grid.c) */
+    int joined[PLAN_PANELS]; /* 1: the field is smooth across the panel's upper end */
     int pstart[PLAN_PANELS + 1];
 } plan_grid;
 
@@ -122,20 +127,32 @@ struct sim_plan {
 
 /* ---- grids (plan_grid.c) ---- */
 
-/* Where a field changes character: a kink (square-root behaviour, the
- * panel's nodes cluster there) or a jump (the panel just ends there). */
+/* Where a panel ends: at a kink of the field (square-root behaviour, the
+ * panel's nodes cluster there), at a jump (the panel just ends), or where
+ * only the node density changes (the field is smooth across: its
+ * interpolation may take nodes from both sides). */
+typedef enum { PLAN_BREAK_KINK, PLAN_BREAK_JUMP, PLAN_BREAK_SOFT } plan_break_kind;
 typedef struct {
     double th;
-    int kink;
+    plan_break_kind kind;
 } plan_break;
+
+/* A range of a grid with its own node density: total nodes per pi/2. */
+typedef struct {
+    double lo, hi, total;
+} plan_band;
 
 /* Panels between the sorted breaks in [lo, hi] (breaks outside ignored,
  * closer than min_gap merged), about total nodes over [0, pi/2] spread by
- * width, at least 4 per panel. 0, or -1 when the grid would be too large. */
-int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total);
+ * width (band->total in the panels within the band, if one is given), at
+ * least 4 per panel. 0, or -1 when the grid would be too large. */
+int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total,
+                    const plan_band *band);
 
-/* 4-point Lagrange weights at polar angle th (within its panel); returns
- * the first node. */
+/* 4-point Lagrange weights at polar angle th: in its panel's variable
+ * within the panel's nodes, in the angle across a joined end (a panel's
+ * outermost node is not its end: no extrapolation where the field goes
+ * on smoothly); returns the first node. */
 int plan_grid_weights(const plan_grid *g, double th, double *lw);
 
 /* ---- facet geometry (plan_facet.c) ---- */

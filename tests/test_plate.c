@@ -486,6 +486,51 @@ static void lu_solves_what_it_factored(void **st)
     assert_int_equal(sim_lu_factor(a, 2, piv), -1);
 }
 
+/* A narrow lobe near the escape cone: gauss 1 deg, the lab's detector
+ * and beam, R and T at 60 and 75 deg, the default against x2 (itself
+ * within 0.11 % of x3 and x4 here, README "Reference"), within 0.2 % of
+ * each curve's peak (the delta's own points left out). The glass field R
+ * reads there near grazing was under-resolved: 0.21 % against x2 (0.27 %
+ * against x3) at 103 glass nodes, 0.10 % at 78 with the critical angle's
+ * band (sim/plan.c glass_grid). */
+static void narrow_lobe_near_the_escape_cone(void **st)
+{
+    (void)st;
+    if (tu_light()) /* two plans of a narrow lobe: the release build's */
+        skip();
+    sim_scene s = tu_scene();
+    s.divergence = 0.1 * DEG;
+    s.ndf.family = SIM_NDF_GAUSS;
+    s.ndf.width = 1.0 * DEG;
+    enum { NA = 179, NC = 4 };
+    static sim_point p[NC * NA];
+    size_t n = 0;
+    for (int c = 0; c < NC; c++)
+        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, c < 2 ? 60.0 : 75.0, -89.0, 89.0, 1.0);
+    sim_opts o = {0}, o2 = {0};
+    o2.fast.scale = 2.0;
+    sim_result a = tu_run(&s, &o, p, n), b = tu_run(&s, &o2, p, n);
+    double excl = s.detector + s.divergence + 1e-9, worst = 0.0;
+    size_t at = 0;
+    for (size_t c0 = 0; c0 < n; c0 += NA) {
+        double peak = 0.0;
+        for (size_t k = c0; k < c0 + NA; k++)
+            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= excl))
+                peak = fmax(peak, b.bsdf[k]);
+        for (size_t k = c0; k < c0 + NA; k++)
+            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= excl) &&
+                fabs(a.bsdf[k] - b.bsdf[k]) / peak > worst) {
+                worst = fabs(a.bsdf[k] - b.bsdf[k]) / peak;
+                at = k;
+            }
+    }
+    print_message("gauss 1 deg: default against x2 %.3f %% of peak at %c %g/%g\n", 100.0 * worst,
+                  p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
+    assert_true(worst < 2e-3);
+    sim_result_free(&a);
+    sim_result_free(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -501,6 +546,7 @@ int main(void)
         cmocka_unit_test(plan_threads_change_nothing),
         cmocka_unit_test(lu_solves_what_it_factored),
         cmocka_unit_test(plan_points_are_a_plan_of_them),
+        cmocka_unit_test(narrow_lobe_near_the_escape_cone),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
