@@ -15,9 +15,11 @@
 
 /* The factorisation is compute bound once a mode's matrix is in cache
  * (the memory-bound assembly gains nothing from it): on x86-64 GCC builds
- * an AVX2+FMA copy next to the baseline one and picks at load time (gauss
- * 1 deg: the factorisation 15 -> 8 % of an evaluation, about 5 % in all);
- * the two copies round differently, a plan is the same on one machine. */
+ * an AVX2 copy next to the baseline one and picks at load time (gauss 1
+ * deg: the factorisation 15 -> 8 % of an evaluation, about 5 % in all).
+ * Both give the same values bit for bit: ISO C mode (-std=c11) keeps GCC
+ * from contracting a * b + c into one FMA, so the wider lanes do the
+ * same operations. */
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 #define LU_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else

@@ -236,6 +236,23 @@ typedef struct {
     int *jlo;
 } row_sink;
 
+/* cos(m phi) of nq facet nodes, m < M1, by the Chebyshev recurrence: the
+ * nodes side by side, since each node's recurrence is a chain of
+ * dependent multiplies (one node at a time it was a third of building a
+ * plan). */
+enum { NODE_BATCH = 4 };
+static void mode_cosines(const row_node *x, int nq, int M1, double cs[][PLAN_MODES])
+{
+    for (int u = 0; u < nq; u++) {
+        cs[u][0] = 1.0;
+        if (M1 > 1)
+            cs[u][1] = x[u].c1;
+    }
+    for (int m = 2; m < M1; m++)
+        for (int u = 0; u < nq; u++)
+            cs[u][m] = 2.0 * x[u].c1 * cs[u][m - 1] - cs[u][m - 2];
+}
+
 /* One row: the light leaving along wo (a glass node going down, or an air
  * node going up) per unit field, as blocks per ring of
  * coef(ring, m, j) = sum over the ring's facets of weight * geometry *
@@ -300,23 +317,25 @@ static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, 
     }
     memset(k->scratch, 0, sizeof(double) * row_len);
     size_t base = k->len;
-    for (int q = 0; q < nn; q++) {
-        const row_node *x = &rn[q];
-        const plan_block *b = &row->b[blk[x->ring]];
-        /* d[m * len + j - j0]: a block is a run of columns of each mode's matrix */
-        double *d = k->scratch + (b->off - base), cm1 = 1.0, cm = 1.0, pm = 1.0;
-        size_t len = (size_t)b->len, at = (size_t)(x->j0 - b->j0);
-        for (int m = 0; m < M1; m++) {
-            double c = x->coef * cm, *dm = d + (size_t)m * len;
-            if (m > 0 && x->pole >= 0.0) {
-                pm *= x->pole;
-                dm[0] += c * pm; /* the block of a ring that reaches the pole starts at node 0 */
-            } else
-                for (int a = 0; a < 4; a++)
-                    dm[at + a] += c * x->lw[a];
-            double next = m == 0 ? x->c1 : 2.0 * x->c1 * cm - cm1;
-            cm1 = cm;
-            cm = next;
+    double cs[NODE_BATCH][PLAN_MODES];
+    for (int q0 = 0; q0 < nn; q0 += NODE_BATCH) {
+        int nq = nn - q0 < NODE_BATCH ? nn - q0 : NODE_BATCH;
+        mode_cosines(rn + q0, nq, M1, cs);
+        for (int u = 0; u < nq; u++) {
+            const row_node *x = &rn[q0 + u];
+            const plan_block *b = &row->b[blk[x->ring]];
+            /* d[m * len + j - j0]: a block is a run of columns of each mode's matrix */
+            double *d = k->scratch + (b->off - base), pm = 1.0;
+            size_t len = (size_t)b->len, at = (size_t)(x->j0 - b->j0);
+            for (int m = 0; m < M1; m++) {
+                double c = x->coef * cs[u][m], *dm = d + (size_t)m * len;
+                if (m > 0 && x->pole >= 0.0) {
+                    pm *= x->pole;
+                    dm[0] += c * pm; /* the block of a ring that reaches the pole starts at node 0 */
+                } else
+                    for (int a = 0; a < 4; a++)
+                        dm[at + a] += c * x->lw[a];
+            }
         }
     }
     free(blk);
@@ -879,8 +898,8 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     p->n = s->n;
     p->muc = sqrt(1.0 - 1.0 / (s->n * s->n));
     p->M = p->res.n_phi - 1;
-    if (p->M < 0 || p->M > 255)
-        p->M = p->M < 0 ? 0 : 255;
+    if (p->M < 0 || p->M > PLAN_MODES - 1)
+        p->M = p->M < 0 ? 0 : PLAN_MODES - 1;
     p->nseed = 2 * (p->M + 1) > 32 ? 2 * (p->M + 1) : 32; /* fewer than 2 per mode alias the high modes */
     if (sim_ndf_init(&p->shape, &s->ndf, s->shadowing, err, errlen)) {
         sim_plan_free(p);

@@ -14,6 +14,7 @@
 #include "quad.h"
 
 #define PLAN_NMAX 512 /* glass or air nodes */
+#define PLAN_MODES 256 /* azimuthal modes at most (M + 1) */
 #define PLAN_PANELS 96
 #define PLAN_RINGS 1024
 #define PLAN_THREADS 16 /* the most a plan's rows are built on */
