@@ -166,7 +166,7 @@ static int seed_jumps(const sim_scene *s)
  * facets turn totally reflecting at theta = 2 theta_c - theta_0); for a
  * rough front whose seed jumps, at each incidence's jump (measured on GGX
  * alpha 0.3: 0.48 % of peak without, swinging from -0.8 to +0.6 % as n_mu
- * moved a node across the jump; 0.10 % with, converging; a kink's
+ * moved a node across the jump; 0.075 % with, converging; a kink's
  * clustering there instead cost the critical angle's nodes: 0.65 %).
  * A rough back's lobe under PLAN_BAND_FROM gets a band of 3 nodes per
  * field scale w (times n_mu / 24) from theta_c - 6 w to theta_c + 3 w,
@@ -425,7 +425,9 @@ static int cmp_dbl(const void *a, const void *b)
 }
 
 /* The ring tilts of one row: the density's panels, split at the row's
- * tangencies, Gauss-Legendre in each. */
+ * tangencies, Gauss-Legendre in each; 2 rings where D stays under
+ * PLAN_TAIL of its peak (gauss 1 deg: a fifth of the store, no change in
+ * the values to 0.001 % of peak, 7 % of an evaluation). */
 static int row_rings(const sim_plan *p, sim_vec wo, double *tilt, double *tw)
 {
     double br[PLAN_RINGS];
@@ -445,6 +447,9 @@ static int row_rings(const sim_plan *p, sim_vec wo, double *tilt, double *tw)
         int m = per;
         if (hi - lo < 0.25 * (tmax / p->nbt))
             m = per / 2 > 2 ? per / 2 : 2; /* a sliver between close breaks */
+        if (fmax(sim_ndf_D_tilt(&p->shape, lo), fmax(sim_ndf_D_tilt(&p->shape, 0.5 * (lo + hi)),
+                                                      sim_ndf_D_tilt(&p->shape, hi))) < PLAN_TAIL * p->dpeak)
+            m = 2; /* the support's last stretch, D 1e-14 of its peak for a gauss: no light to resolve */
         const double *xx = p->gl->x[m], *ww = p->gl->w[m];
         for (int q = 0; q < m && k < PLAN_RINGS; q++) {
             double u = m == per ? x[q] : xx[q], wq = m == per ? w[q] : ww[q];
@@ -518,6 +523,9 @@ static int build_rows(sim_plan *p)
         p->bt[p->nbt++] = 0.0;
         for (int k = 0; k < nt && p->nbt < 63; k++)
             p->bt[p->nbt++] = tt[k] + 0.5 * ww[k];
+        p->dpeak = 0.0;
+        for (int k = 0; k < nt; k++)
+            p->dpeak = fmax(p->dpeak, fmax(sim_ndf_D_tilt(&p->shape, tt[k]), sim_ndf_D_tilt(&p->shape, tt[k] - 0.5 * ww[k])));
     }
     p->rows = calloc((size_t)rows, sizeof(plan_row));
     if (p->direct) {
@@ -797,7 +805,11 @@ int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_pl
 
 /* Whether plan resolution a is at least as fine as b in every count and
  * rule (the defaults grow finer as a lobe narrows, so a plan built for a
- * narrower start serves a wider result). */
+ * narrower start serves a wider result). A rough back's band at the
+ * critical angle is not a count: within sim_plan_suits's 25 % of tilt
+ * scale it is as near as the rest (measured: a gauss 1 deg plan serving
+ * 0.9 deg 0.129 % of peak, 0.9 deg's own 0.130 %; 2.3 serving 2.85 deg
+ * 0.071 %). */
 static int as_fine(const sim_fast_opts *a, const sim_fast_opts *b)
 {
     return a->n_mu >= b->n_mu && a->n_phi >= b->n_phi && a->n_out >= b->n_out && a->n_tilt >= b->n_tilt &&

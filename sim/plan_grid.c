@@ -83,6 +83,24 @@ static int add_panel(plan_grid *g, double a, double b, int m, int kind, int join
     return 0;
 }
 
+/* A soft break (only the density changes) within gap of a kink or jump
+ * goes, so that merging close breaks never drops the kink for it (a band
+ * edge 0.02 deg from a rough back's seed kink lost the kink: 0.044 %
+ * instead of 0.018 % of peak, gauss 1 deg at 70 deg). */
+static int drop_soft_near_hard(plan_break *br, int nb, double gap)
+{
+    int k = 0;
+    for (int i = 0; i < nb; i++) {
+        int near_hard = 0;
+        for (int j = 0; j < nb && br[i].kind == PLAN_BREAK_SOFT; j++)
+            if (br[j].kind != PLAN_BREAK_SOFT && fabs(br[j].th - br[i].th) < gap)
+                near_hard = 1;
+        if (!near_hard)
+            br[k++] = br[i];
+    }
+    return k;
+}
+
 int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total,
                     const plan_band *band)
 {
@@ -95,6 +113,7 @@ int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks
             br[nb++] = breaks[k];
     qsort(br, (size_t)nb, sizeof br[0], by_angle);
     const double min_gap = 0.3 * M_PI / 180.0;
+    nb = drop_soft_near_hard(br, nb, min_gap);
     g->n = g->np = 0;
     double a = br[0].th;
     int kink_lo = 0;

@@ -15,6 +15,7 @@
 
 #define PLAN_NMAX 512 /* glass or air nodes */
 #define PLAN_MODES 256 /* azimuthal modes at most (M + 1) */
+#define PLAN_TAIL 1e-12 /* tilt panels where D is below this of its peak get 2 rings */
 #define PLAN_PANELS 96
 #define PLAN_RINGS 1024
 #define PLAN_THREADS 16 /* the most a plan's rows are built on */
@@ -124,6 +125,7 @@ struct sim_plan {
     sim_gl_table *gl;    /* Gauss-Legendre rules on [0, 1] */
     int nbt;             /* the density's tilt panels: breaks */
     double bt[64];
+    double dpeak;        /* D's largest value on the panels' nodes and ends */
 };
 
 /* ---- grids (plan_grid.c) ---- */

@@ -5,6 +5,7 @@
  * the tolerance, and the hard cases of DESIGN.md section 4. */
 #include "fresnel.h"
 #include "lu.h"
+#include "sim_plan.h"
 #include "testutil.h"
 
 static const sim_opts FAST = {0};
@@ -531,6 +532,58 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     sim_result_free(&b);
 }
 
+/* The glass grid's panels (sim/plan_grid.c): between the last node below
+ * a soft panel end (a band's edge, a long panel's pieces) and the first
+ * above it the interpolation takes nodes from both sides (it extrapolated
+ * from one before); at a jump it stays on its side, reproducing that
+ * side's cubic; and a soft break within 0.3 deg of a kink gives way to the
+ * kink, which keeps its clustered panel end (a band edge once dropped a
+ * seed's kink that way). */
+static void grid_panels_interpolate_as_their_ends_say(void **st)
+{
+    (void)st;
+    static plan_grid g;
+    const double jump = 0.6, kink = 1.0, soft = 1.0 - 0.2 * DEG, band_lo = 0.3;
+    plan_break br[] = {{band_lo, PLAN_BREAK_SOFT}, {jump, PLAN_BREAK_JUMP}, {kink, PLAN_BREAK_KINK},
+                       {soft, PLAN_BREAK_SOFT}};
+    plan_band band = {band_lo, jump, 200.0};
+    assert_int_equal(plan_grid_build(&g, 0.0, 0.5 * M_PI, br, 4, 24, &band), 0);
+    int at_kink = -1, at_soft = -1, at_band = -1, at_jump = -1;
+    for (int k = 0; k < g.np; k++) {
+        at_kink = fabs(g.pb[k] - kink) < 1e-12 ? k : at_kink;
+        at_band = fabs(g.pb[k] - band_lo) < 1e-12 ? k : at_band;
+        at_jump = fabs(g.pb[k] - jump) < 1e-12 ? k : at_jump;
+        at_soft = fabs(g.pb[k] - soft) < 1e-12 || fabs(g.pa[k] - soft) < 1e-12 ? k : at_soft;
+    }
+    assert_true(at_kink >= 0 && at_band >= 0 && at_jump >= 0);
+    assert_int_equal(at_soft, -1);
+    assert_true(g.kind[at_kink] & 2);     /* clustered at its upper end */
+    assert_true(g.kind[at_kink + 1] & 1); /* and the next at its lower */
+    assert_true(g.joined[at_band]);
+    assert_false(g.joined[at_jump] || g.joined[at_kink]);
+    double lw[4];
+    /* the soft end: a point between the two panels' outermost nodes */
+    int last = g.pstart[at_band + 1] - 1;
+    double th = 0.5 * (g.th[last] + g.th[last + 1]);
+    int j0 = plan_grid_weights(&g, th, lw);
+    assert_true(j0 <= last && j0 + 3 > last);
+    /* the jump: just below it, past the panel's last node, the nodes stay below */
+    last = g.pstart[at_jump + 1] - 1;
+    th = 0.5 * (g.th[last] + jump);
+    j0 = plan_grid_weights(&g, th, lw);
+    assert_true(j0 + 3 <= last);
+    double v = 0.0;
+    for (int i = 0; i < 4; i++)
+        v += lw[i] * (1.0 + g.th[j0 + i] * (2.0 - g.th[j0 + i] * g.th[j0 + i]));
+    assert_float_equal(v, 1.0 + th * (2.0 - th * th), 1e-9);
+    /* every angle: 4 nodes inside the grid, weights summing to 1 */
+    for (th = 0.0; th <= 0.5 * M_PI; th += 0.0013) {
+        j0 = plan_grid_weights(&g, th, lw);
+        assert_true(j0 >= 0 && j0 + 3 < g.n);
+        assert_float_equal(lw[0] + lw[1] + lw[2] + lw[3], 1.0, 1e-9);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -547,6 +600,7 @@ int main(void)
         cmocka_unit_test(lu_solves_what_it_factored),
         cmocka_unit_test(plan_points_are_a_plan_of_them),
         cmocka_unit_test(narrow_lobe_near_the_escape_cone),
+        cmocka_unit_test(grid_panels_interpolate_as_their_ends_say),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
