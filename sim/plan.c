@@ -29,13 +29,11 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
         return sim_fast_defaults_v1(s);
     sim_fast_opts o;
     memset(&o, 0, sizeof o);
-    double wd = field_scale(s) * 180.0 / M_PI;
+    double w = field_scale(s), wd = w * 180.0 / M_PI;
     /* glass directions: 24; a rough back's narrower lobe gets its nodes
      * where its field needs them, in a band at the critical angle
      * (glass_grid); a rough front's more everywhere (below) */
-    o.n_mu = wd >= PLAN_BAND_FROM * 180.0 / M_PI || s->rough == SIM_ROUGH_BACK
-                 ? 24
-                 : (int)ceil(24.0 * pow(3.0 / wd, 0.63));
+    o.n_mu = w >= PLAN_BAND_FROM || s->rough == SIM_ROUGH_BACK ? 24 : (int)ceil(24.0 * pow(3.0 / wd, 0.63));
     /* azimuthal modes: a narrow lobe needs more (measured: 24 for a 5.7 deg
      * tilt scale, 12 to 16 from 10 deg on, for 0.3 % of peak) */
     o.n_phi = (int)ceil(140.0 / wd);
@@ -192,11 +190,8 @@ static int glass_grid(sim_plan *p)
     int total = 2 * p->res.n_mu;
     double w = field_scale(&p->scene);
     plan_band band = {thc - 6.0 * w, thc + 3.0 * w, 0.5 * M_PI * 3.0 / w * p->res.n_mu / 24.0};
-    if (p->scene.rough != SIM_ROUGH_BACK || w >= PLAN_BAND_FROM || band.total <= total)
-        return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, NULL);
-    br[nb++] = (plan_break){band.lo, PLAN_BREAK_SOFT};
-    br[nb++] = (plan_break){band.hi, PLAN_BREAK_SOFT};
-    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, &band);
+    int banded = p->scene.rough == SIM_ROUGH_BACK && w < PLAN_BAND_FROM && band.total > total;
+    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, banded ? &band : NULL);
 }
 
 /* How far the air grid must reach for point q: its exit angle and the
@@ -524,8 +519,9 @@ static int build_rows(sim_plan *p)
         for (int k = 0; k < nt && p->nbt < 63; k++)
             p->bt[p->nbt++] = tt[k] + 0.5 * ww[k];
         p->dpeak = 0.0;
-        for (int k = 0; k < nt; k++)
-            p->dpeak = fmax(p->dpeak, fmax(sim_ndf_D_tilt(&p->shape, tt[k]), sim_ndf_D_tilt(&p->shape, tt[k] - 0.5 * ww[k])));
+        for (int k = 0; k < nt; k++) /* each panel's centre and lower end */
+            p->dpeak = fmax(p->dpeak, fmax(sim_ndf_D_tilt(&p->shape, tt[k]),
+                                           sim_ndf_D_tilt(&p->shape, tt[k] - 0.5 * ww[k])));
     }
     p->rows = calloc((size_t)rows, sizeof(plan_row));
     if (p->direct) {

@@ -91,11 +91,10 @@ static int drop_soft_near_hard(plan_break *br, int nb, double gap)
 {
     int k = 0;
     for (int i = 0; i < nb; i++) {
-        int near_hard = 0;
-        for (int j = 0; j < nb && br[i].kind == PLAN_BREAK_SOFT; j++)
-            if (br[j].kind != PLAN_BREAK_SOFT && fabs(br[j].th - br[i].th) < gap)
-                near_hard = 1;
-        if (!near_hard)
+        int keep = 1;
+        for (int j = 0; j < nb && keep && br[i].kind == PLAN_BREAK_SOFT; j++)
+            keep = br[j].kind == PLAN_BREAK_SOFT || fabs(br[j].th - br[i].th) >= gap;
+        if (keep)
             br[k++] = br[i];
     }
     return k;
@@ -108,9 +107,12 @@ int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks
     int nb = 0;
     br[nb++] = (plan_break){lo, PLAN_BREAK_JUMP};
     br[nb++] = (plan_break){hi, PLAN_BREAK_JUMP};
-    for (int k = 0; k < nbreaks && nb < PLAN_PANELS; k++)
-        if (breaks[k].th > lo && breaks[k].th < hi)
-            br[nb++] = breaks[k];
+    plan_break edges[2] = {{band ? band->lo : lo, PLAN_BREAK_SOFT}, {band ? band->hi : lo, PLAN_BREAK_SOFT}};
+    for (int k = 0; k < nbreaks + 2 && nb < PLAN_PANELS; k++) {
+        const plan_break *b = k < nbreaks ? &breaks[k] : &edges[k - nbreaks]; /* a band ends softly */
+        if (b->th > lo && b->th < hi)
+            br[nb++] = *b;
+    }
     qsort(br, (size_t)nb, sizeof br[0], by_angle);
     const double min_gap = 0.3 * M_PI / 180.0;
     nb = drop_soft_near_hard(br, nb, min_gap);

@@ -147,8 +147,9 @@ typedef struct {
 
 /* Panels between the sorted breaks in [lo, hi] (breaks outside ignored,
  * closer than min_gap merged), about total nodes over [0, pi/2] spread by
- * width (band->total in the panels within the band, if one is given), at
- * least 4 per panel. 0, or -1 when the grid would be too large. */
+ * width, at least 4 per panel; a band, if one is given, ends in soft
+ * breaks of its own and has band->total in its panels. 0, or -1 when the
+ * grid would be too large. */
 int plan_grid_build(plan_grid *g, double lo, double hi, const plan_break *breaks, int nbreaks, int total,
                     const plan_band *band);
 

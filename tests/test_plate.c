@@ -511,20 +511,8 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     sim_opts o = {0}, o2 = {0};
     o2.fast.scale = 2.0;
     sim_result a = tu_run(&s, &o, p, n), b = tu_run(&s, &o2, p, n);
-    double excl = s.detector + s.divergence + 1e-9, worst = 0.0;
-    size_t at = 0;
-    for (size_t c0 = 0; c0 < n; c0 += NA) {
-        double peak = 0.0;
-        for (size_t k = c0; k < c0 + NA; k++)
-            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= excl))
-                peak = fmax(peak, b.bsdf[k]);
-        for (size_t k = c0; k < c0 + NA; k++)
-            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= excl) &&
-                fabs(a.bsdf[k] - b.bsdf[k]) / peak > worst) {
-                worst = fabs(a.bsdf[k] - b.bsdf[k]) / peak;
-                at = k;
-            }
-    }
+    size_t at;
+    double worst = tu_error_of_peak(p, a.bsdf, b.bsdf, n, NA, s.detector + s.divergence + 1e-9, &at);
     print_message("gauss 1 deg: default against x2 %.3f %% of peak at %c %g/%g\n", 100.0 * worst,
                   p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
     assert_true(worst < 2e-3);
@@ -544,10 +532,9 @@ static void grid_panels_interpolate_as_their_ends_say(void **st)
     (void)st;
     static plan_grid g;
     const double jump = 0.6, kink = 1.0, soft = 1.0 - 0.2 * DEG, band_lo = 0.3;
-    plan_break br[] = {{band_lo, PLAN_BREAK_SOFT}, {jump, PLAN_BREAK_JUMP}, {kink, PLAN_BREAK_KINK},
-                       {soft, PLAN_BREAK_SOFT}};
-    plan_band band = {band_lo, jump, 200.0};
-    assert_int_equal(plan_grid_build(&g, 0.0, 0.5 * M_PI, br, 4, 24, &band), 0);
+    plan_break br[] = {{jump, PLAN_BREAK_JUMP}, {kink, PLAN_BREAK_KINK}, {soft, PLAN_BREAK_SOFT}};
+    plan_band band = {band_lo, jump, 200.0}; /* its edges: soft breaks of its own */
+    assert_int_equal(plan_grid_build(&g, 0.0, 0.5 * M_PI, br, 3, 24, &band), 0);
     int at_kink = -1, at_soft = -1, at_band = -1, at_jump = -1;
     for (int k = 0; k < g.np; k++) {
         at_kink = fabs(g.pb[k] - kink) < 1e-12 ? k : at_kink;

@@ -67,6 +67,30 @@ static inline size_t tu_curve(sim_point *p, sim_side side, double ti, double a0,
     return k;
 }
 
+/* The largest |v - ref| over curves of per consecutive points, each in
+ * units of its curve's peak of ref, with the worst point in *at. Points on
+ * R within delta of the specular direction (a rough back's delta; delta < 0:
+ * none) count in neither the peak nor the error. */
+static inline double tu_error_of_peak(const sim_point *p, const double *v, const double *ref, size_t n, size_t per,
+                                      double delta, size_t *at)
+{
+    double worst = 0.0;
+    *at = 0;
+    for (size_t c0 = 0; c0 < n; c0 += per) {
+        double peak = 0.0;
+        for (size_t k = c0; k < c0 + per; k++)
+            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= delta))
+                peak = fmax(peak, ref[k]);
+        for (size_t k = c0; k < c0 + per; k++)
+            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= delta) &&
+                fabs(v[k] - ref[k]) / peak > worst) {
+                worst = fabs(v[k] - ref[k]) / peak;
+                *at = k;
+            }
+    }
+    return worst;
+}
+
 /* Direction (sample frame) -> the point that predicts it on a side. */
 static inline sim_point tu_point_of(sim_vec w, double ti, sim_side side)
 {

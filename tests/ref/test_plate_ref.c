@@ -283,18 +283,8 @@ static void fast_engine_within_reference(void **st)
             fail_msg("ref_plate_run: %s", err);
         sim_opts fo = {0};
         sim_result r = tu_run(&s, &fo, p, n);
-        double worst = 0.0;
-        size_t at = 0;
-        for (size_t c0 = 0; c0 < n; c0 += NA) {
-            double peak = 0.0;
-            for (size_t i = c0; i < c0 + NA; i++)
-                peak = fmax(peak, ref[i]);
-            for (size_t i = c0; i < c0 + NA; i++)
-                if (fabs(r.bsdf[i] - ref[i]) / peak > worst) {
-                    worst = fabs(r.bsdf[i] - ref[i]) / peak;
-                    at = i;
-                }
-        }
+        size_t at;
+        double worst = tu_error_of_peak(p, r.bsdf, ref, n, NA, -1.0, &at); /* the diffuse BSDF: no delta */
         print_message("%s rough %s: max error %.3f %% of peak at %c ti %g ts %g (fast %.5g, reference %.5g)\n",
                       sc[c].ndf, sc[c].front ? "front" : "back", 100.0 * worst, p[at].side == SIM_SIDE_R ? 'R' : 'T',
                       p[at].theta_i / DEG, p[at].theta_s / DEG, r.bsdf[at], ref[at]);
