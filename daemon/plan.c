@@ -43,7 +43,13 @@ static int text(json_t *o, const char *key, char *out, size_t cap, char *err, si
         return 0;
     if (!json_is_string(v) || json_string_length(v) >= cap)
         return bad(err, errlen, key, "must be a string (of reasonable length)");
-    snprintf(out, cap, "%s", json_string_value(v));
+    /* a name goes into the log and the operator's terminal: a newline or an
+     * escape in it would forge a line or a colour (Jansson refuses a NUL) */
+    const char *t = json_string_value(v);
+    for (size_t i = 0; i < json_string_length(v); i++)
+        if ((unsigned char)t[i] < 0x20 || t[i] == 0x7f)
+            return bad(err, errlen, key, "must not hold control characters");
+    snprintf(out, cap, "%s", t);
     return 0;
 }
 

@@ -101,6 +101,12 @@ static void bad_requests_are_named(void **s)
         {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"averaging\": 2.5}",
          "averaging must be an integer"},
         {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2, \"rough\": \"side\"}}", "sample.rough"},
+        {"{\"sample\": {\"name\": \"p\\nerror: forged\", \"n\": 1.5, \"thickness_mm\": 2}}",
+         "name must not hold control characters"},
+        {"{\"sample\": {\"name\": \"p\\u007fq\", \"n\": 1.5, \"thickness_mm\": 2}}",
+         "name must not hold control characters"},
+        {"{\"sample\": {\"name\": \"\\u001b[31mp\", \"n\": 1.5, \"thickness_mm\": 2}}",
+         "name must not hold control characters"},
     };
     gd_request r;
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {

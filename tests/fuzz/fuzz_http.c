@@ -5,11 +5,14 @@
  * start mock scans, which then run beside the fuzzing). Whatever comes in,
  * the server must answer or close, and keep accepting connections. */
 #include <arpa/inet.h>
+#include <errno.h>
 #include <netinet/in.h>
 #include <stdio.h>
+#include <string.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/time.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "config.h"
@@ -73,8 +76,15 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     if (s < 0)
         return 0;
-    if (connect(s, (struct sockaddr *)&a, sizeof a))
-        abort(); /* the server stopped accepting */
+    /* a refusal is the server's failure; a loopback short of ports for a
+     * moment (20000 connections in seconds) is the machine's: wait for it */
+    int rc, tries = 0;
+    while ((rc = connect(s, (struct sockaddr *)&a, sizeof a)) && errno == EADDRNOTAVAIL && tries++ < 100)
+        nanosleep(&(struct timespec){0, 50000000}, NULL);
+    if (rc) {
+        fprintf(stderr, "fuzz_http: ERROR: connect to the server: %s\n", strerror(errno));
+        abort();
+    }
     struct timeval tv = {5, 0};
     setsockopt(s, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
     for (size_t at = 0; at < size;) {

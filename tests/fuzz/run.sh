@@ -35,12 +35,17 @@ for t in config request csv ndf usbtmc http; do
         -artifact_prefix="$BF/artifacts/$t-" "$corpus" >"$tmp/$t.log" 2>&1
     rc=$?
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$tmp/$t.log")
-    cov=$(grep -o 'cov: [0-9]*' "$tmp/$t.log" | tail -n 1)
+    cov=$(grep -a -o 'cov: [0-9]*' "$tmp/$t.log" | tail -n 1)
     if [ $rc -eq 0 ]; then
         ok
         echo "fuzz_$t: $execs inputs, $cov"
     else
-        bad "fuzz_$t (exit $rc): $(grep -m 3 -E 'ERROR|SUMMARY|abort|Test unit written' "$tmp/$t.log")"
+        # the log holds the daemon's lines too, and may hold bytes that make
+        # grep call it binary (and print nothing): -a, printable only
+        cp "$tmp/$t.log" "$BF/artifacts/$t.log"
+        bad "fuzz_$t (exit $rc), its log in $BF/artifacts/$t.log ends:"
+        grep -a -v -E '^#[0-9]+[[:space:]]+(NEW|REDUCE|pulse)|^[[:space:]]+NEW_FUNC' "$tmp/$t.log" | tail -n 40 |
+            tr -cd '\11\12\40-\176'
     fi
 done
 summary fuzz
