@@ -667,9 +667,94 @@ static int build_seeds(sim_plan *p)
     return 0;
 }
 
-/* Per point: the first order's terms over its beam and detector nodes
- * (the detector's mean of f |cos| over the centre's |cos|), where it reads
- * the multiply scattered light, and the delta. */
+/* The detector and beam rules. A hybrid table's kinks (at tilt 0 above
+ * all, where its one-sided slope makes a cone, and at its last node) need
+ * rules as fine as its node spacing (sim_ndf_tilt_scale: the resolution's
+ * rules), but only where the detector sees facets near them: a point
+ * whose facets all tilt between the table's second and last node sees it
+ * smooth on its slope scale (sim_ndf_slope_scale), and one whose facets
+ * all tilt beyond the last node sees the base density alone, with the
+ * base's rules (sim_fast_defaults's, for each scale). Measured on the
+ * fitted 8-node table of a gauss 10 with a near-specular bump: 258 terms
+ * a point, 55 % of an evaluation, 45 -> 25 ms with the base's rule beyond
+ * and 32 terms a point with the slope's between, the values the same to
+ * 0.001 % of peak. A rule the caller set holds everywhere. */
+static void build_caps(sim_plan *p)
+{
+    const sim_scene *s = &p->scene;
+    const sim_ndf_spec *spec = &s->ndf;
+    sim_cap_build(&p->det, p->res.det_rule, s->detector);
+    sim_cap_build(&p->beam, p->res.beam_rule, s->divergence);
+    p->mid_from = p->far_from = INFINITY;
+    const sim_family *f = sim_family_of(spec->family);
+    if (spec->n_nodes < 2 || !f || p->user.det_rule || p->user.beam_rule)
+        return;
+    double k = fmin(2.0, s->n - 1.0), wm = sim_ndf_slope_scale(spec) * k, wf = f->tilt_scale(spec->width) * k;
+    int dm = sim_cap_code(s->detector, wm), bm = sim_cap_code(s->divergence, wm);
+    int df = sim_cap_code(s->detector, wf), bf = sim_cap_code(s->divergence, wf);
+    /* never finer than the resolution's (a rule code grows with its nodes) */
+    sim_cap_build(&p->det_mid, dm < p->res.det_rule ? dm : p->res.det_rule, s->detector);
+    sim_cap_build(&p->beam_mid, bm < p->res.beam_rule ? bm : p->res.beam_rule, s->divergence);
+    sim_cap_build(&p->det_far, df < p->res.det_rule ? df : p->res.det_rule, s->detector);
+    sim_cap_build(&p->beam_far, bf < p->res.beam_rule ? bf : p->res.beam_rule, s->divergence);
+    p->mid_from = spec->node_tilt[1];
+    p->far_from = spec->node_tilt[spec->n_nodes - 1];
+}
+
+/* Point q's first-order terms over the beam and detector nodes of one
+ * pair of rules, appended to p->term (the detector's mean of f |cos| over
+ * the centre's |cos|). */
+static int point_terms(sim_plan *p, const sim_point *q, const sim_cap *beam, const sim_cap *det, size_t *cap)
+{
+    const sim_scene *s = &p->scene;
+    plate_side side = plate_side_of(s, q->side);
+    sim_vec wc = sim_scatter_dir(q->theta_s, q->phi, q->side == SIM_SIDE_T);
+    sim_vec bd[SIM_CAP_MAX], dd[SIM_CAP_MAX];
+    sim_cap_place(beam, sim_neg(sim_incident_dir(q->theta_i)), bd);
+    sim_cap_place(det, wc, dd);
+    for (int b = 0; b < beam->n; b++) {
+        sim_vec wib;
+        double e0b;
+        plate_first_arrival(s, bd[b], &wib, &e0b);
+        for (int kk = 0; kk < det->n; kk++) {
+            sim_vec d = plate_to_local(s, dd[kk]);
+            double scale = beam->w[b] * det->w[kk] * fabs(dd[kk].z) / fabs(wc.z) * e0b;
+            plan_term t;
+            int ok;
+            if (side == PLATE_SIDE_A)
+                ok = d.z > 0 && bsdf_term(p->n, wib, d, scale, &t);
+            else {
+                sim_vec dg = plate_glass_from_air(d, s->n);
+                ok = d.z < 0 && bsdf_term(p->n, wib, dg, scale * plate_polished_out(s, -dg.z), &t);
+            }
+            if (!ok)
+                continue;
+            if (grow((void **)&p->term, cap, p->n_term + 1, sizeof *p->term))
+                return -1;
+            p->term[p->n_term++] = t;
+        }
+    }
+    return 0;
+}
+
+/* Which rules the point whose terms start at t0 needs (build_caps): 2 the
+ * base's, 1 the slope's, 0 the resolution's. */
+static int point_zone(const sim_plan *p, size_t t0)
+{
+    double lo = INFINITY, hi = -INFINITY;
+    for (size_t k = t0; k < p->n_term; k++) {
+        lo = fmin(lo, p->term[k].th);
+        hi = fmax(hi, p->term[k].th);
+    }
+    if (t0 == p->n_term || !isfinite(p->far_from))
+        return 0;
+    return lo > p->far_from ? 2 : lo > p->mid_from && hi < p->far_from ? 1 : 0;
+}
+
+/* Per point: the first order's terms, where it reads the multiply
+ * scattered light, and the delta. A point whose facets all tilt beyond a
+ * hybrid table's features more smoothly than others gets coarser detector
+ * and beam rules (build_caps). */
 static int build_points(sim_plan *p)
 {
     const sim_scene *s = &p->scene;
@@ -682,31 +767,15 @@ static int build_points(sim_plan *p)
         plan_pt *pt = &p->pt[k];
         plate_side side = plate_side_of(s, q->side);
         sim_vec wc = sim_scatter_dir(q->theta_s, q->phi, q->side == SIM_SIDE_T);
-        sim_vec bd[SIM_CAP_MAX], dd[SIM_CAP_MAX];
-        sim_cap_place(&p->beam, sim_neg(sim_incident_dir(q->theta_i)), bd);
-        sim_cap_place(&p->det, wc, dd);
         pt->t0 = p->n_term;
-        for (int b = 0; b < p->beam.n; b++) {
-            sim_vec wib;
-            double e0b;
-            plate_first_arrival(s, bd[b], &wib, &e0b);
-            for (int kk = 0; kk < p->det.n; kk++) {
-                sim_vec d = plate_to_local(s, dd[kk]);
-                double scale = p->beam.w[b] * p->det.w[kk] * fabs(dd[kk].z) / fabs(wc.z) * e0b;
-                plan_term t;
-                int ok;
-                if (side == PLATE_SIDE_A)
-                    ok = d.z > 0 && bsdf_term(p->n, wib, d, scale, &t);
-                else {
-                    sim_vec dg = plate_glass_from_air(d, s->n);
-                    ok = d.z < 0 && bsdf_term(p->n, wib, dg, scale * plate_polished_out(s, -dg.z), &t);
-                }
-                if (!ok)
-                    continue;
-                if (grow((void **)&p->term, &cap, p->n_term + 1, sizeof *p->term))
-                    return -1;
-                p->term[p->n_term++] = t;
-            }
+        if (point_terms(p, q, &p->beam, &p->det, &cap))
+            return -1;
+        int zone = point_zone(p, pt->t0);
+        if (zone) {
+            p->n_term = pt->t0;
+            if (point_terms(p, q, zone == 2 ? &p->beam_far : &p->beam_mid, zone == 2 ? &p->det_far : &p->det_mid,
+                            &cap))
+                return -1;
         }
         pt->nt = p->n_term - pt->t0;
         pt->delta = plate_delta(s, q->theta_i, wc, side);
@@ -825,7 +894,21 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     if (p->v1)
         return 1;
     double w = sim_ndf_tilt_scale(spec), w0 = sim_ndf_tilt_scale(&p->scene.ndf);
-    return w <= 1.25 * w0 && w >= 0.8 * w0;
+    if (!(w <= 1.25 * w0 && w >= 0.8 * w0))
+        return 0;
+    if (!isfinite(p->far_from))
+        return 1;
+    /* the coarser rules away from the plan's table (build_caps) hold for
+     * a density of the same family and nodes, as wide and as smooth */
+    const sim_ndf_spec *o = &p->scene.ndf;
+    const sim_family *f = sim_family_of(spec->family);
+    if (!f || spec->family != o->family || (spec->n_nodes && spec->n_nodes != o->n_nodes))
+        return 0;
+    for (int k = 0; k < spec->n_nodes; k++)
+        if (spec->node_tilt[k] != o->node_tilt[k])
+            return 0;
+    return f->tilt_scale(spec->width) >= 0.8 * f->tilt_scale(o->width) &&
+           sim_ndf_slope_scale(spec) >= 0.8 * sim_ndf_slope_scale(o);
 }
 
 /* The glass field's narrowest feature as a tilt scale: a rough back's seed
@@ -857,8 +940,7 @@ static int plan_first(sim_plan *p, const sim_point *pts, size_t n, sim_plan **ou
     p->muc = sqrt(1.0 - 1.0 / (p->n * p->n));
     int rc = sort_points(p, pts, n);
     if (rc == 0) {
-        sim_cap_build(&p->det, p->res.det_rule, p->scene.detector);
-        sim_cap_build(&p->beam, p->res.beam_rule, p->scene.divergence);
+        build_caps(p);
         rc = build_points(p);
     }
     if (rc) {
@@ -924,8 +1006,7 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
         sim_plan_free(p);
         return -1;
     }
-    sim_cap_build(&p->det, p->res.det_rule, s->detector);
-    sim_cap_build(&p->beam, p->res.beam_rule, s->divergence);
+    build_caps(p);
     if (build_rows(p) || build_seeds(p) || build_points(p)) {
         snprintf(err, errlen, "out of memory building the engine's plan");
         sim_plan_free(p);

@@ -109,6 +109,9 @@ struct sim_plan {
     size_t *order;       /* plan position -> caller's index */
     size_t n_pts;
     sim_cap det, beam;
+    sim_cap det_mid, beam_mid; /* build_caps: for points whose facets tilt within (mid_from, far_from) */
+    sim_cap det_far, beam_far; /* ... and beyond far_from */
+    double mid_from, far_from; /* a hybrid table's second and last node, or INFINITY: det and beam everywhere */
     sim_ndf shape;       /* the plan's density, prepared (tilt panels) */
     /* seed nodes: per incidence, per glass node, nodes in phi */
     size_t *seed_at;     /* n_inc * g.n + 1 offsets into seed */
