@@ -36,19 +36,26 @@ static int num(json_t *o, const char *key, const char *path, double lo, double h
     return 0;
 }
 
-static int text(json_t *o, const char *key, char *out, size_t cap, char *err, size_t errlen)
+/* A text field: absent keeps out. A name goes into the log and the
+ * operator's terminal, where a newline would forge a line and an escape a
+ * colour (Jansson refuses a NUL), so it holds no control character; lines
+ * (notes, stored only) may hold newlines and tabs. */
+static int text(json_t *o, const char *key, const char *path, int lines, char *out, size_t cap, char *err,
+                size_t errlen)
 {
     json_t *v = json_object_get(o, key);
     if (!v)
         return 0;
+    char field[96];
+    snprintf(field, sizeof field, "%s%s", path, key);
     if (!json_is_string(v) || json_string_length(v) >= cap)
-        return bad(err, errlen, key, "must be a string (of reasonable length)");
-    /* a name goes into the log and the operator's terminal: a newline or an
-     * escape in it would forge a line or a colour (Jansson refuses a NUL) */
+        return bad(err, errlen, field, "must be a string (of reasonable length)");
     const char *t = json_string_value(v);
     for (size_t i = 0; i < json_string_length(v); i++)
-        if ((unsigned char)t[i] < 0x20 || t[i] == 0x7f)
-            return bad(err, errlen, key, "must not hold control characters");
+        if (((unsigned char)t[i] < 0x20 || t[i] == 0x7f) && !(lines && (t[i] == '\n' || t[i] == '\t')))
+            return bad(err, errlen, field,
+                       lines ? "must not hold control characters (but newlines and tabs)"
+                             : "must not hold control characters");
     snprintf(out, cap, "%s", t);
     return 0;
 }
@@ -96,11 +103,12 @@ static int parse_sample(json_t *s, gd_sample *out, char *err, size_t errlen)
         return bad(err, errlen, "sample", "is required: {name, n, thickness_mm, absorption, rough}");
     out->n = out->thickness_mm = -1;
     char rough[16] = "back";
-    if (only(s, "sample.", fields, err, errlen) || text(s, "name", out->name, sizeof out->name, err, errlen) ||
+    if (only(s, "sample.", fields, err, errlen) ||
+        text(s, "name", "sample.", 0, out->name, sizeof out->name, err, errlen) ||
         num(s, "n", "sample.", 1.0001, 4, &out->n, err, errlen) ||
         num(s, "thickness_mm", "sample.", 0.001, 1000, &out->thickness_mm, err, errlen) ||
         num(s, "absorption", "sample.", 0, 100, &out->absorption, err, errlen) ||
-        text(s, "rough", rough, sizeof rough, err, errlen))
+        text(s, "rough", "sample.", 0, rough, sizeof rough, err, errlen))
         return -1;
     if (!out->name[0])
         return bad(err, errlen, "sample.name", "is required");
@@ -183,8 +191,8 @@ int gd_request_parse(const char *json, const gd_config *c, gd_request *r, char *
         parse_sides(json_object_get(o, "sides"), r, err, errlen) ||
         num(o, "averaging", "", 1, 100000, &avg, err, errlen) ||
         num(o, "wavelength_nm", "", 200, 2500, &r->wavelength_nm, err, errlen) ||
-        text(o, "operator", r->operator_, sizeof r->operator_, err, errlen) ||
-        text(o, "notes", r->notes, sizeof r->notes, err, errlen))
+        text(o, "operator", "", 0, r->operator_, sizeof r->operator_, err, errlen) ||
+        text(o, "notes", "", 1, r->notes, sizeof r->notes, err, errlen))
         goto out;
     if (avg != floor(avg)) {
         bad(err, errlen, "averaging", "must be an integer");

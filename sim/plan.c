@@ -667,38 +667,55 @@ static int build_seeds(sim_plan *p)
     return 0;
 }
 
-/* The detector and beam rules. A hybrid table's kinks (at tilt 0 above
- * all, where its one-sided slope makes a cone, and at its last node) need
- * rules as fine as its node spacing (sim_ndf_tilt_scale: the resolution's
- * rules), but only where the detector sees facets near them: a point
- * whose facets all tilt between the table's second and last node sees it
- * smooth on its slope scale (sim_ndf_slope_scale), and one whose facets
- * all tilt beyond the last node sees the base density alone, with the
- * base's rules (sim_fast_defaults's, for each scale). Measured on the
- * fitted 8-node table of a gauss 10 with a near-specular bump: 258 terms
- * a point, 55 % of an evaluation, 45 -> 25 ms with the base's rule beyond
- * and 32 terms a point with the slope's between, the values the same to
- * 0.001 % of peak. A rule the caller set holds everywhere. */
+/* The detector and beam rules. A hybrid table's kinks (its cone at tilt
+ * 0, where its one-sided slope makes one, or its first node's kink, and
+ * its last node's) need rules as fine as its node spacing
+ * (sim_ndf_tilt_scale: the resolution's rules), but only where the
+ * detector sees facets near them: a point whose facets all tilt between
+ * the table's second and last node sees it smooth on its slope scale
+ * (sim_ndf_slope_scale), and one whose facets all tilt beyond the last
+ * node sees the base density alone, with the base's rules
+ * (sim_fast_defaults's, for each scale). Measured on the fitted 8-node
+ * table of a gauss 10 with a near-specular bump: 258 terms a point, 55 %
+ * of an evaluation; with these rules 32 and 45 -> 20 ms, the values
+ * within 0.03 % of peak of the fine rules everywhere. A rule the caller
+ * set holds everywhere. */
+static int min_rule(int a, int b)
+{
+    return a < b ? a : b; /* a rule code grows with its nodes */
+}
+
+/* The codes of the slope's and the base's rules (detector, beam, then
+ * detector, beam) for scene s's table, never finer than res's; 0 when the
+ * scene has no table or the caller set a rule. */
+static int zone_rules(const sim_scene *s, const sim_fast_opts *res, const sim_fast_opts *user, int *rule)
+{
+    const sim_ndf_spec *spec = &s->ndf;
+    const sim_family *f = sim_family_of(spec->family);
+    if (spec->n_nodes < 2 || !f || user->det_rule || user->beam_rule)
+        return 0;
+    double k = fmin(2.0, s->n - 1.0), wm = sim_ndf_slope_scale(spec) * k, wf = f->tilt_scale(spec->width) * k;
+    rule[0] = min_rule(sim_cap_code(s->detector, wm), res->det_rule);
+    rule[1] = min_rule(sim_cap_code(s->divergence, wm), res->beam_rule);
+    rule[2] = min_rule(sim_cap_code(s->detector, wf), res->det_rule);
+    rule[3] = min_rule(sim_cap_code(s->divergence, wf), res->beam_rule);
+    return 1;
+}
+
 static void build_caps(sim_plan *p)
 {
     const sim_scene *s = &p->scene;
-    const sim_ndf_spec *spec = &s->ndf;
     sim_cap_build(&p->det, p->res.det_rule, s->detector);
     sim_cap_build(&p->beam, p->res.beam_rule, s->divergence);
     p->mid_from = p->far_from = INFINITY;
-    const sim_family *f = sim_family_of(spec->family);
-    if (spec->n_nodes < 2 || !f || p->user.det_rule || p->user.beam_rule)
+    if (!zone_rules(s, &p->res, &p->user, p->zone_rule))
         return;
-    double k = fmin(2.0, s->n - 1.0), wm = sim_ndf_slope_scale(spec) * k, wf = f->tilt_scale(spec->width) * k;
-    int dm = sim_cap_code(s->detector, wm), bm = sim_cap_code(s->divergence, wm);
-    int df = sim_cap_code(s->detector, wf), bf = sim_cap_code(s->divergence, wf);
-    /* never finer than the resolution's (a rule code grows with its nodes) */
-    sim_cap_build(&p->det_mid, dm < p->res.det_rule ? dm : p->res.det_rule, s->detector);
-    sim_cap_build(&p->beam_mid, bm < p->res.beam_rule ? bm : p->res.beam_rule, s->divergence);
-    sim_cap_build(&p->det_far, df < p->res.det_rule ? df : p->res.det_rule, s->detector);
-    sim_cap_build(&p->beam_far, bf < p->res.beam_rule ? bf : p->res.beam_rule, s->divergence);
-    p->mid_from = spec->node_tilt[1];
-    p->far_from = spec->node_tilt[spec->n_nodes - 1];
+    sim_cap_build(&p->det_mid, p->zone_rule[0], s->detector);
+    sim_cap_build(&p->beam_mid, p->zone_rule[1], s->divergence);
+    sim_cap_build(&p->det_far, p->zone_rule[2], s->detector);
+    sim_cap_build(&p->beam_far, p->zone_rule[3], s->divergence);
+    p->mid_from = s->ndf.node_tilt[1];
+    p->far_from = s->ndf.node_tilt[s->ndf.n_nodes - 1];
 }
 
 /* Point q's first-order terms over the beam and detector nodes of one
@@ -738,9 +755,14 @@ static int point_terms(sim_plan *p, const sim_point *q, const sim_cap *beam, con
 }
 
 /* Which rules the point whose terms start at t0 needs (build_caps): 2 the
- * base's, 1 the slope's, 0 the resolution's. */
+ * base's, 1 the slope's, 0 the resolution's. A cap that lost nodes (cut
+ * by the horizon) keeps the fine rules: the cut is an edge of its own (a
+ * rough front's table, R at 89 deg with a 2 deg detector: 0.5 % of peak
+ * by the base's rule, found in review). */
 static int point_zone(const sim_plan *p, size_t t0)
 {
+    if (p->n_term - t0 != (size_t)p->det.n * (size_t)p->beam.n)
+        return 0;
     double lo = INFINITY, hi = -INFINITY;
     for (size_t k = t0; k < p->n_term; k++) {
         lo = fmin(lo, p->term[k].th);
@@ -899,7 +921,8 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     if (!isfinite(p->far_from))
         return 1;
     /* the coarser rules away from the plan's table (build_caps) hold for
-     * a density of the same family and nodes, as wide and as smooth */
+     * a pure base or a table of the same nodes and family whose own rules
+     * there would be no finer */
     const sim_ndf_spec *o = &p->scene.ndf;
     const sim_family *f = sim_family_of(spec->family);
     if (!f || spec->family != o->family || (spec->n_nodes && spec->n_nodes != o->n_nodes))
@@ -907,8 +930,13 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
     for (int k = 0; k < spec->n_nodes; k++)
         if (spec->node_tilt[k] != o->node_tilt[k])
             return 0;
-    return f->tilt_scale(spec->width) >= 0.8 * f->tilt_scale(o->width) &&
-           sim_ndf_slope_scale(spec) >= 0.8 * sim_ndf_slope_scale(o);
+    int rule[4] = {r.det_rule, r.beam_rule, r.det_rule, r.beam_rule}; /* a pure base: its own rules */
+    if (spec->n_nodes)
+        zone_rules(&s, &p->res, &p->user, rule);
+    for (int k = 0; k < 4; k++)
+        if (rule[k] > p->zone_rule[k])
+            return 0;
+    return 1;
 }
 
 /* The glass field's narrowest feature as a tilt scale: a rough back's seed
@@ -963,6 +991,7 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     }
     p->scene = *s;
     p->direct = direct;
+    p->mid_from = p->far_from = INFINITY;
     p->user = *res;
     p->gl = malloc(sizeof *p->gl);
     if (!p->gl) {

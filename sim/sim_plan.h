@@ -112,6 +112,7 @@ struct sim_plan {
     sim_cap det_mid, beam_mid; /* build_caps: for points whose facets tilt within (mid_from, far_from) */
     sim_cap det_far, beam_far; /* ... and beyond far_from */
     double mid_from, far_from; /* a hybrid table's second and last node, or INFINITY: det and beam everywhere */
+    int zone_rule[4];    /* the rule codes of det_mid, beam_mid, det_far, beam_far */
     sim_ndf shape;       /* the plan's density, prepared (tilt panels) */
     /* seed nodes: per incidence, per glass node, nodes in phi */
     size_t *seed_at;     /* n_inc * g.n + 1 offsets into seed */

@@ -102,11 +102,13 @@ static void bad_requests_are_named(void **s)
          "averaging must be an integer"},
         {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2, \"rough\": \"side\"}}", "sample.rough"},
         {"{\"sample\": {\"name\": \"p\\nerror: forged\", \"n\": 1.5, \"thickness_mm\": 2}}",
-         "name must not hold control characters"},
+         "sample.name must not hold control characters"},
         {"{\"sample\": {\"name\": \"p\\u007fq\", \"n\": 1.5, \"thickness_mm\": 2}}",
-         "name must not hold control characters"},
+         "sample.name must not hold control characters"},
         {"{\"sample\": {\"name\": \"\\u001b[31mp\", \"n\": 1.5, \"thickness_mm\": 2}}",
-         "name must not hold control characters"},
+         "sample.name must not hold control characters"},
+        {"{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, \"notes\": \"a\\u001bb\"}",
+         "notes must not hold control characters (but newlines and tabs)"},
     };
     gd_request r;
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
@@ -114,6 +116,12 @@ static void bad_requests_are_named(void **s)
         if (!strstr(err, bad[i][1]))
             fail_msg("%s: '%s' lacks '%s'", bad[i][0], err, bad[i][1]);
     }
+    /* notes may run over lines */
+    assert_int_equal(gd_request_parse("{\"sample\": {\"name\": \"p\", \"n\": 1.5, \"thickness_mm\": 2}, "
+                                      "\"notes\": \"first\\nsecond\\tline\"}",
+                                      &c, &r, err, sizeof err),
+                     0);
+    assert_string_equal(r.notes, "first\nsecond\tline");
     gd_config_free(&c);
 }
 

@@ -522,27 +522,36 @@ static void narrow_lobe_near_the_escape_cone(void **st)
 
 /* A hybrid table's points (sim/plan.c build_caps): a point whose facets
  * all tilt beyond the table, or between its second and last node, gets
- * the base's or the slope's coarser detector and beam rules. Against the
- * resolution's rules everywhere (the caller setting them): fewer than half
- * the terms, the values within 0.05 % of each curve's peak (measured: 0.027
- * % at most, the error against x3 the same). A plan of such rules serves
- * only its own table's nodes and a base as wide. */
+ * the base's or the slope's coarser detector and beam rules; a cap cut by
+ * the horizon keeps the fine ones. Against the resolution's rules
+ * everywhere (the caller setting them): under two thirds of the terms, the
+ * values within 0.05 % of each curve's peak (measured: 0.028 % at most; a
+ * rough front's table with a 2 deg detector took the base's rule at R 89
+ * deg across the horizon, 0.5 %). A plan of such rules serves only its own
+ * table's nodes and a base whose rules would be no finer. */
 static void hybrid_points_away_from_the_table(void **st)
 {
     (void)st;
-    static const char *ndf[] = {"hybrid:gauss:sigma=10;0:1.2,1.2:0.9,2.4:0.62,3.6:0.34,4.8:0.05,6:0,7.2:0.01,8.4:0,9.6:0",
-                                "hybrid:beckmann:alpha=0.2;0:1,3:0.5,6:0.4,9:0"};
+    static const struct {
+        const char *ndf;
+        double det;
+        int front;
+    } cases[] = {{"hybrid:gauss:sigma=10;0:1.2,1.2:0.9,2.4:0.62,3.6:0.34,4.8:0.05,6:0,7.2:0.01,8.4:0,9.6:0", 0.5, 0},
+                 {"hybrid:beckmann:alpha=0.2;0:1,3:0.5,6:0.4,9:0", 0.5, 0},
+                 {"hybrid:gauss:sigma=20;0:2,12:1,24:0", 2.0, 1}};
     enum { NA = 179, NC = 6 };
     static sim_point p[NC * NA];
     static double va[NC * NA], vb[NC * NA];
     size_t n = 0;
     for (int c = 0; c < NC; c++)
         n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, 30.0 * (c / 2), -89.0, 89.0, 1.0);
-    for (int c = 0; c < 2; c++) {
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         sim_scene s = tu_scene();
         s.divergence = 0.1 * DEG;
+        s.detector = cases[c].det * DEG;
+        s.rough = cases[c].front ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
         char err[SIM_ERRLEN];
-        assert_int_equal(sim_ndf_parse(ndf[c], &s.ndf, err, sizeof err), 0);
+        assert_int_equal(sim_ndf_parse(cases[c].ndf, &s.ndf, err, sizeof err), 0);
         sim_fast_opts o = {0}, fine = sim_fast_resolve(&s, &o);
         sim_fast_opts every = {0};
         every.det_rule = fine.det_rule;
@@ -553,20 +562,22 @@ static void hybrid_points_away_from_the_table(void **st)
         assert_int_equal(sim_plan_eval(a, &s.ndf, va, NULL, err, sizeof err), 0);
         assert_int_equal(sim_plan_eval(b, &s.ndf, vb, NULL, err, sizeof err), 0);
         size_t at;
-        double worst = tu_error_of_peak(p, va, vb, n, NA, s.detector + s.divergence + 1e-9, &at);
-        print_message("%s: %zu terms instead of %zu, %.4f %% of peak at %c %g/%g\n", ndf[c], a->n_term, b->n_term,
-                      100.0 * worst, p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
-        assert_true(2 * a->n_term < b->n_term);
+        double delta = cases[c].front ? -1.0 : s.detector + s.divergence + 1e-9;
+        double worst = tu_error_of_peak(p, va, vb, n, NA, delta, &at);
+        print_message("%s: %zu terms instead of %zu, %.4f %% of peak at %c %g/%g\n", cases[c].ndf, a->n_term,
+                      b->n_term, 100.0 * worst, p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG,
+                      p[at].theta_s / DEG);
+        assert_true(3 * a->n_term < 2 * b->n_term);
         assert_true(worst < 5e-4);
-        /* the same table with other values serves; other nodes or a narrower base do not */
+        /* the same table a little smoother serves; other nodes or a much narrower base do not */
         sim_ndf_spec t = s.ndf;
-        t.node_logmul[1] *= 1.01;
+        t.node_logmul[0] = 0.99 * t.node_logmul[0] + 0.01 * t.node_logmul[1];
         assert_true(sim_plan_suits(a, &t));
         t = s.ndf;
         t.node_tilt[1] *= 1.01;
         assert_false(sim_plan_suits(a, &t));
         t = s.ndf;
-        t.width *= 0.75;
+        t.width *= 0.25;
         assert_false(sim_plan_suits(a, &t));
         sim_plan_free(a);
         sim_plan_free(b);

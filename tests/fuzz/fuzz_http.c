@@ -69,22 +69,36 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     return 0;
 }
 
-int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+/* A connection to the server. The client ends its request first (its
+ * FIN), so each connection leaves a TIME_WAIT here: should 20000 of them
+ * in seconds run the loopback short of ports, wait for it (a new socket
+ * each try: a failed connect leaves one unspecified). A refusal is the
+ * server's failure. */
+static int connect_server(void)
 {
-    int s = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
     struct sockaddr_in a = {.sin_family = AF_INET, .sin_port = htons((uint16_t)port)};
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    for (int tries = 0;; tries++) {
+        int s = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+        if (s < 0)
+            return -1;
+        if (!connect(s, (struct sockaddr *)&a, sizeof a))
+            return s;
+        int e = errno;
+        close(s);
+        if (e != EADDRNOTAVAIL || tries == 100) {
+            fprintf(stderr, "fuzz_http: ERROR: connect to the server: %s\n", strerror(e));
+            abort();
+        }
+        nanosleep(&(struct timespec){0, 50000000}, NULL);
+    }
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    int s = connect_server();
     if (s < 0)
         return 0;
-    /* a refusal is the server's failure; a loopback short of ports for a
-     * moment (20000 connections in seconds) is the machine's: wait for it */
-    int rc, tries = 0;
-    while ((rc = connect(s, (struct sockaddr *)&a, sizeof a)) && errno == EADDRNOTAVAIL && tries++ < 100)
-        nanosleep(&(struct timespec){0, 50000000}, NULL);
-    if (rc) {
-        fprintf(stderr, "fuzz_http: ERROR: connect to the server: %s\n", strerror(errno));
-        abort();
-    }
     struct timeval tv = {5, 0};
     setsockopt(s, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
     for (size_t at = 0; at < size;) {

@@ -41,11 +41,12 @@ for t in config request csv ndf usbtmc http; do
         echo "fuzz_$t: $execs inputs, $cov"
     else
         # the log holds the daemon's lines too, and may hold bytes that make
-        # grep call it binary (and print nothing): -a, printable only
+        # grep call it binary (and print nothing): -a, printable only; each
+        # line marked, since tests/run.sh shows only lines that say "fail"
         cp "$tmp/$t.log" "$BF/artifacts/$t.log"
         bad "fuzz_$t (exit $rc), its log in $BF/artifacts/$t.log ends:"
         grep -a -v -E '^#[0-9]+[[:space:]]+(NEW|REDUCE|pulse)|^[[:space:]]+NEW_FUNC' "$tmp/$t.log" | tail -n 40 |
-            tr -cd '\11\12\40-\176'
+            tr -cd '\11\12\40-\176' | sed 's/^/  failed fuzz_'"$t"' | /'
     fi
 done
 summary fuzz
