@@ -761,22 +761,20 @@ static int point_terms(sim_plan *p, const sim_point *q, const sim_cap *beam, con
  * by the base's rule, found in review). */
 static int point_zone(const sim_plan *p, size_t t0)
 {
-    if (p->n_term - t0 != (size_t)p->det.n * (size_t)p->beam.n)
+    if (!isfinite(p->far_from) || p->n_term - t0 != (size_t)p->det.n * (size_t)p->beam.n)
         return 0;
     double lo = INFINITY, hi = -INFINITY;
     for (size_t k = t0; k < p->n_term; k++) {
         lo = fmin(lo, p->term[k].th);
         hi = fmax(hi, p->term[k].th);
     }
-    if (t0 == p->n_term || !isfinite(p->far_from))
-        return 0;
     return lo > p->far_from ? 2 : lo > p->mid_from && hi < p->far_from ? 1 : 0;
 }
 
 /* Per point: the first order's terms, where it reads the multiply
- * scattered light, and the delta. A point whose facets all tilt beyond a
- * hybrid table's features more smoothly than others gets coarser detector
- * and beam rules (build_caps). */
+ * scattered light, and the delta. A point that sees a hybrid table's
+ * facets only away from its kinks gets coarser detector and beam rules
+ * (build_caps). */
 static int build_points(sim_plan *p)
 {
     const sim_scene *s = &p->scene;
