@@ -70,9 +70,7 @@ sim_fast_opts sim_fast_defaults_v1(const sim_scene *s)
     o.n_phi = (int)fmin(48.0, ceil(24.0 * fmax(1.0, f)));
     o.n_out = 46;
     o.n_tilt = 4;
-    double wout = w * fmin(2.0, s->n - 1.0);
-    o.det_rule = sim_cap_code(s->detector, wout);
-    o.beam_rule = sim_cap_code(s->divergence, wout);
+    plate_cap_rules(s, w, &o.det_rule, &o.beam_rule);
     o.tol = 1e-6;
     o.splat = w < NARROW_LOBE ? 1 : -1;
     return o;

@@ -53,9 +53,7 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     o.n_out = s->rough == SIM_ROUGH_FRONT ? 92 : 46;
     o.n_tilt = 10; /* 8 leaves 0.35 % of peak on GGX alpha 0.3 (odd-even ringing up to 8) */
     o.n_psi = 48;  /* costs only the plan: 24 left 0.5 % on alpha 0.3 */
-    double wout = sim_ndf_tilt_scale(&s->ndf) * fmin(2.0, s->n - 1.0);
-    o.det_rule = sim_cap_code(s->detector, wout);
-    o.beam_rule = sim_cap_code(s->divergence, wout);
+    plate_cap_rules(s, sim_ndf_tilt_scale(&s->ndf), &o.det_rule, &o.beam_rule);
     o.tol = 1e-6;
     o.splat = -1;
     return o;
@@ -413,7 +411,7 @@ static int tangencies(const sim_plan *p, sim_vec wo, double tmax, double *br, in
     return nb;
 }
 
-static int cmp_dbl(const void *a, const void *b)
+static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
     return (x > y) - (x < y);
@@ -432,7 +430,7 @@ static int row_rings(const sim_plan *p, sim_vec wo, double *tilt, double *tw)
     double tmax = p->bt[p->nbt - 1];
     if (p->res.n_tilt > 0)
         nb = tangencies(p, wo, tmax, br, nb, 200);
-    qsort(br, (size_t)nb, sizeof br[0], cmp_dbl);
+    qsort(br, (size_t)nb, sizeof br[0], cmp_double);
     int per = p->res.n_tilt > SIM_GL_MAX ? SIM_GL_MAX : p->res.n_tilt, k = 0;
     const double *x = p->gl->x[per], *w = p->gl->w[per];
     for (int b = 0; b + 1 < nb; b++) {
@@ -600,12 +598,6 @@ static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *
     return 1;
 }
 
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 /* The seed: the first scattering into the glass at every glass node, on
  * azimuth nodes split where a rough back's facets turn totally reflecting
  * (wi.wo = 2 muc^2 - 1), through a smoothstep map, with the weights of the
@@ -694,11 +686,10 @@ static int zone_rules(const sim_scene *s, const sim_fast_opts *res, const sim_fa
     const sim_family *f = sim_family_of(spec->family);
     if (spec->n_nodes < 2 || !f || user->det_rule || user->beam_rule)
         return 0;
-    double k = fmin(2.0, s->n - 1.0), wm = sim_ndf_slope_scale(spec) * k, wf = f->tilt_scale(spec->width) * k;
-    rule[0] = min_rule(sim_cap_code(s->detector, wm), res->det_rule);
-    rule[1] = min_rule(sim_cap_code(s->divergence, wm), res->beam_rule);
-    rule[2] = min_rule(sim_cap_code(s->detector, wf), res->det_rule);
-    rule[3] = min_rule(sim_cap_code(s->divergence, wf), res->beam_rule);
+    plate_cap_rules(s, sim_ndf_slope_scale(spec), &rule[0], &rule[1]);
+    plate_cap_rules(s, f->tilt_scale(spec->width), &rule[2], &rule[3]);
+    for (int k = 0; k < 4; k++) /* never finer than the resolution's */
+        rule[k] = min_rule(rule[k], k % 2 ? res->beam_rule : res->det_rule);
     return 1;
 }
 
@@ -707,9 +698,8 @@ static void build_caps(sim_plan *p)
     const sim_scene *s = &p->scene;
     sim_cap_build(&p->det, p->res.det_rule, s->detector);
     sim_cap_build(&p->beam, p->res.beam_rule, s->divergence);
-    p->mid_from = p->far_from = INFINITY;
     if (!zone_rules(s, &p->res, &p->user, p->zone_rule))
-        return;
+        return; /* mid_from and far_from stay INFINITY (plan_make) */
     sim_cap_build(&p->det_mid, p->zone_rule[0], s->detector);
     sim_cap_build(&p->beam_mid, p->zone_rule[1], s->divergence);
     sim_cap_build(&p->det_far, p->zone_rule[2], s->detector);
@@ -922,8 +912,7 @@ int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *spec)
      * a pure base or a table of the same nodes and family whose own rules
      * there would be no finer */
     const sim_ndf_spec *o = &p->scene.ndf;
-    const sim_family *f = sim_family_of(spec->family);
-    if (!f || spec->family != o->family || (spec->n_nodes && spec->n_nodes != o->n_nodes))
+    if (spec->family != o->family || (spec->n_nodes && spec->n_nodes != o->n_nodes))
         return 0;
     for (int k = 0; k < spec->n_nodes; k++)
         if (spec->node_tilt[k] != o->node_tilt[k])

@@ -60,3 +60,10 @@ double plate_delta(const sim_scene *s, double ti, sim_vec w, plate_side side)
         return 0.0;
     return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
 }
+
+void plate_cap_rules(const sim_scene *s, double tilt, int *det, int *beam)
+{
+    double wout = tilt * fmin(2.0, s->n - 1.0);
+    *det = sim_cap_code(s->detector, wout);
+    *beam = sim_cap_code(s->divergence, wout);
+}

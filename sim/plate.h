@@ -79,6 +79,11 @@ static inline double plate_det_solid_angle(double rho)
     return 2.0 * M_PI * (1.0 - cos(rho));
 }
 
+/* The detector's and the beam's rule codes (sim_cap_code) for a density
+ * whose narrowest feature is a facet tilt of scale tilt: a tilt turns an
+ * exit by up to min(2, n - 1) times itself (reflection, refraction). */
+void plate_cap_rules(const sim_scene *s, double tilt, int *det, int *beam);
+
 /* The path-series engine's own resolution (engine_fast.c): its defaults,
  * user's non-zero fields on top. */
 sim_fast_opts sim_fast_defaults_v1(const sim_scene *s);

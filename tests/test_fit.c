@@ -357,16 +357,11 @@ static void engine_error_estimated(void **st)
         sim_opts x3 = {0};
         x3.fast.scale = 3;
         sim_result fine = tu_run(&f, &x3, p, n);
-        double worst = 0.0, reach = s.detector + s.divergence + 1e-9;
-        for (size_t c0 = 0; c0 < n; c0 += 89) { /* each curve: 89 angles */
-            double peak = 0.0;
-            for (size_t i = c0; i < c0 + 89; i++)
-                if (!(p[i].side == SIM_SIDE_R && fabs(p[i].theta_s - p[i].theta_i) <= reach))
-                    peak = fmax(peak, r.sim[i]);
-            for (size_t i = c0; i < c0 + 89; i++)
-                if (!(p[i].side == SIM_SIDE_R && fabs(p[i].theta_s - p[i].theta_i) <= reach))
-                    worst = fmax(worst, fabs(fine.bsdf[i] * r.scale[i] - r.sim[i]) / peak);
-        }
+        static double scaled[600];
+        for (size_t i = 0; i < n; i++)
+            scaled[i] = fine.bsdf[i] * r.scale[i];
+        size_t at; /* plan's curves: 89 angles each */
+        double worst = tu_error_of_peak(p, scaled, r.sim, n, 89, s.detector + s.divergence + 1e-9, &at);
         print_message("x1 against x3: %.4f %% of peak\n", 100 * worst);
         assert_true(r.engine_error > 0.5 * worst && r.engine_error < 2.0 * worst);
         sim_result_free(&fine);

@@ -71,6 +71,11 @@ static inline size_t tu_curve(sim_point *p, sim_side side, double ti, double a0,
  * units of its curve's peak of ref, with the worst point in *at. Points on
  * R within delta of the specular direction (a rough back's delta; delta < 0:
  * none) count in neither the peak nor the error. */
+static inline int tu_in_delta(const sim_point *q, double delta)
+{
+    return q->side == SIM_SIDE_R && fabs(q->theta_s - q->theta_i) <= delta;
+}
+
 static inline double tu_error_of_peak(const sim_point *p, const double *v, const double *ref, size_t n, size_t per,
                                       double delta, size_t *at)
 {
@@ -79,11 +84,10 @@ static inline double tu_error_of_peak(const sim_point *p, const double *v, const
     for (size_t c0 = 0; c0 < n; c0 += per) {
         double peak = 0.0;
         for (size_t k = c0; k < c0 + per; k++)
-            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= delta))
+            if (!tu_in_delta(&p[k], delta))
                 peak = fmax(peak, ref[k]);
         for (size_t k = c0; k < c0 + per; k++)
-            if (!(p[k].side == SIM_SIDE_R && fabs(p[k].theta_s - p[k].theta_i) <= delta) &&
-                fabs(v[k] - ref[k]) / peak > worst) {
+            if (!tu_in_delta(&p[k], delta) && fabs(v[k] - ref[k]) / peak > worst) {
                 worst = fabs(v[k] - ref[k]) / peak;
                 *at = k;
             }
