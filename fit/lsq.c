@@ -4,7 +4,8 @@
  * the optimisation; its forward-difference Jacobian uses a step of 1e-4 in
  * x, far above the engine's own granularity (path orders stop at 1e-6 of
  * the energy) and far below the parameters' scale; its columns run on
- * p->threads threads. The engine resolution is fixed by the caller, so the
+ * p->threads threads, and an evaluation on the threads its column leaves
+ * (a one-parameter fit evaluates on all of them). The engine resolution is fixed by the caller, so the
  * model is smooth in x.
  *
  * GSL's error handler (which by default aborts the process) is left alone:
@@ -164,7 +165,7 @@ int fit_cancelled(const fit_problem *p)
 static int simulate(fit_problem *p, const sim_scene *s, double *v)
 {
     if (p->plan)
-        return sim_plan_eval(p->plan, &s->ndf, v, NULL, p->err, sizeof p->err);
+        return sim_plan_eval_on(p->plan, p->threads, &s->ndf, v, NULL, p->err, sizeof p->err);
     sim_result res;
     if (sim_run(s, &p->sim, p->pts, p->n, &res, p->err, sizeof p->err))
         return -1;
@@ -327,6 +328,7 @@ static int jacobian_fn(const gsl_vector *xv, void *vp, gsl_matrix *J)
     for (int t = 0; t < nt; t++) {
         jobs[t] = (struct jac_job){*c->p, c->m, x, c->r, J, t, nt, malloc(sizeof(double) * c->p->n)};
         jobs[t].p.evaluations = 0;
+        jobs[t].p.threads = c->p->threads / nt > 1 ? c->p->threads / nt : 1; /* each column's share */
         if (!jobs[t].r)
             rc = GSL_ENOMEM;
     }

@@ -31,7 +31,8 @@ typedef struct {
     void (*iteration)(void *ctx, int iterations, double rms); /* fit_opts' hook, may be NULL */
     int iterations;            /* of every run on this problem */
     const atomic_int *cancel;  /* fit_opts' flag, may be NULL */
-    int threads;               /* Jacobian columns at once (>= 1; capped by the parameters) */
+    int threads;               /* Jacobian columns at once (>= 1; capped by the parameters), the
+                                * threads left over going to each column's evaluation */
     int failed;
     char err[FIT_ERRLEN];
 } fit_problem;

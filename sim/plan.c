@@ -93,7 +93,8 @@ void sim_plan_free(sim_plan *p)
         for (int i = 0; i < p->g.n + p->a.n; i++)
             free(p->rows[i].b);
     free(p->rows);
-    free(p->store);
+    for (int t = 0; t < PLAN_THREADS; t++)
+        free(p->store[t]);
     free(p->Ad);
     free(p->Td);
     free(p->gl);
@@ -217,11 +218,12 @@ typedef struct {
     int j0, ring;
 } row_node;
 
-/* One thread's rows while they are built: their blocks' values (offsets
- * into this store until build_rows gathers them) and the work space. */
+/* One thread's rows while they are built: their blocks' values (each
+ * block's modes together until sink_modes turns them mode after mode)
+ * and the work space. */
 typedef struct {
     float *store;
-    size_t len, cap;
+    size_t len, cap, stride;
     double *scratch;
     size_t scratch_cap;
     plan_fnode *fn;
@@ -460,6 +462,35 @@ typedef struct {
     row_sink sink;
 } row_job;
 
+/* A sink's blocks mode after mode (in each mode its rows in order), by
+ * the thread that built them: gathering every sink into one store
+ * afterwards, on one thread, was a fifth of building a plan. */
+static int sink_modes(sim_plan *p, row_job *j)
+{
+    row_sink *k = &j->sink;
+    int rows = p->g.n + p->a.n, M1 = p->M + 1;
+    float *out = malloc(sizeof(float) * (k->len ? k->len : 1));
+    if (!out)
+        return -1;
+    size_t S = k->len / (size_t)M1, at = 0;
+    for (int i = j->t; i < rows; i += j->step) {
+        plan_row *row = &p->rows[i];
+        for (int b = 0; b < row->nb; b++) {
+            plan_block *bl = &row->b[b];
+            size_t len = (size_t)bl->len;
+            const float *src = k->store + bl->off; /* the block: [m][len] */
+            for (int m = 0; m < M1; m++)
+                memcpy(out + (size_t)m * S + at, src + (size_t)m * len, sizeof(float) * len);
+            bl->off = at;
+            at += len;
+        }
+    }
+    free(k->store);
+    k->store = out;
+    k->stride = S;
+    return 0;
+}
+
 static void *rows_worker(void *vp)
 {
     row_job *j = vp;
@@ -471,39 +502,25 @@ static void *rows_worker(void *vp)
         int rings = row_rings(p, wo, tilt, tw);
         j->rc = build_row(p, &j->sink, i, wo, &p->rows[i], tilt, tw, rings);
     }
+    if (j->rc == 0 && !p->direct)
+        j->rc = sink_modes(p, j);
     return NULL;
 }
 
-/* The sinks' rows into the plan's store, mode after mode and in each mode
- * row after row (the evaluation assembles one mode's matrices from one
- * contiguous run), the blocks' offsets moved along. */
-static int gather_rows(sim_plan *p, const row_job *jobs, int nt)
+/* The sinks' stores become the plan's; each row's first block's place. */
+static void adopt_rows(sim_plan *p, row_job *jobs, int nt)
 {
-    int rows = p->g.n + p->a.n, M1 = p->M + 1;
-    size_t total = 0;
-    for (int t = 0; t < nt; t++)
-        total += jobs[t].sink.len;
-    p->store = malloc(sizeof(float) * (total ? total : 1));
-    if (!p->store)
-        return -1;
-    size_t S = total / (size_t)M1, at = 0;
-    p->store_stride = S;
-    p->n_blocks = 0;
-    for (int i = 0; i < rows; i++) {
-        plan_row *row = &p->rows[i];
-        const row_sink *k = &jobs[i % nt].sink;
-        for (int b = 0; b < row->nb; b++) {
-            plan_block *bl = &row->b[b];
-            size_t len = (size_t)bl->len;
-            const float *src = k->store + bl->off; /* the sink's block: [m][len] */
-            for (int m = 0; m < M1; m++)
-                memcpy(p->store + (size_t)m * S + at, src + (size_t)m * len, sizeof(float) * len);
-            bl->off = at;
-            at += len;
-        }
-        p->n_blocks += (size_t)row->nb;
+    for (int t = 0; t < nt; t++) {
+        p->store[t] = jobs[t].sink.store;
+        p->store_stride[t] = jobs[t].sink.stride;
+        jobs[t].sink.store = NULL;
     }
-    return 0;
+    p->n_store = nt;
+    p->n_blocks = 0;
+    for (int i = 0; i < p->g.n + p->a.n; i++) {
+        p->rows[i].q0 = p->n_blocks;
+        p->n_blocks += (size_t)p->rows[i].nb;
+    }
 }
 
 static int build_rows(sim_plan *p)
@@ -561,7 +578,7 @@ static int build_rows(sim_plan *p)
     for (int t = 0; t < nt; t++)
         rc = rc || jobs[t].rc;
     if (rc == 0 && !p->direct)
-        rc = gather_rows(p, jobs, nt);
+        adopt_rows(p, jobs, nt);
     for (int t = 0; t < nt; t++) {
         row_sink *k = &jobs[t].sink;
         free(k->store);

@@ -11,6 +11,7 @@
  * from d (through the polished face) or from T d (through the rough
  * face), and a rough back's delta. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -189,48 +190,56 @@ static int plan_eval_v1(const sim_plan *p, const sim_ndf_spec *spec, double *bsd
 }
 
 /* The first scattering alone: each point's closed forms and delta. */
-static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
-                           size_t errlen)
-{
-    sim_ndf ndf;
-    if (sim_ndf_init(&ndf, spec, p->scene.shadowing, err, errlen))
-        return -1;
-    for (size_t k = 0; k < p->n_pts; k++) {
-        const plan_pt *pt = &p->pt[k];
-        double v = pt->delta + terms_value(&ndf, p->term + pt->t0, pt->nt);
-        bsdf[p->order[k]] = v;
-    }
-    for (int k = 0; energy && k < p->n_inc; k++)
-        energy[k] = (sim_energy){.theta_i = p->inc[k].ti, .r = -1.0, .t = -1.0, .absorbed = -1.0, .lost = -1.0,
-                                 .orders = 1};
-    sim_ndf_free(&ndf);
-    return 0;
-}
+
+/* One mode's matrices and solve: a thread's own. */
+typedef struct {
+    double *A, *T, *lu;
+    double *B, *TB; /* one mode's field and exit rows, the incidences innermost */
+    int *piv;
+} mode_ws;
 
 typedef struct {
     sim_ndf ndf;
     sim_rough rough;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
-    double *A, *T, *lu, *work, *dv; /* dv: D times the row's G1 per block */
+    double *work, *dv;   /* dv: D times the row's G1 per block */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
-    double *B, *TB;                   /* one mode's field and exit rows, the incidences innermost */
-    int *piv;
+    mode_ws mw[PLAN_THREADS];
+    int threads;
     double rho;
 } eval_ws;
 
+static void mode_ws_free(mode_ws *m)
+{
+    free(m->A);
+    free(m->T);
+    free(m->lu);
+    free(m->B);
+    free(m->TB);
+    free(m->piv);
+}
+
+static int mode_ws_alloc(const sim_plan *p, mode_ws *m)
+{
+    size_t N = (size_t)p->g.n, Na = (size_t)(p->a.n > 0 ? p->a.n : 1), R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
+    m->A = malloc(sizeof(double) * N * N);
+    m->T = malloc(sizeof(double) * Na * N);
+    m->lu = malloc(sizeof(double) * N * N);
+    m->B = malloc(sizeof(double) * R * N);
+    m->TB = malloc(sizeof(double) * R * Na);
+    m->piv = malloc(sizeof(int) * N);
+    return m->A && m->T && m->lu && m->B && m->TB && m->piv ? 0 : -1;
+}
+
 static void ws_free(eval_ws *w)
 {
-    free(w->A);
-    free(w->T);
-    free(w->lu);
+    for (int t = 0; t < PLAN_THREADS; t++)
+        mode_ws_free(&w->mw[t]);
     free(w->dv);
     free(w->d1_all);
     free(w->dt_all);
     free(w->ta_all);
     free(w->work);
-    free(w->B);
-    free(w->TB);
-    free(w->piv);
     sim_ndf_free(&w->ndf);
 }
 
@@ -252,11 +261,30 @@ static void block_weights(const sim_plan *p, eval_ws *w)
     }
 }
 
+/* Row i of one mode from its store's run cm: each block times its weight
+ * and the columns' G1, added into out. */
+static void add_row(const sim_plan *p, const eval_ws *w, int i, const float *cm, double *out)
+{
+    const plan_row *row = &p->rows[i];
+    for (int b = 0; b < row->nb; b++) {
+        double dv = w->dv[row->q0 + (size_t)b];
+        if (dv == 0.0)
+            continue;
+        const plan_block *bl = &row->b[b];
+        const float *c = cm + bl->off;
+        const double *g = w->G + bl->j0;
+        double *dst = out + bl->j0;
+        for (int x = 0; x < bl->len; x++)
+            dst[x] += dv * c[x] * g[x];
+    }
+}
+
 /* Mode m's kernel A and exit rows T: the blocks' runs of that mode times
  * their weights and the columns' G1, added into one mode's matrices (the
  * store is read once, in order, and the matrices stay in cache through
  * the factorisation that follows); a one-evaluation plan's own. */
-static void assemble_mode(const sim_plan *p, eval_ws *w, int m, const double **A, const double **T)
+static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int m, const double **A,
+                          const double **T)
 {
     int N = p->g.n, Na = p->a.n;
     size_t NN = (size_t)N * N, AN = (size_t)Na * N;
@@ -265,47 +293,35 @@ static void assemble_mode(const sim_plan *p, eval_ws *w, int m, const double **A
         *T = p->Td + m * AN;
         return;
     }
-    const float *cm = p->store + (size_t)m * p->store_stride;
-    memset(w->A, 0, sizeof(double) * NN);
-    memset(w->T, 0, sizeof(double) * AN);
-    size_t q = 0;
-    for (int i = 0; i < N + Na; i++) {
-        const plan_row *row = &p->rows[i];
-        double *out = i < N ? w->A + (size_t)i * N : w->T + (size_t)(i - N) * N;
-        for (int b = 0; b < row->nb; b++, q++) {
-            double dv = w->dv[q];
-            if (dv == 0.0)
-                continue;
-            const plan_block *bl = &row->b[b];
-            const float *c = cm + bl->off;
-            const double *g = w->G + bl->j0;
-            double *dst = out + bl->j0;
-            for (int x = 0; x < bl->len; x++)
-                dst[x] += dv * c[x] * g[x];
-        }
+    memset(mw->A, 0, sizeof(double) * NN);
+    memset(mw->T, 0, sizeof(double) * AN);
+    for (int t = 0; t < p->n_store; t++) {
+        const float *cm = p->store[t] + (size_t)m * p->store_stride[t];
+        for (int i = t; i < N + Na; i += p->n_store)
+            add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
-    *A = w->A;
-    *T = w->T;
+    *A = mw->A;
+    *T = mw->T;
 }
 
 /* Mode m of every incidence's field d = (I - A)^-1 d1 and of the exit
  * rows times it, the incidences as the sides of one solve. -1 when
  * I - A is singular. */
-static int solve_mode(const sim_plan *p, eval_ws *w, int m, const double *A, const double *T)
+static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const double *A, const double *T)
 {
     int N = p->g.n, Na = p->a.n, M1 = p->M + 1, R = p->n_inc;
     size_t NN = (size_t)N * N, MN = (size_t)M1 * N, MA = (size_t)M1 * Na;
-    double *l = w->lu, *B = w->B, *TB = w->TB;
+    double *l = mw->lu, *B = mw->B, *TB = mw->TB;
     for (size_t x = 0; x < NN; x++)
         l[x] = -A[x];
     for (int i = 0; i < N; i++)
         l[(size_t)i * N + i] += 1.0;
-    if (sim_lu_factor(l, N, w->piv))
+    if (sim_lu_factor(l, N, mw->piv))
         return -1;
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
             B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j];
-    sim_lu_solve(l, N, w->piv, B, R);
+    sim_lu_solve(l, N, mw->piv, B, R);
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
             w->dt_all[(size_t)k * MN + (size_t)m * N + j] = B[(size_t)j * R + k];
@@ -374,17 +390,141 @@ static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first,
     }
 }
 
+/* A share of an evaluation: modes t + m0, t + m0 + step, ... or the plan's
+ * points [first, first + count). */
+typedef struct {
+    const sim_plan *p;
+    eval_ws *w;
+    int t, step, m0, rc;
+    size_t first, count;
+    double *out;
+} eval_job;
+
+static void *modes_worker(void *vp)
+{
+    eval_job *j = vp;
+    mode_ws *mw = &j->w->mw[j->t];
+    for (int m = j->m0 + j->t; m < j->p->M + 1 && j->rc == 0; m += j->step) {
+        const double *A, *T;
+        assemble_mode(j->p, j->w, mw, m, &A, &T);
+        j->rc = solve_mode(j->p, j->w, mw, m, A, T);
+    }
+    return NULL;
+}
+
+static void *points_worker(void *vp)
+{
+    eval_job *j = vp;
+    const sim_plan *p = j->p;
+    size_t at = 0, end = j->first + j->count;
+    if (p->first) { /* the first scattering alone: each point's closed forms and delta */
+        for (size_t k = j->first; k < end; k++) {
+            const plan_pt *pt = &p->pt[k];
+            j->out[p->order[k]] = pt->delta + terms_value(&j->w->ndf, p->term + pt->t0, pt->nt);
+        }
+        return NULL;
+    }
+    for (int k = 0; k < p->n_inc; k++) {
+        size_t n = (size_t)p->inc[k].n_pts, lo = at > j->first ? at : j->first, hi = at + n < end ? at + n : end;
+        if (lo < hi)
+            incidence_points(p, j->w, k, lo, hi - lo, j->out);
+        at += n;
+    }
+    return NULL;
+}
+
+/* fn on every job, the first on the caller's thread (a thread that cannot
+ * start: its job there too, after). */
+static void run_jobs(void *(*fn)(void *), eval_job *jobs, int nt)
+{
+    pthread_t tid[PLAN_THREADS];
+    int started[PLAN_THREADS] = {0};
+    for (int t = 1; t < nt; t++)
+        started[t] = pthread_create(&tid[t], NULL, fn, &jobs[t]) == 0;
+    fn(&jobs[0]);
+    for (int t = 1; t < nt; t++)
+        if (started[t])
+            pthread_join(tid[t], NULL);
+        else
+            fn(&jobs[t]);
+}
+
+/* The plan's points shared among nt threads, in equal runs. */
+static void all_points(const sim_plan *p, eval_ws *w, int nt, double *out)
+{
+    eval_job jobs[PLAN_THREADS];
+    size_t n = p->n_pts, at = 0;
+    for (int t = 0; t < nt; t++) {
+        size_t c = n / (size_t)nt + ((size_t)t < n % (size_t)nt);
+        jobs[t] = (eval_job){.p = p, .w = w, .t = t, .first = at, .count = c, .out = out};
+        at += c;
+    }
+    run_jobs(points_worker, jobs, nt);
+}
+
+/* The first scattering alone, on threads. */
+static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, int threads, double *bsdf,
+                           sim_energy *energy, char *err, size_t errlen)
+{
+    eval_ws w;
+    memset(&w, 0, sizeof w);
+    if (sim_ndf_init(&w.ndf, spec, p->scene.shadowing, err, errlen))
+        return -1;
+    all_points(p, &w, threads, bsdf);
+    for (int k = 0; energy && k < p->n_inc; k++)
+        energy[k] = (sim_energy){.theta_i = p->inc[k].ti, .r = -1.0, .t = -1.0, .absorbed = -1.0, .lost = -1.0,
+                                 .orders = 1};
+    sim_ndf_free(&w.ndf);
+    return 0;
+}
+
+/* The energy mode first (it decides whether the series has a sum at all),
+ * then the other modes shared among the threads. Returns 0, or -1 with
+ * the message. */
+static int all_modes(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
+{
+    int M1 = p->M + 1, N = p->g.n;
+    const double *A, *T;
+    assemble_mode(p, w, &w->mw[0], 0, &A, &T);
+    w->rho = spectral_radius(A, N, w->work, w->work + N);
+    if (!p->scene.shadowing) /* near grazing without masking: more back than came */
+        w->rho = fmax(w->rho, max_albedo(p, &w->ndf));
+    int rc = w->rho < 1.0 - 1e-9 ? solve_mode(p, w, &w->mw[0], 0, A, T) : -1;
+    if (rc == 0 && M1 > 1) {
+        int nt = w->threads < M1 - 1 ? w->threads : M1 - 1;
+        eval_job jobs[PLAN_THREADS];
+        for (int t = 0; t < nt; t++)
+            jobs[t] = (eval_job){.p = p, .w = w, .t = t, .step = nt, .m0 = 1};
+        run_jobs(modes_worker, jobs, nt);
+        for (int t = 0; t < nt; t++)
+            rc = rc || jobs[t].rc;
+    }
+    if (rc)
+        diverged_message(&p->scene, w->rho, err, errlen);
+    return rc;
+}
+
+static int eval_threads(int threads)
+{
+    return threads < 1 ? 1 : threads > PLAN_THREADS ? PLAN_THREADS : threads;
+}
+
 int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy, char *err,
                   size_t errlen)
 {
+    return sim_plan_eval_on(p, 1, spec, bsdf, energy, err, errlen);
+}
+
+int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *spec, double *bsdf, sim_energy *energy,
+                     char *err, size_t errlen)
+{
     if (p->first)
-        return plan_eval_first(p, spec, bsdf, energy, err, errlen);
+        return plan_eval_first(p, spec, eval_threads(threads), bsdf, energy, err, errlen);
     if (p->v1)
         return plan_eval_v1(p, spec, bsdf, energy, err, errlen);
     eval_ws w;
     memset(&w, 0, sizeof w);
     int N = p->g.n, Na = p->a.n, M1 = p->M + 1;
-    size_t NN = (size_t)N * N;
     if (p->direct && memcmp(spec, &p->scene.ndf, sizeof *spec)) {
         snprintf(err, errlen, "internal error: a one-evaluation plan asked for another density");
         return -1;
@@ -393,56 +533,34 @@ int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *spec, double *bsdf, sim
         return -1;
     w.rough.ndf = &w.ndf;
     w.rough.n = p->n;
-    w.A = malloc(sizeof(double) * NN);
-    w.T = malloc(sizeof(double) * (size_t)(Na > 0 ? Na : 1) * N);
-    w.lu = malloc(sizeof(double) * NN);
-    w.dv = malloc(sizeof(double) * (p->n_blocks ? p->n_blocks : 1));
+    w.threads = eval_threads(threads);
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
+    w.dv = malloc(sizeof(double) * (p->n_blocks ? p->n_blocks : 1));
     w.d1_all = malloc(sizeof(double) * R * M1 * N);
     w.dt_all = malloc(sizeof(double) * R * M1 * N);
     w.ta_all = malloc(sizeof(double) * R * M1 * (Na > 0 ? Na : 1));
     w.work = malloc(sizeof(double) * 2 * N);
-    w.B = malloc(sizeof(double) * R * N);
-    w.TB = malloc(sizeof(double) * R * (Na > 0 ? Na : 1));
-    w.piv = malloc(sizeof(int) * N);
-    int rc = -1;
-    if (!w.A || !w.T || !w.lu || !w.dv || !w.d1_all || !w.dt_all || !w.ta_all || !w.work || !w.B || !w.TB || !w.piv) {
+    int rc = -1, ok = w.dv && w.d1_all && w.dt_all && w.ta_all && w.work;
+    for (int t = 0; t < w.threads && ok; t++)
+        ok = mode_ws_alloc(p, &w.mw[t]) == 0;
+    if (!ok) {
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
     block_weights(p, &w);
     for (int k = 0; k < p->n_inc; k++)
         seed_modes(p, &w.ndf, w.G, k, w.d1_all + (size_t)k * M1 * N);
-    for (int m = 0; m < M1; m++) {
-        const double *A, *T;
-        assemble_mode(p, &w, m, &A, &T);
-        if (m == 0) { /* the energy mode decides whether the series has a sum at all */
-            w.rho = spectral_radius(A, N, w.work, w.work + N);
-            if (!p->scene.shadowing) /* near grazing without masking: more back than came */
-                w.rho = fmax(w.rho, max_albedo(p, &w.ndf));
-            if (!(w.rho < 1.0 - 1e-9)) {
-                diverged_message(&p->scene, w.rho, err, errlen);
-                goto done;
-            }
-        }
-        if (solve_mode(p, &w, m, A, T)) {
-            diverged_message(&p->scene, w.rho, err, errlen);
-            goto done;
-        }
-    }
-    size_t first = 0;
-    for (int k = 0; k < p->n_inc; k++) {
-        incidence_points(p, &w, k, first, (size_t)p->inc[k].n_pts, bsdf);
-        if (energy) {
-            sim_energy *e = &energy[k];
-            memset(e, 0, sizeof *e);
-            e->theta_i = p->inc[k].ti;
-            double tol = p->res.tol > 0 ? p->res.tol : 1e-6;
-            /* the orders a series would need to leave tol: the solve sums them all */
-            e->orders = w.rho > 0 ? 2 + (int)ceil(log(tol) / log(w.rho)) : 2;
-            e->r = e->t = e->absorbed = e->lost = -1.0; /* not tracked by this engine */
-        }
-        first += (size_t)p->inc[k].n_pts;
+    if (all_modes(p, &w, err, errlen))
+        goto done;
+    all_points(p, &w, w.threads, bsdf);
+    for (int k = 0; energy && k < p->n_inc; k++) {
+        sim_energy *e = &energy[k];
+        memset(e, 0, sizeof *e);
+        e->theta_i = p->inc[k].ti;
+        double tol = p->res.tol > 0 ? p->res.tol : 1e-6;
+        /* the orders a series would need to leave tol: the solve sums them all */
+        e->orders = w.rho > 0 ? 2 + (int)ceil(log(tol) / log(w.rho)) : 2;
+        e->r = e->t = e->absorbed = e->lost = -1.0; /* not tracked by this engine */
     }
     rc = 0;
 done:

@@ -129,6 +129,12 @@ int sim_plan_new(const sim_scene *s, const sim_point *pts, size_t n, const sim_f
  * incidence, in increasing incidence) gets the equivalent path orders. */
 int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy, char *err,
                   size_t errlen);
+/* The same on this many threads (1 to 16; outside: the nearest), the same
+ * values bit for bit: the azimuthal modes and then the points shared among
+ * them (a path-series plan evaluates on one). A thread that cannot start
+ * costs only time. */
+int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy,
+                     char *err, size_t errlen);
 /* Frees what the plan owns (a plan from sim_plan_points: its points, not
  * its base's rows). */
 void sim_plan_free(sim_plan *p);

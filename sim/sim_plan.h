@@ -53,12 +53,13 @@ typedef struct {
 typedef struct {
     double t, ct;  /* the ring's tilt, its cosine */
     int j0, len;
-    size_t off;    /* mode m's len values at store + m * store_stride + off */
+    size_t off;    /* mode m's len values at its store + m * that store's stride + off */
 } plan_block;
 
 typedef struct {
     int nb;        /* rings */
     plan_block *b;
+    size_t q0;     /* its first block's place among every row's, in row order */
 } plan_row;
 
 typedef struct {
@@ -98,9 +99,13 @@ struct sim_plan {
     plan_grid a;         /* air polar angles (light leaving through the rough face) */
     int M;               /* highest azimuthal mode */
     plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
-    float *store;        /* the rows' blocks, mode after mode (each mode's matrices are assembled
-                          * from one run); float: the evaluation is bound by reading it */
-    size_t store_stride; /* one mode's values: every block's len, summed */
+    /* The rows' blocks, one store per thread that built them (rows t,
+     * t + n_store, ...), each mode after mode: a mode's matrices are
+     * assembled from n_store runs. Float: the evaluation is bound by
+     * reading them. */
+    float *store[PLAN_THREADS];
+    size_t store_stride[PLAN_THREADS]; /* one mode's values in that store: its blocks' len, summed */
+    int n_store;
     size_t n_blocks;     /* every row's blocks */
     int nseed;           /* seed azimuth nodes over [0, pi] */
     int n_inc;

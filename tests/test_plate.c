@@ -341,7 +341,10 @@ static void hard_cases_engines_agree(void **st)
 
 /* A plan's rows built on several threads make the same plan: every output
  * of its evaluation bit for bit as from one thread (the gathering keeps
- * the rows' order), for a kept plan and a one-evaluation one alike. */
+ * the rows' order), for a kept plan and a one-evaluation one alike; and an
+ * evaluation on several threads (sim_plan_eval_on: the modes, then the
+ * points shared) gives the same bits as on one, for a full plan, a
+ * first-scattering plan and a plan of fewer points than threads. */
 static void plan_threads_change_nothing(void **st)
 {
     (void)st;
@@ -362,7 +365,28 @@ static void plan_threads_change_nothing(void **st)
             fail_msg("%s", err);
         if (sim_plan_eval(plan, &s.ndf, v[t], NULL, err, sizeof err))
             fail_msg("%s", err);
+        for (int e = 2; e <= 20; e += 9) { /* 2, 11 and 20 (more than it runs: 16) */
+            double ve[4 * 90];
+            assert_int_equal(sim_plan_eval_on(plan, e, &s.ndf, ve, NULL, err, sizeof err), 0);
+            assert_memory_equal(ve, v[t], sizeof(double) * n);
+        }
         sim_plan_free(plan);
+        f.orders = 1;
+        sim_plan *first;
+        double v1[4 * 90], ve[4 * 90];
+        assert_int_equal(sim_plan_new(&s, p, t == 2 ? 3 : n, &f, &first, err, sizeof err), 0);
+        assert_int_equal(sim_plan_eval(first, &s.ndf, v1, NULL, err, sizeof err), 0);
+        assert_int_equal(sim_plan_eval_on(first, 5, &s.ndf, ve, NULL, err, sizeof err), 0);
+        assert_memory_equal(ve, v1, sizeof(double) * (t == 2 ? 3 : n));
+        sim_plan_free(first);
+        if (t == 2) { /* 3 points on 5 threads, every path order */
+            f.orders = 0;
+            assert_int_equal(sim_plan_new(&s, p, 3, &f, &first, err, sizeof err), 0);
+            assert_int_equal(sim_plan_eval(first, &s.ndf, v1, NULL, err, sizeof err), 0);
+            assert_int_equal(sim_plan_eval_on(first, 5, &s.ndf, ve, NULL, err, sizeof err), 0);
+            assert_memory_equal(ve, v1, sizeof(double) * 3);
+            sim_plan_free(first);
+        }
         sim_opts o = {0};
         o.fast.threads = t + 1;
         sim_result r = tu_run(&s, &o, p, n);
