@@ -13,7 +13,8 @@
  * - a table of settings (coarser and finer than the default) against that
  *   reference: the median time of repeated runs of sim_run (plan and
  *   evaluation) and of the evaluation alone on a kept plan (what a fit pays
- *   per call), the time as a ratio to the default's in the same run, the
+ *   per call; one thread, and two as a one-parameter fit here evaluates),
+ *   the one-thread time as a ratio to the default's in the same run, the
  *   max and rms error in percent of each curve's peak and the worst point;
  * - on point-detector scenes, the default and the ladder's top against the
  *   independent reference solver (tests/ref, level 3: a different method,
@@ -88,8 +89,9 @@ static double median_run(const sim_scene *s, const sim_opts *o, double *out)
     return median(t, REPS);
 }
 
-/* The evaluation alone on a kept plan. */
-static double median_eval(const sim_scene *s, const sim_fast_opts *f)
+/* The evaluation alone on a kept plan, on one thread; *two gets its time
+ * on two (sim_plan_eval_on, what a one-parameter fit uses here). */
+static double median_eval(const sim_scene *s, const sim_fast_opts *f, double *two)
 {
     char err[SIM_ERRLEN];
     sim_plan *p;
@@ -97,6 +99,13 @@ static double median_eval(const sim_scene *s, const sim_fast_opts *f)
     if (sim_plan_new(s, pts, NP, f, &p, err, sizeof err))
         die(err);
     double t[REPS];
+    for (int r = 0; r < REPS; r++) {
+        double t0 = bench_now();
+        if (sim_plan_eval_on(p, 2, &s->ndf, v, NULL, err, sizeof err))
+            die(err);
+        t[r] = bench_now() - t0;
+    }
+    *two = median(t, REPS);
     for (int r = 0; r < REPS; r++) {
         double t0 = bench_now();
         if (sim_plan_eval(p, &s->ndf, v, NULL, err, sizeof err))
@@ -190,29 +199,29 @@ static void scene_bench(const char *title, const sim_scene *s, int rungs)
                "(worst %s), x%d max %.3f %%\n", tr, 100 * e1.max, 100 * e1.rms, where(e1.worst), rungs,
                100 * e4.max);
     }
-    printf("  %-18s %10s %11s %7s %9s %10s   %s\n", "setting", "sim_run", "eval alone", "ratio", "max err",
-           "rms err", "worst point");
+    printf("  %-18s %10s %11s %7s %12s %9s %10s   %s\n", "setting", "sim_run", "eval alone", "ratio",
+           "on 2 threads", "max err", "rms err", "worst point");
     static const double sc[] = {0.5, 0.75, 1.0, 1.5, 2.0};
     double t_default = 0.0;
     for (size_t k = 0; k < sizeof sc / sizeof sc[0]; k++) { /* the default first: the ratios' base */
         size_t i = k == 0 ? 2 : k <= 2 ? k - 1 : k;
         sim_opts o = {0};
         o.fast.scale = sc[i];
-        double t = median_run(s, &o, v), te = median_eval(s, &o.fast);
+        double t2, t = median_run(s, &o, v), te = median_eval(s, &o.fast, &t2);
         if (i == 2)
             t_default = te;
         errs e = compare(s, ref, v);
         char name[32];
         snprintf(name, sizeof name, "fast x%.2g%s", sc[i], sc[i] == 1.0 ? " (default)" : "");
-        printf("  %-18s %7.1f ms %8.2f ms %7.2f %7.3f %% %8.4f %%   %s\n", name, 1e3 * t, 1e3 * te, te / t_default,
-               100 * e.max, 100 * e.rms, where(e.worst));
+        printf("  %-18s %7.1f ms %8.2f ms %7.2f %9.2f ms %7.3f %% %8.4f %%   %s\n", name, 1e3 * t, 1e3 * te,
+               te / t_default, 1e3 * t2, 100 * e.max, 100 * e.rms, where(e.worst));
     }
     sim_opts o = {0};
     o.fast.orders = 1;
     double t = median_run(s, &o, v);
     errs e = compare(s, ref, v);
-    printf("  %-18s %7.1f ms %11s %7s %7.3f %% %8.4f %%   %s\n", "first order only", 1e3 * t, "", "", 100 * e.max,
-           100 * e.rms, where(e.worst));
+    printf("  %-18s %7.1f ms %11s %7s %12s %7.3f %% %8.4f %%   %s\n", "first order only", 1e3 * t, "", "", "",
+           100 * e.max, 100 * e.rms, where(e.worst));
 }
 
 /* The default engine against mc at many photons on R near the escape
@@ -271,7 +280,7 @@ int main(int argc, char **argv)
     scene_bench("standard scene (n 1.5, 2 mm, back rough, gauss sigma 10, shadowing, det 0.5, div 0.1)", &s, 4);
     sim_scene t = s;
     t.ndf.width = 1.0 * DEG;
-    scene_bench("near-specular variant (gauss sigma 1)", &t, quick ? 2 : 3);
+    scene_bench("near-specular variant (gauss sigma 1)", &t, quick ? 2 : 4);
     static const char *const ndf[] = {"beckmann:alpha=0.1", "beckmann:alpha=0.3", "ggx:alpha=0.1", "ggx:alpha=0.3"};
     for (int face = 0; face < 2 && !quick; face++)
         for (size_t k = 0; k < sizeof ndf / sizeof ndf[0]; k++) {

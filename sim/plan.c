@@ -53,6 +53,16 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     o.n_out = s->rough == SIM_ROUGH_FRONT ? 92 : 46;
     o.n_tilt = 10; /* 8 leaves 0.35 % of peak on GGX alpha 0.3 (odd-even ringing up to 8) */
     o.n_psi = 48;  /* costs only the plan: 24 left 0.5 % on alpha 0.3 */
+    if (s->rough == SIM_ROUGH_BACK && w < PLAN_BAND_FROM && s->ndf.n_nodes == 0) {
+        /* a narrow family lobe on a rough back: its rings lie close, and
+         * the light it sends out through itself has scattered more than
+         * once, broadly. Measured against x3 on gauss 1, 1.5, 2 and cauchy
+         * 1.77, 2.5 deg: 8 rings a panel and 30 air directions at most
+         * 0.03 % of peak more than 10 and 46 (gauss 1 deg 0.096 -> 0.103 %),
+         * the evaluation 21.3 -> 18.4 ms */
+        o.n_tilt = 8;
+        o.n_out = 30;
+    }
     plate_cap_rules(s, sim_ndf_tilt_scale(&s->ndf), &o.det_rule, &o.beam_rule);
     o.tol = 1e-6;
     o.splat = -1;

@@ -4,6 +4,7 @@
 
 #include "plate.h"
 
+#include "family.h"
 #include "fresnel.h"
 #include "quad.h"
 
@@ -61,9 +62,25 @@ double plate_delta(const sim_scene *s, double ti, sim_vec w, plate_side side)
     return sim_fresnel(cos(ti), 1.0, s->n) * frac / plate_det_solid_angle(s->detector) / fabs(w.z);
 }
 
+/* How much sharper than its tilt scale a family's peak is: the tilt scale
+ * over the sigma of the gaussian with the same curvature at the peak (1 for
+ * a gaussian, sqrt 2 for Cauchy and Beckmann, 2 for GGX), by the shape's
+ * fall over a small step. */
+static double peak_sharpness(const sim_ndf_spec *d)
+{
+    const sim_family *f = sim_family_of(d->family);
+    if (!f)
+        return 2.0;
+    double w = f->tilt_scale(d->width), t0 = d->theta0, h = 1e-3 * w;
+    double d0 = f->shape(t0, cos(t0), d->width, t0), d1 = f->shape(t0 + h, cos(t0 + h), d->width, t0);
+    double fall = d0 > 0.0 ? 1.0 - d1 / d0 : 0.0;
+    return fall > 0.0 ? w / (h / sqrt(2.0 * fall)) : 2.0;
+}
+
 void plate_cap_rules(const sim_scene *s, double tilt, int *det, int *beam)
 {
     double wout = tilt * fmin(2.0, s->n - 1.0);
-    *det = sim_cap_code(s->detector, wout);
-    *beam = sim_cap_code(s->divergence, wout);
+    double per = s->ndf.n_nodes ? 2.0 : peak_sharpness(&s->ndf); /* a table may have kinks */
+    *det = sim_cap_code(s->detector, wout, per);
+    *beam = sim_cap_code(s->divergence, wout, per);
 }

@@ -81,7 +81,9 @@ static inline double plate_det_solid_angle(double rho)
 
 /* The detector's and the beam's rule codes (sim_cap_code) for a density
  * whose narrowest feature is a facet tilt of scale tilt: a tilt turns an
- * exit by up to min(2, n - 1) times itself (reflection, refraction). */
+ * exit by up to min(2, n - 1) times itself (reflection, refraction). The
+ * rings follow the sharpness of a family's peak; a hybrid table's may hold
+ * kinks and gets the most. */
 void plate_cap_rules(const sim_scene *s, double tilt, int *det, int *beam);
 
 /* The path-series engine's own resolution (engine_fast.c): its defaults,

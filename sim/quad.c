@@ -93,18 +93,24 @@ void sim_cap_place(const sim_cap *rule, sim_vec c, sim_vec *dir)
         dir[k] = sim_add(sim_scale(c, rule->cr[k]), sim_add(sim_scale(u, rule->su[k]), sim_scale(v, rule->sv[k])));
 }
 
-int sim_cap_code(double rho, double w)
+int sim_cap_code(double rho, double w, double per)
 {
     if (rho <= 0.0)
         return 1;
     /* The centre alone errs by about q^2/8 of the lobe's curvature term;
-     * the degree-5 rule by about q^6. */
+     * the degree-5 rule by about q^6. Rings, measured against 15 rings: a
+     * gaussian (sigma 1 deg, caps of 0.5, 1 and 2 deg: q = 1, 2, 4) is
+     * within 0.01 % of peak at ceil(q) + 1 rings, one ring fewer 0.2 to
+     * 3 %; GGX alpha 0.1 (a peak twice as sharp as its tilt scale says)
+     * with a 2 deg cap 0.07 % at ceil(q) + 1, 0.002 % at ceil(2q) + 1; a
+     * table's kink (gauss 10 deg with nodes at 0, 2.5 and 5 deg, a 0.5 deg
+     * cap: 0.16 % at 2 rings, 0.04 % at 3, 0.01 % at 4) as much. */
     double q = rho / fmax(w, 1e-9);
     if (q < 0.03)
         return 1;
     if (q < 0.25)
         return 7;
-    int rings = (int)ceil(2.0 * q) + 1;
+    int rings = (int)ceil(fmin(2.0, fmax(1.0, per)) * q) + 1;
     if (rings > 15)
         rings = 15;
     return 10 * rings;

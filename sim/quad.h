@@ -36,8 +36,11 @@ void sim_cap_build(sim_cap *rule, int code, double rho);
 void sim_cap_place(const sim_cap *rule, sim_vec c, sim_vec *dir);
 
 /* The rule code for a cap of radius rho over a lobe of width w (rad): the
- * smallest rule that keeps the relative averaging error near 1e-5. */
-int sim_cap_code(double rho, double w);
+ * smallest rule that keeps the relative averaging error near 1e-5. Past
+ * the degree-5 rule, per rings per unit of rho / w (and one more): 1 for a
+ * lobe as smooth as a gaussian of sigma w, up to 2 for one whose peak is
+ * sharper or that may hold a kink (a hybrid table's cone at tilt 0). */
+int sim_cap_code(double rho, double w, double per);
 
 /* Fraction of a uniform cone of half-angle delta, centred at angular
  * distance dist from a detector of angular radius rho, that falls inside
