@@ -544,6 +544,54 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     sim_result_free(&b);
 }
 
+/* The detector's rule (sim_cap_code) is the smallest that does: the
+ * default within 0.02 % of each curve's peak of 15 rings, one ring fewer
+ * off by more than 0.05 % (measured: 0.003 to 0.008 % against 0.07 to
+ * 0.3 %), for a gaussian (ceil(q) + 1 rings at q = 2 and 4) and for GGX,
+ * whose peak is twice as sharp as its tilt scale says (ceil(2q) + 1). */
+static void detector_rule_is_the_smallest_that_does(void **st)
+{
+    (void)st;
+    if (tu_light()) /* nine plans, three of 15 rings: the release build's */
+        skip();
+    static const struct {
+        const char *ndf;
+        double det;
+    } cases[] = {{"gauss:sigma=1", 1.0}, {"gauss:sigma=1", 2.0}, {"ggx:alpha=0.1", 2.0}};
+    enum { NA = 179, NC = 4 };
+    static sim_point p[NC * NA];
+    static double v[3][NC * NA];
+    size_t n = 0;
+    for (int c = 0; c < NC; c++)
+        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, 30.0 * (c / 2), -89.0, 89.0, 1.0);
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        sim_scene s = tu_scene();
+        s.divergence = 0.1 * DEG;
+        s.detector = cases[c].det * DEG;
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_ndf_parse(cases[c].ndf, &s.ndf, err, sizeof err), 0);
+        sim_fast_opts d = sim_fast_resolve(&s, &(sim_fast_opts){0});
+        assert_true(d.det_rule >= 20 && d.det_rule <= 150 && d.det_rule % 10 == 0);
+        int rules[3] = {d.det_rule, d.det_rule - 10, 150};
+        for (int k = 0; k < 3; k++) {
+            sim_fast_opts o = {0};
+            o.det_rule = rules[k];
+            sim_plan *plan;
+            assert_int_equal(sim_plan_new(&s, p, n, &o, &plan, err, sizeof err), 0);
+            assert_int_equal(sim_plan_eval(plan, &s.ndf, v[k], NULL, err, sizeof err), 0);
+            sim_plan_free(plan);
+        }
+        size_t at;
+        double delta = s.detector + s.divergence + 1e-9;
+        double e0 = tu_error_of_peak(p, v[0], v[2], n, NA, delta, &at);
+        double e1 = tu_error_of_peak(p, v[1], v[2], n, NA, delta, &at);
+        print_message("%s, %.0f deg detector: rule %d within %.4f %% of peak of 15 rings, %d rings %.3f %%\n",
+                      cases[c].ndf, cases[c].det, d.det_rule, 100.0 * e0, rules[1] / 10, 100.0 * e1);
+        assert_true(e0 < 2e-4);
+        assert_true(e1 > 5e-4);
+    }
+}
+
 /* A hybrid table's points (sim/plan.c build_caps): a point whose facets
  * all tilt beyond the table, or between its second and last node, gets
  * the base's or the slope's coarser detector and beam rules; a cap cut by
@@ -676,6 +724,7 @@ int main(void)
         cmocka_unit_test(plan_points_are_a_plan_of_them),
         cmocka_unit_test(narrow_lobe_near_the_escape_cone),
         cmocka_unit_test(grid_panels_interpolate_as_their_ends_say),
+        cmocka_unit_test(detector_rule_is_the_smallest_that_does),
         cmocka_unit_test(hybrid_points_away_from_the_table),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
