@@ -5,8 +5,8 @@
  * x, far above the engine's own granularity (path orders stop at 1e-6 of
  * the energy) and far below the parameters' scale; its columns run on
  * p->threads threads, and an evaluation on the threads its column leaves
- * (a one-parameter fit evaluates on all of them). The engine resolution is fixed by the caller, so the
- * model is smooth in x.
+ * (a one-parameter fit evaluates on all of them). The engine resolution
+ * is fixed by the caller, so the model is smooth in x.
  *
  * GSL's error handler (which by default aborts the process) is left alone:
  * what GSL complains about here, short of running out of memory, is

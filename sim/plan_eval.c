@@ -189,8 +189,6 @@ static int plan_eval_v1(const sim_plan *p, const sim_ndf_spec *spec, double *bsd
     return rc;
 }
 
-/* The first scattering alone: each point's closed forms and delta. */
-
 /* One mode's matrices and solve: a thread's own. */
 typedef struct {
     double *A, *T, *lu;
