@@ -544,6 +544,25 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     sim_result_free(&b);
 }
 
+/* nc curves, T and R in turn, at incidences 0, 30, 60 ... deg, -89 to 89
+ * deg by 1 deg. */
+static size_t t_and_r_curves(sim_point *p, int nc)
+{
+    size_t n = 0;
+    for (int c = 0; c < nc; c++)
+        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, 30.0 * (c / 2), -89.0, 89.0, 1.0);
+    return n;
+}
+
+/* The standard scene with a 0.1 deg beam and a detector of radius det deg. */
+static sim_scene detector_scene(double det)
+{
+    sim_scene s = tu_scene();
+    s.divergence = 0.1 * DEG;
+    s.detector = det * DEG;
+    return s;
+}
+
 /* The detector's rule (sim_cap_code) is the smallest that does: the
  * default within 0.02 % of each curve's peak of 15 rings, one ring fewer
  * off by more than 0.05 % (measured: 0.003 to 0.008 % against 0.07 to
@@ -561,13 +580,9 @@ static void detector_rule_is_the_smallest_that_does(void **st)
     enum { NA = 179, NC = 4 };
     static sim_point p[NC * NA];
     static double v[3][NC * NA];
-    size_t n = 0;
-    for (int c = 0; c < NC; c++)
-        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, 30.0 * (c / 2), -89.0, 89.0, 1.0);
+    size_t n = t_and_r_curves(p, NC);
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
-        sim_scene s = tu_scene();
-        s.divergence = 0.1 * DEG;
-        s.detector = cases[c].det * DEG;
+        sim_scene s = detector_scene(cases[c].det);
         char err[SIM_ERRLEN];
         assert_int_equal(sim_ndf_parse(cases[c].ndf, &s.ndf, err, sizeof err), 0);
         sim_fast_opts d = sim_fast_resolve(&s, &(sim_fast_opts){0});
@@ -614,13 +629,9 @@ static void hybrid_points_away_from_the_table(void **st)
     enum { NA = 179, NC = 6 };
     static sim_point p[NC * NA];
     static double va[NC * NA], vb[NC * NA];
-    size_t n = 0;
-    for (int c = 0; c < NC; c++)
-        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, 30.0 * (c / 2), -89.0, 89.0, 1.0);
+    size_t n = t_and_r_curves(p, NC);
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
-        sim_scene s = tu_scene();
-        s.divergence = 0.1 * DEG;
-        s.detector = cases[c].det * DEG;
+        sim_scene s = detector_scene(cases[c].det);
         s.rough = cases[c].front ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
         char err[SIM_ERRLEN];
         assert_int_equal(sim_ndf_parse(cases[c].ndf, &s.ndf, err, sizeof err), 0);
