@@ -994,6 +994,35 @@ static int plan_first(sim_plan *p, const sim_point *pts, size_t n, sim_plan **ou
     return 0;
 }
 
+/* The seeds and the points' terms read none of the rows: on a thread of
+ * their own while the rows are built, when the plan has threads (a plan
+ * of cauchy 6 deg on two threads: 22 of its 76 ms were these, after the
+ * rows). */
+typedef struct {
+    sim_plan *p;
+    int rc;
+} side_job;
+
+static void *side_worker(void *vp)
+{
+    side_job *j = vp;
+    j->rc = build_seeds(j->p) || build_points(j->p) ? -1 : 0;
+    return NULL;
+}
+
+static int build_all(sim_plan *p)
+{
+    side_job side = {p, 0};
+    pthread_t tid;
+    int started = p->user.threads > 1 && pthread_create(&tid, NULL, side_worker, &side) == 0;
+    int rc = build_rows(p);
+    if (started)
+        pthread_join(tid, NULL);
+    else
+        side_worker(&side);
+    return rc || side.rc ? -1 : 0;
+}
+
 static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, int direct,
                      sim_plan **out, char *err, size_t errlen)
 {
@@ -1050,7 +1079,7 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
         return -1;
     }
     build_caps(p);
-    if (build_rows(p) || build_seeds(p) || build_points(p)) {
+    if (build_all(p)) {
         snprintf(err, errlen, "out of memory building the engine's plan");
         sim_plan_free(p);
         return -1;
