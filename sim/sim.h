@@ -74,7 +74,8 @@ typedef struct {
                     * start); 0: every path order */
     double scale;  /* > 0: every count of the defaults times this (a resolution ladder, a fit's
                     * coarse pass), before the non-zero counts above; 0: 1 */
-    int threads;   /* a plan's rows built on this many threads (0: one); the plan is the same */
+    int threads;   /* a plan's rows built on this many threads (0: one), its seeds and points on
+                    * one more beside them; the plan is the same */
 } sim_fast_opts;
 
 typedef struct {
