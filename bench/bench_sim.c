@@ -89,31 +89,33 @@ static double median_run(const sim_scene *s, const sim_opts *o, double *out)
     return median(t, REPS);
 }
 
+/* The median time of REPS evaluations of plan p on this many threads. */
+static double median_eval_on(const sim_plan *p, const sim_scene *s, int threads)
+{
+    char err[SIM_ERRLEN];
+    static double v[NP];
+    double t[REPS];
+    for (int r = 0; r < REPS; r++) {
+        double t0 = bench_now();
+        if (sim_plan_eval_on(p, threads, &s->ndf, v, NULL, err, sizeof err))
+            die(err);
+        t[r] = bench_now() - t0;
+    }
+    return median(t, REPS);
+}
+
 /* The evaluation alone on a kept plan, on one thread; *two gets its time
  * on two (sim_plan_eval_on, what a one-parameter fit uses here). */
 static double median_eval(const sim_scene *s, const sim_fast_opts *f, double *two)
 {
     char err[SIM_ERRLEN];
     sim_plan *p;
-    static double v[NP];
     if (sim_plan_new(s, pts, NP, f, &p, err, sizeof err))
         die(err);
-    double t[REPS];
-    for (int r = 0; r < REPS; r++) {
-        double t0 = bench_now();
-        if (sim_plan_eval_on(p, 2, &s->ndf, v, NULL, err, sizeof err))
-            die(err);
-        t[r] = bench_now() - t0;
-    }
-    *two = median(t, REPS);
-    for (int r = 0; r < REPS; r++) {
-        double t0 = bench_now();
-        if (sim_plan_eval(p, &s->ndf, v, NULL, err, sizeof err))
-            die(err);
-        t[r] = bench_now() - t0;
-    }
+    *two = median_eval_on(p, s, 2);
+    double one = median_eval_on(p, s, 1);
     sim_plan_free(p);
-    return median(t, REPS);
+    return one;
 }
 
 typedef struct {

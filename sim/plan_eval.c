@@ -198,7 +198,6 @@ typedef struct {
 
 typedef struct {
     sim_ndf ndf;
-    sim_rough rough;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
     double *work, *dv;   /* dv: D times the row's G1 per block */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
@@ -529,8 +528,6 @@ int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *spec, d
     }
     if (sim_ndf_init(&w.ndf, spec, p->scene.shadowing, err, errlen))
         return -1;
-    w.rough.ndf = &w.ndf;
-    w.rough.n = p->n;
     w.threads = eval_threads(threads);
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
     w.dv = malloc(sizeof(double) * (p->n_blocks ? p->n_blocks : 1));
