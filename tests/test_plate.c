@@ -563,6 +563,56 @@ static sim_scene detector_scene(double det)
     return s;
 }
 
+/* A lobe of angular width w (a gaussian, or GGX's sharper (1 + a^2/w^2)^-2)
+ * centred at angle a0 from the cap's centre, at direction d. */
+static double cap_lobe(sim_vec d, double a0, double w, int ggx)
+{
+    sim_vec c0 = sim_v(sin(a0), 0.0, cos(a0));
+    double a = acos(fmin(1.0, sim_dot(d, c0)));
+    return ggx ? pow(1.0 + a * a / (w * w), -2.0) : exp(-a * a / (2.0 * w * w));
+}
+
+/* The cap rules against an independent reference: a lobe's mean over a
+ * spherical cap by brute force (a fine polar grid, solid-angle weights),
+ * not by the rules' own rings. The code sim_cap_code picks for a gaussian
+ * 0.5 deg wide under caps of 0.5, 1 and 2 deg (q = 1, 2, 4), the lobe
+ * centred, half a radius off and at the edge, is within 1e-4 of the peak
+ * (measured: 2e-5), and for the centred lobe one ring fewer is not (3e-4
+ * to 8e-3); GGX's lobe at its rule (twice the rings per q) within 5e-4
+ * (measured: 1.9e-4). */
+static void cap_rules_average_as_the_sphere_does(void **st)
+{
+    (void)st;
+    enum { NT = 400, NP = 400 };
+    for (int ggx = 0; ggx < 2; ggx++)
+        for (int r = 0; r < 3; r++)
+            for (int o = 0; o < 3; o++) {
+                double rho = 0.5 * (1 << r) * DEG, w = 0.5 * DEG, a0 = rho * o / 2.0;
+                double sum = 0.0, area = 0.0;
+                for (int i = 0; i < NT; i++) {
+                    double th = rho * (i + 0.5) / NT;
+                    for (int j = 0; j < NP; j++) {
+                        double ps = 2.0 * M_PI * (j + 0.5) / NP;
+                        sum += sin(th) * cap_lobe(sim_v(sin(th) * cos(ps), sin(th) * sin(ps), cos(th)), a0, w, ggx);
+                        area += sin(th);
+                    }
+                }
+                double ref = sum / area, mean[2] = {0.0, 0.0};
+                int code = sim_cap_code(rho, w, ggx ? 2.0 : 1.0);
+                for (int k = 0; k < 2; k++) {
+                    sim_cap cap;
+                    sim_vec dir[SIM_CAP_MAX];
+                    sim_cap_build(&cap, code - 10 * k, rho);
+                    sim_cap_place(&cap, sim_v(0.0, 0.0, 1.0), dir);
+                    for (int q = 0; q < cap.n; q++)
+                        mean[k] += cap.w[q] * cap_lobe(dir[q], a0, w, ggx);
+                }
+                assert_true(fabs(mean[0] - ref) < (ggx ? 5e-4 : 1e-4));
+                if (!ggx && o == 0)
+                    assert_true(fabs(mean[1] - ref) > 2e-4);
+            }
+}
+
 /* The detector's rule (sim_cap_code) is the smallest that does: the
  * default within 0.02 % of each curve's peak of 15 rings, one ring fewer
  * off by more than 0.05 % (measured: 0.003 to 0.008 % against 0.07 to
@@ -735,6 +785,7 @@ int main(void)
         cmocka_unit_test(plan_points_are_a_plan_of_them),
         cmocka_unit_test(narrow_lobe_near_the_escape_cone),
         cmocka_unit_test(grid_panels_interpolate_as_their_ends_say),
+        cmocka_unit_test(cap_rules_average_as_the_sphere_does),
         cmocka_unit_test(detector_rule_is_the_smallest_that_does),
         cmocka_unit_test(hybrid_points_away_from_the_table),
     };
