@@ -200,7 +200,13 @@ static int glass_grid(sim_plan *p)
     double w = field_scale(&p->scene);
     plan_band band = {thc - 6.0 * w, thc + 3.0 * w, 0.5 * M_PI * 3.0 / w * p->res.n_mu / 24.0};
     int banded = p->scene.rough == SIM_ROUGH_BACK && w < PLAN_BAND_FROM && band.total > total;
-    return plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, banded ? &band : NULL);
+    if (plan_grid_build(&p->g, 0.0, 0.5 * M_PI, br, nb, total, banded ? &band : NULL))
+        return -1;
+    p->nkmu = 0;
+    for (int k = 1; k < p->g.np; k++)
+        if (!p->g.joined[k - 1])
+            p->kmu[p->nkmu++] = cos(p->g.pa[k]);
+    return 0;
 }
 
 /* How far the air grid must reach for point q: its exit angle and the
@@ -410,12 +416,12 @@ static int tangencies(const sim_plan *p, sim_vec wo, double tmax, double *br, in
     }
     /* air: where the number of azimuth breaks on a ring changes */
     enum { TS = 90 };
-    plan_fnode tmp[64];
+    plan_fnode tmp[3 * (PLAN_PANELS + 8)];
     double t1[1], w1[1] = {1.0};
     int prev = -1;
     for (int q = 0; q <= TS && nb < cap; q++) {
         t1[0] = tmax * (q + 0.5) / (TS + 1);
-        int cnt = plan_facet_nodes(p, wo, t1, w1, 1, 1, tmp, 64);
+        int cnt = plan_facet_nodes(p, wo, t1, w1, 1, 1, tmp, 3 * (PLAN_PANELS + 8));
         if (prev >= 0 && cnt != prev)
             br[nb++] = tmax * q / (TS + 1);
         prev = cnt;

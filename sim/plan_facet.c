@@ -6,8 +6,14 @@
  * runs on rings of fixed tilt; along a ring (azimuth psi) the integrand
  * has square-root kinks where the facet angle reaches the critical angle
  * (light from the glass), where the facet turns away, and where the
- * generated direction crosses the polished face's critical cosine or the
- * glass horizon. For an output in the plane of incidence each kink is
+ * generated direction crosses the glass horizon or an angle where the
+ * glass field's interpolation kinks (the polished face's critical cosine,
+ * each incidence's seed total reflection or jump: without the seeds'
+ * splits gauss 1 deg's R at 75/84 deg moved 0.05 % of peak at random as
+ * n_tilt went from 32 to 64, and x3 stood 0.079 % from x4; with them
+ * 0.015 %, at no cost in the store. Splitting the rings' tilt at those
+ * curves' tangencies as well, as at the critical angle's, gave 0.008 %
+ * for a third more evaluation time: not kept). For an output in the plane of incidence each kink is
  * where h.wo (linear in cos psi) takes a value found in closed form (or by
  * bisection for refraction), so the azimuth is split there exactly and
  * each piece gets Gauss-Legendre nodes through a smoothstep map. */
@@ -85,19 +91,21 @@ int plan_facet_nodes(const sim_plan *p, sim_vec wo, const double *tilt, const do
     double n = p->n, muc = p->muc, wx = wo.x, wz = wo.z;
     int k = 0;
     for (int r = 0; r < rings; r++) {
-        double t = tilt[r], st = sin(t), ct = cos(t), br[16];
+        double t = tilt[r], st = sin(t), ct = cos(t), br[PLAN_PANELS + 8];
         int nb = 0;
         br[nb++] = 0.0;
         br[nb++] = M_PI;
         nb = add_k(0.0, wx, wz, st, ct, br, nb); /* the facet turns away */
         if (wz < 0.0) { /* reflection inside the glass */
-            nb = add_k(-muc, wx, wz, st, ct, br, nb);                   /* facet-level critical angle */
-            nb = add_k((wz - muc) / (2.0 * ct), wx, wz, st, ct, br, nb); /* generated at -muc */
-            nb = add_k(wz / (2.0 * ct), wx, wz, st, ct, br, nb);        /* generated at the horizon */
+            nb = add_k(-muc, wx, wz, st, ct, br, nb);            /* facet-level critical angle */
+            for (int q = 0; q < p->nkmu; q++)                    /* generated at a kink of the field */
+                nb = add_k((wz - p->kmu[q]) / (2.0 * ct), wx, wz, st, ct, br, nb);
+            nb = add_k(wz / (2.0 * ct), wx, wz, st, ct, br, nb); /* generated at the horizon */
         } else { /* refraction from the air */
             double klo = fmax(1e-12, wz * ct - fabs(wx) * st), khi = fmin(1.0, wz * ct + fabs(wx) * st);
             if (khi > klo) {
-                nb = add_k(refracted_k(n, wz, ct, klo, khi, -muc), wx, wz, st, ct, br, nb);
+                for (int q = 0; q < p->nkmu; q++)
+                    nb = add_k(refracted_k(n, wz, ct, klo, khi, -p->kmu[q]), wx, wz, st, ct, br, nb);
                 nb = add_k(refracted_k(n, wz, ct, klo, khi, 0.0), wx, wz, st, ct, br, nb);
             }
         }

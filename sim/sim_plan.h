@@ -96,6 +96,11 @@ struct sim_plan {
     sim_fast_opts res, user; /* resolved, and as asked */
     double n, muc;
     plan_grid g;         /* glass polar angles */
+    /* Cosines of the glass angles where the field's interpolation kinks
+     * or jumps (g's unjoined panel ends, the critical angle among them):
+     * a row splits its integrals where its generated direction crosses one. */
+    double kmu[PLAN_PANELS];
+    int nkmu;
     plan_grid a;         /* air polar angles (light leaving through the rough face) */
     int M;               /* highest azimuthal mode */
     plan_row *rows;      /* g.n kernel rows, then a.n exit rows */
