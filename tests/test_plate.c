@@ -544,6 +544,41 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     sim_result_free(&b);
 }
 
+/* The rings' tilt quadrature converges, not at random: the glass field
+ * has kinks (a panel end) at each incidence's seed total reflection, and
+ * a row's ring integral crossing one inside an azimuth piece kinked in
+ * the tilt, so gauss 1 deg's R near grazing at 75 deg moved by up to
+ * 0.07 % of peak between n_tilt 16 and 64 (0.05 % between 32 and 64 at
+ * x4, where it was the reference's largest error). With the azimuth split
+ * there (sim/plan_facet.c) 16 against 64 is within 0.03 % (measured
+ * 0.016 %). */
+static void tilt_rings_converge_at_the_seed_kinks(void **st)
+{
+    (void)st;
+    if (tu_light()) /* a plan of 64 tilt nodes per panel: the release build's */
+        skip();
+    sim_scene s = tu_scene();
+    s.divergence = 0.1 * DEG;
+    s.ndf.family = SIM_NDF_GAUSS;
+    s.ndf.width = 1.0 * DEG;
+    enum { NA = 179, NC = 4 };
+    static sim_point p[NC * NA];
+    size_t n = 0;
+    for (int c = 0; c < NC; c++)
+        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, c < 2 ? 60.0 : 75.0, -89.0, 89.0, 1.0);
+    sim_opts o = {0}, o64 = {0};
+    o.fast.n_tilt = 16;
+    o64.fast.n_tilt = 64;
+    sim_result a = tu_run(&s, &o, p, n), b = tu_run(&s, &o64, p, n);
+    size_t at;
+    double worst = tu_error_of_peak(p, a.bsdf, b.bsdf, n, NA, s.detector + s.divergence + 1e-9, &at);
+    print_message("gauss 1 deg: n_tilt 16 against 64 %.3f %% of peak at %c %g/%g\n", 100.0 * worst,
+                  p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
+    assert_true(worst < 3e-4);
+    sim_result_free(&a);
+    sim_result_free(&b);
+}
+
 /* nc curves, T and R in turn, at incidences 0, 30, 60 ... deg, -89 to 89
  * deg by 1 deg. */
 static size_t t_and_r_curves(sim_point *p, int nc)
@@ -784,6 +819,7 @@ int main(void)
         cmocka_unit_test(lu_solves_what_it_factored),
         cmocka_unit_test(plan_points_are_a_plan_of_them),
         cmocka_unit_test(narrow_lobe_near_the_escape_cone),
+        cmocka_unit_test(tilt_rings_converge_at_the_seed_kinks),
         cmocka_unit_test(grid_panels_interpolate_as_their_ends_say),
         cmocka_unit_test(cap_rules_average_as_the_sphere_does),
         cmocka_unit_test(detector_rule_is_the_smallest_that_does),
