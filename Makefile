@@ -4,9 +4,33 @@ PREFIX  ?= /usr/local
 DESTDIR ?=
 PKGS    := gsl inih jansson libmodbus libusb-1.0 libgpiod sqlite3 libmicrohttpd libcurl
 CFLAGS  ?= -O2 -g
-CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror -Isim -Ifit -Idrivers -Idaemon -Iweb -Itests $(shell pkg-config --cflags $(PKGS))
-LDLIBS  := $(shell pkg-config --libs $(PKGS)) -lm -pthread -lutil
-TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null)
+CFLAGS  += -std=c11 -D_XOPEN_SOURCE=700 -Wall -Wextra -Werror $(INC) $(PKG_CFLAGS)
+LDLIBS   = $(PKG_LIBS) -lm -pthread -lutil
+# The packages' flags are asked for when a rule first needs them, once
+# (deferred, then kept): `make test` and `make run` install the packages
+# before anything is compiled, so pkg-config must not run while the
+# Makefile is read (a fresh machine printed a dozen "Package gsl was not
+# found" before the installation).
+PKG_CFLAGS = $(eval PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS)))$(PKG_CFLAGS)
+PKG_LIBS = $(eval PKG_LIBS := $(shell pkg-config --libs $(PKGS)))$(PKG_LIBS)
+TEST_LIBS = $(eval TEST_LIBS := $(shell pkg-config --libs cmocka 2>/dev/null))$(TEST_LIBS)
+
+# Each layer sees its own public headers (<module>/include/) and those of
+# the layers below it, nothing else: an upward or internal include does not
+# compile. A module's internal headers sit beside its sources, where only
+# its own files find them (#include "..." looks beside the including file
+# first). The daemon's public headers name types of sim/, fit/ and
+# drivers/, so its clients see those public headers too. Tests, fuzz
+# targets and the reference solver are white-box: they see everything.
+INC_SIM    := -Isim/include
+INC_FIT    := -Ifit/include $(INC_SIM)
+INC_DRV    := -Idrivers/include
+INC_MOCK   := -Itests/mock/include $(INC_DRV) $(INC_SIM)
+INC_DAEMON := -Idaemon/include $(INC_FIT) $(INC_DRV) -Itests/mock/include
+INC_WEB    := -Iweb/include $(INC_DAEMON)
+INC_CLI    := -Icli $(INC_FIT) -Iweb/include
+INC_ALL    := $(INC_WEB) -Isim -Ifit -Idrivers -Idaemon -Iweb -Icli -Itests -Itests/mock
+INC        := $(INC_ALL)
 
 SIM_SRC := $(wildcard sim/*.c)
 FIT_SRC := $(wildcard fit/*.c)
@@ -37,7 +61,22 @@ FUZZ := $(patsubst tests/fuzz/%.c,%,$(wildcard tests/fuzz/fuzz_*.c))
 all: $(B)/gonio $(B)/goniod $(B)/mock-stage-server
 
 # Every header: a change to one rebuilds what may include it (tests too).
-HDRS := $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h) $(wildcard tests/*.h)
+HDRS := $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h) $(wildcard */include/*.h) \
+        $(wildcard tests/mock/include/*.h tests/*.h)
+
+# The include paths by layer (every build; tests keep INC_ALL).
+define LAYERS
+$(1)/sim/%.o: INC := $(INC_SIM)
+$(1)/fit/%.o: INC := $(INC_FIT)
+$(1)/drivers/%.o: INC := $(INC_DRV)
+$(1)/tests/mock/%.o: INC := $(INC_MOCK)
+$(1)/daemon/%.o $(1)/mocklab.o: INC := $(INC_DAEMON)
+$(1)/web/%.o $(1)/page.o: INC := $(INC_WEB)
+$(1)/cli/%.o: INC := $(INC_CLI)
+endef
+$(foreach b,$(B) $(BA) $(BF),$(eval $(call LAYERS,$(b))))
+# goniod's main puts the daemon and the HTTP server together
+$(B)/daemon/goniod.o $(BA)/daemon/goniod.o: INC := $(INC_WEB)
 
 $(B)/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
@@ -112,10 +151,10 @@ CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))
 TEST_DEPS = $(CLI_LIB:%.c=$(1)/%.o) $(1)/libweb.a $(1)/libdaemon.a $(1)/libmock.a $(1)/libdrivers.a $(1)/libfit.a $(1)/libsim.a
 $(B)/tests/%: tests/%.c $(call TEST_DEPS,$(B)) $(HDRS)
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Icli -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)
+	$(CC) $(CFLAGS) -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS) $(TEST_LIBS)
 $(BA)/tests/%: tests/%.c $(call TEST_DEPS,$(BA)) $(HDRS)
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -O1 $(SAN) -Icli -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
+	$(CC) $(CFLAGS) -O1 $(SAN) -o $@ $< $(call TEST_DEPS,$(BA)) $(LDLIBS) $(TEST_LIBS)
 EMU_TESTS := $(filter test_emu_%,$(TESTS))
 $(B)/tests/emu/%.o $(BA)/tests/emu/%.o: CFLAGS += $(EMU_CFLAGS)
 $(EMU_TESTS:%=$(B)/tests/%): $(B)/tests/%: tests/%.c $(EMU_SRC:%.c=$(B)/%.o) $(call TEST_DEPS,$(B))

@@ -10,7 +10,7 @@
 
 #include "commands.h"
 #include "family.h"
-#include "http.h"
+#include "token.h"
 
 /* %s: the family table's names (sim/family.h), joined by |; usage below
  * is this with them filled in (cmd_scan does it first) */

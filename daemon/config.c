@@ -18,13 +18,8 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "detector.h"
+#include "backends.h"
 #include "family.h"
-#include "io.h"
-#include "mock/mock_detector.h"
-#include "mock/mock_io.h"
-#include "mock/mock_stage.h"
-#include "stage.h"
 
 enum { T_STR, T_ADDR, T_DOUBLE, T_INT, T_BOOL, T_LIST, T_HOSTS };
 
@@ -368,42 +363,42 @@ static char *read_line(char *str, int num, void *stream)
 /* The driver of a part, checked in check-only mode, then its unread keys. */
 static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
 {
-    static const struct {
-        const char *part, *driver;
-    } drivers[] = {
-        {"stage", "mock"}, {"stage", "modbus"}, {"detector", "mock"},
-        {"detector", "usbtmc"}, {"io", "mock"}, {"io", "gpiod"},
-    };
-    const char *kind = !strncmp(p->name, "stage", 5) ? "stage" : p->name;
-    if (!p->driver[0]) {
-        snprintf(err, errlen, "%s: [%s] needs driver = (%s)", path, p->name,
-                 !strcmp(kind, "stage") ? "mock or modbus" : !strcmp(kind, "detector") ? "mock or usbtmc" : "mock or gpiod");
+    gd_part_kind kind;
+    if (gd_part_kind_of(p->name, &kind)) {
+        snprintf(err, errlen, "%s: [%s] is not an instrument part", path, p->name);
         return -1;
     }
-    int found = -1;
-    for (size_t i = 0; i < sizeof drivers / sizeof drivers[0]; i++)
-        if (!strcmp(drivers[i].part, kind) && !strcmp(drivers[i].driver, p->driver))
-            found = (int)i;
-    if (found < 0) {
-        snprintf(err, errlen, "%s: [%s] driver = '%s' is not a %s driver", p->origin, p->name, p->driver, kind);
+    char names[64];
+    gd_backend_names(kind, names, sizeof names);
+    if (!p->driver[0]) {
+        snprintf(err, errlen, "%s: [%s] needs driver = (%s)", path, p->name, names);
+        return -1;
+    }
+    const gd_backend *b = gd_backend_find(kind, p->driver);
+    if (!b) {
+        snprintf(err, errlen, "%s: [%s] driver = '%s' is not a %s driver (%s)", p->origin, p->name, p->driver,
+                 gd_part_kind_name(kind), names);
         return -1;
     }
     unsigned char used[DRV_KV_MAX] = {0};
     drv_kv kv = p->kv;
     kv.used = used;
     kv.check_only = 1;
-    int rc;
+    int rc = -1;
     drv_stage st;
     drv_detector det;
     drv_io io;
-    const char *d = p->driver;
-    if (!strcmp(kind, "stage"))
-        rc = !strcmp(d, "mock") ? mock_stage_open(&kv, &st, err, errlen) : drv_stage_modbus_open(&kv, &st, err, errlen);
-    else if (!strcmp(kind, "detector"))
-        rc = !strcmp(d, "mock") ? mock_detector_open(&kv, &det, err, errlen)
-                                : drv_detector_usbtmc_open(&kv, &det, err, errlen);
-    else
-        rc = !strcmp(d, "mock") ? mock_io_open(&kv, &io, err, errlen) : drv_io_gpiod_open(&kv, &io, err, errlen);
+    switch (kind) {
+    case GD_KIND_STAGE:
+        rc = b->stage(&kv, &st, err, errlen);
+        break;
+    case GD_KIND_DETECTOR:
+        rc = b->detector(&kv, &det, err, errlen);
+        break;
+    case GD_KIND_IO:
+        rc = b->io(&kv, &io, err, errlen);
+        break;
+    }
     if (rc) {
         if (strncmp(err, path, strlen(path))) { /* name the file when the driver could not */
             char inner[GD_ERRLEN];
@@ -414,7 +409,8 @@ static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
     }
     for (int i = 0; i < kv.n; i++)
         if (!used[i]) {
-            snprintf(err, errlen, "%s: unknown key '%s' in [%s] (driver %s)", kv.origin[i], kv.key[i], p->name, d);
+            snprintf(err, errlen, "%s: unknown key '%s' in [%s] (driver %s)", kv.origin[i], kv.key[i], p->name,
+                     p->driver);
             return -1;
         }
     return 0;

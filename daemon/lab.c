@@ -5,9 +5,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "mock/mock_detector.h"
-#include "mock/mock_io.h"
-#include "mock/mock_stage.h"
+#include "backends.h"
+#include "mock_detector.h"
 
 enum { SAMPLE = 1, ARM = 2, DET = 4, IO = 8 };
 
@@ -48,8 +47,19 @@ static drv_kv settings(gd_lab *lab, const gd_part *p, int part)
     lab->part_ctx[part] = (gd_lab_part_ctx){lab, part};
     kv.note = on_note;
     kv.note_ctx = &lab->part_ctx[part];
-    lab->mock[part] = !strcmp(p->driver, "mock");
     return kv;
+}
+
+/* The backend of part p (the config has checked that there is one). */
+static const gd_backend *backend(gd_lab *lab, const gd_part *p, int part, char *err, size_t errlen)
+{
+    gd_part_kind kind;
+    const gd_backend *b = gd_part_kind_of(p->name, &kind) ? NULL : gd_backend_find(kind, p->driver);
+    if (!b)
+        snprintf(err, errlen, "[%s]: no driver '%s'", p->name, p->driver);
+    else
+        lab->mock[part] = b->mock;
+    return b;
 }
 
 int gd_lab_open(gd_lab *lab, const gd_config *c, gd_lab_note_fn note, void *note_ctx, char *err, size_t errlen)
@@ -61,26 +71,26 @@ int gd_lab_open(gd_lab *lab, const gd_config *c, gd_lab_note_fn note, void *note
     double r = c->detector_radius_mm, L = c->detector_distance_mm;
     lab->omega_sr = M_PI * r * r / (L * L);
     const gd_part *ps = &c->stage_sample, *pa = &c->stage_detector, *pd = &c->detector, *pi = &c->io;
+    const gd_backend *b;
     drv_kv kv = settings(lab, ps, GD_PART_SAMPLE);
-    if (named(ps, lab->mock[GD_PART_SAMPLE] ? mock_stage_open(&kv, &lab->sample, err, errlen)
-                                            : drv_stage_modbus_open(&kv, &lab->sample, err, errlen), err, errlen))
+    if (!(b = backend(lab, ps, GD_PART_SAMPLE, err, errlen)) ||
+        named(ps, b->stage(&kv, &lab->sample, err, errlen), err, errlen))
         goto fail;
     lab->opened |= SAMPLE;
     kv = settings(lab, pa, GD_PART_ARM);
-    if (named(pa, lab->mock[GD_PART_ARM] ? mock_stage_open(&kv, &lab->arm, err, errlen)
-                                         : drv_stage_modbus_open(&kv, &lab->arm, err, errlen), err, errlen))
+    if (!(b = backend(lab, pa, GD_PART_ARM, err, errlen)) ||
+        named(pa, b->stage(&kv, &lab->arm, err, errlen), err, errlen))
         goto fail;
     lab->opened |= ARM;
     kv = settings(lab, pd, GD_PART_DETECTOR);
-    if (named(pd, lab->mock[GD_PART_DETECTOR] ? mock_detector_open(&kv, &lab->det, err, errlen)
-                                              : drv_detector_usbtmc_open(&kv, &lab->det, err, errlen), err, errlen))
+    if (!(b = backend(lab, pd, GD_PART_DETECTOR, err, errlen)) ||
+        named(pd, b->detector(&kv, &lab->det, err, errlen), err, errlen))
         goto fail;
     lab->opened |= DET;
     if (lab->mock[GD_PART_DETECTOR])
         mock_detector_follow(&lab->det, geometry, lab, lab->clear_deg);
     kv = settings(lab, pi, GD_PART_IO);
-    if (named(pi, lab->mock[GD_PART_IO] ? mock_io_open(&kv, &lab->io, err, errlen)
-                                        : drv_io_gpiod_open(&kv, &lab->io, err, errlen), err, errlen))
+    if (!(b = backend(lab, pi, GD_PART_IO, err, errlen)) || named(pi, b->io(&kv, &lab->io, err, errlen), err, errlen))
         goto fail;
     lab->opened |= IO;
     return 0;

@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "export.h"
-#include "quad.h"
+#include "sim_gl.h"
 
 #define DEG (M_PI / 180.0)
 

@@ -8,6 +8,7 @@
  * the family's width. Each curve near normal incidence (where these factors hold) votes; the
  * median wins, so one odd curve cannot spoil the start. */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -90,16 +91,20 @@ static double tilt_hwhm(const sim_scene *s, sim_side side, double hw)
     return s->rough == SIM_ROUGH_FRONT ? hw / 2.0 : hw / (2.0 * s->n);
 }
 
-int fit_guess_width(const sim_scene *s, const fit_obs *obs, size_t n, sim_ndf_family family, double *width)
+int fit_guess_width(const sim_scene *s, const fit_obs *obs, size_t n, sim_ndf_family family, double *width,
+                    char *err, size_t errlen)
 {
     const sim_family *fam = sim_family_of(family);
-    if (!fam)
+    if (!fam) {
+        snprintf(err, errlen, "no width guess for family %d: not a family of the table", (int)family);
         return -1;
+    }
     size_t *idx = malloc(sizeof(size_t) * (n ? n : 1));
     double *votes = malloc(sizeof(double) * (n ? n : 1));
     if (!idx || !votes) {
         free(idx);
         free(votes);
+        snprintf(err, errlen, "out of memory");
         return -1;
     }
     double tmin[2] = {INFINITY, INFINITY};
@@ -126,7 +131,8 @@ int fit_guess_width(const sim_scene *s, const fit_obs *obs, size_t n, sim_ndf_fa
         qsort(votes, nv, sizeof(double), cmp_double);
         *width = nv % 2 ? votes[nv / 2] : 0.5 * (votes[nv / 2 - 1] + votes[nv / 2]);
         rc = 0;
-    }
+    } else
+        snprintf(err, errlen, "no curve shows a lobe to start the fit from");
     free(idx);
     free(votes);
     return rc;

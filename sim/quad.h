@@ -1,16 +1,12 @@
-/* quad.h - quadrature nodes: Gauss-Legendre and the rules for a
+/* quad.h - quadrature nodes: Gauss-Legendre tables and the rules for a
  * small spherical cap (detector aperture, beam cone). */
 #ifndef SIM_QUAD_H
 #define SIM_QUAD_H
 
 #include "geom.h"
+#include "sim_gl.h"
 
-#define SIM_GL_MAX 64
 #define SIM_CAP_MAX 1024
-
-/* n Gauss-Legendre nodes (ascending) and weights on [a, b] (1 <= n <=
- * SIM_GL_MAX; n <= 0 writes nothing). No allocation, no failure. */
-void sim_gl(int n, double a, double b, double *x, double *w);
 
 /* Every Gauss-Legendre rule up to SIM_GL_MAX on [0, 1], made once: inner
  * loops read them instead of asking GSL each time. */

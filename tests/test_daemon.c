@@ -23,7 +23,7 @@
 
 #include "daemonutil.h"
 #include "family.h"
-#include "mock/mock_io.h"
+#include "mock_io.h"
 #include "sim.h"
 
 #define DEG (M_PI / 180.0)

@@ -11,7 +11,7 @@
 
 #include <cmocka.h>
 
-#include "mock/mock_detector.h"
+#include "mock_detector.h"
 
 #define DEG (M_PI / 180.0)
 

@@ -9,7 +9,7 @@
 
 #include <cmocka.h>
 
-#include "mock/mock_io.h"
+#include "mock_io.h"
 
 static drv_io open_io(const char *start, const char *script, const char *lose)
 {

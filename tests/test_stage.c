@@ -12,7 +12,7 @@
 
 #include <cmocka.h>
 
-#include "mock/mock_stage.h"
+#include "mock_stage.h"
 
 static drv_stage open_mock(const char *fault)
 {

@@ -9,7 +9,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "http.h"
+#include "token.h"
 
 static int create(const char *path, char *err, size_t errlen)
 {

@@ -169,9 +169,11 @@ int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const
                      char *err, size_t errlen);
 
 /* The initial width guess (rad for gauss and cauchy, alpha for beckmann and
- * ggx) from the measured lobe widths, never a fixed constant. Returns 0, or
- * -1 when no curve shows a lobe. */
-int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_ndf_family family, double *width);
+ * ggx) from the measured lobe widths, never a fixed constant. Returns 0,
+ * or -1 with a message: no curve shows a lobe, family is not one of the
+ * table's, or out of memory. */
+int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_ndf_family family, double *width,
+                    char *err, size_t errlen);
 
 /* Text name of a status and of a family (the family table's name;
  * "unknown" for a value that is none). */

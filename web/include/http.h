@@ -18,6 +18,7 @@
 
 #include "config.h"
 #include "daemon.h"
+#include "token.h"
 
 typedef struct gd_http gd_http;
 
@@ -31,18 +32,5 @@ int gd_http_start(gd_http **h, gd_daemon *d, const gd_config *c, char *err, size
 int gd_http_port(const gd_http *h);
 
 void gd_http_stop(gd_http *h);
-
-/* The token in path, created with 32 random bytes (hex) and mode 0600 when
- * the file does not exist. 0 or -1. */
-int gd_token_load(const char *path, char *token, size_t cap, char *err, size_t errlen);
-
-/* What gd_token_load would refuse, without creating anything: 0 when the
- * file is absent (it would be created) or holds a usable private token;
- * -1 with the reason (a directory, readable by others, no token). */
-int gd_token_check(const char *path, char *err, size_t errlen);
-
-/* The token in an existing file (for clients); *shared is set when others
- * than the owner may read the file. 0 or -1. */
-int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *err, size_t errlen);
 
 #endif
