@@ -249,108 +249,157 @@ static int outcome(gd_daemon *d, long id)
     return 0;
 }
 
-int main(int argc, char **argv)
-{
+/* What goniod holds while it runs, released by one clean-up path. */
+typedef struct {
     options o;
-    char err[GD_ERRLEN];
-    /* The process's choice, not a library's: GSL reports its errors as
-     * status codes instead of aborting. sim/ and fit/ never reach GSL's
-     * error paths except when GSL itself runs out of memory, and then the
-     * fit fails with a message rather than killing the daemon. */
-    gsl_set_error_handler_off();
-    if (parse_args(argc, argv, &o))
-        return 2;
     gd_config cfg;
-    if (gd_config_load(&cfg, o.config ? o.config : "(built-in mock lab)", o.config ? NULL : gd_mocklab_ini, err,
-                       sizeof err)) {
-        fprintf(stderr, "goniod: %s\n", err);
+    int have_cfg;
+    char *request;      /* --scan's file */
+    gd_daemon *d;
+    gd_http *http;
+    char port_file[GD_PATH * 2];
+    char err[GD_ERRLEN];
+} goniod;
+
+/* The configuration (or the built-in mock lab's) and --scan's request. 0
+ * or 2. */
+static int load(goniod *g)
+{
+    const options *o = &g->o;
+    if (gd_config_load(&g->cfg, o->config ? o->config : "(built-in mock lab)", o->config ? NULL : gd_mocklab_ini,
+                       g->err, sizeof g->err)) {
+        fprintf(stderr, "goniod: %s\n", g->err);
         return 2;
     }
-    char *request = NULL;
-    if (o.scan && !(request = slurp(o.scan, err, sizeof err))) {
-        fprintf(stderr, "goniod: --scan %s\n", err);
-        gd_config_free(&cfg);
+    g->have_cfg = 1;
+    if (o->scan && !(g->request = slurp(o->scan, g->err, sizeof g->err))) {
+        fprintf(stderr, "goniod: --scan %s\n", g->err);
         return 2;
     }
-    if (o.check) {
-        /* the start's checks of its files, in the state directory if it
-         * exists (the start would create it, and then the files) */
-        int rc = (!o.state_dir || chdir(o.state_dir) == 0) && check_files(&cfg, err, sizeof err) ? 2 : 0;
-        if (rc)
-            fprintf(stderr, "goniod: %s\n", err);
-        else
-            printf("%s: configuration good\n", cfg.path);
-        free(request);
-        gd_config_free(&cfg);
-        return rc;
+    return 0;
+}
+
+/* --check: the start's checks of its files, in the state directory if it
+ * exists (the start would create it, and then the files). 0 or 2. */
+static int check(goniod *g)
+{
+    const char *dir = g->o.state_dir;
+    if ((!dir || chdir(dir) == 0) && check_files(&g->cfg, g->err, sizeof g->err)) {
+        fprintf(stderr, "goniod: %s\n", g->err);
+        return 2;
     }
-    gd_log_level(cfg.log_level);
-    if (o.http_port >= 0)
-        cfg.http_port = o.http_port;
-    if (o.state_dir && (mkdir(o.state_dir, 0750) && errno != EEXIST)) {
-        fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
+    printf("%s: configuration good\n", g->cfg.path);
+    return 0;
+}
+
+/* Into the state directory (made if missing), with --port-file named
+ * before the move; then its files checked. 0, 1 (the directory) or 2 (a
+ * file the config names). */
+static int enter_state_dir(goniod *g)
+{
+    const char *dir = g->o.state_dir;
+    if (dir && mkdir(dir, 0750) && errno != EEXIST) {
+        fprintf(stderr, "goniod: state directory %s: %s\n", dir, strerror(errno));
         return 1;
     }
-    char port_file[GD_PATH * 2], cwd[GD_PATH];
-    if (o.port_file && o.port_file[0] != '/' && getcwd(cwd, sizeof cwd)) { /* named before the chdir below */
-        snprintf(port_file, sizeof port_file, "%s/%s", cwd, o.port_file);
-        o.port_file = port_file;
+    char cwd[GD_PATH];
+    if (g->o.port_file && g->o.port_file[0] != '/' && getcwd(cwd, sizeof cwd)) {
+        snprintf(g->port_file, sizeof g->port_file, "%s/%s", cwd, g->o.port_file);
+        g->o.port_file = g->port_file;
     }
-    if (o.state_dir && chdir(o.state_dir)) {
-        fprintf(stderr, "goniod: state directory %s: %s\n", o.state_dir, strerror(errno));
+    if (dir && chdir(dir)) {
+        fprintf(stderr, "goniod: state directory %s: %s\n", dir, strerror(errno));
         return 1;
     }
-    if (check_files(&cfg, err, sizeof err)) {
-        fprintf(stderr, "goniod: %s\n", err);
-        free(request);
-        gd_config_free(&cfg);
+    if (check_files(&g->cfg, g->err, sizeof g->err)) {
+        fprintf(stderr, "goniod: %s\n", g->err);
         return 2;
     }
-    /* before any thread: the signals go to sigtimedwait only */
+    return 0;
+}
+
+/* Before any thread: SIGTERM and SIGINT go to sigtimedwait only. */
+static void block_signals(void)
+{
     sigset_t set;
     sigemptyset(&set);
     sigaddset(&set, SIGTERM);
     sigaddset(&set, SIGINT);
     pthread_sigmask(SIG_BLOCK, &set, NULL);
     signal(SIGPIPE, SIG_IGN);
-    gd_daemon *d;
-    if (gd_daemon_open(&d, &cfg, err, sizeof err)) {
-        gd_log(GD_LOG_ERROR, "%s", err);
-        free(request);
-        gd_config_free(&cfg);
+}
+
+/* The core, then the HTTP server and --port-file. 0 or 1 (logged). */
+static int start(goniod *g)
+{
+    if (gd_daemon_open(&g->d, &g->cfg, g->err, sizeof g->err) ||
+        gd_http_start(&g->http, g->d, &g->cfg, g->err, sizeof g->err) ||
+        (g->o.port_file && write_port(g->o.port_file, gd_http_port(g->http), g->err, sizeof g->err))) {
+        gd_log(GD_LOG_ERROR, "%s", g->err);
         return 1;
     }
-    gd_http *http;
-    if (gd_http_start(&http, d, &cfg, err, sizeof err)) {
-        gd_log(GD_LOG_ERROR, "%s", err);
-        gd_daemon_close(d, 30);
-        free(request);
-        gd_config_free(&cfg);
-        return 1;
-    }
-    if (o.port_file && write_port(o.port_file, gd_http_port(http), err, sizeof err)) {
-        gd_log(GD_LOG_ERROR, "%s", err);
-        gd_http_stop(http);
-        gd_daemon_close(d, 30);
-        free(request);
-        gd_config_free(&cfg);
-        return 1;
-    }
-    gd_log(GD_LOG_INFO, "goniod ready: %s, database %s, serving http://%s:%d/", cfg.path, cfg.database,
-           cfg.http_address, gd_http_port(http));
+    gd_log(GD_LOG_INFO, "goniod ready: %s, database %s, serving http://%s:%d/", g->cfg.path, g->cfg.database,
+           g->cfg.http_address, gd_http_port(g->http));
     gd_notify("READY=1");
+    return 0;
+}
+
+/* --scan or --resume, then serve until a signal (or idleness with
+ * --exit-when-idle). The exit status. */
+static int serve(goniod *g)
+{
     long ran = 0;
-    int rc = request ? start_scan(d, request, o.scan, &ran) : o.resume ? resume_scan(d, o.resume, &ran) : 0;
-    if (rc == 0 && run(d, &o) && ran)
-        rc = outcome(d, ran);
-    gd_notify("STOPPING=1");
-    gd_http_stop(http); /* no request may reach a daemon on its way out */
-    if (gd_daemon_close(d, 30)) {
-        fflush(NULL);
-        _exit(rc); /* the fit thread still reads the config: do not free it under it */
-    }
-    gd_log(GD_LOG_INFO, "goniod stopped");
-    free(request);
-    gd_config_free(&cfg);
+    int rc = g->request  ? start_scan(g->d, g->request, g->o.scan, &ran)
+             : g->o.resume ? resume_scan(g->d, g->o.resume, &ran)
+                           : 0;
+    if (rc == 0 && run(g->d, &g->o) && ran)
+        rc = outcome(g->d, ran);
     return rc;
+}
+
+/* The one way out: the server first (no request may reach a daemon on its
+ * way out), the core, then what was loaded. Returns rc. */
+static int stop(goniod *g, int rc)
+{
+    if (g->http) {
+        gd_notify("STOPPING=1");
+        gd_http_stop(g->http);
+    }
+    if (g->d) {
+        if (gd_daemon_close(g->d, 30)) {
+            fflush(NULL);
+            _exit(rc); /* the fit thread still reads the config: do not free it under it */
+        }
+        gd_log(GD_LOG_INFO, "goniod stopped");
+    }
+    free(g->request);
+    if (g->have_cfg)
+        gd_config_free(&g->cfg);
+    return rc;
+}
+
+int main(int argc, char **argv)
+{
+    static goniod g; /* its buffers are large for a stack */
+    /* The process's choice, not a library's: GSL reports its errors as
+     * status codes instead of aborting. sim/ and fit/ never reach GSL's
+     * error paths except when GSL itself runs out of memory, and then the
+     * fit fails with a message rather than killing the daemon. */
+    gsl_set_error_handler_off();
+    if (parse_args(argc, argv, &g.o))
+        return 2;
+    int rc = load(&g);
+    if (rc || g.o.check)
+        return stop(&g, rc ? rc : check(&g));
+    gd_log_level(g.cfg.log_level);
+    if (!g.o.config)
+        gd_log(GD_LOG_INFO, "no -c: the built-in mock lab (daemon/mocklab.ini), every part a mock driver");
+    if (g.o.http_port >= 0)
+        g.cfg.http_port = g.o.http_port;
+    if ((rc = enter_state_dir(&g)))
+        return stop(&g, rc);
+    block_signals();
+    if ((rc = start(&g)))
+        return stop(&g, rc);
+    return stop(&g, serve(&g));
 }
