@@ -131,29 +131,36 @@ static int find_and_claim(pm_dev *d, char *err, size_t errlen)
         snprintf(err, errlen, "usb: %s", libusb_strerror((int)n));
         return -1;
     }
-    int rc = -1;
+    int rc = -1, why_rc = 0;
+    const char *why = NULL; /* a matching device that could not be used: what failed */
     for (ssize_t i = 0; i < n && rc; i++) {
         struct libusb_device_descriptor dd;
         if (libusb_get_device_descriptor(list[i], &dd) || dd.idVendor != d->vendor ||
             tmc_interface(list[i], &d->iface, &d->ep_out, &d->ep_in))
             continue;
-        if (libusb_open(list[i], &d->h))
+        if ((why_rc = libusb_open(list[i], &d->h))) {
+            why = "it cannot be opened";
             continue;
+        }
         if (!serial_matches(d->h, list[i], d->serial)) {
             libusb_close(d->h);
             d->h = NULL;
             continue;
         }
         libusb_set_auto_detach_kernel_driver(d->h, 1); /* a bound usbtmc kernel driver */
-        if (libusb_claim_interface(d->h, d->iface)) {
+        if ((why_rc = libusb_claim_interface(d->h, d->iface))) {
             libusb_close(d->h);
             d->h = NULL;
+            why = "its interface cannot be claimed";
             continue;
         }
         rc = 0;
     }
     libusb_free_device_list(list, 1);
-    if (rc)
+    if (rc && why) /* not "no device": permissions or another program holding it */
+        snprintf(err, errlen, "no USBTMC device with vendor 0x%04lx%s%s: one of that vendor was found, but %s: %s",
+                 d->vendor, d->serial[0] ? " and serial " : "", d->serial, why, libusb_strerror(why_rc));
+    else if (rc)
         snprintf(err, errlen, "no USBTMC device with vendor 0x%04lx%s%s", d->vendor, d->serial[0] ? " and serial " : "",
                  d->serial);
     else
@@ -274,7 +281,13 @@ int drv_detector_usbtmc_open(const drv_kv *kv, drv_detector *det, char *err, siz
         free(d);
         return -1;
     }
-    snprintf(d->serial, sizeof d->serial, "%s", drv_kv_str(kv, "serial", ""));
+    const char *serial = drv_kv_str(kv, "serial", "");
+    if (strlen(serial) >= sizeof d->serial) { /* cut, it would match no device */
+        drv_kv_error(kv, "serial", err, errlen, "is longer than 63 characters");
+        free(d);
+        return -1;
+    }
+    snprintf(d->serial, sizeof d->serial, "%s", serial);
     d->timeout_ms = (int)(timeout * 1000);
     d->n_reads = (int)reads;
     d->rep = drv_kv_reporter(kv);

@@ -40,9 +40,11 @@ const char *drv_kv_str(const drv_kv *kv, const char *key, const char *def)
 void drv_kv_error(const drv_kv *kv, const char *key, char *err, size_t errlen, const char *what)
 {
     int i = find(kv, key);
-    const char *origin = i >= 0 ? kv->origin[i] : NULL;
-    snprintf(err, errlen, "%s%s%s: %s = '%s' %s", origin ? origin : "", origin ? ": " : "",
-             kv->section ? kv->section : "driver", key, i >= 0 ? kv->value[i] : "", what);
+    const char *origin = i >= 0 ? kv->origin[i] : NULL, *v = i >= 0 ? kv->value[i] : "";
+    size_t vlen = strlen(v);
+    int cut = vlen > 80; /* a long value would push out what is wrong with it */
+    snprintf(err, errlen, "%s%s%s: %s = '%.*s%s' %s", origin ? origin : "", origin ? ": " : "",
+             kv->section ? kv->section : "driver", key, cut ? 72 : (int)vlen, v, cut ? "..." : "", what);
 }
 
 int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, double hi, double *out, char *err,
@@ -57,7 +59,7 @@ int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, doub
     errno = 0;
     double x = strtod(v, &end);
     if (end == v || *end || errno || !isfinite(x) || x < lo || x > hi) {
-        char what[96];
+        char what[DRV_ERRLEN];
         snprintf(what, sizeof what, "is not a number in [%g, %g]", lo, hi);
         drv_kv_error(kv, key, err, errlen, what);
         return -1;
@@ -77,7 +79,7 @@ int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, lo
     errno = 0;
     long x = strtol(v, &end, 0); /* 0x.. register addresses too */
     if (end == v || *end || errno || x < lo || x > hi) {
-        char what[96];
+        char what[DRV_ERRLEN];
         snprintf(what, sizeof what, "is not an integer in [%ld, %ld]", lo, hi);
         drv_kv_error(kv, key, err, errlen, what);
         return -1;
@@ -95,12 +97,12 @@ void drv_report(const drv_reporter *r, drv_note_kind kind, const char *fmt, ...)
 {
     if (!r->fn)
         return;
-    char msg[DRV_ERRLEN], line[DRV_ERRLEN + 64];
+    char msg[DRV_ERRLEN], line[DRV_ERRLEN];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    snprintf(line, sizeof line, "[%s] %s", r->section, msg);
+    snprintf(line, sizeof line, "[%s] %.240s", r->section, msg); /* one message's length, cut */
     r->fn(r->ctx, kind, line);
 }
 

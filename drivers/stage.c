@@ -21,7 +21,7 @@ int drv_stage_params_from(const drv_kv *kv, drv_stage_params *p, char *err, size
         drv_kv_double(kv, "poll_s", 0.01, 1e-4, 1, &p->poll_s, err, errlen))
         return -1;
     if (p->min_deg >= p->max_deg) {
-        char what[64];
+        char what[DRV_ERRLEN];
         snprintf(what, sizeof what, "must be above min_deg (%g)", p->min_deg);
         drv_kv_error(kv, "max_deg", err, errlen, what);
         return -1;
@@ -44,7 +44,7 @@ static int named(const drv_stage *st, int rc, char *err, size_t errlen)
     char tag[64];
     snprintf(tag, sizeof tag, "[%s] ", st->name);
     if (rc && strncmp(err, tag, strlen(tag))) {
-        char inner[DRV_ERRLEN * 2];
+        char inner[DRV_ERRLEN];
         snprintf(inner, sizeof inner, "%s", err);
         snprintf(err, errlen, "%s%s", tag, inner);
     }
@@ -117,8 +117,11 @@ static int wait_idle(drv_stage *st, const char *what, char *err, size_t errlen)
             return 0;
         if (drv_now() - t0 > st->p.move_timeout_s) {
             char e2[DRV_ERRLEN];
-            st->ops->stop(st->hw, e2, sizeof e2);
-            snprintf(err, errlen, "stage %s did not finish within %g s (stopped)", what, st->p.move_timeout_s);
+            if (st->ops->stop(st->hw, e2, sizeof e2) == 0)
+                snprintf(err, errlen, "stage %s did not finish within %g s (stopped)", what, st->p.move_timeout_s);
+            else /* not "stopped": it may still be moving */
+                snprintf(err, errlen, "stage %s did not finish within %g s, and stopping it failed: %s", what,
+                         st->p.move_timeout_s, e2);
             return -1;
         }
         drv_sleep(st->p.poll_s);

@@ -5,6 +5,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "drv.h"
+
 #define MAX_MSG 4096
 
 void usbtmc_init(usbtmc *u, const usbtmc_transport *t, void *ctx, int timeout_ms)
@@ -40,7 +42,7 @@ size_t usbtmc_header(uint8_t *h, uint8_t msg_id, uint8_t tag, uint32_t size, uin
  * one starts clean; the original error is what the caller sees. */
 static int fail_clear(usbtmc *u)
 {
-    char e2[128];
+    char e2[DRV_ERRLEN];
     u->t->clear(u->ctx, e2, sizeof e2);
     return -1;
 }

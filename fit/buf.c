@@ -16,6 +16,7 @@ void fit_buf_printf(fit_buf *b, const char *fmt, ...)
         int k = b->data ? vsnprintf(b->data + b->len, room, fmt, ap) : -2;
         va_end(ap);
         if (k == -1) {
+            b->data[b->len] = '\0'; /* what was there, without a partial write */
             b->oom = 1;
             return;
         }
@@ -28,6 +29,8 @@ void fit_buf_printf(fit_buf *b, const char *fmt, ...)
             cap *= 2;
         char *d = realloc(b->data, cap);
         if (!d) {
+            if (b->data) /* the cut text vsnprintf left after it goes */
+                b->data[b->len] = '\0';
             b->oom = 1;
             return;
         }

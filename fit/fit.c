@@ -77,8 +77,10 @@ static int start_scales(fit_problem *p, candidate *c)
     if (c->m.n_scales == 0)
         return 0;
     double *r = malloc(sizeof(double) * 2 * p->n);
-    if (!r)
+    if (!r) {
+        snprintf(p->err, sizeof p->err, "out of memory in the fit");
         return -1;
+    }
     double *sim = r + p->n;
     int first = c->m.np - c->m.n_scales;
     for (int j = first; j < c->m.np; j++)
@@ -146,8 +148,10 @@ static int scan_start(fit_problem *p, candidate *c, double width)
     if (!plan)
         return -1;
     double *r = malloc(sizeof(double) * p->n), best = INFINITY, bw = width;
-    if (!r)
+    if (!r) {
+        snprintf(p->err, sizeof p->err, "out of memory in the fit");
         return -1;
+    }
     fit_residual kept = p->residual;
     p->residual = FIT_RESID_LOG;
     p->plan = plan;
@@ -302,6 +306,8 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
     }
     double *r = malloc(sizeof(double) * p->n);
     int *core = malloc(sizeof(int) * 2 * p->n);
+    if (!r || !core)
+        snprintf(p->err, sizeof p->err, "out of memory in the fit");
     if (!r || !core || !(p->plan = plan_of(p, best)) || fit_residuals(p, &best->m, best->x, r, NULL)) {
         free(r);
         free(core);
@@ -521,6 +527,7 @@ static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
     res->sim = malloc(sizeof(double) * 2 * p->n);
     double *r = malloc(sizeof(double) * 2 * p->n);
     if (!res->sim || !r) {
+        snprintf(p->err, sizeof p->err, "out of memory in the fit");
         free(r);
         return -1;
     }
@@ -595,10 +602,17 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
-    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO || o->threads < 0 ||
-        (o->model != FIT_MODEL_AUTO && !sim_family_of((sim_ndf_family)o->model))) {
-        snprintf(err, errlen, "fit options: hybrid nodes at most %d, model auto or a family, threads >= 0",
+    if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO) {
+        snprintf(err, errlen, "fit options: hybrid nodes %d out of range (auto, or 0 to %d)", o->hybrid,
                  SIM_HYBRID_MAX - 1);
+        return -1;
+    }
+    if (o->model != FIT_MODEL_AUTO && !sim_family_of((sim_ndf_family)o->model)) {
+        snprintf(err, errlen, "fit options: model %d is neither auto nor a family of the table", o->model);
+        return -1;
+    }
+    if (o->threads < 0) {
+        snprintf(err, errlen, "fit options: threads %d, must be >= 0", o->threads);
         return -1;
     }
     if ((n_incid = distinct_incidences(obs, n, incid)) < 0) {
@@ -631,8 +645,10 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
         snprintf(err, errlen, "cancelled");
         return -1;
     }
-    if (best.ok && fill_result(&p, &best, res))
+    if (best.ok && fill_result(&p, &best, res)) {
+        snprintf(err, errlen, "%s", p.err); /* out of memory, or the fitted density's simulation failed */
         rc = -1;
+    }
     res->iterations = p.iterations;
     res->evaluations = p.evaluations;
     res->time_ms = ms_since(&t0);
@@ -646,9 +662,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
         res->check_ms = ms_since(&t1);
     }
     fit_problem_free(&p);
-    if (rc) {
+    if (rc)
         fit_result_free(res);
-        snprintf(err, errlen, "out of memory in the fit");
-    }
     return rc;
 }

@@ -8,7 +8,8 @@
 
 #include "fit.h"
 
-/* NaN and Inf are not JSON: an undefined error is null. */
+/* NaN and Inf are not JSON: an undefined error is null. Out of memory
+ * anywhere below: NULL (a value that failed is not left out silently). */
 static json_t *number(double v)
 {
     return isfinite(v) ? json_real(v) : json_null();
@@ -18,9 +19,12 @@ static json_t *params_object(const fit_result *r)
 {
     json_t *o = json_object();
     for (int j = 0; o && j < r->n_params; j++)
-        json_object_set_new(o, r->params[j].name,
-                            json_pack("{s:o,s:o}", "value", number(r->params[j].value), "std",
-                                      number(r->params[j].std)));
+        if (json_object_set_new(o, r->params[j].name,
+                                json_pack("{s:o,s:o}", "value", number(r->params[j].value), "std",
+                                          number(r->params[j].std)))) {
+            json_decref(o);
+            o = NULL;
+        }
     return o;
 }
 
@@ -28,9 +32,13 @@ static json_t *curves_array(const fit_result *r)
 {
     json_t *a = json_array();
     for (int c = 0; a && c < r->n_curves; c++)
-        json_array_append_new(a, json_pack("{s:s,s:o,s:o,s:i}", "side", r->curves[c].side == SIM_SIDE_T ? "T" : "R",
-                                           "theta_i", number(r->curves[c].theta_i * 180.0 / M_PI), "rms",
-                                           number(r->curves[c].rms), "n", r->curves[c].n));
+        if (json_array_append_new(a, json_pack("{s:s,s:o,s:o,s:i}", "side",
+                                               r->curves[c].side == SIM_SIDE_T ? "T" : "R", "theta_i",
+                                               number(r->curves[c].theta_i * 180.0 / M_PI), "rms",
+                                               number(r->curves[c].rms), "n", r->curves[c].n))) {
+            json_decref(a);
+            a = NULL;
+        }
     return a;
 }
 
@@ -43,12 +51,20 @@ static json_t *tried_array(const fit_tried *t, int n)
                                         t[k].screened != 0)
                             : json_pack("{s:s,s:i,s:s}", "model", t[k].model, "nodes", t[k].nodes, "failed",
                                         "fit failed");
+        int bad = !o;
         if (o && t[k].ok && t[k].screened)
-            json_object_set_new(o, "screened_at",
-                                json_string(t[k].screened == FIT_SCREEN_FIRST ? "first order" : "x0.5"));
+            bad |= json_object_set_new(o, "screened_at",
+                                       json_string(t[k].screened == FIT_SCREEN_FIRST ? "first order" : "x0.5"));
         if (o && isfinite(t[k].first_chi2))
-            json_object_set_new(o, "first_order_chi2", number(t[k].first_chi2));
-        json_array_append_new(a, o);
+            bad |= json_object_set_new(o, "first_order_chi2", number(t[k].first_chi2));
+        if (bad) {
+            json_decref(o);
+            o = NULL;
+        }
+        if (json_array_append_new(a, o)) {
+            json_decref(a);
+            a = NULL;
+        }
     }
     return a;
 }
@@ -74,9 +90,10 @@ char *fit_result_json(const fit_result *r)
                              r->hybrid_reason, "iterations", r->iterations, "evaluations", r->evaluations,
                              "time_ms", number(r->time_ms), "status", fit_status_name(r->status), "message",
                              r->message);
-    if (!root)
+    if (!root || json_object_set_new(root, "selection", selection_object(r))) {
+        json_decref(root);
         return NULL;
-    json_object_set_new(root, "selection", selection_object(r));
+    }
     char *s = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(10));
     json_decref(root);
     return s;

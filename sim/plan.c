@@ -1054,8 +1054,9 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     if (plan_needs_v1(s)) {
         p->v1 = 1;
         p->res = sim_fast_resolve_v1(s, res);
-        if (sort_points(p, pts, n)) {
-            snprintf(err, errlen, "out of memory");
+        int rc = sort_points(p, pts, n);
+        if (rc) {
+            snprintf(err, errlen, rc == -2 ? "at most 64 incidences in one evaluation" : "out of memory");
             sim_plan_free(p);
             return -1;
         }

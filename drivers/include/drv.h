@@ -48,26 +48,32 @@ typedef struct {
 /* Add key=value (borrowed). 0, or -1 when the section is full. */
 int drv_kv_add(drv_kv *kv, const char *key, const char *value);
 
-/* The value of key, or def when absent. */
+/* The value of key (the last one set wins), or def when absent. Never
+ * fails. */
 const char *drv_kv_str(const drv_kv *kv, const char *key, const char *def);
 
 /* Numbers: def when absent; -1 with "section: key = 'v' ..." when the value
- * does not parse or is outside [lo, hi]. */
+ * does not parse or is outside [lo, hi]. 0 otherwise (def is not checked
+ * against the range); *out is untouched on failure. */
 int drv_kv_double(const drv_kv *kv, const char *key, double def, double lo, double hi, double *out, char *err,
                   size_t errlen);
 int drv_kv_int(const drv_kv *kv, const char *key, long def, long lo, long hi, long *out, char *err, size_t errlen);
 
 /* "origin: section: key = 'value' what" into err: the message about a bad
- * setting, with its file and line when the kv knows them. */
+ * setting, with its file and line when the kv knows them. Never fails: a
+ * value over 80 characters is cut ("...") so that what stays in, the whole
+ * to errlen. */
 void drv_kv_error(const drv_kv *kv, const char *key, char *err, size_t errlen, const char *what);
 
-/* The reporter a driver opened from kv keeps. */
+/* The reporter a driver opened from kv keeps. Never fails. */
 drv_reporter drv_kv_reporter(const drv_kv *kv);
 
-/* "[section] message" to the reporter's function, if any. */
+/* "[section] message" to the reporter's function, if any. Never fails:
+ * the note is cut to DRV_ERRLEN. */
 void drv_report(const drv_reporter *r, drv_note_kind kind, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
-/* Monotonic seconds, and a sleep that is not cut short by signals. */
+/* Monotonic seconds, and a sleep that is not cut short by signals (0 or
+ * less, or NaN: no sleep). Neither fails. */
 double drv_now(void);
 void drv_sleep(double seconds);
 

@@ -46,17 +46,21 @@ typedef struct {
 
 /* The motion settings from a config section: steps_per_deg, min_deg,
  * max_deg, backlash_deg, settle_s, tolerance_deg, move_timeout_s,
- * start_timeout_s, poll_s. -1 with a message naming the key. */
+ * start_timeout_s, poll_s. 0, or -1 with a message naming the key: a value
+ * that does not parse or is out of its range, or max_deg not above
+ * min_deg. */
 int drv_stage_params_from(const drv_kv *kv, drv_stage_params *p, char *err, size_t errlen);
 
 /* Open a stage on a backend already opened (takes ownership of hw); name
- * (the config section) prefixes its messages. */
+ * (the config section) prefixes its messages. Never fails (a name longer
+ * than 47 characters is cut; none: "stage"). */
 void drv_stage_init(drv_stage *st, const char *name, const drv_stage_hw *ops, void *hw, const drv_stage_params *p);
 
 /* Every call below returns 0, or -1 with a message that starts with the
  * stage's name ("[stage.detector] ..."): the backend's own error (link,
  * exception), an alarm (its code in hex, as controller manuals print
- * them), or a timeout. */
+ * them), or a timeout (after which the stage is stopped; "stopping it
+ * failed" when that failed too). */
 
 /* Home and wait for it; the position is then 0 deg. Fails when the start
  * shows no motion within start_timeout_s and the stage is not at 0, when
@@ -76,17 +80,26 @@ int drv_stage_home(drv_stage *st, char *err, size_t errlen);
  * target by more than tolerance_deg. */
 int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen);
 
-/* The feedback position in degrees (and kept in st->last_deg). */
+/* The feedback position in degrees (and kept in st->last_deg). Fails with
+ * the backend's error only. */
 int drv_stage_position(drv_stage *st, double *deg, char *err, size_t errlen);
+/* Whether the stage moves, from its status. Fails with the backend's error
+ * only: an alarm is not one here (a move or homing reports it). */
 int drv_stage_busy(drv_stage *st, int *busy, char *err, size_t errlen);
+/* Stop at once, without waiting. Fails with the backend's error only. */
 int drv_stage_stop(drv_stage *st, char *err, size_t errlen);
+/* Closes the backend and empties st (safe twice). Never fails. */
 void drv_stage_close(drv_stage *st);
 
 /* Open the Modbus stage described by kv (see README: transport, register
  * map, motion, rs485 = auto|on|off); fills st. -1 with a message on a bad
  * setting, a connection that cannot be made, or RS485 mode asked for
  * ("on") and refused by the adapter. Retries and an RS485 mode the
- * adapter cannot take ("auto") are reported through kv's note. */
+ * adapter cannot take ("auto") are reported through kv's note. Also -1
+ * when out of memory. Its calls fail with "modbus <what>: <libmodbus
+ * text>" once the retries are spent (a timeout, CRC error or dropped link;
+ * "connection lost, reconnecting" when reconnecting failed too), at once
+ * on an exception response. */
 int drv_stage_modbus_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen);
 
 #endif

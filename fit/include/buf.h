@@ -11,9 +11,12 @@ typedef struct {
     int oom;    /* an append failed: the content is incomplete */
 } fit_buf;
 
-/* Append formatted text; on failure set oom and keep what was there. */
+/* Append formatted text; on failure set oom and keep what was there. It
+ * fails when out of memory or when vsnprintf refuses the format (an
+ * encoding error); once oom is set, later appends do nothing. */
 void fit_buf_printf(fit_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
+/* Frees the text and empties b (oom cleared: reusable). Never fails. */
 void fit_buf_free(fit_buf *b);
 
 #endif

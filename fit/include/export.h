@@ -29,17 +29,21 @@ typedef enum { FIT_FROM_AIR = 0, FIT_FROM_GLASS = 1 } fit_from;
 typedef enum { FIT_BRDF = 0, FIT_BTDF = 1 } fit_scatter;
 
 /* Prepare the face of index n with density spec in place (it points into
- * itself: do not copy it). 0, or -1 with a message. */
+ * itself: do not copy it). 0, or -1 with sim_ndf_init's message (a family
+ * not in the table, a parameter out of range, a density that cannot be
+ * normalised); n is taken as given. */
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen);
+/* Never fails (safe after a failed fit_face_init). */
 void fit_face_free(fit_face *f);
 
 /* The specular direction for incidence ti (rad) and the offset of its polar
- * angle from ti (negative when refraction bends toward the normal). */
+ * angle from ti (negative when refraction bends toward the normal). Never
+ * fails: beyond the critical angle the specular direction is grazing. */
 double fit_specular_offset(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
 /* The outgoing direction at (r, a) about the specular direction, in the
  * face frame (+z into the air); the incident light arrives along
- * fit_incident(from, ti). */
+ * fit_incident(from, ti). Neither fails. */
 sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 sim_vec fit_incident(fit_from from, double ti);
 
@@ -59,7 +63,7 @@ sim_vec fit_frame_dir(const fit_frame *fr, double cr, double sr, double ca, doub
 double fit_frame_bsdf(const fit_face *f, const fit_frame *fr, sim_vec wo);
 
 /* BSDF of the face alone (1/sr) for that geometry; 0 outside the
- * hemisphere of the scatter type. */
+ * hemisphere of the scatter type. Never fails. */
 double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 
 /* The value a table holds: the BSDF, and 0 below FIT_VALUE_MIN (1/sr; over
@@ -68,13 +72,15 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
  * significant digits (FIT_VALUE_FMT). */
 #define FIT_VALUE_MIN 1e-9
 #define FIT_VALUE_FMT "%.6g"
+/* Never fails. */
 double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 /* The same toward wo in a frame (fit_face_frame). Cannot fail. */
 double fit_frame_table_value(const fit_face *f, const fit_frame *fr, sim_vec wo);
 
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
  * outgoing hemisphere, by its own quadrature (not the table's grid),
- * within 2e-4 of it (kinks from facet-level TIR limit it from the glass). */
+ * within 2e-4 of it (kinks from facet-level TIR limit it from the glass).
+ * Never fails. */
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
 /* The tables' grids (rad), chosen so that a reader's linear interpolation
@@ -82,7 +88,8 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
  * how): incidences 0..85 by 5, 87, 89, 89.5, and from the glass the
  * critical angle and 0.5, 1, 2, 4 deg either side; radial angles 0..rmax
  * graded from the lobe width; azimuths 0..180 graded from the facet tilt.
- * Return the counts; arrays hold at least FIT_GRID_MAX. */
+ * Return the counts; arrays hold at least FIT_GRID_MAX. Never fail: a
+ * grid that would be longer is cut at FIT_GRID_MAX. */
 #define FIT_GRID_MAX 512
 int fit_grid_incidence(const fit_face *f, fit_from from, double *v);
 int fit_grid_radial(const fit_face *f, fit_from from, double rmax, double *v);
@@ -98,25 +105,32 @@ typedef struct {
     double *v;
 } fit_table;
 
-/* The table at incidences inc[0..ni) (rad) out to radial angle rmax. 0, or
- * -1 when out of memory (nothing to free then). */
+/* The table at incidences inc[0..ni) (rad; more than FIT_GRID_MAX are cut)
+ * out to radial angle rmax. 0, or -1 when out of memory (nothing to free
+ * then). */
 int fit_table_build(const fit_face *f, fit_from from, fit_scatter type, const double *inc, int ni, double rmax,
                     fit_table *t);
+/* Never fails (safe twice). */
 void fit_table_free(fit_table *t);
 
 /* SSDD (libbsdf's open format, version 0.2): a BRDF and a BTDF block for
  * light arriving from one side, monochrome, specular coordinate system,
- * SOURCE_TYPE generated. date is YYYY-MM-DD. */
+ * SOURCE_TYPE generated. date is YYYY-MM-DD. Its one failure, out of
+ * memory (for a table or the text), sets out->oom: the file is
+ * incomplete. */
 void fit_export_ssdd(const fit_face *f, fit_from from, const char *name, const char *date, fit_buf *out);
 
 /* Zemax OpticStudio tabular BSDF: one file per side and scatter type,
  * PlaneSymmetrical, Monochrome, one TIS line per incidence block, radial
  * angles out to 180 deg. AngleOfIncidence is the specular angle, as Zemax
- * defines it (for BTDF the refracted angle). */
+ * defines it (for BTDF the refracted angle). Its one failure, out of
+ * memory, sets out->oom: the file is incomplete. */
 void fit_export_zemax(const fit_face *f, fit_from from, fit_scatter type, const char *date, fit_buf *out);
 
 /* The measured and simulated in-plane curves side by side, as CSV:
- * side,theta_i,theta_s,measured,simulated,std (degrees). */
+ * side,theta_i,theta_s,measured,simulated,std (degrees). Its one failure,
+ * out of memory, sets out->oom; a result without a simulation (res->sim
+ * NULL: a failed fit) gives the header line alone. */
 void fit_export_curves(const fit_obs *obs, size_t n, const fit_result *res, fit_buf *out);
 
 #endif

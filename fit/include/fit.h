@@ -47,7 +47,8 @@ fit_reading_kind fit_reading(double value, double std, double *used);
 
 /* The rule over a set of observations that cannot be refused (a stored
  * scan): NOISE readings become 0, BAD ones are removed (the others keep
- * their order) and *n shrinks. Returns how many were removed. */
+ * their order) and *n shrinks. Returns how many were removed. Never
+ * fails. */
 size_t fit_obs_apply_reading_rule(fit_obs *obs, size_t *n);
 
 typedef enum { FIT_MODEL_AUTO = -1 } fit_model_auto; /* else a sim_ndf_family */
@@ -153,18 +154,26 @@ typedef struct {
 /* Fit the scene's rough face to the observations. scene supplies the sample,
  * the instrument and shadowing; its ndf is ignored. Points of any order are
  * accepted; every value must be >= 0 (pass readings through fit_reading
- * first). Returns 0 with res filled (check res->status: a failed fit is a
- * result too), or -1 with a message for unusable input (no points, bad
- * values), memory or a raised o->cancel. Free res with fit_result_free.
- * Deterministic. */
+ * first). Free res with fit_result_free. Deterministic. Returns 0 with res
+ * filled (check res->status: a failed fit is a result too, FIT_FAILED with
+ * the last family's failure in res->message), or -1 with a message (res
+ * then empty) for unusable input: the scene (sim_scene_check's message),
+ * fewer than 3 points, a point's angles out of range or its value or std
+ * negative or not finite ("point N: ..."), an option out of range (naming
+ * it), more than FIT_CURVE_MAX incidences; out of memory; the fitted
+ * density's final simulation failing (the simulator's message); or a
+ * raised o->cancel ("cancelled"). */
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
             char *err, size_t errlen);
 
+/* Frees and empties res (safe twice). Never fails. */
 void fit_result_free(fit_result *res);
 
 /* The engine's error on a fitted scene: res's density and scales at twice
  * res->engine's resolution on the observation points, against res->sim
- * (see engine_error). 0 with *out set, or -1 with a message. */
+ * (see engine_error). 0 with *out set, or -1 with a message: no fitted
+ * simulation to check (res->sim NULL, or not n points), more than
+ * 2 * FIT_CURVE_MAX curves, out of memory, or sim_run's failure. */
 int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res, double *out,
                      char *err, size_t errlen);
 
@@ -176,7 +185,7 @@ int fit_guess_width(const sim_scene *scene, const fit_obs *obs, size_t n, sim_nd
                     char *err, size_t errlen);
 
 /* Text name of a status and of a family (the family table's name;
- * "unknown" for a value that is none). */
+ * "unknown" for a value that is none). Never fail. */
 const char *fit_status_name(fit_status s);
 const char *fit_family_name(sim_ndf_family f);
 
@@ -186,7 +195,8 @@ int fit_machine_threads(void);
 
 /* The result as a JSON object (model, params {name: {value, std}}, rms,
  * rms_by_curve, hybrid_nodes, iterations, time_ms, status, message, ndf).
- * Returns a malloc'd string or NULL when out of memory. */
+ * Returns a malloc'd string, or NULL when out of memory (never a text with
+ * parts left out). */
 char *fit_result_json(const fit_result *res);
 
 #endif

@@ -49,19 +49,21 @@ typedef struct {
 } sim_family;
 
 /* The number of families and the i-th (0 <= i < count; NULL outside), in
- * the table's order (the order every list of names shows). */
+ * the table's order (the order every list of names shows). Never fail. */
 int sim_family_count(void);
 const sim_family *sim_family_at(int i);
 
-/* The family with this enum value, or NULL when id is none. */
+/* The family with this enum value, or NULL when id is none. Never fails. */
 const sim_family *sim_family_of(sim_ndf_family id);
 
-/* The family named exactly name (case-sensitive), or NULL. */
+/* The family named exactly name (case-sensitive), or NULL (also for a NULL
+ * name). Never fails. */
 const sim_family *sim_family_find(const char *name);
 
 /* The families' names, joined by sep ("gauss, cauchy, beckmann, ggx"),
  * into buf (always terminated, cut to len); returns buf. For messages that
- * refuse an unknown name and for usage texts. */
+ * refuse an unknown name and for usage texts. Never fails (len 0 leaves
+ * buf untouched). */
 const char *sim_family_list(char *buf, size_t len, const char *sep);
 
 #endif

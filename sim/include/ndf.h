@@ -33,14 +33,19 @@ typedef struct {
     double *cdf_theta, *cdf;
 } sim_ndf;
 
-/* Prepare d for spec. Returns 0, or -1 with a message (a family not in the
- * table, parameters out of range). Allocates nothing (only
- * sim_ndf_prepare_sampling does). A prepared ndf is read-only and safe to
- * share. */
+/* Prepare d for spec. Allocates nothing (only sim_ndf_prepare_sampling
+ * does). A prepared ndf is read-only and safe to share. Returns 0, or -1
+ * with a message: a family not in the table, the width, theta0 or a hybrid
+ * node out of range (naming it), 1 or more than SIM_HYBRID_MAX nodes, a
+ * last node's log multiplier not 0, or a density whose integral is not a
+ * positive number (cannot be normalised). */
 int sim_ndf_init(sim_ndf *d, const sim_ndf_spec *spec, int shadowing, char *err, size_t errlen);
+/* Frees the sampling table (safe after a failed init, and twice). Never
+ * fails. */
 void sim_ndf_free(sim_ndf *d);
 
-/* Density per solid angle of facet normals with cos(tilt) = cos_m. */
+/* Density per solid angle of facet normals with cos(tilt) = cos_m. These
+ * three never fail: 0 outside the hemisphere and beyond tilt_max. */
 double sim_ndf_D(const sim_ndf *d, double cos_m);
 /* The same at tilt th (rad) given directly: no acos in inner loops. */
 double sim_ndf_D_tilt(const sim_ndf *d, double th);
@@ -49,29 +54,34 @@ double sim_ndf_D_tilt(const sim_ndf *d, double th);
 double sim_ndf_D_tilt_cos(const sim_ndf *d, double th, double cos_th);
 
 /* Smith's Lambda for a direction with |cos theta_v| = cos_v (0 when
- * shadowing is off). */
+ * shadowing is off). Never fails: INFINITY where G1 is 0 (grazing). */
 double sim_ndf_lambda(const sim_ndf *d, double cos_v);
 
-/* 1 / (1 + Lambda): the masking probability of a front-facing facet. */
+/* 1 / (1 + Lambda): the masking probability of a front-facing facet. These
+ * two never fail: a value in [0, 1]. */
 double sim_ndf_g1(const sim_ndf *d, double cos_v);
 /* The same for a direction at polar angle th with cos th = cos_v (>= 0). */
 double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v);
 
-/* Build the sampling table (needed by sim_ndf_sample). 0 or -1. */
+/* Build the sampling table (needed by sim_ndf_sample); a second call keeps
+ * the first one's. 0, or -1 with a message when out of memory (d is as
+ * before). */
 int sim_ndf_prepare_sampling(sim_ndf *d, char *err, size_t errlen);
 
 /* Facet normal m (m.z > 0) from two uniform numbers, distributed as
  * D(m)(m.n); *weight corrects the tabulated sampling to exactly that pdf
- * (it is 1 up to the table's discretisation). */
+ * (it is 1 up to the table's discretisation). Never fails once
+ * sim_ndf_prepare_sampling has succeeded (before, it must not be called). */
 sim_vec sim_ndf_sample(const sim_ndf *d, double u1, double u2, double *weight);
 
 /* Tilt nodes and weights for integrals over [0, pi/2] against D: panels
- * adapted to the lobe, per_panel Gauss-Legendre nodes each. Returns the
- * count (at most max). */
+ * adapted to the lobe, per_panel Gauss-Legendre nodes each (more than
+ * SIM_GL_MAX are taken as SIM_GL_MAX). Returns the count. Never fails:
+ * nodes past max are left out, so a count of max may be a cut rule. */
 int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max);
 
 /* Integrate f(theta) over [0, pi/2] with panels adapted to the ndf's
- * lobe (and an extra breakpoint at kink if 0 < kink < pi/2). */
+ * lobe (and an extra breakpoint at kink if 0 < kink < pi/2). Never fails. */
 double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink);
 
 #endif

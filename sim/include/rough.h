@@ -18,13 +18,16 @@ typedef struct {
 } sim_rough;
 
 /* BSDF (1/sr) from wi to wo, both unit vectors; 0 where the model has no
- * light (back-facing facets, total internal reflection for transmission). */
+ * light (back-facing facets, total internal reflection for transmission).
+ * Never fails. */
 double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo);
 
 /* Sample an outgoing direction for wi from three uniform numbers: facet
  * normal from D(m)(m.n), reflection or refraction by Fresnel. Returns 1 with
  * *wo and *weight = f |cos o| / pdf, or 0 when the sampled path carries no
- * light (masked or invalid: the single-scattering loss). */
+ * light (masked or invalid: the single-scattering loss). Never fails (0 is
+ * an outcome, not an error; *wo and *weight are then untouched) once the
+ * ndf's sampling table is prepared (sim_ndf_prepare_sampling). */
 int sim_rough_sample(const sim_rough *r, sim_vec wi, const double u[3], sim_vec *wo, double *weight);
 
 #endif

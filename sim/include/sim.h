@@ -101,43 +101,63 @@ typedef struct {
 } sim_result;
 
 /* Check a scene for values outside their physical range. Returns 0, or -1
- * with a one-line message naming the offending setting. */
+ * with a one-line message naming the offending setting (n, thickness,
+ * absorption, rough face, detector, divergence); the ndf is not checked
+ * here (sim_ndf_init does). */
 int sim_scene_check(const sim_scene *s, char *err, size_t errlen);
 
 /* Predict the plate's BSDF at the n points. Fills res (free with
- * sim_result_free). Returns 0, or -1 with a message; never NaN values. */
+ * sim_result_free). Returns 0, or -1 with a message (res then empty): the
+ * scene (sim_scene_check's message), a point out of range ("point N:
+ * ..."), the density (sim_ndf_init's), more than 64 incidences (fast
+ * engine), a resolution too fine for the engine's grids, a path series
+ * that diverges or does not converge (without shadowing the message says
+ * to turn it on), out of memory, or an internal error naming a point; never
+ * NaN values. */
 int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t n,
             sim_result *res, char *err, size_t errlen);
 
+/* Frees and empties res (safe twice). Never fails. */
 void sim_result_free(sim_result *res);
 
-/* The fast engine's resolution for this scene (the defaults sim_run uses). */
+/* The fast engine's resolution for this scene (the defaults sim_run uses).
+ * Never fails. */
 sim_fast_opts sim_fast_defaults(const sim_scene *s);
 
 /* The resolution sim_run uses with user's settings: the defaults, with
- * user's non-zero fields on top. */
+ * user's non-zero fields on top. Never fails. */
 sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
 
 /* The fast engine as a plan (everything that does not depend on the
  * density: grids, facet quadratures of every kernel row, the points'
  * detector and beam nodes) and an evaluation of one density. The scene's
  * own ndf sets the tilt range and grading of the plan's quadratures: a
- * density far from it loses accuracy. */
+ * density far from it loses accuracy. sim_plan_new checks neither the scene
+ * nor the points (sim_scene_check, sim_run do). Returns 0 with *out, or -1
+ * with a message (*out NULL): more than 64 incidences, the scene's density
+ * (sim_ndf_init's; a plan of the path-series engine or of the first
+ * scattering alone tells it at evaluation), a resolution too fine for the
+ * engine's grids, or out of memory. */
 typedef struct sim_plan sim_plan;
 int sim_plan_new(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
                  char *err, size_t errlen);
 /* bsdf[n] in the caller's point order; energy (NULL, or one per distinct
- * incidence, in increasing incidence) gets the equivalent path orders. */
+ * incidence, in increasing incidence) gets the equivalent path orders.
+ * Returns 0, or -1 with a message (bsdf and energy untouched): the density
+ * (sim_ndf_init's), a path series that diverges (spectral radius >= 1, or
+ * at an incidence for the path-series engine; without shadowing the
+ * message says to turn it on), out of memory, or an internal error (a
+ * plan of sim_run's one-evaluation path given another density). */
 int sim_plan_eval(const sim_plan *p, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy, char *err,
                   size_t errlen);
 /* The same on this many threads (1 to 16; outside: the nearest), the same
  * values bit for bit: the azimuthal modes and then the points shared among
  * them (a path-series plan evaluates on one). A thread that cannot start
- * costs only time. */
+ * costs only time. Fails as sim_plan_eval. */
 int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *ndf, double *bsdf, sim_energy *energy,
                      char *err, size_t errlen);
 /* Frees what the plan owns (a plan from sim_plan_points: its points, not
- * its base's rows). */
+ * its base's rows). NULL is nothing to free. Never fails. */
 void sim_plan_free(sim_plan *p);
 
 /* A plan of other points on base's grids and rows (no row is built again:
@@ -148,33 +168,41 @@ void sim_plan_free(sim_plan *p);
  * there: base points at +-89.9 deg on both sides serve any). Evaluates
  * exactly as a plan built for these points together with base's (a
  * path-series plan, which keeps only its points: as one of these). It
- * borrows base, which must outlive it. Fails (message in err) on a point
- * base cannot serve, a base from sim_run's one-evaluation path or itself
- * borrowed, or out of memory. */
+ * borrows base, which must outlive it. Returns 0 with *out, or -1 with a
+ * message: a point base cannot serve ("point N: incidence ... is not one
+ * of the plan's", "... exit angle ... beyond the plan's"), a base from
+ * sim_run's one-evaluation path or itself borrowed (an internal error), or
+ * out of memory. */
 int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_plan **out, char *err,
                     size_t errlen);
 
 /* 1 when density ndf is still within the plan's reach (the resolution
  * that would be chosen for it is nowhere finer than the plan's, and its
  * tilt scale within 25 % of the plan's own), else 0: build a new plan for
- * it. */
+ * it. Never fails (an invalid density is sim_plan_eval's to refuse). */
 int sim_plan_suits(const sim_plan *p, const sim_ndf_spec *ndf);
 
 /* A hybrid density's log multiplier at tilt th (rad), as the density uses
- * it (0 beyond the table, and without one). */
+ * it (0 beyond the table, and without one). Never fails. */
 double sim_ndf_logmul(const sim_ndf_spec *s, double th);
 
 /* Parse an ndf SPEC (angles in degrees) as documented in the README:
  * FAMILY:WIDTH=W[,theta0=D] with the family table's names, width
  * parameters and ranges (gauss:sigma=D[,theta0=D] | cauchy:gamma=D[,theta0=D]
  * | beckmann:alpha=A | ggx:alpha=A), or hybrid:BASE;T1:L1,T2:L2,...
- * Returns 0 or -1 with a message (an unknown family's lists the table's). */
+ * Returns 0, or -1 with a message (*out untouched): an empty spec, an
+ * unknown family (listing the table's), a parameter the family has not
+ * (listing its own), an item not key=number, the width missing or a value
+ * out of range (with the range), a hybrid without ;NODES, a node not
+ * TILT:LOGMULT, nodes not increasing within [0, 90) deg or |log
+ * multiplier| > 50, fewer than 2 or more than SIM_HYBRID_MAX nodes, or a
+ * last log multiplier not 0. */
 int sim_ndf_parse(const char *spec, sim_ndf_spec *out, char *err, size_t errlen);
 
 /* The typical facet tilt of a density (rad): the family table's tilt_scale
  * (sigma or gamma, atan(alpha)), or narrower where a hybrid table changes
  * fast (node spacing over the change of log multiplier). Resolution choices
- * scale with it. A family not in the table: its width. */
+ * scale with it. A family not in the table: its width. Never fails. */
 double sim_ndf_tilt_scale(const sim_ndf_spec *s);
 
 /* The tilt over which log D changes by 1 (rad): the family's tilt scale,
@@ -182,13 +210,16 @@ double sim_ndf_tilt_scale(const sim_ndf_spec *s);
  * without sim_ndf_tilt_scale's floor at the spacing: a flat table over
  * fine nodes is no narrower than its base. The glass grid and the
  * azimuthal modes follow this one (the detector and beam rules, which see
- * the table's kink at normal, and the tilt panels the other). */
+ * the table's kink at normal, and the tilt panels the other). Never
+ * fails. */
 double sim_ndf_slope_scale(const sim_ndf_spec *s);
 
-/* Write spec back in the same syntax (degrees). */
+/* Write spec back in the same syntax (degrees). Never fails: cut to len
+ * (terminated when len > 0); a family not in the table writes "unknown". */
 void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len);
 
-/* Standard scene of the README (n 1.5, 2 mm, back rough, gauss 10 deg...). */
+/* Standard scene of the README (n 1.5, 2 mm, back rough, gauss 10 deg...).
+ * Never fails. */
 void sim_scene_default(sim_scene *s);
 
 #endif

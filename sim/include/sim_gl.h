@@ -7,7 +7,7 @@
 #define SIM_GL_MAX 64
 
 /* n Gauss-Legendre nodes (ascending) and weights on [a, b] (1 <= n <=
- * SIM_GL_MAX; n <= 0 writes nothing). No allocation, no failure. */
+ * SIM_GL_MAX; n <= 0 writes nothing). No allocation. Never fails. */
 void sim_gl(int n, double a, double b, double *x, double *w);
 
 #endif

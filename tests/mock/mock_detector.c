@@ -177,9 +177,13 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
     sim_scene_default(&m->sample);
     double det, div, seed;
     long unplug;
+    char why[DRV_ERRLEN];
     const char *rough = drv_kv_str(kv, "rough", "back"), *f = drv_kv_str(kv, "fault", "none");
-    if (sim_ndf_parse(drv_kv_str(kv, "ndf", "gauss:sigma=10"), &m->sample.ndf, err, errlen) ||
-        drv_kv_double(kv, "n", 1.5, 1.0001, 4, &m->sample.n, err, errlen) ||
+    if (sim_ndf_parse(drv_kv_str(kv, "ndf", "gauss:sigma=10"), &m->sample.ndf, why, sizeof why)) {
+        drv_kv_error(kv, "ndf", err, errlen, why); /* the parser's message, after the key's name */
+        goto fail;
+    }
+    if (drv_kv_double(kv, "n", 1.5, 1.0001, 4, &m->sample.n, err, errlen) ||
         drv_kv_double(kv, "thickness", 2, 0.001, 1000, &m->sample.thickness, err, errlen) ||
         drv_kv_double(kv, "detector_deg", 0.5, 0.01, 10, &det, err, errlen) ||
         drv_kv_double(kv, "divergence_deg", 0, 0, 10, &div, err, errlen) ||

@@ -100,9 +100,14 @@ static int parse_script(const char *s, mock_io *m, const drv_kv *kv, char *err, 
             else if (!strncmp(end + 1, "closed", 6))
                 st = 1, end += 7;
         }
-        if (st < 0 || (*end && *end != ',') || m->n_events == MOCK_IO_EVENTS ||
-            (m->n_events && t < m->at[m->n_events - 1])) {
+        if (st < 0 || (*end && *end != ',') || (m->n_events && t < m->at[m->n_events - 1])) {
             drv_kv_error(kv, "script", err, errlen, "is not TIME:open|closed,... in time order");
+            return -1;
+        }
+        if (m->n_events == MOCK_IO_EVENTS) {
+            char what[DRV_ERRLEN];
+            snprintf(what, sizeof what, "has more than %d changes", MOCK_IO_EVENTS);
+            drv_kv_error(kv, "script", err, errlen, what);
             return -1;
         }
         m->at[m->n_events] = t;

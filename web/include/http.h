@@ -25,12 +25,17 @@ typedef struct gd_http gd_http;
 /* Read (or create, mode 0600) the token file, bind address:port from the
  * config (port 0: any free port) and serve on two threads (and a third
  * that closes connections past their request deadline). 0 or -1 with a
- * message. */
+ * message: the token file (gd_token_load's), an address that is neither
+ * IPv4 nor IPv6, the connection guard's thread not starting, the address
+ * and port not to be listened on (in use, or not this machine's:
+ * libmicrohttpd tells no more), or out of memory. */
 int gd_http_start(gd_http **h, gd_daemon *d, const gd_config *c, char *err, size_t errlen);
 
-/* The port actually bound. */
+/* The port actually bound. Never fails. */
 int gd_http_port(const gd_http *h);
 
+/* Closes every connection, stops the threads and frees h (NULL: nothing).
+ * Never fails. */
 void gd_http_stop(gd_http *h);
 
 #endif

@@ -36,10 +36,16 @@ typedef struct {
 
 /* Settings: ndf (gauss:sigma=10), n, thickness, absorption (0), rough
  * (back|front), detector_deg (0.5), divergence_deg (0), beam_w (1e-3), dark_w (2e-9), noise_rel (0.005),
- * noise_floor_w (1e-11), seed, fault = none|unplug|timeout, unplug_after (10). */
+ * noise_floor_w (1e-11), seed, fault = none|unplug|timeout, unplug_after (10).
+ * 0, or -1 with a message naming the bad setting (ndf: the parser's
+ * message after the key), or out of memory. Its calls fail with the
+ * injected faults ("mock detector: device unplugged" on every call once
+ * unplug_after readings were taken, "... no answer within the timeout" on
+ * every reading), a reading also with the simulator's or the geometry
+ * function's message. */
 int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errlen);
 
-/* Point the mock at a geometry (the stages would). */
+/* Point the mock at a geometry (the stages would). Never fails. */
 void mock_detector_aim(drv_detector *d, sim_point p);
 
 /* Follow a mock lab instead of being aimed: before each reading, fn tells
@@ -48,7 +54,8 @@ void mock_detector_aim(drv_detector *d, sim_point p);
  * the meter reads its dark offset; with the sample stage at clear_deg (the
  * sample out of the beam) it reads the whole beam when a is within the
  * detector's radius of 0; otherwise the plate at (ti, a): T when
- * |ti - a| < 90, else R. */
+ * |ti - a| < 90, else R. Never fails; fn's failure (its message) fails the
+ * reading. */
 void mock_detector_follow(drv_detector *d,
                           int (*fn)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen),
                           void *ctx, double clear_deg);
@@ -56,10 +63,13 @@ void mock_detector_follow(drv_detector *d,
 /* Start the noise of a new measurement segment (a scan's start or a
  * resume): its stream depends on the seed, the scan and the segment, so a
  * resumed segment reads new noise, not a replay of the first segment's,
- * and the same scan and segment read the same noise in any process. */
+ * and the same scan and segment read the same noise in any process. Never
+ * fails. */
 void mock_detector_reseed(drv_detector *d, unsigned long long scan, unsigned long long segment);
 
-/* The noiseless power it should read at p (W, dark removed). */
+/* The noiseless power it should read at p (W, dark removed). 0, or -1
+ * with the simulator's message (a plan that cannot be built, a point it
+ * cannot serve, an evaluation that fails) and *watts 0. */
 int mock_detector_expected(drv_detector *d, sim_point p, double *watts, char *err, size_t errlen);
 
 #endif

@@ -20,14 +20,19 @@ typedef struct {
 
 /* Settings: interlock = closed|open (start), script = "T:open,T:closed,..."
  * (simulated seconds), time_scale (1), lose_line_at (seconds; absent:
- * never). */
+ * never). 0, or -1 with a message naming the bad setting (a script not in
+ * that form or not in time order, more than MOCK_IO_EVENTS changes), or
+ * out of memory. Once the line is lost, reading or waiting on the
+ * interlock fails ("mock io: interlock line lost"); setting a line never
+ * fails. */
 int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen);
 
 /* A test opens (0) or closes (1) the door from now on, over the script;
- * -1 returns to the script. Safe from another thread. */
+ * -1 returns to the script. Safe from another thread. Never fails. */
 void mock_io_set_interlock(drv_io *io, int closed);
 
-/* What the mock's shutter and source lines were last set to. */
+/* What the mock's shutter and source lines were last set to. Never
+ * fail. */
 int mock_io_shutter(drv_io *io);
 int mock_io_source(drv_io *io);
 

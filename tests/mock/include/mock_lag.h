@@ -29,7 +29,7 @@ void mock_lag_init(mock_lag *l, double lag_s, double t, unsigned word, long code
 void mock_lag_note(mock_lag *l, double t, unsigned word, long code);
 
 /* The state as it read at time t - lag (before the first change: the
- * state the history started with). */
+ * state the history started with). Never fails. */
 void mock_lag_read(const mock_lag *l, double t, unsigned *word, long *code);
 
 #endif

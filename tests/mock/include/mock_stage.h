@@ -34,7 +34,11 @@ typedef struct {
  * moving and alarm, shows the motion as it was this many real seconds
  * ago, while the position is current), start_deg (0: where the stage
  * stands when opened, before any homing); and the motion settings of
- * drv_stage. 0, or -1 with a message naming the bad setting. */
+ * drv_stage. 0, or -1 with a message naming the bad setting, or out of
+ * memory. Its calls fail only by the timeout fault ("mock stage: no answer
+ * (injected timeout)": every start, status or position read after the
+ * first fail_after); the other faults show as drv_stage's own failures (a
+ * move that never ends or starts, an alarm, a readback off). */
 int mock_stage_open(const drv_kv *kv, drv_stage *st, char *err, size_t errlen);
 
 #endif
