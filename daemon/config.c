@@ -51,7 +51,7 @@ static const key_spec keys[] = {
     I("http", "request_timeout_s", http_request_timeout_s, 1, 3600),
     D("geometry", "detector_radius_mm", detector_radius_mm, 0.01, 100),
     D("geometry", "detector_distance_mm", detector_distance_mm, 1, 10000),
-    D("geometry", "divergence_deg", divergence_deg, 0, 10),
+    D("geometry", "divergence_deg", divergence_deg, 0, 5), /* sim_scene_check's range */
     D("geometry", "blind_zone_deg", blind_zone_deg, 0, 60),
     D("geometry", "reference_sample_deg", reference_sample_deg, -180, 180),
     {"scan", "incidence", T_LIST, offsetof(gd_config, scan.incidence), 0, 0, 89},

@@ -865,6 +865,8 @@ int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_pl
         snprintf(err, errlen, "internal error: new points on a one-evaluation or a borrowed plan");
         return -1;
     }
+    if (sim_points_check(pts, n, err, errlen))
+        return -1;
     for (size_t i = 0; i < n; i++) {
         int k = 0;
         while (k < base->n_inc && base->inc[k].ti != pts[i].theta_i)
@@ -1033,6 +1035,8 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
                      sim_plan **out, char *err, size_t errlen)
 {
     *out = NULL;
+    if (sim_scene_check(s, err, errlen) || sim_points_check(pts, n, err, errlen))
+        return -1;
     sim_plan *p = calloc(1, sizeof *p);
     if (!p) {
         snprintf(err, errlen, "out of memory");

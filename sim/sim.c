@@ -57,7 +57,7 @@ int sim_scene_check(const sim_scene *s, char *err, size_t errlen)
     return 0;
 }
 
-static int check_points(const sim_point *p, size_t n, char *err, size_t errlen)
+int sim_points_check(const sim_point *p, size_t n, char *err, size_t errlen)
 {
     for (size_t i = 0; i < n; i++) {
         if (!(p[i].theta_i >= 0.0) || !(p[i].theta_i < 0.5 * M_PI)) {
@@ -157,7 +157,7 @@ int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t 
             char *err, size_t errlen)
 {
     memset(res, 0, sizeof *res);
-    if (sim_scene_check(s, err, errlen) || check_points(pts, n, err, errlen))
+    if (sim_scene_check(s, err, errlen) || sim_points_check(pts, n, err, errlen))
         return -1;
     sim_ndf ndf;
     if (sim_ndf_init(&ndf, &s->ndf, s->shadowing, err, errlen))

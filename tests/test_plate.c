@@ -579,6 +579,34 @@ static void tilt_rings_converge_at_the_seed_kinks(void **st)
     sim_result_free(&b);
 }
 
+/* A plan checks its scene and points as sim_run does: a plan used to
+ * take a divergence the scene check refuses (the mock detector's 10 deg
+ * against 5) and points out of range, unchecked. */
+static void plan_checks_its_input(void **st)
+{
+    (void)st;
+    sim_scene s = tu_scene();
+    sim_point p[2] = {{SIM_SIDE_T, 30.0 * DEG, 10.0 * DEG, 0.0}, {SIM_SIDE_R, 30.0 * DEG, 20.0 * DEG, 0.0}};
+    sim_fast_opts o = {0};
+    sim_plan *plan = NULL, *pts = NULL;
+    char err[SIM_ERRLEN];
+    s.divergence = 6.0 * DEG;
+    assert_int_equal(sim_plan_new(&s, p, 2, &o, &plan, err, sizeof err), -1);
+    assert_null(plan);
+    assert_non_null(strstr(err, "divergence"));
+    s = tu_scene();
+    p[1].theta_i = 95.0 * DEG;
+    assert_int_equal(sim_plan_new(&s, p, 2, &o, &plan, err, sizeof err), -1);
+    assert_non_null(strstr(err, "point 2: incidence"));
+    p[1].theta_i = 30.0 * DEG;
+    assert_int_equal(sim_plan_new(&s, p, 2, &o, &plan, err, sizeof err), 0);
+    p[0].theta_s = NAN;
+    assert_int_equal(sim_plan_points(plan, p, 2, &pts, err, sizeof err), -1);
+    assert_null(pts);
+    assert_non_null(strstr(err, "point 1: scattering angle"));
+    sim_plan_free(plan);
+}
+
 /* nc curves, T and R in turn, at incidences 0, 30, 60 ... deg, -89 to 89
  * deg by 1 deg. */
 static size_t t_and_r_curves(sim_point *p, int nc)
@@ -820,6 +848,7 @@ int main(void)
         cmocka_unit_test(plan_points_are_a_plan_of_them),
         cmocka_unit_test(narrow_lobe_near_the_escape_cone),
         cmocka_unit_test(tilt_rings_converge_at_the_seed_kinks),
+        cmocka_unit_test(plan_checks_its_input),
         cmocka_unit_test(grid_panels_interpolate_as_their_ends_say),
         cmocka_unit_test(cap_rules_average_as_the_sphere_does),
         cmocka_unit_test(detector_rule_is_the_smallest_that_does),

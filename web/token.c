@@ -26,8 +26,12 @@ static int create(const char *path, char *err, size_t errlen)
     if (fd < 0)
         return errno == EEXIST ? 0 : (snprintf(err, errlen, "token file %s: %s", path, strerror(errno)), -1);
     ssize_t n = write(fd, hex, strlen(hex));
-    if (n != (ssize_t)strlen(hex) || fsync(fd) || close(fd)) {
-        snprintf(err, errlen, "token file %s: %s", path, strerror(errno));
+    int bad = n != (ssize_t)strlen(hex) || fsync(fd);
+    int why = n >= 0 && n != (ssize_t)strlen(hex) ? ENOSPC : errno; /* a short write sets no errno */
+    if (close(fd) && !bad)
+        bad = 1, why = errno;
+    if (bad) {
+        snprintf(err, errlen, "token file %s: %s", path, strerror(why));
         unlink(path);
         return -1;
     }
@@ -36,6 +40,10 @@ static int create(const char *path, char *err, size_t errlen)
 
 int gd_token_read(const char *path, char *token, size_t cap, int *shared, char *err, size_t errlen)
 {
+    if (cap < 17) {
+        snprintf(err, errlen, "token: a buffer of %zu bytes holds no token (16 characters at least)", cap);
+        return -1;
+    }
     FILE *f = fopen(path, "r");
     struct stat st;
     if (!f || fstat(fileno(f), &st)) {

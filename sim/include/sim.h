@@ -106,6 +106,11 @@ typedef struct {
  * here (sim_ndf_init does). */
 int sim_scene_check(const sim_scene *s, char *err, size_t errlen);
 
+/* Check points for angles outside their range (incidence [0, 90),
+ * scattering (-90, 90), phi finite, side T or R). Returns 0, or -1 with
+ * "point N: ..." (N from 1). */
+int sim_points_check(const sim_point *p, size_t n, char *err, size_t errlen);
+
 /* Predict the plate's BSDF at the n points. Fills res (free with
  * sim_result_free). Returns 0, or -1 with a message (res then empty): the
  * scene (sim_scene_check's message), a point out of range ("point N:
@@ -132,9 +137,9 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
  * density: grids, facet quadratures of every kernel row, the points'
  * detector and beam nodes) and an evaluation of one density. The scene's
  * own ndf sets the tilt range and grading of the plan's quadratures: a
- * density far from it loses accuracy. sim_plan_new checks neither the scene
- * nor the points (sim_scene_check, sim_run do). Returns 0 with *out, or -1
- * with a message (*out NULL): more than 64 incidences, the scene's density
+ * density far from it loses accuracy. Returns 0 with *out, or -1 with a
+ * message (*out NULL): the scene (sim_scene_check's message), a point out
+ * of range (sim_points_check's), more than 64 incidences, the scene's density
  * (sim_ndf_init's; a plan of the path-series engine or of the first
  * scattering alone tells it at evaluation), a resolution too fine for the
  * engine's grids, or out of memory. */
@@ -169,7 +174,7 @@ void sim_plan_free(sim_plan *p);
  * exactly as a plan built for these points together with base's (a
  * path-series plan, which keeps only its points: as one of these). It
  * borrows base, which must outlive it. Returns 0 with *out, or -1 with a
- * message: a point base cannot serve ("point N: incidence ... is not one
+ * message: a point out of range (sim_points_check's), a point base cannot serve ("point N: incidence ... is not one
  * of the plan's", "... exit angle ... beyond the plan's"), a base from
  * sim_run's one-evaluation path or itself borrowed (an internal error), or
  * out of memory. */

@@ -186,7 +186,7 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
     if (drv_kv_double(kv, "n", 1.5, 1.0001, 4, &m->sample.n, err, errlen) ||
         drv_kv_double(kv, "thickness", 2, 0.001, 1000, &m->sample.thickness, err, errlen) ||
         drv_kv_double(kv, "detector_deg", 0.5, 0.01, 10, &det, err, errlen) ||
-        drv_kv_double(kv, "divergence_deg", 0, 0, 10, &div, err, errlen) ||
+        drv_kv_double(kv, "divergence_deg", 0, 0, 5, &div, err, errlen) ||
         drv_kv_double(kv, "absorption", 0, 0, 100, &m->sample.absorption, err, errlen) ||
         drv_kv_double(kv, "beam_w", 1e-3, 1e-12, 1, &m->beam_w, err, errlen) ||
         drv_kv_double(kv, "dark_w", 2e-9, 0, 1e-3, &m->dark_w, err, errlen) ||
