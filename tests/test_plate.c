@@ -511,9 +511,32 @@ static void lu_solves_what_it_factored(void **st)
     assert_int_equal(sim_lu_factor(a, 2, piv), -1);
 }
 
+/* Gauss 1 deg with the lab's detector and beam, R and T at 60 and 75
+ * deg, under options oa and ob: the worst difference in each curve's peak
+ * (the delta's own points left out), said with what differs. */
+static double gauss1_near_grazing(const sim_opts *oa, const sim_opts *ob, const char *what)
+{
+    sim_scene s = tu_scene();
+    s.divergence = 0.1 * DEG;
+    s.ndf.family = SIM_NDF_GAUSS;
+    s.ndf.width = 1.0 * DEG;
+    enum { NA = 179, NC = 4 };
+    static sim_point p[NC * NA];
+    size_t n = 0, at;
+    for (int c = 0; c < NC; c++)
+        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, c < 2 ? 60.0 : 75.0, -89.0, 89.0, 1.0);
+    sim_result a = tu_run(&s, oa, p, n), b = tu_run(&s, ob, p, n);
+    double worst = tu_error_of_peak(p, a.bsdf, b.bsdf, n, NA, s.detector + s.divergence + 1e-9, &at);
+    print_message("gauss 1 deg: %s %.3f %% of peak at %c %g/%g\n", what, 100.0 * worst,
+                  p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
+    sim_result_free(&a);
+    sim_result_free(&b);
+    return worst;
+}
+
 /* A narrow lobe near the escape cone: gauss 1 deg, the lab's detector
  * and beam, R and T at 60 and 75 deg, the default against x2 (itself
- * within 0.11 % of x3 and x4 here, README "Reference"), within 0.2 % of
+ * within 0.1 % of x3 and x4 here, README "Reference"), within 0.2 % of
  * each curve's peak (the delta's own points left out). The glass field R
  * reads there near grazing was under-resolved: 0.21 % against x2 (0.27 %
  * against x3) at 103 glass nodes, 0.10 % at 78 with the critical angle's
@@ -523,25 +546,9 @@ static void narrow_lobe_near_the_escape_cone(void **st)
     (void)st;
     if (tu_light()) /* two plans of a narrow lobe: the release build's */
         skip();
-    sim_scene s = tu_scene();
-    s.divergence = 0.1 * DEG;
-    s.ndf.family = SIM_NDF_GAUSS;
-    s.ndf.width = 1.0 * DEG;
-    enum { NA = 179, NC = 4 };
-    static sim_point p[NC * NA];
-    size_t n = 0;
-    for (int c = 0; c < NC; c++)
-        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, c < 2 ? 60.0 : 75.0, -89.0, 89.0, 1.0);
     sim_opts o = {0}, o2 = {0};
     o2.fast.scale = 2.0;
-    sim_result a = tu_run(&s, &o, p, n), b = tu_run(&s, &o2, p, n);
-    size_t at;
-    double worst = tu_error_of_peak(p, a.bsdf, b.bsdf, n, NA, s.detector + s.divergence + 1e-9, &at);
-    print_message("gauss 1 deg: default against x2 %.3f %% of peak at %c %g/%g\n", 100.0 * worst,
-                  p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
-    assert_true(worst < 2e-3);
-    sim_result_free(&a);
-    sim_result_free(&b);
+    assert_true(gauss1_near_grazing(&o, &o2, "default against x2") < 2e-3);
 }
 
 /* The rings' tilt quadrature converges, not at random: the glass field
@@ -557,26 +564,10 @@ static void tilt_rings_converge_at_the_seed_kinks(void **st)
     (void)st;
     if (tu_light()) /* a plan of 64 tilt nodes per panel: the release build's */
         skip();
-    sim_scene s = tu_scene();
-    s.divergence = 0.1 * DEG;
-    s.ndf.family = SIM_NDF_GAUSS;
-    s.ndf.width = 1.0 * DEG;
-    enum { NA = 179, NC = 4 };
-    static sim_point p[NC * NA];
-    size_t n = 0;
-    for (int c = 0; c < NC; c++)
-        n += tu_curve(p + n, c % 2 ? SIM_SIDE_R : SIM_SIDE_T, c < 2 ? 60.0 : 75.0, -89.0, 89.0, 1.0);
     sim_opts o = {0}, o64 = {0};
     o.fast.n_tilt = 16;
     o64.fast.n_tilt = 64;
-    sim_result a = tu_run(&s, &o, p, n), b = tu_run(&s, &o64, p, n);
-    size_t at;
-    double worst = tu_error_of_peak(p, a.bsdf, b.bsdf, n, NA, s.detector + s.divergence + 1e-9, &at);
-    print_message("gauss 1 deg: n_tilt 16 against 64 %.3f %% of peak at %c %g/%g\n", 100.0 * worst,
-                  p[at].side == SIM_SIDE_R ? 'R' : 'T', p[at].theta_i / DEG, p[at].theta_s / DEG);
-    assert_true(worst < 3e-4);
-    sim_result_free(&a);
-    sim_result_free(&b);
+    assert_true(gauss1_near_grazing(&o, &o64, "n_tilt 16 against 64") < 3e-4);
 }
 
 /* A plan checks its scene and points as sim_run does: a plan used to
