@@ -376,8 +376,8 @@ static int check_part(gd_part *p, char *err, size_t errlen, const char *path)
     }
     const gd_backend *b = gd_backend_find(kind, p->driver);
     if (!b) {
-        snprintf(err, errlen, "%s: [%s] driver = '%s' is not a %s driver (%s)", p->origin, p->name, p->driver,
-                 gd_part_kind_name(kind), names);
+        snprintf(err, errlen, "%s: [%s] driver = '%s' is not %s %s driver (%s)", p->origin, p->name, p->driver,
+                 kind == GD_KIND_IO ? "an" : "a", gd_part_kind_name(kind), names);
         return -1;
     }
     unsigned char used[DRV_KV_MAX] = {0};
