@@ -12,18 +12,18 @@
 #include "lock.h"
 #include "log.h"
 
-void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const char *reason)
+void gd_scan_set_state(gd_daemon *d, gd_store *s, long id, gd_scan_state state, const char *reason)
 {
     char err[GD_ERRLEN];
     if (s && gd_store_set_state(s, id, state, reason, err, sizeof err)) {
-        gd_log(GD_LOG_ERROR, "scan %ld: state %s not stored: %s", id, state, err);
+        gd_log(GD_LOG_ERROR, "scan %ld: state %s not stored: %s", id, gd_scan_state_name(state), err);
         pthread_mutex_lock(&d->mu);
         d->st.driver_errors[GD_ERR_STORE]++;
         pthread_mutex_unlock(&d->mu);
     }
     pthread_mutex_lock(&d->mu);
     if (d->st.scan_id == id) {
-        snprintf(d->st.scan_state, sizeof d->st.scan_state, "%s", state);
+        d->st.scan_state = state;
         snprintf(d->st.reason, sizeof d->st.reason, "%s", reason ? reason : "");
     }
     pthread_cond_broadcast(&d->cv);
@@ -116,7 +116,7 @@ static int status_from_store(gd_daemon *d, char *err, size_t errlen)
     if (rc)
         return rc < 0 ? -1 : 0;
     d->st.scan_id = id;
-    snprintf(d->st.scan_state, sizeof d->st.scan_state, "%s", row.state);
+    d->st.scan_state = row.state;
     snprintf(d->st.reason, sizeof d->st.reason, "%.250s", row.reason);
     d->st.done = row.done;
     d->st.total = row.total;
@@ -142,8 +142,8 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     pthread_mutex_init(&d->mu, NULL);
     pthread_mutex_init(&d->lab_mu, NULL);
     pthread_cond_init(&d->cv, NULL);
-    snprintf(d->st.fit_state, sizeof d->st.fit_state, "none");
-    snprintf(d->st.scan_state, sizeof d->st.scan_state, "idle");
+    d->st.fit_state = GD_FIT_NONE;
+    d->st.scan_state = GD_SCAN_IDLE;
     d->st.eta_s = -1;
     d->st.started_at = drv_now();
     long *ids = NULL, *refit = NULL;
@@ -208,7 +208,7 @@ static int launch(gd_daemon *d, long id, long total, char *err, size_t errlen)
     d->st.done = 0;
     d->st.eta_s = -1;
     d->st.reason[0] = '\0';
-    snprintf(d->st.scan_state, sizeof d->st.scan_state, "idle");
+    d->st.scan_state = GD_SCAN_IDLE;
     if (pthread_create(&d->scan_thread, NULL, gd_scan_worker, d)) {
         snprintf(err, errlen, "cannot start the scan thread");
         return GD_EIO;
@@ -226,7 +226,8 @@ int gd_scan_start(gd_daemon *d, const char *json, long *id, char *err, size_t er
     pthread_mutex_lock(&d->mu);
     int rc = GD_OK;
     if (d->scan_alive) {
-        snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id, d->st.scan_state);
+        snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id,
+                 gd_scan_state_name(d->st.scan_state));
         rc = GD_EBUSY;
     } else if (gd_plan_build(&r, d->lab.arm.p.min_deg, d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &p, err,
                              errlen))
@@ -251,8 +252,9 @@ int gd_scan_start(gd_daemon *d, const char *json, long *id, char *err, size_t er
     return rc;
 }
 
-/* The stored state of scan id (mu held): GD_OK, GD_ENOENT, GD_EIO. */
-static int stored_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen)
+/* The stored state of scan id (mu held): GD_OK, GD_ENOENT, GD_EIO (the
+ * store failed, or holds a state none of ours). */
+static int stored_state(gd_daemon *d, long id, gd_scan_state *state, char *err, size_t errlen)
 {
     gd_scan_row row;
     int rc = gd_store_scan(d->store, id, &row, err, errlen);
@@ -262,7 +264,7 @@ static int stored_state(gd_daemon *d, long id, char *state, size_t cap, char *er
     }
     if (rc < 0)
         return GD_EIO;
-    snprintf(state, cap, "%s", row.state);
+    *state = row.state;
     gd_scan_row_free(&row);
     return GD_OK;
 }
@@ -272,13 +274,34 @@ static int running(gd_daemon *d, long id)
     return d->scan_alive && d->scan_id == id;
 }
 
+/* A scan whose worker ended before its points were all in, keeping them:
+ * it may resume, or be aborted for good. */
+static int stopped_midway(gd_scan_state s)
+{
+    switch (s) {
+    case GD_SCAN_INTERRUPTED:
+    case GD_SCAN_FAILED:
+        return 1;
+    case GD_SCAN_IDLE:
+    case GD_SCAN_HOMING:
+    case GD_SCAN_REFERENCE:
+    case GD_SCAN_MEASURING:
+    case GD_SCAN_PAUSED:
+    case GD_SCAN_FITTING:
+    case GD_SCAN_DONE:
+    case GD_SCAN_ABORTED:
+        return 0;
+    }
+    return 0;
+}
+
 int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen)
 {
-    char state[16];
+    gd_scan_state state;
     pthread_mutex_lock(&d->mu);
-    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    int rc = stored_state(d, id, &state, err, errlen);
     if (rc == GD_OK && !running(d, id)) {
-        snprintf(err, errlen, "scan %ld is %s, not running", id, state);
+        snprintf(err, errlen, "scan %ld is %s, not running", id, gd_scan_state_name(state));
         rc = GD_ESTATE;
     } else if (rc == GD_OK) {
         d->req_pause = 1;
@@ -290,12 +313,12 @@ int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen)
 
 int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
 {
-    char state[16];
+    gd_scan_state state;
     pthread_mutex_lock(&d->mu);
-    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    int rc = stored_state(d, id, &state, err, errlen);
     if (rc == GD_OK && running(d, id)) {
-        if (strcmp(d->st.scan_state, "paused")) {
-            snprintf(err, errlen, "scan %ld is %s, not paused", id, d->st.scan_state);
+        if (d->st.scan_state != GD_SCAN_PAUSED) {
+            snprintf(err, errlen, "scan %ld is %s, not paused", id, gd_scan_state_name(d->st.scan_state));
             rc = GD_ESTATE;
         } else if (!d->st.interlock_closed) {
             snprintf(err, errlen, "the interlock is open: close the door, then resume");
@@ -305,9 +328,10 @@ int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
             d->req_pause = 0;
             pthread_cond_broadcast(&d->cv);
         }
-    } else if (rc == GD_OK && (!strcmp(state, "interrupted") || !strcmp(state, "failed"))) {
+    } else if (rc == GD_OK && stopped_midway(state)) {
         if (d->scan_alive) {
-            snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id, d->st.scan_state);
+            snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id,
+                     gd_scan_state_name(d->st.scan_state));
             rc = GD_EBUSY;
         } else {
             gd_scan_row row;
@@ -321,7 +345,8 @@ int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
             }
         }
     } else if (rc == GD_OK) {
-        snprintf(err, errlen, "scan %ld is %s: only a paused, interrupted or failed scan resumes", id, state);
+        snprintf(err, errlen, "scan %ld is %s: only a paused, interrupted or failed scan resumes", id,
+                 gd_scan_state_name(state));
         rc = GD_ESTATE;
     }
     pthread_mutex_unlock(&d->mu);
@@ -330,21 +355,21 @@ int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
 
 int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen)
 {
-    char state[16];
+    gd_scan_state state;
     pthread_mutex_lock(&d->mu);
-    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    int rc = stored_state(d, id, &state, err, errlen);
     if (rc == GD_OK && running(d, id)) {
         d->req_abort = 1;
         pthread_cond_broadcast(&d->cv);
-    } else if (rc == GD_OK && (!strcmp(state, "interrupted") || !strcmp(state, "failed"))) {
-        if (gd_store_set_state(d->store, id, "aborted", "aborted on request", err, errlen))
+    } else if (rc == GD_OK && stopped_midway(state)) {
+        if (gd_store_set_state(d->store, id, GD_SCAN_ABORTED, "aborted on request", err, errlen))
             rc = GD_EIO;
         else if (d->st.scan_id == id) {
-            snprintf(d->st.scan_state, sizeof d->st.scan_state, "aborted");
+            d->st.scan_state = GD_SCAN_ABORTED;
             snprintf(d->st.reason, sizeof d->st.reason, "aborted on request");
         }
     } else if (rc == GD_OK) {
-        snprintf(err, errlen, "scan %ld is %s: nothing to abort", id, state);
+        snprintf(err, errlen, "scan %ld is %s: nothing to abort", id, gd_scan_state_name(state));
         rc = GD_ESTATE;
     }
     pthread_mutex_unlock(&d->mu);
@@ -374,18 +399,18 @@ int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, ch
         snprintf(err, errlen, "hybrid '%.32s' is not auto, off, 2, 4 or 8", hybrid);
         return GD_EINVAL;
     }
-    char state[16];
+    gd_scan_state state;
     pthread_mutex_lock(&d->mu);
-    int rc = stored_state(d, id, state, sizeof state, err, errlen);
+    int rc = stored_state(d, id, &state, err, errlen);
     if (rc == GD_OK && fit_pending(d, id)) {
         snprintf(err, errlen, "scan %ld is being fitted already", id);
         rc = GD_ESTATE;
-    } else if (rc == GD_OK && strcmp(state, "done") && strcmp(state, "fitting")) {
+    } else if (rc == GD_OK && state != GD_SCAN_DONE && state != GD_SCAN_FITTING) {
         snprintf(err, errlen, "scan %ld is %s: only a done scan (or one whose fit was never stored) is fitted", id,
-                 state);
+                 gd_scan_state_name(state));
         rc = GD_ESTATE;
     } else if (rc == GD_OK) {
-        if (gd_store_set_state(d->store, id, "fitting", NULL, err, errlen))
+        if (gd_store_set_state(d->store, id, GD_SCAN_FITTING, NULL, err, errlen))
             rc = GD_EIO;
         else if (gd_fit_enqueue(d, id, model, hybrid)) {
             gd_store_set_state(d->store, id, state, NULL, err, errlen);
@@ -393,7 +418,7 @@ int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, ch
             rc = GD_EBUSY;
         } else {
             if (d->st.scan_id == id)
-                snprintf(d->st.scan_state, sizeof d->st.scan_state, "fitting");
+                d->st.scan_state = GD_SCAN_FITTING;
             gd_store_event(d->store, id, "info", "fit requested");
             gd_log(GD_LOG_INFO, "scan %ld: fit requested (model %s, hybrid %s)", id,
                    model && *model ? model : d->cfg->fit_model, hybrid && *hybrid ? hybrid : d->cfg->fit_hybrid);
@@ -403,10 +428,10 @@ int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, ch
     return rc;
 }
 
-int gd_scan_get_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen)
+int gd_scan_get_state(gd_daemon *d, long id, gd_scan_state *state, char *err, size_t errlen)
 {
     pthread_mutex_lock(&d->mu);
-    int rc = stored_state(d, id, state, cap, err, errlen);
+    int rc = stored_state(d, id, state, err, errlen);
     pthread_mutex_unlock(&d->mu);
     return rc;
 }

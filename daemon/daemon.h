@@ -2,15 +2,15 @@
  * in a worker thread, the automatic fit in another, a status snapshot any
  * thread may take. The HTTP server and the tests drive it through here.
  *
- * Scan states: idle, homing, reference, measuring, paused, fitting, done,
- * aborted, failed, interrupted. Control calls return GD_OK or a code that
- * maps onto an HTTP status, with a message. */
+ * The scan's and the fit's states are in state.h. Control calls return
+ * GD_OK or a code that maps onto an HTTP status, with a message. */
 #ifndef GD_DAEMON_H
 #define GD_DAEMON_H
 
 #include <stddef.h>
 
 #include "config.h"
+#include "state.h"
 
 typedef enum {
     GD_OK = 0,
@@ -29,7 +29,7 @@ extern const char *const gd_lab_part_names[GD_PARTS];
 
 typedef struct {
     long scan_id;              /* 0: none yet */
-    char scan_state[16];
+    gd_scan_state scan_state;
     char reason[256];          /* of a pause, failure, abort */
     long done, total;
     double eta_s;              /* -1 unknown */
@@ -37,7 +37,7 @@ typedef struct {
     int angles_known;          /* both stages have been read at least once */
     int interlock_closed;
     long fit_scan_id;
-    char fit_state[16];        /* none, queued, running, done, failed, cancelled */
+    gd_fit_state fit_state;
     int fit_iterations;        /* least-squares iterations so far (all runs) */
     int fit_evaluations;       /* model evaluations so far */
     double fit_rms;            /* at the latest iteration; the result's once done */
@@ -91,8 +91,9 @@ int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
  * (the fit queue is full), GD_EIO. */
 int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen);
 
-/* The stored state of scan id into state. GD_OK, GD_ENOENT, GD_EIO. */
-int gd_scan_get_state(gd_daemon *d, long id, char *state, size_t cap, char *err, size_t errlen);
+/* The stored state of scan id. GD_OK, GD_ENOENT, GD_EIO (also a state
+ * the store holds that is none of gd_scan_state's). */
+int gd_scan_get_state(gd_daemon *d, long id, gd_scan_state *state, char *err, size_t errlen);
 
 /* The status: the newest scan (also one a restart left interrupted or
  * fitting) and its state, progress, angles, interlock, fit. */

@@ -61,6 +61,6 @@ void gd_status_angles(gd_daemon *d);
 
 /* Set the scan's state in the status and the store (store errors go to
  * the log; mu not held). */
-void gd_scan_state(gd_daemon *d, gd_store *s, long id, const char *state, const char *reason);
+void gd_scan_set_state(gd_daemon *d, gd_store *s, long id, gd_scan_state state, const char *reason);
 
 #endif

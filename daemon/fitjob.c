@@ -117,25 +117,25 @@ static void on_iteration(void *ctx, int iterations, double rms)
     pthread_mutex_unlock(&d->mu);
 }
 
-/* A stored final state ("done", "failed") comes with the scan's "done"
- * under the same lock: the status never shows a finished fit of a scan
- * "fitting". stored 0: the fit could not be stored, the scan stays. */
-static void set_fit_status(gd_daemon *d, long id, const char *state, const fit_result *res, double seconds,
+/* A stored final state (done, failed) comes with the scan's done under
+ * the same lock: the status never shows a finished fit of a scan still
+ * fitting. stored 0: the fit could not be stored, the scan stays. */
+static void set_fit_status(gd_daemon *d, long id, gd_fit_state state, const fit_result *res, double seconds,
                            int stored)
 {
     pthread_mutex_lock(&d->mu);
-    if (stored && (!strcmp(state, "done") || !strcmp(state, "failed")) && d->st.scan_id == id) {
-        snprintf(d->st.scan_state, sizeof d->st.scan_state, "done");
+    if (stored && (state == GD_FIT_DONE || state == GD_FIT_FAILED) && d->st.scan_id == id) {
+        d->st.scan_state = GD_SCAN_DONE;
         d->st.reason[0] = '\0';
         pthread_cond_broadcast(&d->cv);
     }
     d->st.fit_scan_id = id;
-    snprintf(d->st.fit_state, sizeof d->st.fit_state, "%s", state);
+    d->st.fit_state = state;
     if (res) {
         d->st.fit_rms = res->rms;
         d->st.fit_iterations = res->iterations;
         d->st.fit_evaluations = res->evaluations;
-    } else if (!strcmp(state, "running")) {
+    } else if (state == GD_FIT_RUNNING) {
         d->st.fit_rms = 0;
         d->st.fit_iterations = 0;
         d->st.fit_evaluations = 0;
@@ -188,7 +188,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
         gd_log(GD_LOG_WARNING, "scan %ld: %s", id, dropped);
         gd_store_event(s, id, "warning", dropped);
     }
-    set_fit_status(d, id, "running", NULL, 0, 0);
+    set_fit_status(d, id, GD_FIT_RUNNING, NULL, 0, 0);
     double t0 = drv_now();
     sim_scene scene;
     scene_of(d->cfg, &r, &scene);
@@ -205,7 +205,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     long fit_id = 0;
     int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
     if (ran && atomic_load(&d->fit_cancel)) {
-        set_fit_status(d, id, "cancelled", NULL, drv_now() - t0, 0);
+        set_fit_status(d, id, GD_FIT_CANCELLED, NULL, drv_now() - t0, 0);
         gd_log(GD_LOG_INFO, "scan %ld: fit cancelled as goniod stops; it runs again at the next start", id);
         free(obs);
         return 1;
@@ -213,9 +213,9 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     if (ran) { /* unusable input: a failed fit */
         double secs = drv_now() - t0;
         with_note(why, sizeof why, dropped);
-        rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", why, secs, &fit_id, err, errlen);
+        rc = gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, FIT_FAILED, why, secs, &fit_id, err, errlen);
         if (rc == 0)
-            set_fit_status(d, id, "failed", NULL, secs, 1);
+            set_fit_status(d, id, GD_FIT_FAILED, NULL, secs, 1);
         gd_log(GD_LOG_WARNING, "scan %ld: fit failed: %s", id, why);
         free(obs);
         return rc;
@@ -224,12 +224,11 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
         n_x = 6;
     double secs = drv_now() - t0;
-    rc = gd_store_fit(s, id, &res, obs, n, x, n_x, fit_status_name(res.status), res.message, secs, &fit_id, err,
-                      errlen);
+    rc = gd_store_fit(s, id, &res, obs, n, x, n_x, res.status, res.message, secs, &fit_id, err, errlen);
     for (int i = 0; i < n_x; i++)
         free(x[i].content);
     if (rc == 0)
-        set_fit_status(d, id, res.status == FIT_FAILED ? "failed" : "done", &res, secs, 1);
+        set_fit_status(d, id, res.status == FIT_FAILED ? GD_FIT_FAILED : GD_FIT_DONE, &res, secs, 1);
     gd_log(GD_LOG_INFO, "scan %ld: fit %s (%s), rms %.3g, %d evaluations, %.1f s", id, fit_status_name(res.status),
            res.model, res.rms, res.evaluations, secs);
     fit_result_free(&res);
@@ -259,13 +258,13 @@ void *gd_fit_worker(void *arg)
         pthread_mutex_unlock(&d->mu);
         int model_off = !job.model[0] && !strcmp(d->cfg->fit_model, "off");
         if (model_off)
-            gd_scan_state(d, s, job.id, "done", NULL);
+            gd_scan_set_state(d, s, job.id, GD_SCAN_DONE, NULL);
         else if (fit_one(d, s, &job, err, sizeof err) < 0) { /* 1, cancelled: the scan stays "fitting" */
             gd_log(GD_LOG_ERROR,
                    "scan %ld: the fit could not be stored: %s; the scan stays fitting and is fitted again at the "
                    "next start (or POST /api/v1/scans/%ld/fit)",
                    job.id, err, job.id);
-            set_fit_status(d, job.id, "failed", NULL, 0, 0);
+            set_fit_status(d, job.id, GD_FIT_FAILED, NULL, 0, 0);
             pthread_mutex_lock(&d->mu);
             d->st.driver_errors[GD_ERR_STORE]++;
             snprintf(d->st.last_error, sizeof d->st.last_error, "fit of scan %ld not stored (it stays fitting): %.380s",
@@ -289,7 +288,7 @@ int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid)
     snprintf(job->model, sizeof job->model, "%s", model ? model : "");
     snprintf(job->hybrid, sizeof job->hybrid, "%s", hybrid ? hybrid : "");
     d->st.fit_scan_id = id;
-    snprintf(d->st.fit_state, sizeof d->st.fit_state, "queued");
+    d->st.fit_state = GD_FIT_QUEUED;
     if (d->fit_alive)
         return 0;
     if (d->fit_joinable)

@@ -157,8 +157,8 @@ static void status_line(gd_daemon *d, char *out, size_t cap)
     gd_status s;
     gd_status_get(d, &s);
     if (s.scan_id)
-        snprintf(out, cap, "STATUS=scan %ld %s, %ld of %ld points; fit %s", s.scan_id, s.scan_state, s.done, s.total,
-                 s.fit_state);
+        snprintf(out, cap, "STATUS=scan %ld %s, %ld of %ld points; fit %s", s.scan_id,
+                 gd_scan_state_name(s.scan_state), s.done, s.total, gd_fit_state_name(s.fit_state));
     else
         snprintf(out, cap, "STATUS=idle");
 }
@@ -206,17 +206,18 @@ static int start_scan(gd_daemon *d, const char *request, const char *file, long 
  * said, neither an error. 0 or 1. */
 static int resume_scan(gd_daemon *d, long id, long *ran)
 {
-    char err[GD_ERRLEN], state[16];
-    if (gd_scan_get_state(d, id, state, sizeof state, err, sizeof err)) {
+    char err[GD_ERRLEN];
+    gd_scan_state state;
+    if (gd_scan_get_state(d, id, &state, err, sizeof err)) {
         gd_log(GD_LOG_ERROR, "--resume %ld: %s", id, err);
         return 1;
     }
     *ran = id;
-    if (!strcmp(state, "fitting")) {
+    if (state == GD_SCAN_FITTING) {
         gd_log(GD_LOG_INFO, "--resume %ld: its points are all measured; its fit runs again: no resume needed", id);
         return 0;
     }
-    if (!strcmp(state, "done")) {
+    if (state == GD_SCAN_DONE) {
         gd_log(GD_LOG_INFO, "--resume %ld: the scan is done: no resume needed", id);
         return 0;
     }
@@ -231,18 +232,19 @@ static int resume_scan(gd_daemon *d, long id, long *ran)
  * fit that did not fail, else 1 (said in the log). */
 static int outcome(gd_daemon *d, long id)
 {
-    char err[GD_ERRLEN], state[16];
+    char err[GD_ERRLEN];
+    gd_scan_state state;
     gd_status s;
     gd_status_get(d, &s);
-    if (gd_scan_get_state(d, id, state, sizeof state, err, sizeof err)) {
+    if (gd_scan_get_state(d, id, &state, err, sizeof err)) {
         gd_log(GD_LOG_ERROR, "scan %ld: %s", id, err);
         return 1;
     }
-    if (strcmp(state, "done")) {
-        gd_log(GD_LOG_ERROR, "scan %ld ended %s: exit status 1", id, state);
+    if (state != GD_SCAN_DONE) {
+        gd_log(GD_LOG_ERROR, "scan %ld ended %s: exit status 1", id, gd_scan_state_name(state));
         return 1;
     }
-    if (s.fit_scan_id == id && !strcmp(s.fit_state, "failed")) {
+    if (s.fit_scan_id == id && s.fit_state == GD_FIT_FAILED) {
         gd_log(GD_LOG_ERROR, "scan %ld is done but its fit failed: exit status 1", id);
         return 1;
     }

@@ -89,7 +89,7 @@ static int read_detector(scan_run *r, drv_reading *rd)
 static int prepare(scan_run *r)
 {
     gd_lab *lab = &r->d->lab;
-    gd_scan_state(r->d, r->s, r->id, "homing", NULL);
+    gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_HOMING, NULL);
     if (gd_lab_shutter(lab, 0, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_IO);
     int rc = drv_stage_home(&lab->sample, r->err, sizeof r->err) || drv_stage_home(&lab->arm, r->err, sizeof r->err);
@@ -109,7 +109,7 @@ static int dark_and_reference(scan_run *r)
 {
     gd_lab *lab = &r->d->lab;
     drv_reading rd;
-    gd_scan_state(r->d, r->s, r->id, "reference", NULL);
+    gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_REFERENCE, NULL);
     if (gd_lab_shutter(lab, 0, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_IO);
     /* every point is divided by these two: average them longer */
@@ -153,7 +153,7 @@ static int paused(scan_run *r, const char *reason)
     gd_daemon *d = r->d;
     char e2[DRV_ERRLEN];
     gd_lab_shutter(&d->lab, 0, e2, sizeof e2);
-    gd_scan_state(d, r->s, r->id, "paused", reason);
+    gd_scan_set_state(d, r->s, r->id, GD_SCAN_PAUSED, reason);
     gd_store_event(r->s, r->id, "info", reason);
     gd_log(GD_LOG_INFO, "scan %ld paused: %s", r->id, reason);
     for (;;) {
@@ -177,7 +177,7 @@ static int paused(scan_run *r, const char *reason)
         }
         pthread_mutex_unlock(&d->mu);
         if (what == GO) {
-            gd_scan_state(d, r->s, r->id, "measuring", NULL);
+            gd_scan_set_state(d, r->s, r->id, GD_SCAN_MEASURING, NULL);
             gd_store_event(r->s, r->id, "info", "resumed");
             return GO;
         }
@@ -252,7 +252,7 @@ static int gate(scan_run *r)
 /* The points from first on; returns GO when all are stored, or why not. */
 static int measure_all(scan_run *r, long first)
 {
-    gd_scan_state(r->d, r->s, r->id, "measuring", NULL);
+    gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_MEASURING, NULL);
     for (long seq = first; seq < (long)r->plan.n;) {
         int what = gate(r);
         if (what != GO)
@@ -351,14 +351,14 @@ void *gd_scan_worker(void *arg)
     pthread_mutex_unlock(&d->lab_mu);
     if (outcome == GO) {
         gd_log(GD_LOG_INFO, "scan %ld: %zu points measured", r.id, r.plan.n);
-        gd_scan_state(d, r.s, r.id, "fitting", NULL);
+        gd_scan_set_state(d, r.s, r.id, GD_SCAN_FITTING, NULL);
         pthread_mutex_lock(&d->mu);
         gd_fit_enqueue(d, r.id, NULL, NULL); /* full: it stays fitting, fitted at the next start */
         pthread_mutex_unlock(&d->mu);
     } else if (outcome == ABORT)
-        gd_scan_state(d, r.s, r.id, "aborted", "aborted on request");
+        gd_scan_set_state(d, r.s, r.id, GD_SCAN_ABORTED, "aborted on request");
     else if (outcome == STOP)
-        gd_scan_state(d, r.s, r.id, "interrupted", "goniod stopped; resume to continue");
+        gd_scan_set_state(d, r.s, r.id, GD_SCAN_INTERRUPTED, "goniod stopped; resume to continue");
     else {
         gd_log(GD_LOG_ERROR, "scan %ld failed: %s", r.id, r.err);
         pthread_mutex_lock(&d->mu);
@@ -366,7 +366,7 @@ void *gd_scan_worker(void *arg)
             d->st.driver_errors[r.err_kind]++;
         snprintf(d->st.last_error, sizeof d->st.last_error, "scan %ld: %.400s", r.id, r.err);
         pthread_mutex_unlock(&d->mu);
-        gd_scan_state(d, r.s, r.id, "failed", r.err);
+        gd_scan_set_state(d, r.s, r.id, GD_SCAN_FAILED, r.err);
     }
     gd_plan_free(&r.plan);
     gd_store_close(r.s);

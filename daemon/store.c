@@ -237,13 +237,15 @@ static int run(gd_store *s, sqlite3_stmt *st, const char *what, char *err, size_
     return ok ? 0 : -1;
 }
 
-static int ids_where(gd_store *s, const char *sql, long **ids, size_t *n, char *err, size_t errlen)
+/* The ids sql selects, with text bound to ?1. */
+static int ids_where(gd_store *s, const char *sql, const char *text, long **ids, size_t *n, char *err, size_t errlen)
 {
     *ids = NULL;
     *n = 0;
     sqlite3_stmt *st = prep(s, sql, err, errlen);
     if (!st)
         return -1;
+    sqlite3_bind_text(st, 1, text, -1, SQLITE_TRANSIENT);
     int rc;
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
         long *p = realloc(*ids, (*n + 1) * sizeof *p);
@@ -259,18 +261,43 @@ static int ids_where(gd_store *s, const char *sql, long **ids, size_t *n, char *
     return rc == SQLITE_DONE ? 0 : sql_error(s, "select", err, errlen);
 }
 
+/* The names of the live states as one text, ",homing,...,paused,", that
+ * SQL finds ',' || state || ',' in: which states are live is
+ * gd_scan_state_live's to say, not a list of names repeated here. */
+static void live_names(char *out, size_t cap)
+{
+    size_t k = (size_t)snprintf(out, cap, ",");
+    for (int i = 0; i < GD_SCAN_STATES && k < cap; i++)
+        if (gd_scan_state_live((gd_scan_state)i))
+            k += (size_t)snprintf(out + k, cap - k, "%s,", gd_scan_state_name((gd_scan_state)i));
+}
+
+/* Mark the live scans interrupted. */
+static int interrupt_live(gd_store *s, const char *live, char *err, size_t errlen)
+{
+    sqlite3_stmt *st = prep(s,
+                            "UPDATE scans SET state = ?2, reason = 'goniod stopped while the scan ran'"
+                            " WHERE instr(?1, ',' || state || ',')",
+                            err, errlen);
+    if (!st)
+        return -1;
+    sqlite3_bind_text(st, 1, live, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 2, gd_scan_state_name(GD_SCAN_INTERRUPTED), -1, SQLITE_STATIC);
+    return run(s, st, "mark interrupted", err, errlen);
+}
+
 int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n_refit, char *err, size_t errlen)
 {
     *refit = NULL;
     *n_refit = 0;
-    if (ids_where(s, "SELECT id FROM scans WHERE state IN ('homing','reference','measuring','paused') ORDER BY id",
-                  ids, n, err, errlen))
+    char live[128];
+    live_names(live, sizeof live);
+    if (ids_where(s, "SELECT id FROM scans WHERE instr(?1, ',' || state || ',') ORDER BY id", live, ids, n, err,
+                  errlen))
         return -1;
-    if (exec(s,
-             "UPDATE scans SET state = 'interrupted', reason = 'goniod stopped while the scan ran'"
-             " WHERE state IN ('homing','reference','measuring','paused')",
-             err, errlen) ||
-        ids_where(s, "SELECT id FROM scans WHERE state = 'fitting' ORDER BY id", refit, n_refit, err, errlen)) {
+    if (interrupt_live(s, live, err, errlen) ||
+        ids_where(s, "SELECT id FROM scans WHERE state = ?1 ORDER BY id", gd_scan_state_name(GD_SCAN_FITTING), refit,
+                  n_refit, err, errlen)) {
         free(*ids);
         *ids = NULL;
         return -1;
@@ -370,9 +397,9 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
         goto fail;
     long sample = (long)sqlite3_last_insert_rowid(s->db);
     st = prep(s,
-              "INSERT INTO scans (sample_id, request, state, operator, notes, total, travel_deg, naive_travel_deg,"
-              " skipped_blind, skipped_reach, created)"
-              " VALUES (?, ?, 'idle', ?, ?, ?, ?, ?, ?, ?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+              "INSERT INTO scans (sample_id, request, operator, notes, total, travel_deg, naive_travel_deg,"
+              " skipped_blind, skipped_reach, state, created)"
+              " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
               err, errlen);
     if (!st)
         goto fail;
@@ -385,6 +412,7 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
     sqlite3_bind_double(st, 7, p->naive_travel_deg);
     sqlite3_bind_int64(st, 8, (sqlite3_int64)p->skipped_blind);
     sqlite3_bind_int64(st, 9, (sqlite3_int64)p->skipped_reach);
+    sqlite3_bind_text(st, 10, gd_scan_state_name(GD_SCAN_IDLE), -1, SQLITE_STATIC);
     if (run(s, st, "insert scan", err, errlen))
         goto fail;
     *id = (long)sqlite3_last_insert_rowid(s->db);
@@ -397,22 +425,26 @@ fail:;
     return -1;
 }
 
-int gd_store_set_state(gd_store *s, long id, const char *state, const char *reason, char *err, size_t errlen)
+int gd_store_set_state(gd_store *s, long id, gd_scan_state state, const char *reason, char *err, size_t errlen)
 {
+    /* a scan starts at its first homing (a resume homes again: the start
+     * stays the first one) */
     sqlite3_stmt *st = prep(s,
                             "UPDATE scans SET state = ?1, reason = ?2,"
-                            " started = CASE WHEN started IS NULL AND ?1 = 'homing'"
+                            " started = CASE WHEN started IS NULL AND ?4"
                             "   THEN strftime('%Y-%m-%dT%H:%M:%fZ', 'now') ELSE started END,"
-                            " finished = CASE WHEN ?1 IN ('done','aborted','failed','interrupted')"
+                            " finished = CASE WHEN ?5"
                             "   THEN strftime('%Y-%m-%dT%H:%M:%fZ', 'now') ELSE finished END"
                             " WHERE id = ?3",
                             err, errlen);
     if (!st)
         return -1;
-    sqlite3_bind_text(st, 1, state, -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 1, gd_scan_state_name(state), -1, SQLITE_STATIC);
     if (reason)
         sqlite3_bind_text(st, 2, reason, -1, SQLITE_TRANSIENT);
     sqlite3_bind_int64(st, 3, id);
+    sqlite3_bind_int(st, 4, state == GD_SCAN_HOMING);
+    sqlite3_bind_int(st, 5, gd_scan_state_finished(state));
     return run(s, st, "update scan state", err, errlen);
 }
 
@@ -488,9 +520,21 @@ void gd_store_event(gd_store *s, long id, const char *level, const char *msg)
     run(s, st, "insert event", err, sizeof err); /* the log is best effort */
 }
 
+/* A text from the database for a message: printable ASCII, the rest '?',
+ * so a stray byte cannot forge a log line. */
+static void printable(char *out, size_t cap, const char *text)
+{
+    size_t k = 0;
+    for (const char *p = text ? text : "(null)"; *p && k + 1 < cap; p++)
+        out[k++] = *p >= ' ' && *p <= '~' ? *p : '?';
+    out[k] = '\0';
+}
+
 int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errlen)
 {
     memset(row, 0, sizeof *row);
+    char unknown[40]; /* the stored state, when it is none of ours */
+    int known = 1;
     sqlite3_stmt *st = prep(s,
                             "SELECT id, sample_id, state, coalesce(reason, ''), request, total,"
                             " (SELECT count(*) FROM points WHERE scan_id = scans.id),"
@@ -504,7 +548,11 @@ int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errl
     if (rc == SQLITE_ROW) {
         row->id = (long)sqlite3_column_int64(st, 0);
         row->sample_id = (long)sqlite3_column_int64(st, 1);
-        snprintf(row->state, sizeof row->state, "%s", (const char *)sqlite3_column_text(st, 2));
+        const char *state = (const char *)sqlite3_column_text(st, 2);
+        if (gd_scan_state_parse(state, &row->state)) {
+            known = 0;
+            printable(unknown, sizeof unknown, state);
+        }
         snprintf(row->reason, sizeof row->reason, "%s", (const char *)sqlite3_column_text(st, 3));
         row->request = strdup((const char *)sqlite3_column_text(st, 4));
         row->total = (long)sqlite3_column_int64(st, 5);
@@ -518,6 +566,13 @@ int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errl
         return sql_error(s, "select scan", err, errlen);
     if (!row->request) {
         snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    /* a goniod of this schema writes none such: the row was edited, or the
+     * file is not what it says; nothing is guessed from it */
+    if (!known) {
+        snprintf(err, errlen, "database: scan %ld has the unknown state '%s'", id, unknown);
+        gd_scan_row_free(row);
         return -1;
     }
     return 0;
@@ -631,7 +686,7 @@ static int insert_exports(gd_store *s, long fit_id, const gd_export *x, int n_x,
 }
 
 int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
-                 int n_x, const char *status_text, const char *message, double seconds, long *fit_id, char *err,
+                 int n_x, fit_status status, const char *message, double seconds, long *fit_id, char *err,
                  size_t errlen)
 {
     char *js = res ? fit_result_json(res) : NULL, *params = js ? params_of(js) : NULL;
@@ -659,7 +714,7 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
             sqlite3_bind_double(st, 4, res->rms);
             sqlite3_bind_text(st, 7, js, -1, SQLITE_TRANSIENT);
         }
-        sqlite3_bind_text(st, 5, status_text, -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(st, 5, fit_status_name(status), -1, SQLITE_STATIC);
         sqlite3_bind_text(st, 6, message, -1, SQLITE_TRANSIENT);
         sqlite3_bind_double(st, 8, seconds);
         rc = run(s, st, "insert fit", err, errlen);
@@ -669,7 +724,7 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
         if (res && res->sim && insert_curves(s, *fit_id, res, obs, n, err, errlen))
             rc = -1;
         else if (insert_exports(s, *fit_id, x, n_x, err, errlen) ||
-                 gd_store_set_state(s, id, "done", NULL, err, errlen) || exec(s, "COMMIT", err, errlen))
+                 gd_store_set_state(s, id, GD_SCAN_DONE, NULL, err, errlen) || exec(s, "COMMIT", err, errlen))
             rc = -1;
     }
     if (rc) {

@@ -13,6 +13,7 @@
 
 #include "fit.h"
 #include "plan.h"
+#include "state.h"
 
 #define GD_STORE_VERSION 2
 /* PRAGMA application_id of goniolab's databases ("GNIO") */
@@ -33,7 +34,8 @@ typedef struct {
 /* A scan's row. */
 typedef struct {
     long id, sample_id;
-    char state[16], reason[512];
+    gd_scan_state state;
+    char reason[512];
     char *request;            /* JSON, malloc'd */
     long total, done;         /* planned points, stored points */
     long last_seq;            /* -1 when none */
@@ -69,7 +71,7 @@ int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen);
 int gd_store_latest_scan(gd_store *s, long *id, char *err, size_t errlen);
 
 /* Set a scan's state (and reason, may be NULL); stamps started/finished. */
-int gd_store_set_state(gd_store *s, long id, const char *state, const char *reason, char *err, size_t errlen);
+int gd_store_set_state(gd_store *s, long id, gd_scan_state state, const char *reason, char *err, size_t errlen);
 
 /* A dark or reference reading; segment counts starts and resumptions. */
 int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double value, double std, char *err,
@@ -86,7 +88,8 @@ int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_m
 /* An event line for the log of a scan (id 0: the daemon's). */
 void gd_store_event(gd_store *s, long id, const char *level, const char *msg);
 
-/* The row of scan id; free with gd_scan_row_free. 0, -1 error, 1 no such scan. */
+/* The row of scan id; free with gd_scan_row_free. 0, -1 error (also a
+ * stored state that is none of gd_scan_state's), 1 no such scan. */
 int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errlen);
 void gd_scan_row_free(gd_scan_row *row);
 
@@ -104,10 +107,10 @@ typedef struct {
 /* The fit of scan id: its result, the curves (obs with res->sim), the
  * exported files and the scan's state "done", in one transaction, so no
  * reader sees a fit stored for a scan still "fitting"; *fit_id is the new
- * row. status_text and message describe a fit that could not run (res
- * NULL). */
+ * row. status and message are the result's, or describe a fit that could
+ * not run (res NULL); the status is stored as fit_status_name's text. */
 int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
-                 int n_x, const char *status_text, const char *message, double seconds, long *fit_id, char *err,
+                 int n_x, fit_status status, const char *message, double seconds, long *fit_id, char *err,
                  size_t errlen);
 
 /* Run a read-only statement and pass each row's first column as text to

@@ -128,11 +128,11 @@ static inline void wait_for(gd_daemon *d, const char *state, long min_done, doub
     gd_status st;
     for (;;) {
         gd_status_get(d, &st);
-        if ((!state || !strcmp(st.scan_state, state)) && st.done >= min_done)
+        if ((!state || !strcmp(gd_scan_state_name(st.scan_state), state)) && st.done >= min_done)
             return;
         if (drv_now() > end)
             fail_msg("waited %g s for %s with %ld points: state %s, %ld done", timeout, state ? state : "any",
-                     min_done, st.scan_state, st.done);
+                     min_done, gd_scan_state_name(st.scan_state), st.done);
         drv_sleep(0.01);
     }
 }

@@ -200,6 +200,81 @@ static void the_family_table_names_the_models(void **state)
     assert_non_null(strstr(err, "hybrid"));
 }
 
+/* ---- states ---- */
+
+/* Every state's name parses back to it; the names are the database's and
+ * the API's text, so they are pinned here; anything else is refused. */
+static void every_state_round_trips_through_its_one_name(void **s)
+{
+    (void)s;
+    static const char *const scan[GD_SCAN_STATES] = {"idle", "homing", "reference", "measuring", "paused",
+                                                     "fitting", "done", "aborted", "failed", "interrupted"};
+    static const char *const fit[GD_FIT_STATES] = {"none", "queued", "running", "done", "failed", "cancelled"};
+    for (int i = 0; i < GD_SCAN_STATES; i++) {
+        gd_scan_state e = GD_SCAN_IDLE;
+        assert_string_equal(gd_scan_state_name((gd_scan_state)i), scan[i]);
+        assert_int_equal(gd_scan_state_parse(scan[i], &e), 0);
+        assert_int_equal(e, i);
+    }
+    for (int i = 0; i < GD_FIT_STATES; i++) {
+        gd_fit_state e = GD_FIT_NONE;
+        assert_string_equal(gd_fit_state_name((gd_fit_state)i), fit[i]);
+        assert_int_equal(gd_fit_state_parse(fit[i], &e), 0);
+        assert_int_equal(e, i);
+    }
+    static const char *const unknown[] = {"", "Done", "done ", "running", "scanning", "invalid", "none"};
+    for (size_t k = 0; k < sizeof unknown / sizeof unknown[0]; k++) {
+        gd_scan_state e = GD_SCAN_PAUSED;
+        if (gd_scan_state_parse(unknown[k], &e) == 0)
+            fail_msg("'%s' was taken for a scan state", unknown[k]);
+        assert_int_equal(e, GD_SCAN_PAUSED); /* untouched */
+    }
+    gd_scan_state e = GD_SCAN_PAUSED;
+    gd_fit_state f = GD_FIT_QUEUED;
+    assert_int_equal(gd_scan_state_parse(NULL, &e), -1);
+    assert_int_equal(gd_fit_state_parse(NULL, &f), -1);
+    assert_int_equal(gd_fit_state_parse("paused", &f), -1);
+    assert_int_equal(gd_fit_state_parse("", &f), -1);
+    assert_int_equal(f, GD_FIT_QUEUED);
+    /* an int that is no state prints as such, not as a crash */
+    assert_string_equal(gd_scan_state_name((gd_scan_state)GD_SCAN_STATES), "invalid");
+    assert_string_equal(gd_fit_state_name((gd_fit_state)-1), "invalid");
+}
+
+/* A state the store holds that is none of ours is an error that names it
+ * (its stray bytes masked), for a read of the scan and for goniod's start,
+ * never a default. */
+static void an_unknown_stored_state_is_an_error(void **state)
+{
+    (void)state;
+    char db[128], err[GD_ERRLEN];
+    snprintf(db, sizeof db, "%s/unknown.db", dir);
+    gd_config c;
+    gd_store *s;
+    gd_plan p;
+    long id = new_scan_in(db, &c, &s, &p);
+    gd_plan_free(&p);
+    gd_scan_row row;
+    assert_int_equal(gd_store_scan(s, id, &row, err, sizeof err), 0);
+    assert_int_equal(row.state, GD_SCAN_IDLE);
+    gd_scan_row_free(&row);
+    assert_int_equal(gd_store_query(s, "UPDATE scans SET state = 'warming up' WHERE id = 1", NULL, NULL, err,
+                                    sizeof err),
+                     0);
+    assert_int_equal(gd_store_scan(s, id, &row, err, sizeof err), -1);
+    assert_string_equal(err, "database: scan 1 has the unknown state 'warming up'");
+    assert_int_equal(gd_store_query(s, "UPDATE scans SET state = 'x' || char(10) || 'error: forged' WHERE id = 1",
+                                    NULL, NULL, err, sizeof err),
+                     0);
+    assert_int_equal(gd_store_scan(s, id, &row, err, sizeof err), -1);
+    assert_string_equal(err, "database: scan 1 has the unknown state 'x?error: forged'");
+    gd_store_close(s);
+    gd_daemon *d;
+    assert_int_equal(gd_daemon_open(&d, &c, err, sizeof err), -1);
+    assert_non_null(strstr(err, "scan 1 has the unknown state"));
+    gd_config_free(&c);
+}
+
 /* ---- scans ---- */
 
 static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
@@ -211,8 +286,8 @@ static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
     assert_int_equal(gd_daemon_wait_idle(f->d, 900), 0);
     gd_status st;
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "done");
-    assert_string_equal(st.fit_state, "done");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "done");
+    assert_string_equal(gd_fit_state_name(st.fit_state), "done");
     assert_int_equal(st.done, st.total);
     long total = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
     assert_int_equal(total, st.total);
@@ -293,12 +368,12 @@ static void the_interlock_pauses_until_closed_and_resumed(void **state)
     mock_io_set_interlock(&f->d->lab.io, 1); /* closed again: still paused until asked */
     drv_sleep(0.3);
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "paused");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "paused");
     assert_int_equal(st.done, frozen);
     assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_OK);
     assert_int_equal(gd_daemon_wait_idle(f->d, 600), 0);
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "done");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "done");
     long total = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
     assert_int_equal(q_long(f->db, "SELECT count(DISTINCT seq) FROM points WHERE scan_id = %ld", id), total);
     assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id), total);
@@ -327,7 +402,7 @@ static void pause_and_abort_on_request_keep_the_points(void **state)
     assert_int_equal(gd_scan_abort(f->d, id, err, sizeof err), GD_OK);
     assert_int_equal(gd_daemon_wait_idle(f->d, 60), 0);
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "aborted");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "aborted");
     assert_false(mock_io_shutter(&f->d->lab.io));
     assert_false(mock_io_source(&f->d->lab.io));
     long kept = q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id);
@@ -349,7 +424,7 @@ static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
     assert_int_equal(gd_daemon_wait_idle(f->d, 120), 0);
     gd_status st;
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "failed");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "failed");
     assert_non_null(strstr(st.reason, "unplugged"));
     assert_int_equal(st.driver_errors[GD_ERR_DETECTOR], 1);
     /* 20 readings: dark, reference, then 18 points */
@@ -375,7 +450,7 @@ static void a_failed_fit_leaves_the_scan_done(void **state)
     for (long k = 0; k < 2; k++)
         assert_int_equal(gd_store_point(s, id, k, &p.pts[k], &m, err, sizeof err), 0);
     assert_int_equal(gd_store_point(s, id, 1, &p.pts[1], &m, err, sizeof err), -1); /* never twice */
-    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
+    assert_int_equal(gd_store_set_state(s, id, GD_SCAN_FITTING, NULL, err, sizeof err), 0);
     gd_store_close(s);
     gd_plan_free(&p);
     gd_daemon *d;
@@ -383,7 +458,7 @@ static void a_failed_fit_leaves_the_scan_done(void **state)
     assert_int_equal(gd_daemon_wait_idle(d, 120), 0);
     gd_status st;
     gd_status_get(d, &st);
-    assert_string_equal(st.fit_state, "failed");
+    assert_string_equal(gd_fit_state_name(st.fit_state), "failed");
     assert_int_equal(gd_daemon_close(d, 10), 0);
     char row[512];
     q_text(db, row, "SELECT state FROM scans WHERE id = 1");
@@ -437,7 +512,7 @@ static void readings_below_zero_follow_the_one_rule(void **state)
     }
     sim_result_free(&sr);
     free(pts);
-    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
+    assert_int_equal(gd_store_set_state(s, id, GD_SCAN_FITTING, NULL, err, sizeof err), 0);
     gd_store_close(s);
     gd_daemon *d;
     assert_int_equal(gd_daemon_open(&d, &c, err, sizeof err), 0);
@@ -475,9 +550,9 @@ static void a_stop_mid_fit_cancels_it_and_the_next_start_fits(void **state)
     do { /* the fit under way: a few evaluations in */
         drv_sleep(0.002);
         gd_status_get(f->d, &st);
-        if (!strcmp(st.fit_state, "done") || drv_now() > end)
-            fail_msg("the fit was not caught running (fit %s)", st.fit_state);
-    } while (strcmp(st.fit_state, "running") || st.fit_evaluations < 2);
+        if (st.fit_state == GD_FIT_DONE || drv_now() > end)
+            fail_msg("the fit was not caught running (fit %s)", gd_fit_state_name(st.fit_state));
+    } while (st.fit_state != GD_FIT_RUNNING || st.fit_evaluations < 2);
     double t0 = drv_now();
     assert_int_equal(gd_daemon_close(f->d, 60), 0); /* 0: the fit thread ended, not left behind */
     print_message("closed %.2f s after the stop, at fit evaluation %d\n", drv_now() - t0, st.fit_evaluations);
@@ -505,8 +580,8 @@ static void a_stored_fit_and_done_are_one_step(void **state)
     gd_store *s;
     gd_plan p;
     long id = new_scan_in(db, &c, &s, &p), fit_id;
-    assert_int_equal(gd_store_set_state(s, id, "fitting", NULL, err, sizeof err), 0);
-    assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, "failed", "no points", 0, &fit_id, err, sizeof err),
+    assert_int_equal(gd_store_set_state(s, id, GD_SCAN_FITTING, NULL, err, sizeof err), 0);
+    assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, FIT_FAILED, "no points", 0, &fit_id, err, sizeof err),
                      0);
     q_text(db, row, "SELECT state || ' ' || (finished IS NOT NULL) FROM scans WHERE id = 1");
     assert_string_equal(row, "done 1");
@@ -609,6 +684,8 @@ int main(void)
         cmocka_unit_test(plans_are_serpentine_and_avoid_the_blind_zone),
         cmocka_unit_test(bad_requests_are_named),
         cmocka_unit_test(bad_configs_name_file_and_line),
+        cmocka_unit_test(every_state_round_trips_through_its_one_name),
+        cmocka_unit_test(an_unknown_stored_state_is_an_error),
         cmocka_unit_test_setup_teardown(the_family_table_names_the_models, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_scan_measures_stores_and_fits_the_virtual_sample, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),

@@ -134,11 +134,12 @@ static void a_fit_the_disk_could_not_take_stays_to_be_fitted(void **state)
     do {
         drv_sleep(0.05);
         gd_status_get(f->d, &st);
-    } while ((st.fitting || strcmp(st.fit_state, "failed")) && drv_now() < end);
+    } while ((st.fitting || st.fit_state != GD_FIT_FAILED) && drv_now() < end);
     assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-    print_message("with the disk full: scan %s, fit %s, %s\n", st.scan_state, st.fit_state, st.last_error);
-    assert_string_equal(st.fit_state, "failed");
-    assert_string_equal(st.scan_state, "fitting");
+    print_message("with the disk full: scan %s, fit %s, %s\n", gd_scan_state_name(st.scan_state),
+                  gd_fit_state_name(st.fit_state), st.last_error);
+    assert_string_equal(gd_fit_state_name(st.fit_state), "failed");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "fitting");
     assert_non_null(strstr(st.last_error, "not stored"));
     q_text(f->db, text, "SELECT state FROM scans WHERE id = 1");
     assert_string_equal(text, "fitting");
@@ -179,7 +180,7 @@ static void a_restart_shows_the_scan_it_left(void **state)
     gd_status st;
     gd_status_get(f->d, &st);
     assert_int_equal(st.scan_id, id);
-    assert_string_equal(st.scan_state, "interrupted");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "interrupted");
     assert_int_equal(st.done, kept);
     assert_int_equal(st.total, q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id));
     assert_false(st.scanning);
@@ -197,12 +198,12 @@ static void a_restart_during_a_fit_shows_it_fitting(void **state)
     gd_status st;
     gd_status_get(f->d, &st);
     assert_int_equal(st.scan_id, id);
-    assert_string_equal(st.scan_state, "fitting");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "fitting");
     assert_int_equal(st.fit_scan_id, id);
     assert_true(st.fitting);
     assert_int_equal(gd_daemon_wait_idle(f->d, 600), 0);
     gd_status_get(f->d, &st);
-    assert_string_equal(st.scan_state, "done");
+    assert_string_equal(gd_scan_state_name(st.scan_state), "done");
 }
 
 /* --resume of a scan left fitting fits it; --exit-when-idle says how the
@@ -472,8 +473,9 @@ static void scan_to_the_end(gd_daemon *d, const char *what)
     assert_int_equal(gd_daemon_wait_idle(d, 600), 0);
     gd_status st;
     gd_status_get(d, &st);
-    print_message("%s: scan %s, %ld of %ld points, %s\n", what, st.scan_state, st.done, st.total, st.reason);
-    assert_string_equal(st.scan_state, "done");
+    print_message("%s: scan %s, %ld of %ld points, %s\n", what, gd_scan_state_name(st.scan_state), st.done, st.total,
+                  st.reason);
+    assert_string_equal(gd_scan_state_name(st.scan_state), "done");
     assert_int_equal(st.done, st.total);
 }
 

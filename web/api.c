@@ -95,14 +95,14 @@ static void status(gd_http *h, gd_reply *r)
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
-        s.scan_id ? json_pack("{s:I, s:s, s:s}", "id", (json_int_t)s.scan_id, "state", s.scan_state, "reason",
-                              reason)
+        s.scan_id ? json_pack("{s:I, s:s, s:s}", "id", (json_int_t)s.scan_id, "state",
+                              gd_scan_state_name(s.scan_state), "reason", reason)
                   : json_null(),
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
         s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg",
         s.angles_known ? json_real(s.incidence_deg) : json_null(), "detector_deg",
         s.angles_known ? json_real(s.arm_deg) : json_null(), "interlock_closed", s.interlock_closed, "fit", "scan",
-        s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", s.fit_state, "iteration",
+        s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", gd_fit_state_name(s.fit_state), "iteration",
         s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error",
         last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
     gd_reply_json(r, 200, o);

@@ -21,8 +21,6 @@ static void scalar(FILE *f, const char *name, const char *type, const char *help
 
 void gd_metrics(gd_http *h, gd_reply *r)
 {
-    static const char *const states[] = {"idle", "homing", "reference", "measuring", "paused", "fitting",
-                                         "done", "aborted", "failed", "interrupted"};
     static const char *const kinds[GD_ERR_KINDS] = {"stage", "detector", "io", "store"};
     gd_status s;
     gd_status_get(h->d, &s);
@@ -36,8 +34,9 @@ void gd_metrics(gd_http *h, gd_reply *r)
     scalar(f, "goniolab_up", "gauge", "1 while goniod serves", 1);
     scalar(f, "goniolab_uptime_seconds", "gauge", "Seconds since goniod started", drv_now() - s.started_at);
     family(f, "goniolab_scan_state", "gauge", "The current scan's state (1 for the state it is in)");
-    for (size_t i = 0; i < sizeof states / sizeof states[0]; i++)
-        fprintf(f, "goniolab_scan_state{state=\"%s\"} %d\n", states[i], !strcmp(s.scan_state, states[i]));
+    for (int i = 0; i < GD_SCAN_STATES; i++)
+        fprintf(f, "goniolab_scan_state{state=\"%s\"} %d\n", gd_scan_state_name((gd_scan_state)i),
+                s.scan_state == (gd_scan_state)i);
     scalar(f, "goniolab_scan_id", "gauge", "Id of the current (or last) scan, 0 before the first", (double)s.scan_id);
     scalar(f, "goniolab_scan_points_done", "gauge", "Points of the current scan measured so far", (double)s.done);
     scalar(f, "goniolab_scan_points_planned", "gauge", "Points the current scan plans", (double)s.total);
