@@ -145,10 +145,10 @@ const sim_plan *fit_problem_first_plan(fit_problem *p)
          * table asks for rings of nodes) made every first-order
          * evaluation 9 ms instead of 1 to 3, for every family */
         sim_fast_opts d = sim_fast_defaults(&p->scene);
-        if (first.det_rule == 0)
-            first.det_rule = d.det_rule < 7 ? d.det_rule : 7;
-        if (first.beam_rule == 0)
-            first.beam_rule = d.beam_rule < 7 ? d.beam_rule : 7;
+        if (first.det_rule == SIM_CAP_AUTO)
+            first.det_rule = d.det_rule < SIM_CAP_DEG5 ? d.det_rule : SIM_CAP_DEG5;
+        if (first.beam_rule == SIM_CAP_AUTO)
+            first.beam_rule = d.beam_rule < SIM_CAP_DEG5 ? d.beam_rule : SIM_CAP_DEG5;
         if (sim_plan_new(&p->scene, p->pts, p->n, &first, &p->first, p->err, sizeof p->err))
             return NULL;
     }

@@ -72,7 +72,7 @@ sim_fast_opts sim_fast_defaults_v1(const sim_scene *s)
     o.n_tilt = 4;
     plate_cap_rules(s, w, &o.det_rule, &o.beam_rule);
     o.tol = 1e-6;
-    o.splat = w < NARROW_LOBE ? 1 : -1;
+    o.splat = w < NARROW_LOBE ? SIM_SPLAT_ON : SIM_SPLAT_OFF;
     return o;
 }
 
@@ -723,7 +723,7 @@ static int prepare(fast_ctx *c, const sim_scene *s, const sim_fast_opts *o, cons
     c->M = c->Np - 1;
     sim_cap_build(&c->det, o->det_rule, s->detector);
     sim_cap_build(&c->beam, o->beam_rule, s->divergence);
-    c->narrow = o->splat ? o->splat > 0 : ndf->tilt_scale < NARROW_LOBE;
+    c->narrow = o->splat != SIM_SPLAT_AUTO ? o->splat == SIM_SPLAT_ON : ndf->tilt_scale < NARROW_LOBE;
     c->exact2 = s->rough == SIM_ROUGH_FRONT;
     int n_mu = o->n_mu < 2 ? 2 : (o->n_mu > SIM_GL_MAX ? SIM_GL_MAX : o->n_mu);
     build_grid(c, n_mu);

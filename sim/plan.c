@@ -65,7 +65,7 @@ sim_fast_opts sim_fast_defaults(const sim_scene *s)
     }
     plate_cap_rules(s, sim_ndf_tilt_scale(&s->ndf), &o.det_rule, &o.beam_rule);
     o.tol = 1e-6;
-    o.splat = -1;
+    o.splat = SIM_SPLAT_OFF;
     return o;
 }
 

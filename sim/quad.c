@@ -3,6 +3,8 @@
 
 #include <math.h>
 
+#include "sim.h"
+
 /* P_n(z) by the three-term recurrence, and P_n'(z) into *dp (|z| < 1). */
 static double legendre(int n, double z, double *dp)
 {
@@ -59,18 +61,18 @@ static void cap_add(sim_cap *rule, double r, double psi, double w)
 void sim_cap_build(sim_cap *rule, int code, double rho)
 {
     rule->n = 0;
-    if (code <= 1 || rho <= 0.0) {
+    if (code <= SIM_CAP_CENTRE || rho <= 0.0) {
         cap_add(rule, 0.0, 0.0, 1.0);
         return;
     }
-    if (code == 7) {
+    if (code == SIM_CAP_DEG5) {
         /* Radon's degree-5 rule for the disk: centre 1/4, six at sqrt(2/3) r. */
         cap_add(rule, 0.0, 0.0, 0.25);
         for (int k = 0; k < 6; k++)
             cap_add(rule, rho * sqrt(2.0 / 3.0), k * M_PI / 3.0, 0.125);
         return;
     }
-    int rings = code / 10;
+    int rings = code / SIM_CAP_RINGS(1);
     if (rings < 1)
         rings = 1;
     int per = 4 * rings + 4;
@@ -96,7 +98,7 @@ void sim_cap_place(const sim_cap *rule, sim_vec c, sim_vec *dir)
 int sim_cap_code(double rho, double w, double per)
 {
     if (rho <= 0.0)
-        return 1;
+        return SIM_CAP_CENTRE;
     /* The centre alone errs by about q^2/8 of the lobe's curvature term;
      * the degree-5 rule by about q^6. Rings, measured against 15 rings: a
      * gaussian (sigma 1 deg, caps of 0.5, 1 and 2 deg: q = 1, 2, 4) is
@@ -107,13 +109,13 @@ int sim_cap_code(double rho, double w, double per)
      * cap: 0.16 % at 2 rings, 0.04 % at 3, 0.01 % at 4) as much. */
     double q = rho / fmax(w, 1e-9);
     if (q < 0.03)
-        return 1;
+        return SIM_CAP_CENTRE;
     if (q < 0.25)
-        return 7;
+        return SIM_CAP_DEG5;
     int rings = (int)ceil(fmin(2.0, fmax(1.0, per)) * q) + 1;
     if (rings > 15)
         rings = 15;
-    return 10 * rings;
+    return SIM_CAP_RINGS(rings);
 }
 
 /* Area of the intersection of two planar disks of radii a, b at distance d. */

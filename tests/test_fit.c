@@ -591,7 +591,7 @@ static void the_most_parameters_fit(void **st)
     o.scale = FIT_SCALE_PER_INCIDENCE;
     o.max_iter = 1;
     o.start_width = 0.3;
-    o.fast = (sim_fast_opts){.n_mu = 4, .n_phi = 8, .n_out = 8, .n_tilt = 2, .det_rule = 1, .beam_rule = 1, .tol = 1e-3, .splat = -1, .n_psi = 8};
+    o.fast = (sim_fast_opts){.n_mu = 4, .n_phi = 8, .n_out = 8, .n_tilt = 2, .det_rule = SIM_CAP_CENTRE, .beam_rule = SIM_CAP_CENTRE, .tol = 1e-3, .splat = SIM_SPLAT_OFF, .n_psi = 8};
     fit_result r = fit_ok(&s, obs, n, &o);
     print_message("%d parameters: %s\n", r.n_params, r.message);
     assert_int_equal(r.n_params, 2 + SIM_HYBRID_MAX - 1 + FIT_CURVE_MAX);

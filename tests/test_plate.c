@@ -690,8 +690,9 @@ static void detector_rule_is_the_smallest_that_does(void **st)
         char err[SIM_ERRLEN];
         assert_int_equal(sim_ndf_parse(cases[c].ndf, &s.ndf, err, sizeof err), 0);
         sim_fast_opts d = sim_fast_resolve(&s, &(sim_fast_opts){0});
-        assert_true(d.det_rule >= 20 && d.det_rule <= 150 && d.det_rule % 10 == 0);
-        int rules[3] = {d.det_rule, d.det_rule - 10, 150};
+        assert_true(d.det_rule >= SIM_CAP_RINGS(2) && d.det_rule <= SIM_CAP_RINGS(15) &&
+                    d.det_rule % SIM_CAP_RINGS(1) == 0);
+        int rules[3] = {d.det_rule, d.det_rule - SIM_CAP_RINGS(1), SIM_CAP_RINGS(15)};
         for (int k = 0; k < 3; k++) {
             sim_fast_opts o = {0};
             o.det_rule = rules[k];

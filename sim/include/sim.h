@@ -58,6 +58,16 @@ typedef struct {
     double phi;     /* rad */
 } sim_point;
 
+/* The rule codes of a detector aperture or beam cone (sim_fast_opts's
+ * det_rule and beam_rule): the centre alone, a degree-5 rule of 7 nodes,
+ * or k rings of Gauss-Legendre in area (code 10 k); 0 chooses. */
+enum { SIM_CAP_AUTO = 0, SIM_CAP_CENTRE = 1, SIM_CAP_DEG5 = 7 };
+#define SIM_CAP_RINGS(k) (10 * (k))
+
+/* Whether the path-series engine splats a lobe onto the glass grid (which
+ * keeps a narrow lobe's energy) or samples it at the nodes. */
+typedef enum { SIM_SPLAT_OFF = -1, SIM_SPLAT_AUTO = 0, SIM_SPLAT_ON = 1 } sim_splat;
+
 /* Resolution of the fast engine; 0 in a field means "choose from the scene".
  * Fixing it keeps the model smooth in the ndf parameters (a fit does). */
 typedef struct {
@@ -65,10 +75,10 @@ typedef struct {
     int n_phi;     /* azimuth samples on [0, pi] for the Fourier kernels */
     int n_out;     /* output polar-angle grid for multiply scattered light */
     int n_tilt;    /* facet-tilt nodes per panel for the last scattering */
-    int det_rule;  /* detector aperture rule: 1 (centre), 7, or rings*10 */
+    int det_rule;  /* detector aperture rule: SIM_CAP_CENTRE, SIM_CAP_DEG5 or SIM_CAP_RINGS(k) */
     int beam_rule; /* beam cone rule, same coding */
     double tol;    /* energy left when path orders stop (default 1e-6) */
-    int splat;     /* 1: splat lobes onto the glass grid (narrow ones), -1: sample them */
+    sim_splat splat; /* the path-series engine: splat (narrow lobes) or sample; auto by the lobe */
     int n_psi;     /* facet azimuth nodes per ring over [0, pi] */
     int orders;    /* 1: the first scattering alone, in closed form (a quick approximation: a fit's
                     * start); 0: every path order */
