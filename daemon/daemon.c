@@ -138,6 +138,7 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
         return -1;
     }
     atomic_init(&d->fit_cancel, 0);
+    atomic_init(&d->est_cancel, 0);
     d->cfg = c;
     pthread_mutex_init(&d->mu, NULL);
     pthread_mutex_init(&d->lab_mu, NULL);
@@ -479,6 +480,7 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     d->req_stop = 1;
     d->closing = 1;
     atomic_store(&d->fit_cancel, 1); /* the fit ends within one model evaluation */
+    atomic_store(&d->est_cancel, 1); /* so does a refit of the running estimate */
     pthread_cond_broadcast(&d->cv);
     pthread_mutex_unlock(&d->mu);
     if (d->scan_joinable)
@@ -486,12 +488,12 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     pthread_join(d->monitor, NULL);
     double end = drv_now() + grace_s;
     pthread_mutex_lock(&d->mu);
-    while (d->fit_alive && drv_now() < end) {
+    while ((d->fit_alive || d->est_alive) && drv_now() < end) {
         pthread_mutex_unlock(&d->mu);
         drv_sleep(0.05);
         pthread_mutex_lock(&d->mu);
     }
-    int fit_left = d->fit_alive;
+    int fit_left = d->fit_alive || d->est_alive;
     pthread_mutex_unlock(&d->mu);
     gd_lab_close(&d->lab);
     if (fit_left) {
@@ -503,6 +505,8 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     }
     if (d->fit_joinable)
         pthread_join(d->fit_thread, NULL);
+    if (d->est_joinable)
+        pthread_join(d->est_thread, NULL);
     gd_store_close(d->store);
     gd_lock_release(d->lock_fd);
     pthread_mutex_destroy(&d->lab_mu);

@@ -42,6 +42,15 @@ struct gd_daemon {
     gd_fit_job fit_queue[GD_FIT_QUEUE];
     int n_fit_queue;
     long fit_running;      /* the scan the fit worker fits now (0: none) */
+    /* the running estimate's worker (estimate.c): the newest request
+     * (scan, its complete incidences) and its generation */
+    pthread_t est_thread;
+    int est_alive, est_joinable;
+    long est_scan;
+    int est_k;
+    double est_ti[16];     /* deg */
+    unsigned est_gen, est_taken;
+    atomic_int est_cancel; /* a newer request, the final fit or goniod's stop: the refit stops */
     int lock_fd;           /* the database's lock, held while open */
 };
 
@@ -55,6 +64,20 @@ void *gd_fit_worker(void *arg);
 /* Queue scan id's fit (model and hybrid NULL or "": the config's) and
  * start the fit worker if idle (mu held). 0, or -1 when the queue is full. */
 int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid);
+
+/* Ask for a refit of scan id on its first k incidences (deg; their
+ * curves are complete), superseding the one running or waiting, and start
+ * the estimate worker if idle (mu held). Never fails: a worker that
+ * cannot start is logged, the scan goes on without estimates. */
+void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg);
+
+/* No more refits of scan id: the running one stops, a waiting one is
+ * dropped (mu held; the final fit is about to start). */
+void gd_estimate_stop(gd_daemon *d, long id);
+
+/* The scene of a request on this instrument (the fit's and the
+ * estimate's). */
+void gd_fit_scene(const gd_config *c, const gd_request *r, sim_scene *s);
 
 /* The stages' latest readings into the status (no I/O). */
 void gd_status_angles(gd_daemon *d);

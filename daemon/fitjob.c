@@ -33,7 +33,7 @@ static void fit_options(const gd_config *c, const gd_fit_job *job, fit_opts *o)
     o->check_engine = c->fit_engine_check; /* the stored fit says how far off the engine is on it */
 }
 
-static void scene_of(const gd_config *c, const gd_request *r, sim_scene *s)
+void gd_fit_scene(const gd_config *c, const gd_request *r, sim_scene *s)
 {
     sim_scene_default(s);
     s->n = r->sample.n;
@@ -191,7 +191,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     set_fit_status(d, id, GD_FIT_RUNNING, NULL, 0, 0);
     double t0 = drv_now();
     sim_scene scene;
-    scene_of(d->cfg, &r, &scene);
+    gd_fit_scene(d->cfg, &r, &scene);
     fit_opts o;
     fit_options(d->cfg, job, &o);
     o.progress = on_evaluation;
@@ -221,16 +221,18 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
         return rc;
     }
     with_note(res.message, sizeof res.message, dropped);
+    double t_x = drv_now();
     if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
         n_x = 6;
-    double secs = drv_now() - t0;
+    double secs = drv_now() - t0, x_secs = drv_now() - t_x;
     rc = gd_store_fit(s, id, &res, obs, n, x, n_x, res.status, res.message, secs, &fit_id, err, errlen);
     for (int i = 0; i < n_x; i++)
         free(x[i].content);
     if (rc == 0)
         set_fit_status(d, id, res.status == FIT_FAILED ? GD_FIT_FAILED : GD_FIT_DONE, &res, secs, 1);
-    gd_log(GD_LOG_INFO, "scan %ld: fit %s (%s), rms %.3g, %d evaluations, %.1f s", id, fit_status_name(res.status),
-           res.model, res.rms, res.evaluations, secs);
+    gd_log(GD_LOG_INFO, "scan %ld: fit %s (%s), rms %.3g, %d evaluations, %.2f s (fit %.2f, engine check %.2f, "
+           "exports %.2f)", id, fit_status_name(res.status), res.model, res.rms, res.evaluations, secs,
+           res.time_ms / 1e3, res.check_ms / 1e3, x_secs);
     fit_result_free(&res);
     free(obs);
     return rc;
@@ -283,6 +285,7 @@ int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid)
                GD_FIT_QUEUE);
         return -1;
     }
+    gd_estimate_stop(d, id); /* the fit of all its points takes the CPUs */
     gd_fit_job *job = &d->fit_queue[d->n_fit_queue++];
     job->id = id;
     snprintf(job->model, sizeof job->model, "%s", model ? model : "");

@@ -249,6 +249,24 @@ static int gate(scan_run *r)
     }
 }
 
+/* After point seq: when it ends an incidence that is not the last, its
+ * curves are complete and the running estimate refits on every incidence
+ * so far (the plan steps through the incidences once). */
+static void incidence_done(scan_run *r, long seq)
+{
+    const gd_point *p = r->plan.pts;
+    if (seq + 1 >= (long)r->plan.n || p[seq + 1].ti_deg == p[seq].ti_deg)
+        return; /* the last one's curves go to the scan's own fit */
+    double ti[16];
+    int k = 0;
+    for (long i = 0; i <= seq && k < 16; i++)
+        if (k == 0 || p[i].ti_deg != ti[k - 1])
+            ti[k++] = p[i].ti_deg;
+    pthread_mutex_lock(&r->d->mu);
+    gd_estimate_request(r->d, r->id, k, ti);
+    pthread_mutex_unlock(&r->d->mu);
+}
+
 /* The points from first on; returns GO when all are stored, or why not. */
 static int measure_all(scan_run *r, long first)
 {
@@ -264,6 +282,7 @@ static int measure_all(scan_run *r, long first)
         if (rc > 0)
             continue;
         progress(r, seq, drv_now() - t0);
+        incidence_done(r, seq);
         seq++;
     }
     return GO;

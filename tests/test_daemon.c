@@ -349,6 +349,60 @@ static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
                      2);
 }
 
+/* The running estimate follows the scan: each time an incidence's curves
+ * are complete the points so far are fitted again (here paused after each
+ * of the first two incidences, so that no refit is superseded), the status
+ * shows family, sigma with its std and the curves it rests on, and
+ * nothing of it is stored: the scan's one fit row is the final fit. */
+static void the_running_estimate_follows_the_scan(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN];
+    static const char req[] =
+        "{\"sample\": {\"name\": \"test plate\", \"n\": 1.5, \"thickness_mm\": 2},"
+        " \"incidences\": [0, 30, 60], \"averaging\": 4,"
+        " \"grid\": {\"from_deg\": -60, \"to_deg\": 60, \"near_step_deg\": 2, \"far_step_deg\": 10,"
+        " \"near_width_deg\": 6}}";
+    long id;
+    assert_int_equal(gd_scan_start(f->d, req, &id, err, sizeof err), GD_OK);
+    const double next[2] = {30.0, 60.0};
+    for (int k = 0; k < 2; k++) {
+        gd_status st;
+        double end = drv_now() + 300;
+        do { /* the stage on the next incidence: this one's curves are complete */
+            drv_sleep(0.005);
+            gd_status_get(f->d, &st);
+            assert_true(drv_now() < end);
+        } while (!(st.angles_known && fabs(st.incidence_deg - next[k]) < 0.5));
+        assert_int_equal(gd_scan_pause(f->d, id, err, sizeof err), GD_OK);
+        do { /* its refit done: published for these curves */
+            drv_sleep(0.01);
+            gd_status_get(f->d, &st);
+            assert_true(drv_now() < end);
+        } while (st.est.running || st.est.curves < 2 * (k + 1));
+        assert_int_equal(st.est.scan_id, id);
+        assert_int_equal(st.est.curves, 2 * (k + 1));
+        assert_string_equal(st.est.model, "gauss");
+        assert_string_equal(st.est.params[0].name, "sigma");
+        print_message("estimate on %d curves: sigma %.4f +- %.4f deg, rms %.3f\n", st.est.curves,
+                      st.est.params[0].value, st.est.params[0].std, st.est.rms);
+        assert_true(fabs(st.est.params[0].value - 10.0) < 0.1);
+        assert_true(st.est.params[0].std > 0 && st.est.rms > 0.5 && st.est.rms < 2.0);
+        assert_int_equal(st.est.n_history, k + 1);
+        assert_int_equal(st.est.history[k].curves, 2 * (k + 1));
+        assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits WHERE scan_id = %ld", id), 0);
+        wait_for(f->d, "paused", 0, 60);
+        assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_OK);
+    }
+    assert_int_equal(gd_daemon_wait_idle(f->d, 900), 0);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    assert_string_equal(gd_fit_state_name(st.fit_state), "done");
+    assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits WHERE scan_id = %ld", id), 1);
+    assert_int_equal(st.est.n_history, 2); /* the last incidence's curves went to the final fit */
+    assert_true(st.est.history[0].std > st.est.history[1].std); /* more curves, a tighter estimate */
+}
+
 static void the_interlock_pauses_until_closed_and_resumed(void **state)
 {
     lab_fixture *f = *state;
@@ -688,6 +742,7 @@ int main(void)
         cmocka_unit_test(an_unknown_stored_state_is_an_error),
         cmocka_unit_test_setup_teardown(the_family_table_names_the_models, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_scan_measures_stores_and_fits_the_virtual_sample, setup_fit, teardown),
+        cmocka_unit_test_setup_teardown(the_running_estimate_follows_the_scan, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),

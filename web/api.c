@@ -80,6 +80,25 @@ static json_t *lab_json(gd_http *h, const gd_status *s)
                                                     : json_null());
 }
 
+/* The running estimate (daemon.h gd_estimate), or null before the first
+ * of the current scan. */
+static json_t *estimate_json(const gd_estimate *e, long scan_id)
+{
+    if (!e->scan_id || e->scan_id != scan_id || !e->model[0])
+        return e->scan_id == scan_id && e->running ? json_pack("{s:b}", "running", 1) : json_null();
+    json_t *params = json_object(), *hist = json_array();
+    for (int i = 0; params && i < e->n_params; i++)
+        json_object_set_new(params, e->params[i].name,
+                            json_pack("{s:f, s:f}", "value", e->params[i].value, "std", e->params[i].std));
+    for (int i = 0; hist && i < e->n_history; i++)
+        json_array_append_new(hist, json_pack("{s:i, s:f, s:f, s:f}", "curves", e->history[i].curves, "value",
+                                              e->history[i].value, "std", e->history[i].std, "rms",
+                                              e->history[i].rms));
+    return json_pack("{s:b, s:s, s:o, s:f, s:i, s:I, s:I, s:o}", "running", e->running, "model", e->model, "params",
+                     params, "rms", e->rms, "curves", e->curves, "points", (json_int_t)e->points, "superseded",
+                     (json_int_t)e->superseded, "history", hist);
+}
+
 static void status(gd_http *h, gd_reply *r)
 {
     gd_status s;
@@ -91,7 +110,8 @@ static void status(gd_http *h, gd_reply *r)
     gd_echo(reason, sizeof reason, s.reason, sizeof s.reason);
     gd_echo(last_error, sizeof last_error, s.last_error, sizeof s.last_error);
     json_t *o = json_pack(
-        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:s, s:f, s:o}",
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:o, s:s, s:f, "
+        "s:o}",
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
@@ -103,7 +123,8 @@ static void status(gd_http *h, gd_reply *r)
         s.angles_known ? json_real(s.incidence_deg) : json_null(), "detector_deg",
         s.angles_known ? json_real(s.arm_deg) : json_null(), "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", gd_fit_state_name(s.fit_state), "iteration",
-        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "last_error",
+        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "estimate",
+        estimate_json(&s.est, s.scan_id), "last_error",
         last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
     gd_reply_json(r, 200, o);
 }

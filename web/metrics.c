@@ -50,6 +50,19 @@ void gd_metrics(gd_http *h, gd_reply *r)
     scalar(f, "goniolab_fit_duration_seconds", "gauge", "Duration of the latest fit", s.fit_seconds);
     scalar(f, "goniolab_fit_iterations", "gauge", "Least-squares iterations of the latest fit", s.fit_iterations);
     scalar(f, "goniolab_fit_evaluations", "gauge", "Model evaluations of the latest fit", s.fit_evaluations);
+    const gd_estimate *e = &s.est;
+    int est = e->scan_id && e->scan_id == s.scan_id && e->model[0];
+    scalar(f, "goniolab_estimate_curves", "gauge",
+           "Curves the current scan's running estimate was fitted on (0: none yet)", est ? e->curves : 0);
+    scalar(f, "goniolab_estimate_rms", "gauge", "RMS of the normalised residuals of the running estimate",
+           est ? e->rms : 0.0);
+    scalar(f, "goniolab_estimate_superseded_total", "counter",
+           "Refits of the current scan's running estimate cancelled by a newer curve or the final fit",
+           (double)(e->scan_id == s.scan_id ? e->superseded : 0));
+    family(f, "goniolab_estimate_param", "gauge", "The running estimate's parameters (deg for angles)");
+    for (int i = 0; est && i < e->n_params; i++)
+        fprintf(f, "goniolab_estimate_param{model=\"%s\",name=\"%s\"} %.10g\n", e->model, e->params[i].name,
+                e->params[i].value);
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
         fprintf(f, "goniolab_driver_errors_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_errors[k]);

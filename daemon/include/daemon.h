@@ -27,6 +27,33 @@ enum { GD_ERR_STAGE, GD_ERR_DETECTOR, GD_ERR_IO, GD_ERR_STORE, GD_ERR_KINDS };
 enum { GD_PART_SAMPLE, GD_PART_ARM, GD_PART_DETECTOR, GD_PART_IO, GD_PARTS };
 extern const char *const gd_lab_part_names[GD_PARTS];
 
+/* The running estimate (estimate.c): while a scan runs, its points so far
+ * fitted each time an incidence's curves are complete. Shown, never
+ * stored: the scan's own fit, once all its points are in, is the result. */
+#define GD_EST_PARAMS 4
+#define GD_EST_HISTORY 8
+typedef struct {
+    char name[24];
+    double value, std;
+} gd_est_param;
+typedef struct {
+    int curves;                /* (incidence, side) curves the estimate was fitted on */
+    double value, std, rms;    /* its first parameter (the width) and rms */
+} gd_est_step;
+typedef struct {
+    long scan_id;              /* the scan estimated (0: none yet) */
+    int running;               /* a refit runs now */
+    char model[16];            /* the family ("" before the first estimate) */
+    int n_params;
+    gd_est_param params[GD_EST_PARAMS];
+    double rms;                /* normalised residuals: about 1 when the model describes the data */
+    int curves;
+    long points;
+    long superseded;           /* refits cancelled by a newer curve */
+    int n_history;             /* the last GD_EST_HISTORY estimates of this scan, oldest first */
+    gd_est_step history[GD_EST_HISTORY];
+} gd_estimate;
+
 typedef struct {
     long scan_id;              /* 0: none yet */
     gd_scan_state scan_state;
@@ -49,6 +76,7 @@ typedef struct {
     int part_mock[GD_PARTS];   /* the part runs on the built-in mock driver */
     double started_at;         /* drv_now() at open */
     int scanning, fitting;     /* a scan worker runs; a fit runs or waits */
+    gd_estimate est;
 } gd_status;
 
 typedef struct gd_daemon gd_daemon;

@@ -1,0 +1,220 @@
+/* estimate.c - the running estimate: while a scan runs, each time an
+ * incidence's curves are complete (the arm sweeps both sides of one
+ * incidence at a time, daemon/plan.c) its points so far are fitted again
+ * in this worker thread, and the status shows the result (family,
+ * parameters with std, rms, on how many curves, how it moved). A newer
+ * incidence supersedes a refit still running (cancelled, started again on
+ * the newer points). Nothing of it is stored: the scan's own fit, once
+ * every point is in (fitjob.c), is the result, so a crash during a refit
+ * loses nothing.
+ *
+ * The first estimate of a scan is an auto fit (every family, no table
+ * nodes: nodes are the final fit's decision on all the data); each next
+ * one starts from the last at the same engine resolution and keeps its
+ * family, unless the last one no longer described the data (rms above
+ * 3 noise units), when every family is tried again. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "daemon_int.h"
+#include "log.h"
+
+#define DEG (M_PI / 180.0)
+#define EST_REFIT_ALL_RMS 3.0 /* above: the family does not describe the data */
+
+/* What one refit is asked to do, taken under mu. */
+typedef struct {
+    long scan;
+    int k;
+    double ti[16]; /* deg */
+    unsigned gen;
+} est_job;
+
+/* The worker's memory of its last estimate: the warm start. */
+typedef struct {
+    long scan;
+    int family; /* -1: none */
+    double width, rms;
+    sim_fast_opts engine;
+} est_last;
+
+/* The scan's observations on the job's incidences only: points of the
+ * next incidence already stored are not part of its curves. */
+static size_t keep_complete(const est_job *j, fit_obs *obs, size_t n)
+{
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < j->k; k++)
+            if (fabs(obs[i].p.theta_i - j->ti[k] * DEG) < 1e-9) {
+                obs[m++] = obs[i];
+                break;
+            }
+    return m;
+}
+
+/* Distinct (incidence, side) curves among the observations. */
+static int count_curves(const fit_obs *obs, size_t n)
+{
+    int c = 0;
+    for (size_t i = 0; i < n; i++) {
+        int first = 1;
+        for (size_t j = 0; j < i && first; j++)
+            first = !(obs[j].p.side == obs[i].p.side && obs[j].p.theta_i == obs[i].p.theta_i);
+        c += first;
+    }
+    return c;
+}
+
+/* The fit's options for an estimate: warm from last when it is this
+ * scan's and still described the data. */
+static void estimate_options(gd_daemon *d, const est_last *last, long scan, fit_opts *o)
+{
+    memset(o, 0, sizeof *o);
+    o->model = FIT_MODEL_AUTO;
+    o->hybrid = 0;
+    o->residual = FIT_RESID_LINEAR;
+    o->scale = FIT_SCALE_NONE;
+    o->cancel = &d->est_cancel;
+    if (last->scan == scan && last->family >= 0 && last->rms <= EST_REFIT_ALL_RMS) {
+        o->model = last->family;
+        o->start_width = last->width;
+        o->fast = last->engine;
+    }
+}
+
+/* The result into the status, with its step of the history. */
+static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, int curves)
+{
+    gd_estimate *e = &d->st.est;
+    if (e->scan_id != scan) {
+        memset(e, 0, sizeof *e);
+        e->scan_id = scan;
+    }
+    snprintf(e->model, sizeof e->model, "%s", res->model);
+    e->n_params = res->n_params < GD_EST_PARAMS ? res->n_params : GD_EST_PARAMS;
+    for (int i = 0; i < e->n_params; i++) {
+        snprintf(e->params[i].name, sizeof e->params[i].name, "%s", res->params[i].name);
+        e->params[i].value = res->params[i].value;
+        e->params[i].std = res->params[i].std;
+    }
+    e->rms = res->rms;
+    e->curves = curves;
+    e->points = (long)n;
+    if (e->n_history == GD_EST_HISTORY)
+        memmove(e->history, e->history + 1, sizeof e->history[0] * (GD_EST_HISTORY - 1));
+    else
+        e->n_history++;
+    e->history[e->n_history - 1] = (gd_est_step){curves, e->params[0].value, e->params[0].std, res->rms};
+}
+
+/* One refit: 0 published, 1 cancelled, -1 failed (logged). */
+static int refit(gd_daemon *d, gd_store **s, const est_job *j, est_last *last)
+{
+    char err[GD_ERRLEN];
+    gd_scan_row row;
+    gd_request r;
+    fit_obs *obs = NULL;
+    size_t n = 0;
+    if (!*s && gd_store_open(s, d->cfg->database, err, sizeof err)) {
+        gd_log(GD_LOG_WARNING, "scan %ld: no running estimate: %s", j->scan, err);
+        return -1;
+    }
+    int rc = gd_store_scan(*s, j->scan, &row, err, sizeof err);
+    if (rc == 0) {
+        rc = gd_request_parse(row.request, d->cfg, &r, err, sizeof err);
+        gd_scan_row_free(&row);
+    }
+    if (rc || gd_store_observations(*s, j->scan, &obs, &n, err, sizeof err)) {
+        gd_log(GD_LOG_WARNING, "scan %ld: no running estimate: %s", j->scan, rc > 0 ? "no such scan" : err);
+        return -1;
+    }
+    n = keep_complete(j, obs, n);
+    fit_obs_apply_reading_rule(obs, &n);
+    sim_scene scene;
+    gd_fit_scene(d->cfg, &r, &scene);
+    fit_opts o;
+    estimate_options(d, last, j->scan, &o);
+    fit_result res;
+    char why[FIT_ERRLEN];
+    int ran = n ? fit_run(&scene, obs, n, &o, &res, why, sizeof why) : -1;
+    if (ran && atomic_load(&d->est_cancel)) {
+        free(obs);
+        return 1;
+    }
+    if (ran || res.status == FIT_FAILED) {
+        gd_log(GD_LOG_DEBUG, "scan %ld: no estimate on %d incidences: %s", j->scan, j->k,
+               ran ? (n ? why : "no usable point") : res.message);
+        if (!ran)
+            fit_result_free(&res);
+        free(obs);
+        return -1;
+    }
+    *last = (est_last){j->scan, (int)res.ndf.family, res.ndf.width, res.rms, res.engine};
+    pthread_mutex_lock(&d->mu);
+    if (d->st.est.scan_id == j->scan) /* a newer one may be asked for: this is still the latest result */
+        publish(d, j->scan, &res, n, count_curves(obs, n));
+    pthread_mutex_unlock(&d->mu);
+    gd_log(GD_LOG_DEBUG, "scan %ld: estimate on %d incidences: %s %s %.6g, rms %.3g", j->scan, j->k, res.model,
+           res.params[0].name, res.params[0].value, res.rms);
+    fit_result_free(&res);
+    free(obs);
+    return 0;
+}
+
+static void *estimate_worker(void *arg)
+{
+    gd_daemon *d = arg;
+    gd_store *s = NULL;
+    est_last last = {.family = -1};
+    pthread_mutex_lock(&d->mu);
+    while (!d->closing && d->est_taken != d->est_gen) {
+        est_job j = {d->est_scan, d->est_k, {0}, d->est_gen};
+        memcpy(j.ti, d->est_ti, sizeof j.ti);
+        d->est_taken = j.gen;
+        atomic_store(&d->est_cancel, 0);
+        d->st.est.running = 1;
+        pthread_mutex_unlock(&d->mu);
+        int rc = refit(d, &s, &j, &last);
+        pthread_mutex_lock(&d->mu);
+        d->st.est.running = 0;
+        if (rc == 1 && d->st.est.scan_id == j.scan)
+            d->st.est.superseded++;
+    }
+    d->est_alive = 0;
+    pthread_cond_broadcast(&d->cv);
+    pthread_mutex_unlock(&d->mu);
+    gd_store_close(s);
+    return NULL;
+}
+
+void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg)
+{
+    if (d->st.est.scan_id != id) { /* a new scan's estimates start empty */
+        memset(&d->st.est, 0, sizeof d->st.est);
+        d->st.est.scan_id = id;
+    }
+    d->est_scan = id;
+    d->est_k = k < 16 ? k : 16;
+    memcpy(d->est_ti, ti_deg, sizeof(double) * (size_t)d->est_k);
+    d->est_gen++;
+    atomic_store(&d->est_cancel, 1); /* a refit still running is superseded */
+    if (d->est_alive)
+        return;
+    if (d->est_joinable)
+        pthread_join(d->est_thread, NULL);
+    d->est_joinable = 0;
+    if (pthread_create(&d->est_thread, NULL, estimate_worker, d) == 0)
+        d->est_alive = d->est_joinable = 1;
+    else
+        gd_log(GD_LOG_WARNING, "scan %ld: cannot start the estimate's thread: no running estimate", id);
+}
+
+void gd_estimate_stop(gd_daemon *d, long id)
+{
+    if (d->est_scan != id)
+        return;
+    d->est_taken = d->est_gen; /* a waiting request is dropped */
+    atomic_store(&d->est_cancel, 1);
+}
