@@ -8,6 +8,8 @@
  * fitted again at the next start or on request, never silently lost. */
 #include <ctype.h>
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -54,7 +56,38 @@ static void slug(const char *name, char *out, size_t cap)
     out[k] = '\0';
 }
 
-/* SSDD per side and Zemax per side and type: 6 files into x. */
+/* One BSDF file to write: SSDD (type < 0) or Zemax for a side. */
+typedef struct {
+    int from, type;
+    fit_buf out;
+} export_job;
+
+typedef struct {
+    const fit_face *face;
+    const char *spec, *date;
+    export_job *jobs;
+    int n;
+    atomic_int next;
+} export_pool;
+
+/* Take jobs until none is left (the face is only read). */
+static void *export_worker(void *arg)
+{
+    export_pool *p = arg;
+    for (int i; (i = atomic_fetch_add(&p->next, 1)) < p->n;) {
+        export_job *j = &p->jobs[i];
+        if (j->type < 0)
+            fit_export_ssdd(p->face, (fit_from)j->from, p->spec, p->date, &j->out);
+        else
+            fit_export_zemax(p->face, (fit_from)j->from, (fit_scatter)j->type, p->date, &j->out);
+    }
+    return NULL;
+}
+
+/* SSDD per side and Zemax per side and type: 6 files into x, written on
+ * the CPUs the process may use (a Zemax file's TIS lines are most of an
+ * export: 1.5 s for the six on one CPU, the demo's gauss 10 deg), the
+ * costliest first. On failure nothing is left in x. */
 static int exports(long id, const gd_request *r, const sim_scene *s, const fit_result *res, gd_export *x,
                    char *err, size_t errlen)
 {
@@ -67,32 +100,45 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
     strftime(date, sizeof date, "%Y-%m-%d", gmtime_r(&now, &tmv));
     sim_ndf_format(&res->ndf, spec, sizeof spec);
     slug(r->sample.name, name, sizeof name);
-    static const char *const dir[] = {"air-glass", "glass-air"}, *type[] = {"brdf", "btdf"};
-    int n = 0, oom = 0;
-    for (int from = 0; from < 2; from++) {
-        fit_buf b = {0};
-        fit_export_ssdd(&face, (fit_from)from, spec, date, &b);
-        x[n] = (gd_export){"ssdd", "", "both", "", b.data, b.len};
-        snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
-        snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s.ssdd", id, name, dir[from]);
-        oom |= b.oom;
-        n++;
-        for (int t = 0; t < 2; t++) {
-            fit_buf z = {0};
-            fit_export_zemax(&face, (fit_from)from, (fit_scatter)t, date, &z);
-            x[n] = (gd_export){"zemax", "", "", "", z.data, z.len};
-            snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
-            snprintf(x[n].type, sizeof x[n].type, "%s", type[t]);
-            snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s-%s.bsdf", id, name, dir[from], type[t]);
-            oom |= z.oom;
-            n++;
-        }
-    }
+    /* by cost, largest first (measured on gauss 10 deg: 537, 183, 322, 207, 153, 65 ms) */
+    export_job jobs[6] = {{1, FIT_BRDF, {0}}, {0, FIT_BRDF, {0}}, {0, FIT_BTDF, {0}},
+                          {1, -1, {0}},       {1, FIT_BTDF, {0}}, {0, -1, {0}}};
+    export_pool pool = {&face, spec, date, jobs, 6, 0};
+    pthread_t th[5];
+    int nt = fit_machine_threads() - 1, started = 0;
+    for (; started < (nt < 5 ? nt : 5); started++)
+        if (pthread_create(&th[started], NULL, export_worker, &pool))
+            break; /* fewer threads: this one does the rest */
+    export_worker(&pool);
+    for (int i = 0; i < started; i++)
+        pthread_join(th[i], NULL);
     fit_face_free(&face);
+    static const char *const dir[] = {"air-glass", "glass-air"}, *type[] = {"brdf", "btdf"};
+    int oom = 0;
+    for (int i = 0; i < 6; i++)
+        oom |= jobs[i].out.oom;
     if (oom) {
+        for (int i = 0; i < 6; i++)
+            free(jobs[i].out.data);
         snprintf(err, errlen, "out of memory writing the BSDF files");
         return -1;
     }
+    for (int from = 0, n = 0; from < 2; from++)
+        for (int t = -1; t < 2; t++, n++) { /* per side: the SSDD, then Zemax BRDF and BTDF */
+            export_job *j = jobs;
+            while (j->from != from || j->type != t)
+                j++;
+            x[n] = (gd_export){.content = j->out.data, .len = j->out.len};
+            snprintf(x[n].format, sizeof x[n].format, "%s", t < 0 ? "ssdd" : "zemax");
+            snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
+            if (t < 0) {
+                snprintf(x[n].type, sizeof x[n].type, "both");
+                snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s.ssdd", id, name, dir[from]);
+            } else {
+                snprintf(x[n].type, sizeof x[n].type, "%s", type[t]);
+                snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s-%s.bsdf", id, name, dir[from], type[t]);
+            }
+        }
     return 0;
 }
 
