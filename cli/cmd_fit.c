@@ -208,7 +208,7 @@ static int write_outputs(const sim_scene *s, const fit_obs *obs, size_t n, const
 
 int cmd_fit(int argc, char **argv)
 {
-    char err[SIM_ERRLEN + 400];
+    char err[CLI_ERRLEN];
     if (argc > 0 && (!strcmp(argv[0], "--help") || !strcmp(argv[0], "-h"))) {
         char families[128];
         printf(usage, sim_family_list(families, sizeof families, "|"));

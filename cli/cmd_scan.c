@@ -105,7 +105,7 @@ static json_t *call(client *c, const char *method, const char *path, const char 
 {
     buffer b = {0};
     long code = 0;
-    char err[1200];
+    char err[CLI_ERRLEN];
     json_t *o = NULL;
     if (request(c, method, path, body, &b, &code, err, sizeof err))
         fprintf(stderr, "gonio scan: %s\n", err);
@@ -267,7 +267,7 @@ static int export(client *c, int argc, char **argv)
         snprintf(path, sizeof path, "/api/v1/scans/%ld/bsdf?format=%.10s&dir=%.12s&type=%.6s", id, fmt, dir, type);
     buffer b = {0};
     long code = 0;
-    char err[1200];
+    char err[CLI_ERRLEN];
     int rc = 1;
     if (request(c, "GET", path, NULL, &b, &code, err, sizeof err))
         fprintf(stderr, "gonio scan: %s\n", err);
@@ -406,7 +406,7 @@ int cmd_scan(int argc, char **argv)
         fputs(usage, i >= argc ? stderr : stdout);
         return i >= argc ? 2 : 0;
     }
-    char err[600];
+    char err[CLI_ERRLEN];
     /* reads work without a token on loopback; control needs it */
     int shared;
     if (gd_token_read(c.token_file, c.token, sizeof c.token, &shared, err, sizeof err) &&

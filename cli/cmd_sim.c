@@ -82,7 +82,7 @@ int cli_parse_scene_args(int argc, char **argv, settings *st, const char *const 
 
 int cmd_sim(int argc, char **argv)
 {
-    char err[SIM_ERRLEN + 200];
+    char err[CLI_ERRLEN];
     settings st;
     scene_setup su;
     settings_init(&st);

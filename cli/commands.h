@@ -6,6 +6,11 @@
 
 #include "settings.h"
 
+/* Every message buffer of the CLI. The longest message it holds is a URL
+ * (up to 1023 bytes) or an output file name (up to 1099) with the reason
+ * after it; the messages of sim/, fit/ and the token file fit well within. */
+#define CLI_ERRLEN 1200
+
 /* `gonio sim ARGS`: exit status 0, 1 (runtime failure) or 2 (bad input). */
 int cmd_sim(int argc, char **argv);
 

@@ -8,6 +8,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "commands.h"
+
 #define DEG (M_PI / 180.0)
 #define MAX_LIST 512
 
@@ -60,7 +62,7 @@ struct load_ctx {
     settings *st;
     const char *path;
     int line;       /* ini_parse reports the line of the first failure */
-    char msg[200];
+    char msg[CLI_ERRLEN];
 };
 
 static int on_ini(void *user, const char *section, const char *name, const char *value)
@@ -196,7 +198,7 @@ static int fail(char *err, size_t errlen, const char *where, const char *what)
 
 static int number_in(const settings *st, int i, double lo, double hi, double *out, char *err, size_t errlen)
 {
-    char where[200], msg[160];
+    char where[200], msg[CLI_ERRLEN];
     origin_of(st, i, where, sizeof where);
     if (parse_double(get(st, i), out)) {
         snprintf(msg, sizeof msg, "'%s' is not a number", get(st, i));
@@ -233,7 +235,7 @@ int scene_build(const settings *st, scene_setup *out, char *err, size_t errlen)
     memset(out, 0, sizeof *out);
     sim_scene *s = &out->scene;
     sim_scene_default(s);
-    char where[200], msg[200];
+    char where[200], msg[CLI_ERRLEN];
     double x;
 #define IDX(k) settings_find(k)
     if (number_in(st, IDX("n"), 1.0 + 1e-9, 5.0, &s->n, err, errlen) ||

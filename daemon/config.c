@@ -141,7 +141,7 @@ static int fail(load_ctx *x, const char *fmt, ...) __attribute__((format(printf,
 static int fail(load_ctx *x, const char *fmt, ...)
 {
     if (!x->failed) {
-        char msg[400];
+        char msg[GD_ERRLEN];
         va_list ap;
         va_start(ap, fmt);
         vsnprintf(msg, sizeof msg, fmt, ap);
@@ -215,7 +215,7 @@ static int parse_hosts(const char *v, char *out, size_t cap)
 static int set_fixed(load_ctx *x, const key_spec *k, const char *v)
 {
     char *base = (char *)x->c + k->off, *end;
-    char what[96];
+    char what[GD_ERRLEN];
     errno = 0;
     if (k->type == T_STR || k->type == T_ADDR) {
         if (!*v)

@@ -59,7 +59,7 @@ void gd_status_angles(gd_daemon *d)
  * logged when it starts and stops failing, not at every poll. */
 static void read_angles(gd_daemon *d, int *failing)
 {
-    char err[DRV_ERRLEN];
+    char err[GD_ERRLEN];
     double deg;
     int bad = drv_stage_position(&d->lab.sample, &deg, err, sizeof err) ||
               drv_stage_position(&d->lab.arm, &deg, err, sizeof err);
@@ -164,6 +164,12 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
         goto fail;
     for (int i = 0; i < GD_PARTS; i++)
         d->st.part_mock[i] = d->lab.mock[i];
+    /* before any fit is queued: a fit thread would outlive the d freed below */
+    if (pthread_create(&d->monitor, NULL, monitor, d)) {
+        snprintf(err, errlen, "cannot start the interlock monitor");
+        gd_lab_close(&d->lab);
+        goto fail;
+    }
     pthread_mutex_lock(&d->mu);
     for (size_t i = 0; i < n_refit; i++) {
         gd_log(GD_LOG_INFO, "scan %ld: its fit never finished or was not stored; fitting again", refit[i]);
@@ -171,11 +177,6 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     pthread_mutex_unlock(&d->mu);
     free(refit);
-    if (pthread_create(&d->monitor, NULL, monitor, d)) {
-        snprintf(err, errlen, "cannot start the interlock monitor");
-        gd_lab_close(&d->lab);
-        goto fail;
-    }
     return *out = d, 0;
 fail:
     free(ids);
@@ -229,14 +230,18 @@ int gd_scan_start(gd_daemon *d, const char *json, long *id, char *err, size_t er
         snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id,
                  gd_scan_state_name(d->st.scan_state));
         rc = GD_EBUSY;
-    } else if (gd_plan_build(&r, d->lab.arm.p.min_deg, d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &p, err,
-                             errlen))
-        rc = GD_EINVAL;
+    } else {
+        int built = gd_plan_build(&r, d->lab.arm.p.min_deg, d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &p, err,
+                                  errlen);
+        rc = built == 0 ? GD_OK : built == -2 ? GD_EIO : GD_EINVAL; /* -2: out of memory, not the request's fault */
+    }
     if (rc) {
         pthread_mutex_unlock(&d->mu);
         return rc;
     }
     char *canon = gd_request_json(&r);
+    if (!canon)
+        snprintf(err, errlen, "out of memory");
     if (!canon || gd_store_new_scan(d->store, &r, canon, &p, id, err, errlen))
         rc = GD_EIO;
     free(canon);

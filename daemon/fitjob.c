@@ -90,6 +90,8 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
     }
     fit_face_free(&face);
     if (oom) {
+        for (int i = 0; i < n; i++)
+            free(x[i].content);
         snprintf(err, errlen, "out of memory writing the BSDF files");
         return -1;
     }
@@ -180,7 +182,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     /* a stored scan cannot be refused: readings fit_reading calls errors
      * are left out, and the fit's message, the log and the scan's events
      * say how many */
-    char dropped[160] = "";
+    char dropped[GD_ERRLEN] = "";
     size_t n_bad = fit_obs_apply_reading_rule(obs, &n);
     if (n_bad) {
         snprintf(dropped, sizeof dropped, "%zu point%s left out: below zero by more than %g std of the noise", n_bad,
@@ -199,7 +201,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     o.progress_ctx = d;
     o.cancel = &d->fit_cancel;
     fit_result res;
-    char why[FIT_ERRLEN + 64];
+    char why[GD_ERRLEN];
     gd_export x[6];
     int n_x = 0;
     long fit_id = 0;
@@ -221,8 +223,12 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
         return rc;
     }
     with_note(res.message, sizeof res.message, dropped);
-    if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
-        n_x = 6;
+    if (res.status != FIT_FAILED) {
+        if (exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
+            n_x = 6;
+        else /* the fit is stored all the same, without its files */
+            gd_log(GD_LOG_WARNING, "scan %ld: no BSDF files: %s", id, why);
+    }
     double secs = drv_now() - t0;
     rc = gd_store_fit(s, id, &res, obs, n, x, n_x, res.status, res.message, secs, &fit_id, err, errlen);
     for (int i = 0; i < n_x; i++)

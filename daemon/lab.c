@@ -25,7 +25,7 @@ static int geometry(void *ctx, double *ti, double *arm, int *beam, char *err, si
 static int named(const gd_part *p, int rc, char *err, size_t errlen)
 {
     if (rc) {
-        char inner[DRV_ERRLEN * 2];
+        char inner[GD_ERRLEN];
         snprintf(inner, sizeof inner, "%s", err);
         snprintf(err, errlen, "[%s] (%s): %s", p->name, p->driver, inner);
     }

@@ -17,9 +17,9 @@ void gd_log(int level, const char *fmt, ...)
 {
     static const char *const names[] = {"error", "warning", "info", "debug"};
     static const int syslog_prio[] = {3, 4, 6, 7};
-    if (level > max_level || level < 0)
+    if (level > max_level || level < 0 || level > GD_LOG_DEBUG)
         return;
-    char msg[1024], head[64];
+    char msg[1024], head[64]; /* msg: a line, room for a message (GD_ERRLEN) and its context */
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);

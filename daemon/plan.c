@@ -226,11 +226,17 @@ static json_t *grid_json(const gd_grid *g)
 char *gd_request_json(const gd_request *r)
 {
     json_t *inc = json_array(), *sides = json_array();
+    int lost = !inc || !sides; /* an angle or side left out would be stored as the request */
     for (int i = 0; i < r->n_incidence; i++)
-        json_array_append_new(inc, json_real(r->incidence[i]));
+        lost |= json_array_append_new(inc, json_real(r->incidence[i])) != 0;
     for (int s = 0; s < 2; s++)
         if (r->sides[s])
-            json_array_append_new(sides, json_string(side_names[s]));
+            lost |= json_array_append_new(sides, json_string(side_names[s])) != 0;
+    if (lost) {
+        json_decref(inc);
+        json_decref(sides);
+        return NULL;
+    }
     json_t *o = json_pack("{s:{s:s, s:f, s:f, s:f, s:s}, s:o, s:o, s:{s:o, s:o}, s:i, s:f, s:s, s:s}", "sample",
                           "name", r->sample.name, "n", r->sample.n, "thickness_mm", r->sample.thickness_mm,
                           "absorption", r->sample.absorption, "rough",
@@ -321,7 +327,7 @@ int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double bl
         free(angles);
         gd_plan_free(p);
         snprintf(err, errlen, "out of memory");
-        return -1;
+        return -2;
     }
     for (int i = 0; i < r->n_incidence; i++) {
         size_t first = p->n;

@@ -25,7 +25,7 @@ typedef struct {
     double dark, dark_std, ref;
     double times[ETA_WINDOW]; /* seconds per point, the last few */
     int n_times;
-    char err[DRV_ERRLEN * 2];
+    char err[GD_ERRLEN];
     int err_kind;
 } scan_run;
 
@@ -125,7 +125,7 @@ static int dark_and_reference(scan_run *r)
     if (open)
         return open;
     int rc = read_detector(r, &rd);
-    char e2[DRV_ERRLEN];
+    char e2[DRV_ERRLEN]; /* a second error, dropped: r->err keeps the first */
     if (gd_lab_shutter(lab, 0, rc ? e2 : r->err, rc ? sizeof e2 : sizeof r->err) && !rc)
         return fail_kind(r, GD_ERR_IO);
     int closed;
@@ -151,7 +151,7 @@ static int dark_and_reference(scan_run *r)
 static int paused(scan_run *r, const char *reason)
 {
     gd_daemon *d = r->d;
-    char e2[DRV_ERRLEN];
+    char e2[DRV_ERRLEN]; /* the close's error is dropped */
     gd_lab_shutter(&d->lab, 0, e2, sizeof e2);
     gd_scan_set_state(d, r->s, r->id, GD_SCAN_PAUSED, reason);
     gd_store_event(r->s, r->id, "info", reason);
@@ -213,13 +213,13 @@ static int measure(scan_run *r, long seq)
     if (open)
         return open;
     int rc = read_detector(r, &rd);
-    char e2[DRV_ERRLEN];
+    char e2[DRV_ERRLEN]; /* the close's error is dropped */
     gd_lab_shutter(lab, 0, e2, sizeof e2);
     int closed;
     if (rc || interlock(r, &closed))
         return -1;
     if (!closed) {
-        char msg[96];
+        char msg[GD_ERRLEN];
         snprintf(msg, sizeof msg, "point %ld discarded: the interlock opened during its reading", seq);
         gd_store_event(r->s, r->id, "warning", msg);
         return 1;

@@ -87,11 +87,13 @@ static int migrate(gd_store *s, char *err, size_t errlen)
         if (exec(s, "BEGIN IMMEDIATE", err, errlen))
             return -1;
         int v = gd_store_version(s);
-        char bump[64], e2[64];
+        char bump[64], e2[64]; /* e2: a COMMIT's or ROLLBACK's error, dropped */
         if (v < 0 || v >= GD_STORE_VERSION) {
+            if (v < 0) /* before the COMMIT, whose success would read "not an error" */
+                sql_error(s, "reading the schema version", err, errlen);
             exec(s, "COMMIT", e2, sizeof e2);
             if (v < 0)
-                return sql_error(s, "reading the schema version", err, errlen);
+                return -1;
             if (v > GD_STORE_VERSION) {
                 snprintf(err, errlen, "database: schema version %d is newer than this goniod (%d)", v,
                          GD_STORE_VERSION);
@@ -125,7 +127,7 @@ static int pragma_int(gd_store *s, const char *sql, int *v)
 static int check_owner(gd_store *s, char *err, size_t errlen)
 {
     int version, app, tables, ours;
-    char e2[64];
+    char e2[64]; /* the COMMIT's error, dropped */
     if (exec(s, "BEGIN", err, errlen))
         return -1;
     int bad = pragma_int(s, "PRAGMA user_version", &version) || pragma_int(s, "PRAGMA application_id", &app) ||
@@ -197,7 +199,7 @@ int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
     sqlite3_busy_timeout(s->db, 10000);
     if (check_owner(s, err, errlen) || set_wal(s, err, errlen) ||
         exec(s, "PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", err, errlen) || migrate(s, err, errlen)) {
-        char inner[512];
+        char inner[GD_ERRLEN];
         snprintf(inner, sizeof inner, "%s", err);
         snprintf(err, errlen, "%s: %s", path, inner);
         gd_store_close(s);
@@ -249,16 +251,22 @@ static int ids_where(gd_store *s, const char *sql, const char *text, long **ids,
     int rc;
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
         long *p = realloc(*ids, (*n + 1) * sizeof *p);
-        if (!p) {
-            sqlite3_finalize(st);
-            snprintf(err, errlen, "out of memory");
-            return -1;
-        }
+        if (!p)
+            break;
         *ids = p;
         p[(*n)++] = (long)sqlite3_column_int64(st, 0);
     }
     sqlite3_finalize(st);
-    return rc == SQLITE_DONE ? 0 : sql_error(s, "select", err, errlen);
+    if (rc == SQLITE_DONE)
+        return 0;
+    if (rc == SQLITE_ROW)
+        snprintf(err, errlen, "out of memory");
+    else
+        sql_error(s, "select", err, errlen);
+    free(*ids);
+    *ids = NULL;
+    *n = 0;
+    return -1;
 }
 
 /* The names of the live states as one text, ",homing,...,paused,", that
@@ -300,6 +308,7 @@ int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n
                   n_refit, err, errlen)) {
         free(*ids);
         *ids = NULL;
+        *n = 0;
         return -1;
     }
     return 0;
@@ -420,7 +429,7 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
         goto fail;
     return exec(s, "COMMIT", err, errlen);
 fail:;
-    char e2[64];
+    char e2[64]; /* dropped: err holds the failure */
     exec(s, "ROLLBACK", e2, sizeof e2);
     return -1;
 }
@@ -506,7 +515,7 @@ int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_m
 
 void gd_store_event(gd_store *s, long id, const char *level, const char *msg)
 {
-    char err[256];
+    char err[256]; /* dropped: the log is best effort */
     sqlite3_stmt *st = prep(s,
                             "INSERT INTO events (scan_id, time, level, message)"
                             " VALUES (?, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'), ?, ?)",
@@ -554,7 +563,8 @@ int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errl
             printable(unknown, sizeof unknown, state);
         }
         snprintf(row->reason, sizeof row->reason, "%s", (const char *)sqlite3_column_text(st, 3));
-        row->request = strdup((const char *)sqlite3_column_text(st, 4));
+        const char *request = (const char *)sqlite3_column_text(st, 4); /* NULL: out of memory */
+        row->request = request ? strdup(request) : NULL;
         row->total = (long)sqlite3_column_int64(st, 5);
         row->done = (long)sqlite3_column_int64(st, 6);
         row->last_seq = (long)sqlite3_column_int64(st, 7);
@@ -728,7 +738,7 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
             rc = -1;
     }
     if (rc) {
-        char e2[64];
+        char e2[64]; /* dropped: err holds the failure */
         exec(s, "ROLLBACK", e2, sizeof e2);
     }
     free(js);

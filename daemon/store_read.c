@@ -13,6 +13,12 @@ static int fail(gd_store *s, char *err, size_t errlen)
     return -1;
 }
 
+static int no_memory(char *err, size_t errlen)
+{
+    snprintf(err, errlen, "out of memory");
+    return -1;
+}
+
 static json_t *column_json(sqlite3_stmt *st, int i)
 {
     switch (sqlite3_column_type(st, i)) {
@@ -27,11 +33,15 @@ static json_t *column_json(sqlite3_stmt *st, int i)
     }
 }
 
+/* NULL when out of memory (never a row with a column left out) */
 static json_t *row_json(sqlite3_stmt *st)
 {
     json_t *o = json_object();
     for (int i = 0; o && i < sqlite3_column_count(st); i++)
-        json_object_set_new(o, sqlite3_column_name(st, i), column_json(st, i));
+        if (json_object_set_new(o, sqlite3_column_name(st, i), column_json(st, i))) {
+            json_decref(o);
+            return NULL;
+        }
     return o;
 }
 
@@ -44,13 +54,13 @@ static int rows(gd_store *s, const char *sql, long id, json_t **out, char *err, 
     if (id >= 0)
         sqlite3_bind_int64(st, 1, id);
     json_t *a = json_array();
-    int rc;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW)
-        json_array_append_new(a, row_json(st));
+    int rc = SQLITE_OK, oom = !a;
+    while (!oom && (rc = sqlite3_step(st)) == SQLITE_ROW)
+        oom = json_array_append_new(a, row_json(st)) != 0;
     sqlite3_finalize(st);
-    if (rc != SQLITE_DONE) {
+    if (oom || rc != SQLITE_DONE) {
         json_decref(a);
-        return fail(s, err, errlen);
+        return oom ? no_memory(err, errlen) : fail(s, err, errlen);
     }
     *out = a;
     return 0;
@@ -103,7 +113,7 @@ int gd_store_scans_json(gd_store *s, long limit, long offset, json_t **out, char
     *out = json_pack("{s:o, s:O, s:I, s:I}", "scans", a, "total", json_object_get(n, "total"), "limit",
                      (json_int_t)limit, "offset", (json_int_t)offset);
     json_decref(n);
-    return 0;
+    return *out ? 0 : no_memory(err, errlen);
 }
 
 int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t errlen)
@@ -119,15 +129,26 @@ int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t err
         return rc;
     unpack(o, "request");
     long sid = (long)json_integer_value(json_object_get(o, "sample_id"));
-    if (one(s, "SELECT id, name, n, thickness_mm, absorption, rough FROM samples WHERE id = ?1", sid, &sample, err,
-            errlen) ||
-        rows(s, "SELECT kind, segment, value, std, time FROM readings WHERE scan_id = ?1 ORDER BY id", id, &readings,
-             err, errlen)) {
+    rc = one(s, "SELECT id, name, n, thickness_mm, absorption, rough FROM samples WHERE id = ?1", sid, &sample, err,
+             errlen);
+    if (rc > 0) /* the join found it: only a file edited since */
+        snprintf(err, errlen, "database: scan %ld's sample %ld is missing", id, sid);
+    if (rc) {
         json_decref(o);
         return -1;
     }
-    json_object_set_new(o, "sample", sample);
-    json_object_set_new(o, "readings", readings);
+    if (rows(s, "SELECT kind, segment, value, std, time FROM readings WHERE scan_id = ?1 ORDER BY id", id, &readings,
+             err, errlen)) {
+        json_decref(sample);
+        json_decref(o);
+        return -1;
+    }
+    int lost = json_object_set_new(o, "sample", sample);
+    lost |= json_object_set_new(o, "readings", readings);
+    if (lost) {
+        json_decref(o);
+        return no_memory(err, errlen);
+    }
     *out = o;
     return 0;
 }
@@ -153,7 +174,7 @@ int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t e
              id, &a, err, errlen))
         return -1;
     *out = json_pack("{s:I, s:o}", "scan", (json_int_t)id, "points", a);
-    return 0;
+    return *out ? 0 : no_memory(err, errlen);
 }
 
 int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen)
@@ -191,7 +212,8 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
 }
 
 /* Group rows (incidence, side, theta_s, measured, std, simulated) into
- * curves: [{incidence, side, theta_s: [], measured: [], std: [], simulated: []}]. */
+ * curves: [{incidence, side, theta_s: [], measured: [], std: [], simulated: []}].
+ * NULL when out of memory (never a curve with points left out). */
 static json_t *group_curves(json_t *pts)
 {
     json_t *curves = json_array(), *cur = NULL;
@@ -199,6 +221,9 @@ static json_t *group_curves(json_t *pts)
     json_t *p;
     double ti = -1;
     const char *side = "";
+    int oom = 0;
+    if (!curves)
+        return NULL;
     json_array_foreach(pts, i, p)
     {
         double t = json_number_value(json_object_get(p, "incidence"));
@@ -206,13 +231,20 @@ static json_t *group_curves(json_t *pts)
         if (!cur || t != ti || strcmp(sd ? sd : "", side)) {
             cur = json_pack("{s:f, s:s, s:[], s:[], s:[], s:[]}", "incidence", t, "side", sd ? sd : "", "theta_s",
                             "measured", "std", "simulated");
-            json_array_append_new(curves, cur);
+            if (json_array_append_new(curves, cur)) {
+                oom = 1;
+                break;
+            }
             ti = t;
             side = sd ? sd : "";
         }
         static const char *const cols[] = {"theta_s", "measured", "std", "simulated"};
         for (int k = 0; k < 4; k++)
-            json_array_append(json_object_get(cur, cols[k]), json_object_get(p, cols[k]));
+            oom |= json_array_append(json_object_get(cur, cols[k]), json_object_get(p, cols[k])) != 0;
+    }
+    if (oom) {
+        json_decref(curves);
+        return NULL;
     }
     return curves;
 }
@@ -223,8 +255,9 @@ int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t e
     if (rc)
         return rc;
     json_t *fit = NULL;
-    one(s, "SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1", id, &fit, err,
-        errlen);
+    if (one(s, "SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1", id, &fit,
+            err, errlen) < 0)
+        return -1; /* not the curves without their fit, as if it had none */
     long fit_id = fit ? (long)json_integer_value(json_object_get(fit, "id")) : -1;
     json_decref(fit);
     /* measured points, each with the latest fit's simulation when there is one */
@@ -241,7 +274,7 @@ int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t e
     *out = json_pack("{s:I, s:o, s:o}", "scan", (json_int_t)id, "fit", fit_id > 0 ? json_integer(fit_id) : json_null(),
                      "curves", group_curves(pts));
     json_decref(pts);
-    return 0;
+    return *out ? 0 : no_memory(err, errlen);
 }
 
 int gd_store_fit_json(gd_store *s, long id, json_t **out, char *err, size_t errlen)
@@ -261,8 +294,14 @@ int gd_store_fit_json(gd_store *s, long id, json_t **out, char *err, size_t errl
     json_t *files;
     long fit_id = (long)json_integer_value(json_object_get(o, "id"));
     if (rows(s, "SELECT format, dir, type, filename, length(content) AS bytes FROM exports WHERE fit_id = ?1", fit_id,
-             &files, err, errlen) == 0)
-        json_object_set_new(o, "files", files);
+             &files, err, errlen)) { /* not a fit shown without its files */
+        json_decref(o);
+        return -1;
+    }
+    if (json_object_set_new(o, "files", files)) {
+        json_decref(o);
+        return no_memory(err, errlen);
+    }
     *out = o;
     return 0;
 }

@@ -59,7 +59,7 @@ static int int_arg(const gd_req *q, const char *key, long def, long max, long *o
     errno = 0;
     long x = strtol(v, &end, 10);
     if (!*v || *end || errno || x < 0 || x > max) {
-        char e[48];
+        char e[48]; /* the client's value, echoed cut to 40 bytes (gd_echo) */
         gd_reply_error(r, 400, "%s = '%s' must be an integer in [0, %ld]", key, gd_echo(e, sizeof e, v, 40), max);
         return -1;
     }
@@ -150,7 +150,7 @@ static void points(gd_http *h, const gd_req *q, long id, gd_reply *r)
 {
     const char *fmt = arg(q, "format");
     if (fmt && strcmp(fmt, "json") && strcmp(fmt, "csv")) {
-        char e[28];
+        char e[28]; /* the client's value, echoed cut to 20 bytes */
         gd_reply_error(r, 400, "format = '%s': json or csv", gd_echo(e, sizeof e, fmt, 20));
         return;
     }
@@ -333,7 +333,7 @@ void gd_route(gd_http *h, const gd_req *q, gd_reply *r)
     const char *what = "";
     const char *allowed = n < 0 ? "" : methods(n, seg, &id, &what);
     int get = !strcmp(q->method, "GET") || !strcmp(q->method, "HEAD"), post = !strcmp(q->method, "POST");
-    char e[208];
+    char e[208]; /* the client's text, echoed cut to at most 200 bytes */
     if (!strcmp(allowed, "bad id")) {
         gd_reply_error(r, 400, "'%s' is not a scan id (a positive integer)", gd_echo(e, sizeof e, seg[3], 40));
         return;

@@ -56,7 +56,7 @@ static void summary(int kind, long n)
 
 void gd_guard_warn(gd_http *h, int kind, const char *fmt, ...)
 {
-    char msg[700];
+    char msg[GD_ERRLEN];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
@@ -269,7 +269,7 @@ void gd_guard_log(void *cls, const char *fmt, va_list ap)
                       h->cfg->http_max_connections, h->cfg->http_per_address);
         return;
     }
-    char msg[600];
+    char msg[GD_ERRLEN];
     vsnprintf(msg, sizeof msg, fmt, ap);
     msg[strcspn(msg, "\r\n")] = '\0';
     gd_guard_warn(h, GD_LOG_KIND_OTHER, "http: libmicrohttpd: %s", msg);

@@ -107,7 +107,7 @@ const char *gd_echo(char *dst, size_t cap, const char *s, size_t max)
 
 void gd_reply_error(gd_reply *r, int code, const char *fmt, ...)
 {
-    char msg[600], clean[600 * 4 + 4];
+    char msg[GD_ERRLEN], clean[GD_ERRLEN * 4 + 4];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);

@@ -65,20 +65,32 @@ typedef struct {
 
 /* Load and check path (text == NULL) or the given text (named path in
  * messages). 0, or -1 with "file:line: message" in err. On success free
- * with gd_config_free; on failure nothing is left to free. */
+ * with gd_config_free; on failure nothing is left to free. It fails on: a
+ * path that is a directory or cannot be opened ("file: <errno text>"); a
+ * line that is no key = value or [section] or is too long, a UTF-16 file,
+ * a byte-order mark inside; an unknown section or key, a key set twice, a
+ * value missing, too long, out of range or not of its kind (number,
+ * integer, 0/1/yes/no, angle list, host list, IPv4 or IPv6 address), more
+ * than DRV_KV_MAX keys in a part's section, out of memory; then from_deg
+ * not below to_deg, an unknown fit_model (the message lists the family
+ * table's names) or fit_hybrid, a part without a driver or with one not
+ * of its kind, a driver refusing its settings (its message, the file
+ * named), or a key no driver reads. */
 int gd_config_load(gd_config *c, const char *path, const char *text, char *err, size_t errlen);
 
+/* Frees what the config's parts borrow (safe twice). Never fails. */
 void gd_config_free(gd_config *c);
 
 /* fit_model and fit_hybrid values the config (and a refit request) takes:
  * auto, off or a family's name from sim/family.h's table; auto, off, 2, 4,
- * 8. 1 or 0. */
+ * 8. 1 or 0. Never fail. */
 int gd_config_fit_model_ok(const char *model);
+int gd_config_fit_hybrid_ok(const char *hybrid);
 
 /* The fit_model values in words, for messages ("auto, off or a family:
- * gauss, cauchy, ..." from the table) into buf; returns buf. */
+ * gauss, cauchy, ..." from the table) into buf; returns buf. Never fails
+ * (a buffer too small cuts the list). */
 const char *gd_config_fit_models(char *buf, size_t len);
-int gd_config_fit_hybrid_ok(const char *hybrid);
 
 /* The built-in mock lab (daemon/mocklab.ini, compiled in). */
 extern const char gd_mocklab_ini[];

@@ -54,7 +54,13 @@ typedef struct {
 typedef struct gd_daemon gd_daemon;
 
 /* Open the store (marking scans that were running as interrupted, and
- * queueing fits that never finished) and the instrument. 0 or -1. */
+ * queueing fits that never finished) and the instrument. 0 or -1. -1 with
+ * a message, nothing left open: out of memory; the database's lock taken
+ * by another goniod (its pid) or process, or the lock file not to be
+ * created or written; the store (gd_store_open's and gd_store_recover's
+ * messages) or the newest scan's row (a database error, a state none of
+ * ours); a part of the instrument that does not open ("[section] (driver):
+ * message"); or the interlock monitor's thread not starting. */
 int gd_daemon_open(gd_daemon **d, const gd_config *c, char *err, size_t errlen);
 
 /* Stop gracefully: a running scan closes the shutter, stops the stages,
@@ -63,22 +69,38 @@ int gd_daemon_open(gd_daemon **d, const gd_config *c, char *err, size_t errlen);
  * and its scan stays "fitting", to be fitted again at the next start.
  * grace_s bounds the wait for that evaluation. Returns 0, or 1 when the
  * fit outlived the grace: it still uses d and the config, so the caller
- * must exit without freeing them. */
+ * must exit without freeing them. Never fails otherwise (NULL: 0): errors
+ * of the drivers and the store on the way out are not reported. */
 int gd_daemon_close(gd_daemon *d, double grace_s);
 
 /* Start a scan of the request (JSON). GD_OK with *id, GD_EINVAL (bad
- * request), GD_EBUSY (another scan runs). */
+ * request), GD_EBUSY (another scan runs). GD_EINVAL is gd_request_parse's
+ * message naming the field, or a grid with no point the arm reaches
+ * outside the blind zone; GD_EBUSY says "scan N is STATE: one scan at a
+ * time"; GD_EIO is out of memory, the store's error writing the scan, or
+ * the scan thread not starting. */
 int gd_scan_start(gd_daemon *d, const char *request_json, long *id, char *err, size_t errlen);
 
-/* Pause after the point in flight (shutter closed). */
+/* Pause after the point in flight (shutter closed). GD_OK (a scan paused
+ * already too: the request stands), GD_ENOENT ("no scan N"), GD_ESTATE
+ * (not the scan running: "scan N is STATE, not running"), or GD_EIO (the
+ * store failed reading the scan, or holds a state none of ours). */
 int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen);
 
 /* Resume a paused scan (refused while the interlock is open), or an
  * interrupted one from its last stored point with fresh dark and
- * reference readings. */
+ * reference readings. GD_OK, GD_ENOENT ("no scan N"); GD_ESTATE: the
+ * running scan is not paused (yet), the interlock is open, or the scan,
+ * not running, is neither interrupted nor failed (idle, fitting, done,
+ * aborted); GD_EBUSY: another scan runs; GD_EIO: the store failed (reading
+ * the scan, or a state none of ours), or the scan thread did not start. */
 int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen);
 
-/* Stop motion and end the scan as aborted, keeping its points. */
+/* Stop motion and end the scan as aborted, keeping its points. GD_OK: a
+ * running scan is told to (it ends at its next check), an interrupted or
+ * failed one is aborted in the store at once. GD_ENOENT ("no scan N"),
+ * GD_ESTATE (any other state, the worker not running: "nothing to
+ * abort"), GD_EIO (the store failed reading or writing the scan). */
 int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
 
 /* Fit a done scan again, with model and hybrid as in the config's
@@ -88,22 +110,25 @@ int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen);
  * store, the API shows the latest. GD_OK, GD_EINVAL (an unknown model:
  * the message lists the family table's names; or an unknown hybrid),
  * GD_ENOENT, GD_ESTATE (not done, or a fit of it waits or runs), GD_EBUSY
- * (the fit queue is full), GD_EIO. */
+ * (the fit queue is full), GD_EIO. GD_ENOENT says "no scan N"; GD_EIO is
+ * the store's error reading the scan (a state none of ours too) or setting
+ * it "fitting". */
 int gd_scan_fit(gd_daemon *d, long id, const char *model, const char *hybrid, char *err, size_t errlen);
 
 /* The stored state of scan id. GD_OK, GD_ENOENT, GD_EIO (also a state
- * the store holds that is none of gd_scan_state's). */
+ * the store holds that is none of gd_scan_state's). The message is "no
+ * scan N" or the store's. */
 int gd_scan_get_state(gd_daemon *d, long id, gd_scan_state *state, char *err, size_t errlen);
 
 /* The status: the newest scan (also one a restart left interrupted or
- * fitting) and its state, progress, angles, interlock, fit. */
+ * fitting) and its state, progress, angles, interlock, fit. Never fails. */
 void gd_status_get(gd_daemon *d, gd_status *out);
 
 /* Block until no scan is running and no fit is queued or running, or
- * timeout_s passes. 0 idle, -1 timeout. */
+ * timeout_s passes. 0 idle, -1 timeout. Nothing else fails. */
 int gd_daemon_wait_idle(gd_daemon *d, double timeout_s);
 
-/* The config the daemon runs with (for the HTTP layer). */
+/* The config the daemon runs with (for the HTTP layer). Never fails. */
 const gd_config *gd_daemon_config(gd_daemon *d);
 
 #endif

@@ -53,20 +53,33 @@ typedef struct {
 } gd_plan;
 
 /* Parse a request; defaults from c. 0, or -1 with a message naming the
- * field. */
+ * field. Every message starts "request: ": the body is not JSON (its line
+ * and jansson's text; a key twice too) or not an object; a field the
+ * request does not know (in sample and grid too: "grid.T.step"); the
+ * sample missing, or its name, n or thickness_mm, its rough not back or
+ * front; a number that is not one or is out of its range, averaging not an
+ * integer; a text that is no string, too long, or holds control
+ * characters; incidences not 1 to 16 angles in [0, 89] or one repeated;
+ * sides not T, R or both; a grid that is no object or whose from_deg is
+ * not below to_deg. */
 int gd_request_parse(const char *json, const gd_config *c, gd_request *r, char *err, size_t errlen);
 
-/* The request as JSON (all fields, defaults filled in): malloc'd, or NULL. */
+/* The request as JSON (all fields, defaults filled in): malloc'd, or NULL
+ * when out of memory (never a text with a field left out). */
 char *gd_request_json(const gd_request *r);
 
-/* The arm angle for a point (wrapped to (-180, 180]). */
+/* The arm angle for a point (wrapped to (-180, 180]). Never fails. */
 double gd_arm_angle(sim_side side, double ti_deg, double ts_deg);
 
 /* Build the plan for r; arm_min/arm_max are the arm's soft limits, blind
- * the blind zone's half-width around |a| = 180. 0, or -1 (no point left,
- * or out of memory). */
+ * the blind zone's half-width around |a| = 180. 0; -1 when no point is
+ * left ("request: no point of the grid is reachable (blind zone ..., arm
+ * limits ...)"), the request's fault; -2 when out of memory, which is not.
+ * p is empty on failure. */
 int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
                   size_t errlen);
+
+/* Frees the points and empties p (safe twice). Never fails. */
 void gd_plan_free(gd_plan *p);
 
 #endif

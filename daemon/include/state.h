@@ -32,23 +32,27 @@ typedef enum {
 } gd_fit_state;
 #define GD_FIT_STATES (GD_FIT_CANCELLED + 1)
 
-/* The state's name ("idle", "homing", ...). */
+/* The state's name ("idle", "homing", ...). Never fails: a value that is
+ * no state reads "invalid". */
 const char *gd_scan_state_name(gd_scan_state s);
 
 /* The state named name into *s: 0, or -1 for a name that is none (NULL
- * too), *s untouched; the caller says where the name came from. */
+ * too), *s untouched; the caller says where the name came from. No other
+ * failure. */
 int gd_scan_state_parse(const char *name, gd_scan_state *s);
 
-/* The same for fits ("none", "queued", ...). */
+/* The same for fits ("none", "queued", ...): the name never fails
+ * ("invalid" for no state), the parse fails only on a name that is none. */
 const char *gd_fit_state_name(gd_fit_state s);
 int gd_fit_state_parse(const char *name, gd_fit_state *s);
 
 /* The scan's worker drives the instrument in s (homing to paused): a scan
- * the store holds in one at start-up was cut off by goniod's stop. */
+ * the store holds in one at start-up was cut off by goniod's stop. 1 or
+ * 0; never fails (a value that is no state: 0). */
 int gd_scan_state_live(gd_scan_state s);
 
 /* s ends the scan's run (done, aborted, failed, interrupted): the store
- * stamps its finish. */
+ * stamps its finish. 1 or 0; never fails (a value that is no state: 0). */
 int gd_scan_state_finished(gd_scan_state s);
 
 #endif

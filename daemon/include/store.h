@@ -44,57 +44,81 @@ typedef struct {
 /* Open (create, migrate) the database at path. -1 with a message when
  * it cannot be opened, is newer than this goniod, or is not goniolab's
  * (another application_id, or tables of another schema): such a file is
- * left as it was, not a byte written. */
+ * left as it was, not a byte written. Also -1 when out of memory, when WAL
+ * cannot be turned on (still locked by another connection after 10 s), or
+ * on a database error reading the header, setting up or migrating (that
+ * step rolled back); every message but out of memory names path. */
 int gd_store_open(gd_store **s, const char *path, char *err, size_t errlen);
+
+/* Closes the connection and frees s (NULL: nothing). Never fails. */
 void gd_store_close(gd_store *s);
 
-/* The schema version of the open database. */
+/* The schema version of the open database, or -1 (no message) when it
+ * cannot be read. */
 int gd_store_version(gd_store *s);
 
 /* At start-up: scans left in homing, reference, measuring or paused become
  * "interrupted" (with the reason); their ids in *ids (malloc'd, may be
  * NULL with *n = 0). Scans left "fitting" keep that state: their ids in
- * *refit, for the fit to run again. 0 or -1. */
+ * *refit, for the fit to run again. 0 or -1. -1 with a database error or
+ * out of memory; both lists are then NULL and empty. */
 int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n_refit, char *err, size_t errlen);
 
 /* A new sample and scan (state "idle") for a request and its plan, the
- * plan's points stored with it (one transaction). */
+ * plan's points stored with it (one transaction). 0 with *id, or -1 with a
+ * database error (busy past the timeout, disk full, ...): then nothing of
+ * it is stored. */
 int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json, const gd_plan *p, long *id,
                       char *err, size_t errlen);
 
 /* The plan stored with scan id, in measurement order (free with
  * gd_plan_free; only pts and n are filled). 0, 1 none stored (a scan of
- * schema 1), -1 error. */
+ * schema 1), -1 error. 1 also for an id that is no scan; -1 with a
+ * database error or out of memory, p empty. */
 int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen);
 
-/* The newest scan's id (0: no scan yet). 0 or -1. */
+/* The newest scan's id (0: no scan yet). 0 or -1. -1 with a database
+ * error. */
 int gd_store_latest_scan(gd_store *s, long *id, char *err, size_t errlen);
 
-/* Set a scan's state (and reason, may be NULL); stamps started/finished. */
+/* Set a scan's state (and reason, may be NULL); stamps started/finished.
+ * 0, or -1 with a database error; an id that is no scan changes nothing
+ * and is no error. */
 int gd_store_set_state(gd_store *s, long id, gd_scan_state state, const char *reason, char *err, size_t errlen);
 
-/* A dark or reference reading; segment counts starts and resumptions. */
+/* A dark or reference reading; segment counts starts and resumptions.
+ * 0, or -1 with a database error, also for a kind that is neither (the
+ * schema's CHECK) or an id that is no scan (its foreign key). */
 int gd_store_reading(gd_store *s, long id, const char *kind, int segment, double value, double std, char *err,
                      size_t errlen);
 
 /* How many dark readings scan id has: the number of its segments so far
- * (a start, then one per resumption). 0 or -1. */
+ * (a start, then one per resumption). 0 or -1. -1 with a database error;
+ * an id that is no scan has 0. */
 int gd_store_segments(gd_store *s, long id, int *n, char *err, size_t errlen);
 
 /* Point seq of the plan, in its own transaction; a second write of the same
- * seq is refused (no duplicates on resume). */
+ * seq is refused (no duplicates on resume). 0, or -1 with a database
+ * error: that refusal (a UNIQUE constraint), an id that is no scan, busy
+ * past the timeout, disk full. */
 int gd_store_point(gd_store *s, long id, long seq, const gd_point *p, const gd_meas *m, char *err, size_t errlen);
 
-/* An event line for the log of a scan (id 0: the daemon's). */
+/* An event line for the log of a scan (id 0: the daemon's). Best effort:
+ * a line that cannot be stored is dropped, never reported. */
 void gd_store_event(gd_store *s, long id, const char *level, const char *msg);
 
 /* The row of scan id; free with gd_scan_row_free. 0, -1 error (also a
- * stored state that is none of gd_scan_state's), 1 no such scan. */
+ * stored state that is none of gd_scan_state's), 1 no such scan. -1 with
+ * a database error, out of memory, or "database: scan N has the unknown
+ * state '...'" (stray bytes as '?'); row then holds nothing to free. */
 int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errlen);
+
+/* Frees row's request (safe twice). Never fails. */
 void gd_scan_row_free(gd_scan_row *row);
 
 /* The scan's points usable by a fit (not over range, finite, std > 0), as
- * observations (malloc'd). 0 or -1. */
+ * observations (malloc'd). 0 or -1. -1 with a database error or out of
+ * memory, *obs NULL; an id that is no scan has none (0, *n = 0). */
 int gd_store_observations(gd_store *s, long id, fit_obs **obs, size_t *n, char *err, size_t errlen);
 
 /* A file exported from a fit. */
@@ -108,43 +132,58 @@ typedef struct {
  * exported files and the scan's state "done", in one transaction, so no
  * reader sees a fit stored for a scan still "fitting"; *fit_id is the new
  * row. status and message are the result's, or describe a fit that could
- * not run (res NULL); the status is stored as fit_status_name's text. */
+ * not run (res NULL); the status is stored as fit_status_name's text.
+ * 0 with *fit_id, or -1 with nothing of it stored (rolled back): out of
+ * memory for the result's JSON, or a database error (busy past the
+ * timeout, disk full, an id that is no scan). */
 int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs, size_t n, const gd_export *x,
                  int n_x, fit_status status, const char *message, double seconds, long *fit_id, char *err,
                  size_t errlen);
 
-/* Run a read-only statement and pass each row's first column as text to
- * fn (for tests and the HTTP layer). 0 or -1. */
+/* Run a read-only statement and pass each row's columns (the first 32:
+ * ncol) as text to fn (for tests and the HTTP layer); nothing checks that
+ * it only reads. 0 or -1. -1 with a database error: sql does not compile,
+ * or a step fails. */
 int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol, char **vals), void *ctx,
                    char *err, size_t errlen);
 
 /* ---- reads for the HTTP API (store_read.c): 0, 1 no such scan (or no
- * fit, no file), -1 error with a message. JSON values are new references. */
+ * fit, no file), -1 error with a message. JSON values are new references.
+ * -1 is a database error ("database: <SQLite's text>") or out of memory;
+ * nothing is returned with it (never a reply with a part left out). */
 #include <jansson.h>
 
-/* Scans newest first: {"scans": [...], "total", "limit", "offset"}. */
+/* Scans newest first: {"scans": [...], "total", "limit", "offset"}. Never
+ * 1 (no scans: an empty list); -1 as above. */
 int gd_store_scans_json(gd_store *s, long limit, long offset, json_t **out, char *err, size_t errlen);
 
 /* One scan: its row, sample, request, counts, readings and latest fit's
- * status. */
+ * status. 1 no such scan; -1 as above, also a scan whose sample row is
+ * missing. */
 int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
-/* The points in measurement order (every stored column). */
+/* The points in measurement order (every stored column). 1 no such scan;
+ * -1 as above. */
 int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
 /* The points as CSV in gonio sim's columns (side,theta_i,theta_s,bsdf,std),
- * sorted by side, incidence and angle, so gonio fit reads it. */
+ * sorted by side, incidence and angle, so gonio fit reads it. 1 no such
+ * scan; -1 as above. */
 int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
 
 /* Measured curves per incidence and side (live during a scan) with the
- * latest fit's simulation where there is one. */
+ * latest fit's simulation where there is one. 1 no such scan; -1 as
+ * above, also when the latest fit cannot be read. */
 int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
-/* The latest fit of the scan: status, model, params, rms, result. */
+/* The latest fit of the scan: status, model, params, rms, result. 1 no
+ * such scan, or no fit of it yet; -1 as above (its files' list too). */
 int gd_store_fit_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
 /* An exported file of the latest fit (format ssdd|zemax, dir
- * air-glass|glass-air, type brdf|btdf, ignored for ssdd). */
+ * air-glass|glass-air, type brdf|btdf, ignored for ssdd). 1 no such scan,
+ * or no fit of it has that file (none yet, or only failed ones); -1 as
+ * above. The file's name is cut to fcap. */
 int gd_store_export(gd_store *s, long id, const char *format, const char *dir, const char *type, char **content,
                     size_t *len, char *filename, size_t fcap, char *err, size_t errlen);
 
