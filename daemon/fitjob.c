@@ -226,7 +226,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     /* a stored scan cannot be refused: readings fit_reading calls errors
      * are left out, and the fit's message, the log and the scan's events
      * say how many */
-    char dropped[160] = "";
+    char dropped[GD_ERRLEN] = "";
     size_t n_bad = fit_obs_apply_reading_rule(obs, &n);
     if (n_bad) {
         snprintf(dropped, sizeof dropped, "%zu point%s left out: below zero by more than %g std of the noise", n_bad,
@@ -245,7 +245,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     o.progress_ctx = d;
     o.cancel = &d->fit_cancel;
     fit_result res;
-    char why[FIT_ERRLEN + 64];
+    char why[GD_ERRLEN];
     gd_export x[6];
     int n_x = 0;
     long fit_id = 0;
@@ -268,8 +268,12 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     }
     with_note(res.message, sizeof res.message, dropped);
     double t_x = drv_now();
-    if (res.status != FIT_FAILED && exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
-        n_x = 6;
+    if (res.status != FIT_FAILED) {
+        if (exports(id, &r, &scene, &res, x, why, sizeof why) == 0)
+            n_x = 6;
+        else /* the fit is stored all the same, without its files */
+            gd_log(GD_LOG_WARNING, "scan %ld: no BSDF files: %s", id, why);
+    }
     double secs = drv_now() - t0, x_secs = drv_now() - t_x;
     rc = gd_store_fit(s, id, &res, obs, n, x, n_x, res.status, res.message, secs, &fit_id, err, errlen);
     for (int i = 0; i < n_x; i++)
