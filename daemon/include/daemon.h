@@ -49,7 +49,7 @@ typedef struct {
     double rms;                /* normalised residuals: about 1 when the model describes the data */
     int curves;
     long points;
-    long superseded;           /* refits cancelled by a newer curve */
+    long superseded;           /* refits cancelled by a newer curve or the scan's own fit */
     int n_history;             /* the last GD_EST_HISTORY estimates of this scan, oldest first */
     gd_est_step history[GD_EST_HISTORY];
 } gd_estimate;
