@@ -225,6 +225,10 @@ run: deps
 deps:
 	@sh scripts/deps.sh
 
+# A variable's value, for the shell checks (tests/layers_test.sh).
+print-%:
+	@echo '$($*)'
+
 UDEVDIR ?= /etc/udev/rules.d
 SYSTEMDDIR ?= /etc/systemd/system
 SYSUSERSDIR ?= /etc/sysusers.d

@@ -128,6 +128,7 @@ for g in "$GONIO" "$GONIO_ASAN"; do
     GONIO="$g" script cli sh tests/cli_test.sh
 done
 script install sh tests/install_test.sh
+script layers sh tests/layers_test.sh
 B=build script e2e sh tests/e2e_test.sh
 B=build script demo sh tests/demo_test.sh
 BF=build/fuzz script fuzz sh tests/fuzz/run.sh
