@@ -139,6 +139,7 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     atomic_init(&d->fit_cancel, 0);
     atomic_init(&d->est_cancel, 0);
+    d->est_last.family = -1;
     d->cfg = c;
     pthread_mutex_init(&d->mu, NULL);
     pthread_mutex_init(&d->lab_mu, NULL);
@@ -505,7 +506,9 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
         /* an evaluation slower than the grace: the scan stays "fitting" in
          * the store and is fitted again at the next start. The thread still
          * uses d. */
-        gd_log(GD_LOG_WARNING, "a fit is still running: left to run again at the next start");
+        gd_log(GD_LOG_WARNING, "%s", d->fit_alive ? "a fit is still running: left to run again at the next start"
+                                                  : "a refit of the running estimate is still running (nothing of it "
+                                                    "is stored)");
         return 1;
     }
     if (d->fit_joinable)

@@ -51,6 +51,15 @@ struct gd_daemon {
     double est_ti[16];     /* deg */
     unsigned est_gen, est_taken;
     atomic_int est_cancel; /* a newer request, the final fit or goniod's stop: the refit stops */
+    /* the last estimate, the next one's warm start: the worker's alone
+     * (one worker at a time; it outlives the thread, which ends whenever
+     * no request waits) */
+    struct {
+        long scan;
+        int family; /* -1: none */
+        double width, rms;
+        sim_fast_opts engine;
+    } est_last;
     int lock_fd;           /* the database's lock, held while open */
 };
 

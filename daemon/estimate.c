@@ -32,14 +32,6 @@ typedef struct {
     unsigned gen;
 } est_job;
 
-/* The worker's memory of its last estimate: the warm start. */
-typedef struct {
-    long scan;
-    int family; /* -1: none */
-    double width, rms;
-    sim_fast_opts engine;
-} est_last;
-
 /* The scan's observations on the job's incidences only: points of the
  * next incidence already stored are not part of its curves. */
 static size_t keep_complete(const est_job *j, fit_obs *obs, size_t n)
@@ -67,9 +59,9 @@ static int count_curves(const fit_obs *obs, size_t n)
     return c;
 }
 
-/* The fit's options for an estimate: warm from last when it is this
- * scan's and still described the data. */
-static void estimate_options(gd_daemon *d, const est_last *last, long scan, fit_opts *o)
+/* The fit's options for an estimate: warm from the last one when it is
+ * this scan's and still described the data. Returns 1 when warm. */
+static int estimate_options(gd_daemon *d, long scan, fit_opts *o)
 {
     memset(o, 0, sizeof *o);
     o->model = FIT_MODEL_AUTO;
@@ -77,15 +69,16 @@ static void estimate_options(gd_daemon *d, const est_last *last, long scan, fit_
     o->residual = FIT_RESID_LINEAR;
     o->scale = FIT_SCALE_NONE;
     o->cancel = &d->est_cancel;
-    if (last->scan == scan && last->family >= 0 && last->rms <= EST_REFIT_ALL_RMS) {
-        o->model = last->family;
-        o->start_width = last->width;
-        o->fast = last->engine;
-    }
+    if (d->est_last.scan != scan || d->est_last.family < 0 || !(d->est_last.rms <= EST_REFIT_ALL_RMS))
+        return 0;
+    o->model = d->est_last.family;
+    o->start_width = d->est_last.width;
+    o->fast = d->est_last.engine;
+    return 1;
 }
 
 /* The result into the status, with its step of the history. */
-static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, int curves)
+static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, int curves, int warm)
 {
     gd_estimate *e = &d->st.est;
     if (e->scan_id != scan) {
@@ -100,6 +93,7 @@ static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, in
         e->params[i].std = res->params[i].std;
     }
     e->rms = res->rms;
+    e->warm = warm;
     e->curves = curves;
     e->points = (long)n;
     if (e->n_history == GD_EST_HISTORY)
@@ -110,7 +104,7 @@ static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, in
 }
 
 /* One refit: 0 published, 1 cancelled, -1 failed (logged). */
-static int refit(gd_daemon *d, gd_store **s, const est_job *j, est_last *last)
+static int refit(gd_daemon *d, gd_store **s, const est_job *j)
 {
     char err[GD_ERRLEN];
     gd_scan_row row;
@@ -132,29 +126,38 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j, est_last *last)
     }
     n = keep_complete(j, obs, n);
     fit_obs_apply_reading_rule(obs, &n);
+    if (n == 0) {
+        gd_log(GD_LOG_DEBUG, "scan %ld: no estimate on %d incidences: no usable point", j->scan, j->k);
+        free(obs);
+        return -1;
+    }
     sim_scene scene;
     gd_fit_scene(d->cfg, &r, &scene);
     fit_opts o;
-    estimate_options(d, last, j->scan, &o);
+    int warm = estimate_options(d, j->scan, &o);
     fit_result res;
     char why[FIT_ERRLEN];
-    int ran = n ? fit_run(&scene, obs, n, &o, &res, why, sizeof why) : -1;
-    if (ran && atomic_load(&d->est_cancel)) {
+    int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
+    if (ran && atomic_load(&d->est_cancel) && !strcmp(why, "cancelled")) {
         free(obs);
         return 1;
     }
     if (ran || res.status == FIT_FAILED) {
-        gd_log(GD_LOG_DEBUG, "scan %ld: no estimate on %d incidences: %s", j->scan, j->k,
-               ran ? (n ? why : "no usable point") : res.message);
+        gd_log(GD_LOG_DEBUG, "scan %ld: no estimate on %d incidences: %s", j->scan, j->k, ran ? why : res.message);
         if (!ran)
             fit_result_free(&res);
         free(obs);
         return -1;
     }
-    *last = (est_last){j->scan, (int)res.ndf.family, res.ndf.width, res.rms, res.engine};
+    d->est_last.scan = j->scan;
+    d->est_last.family = (int)res.ndf.family;
+    d->est_last.width = res.ndf.width;
+    d->est_last.rms = res.rms;
+    d->est_last.engine = res.engine;
+    int curves = count_curves(obs, n);
     pthread_mutex_lock(&d->mu);
     if (d->st.est.scan_id == j->scan) /* a newer one may be asked for: this is still the latest result */
-        publish(d, j->scan, &res, n, count_curves(obs, n));
+        publish(d, j->scan, &res, n, curves, warm);
     pthread_mutex_unlock(&d->mu);
     gd_log(GD_LOG_DEBUG, "scan %ld: estimate on %d incidences: %s %s %.6g, rms %.3g", j->scan, j->k, res.model,
            res.params[0].name, res.params[0].value, res.rms);
@@ -167,7 +170,6 @@ static void *estimate_worker(void *arg)
 {
     gd_daemon *d = arg;
     gd_store *s = NULL;
-    est_last last = {.family = -1};
     pthread_mutex_lock(&d->mu);
     while (!d->closing && d->est_taken != d->est_gen) {
         est_job j = {d->est_scan, d->est_k, {0}, d->est_gen};
@@ -176,7 +178,7 @@ static void *estimate_worker(void *arg)
         atomic_store(&d->est_cancel, 0);
         d->st.est.running = 1;
         pthread_mutex_unlock(&d->mu);
-        int rc = refit(d, &s, &j, &last);
+        int rc = refit(d, &s, &j);
         pthread_mutex_lock(&d->mu);
         d->st.est.running = 0;
         if (rc == 1 && d->st.est.scan_id == j.scan)

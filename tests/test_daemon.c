@@ -351,9 +351,11 @@ static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
 
 /* The running estimate follows the scan: each time an incidence's curves
  * are complete the points so far are fitted again (here paused after each
- * of the first two incidences, so that no refit is superseded), the status
- * shows family, sigma with its std and the curves it rests on, and
- * nothing of it is stored: the scan's one fit row is the final fit. */
+ * of the first two incidences, so that no refit is superseded), the second
+ * warm from the first (its worker's thread ends between them: the warm
+ * start once never survived that), the status shows family, sigma with its
+ * std and the curves it rests on, and nothing of it is stored: the scan's
+ * one fit row is the final fit. */
 static void the_running_estimate_follows_the_scan(void **state)
 {
     lab_fixture *f = *state;
@@ -388,6 +390,7 @@ static void the_running_estimate_follows_the_scan(void **state)
                       st.est.params[0].value, st.est.params[0].std, st.est.rms);
         assert_true(fabs(st.est.params[0].value - 10.0) < 0.1);
         assert_true(st.est.params[0].std > 0 && st.est.rms > 0.5 && st.est.rms < 2.0);
+        assert_int_equal(st.est.warm, k > 0); /* the second starts from the first */
         assert_int_equal(st.est.n_history, k + 1);
         assert_int_equal(st.est.history[k].curves, 2 * (k + 1));
         assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits WHERE scan_id = %ld", id), 0);

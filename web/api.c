@@ -3,6 +3,7 @@
  * page. Paths are matched segment by segment; nothing from a request ever
  * becomes a file path. Ids are positive decimal integers, nothing else. */
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -80,6 +81,13 @@ static json_t *lab_json(gd_http *h, const gd_status *s)
                                                     : json_null());
 }
 
+/* NaN and Inf are not JSON (an undefined std: the covariance could not
+ * be had): null, or the whole status would fail to build. */
+static json_t *number(double v)
+{
+    return isfinite(v) ? json_real(v) : json_null();
+}
+
 /* The running estimate (daemon.h gd_estimate), or null before the first
  * of the current scan. */
 static json_t *estimate_json(const gd_estimate *e, long scan_id)
@@ -89,14 +97,15 @@ static json_t *estimate_json(const gd_estimate *e, long scan_id)
     json_t *params = json_object(), *hist = json_array();
     for (int i = 0; params && i < e->n_params; i++)
         json_object_set_new(params, e->params[i].name,
-                            json_pack("{s:f, s:f}", "value", e->params[i].value, "std", e->params[i].std));
+                            json_pack("{s:o, s:o}", "value", number(e->params[i].value), "std",
+                                      number(e->params[i].std)));
     for (int i = 0; hist && i < e->n_history; i++)
-        json_array_append_new(hist, json_pack("{s:i, s:f, s:f, s:f}", "curves", e->history[i].curves, "value",
-                                              e->history[i].value, "std", e->history[i].std, "rms",
-                                              e->history[i].rms));
-    return json_pack("{s:b, s:s, s:o, s:f, s:i, s:I, s:I, s:o}", "running", e->running, "model", e->model, "params",
-                     params, "rms", e->rms, "curves", e->curves, "points", (json_int_t)e->points, "superseded",
-                     (json_int_t)e->superseded, "history", hist);
+        json_array_append_new(hist, json_pack("{s:i, s:o, s:o, s:o}", "curves", e->history[i].curves, "value",
+                                              number(e->history[i].value), "std", number(e->history[i].std), "rms",
+                                              number(e->history[i].rms)));
+    return json_pack("{s:b, s:b, s:s, s:o, s:o, s:i, s:I, s:I, s:o}", "running", e->running, "warm", e->warm, "model",
+                     e->model, "params", params, "rms", number(e->rms), "curves", e->curves, "points",
+                     (json_int_t)e->points, "superseded", (json_int_t)e->superseded, "history", hist);
 }
 
 static void status(gd_http *h, gd_reply *r)

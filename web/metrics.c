@@ -56,7 +56,7 @@ void gd_metrics(gd_http *h, gd_reply *r)
            "Curves the current scan's running estimate was fitted on (0: none yet)", est ? e->curves : 0);
     scalar(f, "goniolab_estimate_rms", "gauge", "RMS of the normalised residuals of the running estimate",
            est ? e->rms : 0.0);
-    scalar(f, "goniolab_estimate_superseded_total", "counter",
+    scalar(f, "goniolab_estimate_superseded", "gauge",
            "Refits of the current scan's running estimate cancelled by a newer curve or the final fit",
            (double)(e->scan_id == s.scan_id ? e->superseded : 0));
     family(f, "goniolab_estimate_param", "gauge", "The running estimate's parameters (deg for angles)");

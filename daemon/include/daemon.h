@@ -47,6 +47,7 @@ typedef struct {
     int n_params;
     gd_est_param params[GD_EST_PARAMS];
     double rms;                /* normalised residuals: about 1 when the model describes the data */
+    int warm;                  /* it started from the one before (its family, width and resolution) */
     int curves;
     long points;
     long superseded;           /* refits cancelled by a newer curve or the scan's own fit */
