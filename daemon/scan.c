@@ -151,8 +151,8 @@ static int dark_and_reference(scan_run *r)
 static int paused(scan_run *r, const char *reason)
 {
     gd_daemon *d = r->d;
-    char e2[DRV_ERRLEN]; /* the close's error is dropped */
-    gd_lab_shutter(&d->lab, 0, e2, sizeof e2);
+    if (gd_lab_shutter(&d->lab, 0, r->err, sizeof r->err)) /* not paused with the light on: failed */
+        return fail_kind(r, GD_ERR_IO);
     gd_scan_set_state(d, r->s, r->id, GD_SCAN_PAUSED, reason);
     gd_store_event(r->s, r->id, "info", reason);
     gd_log(GD_LOG_INFO, "scan %ld paused: %s", r->id, reason);
@@ -213,8 +213,9 @@ static int measure(scan_run *r, long seq)
     if (open)
         return open;
     int rc = read_detector(r, &rd);
-    char e2[DRV_ERRLEN]; /* the close's error is dropped */
-    gd_lab_shutter(lab, 0, e2, sizeof e2);
+    char e2[DRV_ERRLEN]; /* a second error, dropped: r->err keeps the first */
+    if (gd_lab_shutter(lab, 0, rc ? e2 : r->err, rc ? sizeof e2 : sizeof r->err) && !rc)
+        return fail_kind(r, GD_ERR_IO); /* a shutter that does not close ends the scan */
     int closed;
     if (rc || interlock(r, &closed))
         return -1;

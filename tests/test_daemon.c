@@ -494,6 +494,29 @@ static void a_driver_fault_fails_the_scan_and_keeps_its_points(void **state)
 /* A scan left "fitting" (goniod stopped during its fit) is fitted again at
  * the next start; a fit that cannot work (here: two flat points) is
  * stored as failed with its reason and the scan is done all the same. */
+/* A shutter that does not close ends the scan as failed, with the io's
+ * words and the points kept: the scan used to drop the close's error and
+ * measure on with the light on the sample (and pause with it on). */
+static void a_shutter_that_does_not_close_fails_the_scan(void **state)
+{
+    lab_fixture *f = *state;
+    char err[GD_ERRLEN];
+    long id;
+    assert_int_equal(gd_scan_start(f->d, request, &id, err, sizeof err), GD_OK);
+    wait_for(f->d, "measuring", 5, 120);
+    mock_io_jam_shutter(&f->d->lab.io);
+    assert_int_equal(gd_daemon_wait_idle(f->d, 120), 0);
+    gd_status st;
+    gd_status_get(f->d, &st);
+    assert_string_equal(gd_scan_state_name(st.scan_state), "failed");
+    if (!strstr(st.reason, "shutter does not close"))
+        fail_msg("reason '%s'", st.reason);
+    assert_true(st.driver_errors[GD_ERR_IO] >= 1);
+    long kept = q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id);
+    assert_true(kept >= 5 && kept < st.total);
+    assert_true(st.done <= kept + 1);
+}
+
 static void a_failed_fit_leaves_the_scan_done(void **state)
 {
     (void)state;
@@ -749,6 +772,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),
+        cmocka_unit_test_setup_teardown(a_shutter_that_does_not_close_fails_the_scan, setup_nofit, teardown),
         cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
         cmocka_unit_test(readings_below_zero_follow_the_one_rule),
         cmocka_unit_test(a_stored_fit_and_done_are_one_step),

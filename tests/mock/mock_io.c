@@ -34,8 +34,10 @@ static int state_at(const mock_io *m, double t)
 static int mi_shutter(void *hw, int open, char *err, size_t errlen)
 {
     mock_io *m = hw;
-    (void)err;
-    (void)errlen;
+    if (!open && (m->jammed || (m->jam_at >= 0 && sim_time(m) >= m->jam_at))) {
+        snprintf(err, errlen, "mock io: the shutter does not close (jammed open)");
+        return -1; /* and it stays as it was */
+    }
     m->shutter = open;
     return 0;
 }
@@ -133,6 +135,7 @@ int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
     }
     if (drv_kv_double(kv, "time_scale", 1, 1e-3, 1e6, &m->time_scale, err, errlen) ||
         drv_kv_double(kv, "lose_line_at", -1, -1, 1e9, &m->lose_at, err, errlen) ||
+        drv_kv_double(kv, "jam_shutter_at", -1, -1, 1e9, &m->jam_at, err, errlen) ||
         parse_script(drv_kv_str(kv, "script", ""), m, kv, err, errlen)) {
         free(m);
         return -1;
@@ -151,6 +154,11 @@ int mock_io_open(const drv_kv *kv, drv_io *io, char *err, size_t errlen)
 void mock_io_set_interlock(drv_io *io, int closed)
 {
     ((mock_io *)io->hw)->forced = closed;
+}
+
+void mock_io_jam_shutter(drv_io *io)
+{
+    ((mock_io *)io->hw)->jammed = 1;
 }
 
 int mock_io_shutter(drv_io *io)
