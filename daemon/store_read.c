@@ -314,9 +314,9 @@ int gd_store_export(gd_store *s, long id, const char *format, const char *dir, c
         return rc;
     sqlite3_stmt *st;
     if (sqlite3_prepare_v2(s->db,
-                           "SELECT e.filename, e.content FROM exports e JOIN fits f ON f.id = e.fit_id"
-                           " WHERE f.scan_id = ?1 AND e.format = ?2 AND e.dir = ?3 AND (e.format = 'ssdd' OR"
-                           " e.type = ?4) ORDER BY f.id DESC LIMIT 1",
+                           "SELECT e.filename, e.content FROM exports e"
+                           " WHERE e.fit_id = (SELECT max(id) FROM fits WHERE scan_id = ?1) AND e.format = ?2"
+                           " AND e.dir = ?3 AND (e.format = 'ssdd' OR e.type = ?4)",
                            -1, &st, NULL) != SQLITE_OK)
         return fail(s, err, errlen);
     sqlite3_bind_int64(st, 1, id);

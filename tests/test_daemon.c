@@ -651,6 +651,39 @@ static void a_stop_mid_fit_cancels_it_and_the_next_start_fits(void **state)
 /* Storing a fit and the scan's "done" are one transaction: a reader on
  * another connection never sees a fit of a scan still "fitting" (the e2e
  * test once did, between two transactions, on a slow machine). */
+/* The BSDF files handed out are the latest fit's: once a later fit
+ * (a refit that failed) has none, an earlier fit's are not served as the
+ * scan's (they were: the newest fit that had the file won). */
+static void exports_are_the_latest_fits(void **state)
+{
+    (void)state;
+    char db[128], err[GD_ERRLEN], name[128];
+    snprintf(db, sizeof db, "%s/latest.db", dir);
+    gd_config c;
+    gd_store *s;
+    gd_plan p;
+    long id = new_scan_in(db, &c, &s, &p), fit_id;
+    char text[] = "VERSION 0.2\n";
+    gd_export x = {"ssdd", "air-glass", "both", "first.ssdd", text, sizeof text - 1};
+    assert_int_equal(gd_store_set_state(s, id, GD_SCAN_FITTING, NULL, err, sizeof err), 0);
+    assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, &x, 1, FIT_CONVERGED, "ok", 0, &fit_id, err, sizeof err), 0);
+    char *content = NULL;
+    size_t len;
+    assert_int_equal(gd_store_export(s, id, "ssdd", "air-glass", "", &content, &len, name, sizeof name, err,
+                                     sizeof err), 0);
+    assert_string_equal(name, "first.ssdd");
+    free(content);
+    content = NULL;
+    assert_int_equal(gd_store_fit(s, id, NULL, NULL, 0, NULL, 0, FIT_FAILED, "refit failed", 0, &fit_id, err,
+                                  sizeof err), 0);
+    assert_int_equal(gd_store_export(s, id, "ssdd", "air-glass", "", &content, &len, name, sizeof name, err,
+                                     sizeof err), 1);
+    assert_null(content);
+    gd_store_close(s);
+    gd_plan_free(&p);
+    gd_config_free(&c);
+}
+
 static void a_stored_fit_and_done_are_one_step(void **state)
 {
     (void)state;
@@ -776,6 +809,7 @@ int main(void)
         cmocka_unit_test(a_failed_fit_leaves_the_scan_done),
         cmocka_unit_test(readings_below_zero_follow_the_one_rule),
         cmocka_unit_test(a_stored_fit_and_done_are_one_step),
+        cmocka_unit_test(exports_are_the_latest_fits),
         cmocka_unit_test_setup_teardown(a_stop_mid_fit_cancels_it_and_the_next_start_fits, setup_fit, teardown),
         cmocka_unit_test(goniod_killed_mid_scan_resumes_without_loss),
         cmocka_unit_test(goniod_notifies_systemd),

@@ -240,7 +240,7 @@ static void bsdf(gd_http *h, const gd_req *q, long id, gd_reply *r)
         gd_reply_bytes(r, 200, "text/plain; charset=utf-8", content, len);
         snprintf(r->filename, sizeof r->filename, "%s", name);
     } else if (rc > 0)
-        gd_reply_error(r, 404, "scan %ld has no fitted BSDF file (%s, %s, %s)", id, fmt, dir, type);
+        gd_reply_error(r, 404, "scan %ld: its latest fit has no BSDF file (%s, %s, %s)", id, fmt, dir, type);
     else
         gd_reply_error(r, 500, "%s", err);
 }

@@ -182,8 +182,9 @@ int gd_store_fit_json(gd_store *s, long id, json_t **out, char *err, size_t errl
 
 /* An exported file of the latest fit (format ssdd|zemax, dir
  * air-glass|glass-air, type brdf|btdf, ignored for ssdd). 1 no such scan,
- * or no fit of it has that file (none yet, or only failed ones); -1 as
- * above. The file's name is cut to fcap. */
+ * or its latest fit has no such file (no fit yet, or the latest failed or
+ * could not make its files: an older fit's files are not handed out as
+ * the scan's); -1 as above. The file's name is cut to fcap. */
 int gd_store_export(gd_store *s, long id, const char *format, const char *dir, const char *type, char **content,
                     size_t *len, char *filename, size_t fcap, char *err, size_t errlen);
 
