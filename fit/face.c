@@ -2,6 +2,7 @@
  * tables (specular coordinates), its BSDF there and its total integrated
  * scatter (the grids and the tables themselves are in grid.c). */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "export.h"
@@ -12,6 +13,10 @@
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen)
 {
     memset(f, 0, sizeof *f);
+    if (!(n > 1.0) || !(n <= 5.0)) { /* sim_scene_check's range: n = 1 has no critical angle, NaN none at all */
+        snprintf(err, errlen, "n = %g out of range (1, 5]", n);
+        return -1;
+    }
     if (sim_ndf_init(&f->ndf, spec, shadowing, err, errlen))
         return -1;
     f->rough.ndf = &f->ndf;

@@ -60,6 +60,26 @@ static void face_of(fit_face *f, const char *spec, double n)
     assert_int_equal(fit_face_init(f, &s, n, 1, err, sizeof err), 0);
 }
 
+/* A face refuses an index the plate could not have (it used to take any:
+ * n = 1 has no critical angle, NaN no geometry at all) and a bad density. */
+static void face_refuses_bad_input(void **st)
+{
+    (void)st;
+    sim_ndf_spec s;
+    char err[SIM_ERRLEN];
+    fit_face f;
+    assert_int_equal(sim_ndf_parse("gauss:sigma=10", &s, err, sizeof err), 0);
+    const double bad_n[] = {1.0, 0.5, 5.5, NAN};
+    for (size_t i = 0; i < sizeof bad_n / sizeof bad_n[0]; i++) {
+        assert_int_equal(fit_face_init(&f, &s, bad_n[i], 1, err, sizeof err), -1);
+        assert_non_null(strstr(err, "out of range (1, 5]"));
+        fit_face_free(&f); /* safe after a failed init */
+    }
+    s.width = -1.0;
+    assert_int_equal(fit_face_init(&f, &s, 1.5, 1, err, sizeof err), -1);
+    fit_face_free(&f);
+}
+
 /* Every value of one table against the model; light at ti[i] (rad). */
 static void check_values(const br_table *t, const sim_rough *rough, int from_glass, const double *ti, const char *what)
 {
@@ -451,6 +471,7 @@ static void curves_csv(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(face_refuses_bad_input),
         cmocka_unit_test(ssdd_reads_back),
         cmocka_unit_test(zemax_reads_back),
         cmocka_unit_test(tis_is_the_face_alone),

@@ -29,9 +29,9 @@ typedef enum { FIT_FROM_AIR = 0, FIT_FROM_GLASS = 1 } fit_from;
 typedef enum { FIT_BRDF = 0, FIT_BTDF = 1 } fit_scatter;
 
 /* Prepare the face of index n with density spec in place (it points into
- * itself: do not copy it). 0, or -1 with sim_ndf_init's message (a family
- * not in the table, a parameter out of range, a density that cannot be
- * normalised); n is taken as given. */
+ * itself: do not copy it). 0, or -1 with a message: n outside (1, 5]
+ * (sim_scene_check's range), or sim_ndf_init's (a family not in the
+ * table, a parameter out of range, a density that cannot be normalised). */
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen);
 /* Never fails (safe after a failed fit_face_init). */
 void fit_face_free(fit_face *f);
