@@ -759,7 +759,8 @@ int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol,
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
         for (int i = 0; i < ncol; i++)
             vals[i] = (char *)sqlite3_column_text(st, i);
-        fn(ctx, ncol, vals);
+        if (fn) /* NULL: the rows are not wanted (an UPDATE, a PRAGMA's echo) */
+            fn(ctx, ncol, vals);
     }
     sqlite3_finalize(st);
     return rc == SQLITE_DONE ? 0 : sql_error(s, "query", err, errlen);

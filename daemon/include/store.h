@@ -141,9 +141,9 @@ int gd_store_fit(gd_store *s, long id, const fit_result *res, const fit_obs *obs
                  size_t errlen);
 
 /* Run a read-only statement and pass each row's columns (the first 32:
- * ncol) as text to fn (for tests and the HTTP layer); nothing checks that
- * it only reads. 0 or -1. -1 with a database error: sql does not compile,
- * or a step fails. */
+ * ncol) as text to fn (for tests and the HTTP layer; NULL: rows are
+ * stepped through and dropped); nothing checks that it only reads. 0 or
+ * -1. -1 with a database error: sql does not compile, or a step fails. */
 int gd_store_query(gd_store *s, const char *sql, void (*fn)(void *ctx, int ncol, char **vals), void *ctx,
                    char *err, size_t errlen);
 
