@@ -51,9 +51,9 @@ struct gd_daemon {
     double est_ti[16];     /* deg */
     unsigned est_gen, est_taken;
     atomic_int est_cancel; /* a newer request, the final fit or goniod's stop: the refit stops */
-    /* the last estimate, the next one's warm start: the worker's alone
-     * (one worker at a time; it outlives the thread, which ends whenever
-     * no request waits) */
+    /* the last estimate (under mu), the next one's warm start and the
+     * scan's own fit's start; it outlives the worker's thread, which ends
+     * whenever no request waits */
     struct {
         long scan;
         int family; /* -1: none */

@@ -69,12 +69,15 @@ static int estimate_options(gd_daemon *d, long scan, fit_opts *o)
     o->residual = FIT_RESID_LINEAR;
     o->scale = FIT_SCALE_NONE;
     o->cancel = &d->est_cancel;
-    if (d->est_last.scan != scan || d->est_last.family < 0 || !(d->est_last.rms <= EST_REFIT_ALL_RMS))
-        return 0;
-    o->model = d->est_last.family;
-    o->start_width = d->est_last.width;
-    o->fast = d->est_last.engine;
-    return 1;
+    pthread_mutex_lock(&d->mu);
+    int warm = d->est_last.scan == scan && d->est_last.family >= 0 && d->est_last.rms <= EST_REFIT_ALL_RMS;
+    if (warm) {
+        o->model = d->est_last.family;
+        o->start_width = d->est_last.width;
+        o->fast = d->est_last.engine;
+    }
+    pthread_mutex_unlock(&d->mu);
+    return warm;
 }
 
 /* The result into the status, with its step of the history. */
@@ -149,13 +152,13 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j)
         free(obs);
         return -1;
     }
+    int curves = count_curves(obs, n);
+    pthread_mutex_lock(&d->mu); /* est_last under mu too: the scan's own fit starts from it */
     d->est_last.scan = j->scan;
     d->est_last.family = (int)res.ndf.family;
     d->est_last.width = res.ndf.width;
     d->est_last.rms = res.rms;
     d->est_last.engine = res.engine;
-    int curves = count_curves(obs, n);
-    pthread_mutex_lock(&d->mu);
     if (d->st.est.scan_id == j->scan) /* a newer one may be asked for: this is still the latest result */
         publish(d, j->scan, &res, n, curves, warm);
     pthread_mutex_unlock(&d->mu);

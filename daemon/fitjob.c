@@ -244,6 +244,17 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     o.iteration = on_iteration;
     o.progress_ctx = d;
     o.cancel = &d->fit_cancel;
+    /* the running estimate of these points' first incidences, if it is this
+     * scan's: its family's base starts there (the selection still tries
+     * every family the config asks for) */
+    sim_ndf_spec warm = {0};
+    pthread_mutex_lock(&d->mu);
+    if (d->est_last.scan == id && d->est_last.family >= 0) {
+        warm.family = (sim_ndf_family)d->est_last.family;
+        warm.width = d->est_last.width;
+        o.warm = &warm;
+    }
+    pthread_mutex_unlock(&d->mu);
     fit_result res;
     char why[GD_ERRLEN];
     gd_export x[6];

@@ -211,6 +211,8 @@ static int start_base(fit_problem *p, const fit_opts *o, sim_ndf_family f, const
 {
     memset(c, 0, sizeof *c);
     double width = o->start_width;
+    if (!(width > 0) && o->warm && o->warm->family == f && o->warm->width > 0)
+        width = o->warm->width;
     if (!(width > 0) && fit_guess_width(&p->scene, obs, n, f, &width, p->err, sizeof p->err))
         return -1;
     fit_model_init(&c->m, f, o->theta0, 0, 0.0, o->scale, incid, n_incid);

@@ -404,6 +404,32 @@ static void the_running_estimate_follows_the_scan(void **state)
     assert_int_equal(q_long(f->db, "SELECT count(*) FROM fits WHERE scan_id = %ld", id), 1);
     assert_int_equal(st.est.n_history, 2); /* the last incidence's curves went to the final fit */
     assert_true(st.est.history[0].std > st.est.history[1].std); /* more curves, a tighter estimate */
+    /* the final fit started from the estimate: the same result as a fit of
+     * the stored points from scratch, within its std */
+    char text[256];
+    q_text(f->db, text, "SELECT json_extract(params, '$.sigma.value') || ' ' || json_extract(params, '$.sigma.std')"
+                        " FROM fits");
+    double sigma, sd;
+    assert_int_equal(sscanf(text, "%lf %lf", &sigma, &sd), 2);
+    gd_store *s;
+    fit_obs *obs;
+    size_t n;
+    gd_request r;
+    assert_int_equal(gd_request_parse(req, &f->cfg, &r, err, sizeof err), 0);
+    assert_int_equal(gd_store_open(&s, f->db, err, sizeof err), 0);
+    assert_int_equal(gd_store_observations(s, id, &obs, &n, err, sizeof err), 0);
+    gd_store_close(s);
+    fit_obs_apply_reading_rule(obs, &n);
+    sim_scene scene;
+    gd_fit_scene(&f->cfg, &r, &scene);
+    fit_opts o = {.model = SIM_NDF_GAUSS, .hybrid = 0, .residual = FIT_RESID_LINEAR, .scale = FIT_SCALE_NONE};
+    fit_result res;
+    assert_int_equal(fit_run(&scene, obs, n, &o, &res, err, sizeof err), 0);
+    print_message("final fit sigma %.5f +- %.5f, from scratch %.5f +- %.5f\n", sigma, sd, res.params[0].value,
+                  res.params[0].std);
+    assert_true(fabs(sigma - res.params[0].value) < sd);
+    fit_result_free(&res);
+    free(obs);
 }
 
 static void the_interlock_pauses_until_closed_and_resumed(void **state)

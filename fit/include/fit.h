@@ -65,6 +65,8 @@ typedef struct {
     int theta0;            /* 1: fit theta0 too (gauss, cauchy) */
     int max_iter;          /* per least-squares run; 0: 60 */
     double start_width;    /* > 0: start every base here (rad or alpha) instead of at the lobe guess */
+    const sim_ndf_spec *warm; /* NULL, or an earlier fit of these data (a running estimate): its family's
+                            * base starts at its width, the others at their lobe guess (start_width wins) */
     int threads;           /* Jacobian columns simulated at once: 0 = the CPUs this process may run on
                             * (fit_machine_threads); never more than the fit has parameters */
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
