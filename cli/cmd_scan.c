@@ -133,6 +133,30 @@ static char *read_file(const char *path)
     return b.data ? b.data : calloc(1, 1);
 }
 
+/* The running estimate of the scan (README, "The running estimate"): its
+ * family and parameters with std on so many curves, or nothing before one. */
+static void print_estimate(json_t *e)
+{
+    const char *model = json_string_value(json_object_get(e, "model"));
+    if (!model) {
+        if (json_is_true(json_object_get(e, "running")))
+            printf("estimate    fitting the first curves\n");
+        return;
+    }
+    printf("estimate    %s", model);
+    const char *name;
+    json_t *v;
+    json_object_foreach(json_object_get(e, "params"), name, v) {
+        json_t *sd = json_object_get(v, "std");
+        printf(" %s %.6g", name, json_number_value(json_object_get(v, "value")));
+        if (json_is_number(sd))
+            printf(" +- %.2g", json_number_value(sd));
+    }
+    printf(", rms %.4g on %lld curves%s\n", json_number_value(json_object_get(e, "rms")),
+           (long long)json_integer_value(json_object_get(e, "curves")),
+           json_is_true(json_object_get(e, "running")) ? " (refitting)" : "");
+}
+
 static int print_status(json_t *s)
 {
     json_t *scan = json_object_get(s, "scan"), *p = json_object_get(s, "progress"), *f = json_object_get(s, "fit"),
@@ -158,6 +182,7 @@ static int print_status(json_t *s)
     printf("fit         %s, iteration %lld, %lld evaluations, rms %.4g\n", json_string_value(json_object_get(f, "state")),
            (long long)json_integer_value(json_object_get(f, "iteration")),
            (long long)json_integer_value(json_object_get(f, "evaluations")), json_number_value(json_object_get(f, "rms")));
+    print_estimate(json_object_get(s, "estimate"));
     const char *e = json_string_value(json_object_get(s, "last_error"));
     if (e && *e)
         printf("last error  %s\n", e);

@@ -3,7 +3,8 @@
 # the built-in mock lab on a free loopback port, a scan started with
 # `gonio scan` and the token, the page loaded in Debian's headless
 # Chromium while the scan runs (no console output but the page's own
-# "ready" line, measured points plotted, progress advancing) and after the
+# "ready" line, measured points plotted, progress advancing, the running
+# estimate in `gonio scan status` and on the page) and after the
 # fit (fitted lines), the fitted sigma near the virtual sample's 10 deg,
 # the points CSV read by gonio fit, a BSDF download, control without the
 # token refused, SIGTERM a clean stop. Screenshots go to
@@ -53,6 +54,14 @@ d1=$(done_of "$tmp/page1.html")
 sleep 3
 browse "$URL/" "$tmp/page2.html" && ok || bad "chromium (again)"
 d2=$(done_of "$tmp/page2.html")
+# the running estimate, once the first incidence's curves are in: in the
+# CLI's status and on the page
+for i in $(seq 300); do "$G" scan status | grep -q "^estimate    gauss sigma" && break; sleep 0.1; done
+"$G" scan status | grep "^estimate    gauss sigma [0-9.]* +- [0-9.e-]*, rms [0-9.]* on [0-9]* curves" \
+    | awk '{ s = $4 - 10; exit !(s < 0.1 && s > -0.1) }' && ok \
+    || bad "no running estimate near sigma 10 in the status: $("$G" scan status | grep estimate)"
+browse "$URL/" "$tmp/page-est.html" && grep -q 'id="estimate">gauss sigma [0-9.]* ± [0-9.e-]*, rms' "$tmp/page-est.html" \
+    && ok || bad "no running estimate on the page: $(grep -o 'id="estimate">[^<]*' "$tmp/page-est.html")"
 [ -n "$d1" ] && [ -n "$d2" ] && [ "$d2" -gt "$d1" ] && ok || bad "progress did not advance on the page ($d1 -> $d2)"
 [ -s "$art/page-during-scan.png" ] && ok || bad "no screenshot"
 "$G" scan pause "$id" >/dev/null && ok || bad "pause"
