@@ -29,8 +29,8 @@ INC_MOCK   := -Itests/mock/include $(INC_DRV) $(INC_SIM)
 INC_DAEMON := -Idaemon/include $(INC_FIT) $(INC_DRV) -Itests/mock/include
 INC_WEB    := -Iweb/include $(INC_DAEMON)
 INC_CLI    := -Icli $(INC_FIT) -Iweb/include
-INC_ALL    := $(INC_WEB) -Isim -Ifit -Idrivers -Idaemon -Iweb -Icli -Itests -Itests/mock
-INC        := $(INC_ALL)
+# everything, for the white-box rest (each layer's objects get their own below)
+INC        := $(INC_WEB) -Isim -Ifit -Idrivers -Idaemon -Iweb -Icli -Itests -Itests/mock
 
 SIM_SRC := $(wildcard sim/*.c)
 FIT_SRC := $(wildcard fit/*.c)
@@ -64,7 +64,7 @@ all: $(B)/gonio $(B)/goniod $(B)/mock-stage-server
 HDRS := $(wildcard sim/*.h fit/*.h drivers/*.h daemon/*.h web/*.h cli/*.h tests/mock/*.h) $(wildcard */include/*.h) \
         $(wildcard tests/mock/include/*.h tests/*.h)
 
-# The include paths by layer (every build; tests keep INC_ALL).
+# The include paths by layer (every build; tests keep INC).
 define LAYERS
 $(1)/sim/%.o: INC := $(INC_SIM)
 $(1)/fit/%.o: INC := $(INC_FIT)

@@ -281,27 +281,6 @@ static int running(gd_daemon *d, long id)
     return d->scan_alive && d->scan_id == id;
 }
 
-/* A scan whose worker ended before its points were all in, keeping them:
- * it may resume, or be aborted for good. */
-static int stopped_midway(gd_scan_state s)
-{
-    switch (s) {
-    case GD_SCAN_INTERRUPTED:
-    case GD_SCAN_FAILED:
-        return 1;
-    case GD_SCAN_IDLE:
-    case GD_SCAN_HOMING:
-    case GD_SCAN_REFERENCE:
-    case GD_SCAN_MEASURING:
-    case GD_SCAN_PAUSED:
-    case GD_SCAN_FITTING:
-    case GD_SCAN_DONE:
-    case GD_SCAN_ABORTED:
-        return 0;
-    }
-    return 0;
-}
-
 int gd_scan_pause(gd_daemon *d, long id, char *err, size_t errlen)
 {
     gd_scan_state state;
@@ -335,7 +314,7 @@ int gd_scan_resume(gd_daemon *d, long id, char *err, size_t errlen)
             d->req_pause = 0;
             pthread_cond_broadcast(&d->cv);
         }
-    } else if (rc == GD_OK && stopped_midway(state)) {
+    } else if (rc == GD_OK && gd_scan_state_resumable(state)) {
         if (d->scan_alive) {
             snprintf(err, errlen, "scan %ld is %s: one scan at a time", d->scan_id,
                      gd_scan_state_name(d->st.scan_state));
@@ -368,7 +347,7 @@ int gd_scan_abort(gd_daemon *d, long id, char *err, size_t errlen)
     if (rc == GD_OK && running(d, id)) {
         d->req_abort = 1;
         pthread_cond_broadcast(&d->cv);
-    } else if (rc == GD_OK && stopped_midway(state)) {
+    } else if (rc == GD_OK && gd_scan_state_resumable(state)) {
         if (gd_store_set_state(d->store, id, GD_SCAN_ABORTED, "aborted on request", err, errlen))
             rc = GD_EIO;
         else if (d->st.scan_id == id) {

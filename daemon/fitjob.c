@@ -123,22 +123,18 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
         snprintf(err, errlen, "out of memory writing the BSDF files");
         return -1;
     }
-    for (int from = 0, n = 0; from < 2; from++)
-        for (int t = -1; t < 2; t++, n++) { /* per side: the SSDD, then Zemax BRDF and BTDF */
-            export_job *j = jobs;
-            while (j->from != from || j->type != t)
-                j++;
-            x[n] = (gd_export){.content = j->out.data, .len = j->out.len};
-            snprintf(x[n].format, sizeof x[n].format, "%s", t < 0 ? "ssdd" : "zemax");
-            snprintf(x[n].dir, sizeof x[n].dir, "%s", dir[from]);
-            if (t < 0) {
-                snprintf(x[n].type, sizeof x[n].type, "both");
-                snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s.ssdd", id, name, dir[from]);
-            } else {
-                snprintf(x[n].type, sizeof x[n].type, "%s", type[t]);
-                snprintf(x[n].filename, sizeof x[n].filename, "scan%ld-%s-%s-%s.bsdf", id, name, dir[from], type[t]);
-            }
-        }
+    for (int i = 0; i < 6; i++) { /* x per side: the SSDD, then Zemax BRDF and BTDF */
+        const export_job *j = &jobs[i];
+        gd_export *e = &x[3 * j->from + j->type + 1];
+        *e = (gd_export){.content = j->out.data, .len = j->out.len};
+        snprintf(e->format, sizeof e->format, "%s", j->type < 0 ? "ssdd" : "zemax");
+        snprintf(e->dir, sizeof e->dir, "%s", dir[j->from]);
+        snprintf(e->type, sizeof e->type, "%s", j->type < 0 ? "both" : type[j->type]);
+        if (j->type < 0)
+            snprintf(e->filename, sizeof e->filename, "scan%ld-%s-%s.ssdd", id, name, dir[j->from]);
+        else
+            snprintf(e->filename, sizeof e->filename, "scan%ld-%s-%s-%s.bsdf", id, name, dir[j->from], type[j->type]);
+    }
     return 0;
 }
 

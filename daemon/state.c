@@ -108,3 +108,22 @@ int gd_scan_state_finished(gd_scan_state s)
     }
     return 0;
 }
+
+int gd_scan_state_resumable(gd_scan_state s)
+{
+    switch (s) {
+    case GD_SCAN_INTERRUPTED:
+    case GD_SCAN_FAILED:
+        return 1;
+    case GD_SCAN_IDLE:
+    case GD_SCAN_HOMING:
+    case GD_SCAN_REFERENCE:
+    case GD_SCAN_MEASURING:
+    case GD_SCAN_PAUSED:
+    case GD_SCAN_FITTING:
+    case GD_SCAN_DONE:
+    case GD_SCAN_ABORTED:
+        return 0;
+    }
+    return 0;
+}

@@ -77,10 +77,8 @@ static int start_scales(fit_problem *p, candidate *c)
     if (c->m.n_scales == 0)
         return 0;
     double *r = malloc(sizeof(double) * 2 * p->n);
-    if (!r) {
-        snprintf(p->err, sizeof p->err, "out of memory in the fit");
-        return -1;
-    }
+    if (!r)
+        return fit_problem_oom(p);
     double *sim = r + p->n;
     int first = c->m.np - c->m.n_scales;
     for (int j = first; j < c->m.np; j++)
@@ -148,10 +146,8 @@ static int scan_start(fit_problem *p, candidate *c, double width)
     if (!plan)
         return -1;
     double *r = malloc(sizeof(double) * p->n), best = INFINITY, bw = width;
-    if (!r) {
-        snprintf(p->err, sizeof p->err, "out of memory in the fit");
-        return -1;
-    }
+    if (!r)
+        return fit_problem_oom(p);
     fit_residual kept = p->residual;
     p->residual = FIT_RESID_LOG;
     p->plan = plan;
@@ -309,7 +305,7 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
     double *r = malloc(sizeof(double) * p->n);
     int *core = malloc(sizeof(int) * 2 * p->n);
     if (!r || !core)
-        snprintf(p->err, sizeof p->err, "out of memory in the fit");
+        fit_problem_oom(p);
     if (!r || !core || !(p->plan = plan_of(p, best)) || fit_residuals(p, &best->m, best->x, r, NULL)) {
         free(r);
         free(core);
@@ -529,7 +525,7 @@ static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
     res->sim = malloc(sizeof(double) * 2 * p->n);
     double *r = malloc(sizeof(double) * 2 * p->n);
     if (!res->sim || !r) {
-        snprintf(p->err, sizeof p->err, "out of memory in the fit");
+        fit_problem_oom(p);
         free(r);
         return -1;
     }

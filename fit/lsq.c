@@ -32,6 +32,12 @@
 #define LOG_FLOOR 1e-4 /* of the curve's peak: log residuals of zeros stay finite */
 #define STEP_STD 0.01  /* a step this far below every standard error ends a run */
 
+int fit_problem_oom(fit_problem *p)
+{
+    snprintf(p->err, sizeof p->err, "out of memory in the fit");
+    return -1;
+}
+
 void fit_problem_free(fit_problem *p)
 {
     for (int k = 0; k < p->n_plans; k++)
@@ -188,7 +194,7 @@ int fit_residuals(fit_problem *p, const fit_model *m, const double *x, double *r
     p->evaluations++;
     if (!bsdf || simulate(p, &s, bsdf)) {
         if (!bsdf)
-            snprintf(p->err, sizeof p->err, "out of memory in the fit");
+            fit_problem_oom(p);
         free(bsdf);
         p->failed = 1;
         return -1;
@@ -458,7 +464,7 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, p->n, fdf.p);
     gsl_vector *xv = gsl_vector_alloc(fdf.p);
     if (!w || !xv || !c.r || !c.sim) {
-        snprintf(p->err, sizeof p->err, "out of memory in the fit");
+        fit_problem_oom(p);
         gsl_multifit_nlinear_free(w);
         gsl_vector_free(xv);
         free(c.r);

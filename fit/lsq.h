@@ -43,6 +43,9 @@ typedef struct {
 int fit_problem_init(fit_problem *p, const sim_scene *scene, const fit_obs *obs, size_t n, fit_residual r);
 void fit_problem_free(fit_problem *p);
 
+/* The fit's one out-of-memory message into p->err. Returns -1. */
+int fit_problem_oom(fit_problem *p);
+
 /* A plan of the problem's points at engine settings res that suits
  * density spec (sim_plan_suits): a kept one, else a new one (the oldest
  * kept is dropped when FIT_PLANS are); first: the first-scattering plan.

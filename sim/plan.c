@@ -125,13 +125,16 @@ static int by_incidence(const void *a, const void *b)
     return (x->i > y->i) - (x->i < y->i);
 }
 
-static int sort_points(sim_plan *p, const sim_point *pts, size_t n)
+/* The points in plan order (by incidence, stable) and the incidences. 0,
+ * or -1 with the message: out of memory, more than 64 incidences. */
+static int sort_points(sim_plan *p, const sim_point *pts, size_t n, char *err, size_t errlen)
 {
     struct key *k = malloc(sizeof *k * (n ? n : 1));
     p->pts = malloc(sizeof(sim_point) * (n ? n : 1));
     p->order = malloc(sizeof(size_t) * (n ? n : 1));
     if (!k || !p->pts || !p->order) {
         free(k);
+        snprintf(err, errlen, "out of memory");
         return -1;
     }
     for (size_t i = 0; i < n; i++)
@@ -144,7 +147,8 @@ static int sort_points(sim_plan *p, const sim_point *pts, size_t n)
         if (i == 0 || p->pts[i].theta_i != p->pts[i - 1].theta_i) {
             if (p->n_inc == 64) {
                 free(k);
-                return -2;
+                snprintf(err, errlen, "at most 64 incidences in one evaluation");
+                return -1;
             }
             p->inc[p->n_inc++] = (plan_inc){p->pts[i].theta_i, 0, sim_v(0, 0, 1), 0.0, 0};
         }
@@ -899,8 +903,12 @@ int sim_plan_points(const sim_plan *base, const sim_point *pts, size_t n, sim_pl
     p->pt = NULL;
     p->term = NULL;
     p->n_term = 0;
-    int rc = sort_points(p, pts, n);
-    if (rc == 0 && !p->v1 && !p->first)
+    if (sort_points(p, pts, n, err, errlen)) {
+        sim_plan_free(p);
+        return -1;
+    }
+    int rc = 0;
+    if (!p->v1 && !p->first)
         rc = build_seeds(p);
     if (rc == 0 && !p->v1)
         rc = build_points(p);
@@ -988,13 +996,13 @@ static int plan_first(sim_plan *p, const sim_point *pts, size_t n, sim_plan **ou
     p->res = sim_fast_overlay(sim_fast_defaults(&p->scene), &p->user);
     p->n = p->scene.n;
     p->muc = sqrt(1.0 - 1.0 / (p->n * p->n));
-    int rc = sort_points(p, pts, n);
-    if (rc == 0) {
-        build_caps(p);
-        rc = build_points(p);
+    if (sort_points(p, pts, n, err, errlen)) {
+        sim_plan_free(p);
+        return -1;
     }
-    if (rc) {
-        snprintf(err, errlen, rc == -2 ? "at most 64 incidences in one evaluation" : "out of memory");
+    build_caps(p);
+    if (build_points(p)) {
+        snprintf(err, errlen, "out of memory");
         sim_plan_free(p);
         return -1;
     }
@@ -1058,9 +1066,7 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     if (plan_needs_v1(s)) {
         p->v1 = 1;
         p->res = sim_fast_resolve_v1(s, res);
-        int rc = sort_points(p, pts, n);
-        if (rc) {
-            snprintf(err, errlen, rc == -2 ? "at most 64 incidences in one evaluation" : "out of memory");
+        if (sort_points(p, pts, n, err, errlen)) {
             sim_plan_free(p);
             return -1;
         }
@@ -1078,14 +1084,12 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
         sim_plan_free(p);
         return -1;
     }
-    int rc = sort_points(p, pts, n);
-    if (rc == -2) {
-        snprintf(err, errlen, "at most 64 incidences in one evaluation");
+    if (sort_points(p, pts, n, err, errlen)) {
         sim_plan_free(p);
         return -1;
     }
-    if (rc || glass_grid(p) || air_grid(p)) {
-        snprintf(err, errlen, rc ? "out of memory" : "the engine's grid is too fine (resolution)");
+    if (glass_grid(p) || air_grid(p)) {
+        snprintf(err, errlen, "the engine's grid is too fine (resolution)");
         sim_plan_free(p);
         return -1;
     }

@@ -459,6 +459,15 @@ static void all_points(const sim_plan *p, eval_ws *w, int nt, double *out)
     run_jobs(points_worker, jobs, nt);
 }
 
+/* Each incidence's energy line: the path orders the evaluation stands for
+ * (this engine tracks no R, T or loss: -1). */
+static void plan_energy(const sim_plan *p, int orders, sim_energy *energy)
+{
+    for (int k = 0; energy && k < p->n_inc; k++)
+        energy[k] = (sim_energy){.theta_i = p->inc[k].ti, .r = -1.0, .t = -1.0, .absorbed = -1.0, .lost = -1.0,
+                                 .orders = orders};
+}
+
 /* The first scattering alone, on threads. */
 static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, int threads, double *bsdf,
                            sim_energy *energy, char *err, size_t errlen)
@@ -468,9 +477,7 @@ static int plan_eval_first(const sim_plan *p, const sim_ndf_spec *spec, int thre
     if (sim_ndf_init(&w.ndf, spec, p->scene.shadowing, err, errlen))
         return -1;
     all_points(p, &w, threads, bsdf);
-    for (int k = 0; energy && k < p->n_inc; k++)
-        energy[k] = (sim_energy){.theta_i = p->inc[k].ti, .r = -1.0, .t = -1.0, .absorbed = -1.0, .lost = -1.0,
-                                 .orders = 1};
+    plan_energy(p, 1, energy);
     sim_ndf_free(&w.ndf);
     return 0;
 }
@@ -548,15 +555,9 @@ int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *spec, d
     if (all_modes(p, &w, err, errlen))
         goto done;
     all_points(p, &w, w.threads, bsdf);
-    for (int k = 0; energy && k < p->n_inc; k++) {
-        sim_energy *e = &energy[k];
-        memset(e, 0, sizeof *e);
-        e->theta_i = p->inc[k].ti;
-        double tol = p->res.tol > 0 ? p->res.tol : 1e-6;
-        /* the orders a series would need to leave tol: the solve sums them all */
-        e->orders = w.rho > 0 ? 2 + (int)ceil(log(tol) / log(w.rho)) : 2;
-        e->r = e->t = e->absorbed = e->lost = -1.0; /* not tracked by this engine */
-    }
+    double tol = p->res.tol > 0 ? p->res.tol : 1e-6;
+    /* the orders a series would need to leave tol: the solve sums them all */
+    plan_energy(p, w.rho > 0 ? 2 + (int)ceil(log(tol) / log(w.rho)) : 2, energy);
     rc = 0;
 done:
     ws_free(&w);

@@ -55,4 +55,9 @@ int gd_scan_state_live(gd_scan_state s);
  * stamps its finish. 1 or 0; never fails (a value that is no state: 0). */
 int gd_scan_state_finished(gd_scan_state s);
 
+/* s is a scan whose worker ended before its points were all in, keeping
+ * them (interrupted, failed): it may resume, or be aborted for good. 1 or
+ * 0; never fails (a value that is no state: 0). */
+int gd_scan_state_resumable(gd_scan_state s);
+
 #endif
