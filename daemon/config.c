@@ -63,6 +63,10 @@ static const key_spec keys[] = {
     I("scan", "averaging", scan.averaging, 1, 100000),
     I("scan", "reference_averaging", scan.reference_averaging, 1, 100000),
     D("scan", "wavelength_nm", scan.wavelength_nm, 200, 2500),
+    D("scan", "arm_speed_deg_s", scan.arm_speed_deg_s, 0.01, 1000),
+    D("scan", "sample_speed_deg_s", scan.sample_speed_deg_s, 0.01, 1000),
+    D("scan", "move_s", scan.move_s, 0, 60),
+    D("scan", "reading_s", scan.reading_s, 0, 60),
 };
 
 static const char *const part_names[] = {"stage.sample", "stage.detector", "detector", "io"};
@@ -108,6 +112,10 @@ static void defaults(gd_config *c)
     c->scan.averaging = 10;
     c->scan.reference_averaging = 1000;
     c->scan.wavelength_nm = 632.8;
+    c->scan.arm_speed_deg_s = 10; /* a lab rotation stage's usual top speed */
+    c->scan.sample_speed_deg_s = 10;
+    c->scan.move_s = 0.3;         /* acceleration, settling and the read-back of one move */
+    c->scan.reading_s = 0.1;      /* one of a point's averaged readings */
     gd_part *parts[] = {&c->stage_sample, &c->stage_detector, &c->detector, &c->io};
     for (int i = 0; i < 4; i++) {
         parts[i]->name = part_names[i];

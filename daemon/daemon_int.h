@@ -80,9 +80,18 @@ int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid)
  * cannot start is logged, the scan goes on without estimates. */
 void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg);
 
+/* A fit of scan id's points obs[n] (warm: it started from the last
+ * estimate) becomes the running estimate and the next one's start (mu
+ * held; the adaptive scan's own fits show here too). Never fails. */
+void gd_estimate_show(gd_daemon *d, long id, const fit_result *res, const fit_obs *obs, size_t n, int warm);
+
 /* No more refits of scan id: the running one stops, a waiting one is
  * dropped (mu held; the final fit is about to start). */
 void gd_estimate_stop(gd_daemon *d, long id);
+
+/* The fit's options for model and hybrid (NULL or "": the config's),
+ * as the config check let them in; check_engine as the config says. */
+void gd_fit_options(const gd_config *c, const char *model, const char *hybrid, fit_opts *o);
 
 /* The scene of a request on this instrument (the fit's and the
  * estimate's). */

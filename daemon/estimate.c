@@ -106,6 +106,16 @@ static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, in
     e->history[e->n_history - 1] = (gd_est_step){curves, e->params[0].value, e->params[0].std, res->rms};
 }
 
+void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_obs *obs, size_t n, int warm)
+{
+    d->est_last.scan = scan; /* est_last under mu too: the scan's own fit starts from it */
+    d->est_last.family = (int)res->ndf.family;
+    d->est_last.width = res->ndf.width;
+    d->est_last.rms = res->rms;
+    d->est_last.engine = res->engine;
+    publish(d, scan, res, n, count_curves(obs, n), warm);
+}
+
 /* One refit: 0 published, 1 cancelled, -1 failed (logged). */
 static int refit(gd_daemon *d, gd_store **s, const est_job *j)
 {
@@ -123,7 +133,7 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j)
         rc = gd_request_parse(row.request, d->cfg, &r, err, sizeof err);
         gd_scan_row_free(&row);
     }
-    if (rc || gd_store_observations(*s, j->scan, &obs, &n, err, sizeof err)) {
+    if (rc || gd_store_observations(*s, j->scan, -1, &obs, &n, err, sizeof err)) {
         gd_log(GD_LOG_WARNING, "scan %ld: no running estimate: %s", j->scan, rc > 0 ? "no such scan" : err);
         return -1;
     }
@@ -152,15 +162,9 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j)
         free(obs);
         return -1;
     }
-    int curves = count_curves(obs, n);
-    pthread_mutex_lock(&d->mu); /* est_last under mu too: the scan's own fit starts from it */
-    d->est_last.scan = j->scan;
-    d->est_last.family = (int)res.ndf.family;
-    d->est_last.width = res.ndf.width;
-    d->est_last.rms = res.rms;
-    d->est_last.engine = res.engine;
+    pthread_mutex_lock(&d->mu);
     if (d->st.est.scan_id == j->scan) /* a newer one may be asked for: this is still the latest result */
-        publish(d, j->scan, &res, n, curves, warm);
+        gd_estimate_show(d, j->scan, &res, obs, n, warm);
     pthread_mutex_unlock(&d->mu);
     gd_log(GD_LOG_DEBUG, "scan %ld: estimate on %d incidences: %s %s %.6g, rms %.3g", j->scan, j->k, res.model,
            res.params[0].name, res.params[0].value, res.rms);

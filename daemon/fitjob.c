@@ -22,11 +22,11 @@
 
 #define DEG (M_PI / 180.0)
 
-/* The job's model, else the config's. */
-static void fit_options(const gd_config *c, const gd_fit_job *job, fit_opts *o)
+void gd_fit_options(const gd_config *c, const char *model, const char *hybrid, fit_opts *o)
 {
     memset(o, 0, sizeof *o);
-    const char *model = job->model[0] ? job->model : c->fit_model, *hybrid = job->hybrid[0] ? job->hybrid : c->fit_hybrid;
+    model = model && model[0] ? model : c->fit_model;
+    hybrid = hybrid && hybrid[0] ? hybrid : c->fit_hybrid;
     const sim_family *fam = sim_family_find(model); /* else auto: the config check let nothing else in */
     o->model = fam ? (int)fam->id : FIT_MODEL_AUTO;
     o->hybrid = !strcmp(hybrid, "auto") ? FIT_HYBRID_AUTO : !strcmp(hybrid, "off") ? 0 : atoi(hybrid);
@@ -217,7 +217,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     }
     rc = gd_request_parse(row.request, d->cfg, &r, err, errlen);
     gd_scan_row_free(&row);
-    if (rc || gd_store_observations(s, id, &obs, &n, err, errlen))
+    if (rc || gd_store_observations(s, id, -1, &obs, &n, err, errlen))
         return -1;
     /* a stored scan cannot be refused: readings fit_reading calls errors
      * are left out, and the fit's message, the log and the scan's events
@@ -235,7 +235,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     sim_scene scene;
     gd_fit_scene(d->cfg, &r, &scene);
     fit_opts o;
-    fit_options(d->cfg, job, &o);
+    gd_fit_options(d->cfg, job->model, job->hybrid, &o);
     o.progress = on_evaluation;
     o.iteration = on_iteration;
     o.progress_ctx = d;

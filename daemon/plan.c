@@ -79,13 +79,17 @@ static int only(json_t *o, const char *path, const char *const *names, char *err
     return 0;
 }
 
-static int parse_grid(json_t *g, const char *path, gd_grid *out, char *err, size_t errlen)
+/* The grid (top: 1) or a side's (grid.T, grid.R: angles only). */
+static int parse_grid(json_t *g, const char *path, int top, gd_grid *out, char *err, size_t errlen)
 {
     static const char *const fields[] = {"from_deg", "to_deg", "near_step_deg", "far_step_deg", "near_width_deg",
-                                         "T", "R", NULL};
+                                         "T", "R", "mode", "target_rel_std", "max_points", "max_minutes", NULL};
+    static const char *const side_fields[] = {"from_deg", "to_deg", "near_step_deg", "far_step_deg",
+                                              "near_width_deg", NULL};
     if (!json_is_object(g))
         return bad(err, errlen, path, "must be an object");
-    if (only(g, path, fields, err, errlen) || num(g, "from_deg", path, -89.9, 89.9, &out->from_deg, err, errlen) ||
+    if (only(g, path, top ? fields : side_fields, err, errlen) ||
+        num(g, "from_deg", path, -89.9, 89.9, &out->from_deg, err, errlen) ||
         num(g, "to_deg", path, -89.9, 89.9, &out->to_deg, err, errlen) ||
         num(g, "near_step_deg", path, 0.01, 30, &out->near_step_deg, err, errlen) ||
         num(g, "far_step_deg", path, 0.01, 30, &out->far_step_deg, err, errlen) ||
@@ -93,6 +97,38 @@ static int parse_grid(json_t *g, const char *path, gd_grid *out, char *err, size
         return -1;
     if (out->from_deg >= out->to_deg)
         return bad(err, errlen, path, "from_deg must be below to_deg");
+    return 0;
+}
+
+/* grid.mode and, for "adaptive", its goal and caps (defaults: the
+ * issue's example, 0.2 % in at most 400 points and 30 minutes). */
+static int parse_adaptive(json_t *g, const gd_config *c, gd_adaptive *a, char *err, size_t errlen)
+{
+    static const char *const keys[] = {"target_rel_std", "max_points", "max_minutes"};
+    char mode[16] = "fixed";
+    *a = (gd_adaptive){0, 0.002, 400, 30};
+    if (text(g, "mode", "grid.", 0, mode, sizeof mode, err, errlen))
+        return -1;
+    if (strcmp(mode, "fixed") && strcmp(mode, "adaptive"))
+        return bad(err, errlen, "grid.mode", "must be \"fixed\" or \"adaptive\"");
+    a->on = !strcmp(mode, "adaptive");
+    for (int k = 0; k < 3 && !a->on; k++)
+        if (json_object_get(g, keys[k])) {
+            char field[32];
+            snprintf(field, sizeof field, "grid.%s", keys[k]);
+            return bad(err, errlen, field, "needs grid.mode \"adaptive\"");
+        }
+    double maxp = (double)a->max_points;
+    if (num(g, "target_rel_std", "grid.", 1e-6, 1, &a->target_rel_std, err, errlen) ||
+        num(g, "max_points", "grid.", 3, 100000, &maxp, err, errlen) ||
+        num(g, "max_minutes", "grid.", 0.01, 100000, &a->max_minutes, err, errlen))
+        return -1;
+    if (maxp != floor(maxp))
+        return bad(err, errlen, "grid.max_points", "must be an integer");
+    a->max_points = (long)maxp;
+    if (a->on && !strcmp(c->fit_model, "off"))
+        return bad(err, errlen, "grid.mode",
+                   "\"adaptive\" needs a fit to choose its points, and the config's fit_model is off");
     return 0;
 }
 
@@ -200,14 +236,15 @@ int gd_request_parse(const char *json, const gd_config *c, gd_request *r, char *
     }
     r->averaging = (int)avg;
     if (grid) {
-        if (parse_grid(grid, "grid.", &r->grid[0], err, errlen))
+        if (parse_grid(grid, "grid.", 1, &r->grid[0], err, errlen) ||
+            parse_adaptive(grid, c, &r->adaptive, err, errlen))
             goto out;
         r->grid[1] = r->grid[0];
         for (int s = 0; s < 2; s++) {
             json_t *gs = json_object_get(grid, side_names[s]);
             char path[16];
             snprintf(path, sizeof path, "grid.%s.", side_names[s]);
-            if (gs && parse_grid(gs, path, &r->grid[s], err, errlen))
+            if (gs && parse_grid(gs, path, 0, &r->grid[s], err, errlen))
                 goto out;
         }
     }
@@ -237,13 +274,21 @@ char *gd_request_json(const gd_request *r)
         json_decref(sides);
         return NULL;
     }
-    json_t *o = json_pack("{s:{s:s, s:f, s:f, s:f, s:s}, s:o, s:o, s:{s:o, s:o}, s:i, s:f, s:s, s:s}", "sample",
-                          "name", r->sample.name, "n", r->sample.n, "thickness_mm", r->sample.thickness_mm,
-                          "absorption", r->sample.absorption, "rough",
-                          r->sample.rough == SIM_ROUGH_FRONT ? "front" : "back", "incidences", inc, "sides", sides,
-                          "grid", "T", grid_json(&r->grid[0]), "R", grid_json(&r->grid[1]), "averaging",
-                          r->averaging, "wavelength_nm", r->wavelength_nm, "operator", r->operator_, "notes",
-                          r->notes);
+    const gd_adaptive *a = &r->adaptive;
+    json_t *grid = json_pack("{s:o, s:o, s:s}", "T", grid_json(&r->grid[0]), "R", grid_json(&r->grid[1]), "mode",
+                             a->on ? "adaptive" : "fixed");
+    if (grid && a->on &&
+        (json_object_set_new(grid, "target_rel_std", json_real(a->target_rel_std)) ||
+         json_object_set_new(grid, "max_points", json_integer(a->max_points)) ||
+         json_object_set_new(grid, "max_minutes", json_real(a->max_minutes)))) {
+        json_decref(grid);
+        grid = NULL;
+    }
+    json_t *o = json_pack("{s:{s:s, s:f, s:f, s:f, s:s}, s:o, s:o, s:o, s:i, s:f, s:s, s:s}", "sample", "name",
+                          r->sample.name, "n", r->sample.n, "thickness_mm", r->sample.thickness_mm, "absorption",
+                          r->sample.absorption, "rough", r->sample.rough == SIM_ROUGH_FRONT ? "front" : "back",
+                          "incidences", inc, "sides", sides, "grid", grid, "averaging", r->averaging,
+                          "wavelength_nm", r->wavelength_nm, "operator", r->operator_, "notes", r->notes);
     char *s = o ? json_dumps(o, JSON_COMPACT | JSON_SORT_KEYS) : NULL;
     json_decref(o);
     return s;
@@ -286,6 +331,36 @@ static size_t grid_angles(const gd_grid *g, double ti, double *v, size_t cap)
     return m;
 }
 
+/* An adaptive scan's first pass keeps of a curve's grid angles v[m] the
+ * nearest to each of these offsets from the specular direction: the lobe's
+ * peak and flanks of any width the grid resolves, and both wings. */
+static const double coarse_offsets[] = {0, -2, 2, -5, 5, -12, 12, -30, 30, -60, 60};
+
+#define N_COARSE (sizeof coarse_offsets / sizeof coarse_offsets[0])
+
+static size_t coarse_angles(const gd_grid *g, double ti, double *v, size_t m)
+{
+    size_t pick[N_COARSE], n = 0;
+    for (size_t o = 0; o < N_COARSE && m > 0; o++) {
+        double want = ti + coarse_offsets[o];
+        size_t best = 0;
+        for (size_t k = 1; k < m; k++)
+            if (fabs(v[k] - want) < fabs(v[best] - want))
+                best = k;
+        int dup = fabs(v[best] - want) > g->far_step_deg + 1e-9;
+        for (size_t j = 0; j < n && !dup; j++)
+            dup = pick[j] == best;
+        if (!dup)
+            pick[n++] = best;
+    }
+    double kept[N_COARSE];
+    for (size_t j = 0; j < n; j++)
+        kept[j] = v[pick[j]];
+    qsort(kept, n, sizeof *kept, cmp_double);
+    memcpy(v, kept, n * sizeof *kept);
+    return n;
+}
+
 static int cmp_arm_up(const void *a, const void *b)
 {
     return cmp_double(&((const gd_point *)a)->arm_deg, &((const gd_point *)b)->arm_deg);
@@ -306,8 +381,8 @@ static double travel(const gd_point *p, size_t n)
     return t;
 }
 
-int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
-                  size_t errlen)
+static int build(const gd_request *r, int coarse, double arm_min, double arm_max, double blind, gd_plan *p,
+                 char *err, size_t errlen)
 {
     memset(p, 0, sizeof *p);
     size_t cap = 0;
@@ -335,8 +410,11 @@ int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double bl
             if (!r->sides[s])
                 continue;
             size_t m = grid_angles(&r->grid[s], inc[i], angles, cap);
+            if (coarse)
+                m = coarse_angles(&r->grid[s], inc[i], angles, m);
             for (size_t k = 0; k < m; k++) {
-                gd_point q = {inc[i], angles[k], gd_arm_angle((sim_side)s, inc[i], angles[k]), (sim_side)s};
+                gd_point q = {inc[i], angles[k], gd_arm_angle((sim_side)s, inc[i], angles[k]), (sim_side)s,
+                              coarse ? GD_WHY_COARSE : GD_WHY_GRID, 0, 0};
                 if (fabs(q.arm_deg) > 180 - blind)
                     p->skipped_blind++;
                 else if (q.arm_deg < arm_min || q.arm_deg > arm_max)
@@ -359,6 +437,35 @@ int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double bl
         return -1;
     }
     return 0;
+}
+
+int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
+                  size_t errlen)
+{
+    return build(r, r->adaptive.on, arm_min, arm_max, blind, p, err, errlen);
+}
+
+int gd_plan_grid(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
+                 size_t errlen)
+{
+    return build(r, 0, arm_min, arm_max, blind, p, err, errlen);
+}
+
+static const char *const why_names[] = {"grid", "coarse", "adaptive", "fallback"};
+
+const char *gd_why_name(gd_why w)
+{
+    return (unsigned)w < sizeof why_names / sizeof why_names[0] ? why_names[w] : "unknown";
+}
+
+int gd_why_parse(const char *name, gd_why *w)
+{
+    for (unsigned k = 0; name && k < sizeof why_names / sizeof why_names[0]; k++)
+        if (!strcmp(name, why_names[k])) {
+            *w = (gd_why)k;
+            return 0;
+        }
+    return -1;
 }
 
 void gd_plan_free(gd_plan *p)

@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "adaptive.h"
 #include "daemon_int.h"
 #include "log.h"
 
@@ -186,16 +187,37 @@ static int paused(scan_run *r, const char *reason)
     }
 }
 
-static void progress(scan_run *r, long seq, double seconds)
+/* The ETA from the last few points' mean time: the points left of the
+ * plan, or of an adaptive scan's prediction (mu held). */
+static void eta(scan_run *r, long done)
 {
-    r->times[r->n_times++ % ETA_WINDOW] = seconds;
     int m = r->n_times < ETA_WINDOW ? r->n_times : ETA_WINDOW;
     double mean = 0;
     for (int i = 0; i < m; i++)
         mean += r->times[i] / m;
+    gd_status *st = &r->d->st;
+    long left = (long)r->plan.n - done;
+    if (!r->req.adaptive.on || st->adaptive.stopped || st->adaptive.scan_id != r->id) {
+        st->eta_s = m ? mean * (double)left : -1;
+        snprintf(st->eta_basis, sizeof st->eta_basis, "%ld points left of the plan at %.3g s each (the last %d)",
+                 left, mean, m);
+        return;
+    }
+    long more = st->adaptive.predicted_total - (long)r->plan.n;
+    left += more > 0 ? more : 0;
+    st->eta_s = m ? mean * (double)left : -1;
+    snprintf(st->eta_basis, sizeof st->eta_basis,
+             "about %ld points left (%ld planned, %ld more predicted) at %.3g s each (the last %d)", left,
+             (long)r->plan.n - done, more > 0 ? more : 0, mean, m);
+}
+
+static void progress(scan_run *r, long seq, double seconds)
+{
+    r->times[r->n_times++ % ETA_WINDOW] = seconds;
     pthread_mutex_lock(&r->d->mu);
     r->d->st.done = seq + 1;
-    r->d->st.eta_s = mean * (double)((long)r->plan.n - seq - 1);
+    r->d->st.total = (long)r->plan.n;
+    eta(r, seq + 1);
     r->d->st.points_total++;
     pthread_mutex_unlock(&r->d->mu);
 }
@@ -256,6 +278,8 @@ static int gate(scan_run *r)
 static void incidence_done(scan_run *r, long seq)
 {
     const gd_point *p = r->plan.pts;
+    if (r->req.adaptive.on) /* its own rounds' fits are its estimate (grow) */
+        return;
     if (seq + 1 >= (long)r->plan.n || p[seq + 1].ti_deg == p[seq].ti_deg)
         return; /* the last one's curves go to the scan's own fit */
     double ti[16];
@@ -268,10 +292,86 @@ static void incidence_done(scan_run *r, long seq)
     pthread_mutex_unlock(&r->d->mu);
 }
 
-/* The points from first on; returns GO when all are stored, or why not. */
-static int measure_all(scan_run *r, long first)
+/* The step into the status (and its fit as the running estimate). */
+static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *obs, size_t n)
 {
-    gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_MEASURING, NULL);
+    gd_daemon *d = r->d;
+    pthread_mutex_lock(&d->mu);
+    gd_adaptive_status *a = &d->st.adaptive;
+    a->choosing = 0;
+    a->stopped = st->stop;
+    a->fallback = st->fallback;
+    a->rounds += st->n > 0;
+    snprintf(a->reason, sizeof a->reason, "%s", st->reason);
+    a->worst_rel_std = st->worst_rel_std;
+    snprintf(a->worst, sizeof a->worst, "%s", st->worst);
+    a->minutes = st->minutes;
+    a->predicted_total = st->predicted_total;
+    snprintf(a->basis, sizeof a->basis, "%s", st->basis);
+    if (st->have_fit && st->fit.status != FIT_FAILED)
+        gd_estimate_show(d, r->id, &st->fit, obs, n, 0);
+    pthread_mutex_unlock(&d->mu);
+}
+
+/* An adaptive scan whose plan is all measured: its next round into the
+ * plan and the store, or its end. 0 grown, 1 complete, STOP (goniod
+ * stops), -1 failed. */
+static int grow(scan_run *r)
+{
+    gd_daemon *d = r->d;
+    fit_obs *obs;
+    size_t n;
+    if (gd_store_observations(r->s, r->id, (long)r->plan.n, &obs, &n, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STORE);
+    pthread_mutex_lock(&d->mu);
+    d->st.adaptive.choosing = 1;
+    pthread_mutex_unlock(&d->mu);
+    gd_adaptive_step st;
+    gd_lab *lab = &d->lab;
+    int rc = gd_adaptive_next(d->cfg, &r->req, &r->plan, obs, n, lab->arm.p.min_deg, lab->arm.p.max_deg,
+                              d->cfg->blind_zone_deg, &d->fit_cancel, &st, r->err, sizeof r->err);
+    if (rc) {
+        free(obs);
+        pthread_mutex_lock(&d->mu);
+        d->st.adaptive.choosing = 0;
+        pthread_mutex_unlock(&d->mu);
+        return rc > 0 ? STOP : fail_kind(r, GD_ERR_STORE);
+    }
+    show_step(r, &st, obs, n);
+    free(obs);
+    gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, st.reason);
+    if (st.stop) {
+        gd_store_event(r->s, r->id, st.fallback ? "warning" : "info", st.reason);
+        gd_adaptive_step_free(&st);
+        return 1;
+    }
+    gd_point *grown = realloc(r->plan.pts, (r->plan.n + st.n) * sizeof *grown);
+    if (!grown) {
+        gd_adaptive_step_free(&st);
+        snprintf(r->err, sizeof r->err, "out of memory growing the plan");
+        return fail_kind(r, GD_ERR_STORE);
+    }
+    r->plan.pts = grown;
+    if (gd_store_plan_grow(r->s, r->id, st.pts, st.n, r->plan.n, r->err, sizeof r->err)) {
+        gd_adaptive_step_free(&st);
+        return fail_kind(r, GD_ERR_STORE);
+    }
+    if (st.fallback)
+        gd_store_event(r->s, r->id, "warning", st.reason);
+    memcpy(r->plan.pts + r->plan.n, st.pts, st.n * sizeof *st.pts);
+    r->plan.n += st.n;
+    gd_adaptive_step_free(&st);
+    pthread_mutex_lock(&d->mu);
+    d->st.total = (long)r->plan.n;
+    eta(r, d->st.done);
+    pthread_mutex_unlock(&d->mu);
+    return 0;
+}
+
+/* The plan's points from first on; returns GO when all are stored, or
+ * why not. */
+static int measure_plan(scan_run *r, long first)
+{
     for (long seq = first; seq < (long)r->plan.n;) {
         int what = gate(r);
         if (what != GO)
@@ -287,6 +387,22 @@ static int measure_all(scan_run *r, long first)
         seq++;
     }
     return GO;
+}
+
+/* The points from first on, an adaptive scan's rounds as they are
+ * chosen; GO when the scan has all it needs, or why not. */
+static int measure_all(scan_run *r, long first)
+{
+    gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_MEASURING, NULL);
+    for (;;) {
+        int what = measure_plan(r, first);
+        if (what != GO || !r->req.adaptive.on)
+            return what;
+        first = (long)r->plan.n;
+        int grown = grow(r);
+        if (grown)
+            return grown == 1 ? GO : grown;
+    }
 }
 
 /* Dark and reference once the door is closed (again if it opened during
@@ -343,6 +459,19 @@ static int load(scan_run *r, long *first)
     pthread_mutex_lock(&r->d->mu);
     r->d->st.total = (long)r->plan.n;
     r->d->st.done = *first;
+    r->d->st.adaptive = (gd_adaptive_status){0};
+    r->d->st.adaptive.worst_rel_std = NAN;
+    if (rc == 0 && r->req.adaptive.on) {
+        gd_adaptive_status *a = &r->d->st.adaptive;
+        a->scan_id = r->id;
+        a->target_rel_std = r->req.adaptive.target_rel_std;
+        a->max_points = r->req.adaptive.max_points;
+        a->max_minutes = r->req.adaptive.max_minutes;
+        for (size_t i = 0; i < r->plan.n; i++)
+            a->rounds = r->plan.pts[i].round > a->rounds ? r->plan.pts[i].round : a->rounds;
+        a->minutes = gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) / 60;
+        snprintf(a->reason, sizeof a->reason, "coarse pass");
+    }
     pthread_mutex_unlock(&r->d->mu);
     return rc ? fail_kind(r, GD_ERR_STORE) : 0;
 }

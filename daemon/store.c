@@ -49,6 +49,11 @@ static const char *const migrations[GD_STORE_VERSION] = {
     "  incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL, arm REAL NOT NULL,"
     "  PRIMARY KEY (scan_id, seq));"
     "PRAGMA application_id = " GD_STORE_APP_ID_SQL ";",
+    /* 2 -> 3: why each planned point is there (an adaptive plan grows in
+     * rounds, each point with the gain it was chosen for) */
+    "ALTER TABLE plan_points ADD COLUMN why TEXT NOT NULL DEFAULT 'grid';"
+    "ALTER TABLE plan_points ADD COLUMN round INTEGER NOT NULL DEFAULT 0;"
+    "ALTER TABLE plan_points ADD COLUMN gain REAL;",
 };
 
 static int sql_error(gd_store *s, const char *what, char *err, size_t errlen)
@@ -314,23 +319,30 @@ int gd_store_recover(gd_store *s, long **ids, size_t *n, long **refit, size_t *n
     return 0;
 }
 
-static int insert_plan(gd_store *s, long id, const gd_plan *p, char *err, size_t errlen)
+/* Points pts[n] as plan seq first, first + 1, ... */
+static int insert_plan(gd_store *s, long id, const gd_point *pts, size_t n, size_t first, char *err, size_t errlen)
 {
     sqlite3_stmt *st = prep(s,
-                            "INSERT INTO plan_points (scan_id, seq, incidence, side, theta_s, arm)"
-                            " VALUES (?,?,?,?,?,?)",
+                            "INSERT INTO plan_points (scan_id, seq, incidence, side, theta_s, arm, why, round, gain)"
+                            " VALUES (?,?,?,?,?,?,?,?,?)",
                             err, errlen);
     if (!st)
         return -1;
-    for (size_t i = 0; i < p->n; i++) {
-        const gd_point *q = &p->pts[i];
+    for (size_t i = 0; i < n; i++) {
+        const gd_point *q = &pts[i];
         sqlite3_reset(st);
         sqlite3_bind_int64(st, 1, id);
-        sqlite3_bind_int64(st, 2, (sqlite3_int64)i);
+        sqlite3_bind_int64(st, 2, (sqlite3_int64)(first + i));
         sqlite3_bind_double(st, 3, q->ti_deg);
         sqlite3_bind_text(st, 4, q->side == SIM_SIDE_T ? "T" : "R", -1, SQLITE_STATIC);
         sqlite3_bind_double(st, 5, q->ts_deg);
         sqlite3_bind_double(st, 6, q->arm_deg);
+        sqlite3_bind_text(st, 7, gd_why_name(q->why), -1, SQLITE_STATIC);
+        sqlite3_bind_int(st, 8, q->round);
+        if (q->why == GD_WHY_ADAPTIVE)
+            sqlite3_bind_double(st, 9, q->gain);
+        else
+            sqlite3_bind_null(st, 9);
         if (sqlite3_step(st) != SQLITE_DONE) {
             sqlite3_finalize(st);
             return sql_error(s, "insert plan", err, errlen);
@@ -340,11 +352,31 @@ static int insert_plan(gd_store *s, long id, const gd_plan *p, char *err, size_t
     return 0;
 }
 
+int gd_store_plan_grow(gd_store *s, long id, const gd_point *pts, size_t n, size_t first, char *err,
+                       size_t errlen)
+{
+    if (exec(s, "BEGIN IMMEDIATE", err, errlen))
+        return -1;
+    sqlite3_stmt *st = prep(s, "UPDATE scans SET total = ?2 WHERE id = ?1", err, errlen);
+    if (!st)
+        goto fail;
+    sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_int64(st, 2, (sqlite3_int64)(first + n));
+    if (run(s, st, "grow plan", err, errlen) || insert_plan(s, id, pts, n, first, err, errlen))
+        goto fail;
+    return exec(s, "COMMIT", err, errlen);
+fail:;
+    char e2[64]; /* dropped: err holds the failure */
+    exec(s, "ROLLBACK", e2, sizeof e2);
+    return -1;
+}
+
 int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen)
 {
     memset(p, 0, sizeof *p);
     sqlite3_stmt *st = prep(s,
-                            "SELECT incidence, side, theta_s, arm FROM plan_points WHERE scan_id = ? ORDER BY seq",
+                            "SELECT incidence, side, theta_s, arm, why, round, coalesce(gain, 0) FROM plan_points"
+                            " WHERE scan_id = ? ORDER BY seq",
                             err, errlen);
     if (!st)
         return -1;
@@ -364,8 +396,16 @@ int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen)
             p->pts = q;
         }
         const char *side = (const char *)sqlite3_column_text(st, 1);
-        p->pts[p->n++] = (gd_point){sqlite3_column_double(st, 0), sqlite3_column_double(st, 2),
-                                    sqlite3_column_double(st, 3), side && side[0] == 'R' ? SIM_SIDE_R : SIM_SIDE_T};
+        gd_point *q = &p->pts[p->n++];
+        *q = (gd_point){sqlite3_column_double(st, 0), sqlite3_column_double(st, 2), sqlite3_column_double(st, 3),
+                        side && side[0] == 'R' ? SIM_SIDE_R : SIM_SIDE_T, GD_WHY_GRID,
+                        sqlite3_column_int(st, 5), sqlite3_column_double(st, 6)};
+        if (gd_why_parse((const char *)sqlite3_column_text(st, 4), &q->why)) {
+            sqlite3_finalize(st);
+            gd_plan_free(p);
+            snprintf(err, errlen, "database: scan %ld: plan point %zu has an unknown why", id, p->n - 1);
+            return -1;
+        }
     }
     sqlite3_finalize(st);
     if (rc != SQLITE_DONE) {
@@ -425,7 +465,7 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
     if (run(s, st, "insert scan", err, errlen))
         goto fail;
     *id = (long)sqlite3_last_insert_rowid(s->db);
-    if (insert_plan(s, *id, p, err, errlen))
+    if (insert_plan(s, *id, p->pts, p->n, 0, err, errlen))
         goto fail;
     return exec(s, "COMMIT", err, errlen);
 fail:;
@@ -594,17 +634,19 @@ void gd_scan_row_free(gd_scan_row *row)
     row->request = NULL;
 }
 
-int gd_store_observations(gd_store *s, long id, fit_obs **obs, size_t *n, char *err, size_t errlen)
+int gd_store_observations(gd_store *s, long id, long end, fit_obs **obs, size_t *n, char *err, size_t errlen)
 {
     *obs = NULL;
     *n = 0;
     sqlite3_stmt *st = prep(s,
                             "SELECT side, incidence, theta_s, bsdf, bsdf_std FROM points"
-                            " WHERE scan_id = ? AND over_range = 0 AND bsdf_std > 0 ORDER BY seq",
+                            " WHERE scan_id = ?1 AND (?2 < 0 OR seq < ?2) AND over_range = 0 AND bsdf_std > 0"
+                            " ORDER BY seq",
                             err, errlen);
     if (!st)
         return -1;
     sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_int64(st, 2, end);
     int rc;
     size_t cap = 0;
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {

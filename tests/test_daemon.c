@@ -307,7 +307,7 @@ static void a_scan_measures_stores_and_fits_the_virtual_sample(void **state)
     fit_obs *obs;
     size_t n;
     assert_int_equal(gd_store_open(&s, f->db, err, sizeof err), 0);
-    assert_int_equal(gd_store_observations(s, id, &obs, &n, err, sizeof err), 0);
+    assert_int_equal(gd_store_observations(s, id, -1, &obs, &n, err, sizeof err), 0);
     gd_store_close(s);
     assert_int_equal((long)n, total);
     sim_scene sc;
@@ -417,7 +417,7 @@ static void the_running_estimate_follows_the_scan(void **state)
     gd_request r;
     assert_int_equal(gd_request_parse(req, &f->cfg, &r, err, sizeof err), 0);
     assert_int_equal(gd_store_open(&s, f->db, err, sizeof err), 0);
-    assert_int_equal(gd_store_observations(s, id, &obs, &n, err, sizeof err), 0);
+    assert_int_equal(gd_store_observations(s, id, -1, &obs, &n, err, sizeof err), 0);
     gd_store_close(s);
     fit_obs_apply_reading_rule(obs, &n);
     sim_scene scene;

@@ -108,6 +108,22 @@ static json_t *estimate_json(const gd_estimate *e, long scan_id)
                      (json_int_t)e->points, "superseded", (json_int_t)e->superseded, "history", hist);
 }
 
+/* An adaptive scan's choices (daemon.h gd_adaptive_status), or null when
+ * the current scan is not one. */
+static json_t *adaptive_json(const gd_adaptive_status *a, long scan_id)
+{
+    if (!a->scan_id || a->scan_id != scan_id)
+        return json_null();
+    char reason[4 * sizeof a->reason];
+    gd_echo(reason, sizeof reason, a->reason, sizeof a->reason);
+    return json_pack("{s:i, s:b, s:b, s:b, s:s, s:f, s:o, s:s, s:I, s:f, s:f, s:I, s:s}", "rounds", a->rounds,
+                     "choosing", a->choosing, "stopped", a->stopped, "fallback", a->fallback, "reason", reason,
+                     "target_rel_std", a->target_rel_std, "worst_rel_std", number(a->worst_rel_std), "worst",
+                     a->worst, "max_points", (json_int_t)a->max_points, "max_minutes", a->max_minutes,
+                     "modelled_minutes", a->minutes, "predicted_points", (json_int_t)a->predicted_total,
+                     "prediction_basis", a->basis);
+}
+
 static void status(gd_http *h, gd_reply *r)
 {
     gd_status s;
@@ -119,8 +135,8 @@ static void status(gd_http *h, gd_reply *r)
     gd_echo(reason, sizeof reason, s.reason, sizeof s.reason);
     gd_echo(last_error, sizeof last_error, s.last_error, sizeof s.last_error);
     json_t *o = json_pack(
-        "{s:s, s:o, s:{s:I, s:I, s:f, s:o}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:f, s:f}, s:o, s:s, s:f, "
-        "s:o}",
+        "{s:s, s:o, s:{s:I, s:I, s:f, s:o, s:s}, s:{s:o, s:o}, s:b, s:{s:o, s:s, s:i, s:i, s:o, s:f}, s:o, s:o, "
+        "s:s, s:f, s:o}",
         "state",
         s.scanning ? "scanning" : s.fitting ? "fitting" : "idle",
         "scan",
@@ -128,12 +144,13 @@ static void status(gd_http *h, gd_reply *r)
                               gd_scan_state_name(s.scan_state), "reason", reason)
                   : json_null(),
         "progress", "done", (json_int_t)s.done, "total", (json_int_t)s.total, "percent", pct, "eta_s",
-        s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "angles", "incidence_deg",
+        s.eta_s >= 0 && s.scanning ? json_real(s.eta_s) : json_null(), "eta_basis", s.eta_basis, "angles",
+        "incidence_deg",
         s.angles_known ? json_real(s.incidence_deg) : json_null(), "detector_deg",
         s.angles_known ? json_real(s.arm_deg) : json_null(), "interlock_closed", s.interlock_closed, "fit", "scan",
         s.fit_scan_id ? json_integer(s.fit_scan_id) : json_null(), "state", gd_fit_state_name(s.fit_state), "iteration",
-        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", s.fit_rms, "seconds", s.fit_seconds, "estimate",
-        estimate_json(&s.est, s.scan_id), "last_error",
+        s.fit_iterations, "evaluations", s.fit_evaluations, "rms", number(s.fit_rms), "seconds", s.fit_seconds, "estimate",
+        estimate_json(&s.est, s.scan_id), "adaptive", adaptive_json(&s.adaptive, s.scan_id), "last_error",
         last_error, "uptime_s", drv_now() - s.started_at, "lab", lab_json(h, &s));
     gd_reply_json(r, 200, o);
 }

@@ -31,6 +31,10 @@ typedef struct {
     int averaging;
     int reference_averaging;      /* for dark and reference: every point is divided by them */
     double wavelength_nm;
+    /* what a point costs, for the adaptive grid's choice and its time cap
+     * (adaptive.h): the stages' top speeds, a move's fixed overhead, one
+     * averaged reading's time (a point takes averaging of them) */
+    double arm_speed_deg_s, sample_speed_deg_s, move_s, reading_s;
 } gd_scan_defaults;
 
 typedef struct {

@@ -55,12 +55,30 @@ typedef struct {
     gd_est_step history[GD_EST_HISTORY];
 } gd_estimate;
 
+/* An adaptive scan's choices (adaptive.h): the latest round's purpose
+ * or why the scan stopped (that is stored too, as the scan's event). */
+typedef struct {
+    long scan_id;              /* the adaptive scan (0: the current scan is not one) */
+    int rounds;                /* rounds planned after the coarse pass */
+    int choosing;              /* a round is being chosen now */
+    int stopped;               /* it needs no more points */
+    int fallback;              /* the model did not describe the data: the fixed grid near the lobes */
+    char reason[256];
+    double target_rel_std, worst_rel_std; /* worst: NAN before the first fit */
+    char worst[24];            /* the parameter with the worst relative std */
+    long max_points;
+    double max_minutes, minutes; /* minutes: the plan's modelled instrument time so far */
+    long predicted_total;      /* the points the target needs, within the caps (the ETA's basis) */
+    char basis[256];           /* how predicted_total was estimated */
+} gd_adaptive_status;
+
 typedef struct {
     long scan_id;              /* 0: none yet */
     gd_scan_state scan_state;
     char reason[256];          /* of a pause, failure, abort */
     long done, total;
     double eta_s;              /* -1 unknown */
+    char eta_basis[160];       /* how eta_s was estimated */
     double incidence_deg, arm_deg; /* read from the stages (the latest reading) */
     int angles_known;          /* both stages have been read at least once */
     int interlock_closed;
@@ -78,6 +96,7 @@ typedef struct {
     double started_at;         /* drv_now() at open */
     int scanning, fitting;     /* a scan worker runs; a fit runs or waits */
     gd_estimate est;
+    gd_adaptive_status adaptive;
 } gd_status;
 
 typedef struct gd_daemon gd_daemon;

@@ -15,7 +15,7 @@
 #include "plan.h"
 #include "state.h"
 
-#define GD_STORE_VERSION 2
+#define GD_STORE_VERSION 3
 /* PRAGMA application_id of goniolab's databases ("GNIO") */
 #define GD_STORE_APP_ID 0x474E494F
 #define GD_STORE_APP_ID_SQL "1196312911"
@@ -72,10 +72,18 @@ int gd_store_new_scan(gd_store *s, const gd_request *r, const char *request_json
                       char *err, size_t errlen);
 
 /* The plan stored with scan id, in measurement order (free with
- * gd_plan_free; only pts and n are filled). 0, 1 none stored (a scan of
+ * gd_plan_free; only pts and n are filled, with each point's why, round
+ * and gain). 0, 1 none stored (a scan of
  * schema 1), -1 error. 1 also for an id that is no scan; -1 with a
  * database error or out of memory, p empty. */
 int gd_store_plan(gd_store *s, long id, gd_plan *p, char *err, size_t errlen);
+
+/* An adaptive scan's next round: pts[n] become plan seq first, first + 1,
+ * ... and the scan's total first + n (one transaction). 0, or -1 with a
+ * database error (a seq already planned too): then nothing of it is
+ * stored. */
+int gd_store_plan_grow(gd_store *s, long id, const gd_point *pts, size_t n, size_t first, char *err,
+                       size_t errlen);
 
 /* The newest scan's id (0: no scan yet). 0 or -1. -1 with a database
  * error. */
@@ -116,10 +124,11 @@ int gd_store_scan(gd_store *s, long id, gd_scan_row *row, char *err, size_t errl
 /* Frees row's request (safe twice). Never fails. */
 void gd_scan_row_free(gd_scan_row *row);
 
-/* The scan's points usable by a fit (not over range, finite, std > 0), as
- * observations (malloc'd). 0 or -1. -1 with a database error or out of
+/* The scan's points of seq below end (end < 0: all) usable by a fit (not
+ * over range, finite, std > 0), as observations in plan order
+ * (malloc'd). 0 or -1. -1 with a database error or out of
  * memory, *obs NULL; an id that is no scan has none (0, *n = 0). */
-int gd_store_observations(gd_store *s, long id, fit_obs **obs, size_t *n, char *err, size_t errlen);
+int gd_store_observations(gd_store *s, long id, long end, fit_obs **obs, size_t *n, char *err, size_t errlen);
 
 /* A file exported from a fit. */
 typedef struct {

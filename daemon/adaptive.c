@@ -1,0 +1,519 @@
+/* adaptive.c - the adaptive grid's next round (see adaptive.h): fit the
+ * stored points, then choose greedily, by expected variance removed per
+ * second, among the fixed grid's points not yet planned. */
+#include "adaptive.h"
+
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_linalg.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "daemon_int.h"
+
+#define DEG (M_PI / 180.0)
+#define NP_MAX (1 + SIM_HYBRID_MAX)
+
+double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point *from, const gd_point *to)
+{
+    double ti = from ? from->ti_deg : 0, arm = from ? from->arm_deg : 0;
+    double t = c->scan.reading_s * r->averaging;
+    if (fabs(to->ti_deg - ti) > 1e-9)
+        t += fabs(to->ti_deg - ti) / c->scan.sample_speed_deg_s + c->scan.move_s;
+    if (fabs(to->arm_deg - arm) > 1e-9)
+        t += fabs(to->arm_deg - arm) / c->scan.arm_speed_deg_s + c->scan.move_s;
+    return t;
+}
+
+double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *pts, size_t n)
+{
+    double t = 0;
+    for (size_t i = 0; i < n; i++)
+        t += gd_point_seconds(c, r, i ? &pts[i - 1] : NULL, &pts[i]);
+    return t;
+}
+
+void gd_adaptive_step_free(gd_adaptive_step *s)
+{
+    free(s->pts);
+    if (s->have_fit)
+        fit_result_free(&s->fit);
+    memset(s, 0, sizeof *s);
+}
+
+static int same_point(const gd_point *a, const gd_point *b)
+{
+    return a->side == b->side && fabs(a->ti_deg - b->ti_deg) < 1e-9 && fabs(a->ts_deg - b->ts_deg) < 1e-6;
+}
+
+static int planned(const gd_plan *plan, const gd_point *q)
+{
+    for (size_t i = 0; i < plan->n; i++)
+        if (same_point(&plan->pts[i], q))
+            return 1;
+    return 0;
+}
+
+static int next_round(const gd_plan *plan)
+{
+    int k = 0;
+    for (size_t i = 0; i < plan->n; i++)
+        k = plan->pts[i].round > k ? plan->pts[i].round : k;
+    return k + 1;
+}
+
+static sim_point sim_of(const gd_point *q)
+{
+    return (sim_point){q->side, q->ti_deg * DEG, q->ts_deg * DEG, 0};
+}
+
+/* The fit's parameters the target is on, and what their std is relative
+ * to: the width's value; a node's log multiplier is relative already. */
+static int target_params(const fit_result *res, double *scale)
+{
+    int np = 1 + res->hybrid_nodes;
+    if (np > res->n_params || np > NP_MAX)
+        np = 1;
+    scale[0] = fabs(res->params[0].value);
+    for (int k = 1; k < np; k++)
+        scale[k] = 1;
+    return np;
+}
+
+static void worst_param(const fit_result *res, gd_adaptive_step *out)
+{
+    double scale[NP_MAX];
+    int np = target_params(res, scale);
+    out->worst_rel_std = NAN;
+    for (int k = 0; k < np; k++) {
+        double rel = res->params[k].std / scale[k];
+        if (!(rel <= out->worst_rel_std)) { /* NaN (no std) is the worst */
+            out->worst_rel_std = rel;
+            snprintf(out->worst, sizeof out->worst, "%s", res->params[k].name);
+            if (isnan(rel))
+                break;
+        }
+    }
+}
+
+/* The simulation f at pts[m] and its derivatives J[i * np + k] by the
+ * density's width (k = 0, in its own units) and free node log
+ * multipliers, central differences on one plan. */
+static int sensitivities(const sim_scene *scene, const fit_result *res, int np, const sim_point *pts, size_t m,
+                         double *f, double *J, char *err, size_t errlen)
+{
+    sim_scene s = *scene;
+    s.ndf = res->ndf;
+    sim_plan *plan = NULL;
+    double *fp = malloc(2 * m * sizeof *fp);
+    int rc = -1;
+    if (!fp) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    double *fm = fp + m;
+    if (sim_plan_new(&s, pts, m, &res->engine, &plan, err, errlen) ||
+        sim_plan_eval(plan, &res->ndf, f, NULL, err, errlen))
+        goto out;
+    for (int k = 0; k < np; k++) {
+        sim_ndf_spec up = res->ndf, down = res->ndf;
+        double h = k == 0 ? 1e-4 * res->ndf.width : 1e-3;
+        if (k == 0)
+            up.width += h, down.width -= h;
+        else
+            up.node_logmul[k - 1] += h, down.node_logmul[k - 1] -= h;
+        if (sim_plan_eval(plan, &up, fp, NULL, err, errlen) || sim_plan_eval(plan, &down, fm, NULL, err, errlen))
+            goto out;
+        for (size_t i = 0; i < m; i++)
+            J[i * (size_t)np + (size_t)k] = (fp[i] - fm[i]) / (2 * h);
+    }
+    rc = 0;
+out:
+    sim_plan_free(plan);
+    free(fp);
+    return rc;
+}
+
+/* std^2 = a + b value^2 fitted to the stored points (weights 1/std^4:
+ * every point counts alike), so that a candidate's noise is had from
+ * its predicted value; a or b that comes out negative is dropped. */
+static void noise_model(const fit_obs *obs, size_t n, double *a, double *b)
+{
+    double s00 = 0, s01 = 0, s11 = 0, r0 = 0, r1 = 0;
+    for (size_t i = 0; i < n; i++) {
+        double s2 = obs[i].std * obs[i].std, w = 1 / (s2 * s2), v2 = obs[i].value * obs[i].value;
+        s00 += w, s01 += w * v2, s11 += w * v2 * v2, r0 += w * s2, r1 += w * s2 * v2;
+    }
+    double det = s00 * s11 - s01 * s01;
+    *a = det > 0 ? (r0 * s11 - r1 * s01) / det : r0 / s00;
+    *b = det > 0 ? (s00 * r1 - s01 * r0) / det : 0;
+    if (*a < 0 || *b < 0) {
+        int keep_a = *b < 0;
+        *a = keep_a ? r0 / s00 : 0;
+        *b = keep_a ? 0 : r1 / s11;
+    }
+}
+
+/* C = s2 (J^T W J)^-1 over the stored points. 0, or -1 singular. */
+static int covariance(const double *J, const fit_obs *obs, size_t n, int np, double s2, double *C)
+{
+    gsl_matrix *F = gsl_matrix_calloc((size_t)np, (size_t)np);
+    if (!F)
+        return -1;
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < np; k++)
+            for (int l = 0; l < np; l++)
+                *gsl_matrix_ptr(F, (size_t)k, (size_t)l) +=
+                    J[i * (size_t)np + (size_t)k] * J[i * (size_t)np + (size_t)l] / (obs[i].std * obs[i].std);
+    gsl_error_handler_t *old = gsl_set_error_handler_off();
+    int rc = gsl_linalg_cholesky_decomp1(F) || gsl_linalg_cholesky_invert(F);
+    gsl_set_error_handler(old);
+    for (int k = 0; k < np && !rc; k++)
+        for (int l = 0; l < np; l++)
+            C[k * np + l] = s2 * gsl_matrix_get(F, (size_t)k, (size_t)l);
+    gsl_matrix_free(F);
+    return rc ? -1 : 0;
+}
+
+/* Weights of the parameters still above the target (relative variance
+ * counted), 0 for those below; returns how many are above. */
+static int weights(const double *C, int np, const double *scale, double t2, double *w)
+{
+    int above = 0;
+    for (int k = 0; k < np; k++) {
+        double rel = C[k * np + k] / (scale[k] * scale[k]);
+        w[k] = rel > t2 ? 1 / (scale[k] * scale[k]) : 0;
+        above += rel > t2;
+    }
+    return above;
+}
+
+/* C in the fit's own terms: scaled so that its worst relative variance
+ * is the fit's (the fit's Jacobian is analytic in its own variables, C's
+ * is by differences), so that "the target is met" means the same to the
+ * choice as to the stop. */
+static void calibrate(const fit_result *res, int np, const double *scale, double *C)
+{
+    double fit_scale[NP_MAX], ratio = 0;
+    target_params(res, fit_scale);
+    for (int k = 0; k < np; k++) {
+        double mine = C[k * np + k] / (scale[k] * scale[k]), theirs = res->params[k].std / fit_scale[k];
+        if (mine > 0 && isfinite(theirs) && theirs * theirs / mine > ratio)
+            ratio = theirs * theirs / mine;
+    }
+    for (int k = 0; ratio > 0 && k < np * np; k++)
+        C[k] *= ratio;
+}
+
+typedef struct {
+    const gd_config *c;
+    const gd_request *r;
+    gd_point *cand;    /* the grid's points not yet planned */
+    size_t n_cand;
+    const double *f, *J; /* per candidate */
+    double noise_a, noise_b, s2;
+    int np;
+    double scale[NP_MAX];
+} chooser;
+
+/* Greedy round from position at: up to room points within seconds_left,
+ * C updated as if each was read. Returns how many (into out). */
+static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, double seconds_left, double t2,
+                     gd_point *out)
+{
+    char *taken = calloc(ch->n_cand ? ch->n_cand : 1, 1);
+    size_t n = 0;
+    int np = ch->np;
+    double w[NP_MAX];
+    while (taken && n < room) {
+        /* once C meets the target the round ends, but not before a few
+         * points: the fit's std moves with the noise, and each round costs
+         * a fit */
+        if (weights(C, np, ch->scale, t2, w) == 0) {
+            if (n >= GD_ADAPTIVE_MIN_ROUND)
+                break;
+            for (int k = 0; k < np; k++)
+                w[k] = 1 / (ch->scale[k] * ch->scale[k]);
+        }
+        double total = 0, best_score = 0, best_frac = 0, best_cj[NP_MAX], best_den = 0, best_s = 0;
+        size_t best = ch->n_cand;
+        for (int k = 0; k < np; k++)
+            total += w[k] * C[k * np + k];
+        for (size_t i = 0; i < ch->n_cand; i++) {
+            if (taken[i])
+                continue;
+            const double *j = ch->J + i * (size_t)np;
+            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i];
+            for (int k = 0; k < np; k++) {
+                cj[k] = 0;
+                for (int l = 0; l < np; l++)
+                    cj[k] += C[k * np + l] * j[l];
+                jcj += j[k] * cj[k];
+            }
+            double den = ch->s2 * sig2 + jcj;
+            for (int k = 0; k < np; k++)
+                gain += w[k] * cj[k] * cj[k];
+            double secs = gd_point_seconds(ch->c, ch->r, at, &ch->cand[i]);
+            if (!(den > 0) || secs > seconds_left)
+                continue;
+            double frac = gain / den / total, score = frac / secs;
+            if (score > best_score) {
+                best = i, best_score = score, best_frac = frac, best_den = den, best_s = secs;
+                memcpy(best_cj, cj, sizeof cj);
+            }
+        }
+        if (best == ch->n_cand || best_frac < 1e-9)
+            break;
+        for (int k = 0; k < np; k++)
+            for (int l = 0; l < np; l++)
+                C[k * np + l] -= best_cj[k] * best_cj[l] / best_den;
+        taken[best] = 1;
+        out[n] = ch->cand[best];
+        out[n].why = GD_WHY_ADAPTIVE;
+        out[n].gain = best_frac;
+        at = &ch->cand[best];
+        seconds_left -= best_s;
+        n++;
+    }
+    free(taken);
+    return n;
+}
+
+/* The fixed grid's points not yet planned: near the lobes only
+ * (near_only, the fallback) or all. */
+static int candidates(const gd_request *r, const gd_plan *plan, double arm_min, double arm_max, double blind,
+                      int near_only, gd_point **out, size_t *n, char *err, size_t errlen)
+{
+    gd_plan grid;
+    *out = NULL;
+    *n = 0;
+    if (gd_plan_grid(r, arm_min, arm_max, blind, &grid, err, errlen))
+        return -1;
+    for (size_t i = 0; i < grid.n; i++) {
+        const gd_point *q = &grid.pts[i];
+        if (!planned(plan, q) && (!near_only || fabs(q->ts_deg - q->ti_deg) <= r->grid[q->side].near_width_deg + 1e-9))
+            grid.pts[(*n)++] = *q;
+    }
+    *out = grid.pts; /* the grid's own array, its first *n the candidates */
+    return 0;
+}
+
+static void stop(gd_adaptive_step *out, const char *reason)
+{
+    out->stop = 1;
+    snprintf(out->reason, sizeof out->reason, "%s", reason);
+}
+
+/* How many points the target needs at 1/sqrt(N) from the worst
+ * parameter now, within the caps. */
+static void predict(const gd_adaptive *a, size_t n_plan, double seconds, gd_adaptive_step *out)
+{
+    double t = a->target_rel_std, w = out->worst_rel_std;
+    double need = isfinite(w) ? ceil((double)n_plan * (w / t) * (w / t)) : (double)a->max_points;
+    double per_point = n_plan ? seconds / (double)n_plan : 0;
+    double by_time = per_point > 0 ? floor(a->max_minutes * 60 / per_point) : (double)a->max_points;
+    const char *cap = "";
+    double total = need;
+    if (total > (double)a->max_points)
+        total = (double)a->max_points, cap = ", capped by max_points";
+    if (total > by_time)
+        total = by_time, cap = ", capped by max_minutes";
+    if (total < (double)n_plan)
+        total = (double)n_plan;
+    out->predicted_total = (long)total;
+    snprintf(out->basis, sizeof out->basis,
+             "1/sqrt(N): %s's relative std %.3g on %zu points reaches %.3g at about %.0f points%s; %.3g s per point "
+             "so far",
+             out->worst, w, n_plan, t, need, cap, per_point);
+}
+
+/* The fallback round (or its stop once measured). */
+static int fallback(const gd_request *r, const gd_plan *plan, double arm_min, double arm_max, double blind,
+                    const char *why, gd_adaptive_step *out, char *err, size_t errlen)
+{
+    out->fallback = 1;
+    for (size_t i = 0; i < plan->n; i++)
+        if (plan->pts[i].why == GD_WHY_FALLBACK) {
+            char msg[GD_TEXT];
+            snprintf(msg, sizeof msg, "fallback: %.180s; the fixed grid near each lobe is measured", why);
+            stop(out, msg);
+            return 0;
+        }
+    if (candidates(r, plan, arm_min, arm_max, blind, 1, &out->pts, &out->n, err, errlen))
+        return -1;
+    int round = next_round(plan);
+    for (size_t i = 0; i < out->n; i++)
+        out->pts[i].why = GD_WHY_FALLBACK, out->pts[i].round = round;
+    snprintf(out->reason, sizeof out->reason, "fallback: %.180s; measuring the fixed grid near each lobe (%zu points)",
+             why, out->n);
+    if (out->n == 0) {
+        free(out->pts);
+        out->pts = NULL;
+        snprintf(out->reason, sizeof out->reason, "fallback: %.180s; no grid point near a lobe is left", why);
+        out->stop = 1;
+    }
+    return 0;
+}
+
+/* The fit of the stored points: 0 fitted (maybe FAILED), 1 cancelled,
+ * 2 the fit refused the points (why says so). */
+static int fit_stored(const gd_config *c, const gd_request *r, const fit_obs *obs, size_t n,
+                      const atomic_int *cancel, fit_obs **used, gd_adaptive_step *out, char *why, size_t whylen)
+{
+    *used = malloc((n ? n : 1) * sizeof **used);
+    if (!*used) {
+        snprintf(why, whylen, "out of memory");
+        return -1;
+    }
+    memcpy(*used, obs, n * sizeof *obs);
+    out->n_used = n;
+    fit_obs_apply_reading_rule(*used, &out->n_used);
+    sim_scene scene;
+    gd_fit_scene(c, r, &scene);
+    fit_opts o;
+    gd_fit_options(c, NULL, NULL, &o);
+    o.check_engine = 0;
+    o.cancel = cancel;
+    if (fit_run(&scene, *used, out->n_used, &o, &out->fit, why, whylen))
+        return cancel && atomic_load(cancel) && !strcmp(why, "cancelled") ? 1 : !strcmp(why, "out of memory") ? -1 : 2;
+    out->have_fit = 1;
+    return 0;
+}
+
+/* The next round: the candidates ranked by expected gain per second. */
+static int next_points(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *used,
+                       double arm_min, double arm_max, double blind, double seconds, gd_adaptive_step *out,
+                       char *err, size_t errlen)
+{
+    const gd_adaptive *a = &r->adaptive;
+    chooser ch = {c, r, NULL, 0, NULL, NULL, 0, 0, out->fit.rms * out->fit.rms, 0, {0}};
+    ch.np = target_params(&out->fit, ch.scale);
+    ch.scale[0] = out->fit.ndf.width; /* J's units (the fit shows an angle in degrees) */
+    if (candidates(r, plan, arm_min, arm_max, blind, 0, &ch.cand, &ch.n_cand, err, errlen))
+        return -1;
+    if (ch.n_cand == 0) {
+        free(ch.cand);
+        stop(out, "grid exhausted: every point of the grid is measured");
+        return 0;
+    }
+    size_t m = out->n_used + ch.n_cand, np = (size_t)ch.np;
+    sim_point *pts = malloc(m * sizeof *pts);
+    double *f = malloc(m * sizeof *f), *J = malloc(m * np * sizeof *J), C[NP_MAX * NP_MAX];
+    out->pts = malloc(GD_ADAPTIVE_ROUND * sizeof *out->pts);
+    int rc = -1;
+    if (!pts || !f || !J || !out->pts) {
+        snprintf(err, errlen, "out of memory");
+        goto out;
+    }
+    for (size_t i = 0; i < out->n_used; i++)
+        pts[i] = used[i].p;
+    for (size_t i = 0; i < ch.n_cand; i++)
+        pts[out->n_used + i] = sim_of(&ch.cand[i]);
+    sim_scene scene;
+    gd_fit_scene(c, r, &scene);
+    if (sensitivities(&scene, &out->fit, ch.np, pts, m, f, J, err, errlen))
+        goto out;
+    noise_model(used, out->n_used, &ch.noise_a, &ch.noise_b);
+    if (covariance(J, used, out->n_used, ch.np, ch.s2, C)) {
+        free(out->pts);
+        out->pts = NULL;
+        rc = fallback(r, plan, arm_min, arm_max, blind, "the fitted parameters' covariance is singular", out, err,
+                      errlen);
+        goto out;
+    }
+    calibrate(&out->fit, ch.np, ch.scale, C);
+    ch.f = f + out->n_used;
+    ch.J = J + out->n_used * np;
+    size_t room = (size_t)(a->max_points - (long)plan->n);
+    room = room < GD_ADAPTIVE_ROUND ? room : GD_ADAPTIVE_ROUND;
+    double t2 = a->target_rel_std * a->target_rel_std;
+    out->n = choose(&ch, C, plan->n ? &plan->pts[plan->n - 1] : NULL, room, a->max_minutes * 60 - seconds, t2,
+                    out->pts);
+    int round = next_round(plan);
+    for (size_t i = 0; i < out->n; i++)
+        out->pts[i].round = round;
+    if (out->n == 0) {
+        double cheapest = INFINITY;
+        for (size_t i = 0; i < ch.n_cand; i++)
+            cheapest = fmin(cheapest, gd_point_seconds(c, r, plan->n ? &plan->pts[plan->n - 1] : NULL, &ch.cand[i]));
+        if (cheapest > a->max_minutes * 60 - seconds)
+            snprintf(out->reason, sizeof out->reason,
+                     "cap reached: max_minutes %g (no point fits in the time left; worst relative std: %s, %.3g)",
+                     a->max_minutes, out->worst, out->worst_rel_std);
+        else
+            snprintf(out->reason, sizeof out->reason,
+                     "no grid point left that reduces the parameters' variance (worst relative std: %s, %.3g)",
+                     out->worst, out->worst_rel_std);
+        out->stop = 1;
+    }
+    else
+        snprintf(out->reason, sizeof out->reason,
+                 "round %d: %zu points, the first expected to remove %.3g of the parameters' remaining variance",
+                 round, out->n, out->pts[0].gain);
+    rc = 0;
+out:
+    if (out->n == 0) {
+        free(out->pts);
+        out->pts = NULL;
+    }
+    free(ch.cand);
+    free(pts);
+    free(f);
+    free(J);
+    return rc;
+}
+
+int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *obs, size_t n,
+                     double arm_min, double arm_max, double blind, const atomic_int *cancel, gd_adaptive_step *out,
+                     char *err, size_t errlen)
+{
+    memset(out, 0, sizeof *out);
+    out->worst_rel_std = NAN;
+    const gd_adaptive *a = &r->adaptive;
+    double seconds = gd_plan_seconds(c, r, plan->pts, plan->n);
+    out->minutes = seconds / 60;
+    fit_obs *used = NULL;
+    char why[GD_TEXT], msg[GD_TEXT];
+    int rc = fit_stored(c, r, obs, n, cancel, &used, out, why, sizeof why);
+    if (rc == 1 || rc < 0) {
+        free(used);
+        gd_adaptive_step_free(out);
+        if (rc < 0)
+            snprintf(err, errlen, "%s", why);
+        return rc < 0 ? -1 : 1;
+    }
+    if (rc == 2 || out->fit.status == FIT_FAILED) {
+        snprintf(msg, sizeof msg, "no fit of the stored points (%.200s)", rc == 2 ? why : out->fit.message);
+        rc = fallback(r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        goto done;
+    }
+    worst_param(&out->fit, out);
+    predict(a, plan->n, seconds, out);
+    if (out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS) {
+        snprintf(msg, sizeof msg, "the model does not describe the data (%s, rms %.3g > %g)", out->fit.model,
+                 out->fit.rms, GD_ADAPTIVE_FALLBACK_RMS);
+        rc = fallback(r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        goto done;
+    }
+    rc = 0;
+    if (out->worst_rel_std <= a->target_rel_std) {
+        snprintf(msg, sizeof msg, "target met: every parameter's relative std is at most %g (worst: %s, %.3g)",
+                 a->target_rel_std, out->worst, out->worst_rel_std);
+        stop(out, msg);
+    } else if ((long)plan->n >= a->max_points) {
+        snprintf(msg, sizeof msg, "cap reached: max_points %ld (worst relative std: %s, %.3g)", a->max_points,
+                 out->worst, out->worst_rel_std);
+        stop(out, msg);
+    } else if (out->minutes >= a->max_minutes) {
+        snprintf(msg, sizeof msg, "cap reached: max_minutes %g (worst relative std: %s, %.3g)", a->max_minutes,
+                 out->worst, out->worst_rel_std);
+        stop(out, msg);
+    } else
+        rc = next_points(c, r, plan, used, arm_min, arm_max, blind, seconds, out, err, errlen);
+done:
+    free(used);
+    if (rc)
+        gd_adaptive_step_free(out);
+    return rc;
+}

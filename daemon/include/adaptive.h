@@ -1,0 +1,80 @@
+/* adaptive.h - the adaptive grid: which points an adaptive scan measures
+ * next, given the points it has.
+ *
+ * After the coarse pass (plan.h) and after each round, the stored points
+ * are fitted (the config's model and hybrid rule, from scratch: the choice
+ * depends on the stored points only, so a resume after a kill chooses
+ * exactly as an uninterrupted scan would have). The fitted parameters'
+ * covariance C and each candidate's sensitivity j (the simulation's
+ * derivative by each parameter, central differences on the fitted
+ * density) give the share of the remaining relative variance a reading
+ * there would remove, C j j^T C / (s2 sigma^2 + j^T C j) (Sherman-Morrison,
+ * sigma the noise model's std at the fitted value, s2 the fit's rms^2 as
+ * in its own std); divided by the point's cost in seconds (stage travel
+ * from the previous point at the [scan] speeds, a move's overhead, the
+ * readings) it ranks the candidates: every point of the fixed grid not yet
+ * planned. A round takes the best, updates C as if measured, and repeats
+ * up to GD_ADAPTIVE_ROUND points or until C meets the target (but at
+ * least GD_ADAPTIVE_MIN_ROUND: the fit's std moves with the noise).
+ *
+ * The scan stops when every parameter's relative std (the fit's; a hybrid
+ * node's: the std of its log multiplier, the multiplier's relative std)
+ * is at most the target, or a cap is reached (max_points, or max_minutes
+ * of modelled instrument time), or no grid point is left. A fit that does
+ * not describe the data (rms above GD_ADAPTIVE_FALLBACK_RMS) or fails does
+ * not steer: the rest of the fixed grid within near_width_deg of each
+ * lobe is measured instead, and then the scan stops, saying so. */
+#ifndef GD_ADAPTIVE_H
+#define GD_ADAPTIVE_H
+
+#include <stdatomic.h>
+#include <stddef.h>
+
+#include "config.h"
+#include "fit.h"
+#include "plan.h"
+
+#define GD_ADAPTIVE_ROUND 12
+#define GD_ADAPTIVE_MIN_ROUND 4
+#define GD_ADAPTIVE_FALLBACK_RMS 3.0
+
+typedef struct {
+    gd_point *pts;         /* the next round (malloc'd), to measure in this order; NULL when stopped */
+    size_t n;
+    int stop;              /* 1: the scan is complete */
+    char reason[GD_TEXT];  /* why it stopped, or what the round is for */
+    int fallback;          /* this round, or the stop, is the fallback's */
+    fit_result fit;        /* the fit the choice was made on (have_fit 0: none, it failed to run) */
+    int have_fit;
+    size_t n_used;         /* points it was fitted on */
+    double worst_rel_std;  /* the largest relative std among its parameters (NAN: none) */
+    char worst[24];        /* whose */
+    double minutes;        /* the plan's modelled time so far */
+    long predicted_total;  /* the points the target needs by 1/sqrt(N) from here, within the caps */
+    char basis[GD_TEXT];   /* how predicted_total was estimated, in words */
+} gd_adaptive_step;
+
+/* What moving from point from (NULL: the arm at 0 and the sample at 0)
+ * to point to and reading it costs, in seconds, by the config's cost
+ * model. Never fails. */
+double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point *from, const gd_point *to);
+
+/* The modelled time of points pts[n] in order, from the start, seconds. */
+double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *pts, size_t n);
+
+/* The next step of adaptive scan r whose plan is plan (every point of it
+ * measured) and whose stored points are obs[n] (the store's observations,
+ * in plan order; the fit's reading rule is applied here). arm_min,
+ * arm_max and blind as gd_plan_build's. Deterministic: the same inputs
+ * give the same step, bit for bit. cancel (may be NULL) stops the fit.
+ * 0 with *out filled (free with gd_adaptive_step_free); 1 cancelled; -1
+ * with a message: out of memory, the simulator failing on the fitted
+ * density (its message), or the grid failing to build (gd_plan_grid's). */
+int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *obs, size_t n,
+                     double arm_min, double arm_max, double blind, const atomic_int *cancel, gd_adaptive_step *out,
+                     char *err, size_t errlen);
+
+/* Frees and empties s (safe twice). Never fails. */
+void gd_adaptive_step_free(gd_adaptive_step *s);
+
+#endif
