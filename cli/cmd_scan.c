@@ -157,6 +157,22 @@ static void print_estimate(json_t *e)
            json_is_true(json_object_get(e, "running")) ? " (refitting)" : "");
 }
 
+/* An adaptive scan's rounds and why it stopped, with the ETA's basis. */
+static void print_adaptive(json_t *a, json_t *progress)
+{
+    if (!json_is_object(a))
+        return;
+    printf("adaptive    %lld rounds", (long long)json_integer_value(json_object_get(a, "rounds")));
+    if (json_is_number(json_object_get(a, "worst_rel_std")))
+        printf(", worst relative std %s %.3g (target %g)", json_string_value(json_object_get(a, "worst")),
+               json_number_value(json_object_get(a, "worst_rel_std")),
+               json_number_value(json_object_get(a, "target_rel_std")));
+    printf("; %s\n", json_string_value(json_object_get(a, "reason")));
+    const char *basis = json_string_value(json_object_get(progress, "eta_basis"));
+    if (basis && *basis)
+        printf("eta basis   %s\n", basis);
+}
+
 static int print_status(json_t *s)
 {
     json_t *scan = json_object_get(s, "scan"), *p = json_object_get(s, "progress"), *f = json_object_get(s, "fit"),
@@ -183,6 +199,7 @@ static int print_status(json_t *s)
            (long long)json_integer_value(json_object_get(f, "iteration")),
            (long long)json_integer_value(json_object_get(f, "evaluations")), json_number_value(json_object_get(f, "rms")));
     print_estimate(json_object_get(s, "estimate"));
+    print_adaptive(json_object_get(s, "adaptive"), p);
     const char *e = json_string_value(json_object_get(s, "last_error"));
     if (e && *e)
         printf("last error  %s\n", e);

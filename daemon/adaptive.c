@@ -286,9 +286,14 @@ static int candidates(const gd_request *r, const gd_plan *plan, double arm_min, 
                       int near_only, gd_point **out, size_t *n, char *err, size_t errlen)
 {
     gd_plan grid;
+    gd_request fine = *r;
     *out = NULL;
     *n = 0;
-    if (gd_plan_grid(r, arm_min, arm_max, blind, &grid, err, errlen))
+    /* the choice may take any angle of the near step, the wings too (where a
+     * width is best told under relative noise); the fallback is the grid's */
+    for (int s = 0; s < 2 && !near_only; s++)
+        fine.grid[s].far_step_deg = fine.grid[s].near_step_deg;
+    if (gd_plan_grid(&fine, arm_min, arm_max, blind, &grid, err, errlen))
         return -1;
     for (size_t i = 0; i < grid.n; i++) {
         const gd_point *q = &grid.pts[i];
@@ -328,18 +333,19 @@ static void predict(const gd_adaptive *a, size_t n_plan, double seconds, gd_adap
              out->worst, w, n_plan, t, need, cap, per_point);
 }
 
-/* The fallback round (or its stop once measured). */
+static int fell_back(const gd_plan *plan)
+{
+    for (size_t i = 0; i < plan->n; i++)
+        if (plan->pts[i].why == GD_WHY_FALLBACK)
+            return 1;
+    return 0;
+}
+
+/* The fallback round: the fixed grid near each lobe, not yet planned. */
 static int fallback(const gd_request *r, const gd_plan *plan, double arm_min, double arm_max, double blind,
                     const char *why, gd_adaptive_step *out, char *err, size_t errlen)
 {
     out->fallback = 1;
-    for (size_t i = 0; i < plan->n; i++)
-        if (plan->pts[i].why == GD_WHY_FALLBACK) {
-            char msg[GD_TEXT];
-            snprintf(msg, sizeof msg, "fallback: %.180s; the fixed grid near each lobe is measured", why);
-            stop(out, msg);
-            return 0;
-        }
     if (candidates(r, plan, arm_min, arm_max, blind, 1, &out->pts, &out->n, err, errlen))
         return -1;
     int round = next_round(plan);
@@ -482,6 +488,16 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
         if (rc < 0)
             snprintf(err, errlen, "%s", why);
         return rc < 0 ? -1 : 1;
+    }
+    if (fell_back(plan)) { /* once the model failed to describe the data it never steers again */
+        out->fallback = 1;
+        if (out->have_fit)
+            worst_param(&out->fit, out);
+        snprintf(msg, sizeof msg, "fallback: the fixed grid near each lobe is measured (the fit's rms now %.3g)",
+                 out->have_fit ? out->fit.rms : NAN);
+        stop(out, msg);
+        rc = 0;
+        goto done;
     }
     if (rc == 2 || out->fit.status == FIT_FAILED) {
         snprintf(msg, sizeof msg, "no fit of the stored points (%.200s)", rc == 2 ? why : out->fit.message);

@@ -293,11 +293,12 @@ static void incidence_done(scan_run *r, long seq)
 }
 
 /* The step into the status (and its fit as the running estimate). */
-static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *obs, size_t n)
+static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *obs, size_t n, double seconds)
 {
     gd_daemon *d = r->d;
     pthread_mutex_lock(&d->mu);
     gd_adaptive_status *a = &d->st.adaptive;
+    a->choosing_s += seconds;
     a->choosing = 0;
     a->stopped = st->stop;
     a->fallback = st->fallback;
@@ -328,6 +329,7 @@ static int grow(scan_run *r)
     pthread_mutex_unlock(&d->mu);
     gd_adaptive_step st;
     gd_lab *lab = &d->lab;
+    double t0 = drv_now();
     int rc = gd_adaptive_next(d->cfg, &r->req, &r->plan, obs, n, lab->arm.p.min_deg, lab->arm.p.max_deg,
                               d->cfg->blind_zone_deg, &d->fit_cancel, &st, r->err, sizeof r->err);
     if (rc) {
@@ -337,7 +339,7 @@ static int grow(scan_run *r)
         pthread_mutex_unlock(&d->mu);
         return rc > 0 ? STOP : fail_kind(r, GD_ERR_STORE);
     }
-    show_step(r, &st, obs, n);
+    show_step(r, &st, obs, n, drv_now() - t0);
     free(obs);
     gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, st.reason);
     if (st.stop) {

@@ -169,8 +169,10 @@ int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t e
         return rc;
     json_t *a;
     if (rows(s,
-             "SELECT seq, incidence, side, theta_s, arm, signal, std, dark, reference, bsdf, bsdf_std, range,"
-             " over_range, time FROM points WHERE scan_id = ?1 ORDER BY seq",
+             "SELECT p.seq AS seq, p.incidence AS incidence, p.side AS side, p.theta_s AS theta_s, p.arm AS arm,"
+             " signal, std, dark, reference, bsdf, bsdf_std, range, over_range, time, coalesce(q.why, 'grid') AS why,"
+             " coalesce(q.round, 0) AS round, q.gain AS gain FROM points p LEFT JOIN plan_points q"
+             " ON q.scan_id = p.scan_id AND q.seq = p.seq WHERE p.scan_id = ?1 ORDER BY p.seq",
              id, &a, err, errlen))
         return -1;
     *out = json_pack("{s:I, s:o}", "scan", (json_int_t)id, "points", a);

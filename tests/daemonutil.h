@@ -22,8 +22,9 @@
 
 static char dir[64];
 
-/* A mock-lab config: fast stages, the standard virtual sample. */
-static inline void config_text(char *out, size_t cap, const char *db, const char *fit_model, const char *detector_extra)
+/* A mock-lab config: fast stages, the virtual sample's density ndf. */
+static inline void config_text_ndf(char *out, size_t cap, const char *db, const char *fit_model, const char *ndf,
+                                   const char *detector_extra)
 {
     snprintf(out, cap,
              "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\nfit_engine_check = no\n"
@@ -35,10 +36,16 @@ static inline void config_text(char *out, size_t cap, const char *db, const char
              "start_timeout_s = 0.2\n"
              "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
              "time_scale = 100\nsettle_s = 0\nstart_timeout_s = 0.2\n"
-             "[detector]\ndriver = mock\nndf = gauss:sigma=10\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
+             "[detector]\ndriver = mock\nndf = %s\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
              "divergence_deg = 0.1\nseed = 3\n%s\n"
              "[io]\ndriver = mock\n",
-             db, fit_model, dir, detector_extra);
+             db, fit_model, dir, ndf, detector_extra);
+}
+
+/* The same with the standard virtual sample (gauss sigma 10 deg). */
+static inline void config_text(char *out, size_t cap, const char *db, const char *fit_model, const char *detector_extra)
+{
+    config_text_ndf(out, cap, db, fit_model, "gauss:sigma=10", detector_extra);
 }
 
 static const char request[] =

@@ -1,6 +1,7 @@
 /* metrics.c - GET /metrics in the Prometheus text exposition format
  * (version 0.0.4): HELP and TYPE for each family, then its samples. The
  * scan state is one gauge per state (1 for the current one). */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -63,6 +64,18 @@ void gd_metrics(gd_http *h, gd_reply *r)
     for (int i = 0; est && i < e->n_params; i++)
         fprintf(f, "goniolab_estimate_param{model=\"%s\",name=\"%s\"} %.10g\n", e->model, e->params[i].name,
                 e->params[i].value);
+    const gd_adaptive_status *a = &s.adaptive;
+    int ad = a->scan_id && a->scan_id == s.scan_id;
+    scalar(f, "goniolab_adaptive_rounds", "gauge", "Rounds the current adaptive scan chose after its coarse pass",
+           ad ? a->rounds : 0);
+    scalar(f, "goniolab_adaptive_worst_rel_std", "gauge",
+           "The largest relative std of the current adaptive scan's fitted parameters (0: none yet)",
+           ad && isfinite(a->worst_rel_std) ? a->worst_rel_std : 0.0);
+    scalar(f, "goniolab_adaptive_stopped", "gauge", "1 once the current adaptive scan needs no more points",
+           ad && a->stopped);
+    scalar(f, "goniolab_adaptive_fallback", "gauge",
+           "1 when the current adaptive scan fell back to the fixed grid (its model did not describe the data)",
+           ad && a->fallback);
     family(f, "goniolab_driver_errors_total", "counter", "Errors that ended a scan, by the part that failed");
     for (int k = 0; k < GD_ERR_KINDS; k++)
         fprintf(f, "goniolab_driver_errors_total{kind=\"%s\"} %ld\n", kinds[k], s.driver_errors[k]);

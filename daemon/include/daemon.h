@@ -70,6 +70,7 @@ typedef struct {
     double max_minutes, minutes; /* minutes: the plan's modelled instrument time so far */
     long predicted_total;      /* the points the target needs, within the caps (the ETA's basis) */
     char basis[256];           /* how predicted_total was estimated */
+    double choosing_s;         /* the choices' computing time (fits, sensitivities) in this goniod's run */
 } gd_adaptive_status;
 
 typedef struct {

@@ -171,7 +171,8 @@ int gd_store_scans_json(gd_store *s, long limit, long offset, json_t **out, char
  * missing. */
 int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
-/* The points in measurement order (every stored column). 1 no such scan;
+/* The points in measurement order (every stored column, and from the
+ * plan why each was measured: why, round, gain). 1 no such scan;
  * -1 as above. */
 int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 

@@ -44,6 +44,7 @@ static int plan_for(mock_detector *m, double ti, char *err, size_t errlen)
     for (int k = 0; k < 4; k++)
         edge[k] = (sim_point){(sim_side)(k / 2), ti, (k % 2 ? 89.9 : -89.9) * DEG, 0.0};
     sim_fast_opts o = {0};
+    o.scale = m->engine_scale; /* above 1: readings a fit at the default resolution did not make */
     if (sim_plan_new(&m->sample, edge, 4, &o, &m->plan, err, errlen))
         return -1;
     m->plan_ti = ti;
@@ -193,6 +194,7 @@ int mock_detector_open(const drv_kv *kv, drv_detector *d, char *err, size_t errl
         drv_kv_double(kv, "noise_rel", 0.005, 0, 1, &m->noise_rel, err, errlen) ||
         drv_kv_double(kv, "noise_floor_w", 1e-11, 0, 1e-3, &m->noise_floor_w, err, errlen) ||
         drv_kv_double(kv, "seed", 1, 1, 1e15, &seed, err, errlen) ||
+        drv_kv_double(kv, "engine_scale", 1, 1, 4, &m->engine_scale, err, errlen) ||
         drv_kv_int(kv, "unplug_after", 10, 1, 1000000, &unplug, err, errlen))
         goto fail;
     if (strcmp(rough, "back") && strcmp(rough, "front")) {

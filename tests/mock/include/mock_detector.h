@@ -16,6 +16,7 @@ typedef struct {
     sim_scene sample;
     sim_point aim;
     double beam_w, dark_w, noise_rel, noise_floor_w;
+    double engine_scale; /* the simulator's resolution for its readings (x1: the default) */
     double range_w; /* 0: auto */
     int averaging;
     double zero_w, wavelength;
