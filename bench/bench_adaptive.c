@@ -4,7 +4,7 @@
  *
  * Four virtual samples (gauss sigma 10, cauchy gamma 6, gauss sigma 1,
  * gauss 10 with a near-specular bump); the mock detector's readings come
- * from the simulator at x3 resolution, so the fit's own engine did not
+ * from the simulator at x2 resolution, so the fit's own engine did not
  * make them. Each sample is scanned on the standard plan (6 incidences,
  * both sides, the config's grid) with the fixed grid, then with an
  * adaptive grid whose target is the fixed grid's worst relative std, so
@@ -25,6 +25,7 @@
 #include "adaptive.h"
 #include "benchutil.h"
 #include "daemon.h"
+#include "log.h"
 #include "store.h"
 
 typedef struct {
@@ -43,7 +44,7 @@ typedef struct {
     long points;
     double travel_deg, scan_min, choose_s, fit_s;
     char model[16];
-    double width, width_std, worst_rel;
+    double width, width_std, worst_rel, rms;
     int nodes;
     char reason[256];
 } outcome;
@@ -53,7 +54,7 @@ static char dir[] = "/tmp/bench-adaptive-XXXXXX";
 static void config(char *out, size_t cap, const char *db, const char *ndf, int k)
 {
     snprintf(out, cap,
-             "[daemon]\ndatabase = %s\nlog_level = 0\nfit_model = auto\nfit_hybrid = auto\n"
+             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = auto\nfit_hybrid = auto\n"
              "[http]\nport = 0\ntoken_file = %s/token\n"
              "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
              "blind_zone_deg = 8\nreference_sample_deg = 90\n"
@@ -65,7 +66,7 @@ static void config(char *out, size_t cap, const char *db, const char *ndf, int k
              "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
              "time_scale = 200\nsettle_s = 0\nstart_timeout_s = 0.2\n"
              "[detector]\ndriver = mock\nndf = %s\nn = 1.5\nthickness = 2\nrough = back\ndetector_deg = 0.5\n"
-             "divergence_deg = 0.1\nnoise_rel = 0.005\nnoise_floor_w = 1e-11\nseed = %d\nengine_scale = 3\n"
+             "divergence_deg = 0.1\nnoise_rel = 0.005\nnoise_floor_w = 1e-11\nseed = %d\nengine_scale = 2\n"
              "[io]\ndriver = mock\n",
              db, dir, ndf, 11 + k);
 }
@@ -114,6 +115,10 @@ static void read_fit(gd_store *s, long id, outcome *o)
     if (gd_store_query(s, sql, first, q.text, err, sizeof err))
         die("fit", err);
     snprintf(o->model, sizeof o->model, "%.15s", q.text);
+    snprintf(sql, sizeof sql, "SELECT rms FROM fits WHERE scan_id = %ld ORDER BY id DESC LIMIT 1", id);
+    if (gd_store_query(s, sql, first, q.text, err, sizeof err))
+        die("fit", err);
+    o->rms = atof(q.text);
 }
 
 static void run(const sample *sm, int k, const char *grid, outcome *o)
@@ -157,17 +162,22 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
     gd_config_free(&c);
 }
 
-int main(void)
+/* bench_adaptive [K]: all four samples, or the K-th only (0-3). */
+int main(int argc, char **argv)
 {
+    int only = argc > 1 ? atoi(argv[1]) : -1;
     setvbuf(stdout, NULL, _IOLBF, 0); /* each sample's lines as they come */
+    gd_log_level(GD_LOG_WARNING);
     if (!mkdtemp(dir))
         die("mkdtemp", "failed");
-    printf("adaptive grid against the fixed grid, at equal final parameter std (the virtual lab, data at x3)\n");
-    printf("%-16s %-8s %6s %9s %9s %8s %7s  %-8s %-22s %8s\n", "sample", "grid", "points", "travel", "scan min",
-           "choose s", "fit s", "model", "width +- std", "err/std");
+    printf("adaptive grid against the fixed grid, at equal final parameter std (the virtual lab, data at x2)\n");
+    printf("%-16s %-8s %6s %9s %9s %8s %7s  %-8s %-22s %8s %6s\n", "sample", "grid", "points", "travel", "scan min",
+           "choose s", "fit s", "model", "width +- std", "err/std", "rms");
     int ok_points = 1, ok_time = 1, ok_bias = 1;
     for (int k = 0; k < (int)(sizeof samples / sizeof samples[0]); k++) {
         const sample *sm = &samples[k];
+        if (only >= 0 && k != only)
+            continue;
         outcome fx, ad;
         run(sm, k, "", &fx);
         char grid[160];
@@ -178,9 +188,9 @@ int main(void)
         for (int g = 0; g < 2; g++) {
             char w[64];
             snprintf(w, sizeof w, "%.5f +- %.2g%s", o[g]->width, o[g]->width_std, o[g]->nodes ? " +nodes" : "");
-            printf("%-16s %-8s %6ld %9.0f %9.2f %8.2f %7.2f  %-8s %-22s %+8.2f\n", g ? "" : sm->name,
+            printf("%-16s %-8s %6ld %9.0f %9.2f %8.2f %7.2f  %-8s %-22s %+8.2f %6.3g\n", g ? "" : sm->name,
                    g ? "adaptive" : "fixed", o[g]->points, o[g]->travel_deg, o[g]->scan_min, o[g]->choose_s,
-                   o[g]->fit_s, o[g]->model, w, (o[g]->width - sm->truth) / o[g]->width_std);
+                   o[g]->fit_s, o[g]->model, w, (o[g]->width - sm->truth) / o[g]->width_std, o[g]->rms);
         }
         double pr = (double)fx.points / (double)ad.points, tr = 1 - ad.scan_min / fx.scan_min;
         printf("%-16s ratios: %.2fx fewer points, %.0f %% less scan time; worst rel std %.3g (fixed) %.3g "

@@ -1,6 +1,6 @@
 /* adaptive.c - the adaptive grid's next round (see adaptive.h): fit the
  * stored points, then choose greedily, by expected variance removed per
- * second, among the fixed grid's points not yet planned. */
+ * second, among the near step's angles not yet planned. */
 #include "adaptive.h"
 
 #include <gsl/gsl_errno.h>
@@ -193,7 +193,7 @@ static int weights(const double *C, int np, const double *scale, double t2, doub
  * is the fit's (the fit's Jacobian is analytic in its own variables, C's
  * is by differences), so that "the target is met" means the same to the
  * choice as to the stop. */
-static void calibrate(const fit_result *res, int np, const double *scale, double *C)
+static double calibrate(const fit_result *res, int np, const double *scale, double *C)
 {
     double fit_scale[NP_MAX], ratio = 0;
     target_params(res, fit_scale);
@@ -204,6 +204,7 @@ static void calibrate(const fit_result *res, int np, const double *scale, double
     }
     for (int k = 0; ratio > 0 && k < np * np; k++)
         C[k] *= ratio;
+    return ratio > 0 ? ratio : 1;
 }
 
 typedef struct {
@@ -212,21 +213,24 @@ typedef struct {
     gd_point *cand;    /* the grid's points not yet planned */
     size_t n_cand;
     const double *f, *J; /* per candidate */
-    double noise_a, noise_b, s2;
+    double noise_a, noise_b, noise_min, s2; /* noise_min: the smallest stored std^2, sigma^2's floor */
     int np;
     double scale[NP_MAX];
 } chooser;
 
 /* Greedy round from position at: up to room points within seconds_left,
- * C updated as if each was read. Returns how many (into out). */
+ * C updated as if each was read. Returns how many (into out), or
+ * (size_t)-1 when out of memory. */
 static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, double seconds_left, double t2,
                      gd_point *out)
 {
     char *taken = calloc(ch->n_cand ? ch->n_cand : 1, 1);
+    if (!taken)
+        return (size_t)-1;
     size_t n = 0;
     int np = ch->np;
     double w[NP_MAX];
-    while (taken && n < room) {
+    while (n < room) {
         /* once C meets the target the round ends, but not before a few
          * points: the fit's std moves with the noise, and each round costs
          * a fit */
@@ -244,7 +248,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
             if (taken[i])
                 continue;
             const double *j = ch->J + i * (size_t)np;
-            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i];
+            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = fmax(ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
             for (int k = 0; k < np; k++) {
                 cj[k] = 0;
                 for (int l = 0; l < np; l++)
@@ -255,7 +259,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
             for (int k = 0; k < np; k++)
                 gain += w[k] * cj[k] * cj[k];
             double secs = gd_point_seconds(ch->c, ch->r, at, &ch->cand[i]);
-            if (!(den > 0) || secs > seconds_left)
+            if (!(den > 0) || !(total > 0) || secs > seconds_left)
                 continue;
             double frac = gain / den / total, score = frac / secs;
             if (score > best_score) {
@@ -278,6 +282,62 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
     }
     free(taken);
     return n;
+}
+
+/* A round's points in the order that travels least: the incidences from
+ * the one nearest the stages onwards, and at each the arm sweeping from
+ * its nearer end (the choice was made point by point; measured in this
+ * order the same points take less stage travel). */
+typedef struct {
+    double from;  /* |incidence - the stages' incidence| */
+    gd_point p;
+} sweep_item;
+
+static int by_sweep(const void *pa, const void *pb)
+{
+    const sweep_item *a = pa, *b = pb;
+    if (a->p.ti_deg != b->p.ti_deg)
+        return a->from != b->from ? (a->from > b->from) - (a->from < b->from)
+                                  : (a->p.ti_deg > b->p.ti_deg) - (a->p.ti_deg < b->p.ti_deg);
+    return (a->p.arm_deg > b->p.arm_deg) - (a->p.arm_deg < b->p.arm_deg);
+}
+
+static double path_seconds(const gd_config *c, const gd_request *r, const gd_point *at, const gd_point *p, size_t n)
+{
+    double t = 0;
+    for (size_t i = 0; i < n; i++)
+        t += gd_point_seconds(c, r, i ? &p[i - 1] : at, &p[i]);
+    return t;
+}
+
+static void order_round(const gd_config *c, const gd_request *r, const gd_point *at, gd_point *pts, size_t n)
+{
+    sweep_item items[GD_ADAPTIVE_ROUND];
+    gd_point sweep[GD_ADAPTIVE_ROUND];
+    double ti = at ? at->ti_deg : 0, arm = at ? at->arm_deg : 0;
+    if (n > GD_ADAPTIVE_ROUND)
+        return;
+    for (size_t i = 0; i < n; i++)
+        items[i] = (sweep_item){fabs(pts[i].ti_deg - ti), pts[i]};
+    qsort(items, n, sizeof *items, by_sweep);
+    for (size_t i = 0; i < n; i++)
+        sweep[i] = items[i].p;
+    for (size_t i = 0; i < n;) { /* each incidence's run: up or down, whichever end is nearer */
+        size_t j = i;
+        while (j < n && sweep[j].ti_deg == sweep[i].ti_deg)
+            j++;
+        if (fabs(sweep[j - 1].arm_deg - arm) < fabs(sweep[i].arm_deg - arm))
+            for (size_t a = i, b = j - 1; a < b; a++, b--) {
+                gd_point t = sweep[a];
+                sweep[a] = sweep[b];
+                sweep[b] = t;
+            }
+        arm = sweep[j - 1].arm_deg;
+        i = j;
+    }
+    /* the greedy order fitted the time left: the sweep only when it costs less */
+    if (path_seconds(c, r, at, sweep, n) < path_seconds(c, r, at, pts, n))
+        memcpy(pts, sweep, n * sizeof *pts);
 }
 
 /* The fixed grid's points not yet planned: near the lobes only
@@ -328,7 +388,7 @@ static void predict(const gd_adaptive *a, size_t n_plan, double seconds, gd_adap
         total = (double)n_plan;
     out->predicted_total = (long)total;
     snprintf(out->basis, sizeof out->basis,
-             "1/sqrt(N): %s's relative std %.3g on %zu points reaches %.3g at about %.0f points%s; %.3g s per point "
+             "1/sqrt(N): %s's relative std %.3g on %zu points reaches %.3g at about %.3g points%s; %.3g s per point "
              "so far",
              out->worst, w, n_plan, t, need, cap, per_point);
 }
@@ -342,21 +402,33 @@ static int fell_back(const gd_plan *plan)
 }
 
 /* The fallback round: the fixed grid near each lobe, not yet planned. */
-static int fallback(const gd_request *r, const gd_plan *plan, double arm_min, double arm_max, double blind,
-                    const char *why, gd_adaptive_step *out, char *err, size_t errlen)
+static int fallback(const gd_config *c, const gd_request *r, const gd_plan *plan, double arm_min, double arm_max,
+                    double blind, const char *why, gd_adaptive_step *out, char *err, size_t errlen)
 {
     out->fallback = 1;
     if (candidates(r, plan, arm_min, arm_max, blind, 1, &out->pts, &out->n, err, errlen))
         return -1;
+    /* within the caps: no more points than max_points, no longer than max_minutes */
+    const gd_adaptive *a = &r->adaptive;
+    double left = a->max_minutes * 60 - gd_plan_seconds(c, r, plan->pts, plan->n);
+    size_t keep = 0, room = a->max_points > (long)plan->n ? (size_t)(a->max_points - (long)plan->n) : 0;
+    for (const gd_point *at = plan->n ? &plan->pts[plan->n - 1] : NULL; keep < out->n && keep < room; keep++) {
+        left -= gd_point_seconds(c, r, at, &out->pts[keep]);
+        if (left < 0)
+            break;
+        at = &out->pts[keep];
+    }
+    out->n = keep;
     int round = next_round(plan);
     for (size_t i = 0; i < out->n; i++)
         out->pts[i].why = GD_WHY_FALLBACK, out->pts[i].round = round;
-    snprintf(out->reason, sizeof out->reason, "fallback: %.180s; measuring the fixed grid near each lobe (%zu points)",
+    snprintf(out->reason, sizeof out->reason, "fallback: %.160s; measuring the fixed grid near each lobe (%zu points)",
              why, out->n);
     if (out->n == 0) {
         free(out->pts);
         out->pts = NULL;
-        snprintf(out->reason, sizeof out->reason, "fallback: %.180s; no grid point near a lobe is left", why);
+        snprintf(out->reason, sizeof out->reason, "fallback: %.160s; no grid point near a lobe is left within the caps",
+                 why);
         out->stop = 1;
     }
     return 0;
@@ -387,13 +459,21 @@ static int fit_stored(const gd_config *c, const gd_request *r, const fit_obs *ob
     return 0;
 }
 
+static double max_gain(const gd_point *p, size_t n)
+{
+    double g = 0;
+    for (size_t i = 0; i < n; i++)
+        g = fmax(g, p[i].gain);
+    return g;
+}
+
 /* The next round: the candidates ranked by expected gain per second. */
 static int next_points(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *used,
                        double arm_min, double arm_max, double blind, double seconds, gd_adaptive_step *out,
                        char *err, size_t errlen)
 {
     const gd_adaptive *a = &r->adaptive;
-    chooser ch = {c, r, NULL, 0, NULL, NULL, 0, 0, out->fit.rms * out->fit.rms, 0, {0}};
+    chooser ch = {.c = c, .r = r, .s2 = out->fit.rms * out->fit.rms};
     ch.np = target_params(&out->fit, ch.scale);
     ch.scale[0] = out->fit.ndf.width; /* J's units (the fit shows an angle in degrees) */
     if (candidates(r, plan, arm_min, arm_max, blind, 0, &ch.cand, &ch.n_cand, err, errlen))
@@ -421,21 +501,30 @@ static int next_points(const gd_config *c, const gd_request *r, const gd_plan *p
     if (sensitivities(&scene, &out->fit, ch.np, pts, m, f, J, err, errlen))
         goto out;
     noise_model(used, out->n_used, &ch.noise_a, &ch.noise_b);
+    ch.noise_min = INFINITY;
+    for (size_t i = 0; i < out->n_used; i++)
+        ch.noise_min = fmin(ch.noise_min, used[i].std * used[i].std);
     if (covariance(J, used, out->n_used, ch.np, ch.s2, C)) {
         free(out->pts);
         out->pts = NULL;
-        rc = fallback(r, plan, arm_min, arm_max, blind, "the fitted parameters' covariance is singular", out, err,
+        rc = fallback(c, r, plan, arm_min, arm_max, blind, "the fitted parameters' covariance is singular", out, err,
                       errlen);
         goto out;
     }
-    calibrate(&out->fit, ch.np, ch.scale, C);
+    ch.s2 *= calibrate(&out->fit, ch.np, ch.scale, C); /* a new reading's weight in the same terms */
     ch.f = f + out->n_used;
     ch.J = J + out->n_used * np;
     size_t room = (size_t)(a->max_points - (long)plan->n);
     room = room < GD_ADAPTIVE_ROUND ? room : GD_ADAPTIVE_ROUND;
     double t2 = a->target_rel_std * a->target_rel_std;
-    out->n = choose(&ch, C, plan->n ? &plan->pts[plan->n - 1] : NULL, room, a->max_minutes * 60 - seconds, t2,
-                    out->pts);
+    const gd_point *at = plan->n ? &plan->pts[plan->n - 1] : NULL;
+    out->n = choose(&ch, C, at, room, a->max_minutes * 60 - seconds, t2, out->pts);
+    if (out->n == (size_t)-1) {
+        out->n = 0;
+        snprintf(err, errlen, "out of memory");
+        goto out;
+    }
+    order_round(c, r, at, out->pts, out->n);
     int round = next_round(plan);
     for (size_t i = 0; i < out->n; i++)
         out->pts[i].round = round;
@@ -455,8 +544,8 @@ static int next_points(const gd_config *c, const gd_request *r, const gd_plan *p
     }
     else
         snprintf(out->reason, sizeof out->reason,
-                 "round %d: %zu points, the first expected to remove %.3g of the parameters' remaining variance",
-                 round, out->n, out->pts[0].gain);
+                 "round %d: %zu points, each expected to remove up to %.3g of the parameters' remaining variance",
+                 round, out->n, max_gain(out->pts, out->n));
     rc = 0;
 out:
     if (out->n == 0) {
@@ -489,19 +578,29 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
             snprintf(err, errlen, "%s", why);
         return rc < 0 ? -1 : 1;
     }
-    if (fell_back(plan)) { /* once the model failed to describe the data it never steers again */
-        out->fallback = 1;
-        if (out->have_fit)
+    int failed = rc == 2 || out->fit.status == FIT_FAILED;
+    out->fallback = fell_back(plan);
+    if (out->fallback && (failed || out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS)) {
+        /* the fixed grid near the lobes did not help: no model steers; it
+         * did help (nodes found, say): the choice goes on */
+        char what[160];
+        if (failed)
+            snprintf(what, sizeof what, "%.150s", rc == 2 ? why : out->fit.message);
+        else {
             worst_param(&out->fit, out);
-        snprintf(msg, sizeof msg, "fallback: the fixed grid near each lobe is measured (the fit's rms now %.3g)",
-                 out->have_fit ? out->fit.rms : NAN);
+            snprintf(what, sizeof what, "%s, rms %.3g > %g", out->fit.model, out->fit.rms, GD_ADAPTIVE_FALLBACK_RMS);
+        }
+        snprintf(msg, sizeof msg,
+                 "fallback: the fixed grid near each lobe is measured and the model still does not describe the "
+                 "data (%.140s)",
+                 what);
         stop(out, msg);
         rc = 0;
         goto done;
     }
     if (rc == 2 || out->fit.status == FIT_FAILED) {
-        snprintf(msg, sizeof msg, "no fit of the stored points (%.200s)", rc == 2 ? why : out->fit.message);
-        rc = fallback(r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        snprintf(msg, sizeof msg, "no fit of the stored points (%.130s)", rc == 2 ? why : out->fit.message);
+        rc = fallback(c, r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
         goto done;
     }
     worst_param(&out->fit, out);
@@ -509,7 +608,7 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
     if (out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS) {
         snprintf(msg, sizeof msg, "the model does not describe the data (%s, rms %.3g > %g)", out->fit.model,
                  out->fit.rms, GD_ADAPTIVE_FALLBACK_RMS);
-        rc = fallback(r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        rc = fallback(c, r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
         goto done;
     }
     rc = 0;

@@ -442,7 +442,14 @@ static int build(const gd_request *r, int coarse, double arm_min, double arm_max
 int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
                   size_t errlen)
 {
-    return build(r, r->adaptive.on, arm_min, arm_max, blind, p, err, errlen);
+    int rc = build(r, r->adaptive.on, arm_min, arm_max, blind, p, err, errlen);
+    if (rc == 0 && r->adaptive.on && (long)p->n > r->adaptive.max_points) {
+        snprintf(err, errlen, "request: grid.max_points = %ld is below the coarse pass's %zu points",
+                 r->adaptive.max_points, p->n);
+        gd_plan_free(p);
+        return -1;
+    }
+    return rc;
 }
 
 int gd_plan_grid(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,

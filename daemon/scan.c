@@ -337,32 +337,33 @@ static int grow(scan_run *r)
         pthread_mutex_lock(&d->mu);
         d->st.adaptive.choosing = 0;
         pthread_mutex_unlock(&d->mu);
-        return rc > 0 ? STOP : fail_kind(r, GD_ERR_STORE);
+        return rc > 0 ? STOP : -1; /* the simulator or memory: no part of the instrument failed */
     }
-    show_step(r, &st, obs, n, drv_now() - t0);
-    free(obs);
+    double seconds = drv_now() - t0;
     gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, st.reason);
-    if (st.stop) {
-        gd_store_event(r->s, r->id, st.fallback ? "warning" : "info", st.reason);
-        gd_adaptive_step_free(&st);
-        return 1;
+    int falls_back = !strncmp(st.reason, "fallback", 8);
+    if (st.stop || falls_back) /* why it falls back is said before the round is stored */
+        gd_store_event(r->s, r->id, falls_back ? "warning" : "info", st.reason);
+    if (!st.stop) {
+        gd_point *grown = realloc(r->plan.pts, (r->plan.n + st.n) * sizeof *grown);
+        if (grown)
+            r->plan.pts = grown;
+        if (!grown)
+            snprintf(r->err, sizeof r->err, "out of memory growing the plan");
+        if (!grown || gd_store_plan_grow(r->s, r->id, st.pts, st.n, r->plan.n, r->err, sizeof r->err)) {
+            free(obs);
+            gd_adaptive_step_free(&st);
+            return fail_kind(r, GD_ERR_STORE);
+        }
+        memcpy(r->plan.pts + r->plan.n, st.pts, st.n * sizeof *st.pts);
+        r->plan.n += st.n;
     }
-    gd_point *grown = realloc(r->plan.pts, (r->plan.n + st.n) * sizeof *grown);
-    if (!grown) {
-        gd_adaptive_step_free(&st);
-        snprintf(r->err, sizeof r->err, "out of memory growing the plan");
-        return fail_kind(r, GD_ERR_STORE);
-    }
-    r->plan.pts = grown;
-    if (gd_store_plan_grow(r->s, r->id, st.pts, st.n, r->plan.n, r->err, sizeof r->err)) {
-        gd_adaptive_step_free(&st);
-        return fail_kind(r, GD_ERR_STORE);
-    }
-    if (st.fallback)
-        gd_store_event(r->s, r->id, "warning", st.reason);
-    memcpy(r->plan.pts + r->plan.n, st.pts, st.n * sizeof *st.pts);
-    r->plan.n += st.n;
+    show_step(r, &st, obs, n, seconds); /* once stored: the status never shows a round that is not */
+    free(obs);
+    int stopped = st.stop;
     gd_adaptive_step_free(&st);
+    if (stopped)
+        return 1;
     pthread_mutex_lock(&d->mu);
     d->st.total = (long)r->plan.n;
     eta(r, d->st.done);
@@ -472,7 +473,10 @@ static int load(scan_run *r, long *first)
         for (size_t i = 0; i < r->plan.n; i++)
             a->rounds = r->plan.pts[i].round > a->rounds ? r->plan.pts[i].round : a->rounds;
         a->minutes = gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) / 60;
-        snprintf(a->reason, sizeof a->reason, "coarse pass");
+        if (a->rounds)
+            snprintf(a->reason, sizeof a->reason, "resumed in round %d", a->rounds);
+        else
+            snprintf(a->reason, sizeof a->reason, "coarse pass");
     }
     pthread_mutex_unlock(&r->d->mu);
     return rc ? fail_kind(r, GD_ERR_STORE) : 0;

@@ -362,9 +362,10 @@ int gd_store_plan_grow(gd_store *s, long id, const gd_point *pts, size_t n, size
         goto fail;
     sqlite3_bind_int64(st, 1, id);
     sqlite3_bind_int64(st, 2, (sqlite3_int64)(first + n));
-    if (run(s, st, "grow plan", err, errlen) || insert_plan(s, id, pts, n, first, err, errlen))
+    if (run(s, st, "grow plan", err, errlen) || insert_plan(s, id, pts, n, first, err, errlen) ||
+        exec(s, "COMMIT", err, errlen))
         goto fail;
-    return exec(s, "COMMIT", err, errlen);
+    return 0;
 fail:;
     char e2[64]; /* dropped: err holds the failure */
     exec(s, "ROLLBACK", e2, sizeof e2);

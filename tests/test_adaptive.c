@@ -4,6 +4,8 @@
  * describes, and choices that depend on the stored points only (a
  * SIGKILLed goniod resumed chooses each later round exactly as the
  * choice recomputed from the points stored before it). */
+#include <sqlite3.h>
+
 #include "daemonutil.h"
 
 #include "adaptive.h"
@@ -65,6 +67,12 @@ static void bad_adaptive_requests_name_the_field(void **s)
                                     " \"grid\": {\"max_points\": 100}}");
     assert_int_equal(gd_request_parse(req, c, &r, err, sizeof err), -1);
     assert_non_null(strstr(err, "grid.max_points needs grid.mode \"adaptive\""));
+    /* a coarse pass larger than max_points: refused when planned */
+    adaptive_request(req, sizeof req, ", \"max_points\": 10");
+    assert_int_equal(gd_request_parse(req, c, &r, err, sizeof err), 0);
+    gd_plan p;
+    assert_int_equal(gd_plan_build(&r, -175, 175, 8, &p, err, sizeof err), -1);
+    assert_non_null(strstr(err, "grid.max_points = 10 is below the coarse pass's"));
     /* nothing to choose with */
     adaptive_request(req, sizeof req, "");
     assert_int_equal(gd_request_parse(req, test_config("off"), &r, err, sizeof err), -1);
@@ -200,10 +208,11 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
     assert_non_null(strstr(st.adaptive.reason, "target met"));
     assert_false(st.adaptive.fallback);
     assert_true(st.adaptive.rounds >= 1); /* the coarse pass alone does not meet it */
-    /* the stored fit is the one the scan stopped on: its std meets the target */
+    /* the fit it stopped on meets the target; the stored one (the final
+     * fit, warm from it) is as close to the truth */
+    assert_true(st.adaptive.worst_rel_std <= target);
     double a_sigma, a_sd;
     latest_sigma(f, &a_sigma, &a_sd);
-    assert_true(a_sd / a_sigma <= target);
     assert_true(fabs(a_sigma - 10) < 4 * a_sd); /* the virtual sample's truth: no bias from the choice */
     gd_plan p;
     plan_of(f, id, &p);
@@ -317,6 +326,75 @@ static void a_sample_outside_every_family_falls_back_to_the_grid(void **state)
     gd_plan_free(&grid);
 }
 
+/* A database of schema 2 (the goniod before adaptive plans; its tables
+ * written here as that goniod wrote them) opens migrated: its plan reads
+ * as the fixed grid's, round 0, and a resume could measure it. */
+static void a_schema_2_plan_reads_as_the_fixed_grid(void **s)
+{
+    (void)s;
+    char db[128], err[GD_ERRLEN];
+    snprintf(db, sizeof db, "%s/v2.db", dir);
+    static const char v2[] =
+             "CREATE TABLE samples (id INTEGER PRIMARY KEY, name TEXT NOT NULL, n REAL NOT NULL,"
+             " thickness_mm REAL NOT NULL, absorption REAL NOT NULL, rough TEXT NOT NULL, created TEXT NOT NULL);"
+             "CREATE TABLE scans (id INTEGER PRIMARY KEY, sample_id INTEGER NOT NULL REFERENCES samples(id),"
+             " request TEXT NOT NULL, state TEXT NOT NULL, reason TEXT, operator TEXT, notes TEXT,"
+             " total INTEGER NOT NULL, travel_deg REAL, naive_travel_deg REAL, skipped_blind INTEGER,"
+             " skipped_reach INTEGER, created TEXT NOT NULL, started TEXT, finished TEXT);"
+             "CREATE TABLE points (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+             " seq INTEGER NOT NULL, incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL,"
+             " arm REAL NOT NULL, signal REAL NOT NULL, std REAL NOT NULL, dark REAL NOT NULL,"
+             " reference REAL NOT NULL, bsdf REAL NOT NULL, bsdf_std REAL NOT NULL, range REAL NOT NULL,"
+             " over_range INTEGER NOT NULL, time TEXT NOT NULL, UNIQUE (scan_id, seq));"
+             "CREATE TABLE readings (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+             " kind TEXT NOT NULL CHECK (kind IN ('dark', 'reference')), segment INTEGER NOT NULL,"
+             " value REAL NOT NULL, std REAL NOT NULL, time TEXT NOT NULL);"
+             "CREATE TABLE fits (id INTEGER PRIMARY KEY, scan_id INTEGER NOT NULL REFERENCES scans(id),"
+             " model TEXT, params TEXT, rms REAL, status TEXT NOT NULL, message TEXT, result TEXT,"
+             " duration_s REAL, time TEXT NOT NULL);"
+             "CREATE TABLE curves (id INTEGER PRIMARY KEY, fit_id INTEGER NOT NULL REFERENCES fits(id),"
+             " incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL, measured REAL NOT NULL,"
+             " simulated REAL NOT NULL, std REAL NOT NULL);"
+             "CREATE TABLE exports (id INTEGER PRIMARY KEY, fit_id INTEGER NOT NULL REFERENCES fits(id),"
+             " format TEXT NOT NULL, dir TEXT NOT NULL, type TEXT NOT NULL, filename TEXT NOT NULL,"
+             " content BLOB NOT NULL);"
+             "CREATE TABLE events (id INTEGER PRIMARY KEY, scan_id INTEGER, time TEXT NOT NULL,"
+             " level TEXT NOT NULL, message TEXT NOT NULL);"
+             "CREATE INDEX points_scan ON points(scan_id, seq); CREATE INDEX fits_scan ON fits(scan_id);"
+             "CREATE TABLE plan_points (scan_id INTEGER NOT NULL REFERENCES scans(id), seq INTEGER NOT NULL,"
+             " incidence REAL NOT NULL, side TEXT NOT NULL, theta_s REAL NOT NULL, arm REAL NOT NULL,"
+             " PRIMARY KEY (scan_id, seq));"
+             "INSERT INTO samples VALUES (1, 'old', 1.5, 2, 0, 'back', 'x');"
+             "INSERT INTO scans (id, sample_id, request, state, total, created) VALUES (1, 1, '{}', 'interrupted', 2,"
+             " 'x');"
+             "INSERT INTO plan_points VALUES (1, 0, 30, 'T', 10, 20), (1, 1, 30, 'R', 40, -110);"
+             "PRAGMA application_id = 1196312911; PRAGMA user_version = 2;";
+    sqlite3 *raw;
+    assert_int_equal(sqlite3_open(db, &raw), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(raw, v2, NULL, NULL, NULL), SQLITE_OK);
+    sqlite3_close(raw);
+    gd_store *st;
+    gd_plan p;
+    assert_int_equal(gd_store_open(&st, db, err, sizeof err), 0);
+    assert_int_equal(gd_store_version(st), GD_STORE_VERSION);
+    assert_int_equal(gd_store_plan(st, 1, &p, err, sizeof err), 0);
+    assert_int_equal(p.n, 2);
+    for (size_t i = 0; i < 2; i++)
+        assert_true(p.pts[i].why == GD_WHY_GRID && p.pts[i].round == 0 && p.pts[i].gain == 0);
+    assert_true(p.pts[1].side == SIM_SIDE_R && p.pts[1].ts_deg == 40 && p.pts[1].arm_deg == -110);
+    gd_plan_free(&p);
+    /* and it grows like a new one */
+    gd_point more = {30, 50, -100, SIM_SIDE_R, GD_WHY_ADAPTIVE, 1, 0.25};
+    assert_int_equal(gd_store_plan_grow(st, 1, &more, 1, 2, err, sizeof err), 0);
+    assert_int_equal(gd_store_plan_grow(st, 1, &more, 1, 2, err, sizeof err), -1); /* seq 2 is planned */
+    assert_int_equal(gd_store_plan(st, 1, &p, err, sizeof err), 0);
+    assert_int_equal(p.n, 3);
+    assert_true(p.pts[2].why == GD_WHY_ADAPTIVE && p.pts[2].round == 1 && p.pts[2].gain == 0.25);
+    gd_plan_free(&p);
+    gd_store_close(st);
+    assert_int_equal(q_long(db, "SELECT total FROM scans WHERE id = 1"), 3);
+}
+
 /* ---- kill and resume ---- */
 
 static long rows(const char *db, const char *sql)
@@ -412,6 +490,7 @@ static void a_killed_adaptive_scan_resumes_choosing_as_before(void **s)
         gd_store_close(st);
     }
     long stored = q_long(db, "SELECT count(*) FROM points");
+    assert_true(stored > first1 && stored < (long)killed.n); /* the kill was inside round 1 */
     const char *resume[] = {goniod, "-c", cfg, "--resume", "1", "--exit-when-idle", NULL};
     assert_int_equal(finish(spawn(resume), 900), 0);
     char state[512];
@@ -453,6 +532,7 @@ int main(void)
         cmocka_unit_test(bad_adaptive_requests_name_the_field),
         cmocka_unit_test(the_adaptive_request_round_trips),
         cmocka_unit_test(the_coarse_pass_spans_each_lobe_and_its_wings),
+        cmocka_unit_test(a_schema_2_plan_reads_as_the_fixed_grid),
         cmocka_unit_test_setup_teardown(an_adaptive_scan_meets_its_target_in_fewer_points, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(the_caps_stop_an_adaptive_scan, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(a_sample_outside_every_family_falls_back_to_the_grid, setup_ring, teardown),

@@ -12,18 +12,21 @@
  * sigma the noise model's std at the fitted value, s2 the fit's rms^2 as
  * in its own std); divided by the point's cost in seconds (stage travel
  * from the previous point at the [scan] speeds, a move's overhead, the
- * readings) it ranks the candidates: every point of the fixed grid not yet
- * planned. A round takes the best, updates C as if measured, and repeats
+ * readings) it ranks the candidates: every angle of the grid's near step
+ * over its whole range, on the sides asked, not yet planned. A round takes the best, updates C as if measured, and repeats
  * up to GD_ADAPTIVE_ROUND points or until C meets the target (but at
- * least GD_ADAPTIVE_MIN_ROUND: the fit's std moves with the noise).
+ * least GD_ADAPTIVE_MIN_ROUND: the fit's std moves with the noise), then
+ * is ordered in sweeps when that travels less.
  *
  * The scan stops when every parameter's relative std (the fit's; a hybrid
  * node's: the std of its log multiplier, the multiplier's relative std)
  * is at most the target, or a cap is reached (max_points, or max_minutes
- * of modelled instrument time), or no grid point is left. A fit that does
- * not describe the data (rms above GD_ADAPTIVE_FALLBACK_RMS) or fails does
+ * of modelled instrument time; the coarse pass must fit in max_points,
+ * and a fallback round is cut to both), or no grid point is left. A fit
+ * that does not describe the data (rms above GD_ADAPTIVE_FALLBACK_RMS) or fails does
  * not steer: the rest of the fixed grid within near_width_deg of each
- * lobe is measured instead, and then the scan stops, saying so. */
+ * lobe is measured instead; once it is, a model that describes the data
+ * steers again, and one that still does not stops the scan, saying so. */
 #ifndef GD_ADAPTIVE_H
 #define GD_ADAPTIVE_H
 

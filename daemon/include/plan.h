@@ -109,7 +109,8 @@ double gd_arm_angle(sim_side side, double ti_deg, double ts_deg);
 /* Build the plan for r (an adaptive request's: its coarse pass); arm_min/arm_max are the arm's soft limits, blind
  * the blind zone's half-width around |a| = 180. 0; -1 when no point is
  * left ("request: no point of the grid is reachable (blind zone ..., arm
- * limits ...)"), the request's fault; -2 when out of memory, which is not.
+ * limits ...)") or an adaptive request's max_points below its coarse pass,
+ * the request's fault; -2 when out of memory, which is not.
  * p is empty on failure. */
 int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
                   size_t errlen);
