@@ -203,6 +203,14 @@ static void eta(scan_run *r, long done)
                  left, mean, m);
         return;
     }
+    if (st->adaptive.predicted_total == 0) { /* no fit yet: the coarse pass is all that is known */
+        st->eta_s = m ? mean * (double)left : -1;
+        snprintf(st->eta_basis, sizeof st->eta_basis,
+                 "%ld points left of the coarse pass at %.3g s each (the last %d); the rounds after it are "
+                 "predicted from its fit",
+                 left, mean, m);
+        return;
+    }
     long more = st->adaptive.predicted_total - (long)r->plan.n;
     left += more > 0 ? more : 0;
     st->eta_s = m ? mean * (double)left : -1;
