@@ -248,7 +248,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
             if (taken[i])
                 continue;
             const double *j = ch->J + i * (size_t)np;
-            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = fmax(ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
+            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = fmax(1e-6 * ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
             for (int k = 0; k < np; k++) {
                 cj[k] = 0;
                 for (int l = 0; l < np; l++)
@@ -310,7 +310,8 @@ static double path_seconds(const gd_config *c, const gd_request *r, const gd_poi
     return t;
 }
 
-static void order_round(const gd_config *c, const gd_request *r, const gd_point *at, gd_point *pts, size_t n)
+static void order_round(const gd_config *c, const gd_request *r, const gd_point *at, double budget, gd_point *pts,
+                        size_t n)
 {
     sweep_item items[GD_ADAPTIVE_ROUND];
     gd_point sweep[GD_ADAPTIVE_ROUND];
@@ -335,8 +336,8 @@ static void order_round(const gd_config *c, const gd_request *r, const gd_point 
         arm = sweep[j - 1].arm_deg;
         i = j;
     }
-    /* the greedy order fitted the time left: the sweep only when it costs less */
-    if (path_seconds(c, r, at, sweep, n) < path_seconds(c, r, at, pts, n))
+    /* the greedy order fitted the time left; the sweep must too */
+    if (path_seconds(c, r, at, sweep, n) <= budget)
         memcpy(pts, sweep, n * sizeof *pts);
 }
 
@@ -524,7 +525,7 @@ static int next_points(const gd_config *c, const gd_request *r, const gd_plan *p
         snprintf(err, errlen, "out of memory");
         goto out;
     }
-    order_round(c, r, at, out->pts, out->n);
+    order_round(c, r, at, a->max_minutes * 60 - seconds, out->pts, out->n);
     int round = next_round(plan);
     for (size_t i = 0; i < out->n; i++)
         out->pts[i].round = round;

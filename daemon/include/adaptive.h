@@ -16,7 +16,7 @@
  * over its whole range, on the sides asked, not yet planned. A round takes the best, updates C as if measured, and repeats
  * up to GD_ADAPTIVE_ROUND points or until C meets the target (but at
  * least GD_ADAPTIVE_MIN_ROUND: the fit's std moves with the noise), then
- * is ordered in sweeps when that travels less.
+ * is measured in sweeps (unless that would overrun max_minutes).
  *
  * The scan stops when every parameter's relative std (the fit's; a hybrid
  * node's: the std of its log multiplier, the multiplier's relative std)
