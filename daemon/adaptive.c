@@ -213,7 +213,8 @@ typedef struct {
     gd_point *cand;    /* the grid's points not yet planned */
     size_t n_cand;
     const double *f, *J; /* per candidate */
-    double noise_a, noise_b, noise_min, s2; /* noise_min: the smallest stored std^2, sigma^2's floor */
+    double noise_a, noise_b, s2;
+    double noise_min; /* the smallest stored std^2: a millionth of it floors sigma^2, against zero only */
     int np;
     double scale[NP_MAX];
 } chooser;
@@ -248,7 +249,8 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
             if (taken[i])
                 continue;
             const double *j = ch->J + i * (size_t)np;
-            double cj[NP_MAX], jcj = 0, gain = 0, sig2 = fmax(1e-6 * ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
+            double cj[NP_MAX], jcj = 0, gain = 0;
+            double sig2 = fmax(1e-6 * ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
             for (int k = 0; k < np; k++) {
                 cj[k] = 0;
                 for (int l = 0; l < np; l++)
@@ -284,10 +286,6 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
     return n;
 }
 
-/* A round's points in the order that travels least: the incidences from
- * the one nearest the stages onwards, and at each the arm sweeping from
- * its nearer end (the choice was made point by point; measured in this
- * order the same points take less stage travel). */
 typedef struct {
     double from;  /* |incidence - the stages' incidence| */
     gd_point p;
@@ -310,6 +308,9 @@ static double path_seconds(const gd_config *c, const gd_request *r, const gd_poi
     return t;
 }
 
+/* A round's points in sweeps: the incidences nearest the stages' first,
+ * and at each the arm sweeping from its nearer end, unless that takes
+ * longer than the budget (seconds) the greedy order was chosen within. */
 static void order_round(const gd_config *c, const gd_request *r, const gd_point *at, double budget, gd_point *pts,
                         size_t n)
 {
