@@ -77,48 +77,31 @@ static int die(const char *what, const char *err)
     exit(1);
 }
 
-static void first(void *ctx, int ncol, char **v)
-{
-    snprintf(ctx, 4096, "%s", ncol > 0 && v[0] ? v[0] : "");
-}
-
-/* The latest fit's model and parameters; worst relative std as the
- * adaptive target counts it (a node's std is its multiplier's relative). */
+/* The latest fit's model, width and rms (the store's own reading of it,
+ * as the API serves it); the worst relative std as the adaptive target
+ * counts it (a node's std is its multiplier's relative one). */
 static void read_fit(gd_store *s, long id, outcome *o)
 {
-    char sql[256], err[GD_ERRLEN];
-    struct q {
-        char text[4096];
-    } q = {{0}};
-    snprintf(sql, sizeof sql, "SELECT params FROM fits WHERE scan_id = %ld ORDER BY id DESC LIMIT 1", id);
-    if (gd_store_query(s, sql, first, q.text, err, sizeof err))
-        die("fit", err);
-    json_error_t je;
-    json_t *p = json_loads(q.text, 0, &je), *v;
-    const char *key;
-    if (!p)
-        die("fit params", je.text);
+    char err[GD_ERRLEN];
+    json_t *fit, *v;
+    int rc = gd_store_fit_json(s, id, &fit, err, sizeof err);
+    if (rc)
+        die("fit", rc > 0 ? "none stored" : err);
+    snprintf(o->model, sizeof o->model, "%.15s", json_string_value(json_object_get(fit, "model")));
+    o->rms = json_number_value(json_object_get(fit, "rms"));
     o->worst_rel = 0;
     o->nodes = 0;
-    json_object_foreach(p, key, v)
+    const char *key;
+    json_object_foreach(json_object_get(fit, "params"), key, v)
     {
         double val = json_number_value(json_object_get(v, "value")), sd = json_number_value(json_object_get(v, "std"));
         int node = !strncmp(key, "node@", 5);
-        double rel = node ? sd : sd / fabs(val);
         o->nodes += node;
-        o->worst_rel = fmax(o->worst_rel, rel);
+        o->worst_rel = fmax(o->worst_rel, node ? sd : sd / fabs(val));
         if (!node)
             o->width = val, o->width_std = sd;
     }
-    json_decref(p);
-    snprintf(sql, sizeof sql, "SELECT model FROM fits WHERE scan_id = %ld ORDER BY id DESC LIMIT 1", id);
-    if (gd_store_query(s, sql, first, q.text, err, sizeof err))
-        die("fit", err);
-    snprintf(o->model, sizeof o->model, "%.15s", q.text);
-    snprintf(sql, sizeof sql, "SELECT rms FROM fits WHERE scan_id = %ld ORDER BY id DESC LIMIT 1", id);
-    if (gd_store_query(s, sql, first, q.text, err, sizeof err))
-        die("fit", err);
-    o->rms = atof(q.text);
+    json_decref(fit);
 }
 
 static void run(const sample *sm, int k, const char *grid, outcome *o)

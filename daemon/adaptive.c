@@ -26,13 +26,31 @@ double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point 
     return t;
 }
 
-double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *pts, size_t n)
+/* Points p[n] in order from position at (NULL: the start). */
+static double path_seconds(const gd_config *c, const gd_request *r, const gd_point *at, const gd_point *p, size_t n)
 {
     double t = 0;
     for (size_t i = 0; i < n; i++)
-        t += gd_point_seconds(c, r, i ? &pts[i - 1] : NULL, &pts[i]);
+        t += gd_point_seconds(c, r, i ? &p[i - 1] : at, &p[i]);
     return t;
 }
+
+double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *pts, size_t n)
+{
+    return path_seconds(c, r, NULL, pts, n);
+}
+
+/* What one step works from: its inputs and what follows from them. */
+typedef struct {
+    const gd_config *c;
+    const gd_request *r;
+    const gd_plan *plan;
+    double arm_min, arm_max, blind; /* as gd_plan_build's */
+    const gd_point *at;             /* where the stages are: the plan's last point (NULL: none yet) */
+    double seconds;                 /* the plan's modelled time */
+    double seconds_left;            /* what max_minutes leaves of it */
+    sim_scene scene;                /* the request's, on this instrument */
+} step_ctx;
 
 void gd_adaptive_step_free(gd_adaptive_step *s)
 {
@@ -53,14 +71,6 @@ static int planned(const gd_plan *plan, const gd_point *q)
         if (same_point(&plan->pts[i], q))
             return 1;
     return 0;
-}
-
-static int next_round(const gd_plan *plan)
-{
-    int k = 0;
-    for (size_t i = 0; i < plan->n; i++)
-        k = plan->pts[i].round > k ? plan->pts[i].round : k;
-    return k + 1;
 }
 
 static sim_point sim_of(const gd_point *q)
@@ -300,23 +310,14 @@ static int by_sweep(const void *pa, const void *pb)
     return (a->p.arm_deg > b->p.arm_deg) - (a->p.arm_deg < b->p.arm_deg);
 }
 
-static double path_seconds(const gd_config *c, const gd_request *r, const gd_point *at, const gd_point *p, size_t n)
-{
-    double t = 0;
-    for (size_t i = 0; i < n; i++)
-        t += gd_point_seconds(c, r, i ? &p[i - 1] : at, &p[i]);
-    return t;
-}
-
 /* A round's points in sweeps: the incidences nearest the stages' first,
  * and at each the arm sweeping from its nearer end, unless that takes
- * longer than the budget (seconds) the greedy order was chosen within. */
-static void order_round(const gd_config *c, const gd_request *r, const gd_point *at, double budget, gd_point *pts,
-                        size_t n)
+ * longer than the time left, within which the greedy order was chosen. */
+static void order_round(const step_ctx *x, gd_point *pts, size_t n)
 {
     sweep_item items[GD_ADAPTIVE_ROUND];
     gd_point sweep[GD_ADAPTIVE_ROUND];
-    double ti = at ? at->ti_deg : 0, arm = at ? at->arm_deg : 0;
+    double ti = x->at ? x->at->ti_deg : 0, arm = x->at ? x->at->arm_deg : 0;
     if (n > GD_ADAPTIVE_ROUND)
         return;
     for (size_t i = 0; i < n; i++)
@@ -338,15 +339,15 @@ static void order_round(const gd_config *c, const gd_request *r, const gd_point 
         i = j;
     }
     /* the greedy order fitted the time left; the sweep must too */
-    if (path_seconds(c, r, at, sweep, n) <= budget)
+    if (path_seconds(x->c, x->r, x->at, sweep, n) <= x->seconds_left)
         memcpy(pts, sweep, n * sizeof *pts);
 }
 
 /* The fixed grid's points not yet planned: near the lobes only
  * (near_only, the fallback) or all. */
-static int candidates(const gd_request *r, const gd_plan *plan, double arm_min, double arm_max, double blind,
-                      int near_only, gd_point **out, size_t *n, char *err, size_t errlen)
+static int candidates(const step_ctx *x, int near_only, gd_point **out, size_t *n, char *err, size_t errlen)
 {
+    const gd_request *r = x->r;
     gd_plan grid;
     gd_request fine = *r;
     *out = NULL;
@@ -355,11 +356,11 @@ static int candidates(const gd_request *r, const gd_plan *plan, double arm_min, 
      * width is best told under relative noise); the fallback is the grid's */
     for (int s = 0; s < 2 && !near_only; s++)
         fine.grid[s].far_step_deg = fine.grid[s].near_step_deg;
-    if (gd_plan_grid(&fine, arm_min, arm_max, blind, &grid, err, errlen))
+    if (gd_plan_grid(&fine, x->arm_min, x->arm_max, x->blind, &grid, err, errlen))
         return -1;
     for (size_t i = 0; i < grid.n; i++) {
         const gd_point *q = &grid.pts[i];
-        if (!planned(plan, q) && (!near_only || fabs(q->ts_deg - q->ti_deg) <= r->grid[q->side].near_width_deg + 1e-9))
+        if (!planned(x->plan, q) && (!near_only || fabs(q->ts_deg - q->ti_deg) <= r->grid[q->side].near_width_deg + 1e-9))
             grid.pts[(*n)++] = *q;
     }
     *out = grid.pts; /* the grid's own array, its first *n the candidates */
@@ -404,24 +405,23 @@ static int fell_back(const gd_plan *plan)
 }
 
 /* The fallback round: the fixed grid near each lobe, not yet planned. */
-static int fallback(const gd_config *c, const gd_request *r, const gd_plan *plan, double arm_min, double arm_max,
-                    double blind, const char *why, gd_adaptive_step *out, char *err, size_t errlen)
+static int fallback(const step_ctx *x, const char *why, gd_adaptive_step *out, char *err, size_t errlen)
 {
     out->fallback = 1;
-    if (candidates(r, plan, arm_min, arm_max, blind, 1, &out->pts, &out->n, err, errlen))
+    if (candidates(x, 1, &out->pts, &out->n, err, errlen))
         return -1;
     /* within the caps: no more points than max_points, no longer than max_minutes */
-    const gd_adaptive *a = &r->adaptive;
-    double left = a->max_minutes * 60 - gd_plan_seconds(c, r, plan->pts, plan->n);
-    size_t keep = 0, room = a->max_points > (long)plan->n ? (size_t)(a->max_points - (long)plan->n) : 0;
-    for (const gd_point *at = plan->n ? &plan->pts[plan->n - 1] : NULL; keep < out->n && keep < room; keep++) {
-        left -= gd_point_seconds(c, r, at, &out->pts[keep]);
+    const gd_adaptive *a = &x->r->adaptive;
+    double left = x->seconds_left;
+    size_t keep = 0, room = a->max_points > (long)x->plan->n ? (size_t)(a->max_points - (long)x->plan->n) : 0;
+    for (const gd_point *at = x->at; keep < out->n && keep < room; keep++) {
+        left -= gd_point_seconds(x->c, x->r, at, &out->pts[keep]);
         if (left < 0)
             break;
         at = &out->pts[keep];
     }
     out->n = keep;
-    int round = next_round(plan);
+    int round = gd_plan_rounds(x->plan) + 1;
     for (size_t i = 0; i < out->n; i++)
         out->pts[i].why = GD_WHY_FALLBACK, out->pts[i].round = round;
     snprintf(out->reason, sizeof out->reason, "fallback: %.160s; measuring the fixed grid near each lobe (%zu points)",
@@ -429,17 +429,17 @@ static int fallback(const gd_config *c, const gd_request *r, const gd_plan *plan
     if (out->n == 0) {
         free(out->pts);
         out->pts = NULL;
-        snprintf(out->reason, sizeof out->reason, "fallback: %.160s; no grid point near a lobe is left within the caps",
-                 why);
-        out->stop = 1;
+        char msg[GD_TEXT];
+        snprintf(msg, sizeof msg, "fallback: %.160s; no grid point near a lobe is left within the caps", why);
+        stop(out, msg);
     }
     return 0;
 }
 
 /* The fit of the stored points: 0 fitted (maybe FAILED), 1 cancelled,
  * 2 the fit refused the points (why says so). */
-static int fit_stored(const gd_config *c, const gd_request *r, const fit_obs *obs, size_t n,
-                      const atomic_int *cancel, fit_obs **used, gd_adaptive_step *out, char *why, size_t whylen)
+static int fit_stored(const step_ctx *x, const fit_obs *obs, size_t n, const atomic_int *cancel, fit_obs **used,
+                      gd_adaptive_step *out, char *why, size_t whylen)
 {
     *used = malloc((n ? n : 1) * sizeof **used);
     if (!*used) {
@@ -449,13 +449,11 @@ static int fit_stored(const gd_config *c, const gd_request *r, const fit_obs *ob
     memcpy(*used, obs, n * sizeof *obs);
     out->n_used = n;
     fit_obs_apply_reading_rule(*used, &out->n_used);
-    sim_scene scene;
-    gd_fit_scene(c, r, &scene);
     fit_opts o;
-    gd_fit_options(c, NULL, NULL, &o);
+    gd_fit_options(x->c, NULL, NULL, &o);
     o.check_engine = 0;
     o.cancel = cancel;
-    if (fit_run(&scene, *used, out->n_used, &o, &out->fit, why, whylen))
+    if (fit_run(&x->scene, *used, out->n_used, &o, &out->fit, why, whylen))
         return cancel && atomic_load(cancel) && !strcmp(why, "cancelled") ? 1 : !strcmp(why, "out of memory") ? -1 : 2;
     out->have_fit = 1;
     return 0;
@@ -470,15 +468,13 @@ static double max_gain(const gd_point *p, size_t n)
 }
 
 /* The next round: the candidates ranked by expected gain per second. */
-static int next_points(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *used,
-                       double arm_min, double arm_max, double blind, double seconds, gd_adaptive_step *out,
-                       char *err, size_t errlen)
+static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step *out, char *err, size_t errlen)
 {
-    const gd_adaptive *a = &r->adaptive;
-    chooser ch = {.c = c, .r = r, .s2 = out->fit.rms * out->fit.rms};
+    const gd_adaptive *a = &x->r->adaptive;
+    chooser ch = {.c = x->c, .r = x->r, .s2 = out->fit.rms * out->fit.rms};
     ch.np = target_params(&out->fit, ch.scale);
     ch.scale[0] = out->fit.ndf.width; /* J's units (the fit shows an angle in degrees) */
-    if (candidates(r, plan, arm_min, arm_max, blind, 0, &ch.cand, &ch.n_cand, err, errlen))
+    if (candidates(x, 0, &ch.cand, &ch.n_cand, err, errlen))
         return -1;
     if (ch.n_cand == 0) {
         free(ch.cand);
@@ -498,9 +494,7 @@ static int next_points(const gd_config *c, const gd_request *r, const gd_plan *p
         pts[i] = used[i].p;
     for (size_t i = 0; i < ch.n_cand; i++)
         pts[out->n_used + i] = sim_of(&ch.cand[i]);
-    sim_scene scene;
-    gd_fit_scene(c, r, &scene);
-    if (sensitivities(&scene, &out->fit, ch.np, pts, m, f, J, err, errlen))
+    if (sensitivities(&x->scene, &out->fit, ch.np, pts, m, f, J, err, errlen))
         goto out;
     noise_model(used, out->n_used, &ch.noise_a, &ch.noise_b);
     ch.noise_min = INFINITY;
@@ -509,42 +503,40 @@ static int next_points(const gd_config *c, const gd_request *r, const gd_plan *p
     if (covariance(J, used, out->n_used, ch.np, ch.s2, C)) {
         free(out->pts);
         out->pts = NULL;
-        rc = fallback(c, r, plan, arm_min, arm_max, blind, "the fitted parameters' covariance is singular", out, err,
-                      errlen);
+        rc = fallback(x, "the fitted parameters' covariance is singular", out, err, errlen);
         goto out;
     }
     ch.s2 *= calibrate(&out->fit, ch.np, ch.scale, C); /* a new reading's weight in the same terms */
     ch.f = f + out->n_used;
     ch.J = J + out->n_used * np;
-    size_t room = (size_t)(a->max_points - (long)plan->n);
+    size_t room = (size_t)(a->max_points - (long)x->plan->n); /* the caller saw plan->n < max_points */
     room = room < GD_ADAPTIVE_ROUND ? room : GD_ADAPTIVE_ROUND;
     double t2 = a->target_rel_std * a->target_rel_std;
-    const gd_point *at = plan->n ? &plan->pts[plan->n - 1] : NULL;
-    out->n = choose(&ch, C, at, room, a->max_minutes * 60 - seconds, t2, out->pts);
+    out->n = choose(&ch, C, x->at, room, x->seconds_left, t2, out->pts);
     if (out->n == (size_t)-1) {
         out->n = 0;
         snprintf(err, errlen, "out of memory");
         goto out;
     }
-    order_round(c, r, at, a->max_minutes * 60 - seconds, out->pts, out->n);
-    int round = next_round(plan);
+    order_round(x, out->pts, out->n);
+    int round = gd_plan_rounds(x->plan) + 1;
     for (size_t i = 0; i < out->n; i++)
         out->pts[i].round = round;
     if (out->n == 0) {
         double cheapest = INFINITY;
         for (size_t i = 0; i < ch.n_cand; i++)
-            cheapest = fmin(cheapest, gd_point_seconds(c, r, plan->n ? &plan->pts[plan->n - 1] : NULL, &ch.cand[i]));
-        if (cheapest > a->max_minutes * 60 - seconds)
-            snprintf(out->reason, sizeof out->reason,
+            cheapest = fmin(cheapest, gd_point_seconds(x->c, x->r, x->at, &ch.cand[i]));
+        char msg[GD_TEXT];
+        if (cheapest > x->seconds_left)
+            snprintf(msg, sizeof msg,
                      "cap reached: max_minutes %g (no point fits in the time left; worst relative std: %s, %.3g)",
                      a->max_minutes, out->worst, out->worst_rel_std);
         else
-            snprintf(out->reason, sizeof out->reason,
+            snprintf(msg, sizeof msg,
                      "no grid point left that reduces the parameters' variance (worst relative std: %s, %.3g)",
                      out->worst, out->worst_rel_std);
-        out->stop = 1;
-    }
-    else
+        stop(out, msg);
+    } else
         snprintf(out->reason, sizeof out->reason,
                  "round %d: %zu points, each expected to remove up to %.3g of the parameters' remaining variance",
                  round, out->n, max_gain(out->pts, out->n));
@@ -568,11 +560,15 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
     memset(out, 0, sizeof *out);
     out->worst_rel_std = NAN;
     const gd_adaptive *a = &r->adaptive;
-    double seconds = gd_plan_seconds(c, r, plan->pts, plan->n);
-    out->minutes = seconds / 60;
+    step_ctx x = {.c = c, .r = r, .plan = plan, .arm_min = arm_min, .arm_max = arm_max, .blind = blind,
+                  .at = plan->n ? &plan->pts[plan->n - 1] : NULL};
+    x.seconds = gd_plan_seconds(c, r, plan->pts, plan->n);
+    x.seconds_left = a->max_minutes * 60 - x.seconds;
+    gd_fit_scene(c, r, &x.scene);
+    out->minutes = x.seconds / 60;
     fit_obs *used = NULL;
     char why[GD_TEXT], msg[GD_TEXT];
-    int rc = fit_stored(c, r, obs, n, cancel, &used, out, why, sizeof why);
+    int rc = fit_stored(&x, obs, n, cancel, &used, out, why, sizeof why);
     if (rc == 1 || rc < 0) {
         free(used);
         gd_adaptive_step_free(out);
@@ -600,17 +596,17 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
         rc = 0;
         goto done;
     }
-    if (rc == 2 || out->fit.status == FIT_FAILED) {
+    if (failed) {
         snprintf(msg, sizeof msg, "no fit of the stored points (%.130s)", rc == 2 ? why : out->fit.message);
-        rc = fallback(c, r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        rc = fallback(&x, msg, out, err, errlen);
         goto done;
     }
     worst_param(&out->fit, out);
-    predict(a, plan->n, seconds, out);
+    predict(a, plan->n, x.seconds, out);
     if (out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS) {
         snprintf(msg, sizeof msg, "the model does not describe the data (%s, rms %.3g > %g)", out->fit.model,
                  out->fit.rms, GD_ADAPTIVE_FALLBACK_RMS);
-        rc = fallback(c, r, plan, arm_min, arm_max, blind, msg, out, err, errlen);
+        rc = fallback(&x, msg, out, err, errlen);
         goto done;
     }
     rc = 0;
@@ -627,7 +623,7 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
                  out->worst, out->worst_rel_std);
         stop(out, msg);
     } else
-        rc = next_points(c, r, plan, used, arm_min, arm_max, blind, seconds, out, err, errlen);
+        rc = next_points(&x, used, out, err, errlen);
 done:
     free(used);
     if (rc)

@@ -458,6 +458,14 @@ int gd_plan_grid(const gd_request *r, double arm_min, double arm_max, double bli
     return build(r, 0, arm_min, arm_max, blind, p, err, errlen);
 }
 
+int gd_plan_rounds(const gd_plan *p)
+{
+    int k = 0;
+    for (size_t i = 0; i < p->n; i++)
+        k = p->pts[i].round > k ? p->pts[i].round : k;
+    return k;
+}
+
 static const char *const why_names[] = {"grid", "coarse", "adaptive", "fallback"};
 
 const char *gd_why_name(gd_why w)

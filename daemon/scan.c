@@ -196,27 +196,21 @@ static void eta(scan_run *r, long done)
     for (int i = 0; i < m; i++)
         mean += r->times[i] / m;
     gd_status *st = &r->d->st;
-    long left = (long)r->plan.n - done;
-    if (!r->req.adaptive.on || st->adaptive.stopped || st->adaptive.scan_id != r->id) {
-        st->eta_s = m ? mean * (double)left : -1;
-        snprintf(st->eta_basis, sizeof st->eta_basis, "%ld points left of the plan at %.3g s each (the last %d)",
-                 left, mean, m);
-        return;
+    const gd_adaptive_status *a = &st->adaptive;
+    long planned = (long)r->plan.n - done, more = 0;
+    char what[96];
+    if (!r->req.adaptive.on || a->stopped || a->scan_id != r->id)
+        snprintf(what, sizeof what, "%ld points left of the plan", planned);
+    else if (a->predicted_total == 0) /* no fit yet: the coarse pass is all that is known */
+        snprintf(what, sizeof what, "%ld points left of the coarse pass (the rounds after it: from its fit)",
+                 planned);
+    else {
+        more = a->predicted_total > (long)r->plan.n ? a->predicted_total - (long)r->plan.n : 0;
+        snprintf(what, sizeof what, "about %ld points left (%ld planned, %ld more predicted)", planned + more,
+                 planned, more);
     }
-    if (st->adaptive.predicted_total == 0) { /* no fit yet: the coarse pass is all that is known */
-        st->eta_s = m ? mean * (double)left : -1;
-        snprintf(st->eta_basis, sizeof st->eta_basis,
-                 "%ld points left of the coarse pass at %.3g s each (the last %d); the rounds after it are "
-                 "predicted from its fit",
-                 left, mean, m);
-        return;
-    }
-    long more = st->adaptive.predicted_total - (long)r->plan.n;
-    left += more > 0 ? more : 0;
-    st->eta_s = m ? mean * (double)left : -1;
-    snprintf(st->eta_basis, sizeof st->eta_basis,
-             "about %ld points left (%ld planned, %ld more predicted) at %.3g s each (the last %d)", left,
-             (long)r->plan.n - done, more > 0 ? more : 0, mean, m);
+    st->eta_s = m ? mean * (double)(planned + more) : -1;
+    snprintf(st->eta_basis, sizeof st->eta_basis, "%s at %.3g s each (the last %d)", what, mean, m);
 }
 
 static void progress(scan_run *r, long seq, double seconds)
@@ -478,8 +472,7 @@ static int load(scan_run *r, long *first)
         a->target_rel_std = r->req.adaptive.target_rel_std;
         a->max_points = r->req.adaptive.max_points;
         a->max_minutes = r->req.adaptive.max_minutes;
-        for (size_t i = 0; i < r->plan.n; i++)
-            a->rounds = r->plan.pts[i].round > a->rounds ? r->plan.pts[i].round : a->rounds;
+        a->rounds = gd_plan_rounds(&r->plan);
         a->minutes = gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) / 60;
         if (a->rounds)
             snprintf(a->reason, sizeof a->reason, "resumed in round %d", a->rounds);

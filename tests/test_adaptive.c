@@ -24,6 +24,18 @@ static void adaptive_request(char *out, size_t cap, const char *extra)
              extra);
 }
 
+/* The same place, exactly (side, incidence, angle). */
+static int same_place(const gd_point *a, const gd_point *b)
+{
+    return a->side == b->side && a->ti_deg == b->ti_deg && a->ts_deg == b->ts_deg;
+}
+
+/* The same planned point, exactly: its place and why it was chosen. */
+static int same_planned(const gd_point *a, const gd_point *b)
+{
+    return same_place(a, b) && a->why == b->why && a->round == b->round && a->gain == b->gain;
+}
+
 static gd_config *test_config(const char *fit_model)
 {
     static gd_config c;
@@ -142,8 +154,7 @@ static void the_coarse_pass_spans_each_lobe_and_its_wings(void **s)
         assert_int_equal(coarse.pts[k].why, GD_WHY_COARSE);
         int on_grid = 0;
         for (size_t j = 0; j < grid.n && !on_grid; j++)
-            on_grid = grid.pts[j].side == coarse.pts[k].side && grid.pts[j].ti_deg == coarse.pts[k].ti_deg &&
-                      grid.pts[j].ts_deg == coarse.pts[k].ts_deg;
+            on_grid = same_place(&grid.pts[j], &coarse.pts[k]);
         assert_true(on_grid);
     }
     gd_plan_free(&coarse);
@@ -226,7 +237,7 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
         if (q->why == GD_WHY_ADAPTIVE)
             assert_true(q->gain > 0 && q->gain < 1);
         for (size_t j = 0; j < k; j++) /* never the same point twice */
-            assert_false(q->side == p.pts[j].side && q->ti_deg == p.pts[j].ti_deg && q->ts_deg == p.pts[j].ts_deg);
+            assert_false(same_place(q, &p.pts[j]));
     }
     assert_int_equal(last_round, st.adaptive.rounds);
     print_message("fixed grid: sigma %.6f +- %.2g on %ld points; adaptive: %.6f +- %.2g on %zu\n", sigma, sd,
@@ -434,11 +445,8 @@ static size_t same_choice(const char *db, const gd_config *c, const gd_request *
         if (step.stop)
             fail_msg("round %d: a stop where the scan chose %zu points: %s", k, n, step.reason);
         assert_int_equal(step.n, n);
-        for (size_t i = 0; i < n; i++) {
-            const gd_point *a = &step.pts[i], *b = &all->pts[first + i];
-            assert_true(a->side == b->side && a->ti_deg == b->ti_deg && a->ts_deg == b->ts_deg);
-            assert_true(a->why == b->why && a->round == b->round && a->gain == b->gain);
-        }
+        for (size_t i = 0; i < n; i++)
+            assert_true(same_planned(&step.pts[i], &all->pts[first + i]));
     }
     gd_adaptive_step_free(&step);
     return n;
@@ -505,11 +513,8 @@ static void a_killed_adaptive_scan_resumes_choosing_as_before(void **s)
     }
     /* what was planned before the kill stays, in order */
     assert_true(all.n >= killed.n);
-    for (size_t i = 0; i < killed.n; i++) {
-        const gd_point *a = &all.pts[i], *b = &killed.pts[i];
-        assert_true(a->side == b->side && a->ti_deg == b->ti_deg && a->ts_deg == b->ts_deg && a->why == b->why &&
-                    a->round == b->round && a->gain == b->gain);
-    }
+    for (size_t i = 0; i < killed.n; i++)
+        assert_true(same_planned(&all.pts[i], &killed.pts[i]));
     assert_int_equal((long)all.n, (long)coarse.n + 3 * GD_ADAPTIVE_ROUND);
     /* the rounds the resumed goniod chose are the choice from the points
      * stored before each, and so is the one the killed goniod chose */

@@ -120,6 +120,10 @@ int gd_plan_build(const gd_request *r, double arm_min, double arm_max, double bl
 int gd_plan_grid(const gd_request *r, double arm_min, double arm_max, double blind, gd_plan *p, char *err,
                  size_t errlen);
 
+/* The last round an adaptive plan grew by (0: only its first plan). Never
+ * fails. */
+int gd_plan_rounds(const gd_plan *p);
+
 /* Frees the points and empties p (safe twice). Never fails. */
 void gd_plan_free(gd_plan *p);
 
