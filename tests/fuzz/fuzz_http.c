@@ -72,8 +72,9 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
 /* A connection to the server. The client ends its request first (its
  * FIN), so each connection leaves a TIME_WAIT here: should 20000 of them
  * in seconds run the loopback short of ports, wait for it (a new socket
- * each try: a failed connect leaves one unspecified). A refusal is the
- * server's failure. */
+ * each try: a failed connect leaves one unspecified), and try again when
+ * a signal interrupted the connect (EINTR, seen once in make test:
+ * libFuzzer's timeout timer, say). A refusal is the server's failure. */
 static int connect_server(void)
 {
     struct sockaddr_in a = {.sin_family = AF_INET, .sin_port = htons((uint16_t)port)};
@@ -86,7 +87,7 @@ static int connect_server(void)
             return s;
         int e = errno;
         close(s);
-        if (e != EADDRNOTAVAIL || tries == 100) {
+        if ((e != EADDRNOTAVAIL && e != EINTR) || tries == 100) {
             fprintf(stderr, "fuzz_http: ERROR: connect to the server: %s\n", strerror(e));
             abort();
         }
