@@ -59,6 +59,10 @@ struct gd_daemon {
         int family; /* -1: none */
         double width, rms;
         sim_fast_opts engine;
+        fit_check_plan *check; /* the engine check's plan for scan check_scan's fit, built by the
+                                * estimate's worker; the fit takes it (owned) */
+        long check_scan;
+        int building;          /* the worker builds one now (that scan's fit waits: it is the same work) */
     } est_last;
     int lock_fd;           /* the database's lock, held while open */
 };

@@ -108,12 +108,64 @@ static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, in
 
 void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_obs *obs, size_t n, int warm)
 {
+    if (d->est_last.check_scan != scan && !d->est_last.building) { /* an earlier scan's plan serves none */
+        fit_check_plan_free(d->est_last.check);
+        d->est_last.check = NULL;
+    }
     d->est_last.scan = scan; /* est_last under mu too: the scan's own fit starts from it */
     d->est_last.family = (int)res->ndf.family;
     d->est_last.width = res->ndf.width;
     d->est_last.rms = res->rms;
     d->est_last.engine = res->engine;
     publish(d, scan, res, n, count_curves(obs, n), warm);
+}
+
+/* The engine check's plan for the scan's final fit, from this estimate
+ * (its density and resolution; the request's incidences), unless the one
+ * there already suits it: built here, while the scan goes on, it is most
+ * of the check's time taken off the time from the last point to the
+ * stored fit. The fit waits for a build under way. */
+static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const sim_scene *scene, const fit_result *res)
+{
+    pthread_mutex_lock(&d->mu);
+    int needed = d->cfg->fit_engine_check && d->est_last.scan == scan && !atomic_load(&d->est_cancel);
+    d->est_last.building = needed;
+    fit_check_plan *have = d->est_last.check_scan == scan ? d->est_last.check : NULL; /* only this worker
+                                                                                       * replaces it */
+    pthread_mutex_unlock(&d->mu);
+    if (!needed)
+        return;
+    double ti[16];
+    for (int i = 0; i < r->n_incidence; i++)
+        ti[i] = r->incidence[i] * DEG;
+    /* at the resolution the scan's fit will choose starting from this
+     * estimate (the estimate's own is that of its first start) */
+    sim_scene s = *scene;
+    s.ndf = res->ndf;
+    fit_opts fo;
+    gd_fit_options(d->cfg, NULL, NULL, &fo);
+    sim_fast_opts at = sim_fast_resolve(&s, &fo.fast);
+    fit_check_plan *c = NULL;
+    char err[GD_ERRLEN];
+    double t0 = drv_now();
+    if (fit_check_plan_suits(have, scene, &res->ndf, &at)) /* the one there serves */
+        ;
+    else if (fit_check_plan_new(&s, &at, ti, r->n_incidence, &c, err, sizeof err))
+        gd_log(GD_LOG_DEBUG, "scan %ld: no engine check plan ahead of the fit: %s", scan, err);
+    else
+        gd_log(GD_LOG_DEBUG, "scan %ld: the engine check's plan built ahead of the fit (%.2f s)", scan,
+               drv_now() - t0);
+    pthread_mutex_lock(&d->mu);
+    if (c && d->est_last.scan == scan) {
+        fit_check_plan_free(d->est_last.check);
+        d->est_last.check = c;
+        d->est_last.check_scan = scan;
+        c = NULL;
+    }
+    d->est_last.building = 0;
+    pthread_cond_broadcast(&d->cv);
+    pthread_mutex_unlock(&d->mu);
+    fit_check_plan_free(c);
 }
 
 /* One refit: 0 published, 1 cancelled, -1 failed (logged). */
@@ -168,6 +220,7 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j)
     pthread_mutex_unlock(&d->mu);
     gd_log(GD_LOG_DEBUG, "scan %ld: estimate on %d incidences: %s %s %.6g, rms %.3g", j->scan, j->k, res.model,
            res.params[0].name, res.params[0].value, res.rms);
+    prepare_check(d, j->scan, &r, &scene, &res);
     fit_result_free(&res);
     free(obs);
     return 0;

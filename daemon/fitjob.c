@@ -244,19 +244,32 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
      * scan's: its family's base starts there (the selection still tries
      * every family the config asks for) */
     sim_ndf_spec warm = {0};
+    fit_check_plan *check = NULL; /* and the engine check's plan built from it, taken over */
     pthread_mutex_lock(&d->mu);
     if (d->est_last.scan == id && d->est_last.family >= 0) {
         warm.family = (sim_ndf_family)d->est_last.family;
         warm.width = d->est_last.width;
         o.warm = &warm;
     }
+    while (d->est_last.scan == id && d->est_last.building)
+        pthread_cond_wait(&d->cv, &d->mu);
+    if (d->est_last.check_scan == id) {
+        check = d->est_last.check;
+        d->est_last.check = NULL;
+        d->est_last.check_scan = 0;
+    }
     pthread_mutex_unlock(&d->mu);
+    o.check_plan = check;
     fit_result res;
     char why[GD_ERRLEN];
     gd_export x[6];
     int n_x = 0;
     long fit_id = 0;
     int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
+    if (check && ran == 0)
+        gd_log(GD_LOG_DEBUG, "scan %ld: the engine check's plan built ahead %s", id,
+               fit_check_plan_suits(check, &scene, &res.ndf, &res.engine) ? "served" : "did not suit the fit");
+    fit_check_plan_free(check);
     if (ran && atomic_load(&d->fit_cancel)) {
         set_fit_status(d, id, GD_FIT_CANCELLED, NULL, drv_now() - t0, 0);
         gd_log(GD_LOG_INFO, "scan %ld: fit cancelled as goniod stops; it runs again at the next start", id);

@@ -44,7 +44,7 @@ static void block(const fit_face *f, fit_from from, fit_scatter type, const char
         fit_buf_printf(out, "# PARAM3: %g\n", t.az[a] / DEG);
         for (int r = 0; r < t.nr; r++)
             for (int i = 0; i < t.ni; i++)
-                fit_buf_printf(out, FIT_VALUE_FMT "\n", t.v[((size_t)i * t.na + a) * t.nr + r]);
+                fit_buf_value(out, t.v[((size_t)i * t.na + a) * t.nr + r], '\n');
     }
     fit_table_free(&t);
 }

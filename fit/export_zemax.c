@@ -52,8 +52,7 @@ void fit_export_zemax(const fit_face *f, fit_from from, fit_scatter type, const 
         fit_buf_printf(out, "TIS %.9g\n", fit_face_tis(f, from, type, inc[i]));
         for (int a = 0; a < t.na; a++)
             for (int r = 0; r < t.nr; r++)
-                fit_buf_printf(out, FIT_VALUE_FMT "%s", t.v[((size_t)i * t.na + a) * t.nr + r],
-                               r + 1 < t.nr ? "\t" : "\n");
+                fit_buf_value(out, t.v[((size_t)i * t.na + a) * t.nr + r], r + 1 < t.nr ? '\t' : '\n');
     }
     fit_buf_printf(out, "DataEnd\n");
     fit_table_free(&t);

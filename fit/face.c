@@ -1,14 +1,11 @@
 /* face.c - the fitted rough face on its own: the geometry of the export
- * tables (specular coordinates), its BSDF there and its total integrated
- * scatter (the grids and the tables themselves are in grid.c). */
+ * tables (specular coordinates) and its BSDF there (its total integrated
+ * scatter is in face_tis.c, the grids and the tables in grid.c). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "export.h"
-#include "sim_gl.h"
-
-#define DEG (M_PI / 180.0)
 
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen)
 {
@@ -109,31 +106,4 @@ double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, 
     fit_frame fr;
     fit_face_frame(f, from, type, ti, &fr);
     return fit_frame_table_value(f, &fr, fit_frame_dir(&fr, cos(r), sin(r), cos(a), sin(a)));
-}
-
-double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
-{
-    enum { NR = 10, NA = 120 };
-    double x0[NR], w0[NR], sum = 0.0;
-    sim_gl(NR, 0.0, 1.0, x0, w0); /* once: the nodes' Newton iterations were a fifth of an export */
-    fit_frame fr;
-    fit_face_frame(f, from, type, ti, &fr);
-    /* the horizon in specular coordinates: d.z = cos r s_z + sin r cos a u_z
-     * (v is horizontal), zero at r = atan2(s_z, -cos a u_z) */
-    for (int j = 0; j < NA; j++) {
-        double a = (j + 0.5) * M_PI / NA, ca = cos(a), sa = sin(a), lo = 0.0;
-        double rmax = atan2(fabs(fr.s.z), -ca * fabs(fr.u.z));
-        /* radial panels doubling from the lobe width up to 1 deg (facet-level
-         * TIR puts kinks in the lobe's flanks), the last cut at the horizon */
-        for (double hi = fmin(fmax(f->width, 1e-4), rmax); lo < rmax;
-             lo = hi, hi = fmin(fmin(2.0 * hi, hi + DEG), rmax)) {
-            for (int i = 0; i < NR; i++) {
-                double r = lo + (hi - lo) * x0[i], sr = sin(r);
-                sim_vec wo = fit_frame_dir(&fr, cos(r), sr, ca, sa);
-                double v = fit_frame_bsdf(f, &fr, wo);
-                sum += 2.0 * v * fabs(wo.z) * sr * (hi - lo) * w0[i] * M_PI / NA; /* both halves in a */
-            }
-        }
-    }
-    return sum;
 }

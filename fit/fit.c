@@ -655,7 +655,8 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
         struct timespec t1;
         clock_gettime(CLOCK_MONOTONIC, &t1);
         char why2[FIT_ERRLEN];
-        if (fit_engine_error(scene, obs, n, res, &res->engine_error, why2, sizeof why2))
+        if (fit_engine_error(scene, obs, n, res, o->check_plan, &res->engine_error, &res->check_ahead, why2,
+                             sizeof why2))
             res->engine_error = NAN; /* the fit stands; the estimate is missing */
         res->check_ms = ms_since(&t1);
     }

@@ -14,7 +14,7 @@
 
 #define HALF_PI (0.5 * M_PI)
 #define PANEL_GL 16
-#define MAX_BREAKS 48
+#define MAX_BREAKS 80
 
 /* The shape before normalisation, as a function of the tilt. */
 static double base_shape(const sim_ndf *d, double th, double c)
@@ -119,8 +119,9 @@ static int cmp_double(const void *a, const void *b)
 }
 
 /* Panel breakpoints over [0, pi/2]: multiples of the lobe width around
- * theta0, the hybrid nodes, the support limit and an optional kink. */
-static int breakpoints(const sim_ndf *d, double kink, double *br)
+ * theta0, the hybrid nodes, the support limit and the caller's kinks
+ * (those inside (0, tilt_max)). */
+static int breakpoints(const sim_ndf *d, const double *kinks, int nk, double *br)
 {
     static const double steps[] = {-8, -4, -2, -1, -0.5, 0, 0.5, 1, 2, 4, 8, 16, 32, 64};
     int nb = 0;
@@ -135,18 +136,19 @@ static int breakpoints(const sim_ndf *d, double kink, double *br)
     for (int i = 0; i < d->spec.n_nodes && nb < MAX_BREAKS - 2; i++)
         if (d->spec.node_tilt[i] > 0.0 && d->spec.node_tilt[i] < d->tilt_max)
             br[nb++] = d->spec.node_tilt[i];
-    if (kink > 0.0 && kink < d->tilt_max)
-        br[nb++] = kink;
+    for (int i = 0; i < nk && nb < MAX_BREAKS; i++)
+        if (kinks[i] > 0.0 && kinks[i] < d->tilt_max)
+            br[nb++] = kinks[i];
     qsort(br, (size_t)nb, sizeof br[0], cmp_double);
     return nb;
 }
 
 /* Panel quadrature with the rule x, w of m nodes on [-1, 1]. */
-static double integrate_rule(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink,
-                             const double *x, const double *w, int m)
+static double integrate_rule(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, const double *kinks,
+                             int nk, const double *x, const double *w, int m)
 {
     double br[MAX_BREAKS];
-    int nb = breakpoints(d, kink, br);
+    int nb = breakpoints(d, kinks, nk, br);
     double sum = 0.0;
     for (int p = 0; p + 1 < nb; p++) {
         double a = br[p], b = br[p + 1];
@@ -161,13 +163,19 @@ static double integrate_rule(const sim_ndf *d, double (*f)(double th, void *ctx)
 
 double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink)
 {
-    return integrate_rule(d, f, ctx, kink, d->glx, d->glw, PANEL_GL);
+    return integrate_rule(d, f, ctx, &kink, 1, d->glx, d->glw, PANEL_GL);
+}
+
+double sim_ndf_integrate_kinks(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, const double *kinks,
+                               int nk)
+{
+    return integrate_rule(d, f, ctx, kinks, nk, d->glx, d->glw, PANEL_GL);
 }
 
 int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max)
 {
     double br[MAX_BREAKS], x[SIM_GL_MAX], wx[SIM_GL_MAX];
-    int nb = breakpoints(d, -1.0, br), k = 0;
+    int nb = breakpoints(d, NULL, 0, br), k = 0;
     if (per_panel > SIM_GL_MAX)
         per_panel = SIM_GL_MAX;
     sim_gl(per_panel, -1.0, 1.0, x, wx);
@@ -216,7 +224,8 @@ static void build_lambda_table(sim_ndf *d)
         struct proj_ctx p = {d, cos(tv), sin(tv)};
         /* 8 nodes a panel: the table is made at every evaluation of a fit,
          * and G1 agrees with 16 nodes' to 7e-7 (gauss 1 to 40 deg, cauchy) */
-        d->g[i] = i == 0 ? cos(tv) : integrate_rule(d, proj_integrand, &p, HALF_PI - tv, d->glx8, d->glw8, 8);
+        double kink = HALF_PI - tv;
+        d->g[i] = i == 0 ? cos(tv) : integrate_rule(d, proj_integrand, &p, &kink, 1, d->glx8, d->glw8, 8);
     }
 }
 
@@ -349,7 +358,7 @@ int sim_ndf_prepare_sampling(sim_ndf *d, char *err, size_t errlen)
     /* A fine grid: uniform sub-grids inside the lobe-adapted panels. */
     enum { PER = 96 };
     double br[MAX_BREAKS];
-    int nb = breakpoints(d, -1.0, br);
+    int nb = breakpoints(d, NULL, 0, br);
     size_t n = (size_t)(nb - 1) * PER + 1;
     d->cdf_theta = malloc(n * sizeof(double));
     d->cdf = malloc(n * sizeof(double));

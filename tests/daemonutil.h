@@ -21,13 +21,14 @@
 #include "daemon_int.h"
 
 static char dir[64];
+static int lab_engine_check; /* 1: the next config asks for fit_engine_check */
 
 /* A mock-lab config: fast stages, the virtual sample's density ndf. */
 static inline void config_text_ndf(char *out, size_t cap, const char *db, const char *fit_model, const char *ndf,
                                    const char *detector_extra)
 {
     snprintf(out, cap,
-             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\nfit_engine_check = no\n"
+             "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = %s\nfit_hybrid = off\nfit_engine_check = %s\n"
              "[http]\nport = 0\ntoken_file = %s/token\n"
              "[geometry]\ndetector_radius_mm = 2.5\ndetector_distance_mm = 286.5\ndivergence_deg = 0.1\n"
              "blind_zone_deg = 8\nreference_sample_deg = 90\n"
@@ -39,7 +40,7 @@ static inline void config_text_ndf(char *out, size_t cap, const char *db, const 
              "[detector]\ndriver = mock\nndf = %s\nn = 1.5\nthickness = 2\ndetector_deg = 0.5\n"
              "divergence_deg = 0.1\nseed = 3\n%s\n"
              "[io]\ndriver = mock\n",
-             db, fit_model, dir, ndf, detector_extra);
+             db, fit_model, lab_engine_check ? "yes" : "no", dir, ndf, detector_extra);
 }
 
 /* The same with the standard virtual sample (gauss sigma 10 deg). */
@@ -78,6 +79,13 @@ static inline int open_lab(void **state, const char *fit_model, const char *dete
 
 static inline int setup_nofit(void **state) { return open_lab(state, "off", ""); }
 static inline int setup_fit(void **state) { return open_lab(state, "gauss", ""); }
+static inline int setup_fit_checked(void **state)
+{
+    lab_engine_check = 1;
+    int rc = open_lab(state, "gauss", "");
+    lab_engine_check = 0;
+    return rc;
+}
 static inline int setup_unplug(void **state) { return open_lab(state, "off", "fault = unplug\nunplug_after = 20"); }
 
 static inline int teardown(void **state)

@@ -428,6 +428,21 @@ static void the_running_estimate_follows_the_scan(void **state)
     print_message("final fit sigma %.5f +- %.5f, from scratch %.5f +- %.5f\n", sigma, sd, res.params[0].value,
                   res.params[0].std);
     assert_true(fabs(sigma - res.params[0].value) < sd);
+    /* the engine check ran on the plan the estimate's worker built during
+     * the scan, and says what a check of its own says (within the ladder's
+     * step between 2 and 2.2 times the fit's counts) */
+    q_text(f->db, text, "SELECT json_extract(result, '$.selection.engine.check_ahead') || ' ' ||"
+                        " json_extract(result, '$.selection.engine.error_vs_x2') FROM fits");
+    int ahead;
+    double stored_error, own_error;
+    assert_int_equal(sscanf(text, "%d %lf", &ahead, &stored_error), 2);
+    int own_ahead;
+    assert_int_equal(fit_engine_error(&scene, obs, n, &res, NULL, &own_error, &own_ahead, err, sizeof err), 0);
+    print_message("engine check on the plan built ahead: %.4f %% of peak; on its own %.4f %%\n", 100 * stored_error,
+                  100 * own_error);
+    assert_int_equal(ahead, 1);
+    assert_false(own_ahead);
+    assert_true(stored_error > 0 && fabs(stored_error - own_error) < 0.25 * own_error);
     fit_result_free(&res);
     free(obs);
 }
@@ -827,7 +842,7 @@ int main(void)
         cmocka_unit_test(an_unknown_stored_state_is_an_error),
         cmocka_unit_test_setup_teardown(the_family_table_names_the_models, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_scan_measures_stores_and_fits_the_virtual_sample, setup_fit, teardown),
-        cmocka_unit_test_setup_teardown(the_running_estimate_follows_the_scan, setup_fit, teardown),
+        cmocka_unit_test_setup_teardown(the_running_estimate_follows_the_scan, setup_fit_checked, teardown),
         cmocka_unit_test_setup_teardown(the_interlock_pauses_until_closed_and_resumed, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(pause_and_abort_on_request_keep_the_points, setup_nofit, teardown),
         cmocka_unit_test_setup_teardown(a_driver_fault_fails_the_scan_and_keeps_its_points, setup_unplug, teardown),

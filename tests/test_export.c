@@ -6,6 +6,11 @@
  * the tests' own ring quadrature; and the tables, linearly interpolated
  * and integrated as an optical-design program does, give back the TIS of
  * each block within 0.2 %. */
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_integration.h>
+#include <stdint.h>
+#include <time.h>
+
 #include "bsdf_reader.h"
 #include "export.h"
 #include "fresnel.h"
@@ -240,6 +245,85 @@ static void zemax_reads_back(void **st)
     fit_face_free(&f);
 }
 
+/* An adaptive reference for the TIS: GSL's Gauss-Kronrod over outgoing
+ * directions, the polar angle outside and the azimuth inside, each
+ * bisected until it meets 1e-9: it finds the kinks by itself, where
+ * fit_face_tis is told them. */
+struct cub_ctx {
+    const sim_rough *rough;
+    sim_vec wi;
+    double z, th, st, ct;
+    gsl_integration_workspace *in;
+};
+
+static double cub_azimuth(double ph, void *vp)
+{
+    struct cub_ctx *c = vp;
+    return sim_rough_bsdf(c->rough, c->wi, sim_v(c->st * cos(ph), c->st * sin(ph), c->z * c->ct));
+}
+
+static double cub_polar(double th, void *vp)
+{
+    struct cub_ctx *c = vp;
+    c->th = th;
+    c->st = sin(th);
+    c->ct = cos(th);
+    gsl_function g = {cub_azimuth, c};
+    double v, e;
+    gsl_integration_qag(&g, 0.0, M_PI, 1e-10, 1e-9, 1000, GSL_INTEG_GAUSS21, c->in, &v, &e);
+    return 2.0 * v * c->ct * c->st;
+}
+
+static double cubature_tis(const fit_face *f, int from_glass, int btdf, double ti)
+{
+    gsl_integration_workspace *in = gsl_integration_workspace_alloc(1000), *out = gsl_integration_workspace_alloc(1000);
+    assert_non_null(in);
+    assert_non_null(out);
+    struct cub_ctx c = {&f->rough, sim_v(sin(ti), 0, from_glass ? -cos(ti) : cos(ti)), from_glass == btdf ? 1 : -1,
+                        0, 0, 0, in};
+    gsl_function g = {cub_polar, &c};
+    double v, e;
+    gsl_integration_qag(&g, 0.0, 0.5 * M_PI, 1e-10, 1e-9, 1000, GSL_INTEG_GAUSS21, out, &v, &e);
+    gsl_integration_workspace_free(in);
+    gsl_integration_workspace_free(out);
+    return v;
+}
+
+/* fit_face_tis integrates over facet normals, split at its kinks; the
+ * reference integrates over outgoing directions: two methods that share
+ * only the BSDF. Narrow, wide, heavy-tailed and tabulated densities, from
+ * either side, out to 85 deg (past the critical angle from the glass). */
+static void tis_against_cubature(void **st)
+{
+    (void)st;
+    static const char *specs[] = {"gauss:sigma=1", "cauchy:gamma=6", "ggx:alpha=0.3",
+                                  "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0"};
+    static const double deg[] = {0, 30, 60, 85};
+    double worst = 0.0;
+    double t0 = (double)clock() / CLOCKS_PER_SEC;
+    gsl_set_error_handler_off(); /* a roundoff warning leaves the estimate, which the comparison judges */
+    for (size_t k = 0; k < sizeof specs / sizeof specs[0]; k++) {
+        fit_face f;
+        face_of(&f, specs[k], 1.5);
+        for (int from = 0; from < 2; from++)
+            for (int t = 0; t < 2; t++)
+                for (size_t i = 0; i < sizeof deg / sizeof deg[0]; i++) {
+                    if (tu_light() && i % 2)
+                        continue;
+                    double ti = deg[i] * DEG;
+                    double got = fit_face_tis(&f, (fit_from)from, (fit_scatter)t, ti);
+                    double want = cubature_tis(&f, from, t, ti);
+                    double rel = fabs(got - want) / fmax(want, 1e-5); /* beyond the critical angle both are 0 */
+                    worst = fmax(worst, rel);
+                    if (!(rel <= 1e-5))
+                        fail_msg("%s from %s, %s at %g deg: TIS %.8f, cubature %.8f", specs[k], from ? "glass" : "air",
+                                 t ? "BTDF" : "BRDF", deg[i], got, want);
+                }
+        fit_face_free(&f);
+    }
+    print_message("facet-space TIS against adaptive cubature: worst %.2e relative (%.1f s)\n", worst, (double)clock() / CLOCKS_PER_SEC - t0);
+}
+
 /* From the air at normal incidence through an almost smooth face, the
  * BTDF's TIS approaches Fresnel's transmission: the exports are the face
  * alone, not the plate. */
@@ -468,6 +552,52 @@ static void curves_csv(void **st)
     fit_buf_free(&b);
 }
 
+/* The tables' numbers are printf's "%.6g": fit_buf_value against
+ * snprintf itself, on the cases %g decides between (exponent or not,
+ * trailing zeros, rounding up across a power of ten, ties) and on a million
+ * values spread over the tables' range. The last digit may differ by one
+ * only within 1e-15 of a tie, and then both texts read back within half a
+ * unit of the sixth digit. */
+static void values_print_as_printf(void **st)
+{
+    (void)st;
+    static const double edge[] = {0.0,     -0.0,     1.0,      0.5,       1e-4,      9.99999e-5, 9.999995e-5,
+                                  1e-5,    123456.0, 999999.0, 999999.5,  1000000.0, 1234565.0,  1234575.0,
+                                  0.1,     0.3,      2.5e-9,   1e-9,      9.9999951, 99999.95,   3.0e15,
+                                  1e-300,  5e-324,   1e300,    -12.25,    -1e-7,     1e16,       INFINITY,
+                                  NAN,     0.000123, 1.5e-17,  999999.49, 9.5,       0.00099999949};
+    fit_buf b = {0};
+    char want[64];
+    long near_tie = 0, n = 0;
+    uint64_t x = 88172645463325252ull;
+    for (int i = 0; i < (int)(sizeof edge / sizeof edge[0]) + 1000000; i++) {
+        double v;
+        if (i < (int)(sizeof edge / sizeof edge[0]))
+            v = edge[i];
+        else { /* log-uniform over 1e-12 .. 1e8 (xorshift) */
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            v = pow(10.0, -12.0 + 20.0 * (double)(x >> 11) / 9007199254740992.0);
+        }
+        b.len = 0;
+        fit_buf_value(&b, v, '|');
+        assert_false(b.oom);
+        snprintf(want, sizeof want, "%.6g|", v);
+        n++;
+        if (strcmp(b.data, want)) {
+            double got = strtod(b.data, NULL), ref = strtod(want, NULL);
+            if (!(fabs(got - ref) <= 1.0000001e-5 * fabs(v) && fabs(got - v) <= 5.0000001e-6 * fabs(v)))
+                fail_msg("%.17g: \"%s\", printf \"%s\"", v, b.data, want);
+            print_message("near a tie: %.17g: \"%s\", printf \"%s\"\n", v, b.data, want);
+            near_tie++;
+        }
+    }
+    print_message("fit_buf_value: %ld values, %ld differ from printf in the last digit\n", n, near_tie);
+    assert_true(near_tie < 10);
+    fit_buf_free(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -475,9 +605,11 @@ int main(void)
         cmocka_unit_test(ssdd_reads_back),
         cmocka_unit_test(zemax_reads_back),
         cmocka_unit_test(tis_is_the_face_alone),
+        cmocka_unit_test(tis_against_cubature),
         cmocka_unit_test(reader_integrates_lambert),
         cmocka_unit_test(tables_integrate_to_tis),
         cmocka_unit_test(curves_csv),
+        cmocka_unit_test(values_print_as_printf),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -364,6 +364,36 @@ static void engine_error_estimated(void **st)
         double worst = tu_error_of_peak(p, scaled, r.sim, n, 89, s.detector + s.divergence + 1e-9, &at);
         print_message("x1 against x3: %.4f %% of peak\n", 100 * worst);
         assert_true(r.engine_error > 0.5 * worst && r.engine_error < 2.0 * worst);
+        /* the check's plan built ahead, at a running estimate's density
+         * (1 % off the fitted one) and the resolution expected from it,
+         * serves the check, which then says the same within the ladder's
+         * factor; a plan of another scene serves nothing */
+        sim_scene est = s;
+        est.ndf = r.ndf;
+        est.ndf.width *= 1.01;
+        sim_fast_opts expected = sim_fast_resolve(&est, &o.fast);
+        fit_check_plan *pre, *other;
+        char err[256];
+        double ti[3];
+        for (int i = 0; i < 3; i++)
+            ti[i] = inc[i] * DEG;
+        assert_int_equal(fit_check_plan_new(&est, &expected, ti, 3, &pre, err, sizeof err), 0);
+        sim_scene glass = est;
+        glass.n = 1.6;
+        assert_int_equal(fit_check_plan_new(&glass, &expected, ti, 3, &other, err, sizeof err), 0);
+        assert_true(fit_check_plan_suits(pre, &s, &r.ndf, &r.engine));
+        assert_false(fit_check_plan_suits(other, &s, &r.ndf, &r.engine));
+        double ahead, fresh;
+        int on_pre, on_other;
+        assert_int_equal(fit_engine_error(&s, obs, n, &r, pre, &ahead, &on_pre, err, sizeof err), 0);
+        assert_int_equal(fit_engine_error(&s, obs, n, &r, other, &fresh, &on_other, err, sizeof err), 0);
+        assert_true(on_pre && !on_other);
+        print_message("engine error with the plan built ahead %.4f %%, without %.4f %%\n", 100 * ahead, 100 * fresh);
+        assert_true(fresh == r.engine_error); /* the other plan was not used: the check as before */
+        assert_true(ahead > 0.5 * worst && ahead < 2.0 * worst);
+        assert_true(fabs(ahead - fresh) < 0.25 * fresh);
+        fit_check_plan_free(pre);
+        fit_check_plan_free(other);
         sim_result_free(&fine);
     }
     fit_result_free(&r);

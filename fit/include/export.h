@@ -69,18 +69,17 @@ double fit_face_bsdf(const fit_face *f, fit_from from, fit_scatter type, double 
 /* The value a table holds: the BSDF, and 0 below FIT_VALUE_MIN (1/sr; over
  * the whole hemisphere that carries less than 1e-8 of the light), which
  * keeps the far tails of narrow lobes short. The files print it with six
- * significant digits (FIT_VALUE_FMT). */
+ * significant digits (printf's "%.6g", by fit_buf_value). */
 #define FIT_VALUE_MIN 1e-9
-#define FIT_VALUE_FMT "%.6g"
 /* Never fails. */
 double fit_face_table_value(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a);
 /* The same toward wo in a frame (fit_face_frame). Cannot fail. */
 double fit_frame_table_value(const fit_face *f, const fit_frame *fr, sim_vec wo);
 
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
- * outgoing hemisphere, by its own quadrature (not the table's grid),
- * within 2e-4 of it (kinks from facet-level TIR limit it from the glass).
- * Never fails. */
+ * outgoing hemisphere, by its own quadrature over facet normals split at
+ * the integrand's kinks (not the table's grid): within 1e-5 of it
+ * (test_export measures 1e-6 against an adaptive cubature). Never fails. */
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
 /* The tables' grids (rad), chosen so that a reader's linear interpolation

@@ -72,6 +72,9 @@ typedef struct {
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
     int check_engine;      /* 1: after the fit, its density once more at twice the resolution on the same
                             * points (fit_result.engine_error; costs about a second on the standard plan) */
+    const struct fit_check_plan *check_plan; /* optional: the check's plan built beforehand
+                            * (fit_check_plan_new, from a running estimate), used when it suits the fitted
+                            * density and resolution; else the check builds its own */
     /* optional: told the rms of every model evaluation (trial steps and
      * Jacobian columns too), from the fit's threads at once: for progress
      * displays, so it must be thread-safe and quick */
@@ -146,6 +149,7 @@ typedef struct {
                              * same at twice the resolution, in units of each curve's peak (what the
                              * engine's error is on this scene, in the ladder's estimate); NAN: unchecked */
     double check_ms;        /* its time, not in time_ms */
+    int check_ahead;        /* 1: the check ran on fit_opts.check_plan (built ahead of the fit) */
     int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
     double time_ms;
     size_t n_obs;
@@ -173,11 +177,34 @@ void fit_result_free(fit_result *res);
 
 /* The engine's error on a fitted scene: res's density and scales at twice
  * res->engine's resolution on the observation points, against res->sim
- * (see engine_error). 0 with *out set, or -1 with a message: no fitted
+ * (see engine_error), on pre's plan when it suits (then at its resolution,
+ * fit_check_plan_new; *ahead, which may be NULL, says which). 0 with *out set, or -1 with a message: no fitted
  * simulation to check (res->sim NULL, or not n points), more than
  * 2 * FIT_CURVE_MAX curves, out of memory, or sim_run's failure. */
-int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res, double *out,
-                     char *err, size_t errlen);
+int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res,
+                     const struct fit_check_plan *pre, double *out, int *ahead, char *err, size_t errlen);
+
+/* The engine check's plan ahead of its fit: 2.2 times the counts of
+ * resolution res (what the fit is expected to choose: sim_fast_resolve at
+ * a running estimate's density, say) on scene (its ndf sets the plan's
+ * grading: that density), for any points at the incidences ti[k] (rad).
+ * A plan is most of a check's time (0.5 s on the standard plan; on this
+ * one, taking the fit's points, a few ms), and it depends on the points
+ * only through their incidences, so it can be built while the last
+ * incidence is measured. The check then compares with 2 to 2.2 times the
+ * fit's resolution, where it builds exactly 2 itself: a finer reference
+ * only brings the estimate nearer the true error. 0 with *out, or -1 with
+ * a message (sim_plan_new's). */
+typedef struct fit_check_plan fit_check_plan;
+int fit_check_plan_new(const sim_scene *scene, const sim_fast_opts *res, const double *ti, int k,
+                       fit_check_plan **out, char *err, size_t errlen);
+/* 1 when the check of a fit with density ndf at resolution res on scene
+ * would use pre (the same scene and rules, every count at least twice
+ * res's, ndf within the plan's reach), else 0. Never fails. */
+int fit_check_plan_suits(const fit_check_plan *pre, const sim_scene *scene, const sim_ndf_spec *ndf,
+                         const sim_fast_opts *res);
+/* NULL is nothing to free. Never fails. */
+void fit_check_plan_free(fit_check_plan *pre);
 
 /* The initial width guess (rad for gauss and cauchy, alpha for beckmann and
  * ggx) from the measured lobe widths, never a fixed constant. Returns 0,
