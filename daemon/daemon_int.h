@@ -50,6 +50,7 @@ struct gd_daemon {
     int est_k;
     double est_ti[16];     /* deg */
     unsigned est_gen, est_taken;
+    int est_prepare;       /* the newest request only builds the check's plan (an adaptive scan's) */
     atomic_int est_cancel; /* a newer request, the final fit or goniod's stop: the refit stops */
     /* the last estimate (under mu), the next one's warm start and the
      * scan's own fit's start; it outlives the worker's thread, which ends
@@ -59,6 +60,7 @@ struct gd_daemon {
         int family; /* -1: none */
         double width, rms;
         sim_fast_opts engine;
+        sim_ndf_spec ndf;      /* its whole density (nodes too) */
         fit_check_plan *check; /* the engine check's plan for scan check_scan's fit, built by the
                                 * estimate's worker; the fit takes it (owned) */
         long check_scan;
@@ -89,8 +91,21 @@ void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg);
  * held; the adaptive scan's own fits show here too). Never fails. */
 void gd_estimate_show(gd_daemon *d, long id, const fit_result *res, const fit_obs *obs, size_t n, int warm);
 
+/* Ask the estimate's worker to build the engine check's plan for scan
+ * id's fit from the last estimate (an adaptive scan's own fit, shown by
+ * gd_estimate_show), unless the one there suits it; a refit running is
+ * not disturbed (mu held). Never fails: without the plan the check builds
+ * its own. */
+void gd_estimate_prepare(gd_daemon *d, long id);
+
+/* 1 while the engine check's plan for scan id's fit is being built or is
+ * asked for and the worker runs: the fit waits (mu held; the worker
+ * broadcasts cv after each job). Never fails. */
+int gd_estimate_check_pending(const gd_daemon *d, long id);
+
 /* No more refits of scan id: the running one stops, a waiting one is
- * dropped (mu held; the final fit is about to start). */
+ * dropped, a waiting plan for its fit is not (mu held; the final fit is
+ * about to start). */
 void gd_estimate_stop(gd_daemon *d, long id);
 
 /* The fit's options for model and hybrid (NULL or "": the config's),

@@ -30,6 +30,7 @@ typedef struct {
     int k;
     double ti[16]; /* deg */
     unsigned gen;
+    int prepare;   /* only the check's plan, from the last estimate */
 } est_job;
 
 /* The scan's observations on the job's incidences only: points of the
@@ -117,6 +118,7 @@ void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_
     d->est_last.width = res->ndf.width;
     d->est_last.rms = res->rms;
     d->est_last.engine = res->engine;
+    d->est_last.ndf = res->ndf;
     publish(d, scan, res, n, count_curves(obs, n), warm);
 }
 
@@ -125,10 +127,10 @@ void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_
  * there already suits it: built here, while the scan goes on, it is most
  * of the check's time taken off the time from the last point to the
  * stored fit. The fit waits for a build under way. */
-static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const sim_scene *scene, const fit_result *res)
+static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const sim_scene *scene, const sim_ndf_spec *ndf)
 {
     pthread_mutex_lock(&d->mu);
-    int needed = d->cfg->fit_engine_check && d->est_last.scan == scan && !atomic_load(&d->est_cancel);
+    int needed = d->cfg->fit_engine_check && d->est_last.scan == scan;
     d->est_last.building = needed;
     fit_check_plan *have = d->est_last.check_scan == scan ? d->est_last.check : NULL; /* only this worker
                                                                                        * replaces it */
@@ -141,14 +143,14 @@ static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const si
     /* at the resolution the scan's fit will choose starting from this
      * estimate (the estimate's own is that of its first start) */
     sim_scene s = *scene;
-    s.ndf = res->ndf;
+    s.ndf = *ndf;
     fit_opts fo;
     gd_fit_options(d->cfg, NULL, NULL, &fo);
     sim_fast_opts at = sim_fast_resolve(&s, &fo.fast);
     fit_check_plan *c = NULL;
     char err[GD_ERRLEN];
     double t0 = drv_now();
-    if (fit_check_plan_suits(have, scene, &res->ndf, &at)) /* the one there serves */
+    if (fit_check_plan_suits(have, scene, ndf, &at)) /* the one there serves */
         ;
     else if (fit_check_plan_new(&s, &at, ti, r->n_incidence, &c, err, sizeof err))
         gd_log(GD_LOG_DEBUG, "scan %ld: no engine check plan ahead of the fit: %s", scan, err);
@@ -168,23 +170,51 @@ static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const si
     fit_check_plan_free(c);
 }
 
+/* The scan's stored request (the store opened on first use). 0, 1 no
+ * such scan, or -1 with a message. */
+static int load_request(gd_daemon *d, gd_store **s, long scan, gd_request *r, char *err, size_t errlen)
+{
+    gd_scan_row row;
+    if (!*s && gd_store_open(s, d->cfg->database, err, errlen))
+        return -1;
+    int rc = gd_store_scan(*s, scan, &row, err, errlen);
+    if (rc == 0) {
+        rc = gd_request_parse(row.request, d->cfg, r, err, errlen);
+        gd_scan_row_free(&row);
+    }
+    return rc;
+}
+
+/* The check's plan alone, from the last estimate (prepare_check). */
+static void prepare_only(gd_daemon *d, gd_store **s, const est_job *j)
+{
+    char err[GD_ERRLEN];
+    gd_request r;
+    int rc = load_request(d, s, j->scan, &r, err, sizeof err);
+    if (rc) {
+        gd_log(GD_LOG_DEBUG, "scan %ld: no engine check plan ahead of the fit: %s", j->scan,
+               rc > 0 ? "no such scan" : err);
+        return;
+    }
+    pthread_mutex_lock(&d->mu);
+    int have = d->est_last.scan == j->scan && d->est_last.family >= 0;
+    sim_ndf_spec ndf = d->est_last.ndf;
+    pthread_mutex_unlock(&d->mu);
+    if (!have)
+        return;
+    sim_scene scene;
+    gd_fit_scene(d->cfg, &r, &scene);
+    prepare_check(d, j->scan, &r, &scene, &ndf);
+}
+
 /* One refit: 0 published, 1 cancelled, -1 failed (logged). */
 static int refit(gd_daemon *d, gd_store **s, const est_job *j)
 {
     char err[GD_ERRLEN];
-    gd_scan_row row;
     gd_request r;
     fit_obs *obs = NULL;
     size_t n = 0;
-    if (!*s && gd_store_open(s, d->cfg->database, err, sizeof err)) {
-        gd_log(GD_LOG_WARNING, "scan %ld: no running estimate: %s", j->scan, err);
-        return -1;
-    }
-    int rc = gd_store_scan(*s, j->scan, &row, err, sizeof err);
-    if (rc == 0) {
-        rc = gd_request_parse(row.request, d->cfg, &r, err, sizeof err);
-        gd_scan_row_free(&row);
-    }
+    int rc = load_request(d, s, j->scan, &r, err, sizeof err);
     if (rc || gd_store_observations(*s, j->scan, -1, &obs, &n, err, sizeof err)) {
         gd_log(GD_LOG_WARNING, "scan %ld: no running estimate: %s", j->scan, rc > 0 ? "no such scan" : err);
         return -1;
@@ -220,7 +250,8 @@ static int refit(gd_daemon *d, gd_store **s, const est_job *j)
     pthread_mutex_unlock(&d->mu);
     gd_log(GD_LOG_DEBUG, "scan %ld: estimate on %d incidences: %s %s %.6g, rms %.3g", j->scan, j->k, res.model,
            res.params[0].name, res.params[0].value, res.rms);
-    prepare_check(d, j->scan, &r, &scene, &res);
+    if (!atomic_load(&d->est_cancel)) /* superseded: the next refit builds it */
+        prepare_check(d, j->scan, &r, &scene, &res.ndf);
     fit_result_free(&res);
     free(obs);
     return 0;
@@ -232,17 +263,25 @@ static void *estimate_worker(void *arg)
     gd_store *s = NULL;
     pthread_mutex_lock(&d->mu);
     while (!d->closing && d->est_taken != d->est_gen) {
-        est_job j = {d->est_scan, d->est_k, {0}, d->est_gen};
+        est_job j = {d->est_scan, d->est_k, {0}, d->est_gen, d->est_prepare};
         memcpy(j.ti, d->est_ti, sizeof j.ti);
         d->est_taken = j.gen;
         atomic_store(&d->est_cancel, 0);
-        d->st.est.running = 1;
+        d->st.est.running = !j.prepare;
+        d->est_last.building |= j.prepare; /* from now: the fit must not slip in before the build starts */
         pthread_mutex_unlock(&d->mu);
-        int rc = refit(d, &s, &j);
+        int rc = 0;
+        if (j.prepare)
+            prepare_only(d, &s, &j);
+        else
+            rc = refit(d, &s, &j);
         pthread_mutex_lock(&d->mu);
         d->st.est.running = 0;
+        if (j.prepare)
+            d->est_last.building = 0;
         if (rc == 1 && d->st.est.scan_id == j.scan)
             d->st.est.superseded++;
+        pthread_cond_broadcast(&d->cv); /* a fit may wait for this job (gd_estimate_check_pending) */
     }
     d->est_alive = 0;
     pthread_cond_broadcast(&d->cv);
@@ -251,17 +290,9 @@ static void *estimate_worker(void *arg)
     return NULL;
 }
 
-void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg)
+/* Start the worker for the request just set, unless it runs (mu held). */
+static void wake_worker(gd_daemon *d, long id)
 {
-    if (d->st.est.scan_id != id) { /* a new scan's estimates start empty */
-        memset(&d->st.est, 0, sizeof d->st.est);
-        d->st.est.scan_id = id;
-    }
-    d->est_scan = id;
-    d->est_k = k < 16 ? k : 16;
-    memcpy(d->est_ti, ti_deg, sizeof(double) * (size_t)d->est_k);
-    d->est_gen++;
-    atomic_store(&d->est_cancel, 1); /* a refit still running is superseded */
     if (d->est_alive)
         return;
     if (d->est_joinable)
@@ -273,10 +304,44 @@ void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg)
         gd_log(GD_LOG_WARNING, "scan %ld: cannot start the estimate's thread: no running estimate", id);
 }
 
+void gd_estimate_request(gd_daemon *d, long id, int k, const double *ti_deg)
+{
+    if (d->st.est.scan_id != id) { /* a new scan's estimates start empty */
+        memset(&d->st.est, 0, sizeof d->st.est);
+        d->st.est.scan_id = id;
+    }
+    d->est_scan = id;
+    d->est_k = k < 16 ? k : 16;
+    memcpy(d->est_ti, ti_deg, sizeof(double) * (size_t)d->est_k);
+    d->est_prepare = 0;
+    d->est_gen++;
+    atomic_store(&d->est_cancel, 1); /* a refit still running is superseded */
+    wake_worker(d, id);
+}
+
+void gd_estimate_prepare(gd_daemon *d, long id)
+{
+    if (!d->cfg->fit_engine_check)
+        return;
+    d->est_scan = id;
+    d->est_k = 0;
+    d->est_prepare = 1;
+    d->est_gen++;
+    wake_worker(d, id);
+}
+
 void gd_estimate_stop(gd_daemon *d, long id)
 {
     if (d->est_scan != id)
         return;
-    d->est_taken = d->est_gen; /* a waiting request is dropped */
+    if (!d->est_prepare)
+        d->est_taken = d->est_gen; /* a waiting refit is dropped; a plan for the fit is not */
     atomic_store(&d->est_cancel, 1);
+}
+
+int gd_estimate_check_pending(const gd_daemon *d, long id)
+{
+    if (d->closing || d->est_last.scan != id)
+        return 0;
+    return d->est_last.building || (d->est_alive && d->est_prepare && d->est_scan == id && d->est_taken != d->est_gen);
 }

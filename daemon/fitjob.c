@@ -251,7 +251,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
         warm.width = d->est_last.width;
         o.warm = &warm;
     }
-    while (d->est_last.scan == id && d->est_last.building)
+    while (gd_estimate_check_pending(d, id)) /* the same work as the check's own plan */
         pthread_cond_wait(&d->cv, &d->mu);
     if (d->est_last.check_scan == id) {
         check = d->est_last.check;

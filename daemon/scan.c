@@ -311,8 +311,11 @@ static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *ob
     a->minutes = st->minutes;
     a->predicted_total = st->predicted_total;
     snprintf(a->basis, sizeof a->basis, "%s", st->basis);
-    if (st->have_fit && st->fit.status != FIT_FAILED)
+    if (st->have_fit && st->fit.status != FIT_FAILED) {
         gd_estimate_show(d, r->id, &st->fit, obs, n, 0);
+        if (!st->stop) /* beside the next round; at the stop the fit's own check is sooner */
+            gd_estimate_prepare(d, r->id);
+    }
     pthread_mutex_unlock(&d->mu);
 }
 

@@ -212,6 +212,8 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
     assert_int_equal(gd_daemon_wait_idle(f->d, 900), 0);
     latest_sigma(f, &sigma, &sd);
     long fixed_points = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
+    const char *ahead = "SELECT json_extract(result, '$.selection.engine.check_ahead') FROM fits WHERE scan_id = %ld";
+    assert_int_equal(q_long(f->db, ahead, id), 1); /* its estimate's worker built the check's plan */
     double target = sd / sigma;
     gd_status st;
     snprintf(extra, sizeof extra, ", \"target_rel_std\": %.17g", target);
@@ -240,6 +242,9 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
             assert_false(same_place(q, &p.pts[j]));
     }
     assert_int_equal(last_round, st.adaptive.rounds);
+    /* the check's plan was built beside a round (the worker's, from a
+     * round's fit), not after the last point */
+    assert_int_equal(q_long(f->db, ahead, id), 1);
     print_message("fixed grid: sigma %.6f +- %.2g on %ld points; adaptive: %.6f +- %.2g on %zu\n", sigma, sd,
                   fixed_points, a_sigma, a_sd, p.n);
     gd_plan_free(&p);
@@ -538,7 +543,8 @@ int main(void)
         cmocka_unit_test(the_adaptive_request_round_trips),
         cmocka_unit_test(the_coarse_pass_spans_each_lobe_and_its_wings),
         cmocka_unit_test(a_schema_2_plan_reads_as_the_fixed_grid),
-        cmocka_unit_test_setup_teardown(an_adaptive_scan_meets_its_target_in_fewer_points, setup_fit, teardown),
+        cmocka_unit_test_setup_teardown(an_adaptive_scan_meets_its_target_in_fewer_points, setup_fit_checked,
+                                        teardown),
         cmocka_unit_test_setup_teardown(the_caps_stop_an_adaptive_scan, setup_fit, teardown),
         cmocka_unit_test_setup_teardown(a_sample_outside_every_family_falls_back_to_the_grid, setup_ring, teardown),
         cmocka_unit_test(a_killed_adaptive_scan_resumes_choosing_as_before),
