@@ -104,9 +104,10 @@ void gd_estimate_prepare(gd_daemon *d, long id);
 int gd_estimate_check_pending(const gd_daemon *d, long id);
 
 /* No more refits of scan id: the running one stops, a waiting one is
- * dropped, a waiting plan for its fit is not (mu held; the final fit is
- * about to start). */
-void gd_estimate_stop(gd_daemon *d, long id);
+ * dropped; so is a waiting or built check plan unless fit_follows (the
+ * scan measured every point: its fit is queued or about to be) (mu held).
+ * Never fails. */
+void gd_estimate_stop(gd_daemon *d, long id, int fit_follows);
 
 /* The fit's options for model and hybrid (NULL or "": the config's),
  * as the config check let them in; check_engine as the config says. */

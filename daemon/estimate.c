@@ -330,12 +330,17 @@ void gd_estimate_prepare(gd_daemon *d, long id)
     wake_worker(d, id);
 }
 
-void gd_estimate_stop(gd_daemon *d, long id)
+void gd_estimate_stop(gd_daemon *d, long id, int fit_follows)
 {
+    if (!fit_follows && d->est_last.check_scan == id && !d->est_last.building) {
+        fit_check_plan_free(d->est_last.check); /* no fit of it will take it */
+        d->est_last.check = NULL;
+        d->est_last.check_scan = 0;
+    }
     if (d->est_scan != id)
         return;
-    if (!d->est_prepare)
-        d->est_taken = d->est_gen; /* a waiting refit is dropped; a plan for the fit is not */
+    if (!d->est_prepare || !fit_follows)
+        d->est_taken = d->est_gen; /* a waiting refit is dropped; a plan for the fit to come is not */
     atomic_store(&d->est_cancel, 1);
 }
 

@@ -253,7 +253,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     }
     while (gd_estimate_check_pending(d, id)) /* the same work as the check's own plan */
         pthread_cond_wait(&d->cv, &d->mu);
-    if (d->est_last.check_scan == id) {
+    if (d->est_last.check_scan == id && !d->est_last.building) { /* the worker still reads it while it builds */
         check = d->est_last.check;
         d->est_last.check = NULL;
         d->est_last.check_scan = 0;
@@ -355,7 +355,7 @@ int gd_fit_enqueue(gd_daemon *d, long id, const char *model, const char *hybrid)
                GD_FIT_QUEUE);
         return -1;
     }
-    gd_estimate_stop(d, id); /* the fit of all its points takes the CPUs */
+    gd_estimate_stop(d, id, 1); /* the fit of all its points takes the CPUs */
     gd_fit_job *job = &d->fit_queue[d->n_fit_queue++];
     job->id = id;
     snprintf(job->model, sizeof job->model, "%s", model ? model : "");

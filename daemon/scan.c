@@ -530,7 +530,7 @@ void *gd_scan_worker(void *arg)
     gd_plan_free(&r.plan);
     gd_store_close(r.s);
     pthread_mutex_lock(&d->mu);
-    gd_estimate_stop(d, r.id); /* however it ended: no refit of it is wanted now */
+    gd_estimate_stop(d, r.id, outcome == GO); /* however it ended: no refit of it is wanted now */
     d->scan_alive = 0;
     d->req_pause = d->req_resume = d->req_abort = 0;
     pthread_cond_broadcast(&d->cv);

@@ -61,35 +61,46 @@ void fit_buf_free(fit_buf *b)
     b->oom = 0;
 }
 
-/* %.6g's text for v, written to s (room for 32), its length returned.
- * printf's exact decimal conversion was half an export's time; here the
- * six digits come from one scaling by an exact power of ten and one
- * rounding (half to even, as glibc's), so they are printf's except when v
- * lies within about 1e-16 of a rounding tie, where the last digit may
- * differ by one. Outside 1e-16..1e16 (no table value) printf does it. */
-static int g6(double v, char *s)
+/* a times 10^k, rounded half to even (as glibc), into *m; 1 when the
+ * product lies so near a tie that one rounding of the scaling could have
+ * decided it (then printf must). */
+static int scaled(double a, int k, double *m)
 {
     static const double p10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                  1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+    double x = k >= 0 ? a * p10[k] : a / p10[-k];
+    *m = rint(x);
+    return fabs(fabs(x - floor(x)) - 0.5) < 1e-6;
+}
+
+/* %.6g's text for v, written to s (room for 32), its length returned.
+ * printf's exact decimal conversion was half an export's time; here the
+ * six digits come from one scaling by an exact power of ten and one
+ * rounding, which is printf's result except within about 1e-16 of a
+ * rounding tie, where printf does it. Outside 1e-16..1e16 (no table
+ * value) printf does it too. */
+static int g6(double v, char *s)
+{
     int n = 0;
     if (v == 0.0 && !signbit(v)) {
         s[0] = '0';
         return 1;
     }
-    double a = fabs(v);
+    double a = fabs(v), m;
     if (!(a >= 1e-16 && a < 1e16))
         return snprintf(s, 32, "%.6g", v);
-    int e = (int)floor(log10(a)), k = 5 - e;
-    double m = rint(k >= 0 ? a * p10[k] : a / p10[-k]);
+    int e = (int)floor(log10(a));
+    if (scaled(a, 5 - e, &m))
+        return snprintf(s, 32, "%.6g", v);
     if (m < 1e5) { /* log10 rounded up across a power of ten */
         e--;
-        k++;
-        m = rint(k >= 0 ? a * p10[k] : a / p10[-k]);
+        if (scaled(a, 5 - e, &m))
+            return snprintf(s, 32, "%.6g", v);
     }
     if (m >= 1e6) { /* rounded up to the next power, or log10 rounded down */
         e++;
-        k--;
-        m = rint(k >= 0 ? a * p10[k] : a / p10[-k]);
+        if (scaled(a, 5 - e, &m))
+            return snprintf(s, 32, "%.6g", v);
         if (m >= 1e6) {
             m = 1e5;
             e++;

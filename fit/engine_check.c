@@ -129,9 +129,11 @@ static int simulate_doubled(const sim_scene *s, const fit_result *res, const fit
         if (sim_plan_points(pre->plan, p, n, &on, err, errlen) == 0) {
             int rc = sim_plan_eval_on(on, fit_machine_threads(), &res->ndf, x2, NULL, err, errlen);
             sim_plan_free(on);
-            *ahead = rc == 0;
-            return rc;
-        } /* a point it cannot serve: a plan of their own */
+            if (rc == 0) {
+                *ahead = 1;
+                return 0;
+            }
+        } /* a point it cannot serve, or its evaluation failed: a plan of their own */
     }
     sim_opts o = {0};
     o.fast = doubled(&res->engine);
@@ -147,6 +149,8 @@ static int simulate_doubled(const sim_scene *s, const fit_result *res, const fit
 int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res,
                      const fit_check_plan *pre, double *out, int *ahead, char *err, size_t errlen)
 {
+    if (ahead)
+        *ahead = 0;
     if (!res->sim || res->n_obs != n || n == 0) {
         snprintf(err, errlen, "no fitted simulation to check");
         return -1;

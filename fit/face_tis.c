@@ -26,6 +26,7 @@
 #define PSI_GL 12 /* nodes per azimuth piece */
 #endif
 #define MAX_KINKS 8
+#define N_DEPTH 5 /* depths about a ring's tilt */
 #ifndef GRADE
 #define GRADE 1
 #endif
@@ -36,6 +37,8 @@ typedef struct {
     double si, ci, g1i;       /* the incidence, mirrored to +z */
     int brdf;
     double c_tir; /* below this c a facet totally reflects; -1 when none does */
+    double depth[N_DEPTH]; /* the outgoing depths (cos) the azimuth is also split at */
+    int n_depth;
     double x[PSI_GL], w[PSI_GL];
 } tis_ctx;
 
@@ -59,19 +62,20 @@ static double facet_value(const tis_ctx *k, double c, double ct)
 }
 
 /* The c at which the outgoing direction of a facet of tilt cosine ct is
- * horizontal (reflection: 2 c ct = cos i; refraction: eta c - cos_t =
- * eta cos i / ct, squared out), or -1. */
-static double horizon_c(const tis_ctx *k, double ct)
+ * z deep on its side (0: at the horizon; reflection: 2 c ct - cos i = z;
+ * refraction: eta c - cos_t = (eta cos i - z) / ct, squared out), or -1
+ * where none is. */
+static double depth_c(const tis_ctx *k, double ct, double z)
 {
     if (ct <= 0.0)
         return -1.0;
     if (k->brdf)
-        return k->ci / (2.0 * ct);
-    double K = k->eta * k->ci / ct;
-    if (K <= 0.0)
+        return (k->ci + z) / (2.0 * ct);
+    double K = (k->eta * k->ci - z) / ct;
+    if (K == 0.0)
         return -1.0;
     double c = (K * K - 1.0 + k->eta * k->eta) / (2.0 * K * k->eta);
-    return k->eta * c - K >= 0.0 ? c : -1.0; /* the square root's branch */
+    return k->eta * c - K >= 0.0 && c >= 0.0 && c <= 1.0 ? c : -1.0; /* the square root's branch */
 }
 
 static int cmp_double(const void *a, const void *b)
@@ -91,11 +95,18 @@ static double ring(double t, void *vp)
         return 0.0;
     if (A < 1e-12)
         return D * st * 2.0 * M_PI * facet_value(k, B, ct);
-    double kinks[] = {0.0, k->c_tir, horizon_c(k, ct)}, br[MAX_KINKS];
-    int nb = 0;
+    /* the kinks, and the depths where G1 of the outgoing direction turns
+     * fast (steep in psi where the density's mass sits at a large tilt) */
+    double kinks[3 + N_DEPTH], br[3 + N_DEPTH + 2];
+    int nk = 0, nb = 0;
+    kinks[nk++] = 0.0;
+    kinks[nk++] = k->c_tir;
+    kinks[nk++] = depth_c(k, ct, 0.0);
+    for (int j = 0; j < k->n_depth; j++)
+        kinks[nk++] = depth_c(k, ct, k->depth[j]);
     br[nb++] = 0.0;
     br[nb++] = M_PI;
-    for (int j = 0; j < 3; j++) {
+    for (int j = 0; j < nk; j++) {
         double u = (kinks[j] - B) / A; /* cos psi there */
         if (kinks[j] >= 0.0 && u > -1.0 && u < 1.0)
             br[nb++] = acos(u);
@@ -138,7 +149,7 @@ static int tangent_tilts(const tis_ctx *k, double ti, double *t)
 
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
 {
-    tis_ctx k = {.f = f, .brdf = type == FIT_BRDF, .si = sin(ti), .ci = cos(ti)};
+    tis_ctx k = {.f = f, .brdf = type == FIT_BRDF, .si = sin(fabs(ti)), .ci = cos(ti)}; /* the face is symmetric */
     if (!(k.ci > 0.0))
         return 0.0;
     double n = f->rough.n;
@@ -148,8 +159,18 @@ double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double t
     k.g1i = sim_ndf_g1(&f->ndf, k.ci);
     k.c_tir = k.eta > 1.0 ? sqrt(1.0 - 1.0 / (k.eta * k.eta)) : -1.0;
     sim_gl(PSI_GL, 0.0, 1.0, k.x, k.w);
-    double t[MAX_KINKS], kinks[5 * MAX_KINKS];
-    int nt = tangent_tilts(&k, ti, t), nk = 0;
+    /* G1 of a direction e from the horizon changes where facets of tilt
+     * about e turn from it: for a ring (theta0) that is a band a lobe wide
+     * at the ring's tilt, steep along a ring of facets (12 nodes erred by
+     * 4e-4 of the TIS there); depths at those elevations, a lobe width
+     * apart (a centred lobe's band at the horizon is the kink's) */
+    double w = f->ndf.tilt_scale, t0 = f->ndf.spec.theta0;
+    static const double about[] = {-2, -1, 0, 1, 2};
+    for (int j = 0; t0 > 0.0 && j < 5; j++)
+        if (t0 + about[j] * w > 0.0 && t0 + about[j] * w < 0.5 * M_PI)
+            k.depth[k.n_depth++] = sin(t0 + about[j] * w);
+    double t[MAX_KINKS], kinks[(2 * GRADE + 1) * MAX_KINKS];
+    int nt = tangent_tilts(&k, fabs(ti), t), nk = 0;
     for (int j = 0; j < nt; j++) /* panels graded toward each: square-root kinks */
         for (int g = -GRADE; g <= GRADE; g++)
             kinks[nk++] = t[j] + (g < 0 ? -1 : 1) * (g ? pow(4.0, abs(g) - 1) : 0.0) * 0.5 * M_PI / 180.0;

@@ -291,14 +291,17 @@ static double cubature_tis(const fit_face *f, int from_glass, int btdf, double t
 
 /* fit_face_tis integrates over facet normals, split at its kinks; the
  * reference integrates over outgoing directions: two methods that share
- * only the BSDF. Narrow, wide, heavy-tailed and tabulated densities, from
- * either side, out to 85 deg (past the critical angle from the glass). */
+ * only the BSDF. Narrow, wide, heavy-tailed, tabulated and ring-shaped
+ * (theta0: G1 of the outgoing light falls steeply along a ring there)
+ * densities, from either side, out to 85 deg (past the critical angle
+ * from the glass; nearer grazing the reference itself fails). */
 static void tis_against_cubature(void **st)
 {
     (void)st;
-    static const char *specs[] = {"gauss:sigma=1", "cauchy:gamma=6", "ggx:alpha=0.3",
-                                  "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0"};
-    static const double deg[] = {0, 30, 60, 85};
+    static const char *specs[] = {"gauss:sigma=1",          "cauchy:gamma=6",
+                                  "ggx:alpha=0.3",          "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0",
+                                  "gauss:sigma=1,theta0=10", "cauchy:gamma=2,theta0=15"};
+    static const double deg[] = {0, 30, 60, 75, 85};
     double worst = 0.0;
     double t0 = (double)clock() / CLOCKS_PER_SEC;
     gsl_set_error_handler_off(); /* a roundoff warning leaves the estimate, which the comparison judges */
@@ -553,11 +556,10 @@ static void curves_csv(void **st)
 }
 
 /* The tables' numbers are printf's "%.6g": fit_buf_value against
- * snprintf itself, on the cases %g decides between (exponent or not,
- * trailing zeros, rounding up across a power of ten, ties) and on a million
- * values spread over the tables' range. The last digit may differ by one
- * only within 1e-15 of a tie, and then both texts read back within half a
- * unit of the sixth digit. */
+ * snprintf itself, text for text, on the cases %g decides between
+ * (exponent or not, trailing zeros, rounding up across a power of ten,
+ * exact ties, values a rounding away from a tie, signs, zero, NaN, inf,
+ * subnormals) and on a million values spread over the tables' range. */
 static void values_print_as_printf(void **st)
 {
     (void)st;
@@ -565,10 +567,11 @@ static void values_print_as_printf(void **st)
                                   1e-5,    123456.0, 999999.0, 999999.5,  1000000.0, 1234565.0,  1234575.0,
                                   0.1,     0.3,      2.5e-9,   1e-9,      9.9999951, 99999.95,   3.0e15,
                                   1e-300,  5e-324,   1e300,    -12.25,    -1e-7,     1e16,       INFINITY,
-                                  NAN,     0.000123, 1.5e-17,  999999.49, 9.5,       0.00099999949};
+                                  NAN,     0.000123, 1.5e-17,  999999.49, 9.5,       0.00099999949, 1.234565,
+                                  12.34565, -INFINITY, 0.0001234565};
     fit_buf b = {0};
     char want[64];
-    long near_tie = 0, n = 0;
+    long n = 0;
     uint64_t x = 88172645463325252ull;
     for (int i = 0; i < (int)(sizeof edge / sizeof edge[0]) + 1000000; i++) {
         double v;
@@ -580,21 +583,17 @@ static void values_print_as_printf(void **st)
             x ^= x << 17;
             v = pow(10.0, -12.0 + 20.0 * (double)(x >> 11) / 9007199254740992.0);
         }
-        b.len = 0;
-        fit_buf_value(&b, v, '|');
-        assert_false(b.oom);
-        snprintf(want, sizeof want, "%.6g|", v);
-        n++;
-        if (strcmp(b.data, want)) {
-            double got = strtod(b.data, NULL), ref = strtod(want, NULL);
-            if (!(fabs(got - ref) <= 1.0000001e-5 * fabs(v) && fabs(got - v) <= 5.0000001e-6 * fabs(v)))
+        for (int side = 0; side < 2; side++, v = nextafter(v, INFINITY)) { /* and the next double up */
+            b.len = 0;
+            fit_buf_value(&b, v, '|');
+            assert_false(b.oom);
+            snprintf(want, sizeof want, "%.6g|", v);
+            n++;
+            if (strcmp(b.data, want))
                 fail_msg("%.17g: \"%s\", printf \"%s\"", v, b.data, want);
-            print_message("near a tie: %.17g: \"%s\", printf \"%s\"\n", v, b.data, want);
-            near_tie++;
         }
     }
-    print_message("fit_buf_value: %ld values, %ld differ from printf in the last digit\n", n, near_tie);
-    assert_true(near_tie < 10);
+    print_message("fit_buf_value: %ld values, each as printf writes it\n", n);
     fit_buf_free(&b);
 }
 

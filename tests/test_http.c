@@ -435,6 +435,7 @@ static void a_scan_over_http(void **st)
     long iterations = (long)json_integer_value(json_object_get(json_object_get(o, "result"), "iterations"));
     json_decref(o);
     o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status after the fit");
+    assert_true(json_is_null(json_object_get(o, "adaptive"))); /* a fixed grid */
     print_message("fit: %ld iterations; the status saw %ld while it ran\n", iterations, iteration);
     assert_true(iterations > 0 && iteration <= iterations);
     assert_int_equal(json_integer_value(json_object_get(json_object_get(o, "fit"), "iteration")), iterations);
@@ -515,6 +516,96 @@ static void a_scan_over_http(void **st)
     stop_server(&s);
 }
 
+/* An adaptive scan as a client sees it: the status's adaptive object while
+ * it runs and once it stopped (null for a fixed grid: a_scan_over_http),
+ * the same on /metrics, the ETA's basis, and the points saying why each
+ * was measured, their rounds those the status counted. */
+static void an_adaptive_scan_over_http(void **st)
+{
+    (void)st;
+    server s;
+    assert_int_equal(start_server(&s, "gauss", 0), 0);
+    static const char req[] =
+        "{\"sample\": {\"name\": \"adaptive plate\", \"n\": 1.5, \"thickness_mm\": 2}, \"incidences\": [0, 45],"
+        " \"averaging\": 4, \"grid\": {\"from_deg\": -80, \"to_deg\": 80, \"near_step_deg\": 1, \"far_step_deg\": 5,"
+        " \"near_width_deg\": 12, \"mode\": \"adaptive\", \"target_rel_std\": 0.00015, \"max_points\": 150}}";
+    json_t *o = expect(http(&s, "POST", "/api/v1/scans", s.token, req, -1), 202, "start");
+    long id = (long)json_integer_value(json_object_get(o, "id"));
+    json_decref(o);
+    int seen_running = 0, seen_basis = 0;
+    double end = drv_now() + 600;
+    for (;;) {
+        o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status");
+        const char *state = json_string_value(json_object_get(json_object_get(o, "scan"), "state"));
+        json_t *a = json_object_get(o, "adaptive");
+        int scanning = state && !strcmp(state, "measuring");
+        if (scanning && json_is_object(a)) {
+            seen_running = 1;
+            assert_true(json_number_value(json_object_get(a, "target_rel_std")) == 0.00015);
+            assert_int_equal(json_integer_value(json_object_get(a, "max_points")), 150);
+            assert_true(json_is_boolean(json_object_get(a, "choosing")));
+        }
+        const char *basis = json_string_value(json_object_get(json_object_get(o, "progress"), "eta_basis"));
+        seen_basis |= scanning && basis && strlen(basis) > 0;
+        int over = state && (!strcmp(state, "done") || !strcmp(state, "failed"));
+        json_decref(o);
+        if (over || drv_now() > end)
+            break;
+        drv_sleep(0.05);
+    }
+    gd_daemon_wait_idle(s.d, 600);
+    assert_true(seen_running && seen_basis);
+    o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status after");
+    json_t *a = json_object_get(o, "adaptive");
+    assert_true(json_is_object(a));
+    const char *reason = json_string_value(json_object_get(a, "reason"));
+    long rounds = (long)json_integer_value(json_object_get(a, "rounds"));
+    print_message("adaptive over HTTP: %ld rounds, %s\n", rounds, reason);
+    assert_true(json_is_true(json_object_get(a, "stopped")));
+    assert_true(json_is_false(json_object_get(a, "fallback")));
+    assert_true(strstr(reason, "target met") || strstr(reason, "cap reached"));
+    assert_true(rounds >= 1);
+    double worst = json_number_value(json_object_get(a, "worst_rel_std"));
+    if (strstr(reason, "target met"))
+        assert_true(worst > 0 && worst <= 0.00015);
+    json_decref(o);
+    /* /metrics says the same */
+    response r = http(&s, "GET", "/metrics", NULL, NULL, 0);
+    assert_int_equal(r.code, 200);
+    check_prometheus(r.body);
+    assert_true(metric(r.body, "goniolab_adaptive_rounds") == (double)rounds);
+    assert_true(metric(r.body, "goniolab_adaptive_stopped") == 1);
+    assert_true(metric(r.body, "goniolab_adaptive_fallback") == 0);
+    assert_true(fabs(metric(r.body, "goniolab_adaptive_worst_rel_std") - worst) <= 1e-9 * worst);
+    free(r.body);
+    /* every point says why: the coarse pass, then the rounds the status counted */
+    char path[96];
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/points", id);
+    o = expect(http(&s, "GET", path, NULL, NULL, 0), 200, "points");
+    json_t *pts = json_object_get(o, "points"), *p;
+    size_t i, coarse = 0, chosen = 0;
+    long last = 0;
+    json_array_foreach(pts, i, p)
+    {
+        const char *why = json_string_value(json_object_get(p, "why"));
+        long round = (long)json_integer_value(json_object_get(p, "round"));
+        assert_non_null(why);
+        if (!strcmp(why, "coarse")) {
+            assert_int_equal(round, 0);
+            coarse++;
+        } else {
+            assert_string_equal(why, "adaptive");
+            assert_true(round >= 1 && json_number_value(json_object_get(p, "gain")) > 0);
+            chosen++;
+        }
+        last = round > last ? round : last;
+    }
+    print_message("points: %zu coarse, %zu chosen\n", coarse, chosen);
+    assert_true(coarse > 0 && chosen > 0 && last == rounds);
+    json_decref(o);
+    stop_server(&s);
+}
+
 static int run_ab(const char *url, int n)
 {
     char num[16];
@@ -569,6 +660,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(bad_requests_get_4xx_with_json),
         cmocka_unit_test(a_scan_over_http),
+        cmocka_unit_test(an_adaptive_scan_over_http),
         cmocka_unit_test(load_during_a_scan_changes_nothing),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);

@@ -16,10 +16,9 @@ typedef struct {
  * encoding error); once oom is set, later appends do nothing. */
 void fit_buf_printf(fit_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
-/* Append v as printf's "%.6g" would (the last digit may differ by one
- * within about 1e-16 of a rounding tie) and then the character end. The
- * tables' many numbers use it: it is several times faster. Fails as
- * fit_buf_printf does. */
+/* Append v as printf's "%.6g" would, then the character end. The tables'
+ * many numbers use it: it is several times faster (printf only near a
+ * rounding tie). Fails as fit_buf_printf does. */
 void fit_buf_value(fit_buf *b, double v, char end);
 
 /* Frees the text and empties b (oom cleared: reusable). Never fails. */

@@ -79,7 +79,7 @@ double fit_frame_table_value(const fit_face *f, const fit_frame *fr, sim_vec wo)
 /* Total integrated scatter: integral of BSDF |cos theta_o| over the
  * outgoing hemisphere, by its own quadrature over facet normals split at
  * the integrand's kinks (not the table's grid): within 1e-5 of it
- * (test_export measures 1e-6 against an adaptive cubature). Never fails. */
+ * (test_export measures 2e-6 against an adaptive cubature). Never fails. */
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
 
 /* The tables' grids (rad), chosen so that a reader's linear interpolation

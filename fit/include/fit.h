@@ -185,8 +185,8 @@ int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const
                      const struct fit_check_plan *pre, double *out, int *ahead, char *err, size_t errlen);
 
 /* The engine check's plan ahead of its fit: 2.2 times the counts of
- * resolution res (what the fit is expected to choose: sim_fast_resolve at
- * a running estimate's density, say) on scene (its ndf sets the plan's
+ * resolution res (resolved, no 0 counts: what the fit is expected to
+ * choose, sim_fast_resolve at a running estimate's density, say) on scene (its ndf sets the plan's
  * grading: that density), for any points at the incidences ti[k] (rad).
  * A plan is most of a check's time (0.5 s on the standard plan; on this
  * one, taking the fit's points, a few ms), and it depends on the points

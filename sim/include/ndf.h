@@ -84,7 +84,7 @@ int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, i
  * lobe (and an extra breakpoint at kink if 0 < kink < pi/2). Never fails. */
 double sim_ndf_integrate(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, double kink);
 /* The same with nk breakpoints at kinks (those outside (0, tilt_max) are
- * ignored, and any past 48 breakpoints in all: the density's own
+ * ignored, and any past 80 breakpoints in all: the density's own
  * are at most 32). Never fails. */
 double sim_ndf_integrate_kinks(const sim_ndf *d, double (*f)(double th, void *ctx), void *ctx, const double *kinks,
                                int nk);
