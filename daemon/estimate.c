@@ -122,11 +122,12 @@ void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_
     publish(d, scan, res, n, count_curves(obs, n), warm);
 }
 
-/* The engine check's plan for the scan's final fit, from this estimate
- * (its density and resolution; the request's incidences), unless the one
- * there already suits it: built here, while the scan goes on, it is most
- * of the check's time taken off the time from the last point to the
- * stored fit. The fit waits for a build under way. */
+/* The engine check's plan for the scan's final fit, from this estimate's
+ * density ndf (at the resolution the fit will choose from it; the
+ * request's incidences), unless the one there already suits it: built
+ * here, while the scan goes on, it is most of the check's time taken off
+ * the time from the last point to the stored fit. The fit waits for a
+ * build under way. */
 static void prepare_check(gd_daemon *d, long scan, const gd_request *r, const sim_scene *scene, const sim_ndf_spec *ndf)
 {
     pthread_mutex_lock(&d->mu);

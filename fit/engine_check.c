@@ -59,7 +59,7 @@ static int serves(const sim_fast_opts *pre, const sim_fast_opts *res)
 /* Counts times 2.2 rather than 2: the fit chooses its resolution from its
  * own start (not quite the estimate's density), and a count one higher
  * there must still be served. */
-static sim_fast_opts ahead(const sim_fast_opts *r)
+static sim_fast_opts built_ahead(const sim_fast_opts *r)
 {
     sim_fast_opts a = *r;
     a.n_mu = (int)ceil(2.2 * r->n_mu);
@@ -90,7 +90,7 @@ int fit_check_plan_new(const sim_scene *scene, const sim_fast_opts *res, const d
             p[4 * i + j] = (sim_point){j < 2 ? SIM_SIDE_T : SIM_SIDE_R, ti[i], (j % 2 ? 89.9 : -89.9) * M_PI / 180.0,
                                        0.0};
     c->scene = *scene;
-    c->res = ahead(res);
+    c->res = built_ahead(res);
     sim_fast_opts r = c->res;
     r.threads = fit_machine_threads();
     int rc = sim_plan_new(scene, p, (size_t)(4 * k), &r, &c->plan, err, errlen);

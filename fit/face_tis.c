@@ -12,9 +12,11 @@
  * the outgoing direction reaching the horizon. The azimuth is split
  * exactly there; the tilt is split at the density's own panels and where a
  * kink first touches a ring (again closed form, in the plane of incidence).
- * The old rule, over outgoing directions in 1-deg panels, met the kinks
- * inside its panels and needed 120 azimuths of them to reach 2e-4; this one
- * meets the same accuracy with a fortieth of the evaluations. */
+ * For a ring density (theta0) the azimuth is also split where G1 of the
+ * outgoing light turns fast. The old rule, over outgoing directions in
+ * 1-deg panels, met the kinks inside its panels and needed 120 azimuths of
+ * them to reach 2e-4 (8e-4 near grazing); this one is within 2e-6 of an
+ * adaptive cubature (test_export) in about a hundredth of the time. */
 #include <math.h>
 #include <stdlib.h>
 
@@ -22,14 +24,10 @@
 #include "fresnel.h"
 #include "sim_gl.h"
 
-#ifndef PSI_GL
-#define PSI_GL 12 /* nodes per azimuth piece */
-#endif
-#define MAX_KINKS 8
-#define N_DEPTH 5 /* depths about a ring's tilt */
-#ifndef GRADE
-#define GRADE 1
-#endif
+#define PSI_GL 12   /* nodes per azimuth piece (24 changed no TIS by 2e-6) */
+#define MAX_KINKS 8 /* tangent tilts */
+#define N_DEPTH 5   /* depths about a ring's tilt */
+#define GRADE 1     /* tilt panels 0.5 deg either side of each tangent tilt (2: no change) */
 
 typedef struct {
     const fit_face *f;
