@@ -169,7 +169,7 @@ static void print_adaptive(json_t *a, json_t *progress)
                json_number_value(json_object_get(a, "target_rel_std")));
     printf("; %s\n", json_string_value(json_object_get(a, "reason")));
     const char *basis = json_string_value(json_object_get(progress, "eta_basis"));
-    if (basis && *basis)
+    if (basis && *basis && json_is_number(json_object_get(progress, "eta_s"))) /* not once it stopped */
         printf("eta basis   %s\n", basis);
 }
 

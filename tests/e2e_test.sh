@@ -7,7 +7,8 @@
 # estimate in `gonio scan status` and on the page) and after the
 # fit (fitted lines), the fitted sigma near the virtual sample's 10 deg,
 # the points CSV read by gonio fit, a BSDF download, control without the
-# token refused, SIGTERM a clean stop. Screenshots go to
+# token refused, an adaptive scan's line in the status and on the page,
+# SIGTERM a clean stop. Screenshots go to
 # build/test-artifacts/. Ends with "e2e: N passed, N failed".
 B=${B:-build}
 . tests/checks.sh
@@ -63,6 +64,7 @@ for i in $(seq 300); do "$G" scan status | grep -q "^estimate    gauss sigma" &&
 browse "$URL/" "$tmp/page-est.html" && grep -q 'id="estimate">gauss sigma [0-9.]* ± [0-9.e-]*, rms' "$tmp/page-est.html" \
     && ok || bad "no running estimate on the page: $(grep -o 'id="estimate">[^<]*' "$tmp/page-est.html")"
 [ -n "$d1" ] && [ -n "$d2" ] && [ "$d2" -gt "$d1" ] && ok || bad "progress did not advance on the page ($d1 -> $d2)"
+grep -q 'id="adaptive">– (fixed grid)' "$tmp/page1.html" && ok || bad "a fixed grid's adaptive line: $(grep -o 'id="adaptive">[^<]*' "$tmp/page1.html")"
 [ -s "$art/page-during-scan.png" ] && ok || bad "no screenshot"
 "$G" scan pause "$id" >/dev/null && ok || bad "pause"
 for i in $(seq 100); do "$G" scan status | grep -q "paused" && break; sleep 0.1; done
@@ -110,6 +112,22 @@ for i in $(seq 600); do
     sleep 0.5
 done
 grep -q "gamma" "$tmp/show2" && ok || bad "the refit's cauchy parameters are not shown: $(cat "$tmp/show2")"
+# an adaptive scan: its rounds and why it stopped in the CLI's status and
+# on the page, once it is done
+aid=$("$G" scan start tests/e2e-adaptive.json) && ok || bad "adaptive scan start"
+for i in $(seq 900); do
+    "$G" scan show "$aid" >"$tmp/ashow" 2>&1
+    grep -q "scan        $aid: done" "$tmp/ashow" && grep -q "^fit" "$tmp/ashow" && ! grep -q "none yet" "$tmp/ashow" && break
+    sleep 0.5
+done
+grep -q "scan        $aid: done" "$tmp/ashow" && ok || bad "adaptive scan not done: $(cat "$tmp/ashow")"
+"$G" scan status >"$tmp/astatus"
+grep -E "^adaptive    [1-9][0-9]* rounds, worst relative std sigma [0-9.e-]+ \(target 0.00012\); (target met|cap reached)" \
+    "$tmp/astatus" && ok || bad "no adaptive line in the status: $(cat "$tmp/astatus")"
+browse "$URL/" "$tmp/page-adaptive.html" "$art/page-adaptive.png" && ok || bad "chromium (adaptive scan)"
+console_clean "$tmp/page-adaptive.html.log" && ok || bad "console (adaptive): $(grep CONSOLE "$tmp/page-adaptive.html.log")"
+grep -Eq 'id="adaptive">[1-9][0-9]* rounds, worst relative std sigma [0-9.e-]+ \(target 0.00012\); (target met|cap reached)' \
+    "$tmp/page-adaptive.html" && ok || bad "no adaptive line on the page: $(grep -o 'id="adaptive">[^<]*' "$tmp/page-adaptive.html")"
 kill -TERM $pid
 wait $pid
 [ $? -eq 0 ] && ok || bad "goniod did not stop cleanly on SIGTERM: $(tail -3 "$tmp/goniod.log")"
