@@ -407,7 +407,7 @@ static int fell_back(const gd_plan *plan)
 /* The fallback round: the fixed grid near each lobe, not yet planned. */
 static int fallback(const step_ctx *x, const char *why, gd_adaptive_step *out, char *err, size_t errlen)
 {
-    out->fallback = 1;
+    out->fallback = out->warning = 1;
     if (candidates(x, 1, &out->pts, &out->n, err, errlen))
         return -1;
     /* within the caps: no more points than max_points, no longer than max_minutes */
@@ -593,6 +593,7 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
                  "data (%.140s)",
                  what);
         stop(out, msg);
+        out->warning = 1;
         rc = 0;
         goto done;
     }

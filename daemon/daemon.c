@@ -139,7 +139,6 @@ int gd_daemon_open(gd_daemon **out, const gd_config *c, char *err, size_t errlen
     }
     atomic_init(&d->fit_cancel, 0);
     atomic_init(&d->est_cancel, 0);
-    d->est_last.family = -1;
     d->cfg = c;
     pthread_mutex_init(&d->mu, NULL);
     pthread_mutex_init(&d->lab_mu, NULL);

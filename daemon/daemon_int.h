@@ -57,10 +57,10 @@ struct gd_daemon {
      * whenever no request waits */
     struct {
         long scan;
-        int family; /* -1: none */
-        double width, rms;
+        int have;              /* 0: none yet */
+        sim_ndf_spec ndf;      /* its density (nodes too) */
+        double rms;
         sim_fast_opts engine;
-        sim_ndf_spec ndf;      /* its whole density (nodes too) */
         fit_check_plan *check; /* the engine check's plan for scan check_scan's fit, built by the
                                 * estimate's worker; the fit takes it (owned) */
         long check_scan;

@@ -71,10 +71,10 @@ static int estimate_options(gd_daemon *d, long scan, fit_opts *o)
     o->scale = FIT_SCALE_NONE;
     o->cancel = &d->est_cancel;
     pthread_mutex_lock(&d->mu);
-    int warm = d->est_last.scan == scan && d->est_last.family >= 0 && d->est_last.rms <= EST_REFIT_ALL_RMS;
+    int warm = d->est_last.scan == scan && d->est_last.have && d->est_last.rms <= EST_REFIT_ALL_RMS;
     if (warm) {
-        o->model = d->est_last.family;
-        o->start_width = d->est_last.width;
+        o->model = (int)d->est_last.ndf.family;
+        o->start_width = d->est_last.ndf.width;
         o->fast = d->est_last.engine;
     }
     pthread_mutex_unlock(&d->mu);
@@ -114,8 +114,7 @@ void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_
         d->est_last.check = NULL;
     }
     d->est_last.scan = scan; /* est_last under mu too: the scan's own fit starts from it */
-    d->est_last.family = (int)res->ndf.family;
-    d->est_last.width = res->ndf.width;
+    d->est_last.have = 1;
     d->est_last.rms = res->rms;
     d->est_last.engine = res->engine;
     d->est_last.ndf = res->ndf;
@@ -198,7 +197,7 @@ static void prepare_only(gd_daemon *d, gd_store **s, const est_job *j)
         return;
     }
     pthread_mutex_lock(&d->mu);
-    int have = d->est_last.scan == j->scan && d->est_last.family >= 0;
+    int have = d->est_last.scan == j->scan && d->est_last.have;
     sim_ndf_spec ndf = d->est_last.ndf;
     pthread_mutex_unlock(&d->mu);
     if (!have)

@@ -246,9 +246,9 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     sim_ndf_spec warm = {0};
     fit_check_plan *check = NULL; /* and the engine check's plan built from it, taken over */
     pthread_mutex_lock(&d->mu);
-    if (d->est_last.scan == id && d->est_last.family >= 0) {
-        warm.family = (sim_ndf_family)d->est_last.family;
-        warm.width = d->est_last.width;
+    if (d->est_last.scan == id && d->est_last.have) {
+        warm.family = d->est_last.ndf.family;
+        warm.width = d->est_last.ndf.width;
         o.warm = &warm;
     }
     while (gd_estimate_check_pending(d, id)) /* the same work as the check's own plan */
@@ -268,7 +268,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     int ran = fit_run(&scene, obs, n, &o, &res, why, sizeof why);
     if (check && ran == 0)
         gd_log(GD_LOG_DEBUG, "scan %ld: the engine check's plan built ahead %s", id,
-               fit_check_plan_suits(check, &scene, &res.ndf, &res.engine) ? "served" : "did not suit the fit");
+               res.check_ahead ? "served" : "did not suit the fit");
     fit_check_plan_free(check);
     if (ran && atomic_load(&d->fit_cancel)) {
         set_fit_status(d, id, GD_FIT_CANCELLED, NULL, drv_now() - t0, 0);

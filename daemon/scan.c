@@ -346,15 +346,14 @@ static int grow(scan_run *r)
     }
     double seconds = drv_now() - t0;
     gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, st.reason);
-    int falls_back = !strncmp(st.reason, "fallback", 8);
-    if (st.stop || falls_back) /* why it falls back is said before the round is stored */
-        gd_store_event(r->s, r->id, falls_back ? "warning" : "info", st.reason);
+    if (st.stop || st.warning) /* why it falls back is said before the round is stored */
+        gd_store_event(r->s, r->id, st.warning ? "warning" : "info", st.reason);
     if (!st.stop) {
         gd_point *grown = realloc(r->plan.pts, (r->plan.n + st.n) * sizeof *grown);
-        if (grown)
-            r->plan.pts = grown;
         if (!grown)
             snprintf(r->err, sizeof r->err, "out of memory growing the plan");
+        else
+            r->plan.pts = grown;
         if (!grown || gd_store_plan_grow(r->s, r->id, st.pts, st.n, r->plan.n, r->err, sizeof r->err)) {
             free(obs);
             gd_adaptive_step_free(&st);

@@ -46,7 +46,8 @@ typedef struct {
     size_t n;
     int stop;              /* 1: the scan is complete */
     char reason[GD_TEXT];  /* why it stopped, or what the round is for */
-    int fallback;          /* this round, or the stop, is the fallback's */
+    int fallback;          /* the scan has fallen back (this round, an earlier one, or the stop) */
+    int warning;           /* the reason is a warning, the model not steering: a fallback round or its stop */
     fit_result fit;        /* the fit the choice was made on (have_fit 0: none, it failed to run) */
     int have_fit;
     size_t n_used;         /* points it was fitted on */
