@@ -5,7 +5,9 @@
  * Four virtual samples (gauss sigma 10, cauchy gamma 6, gauss sigma 1,
  * gauss 10 with a near-specular bump); the mock detector's readings come
  * from the simulator at x2 resolution, so the fit's own engine did not
- * make them. Each sample is scanned on the standard plan (6 incidences,
+ * make them; gauss 1's at x3, since its fit steps to x2 (the engine step,
+ * fit_opts.fixed_engine). x3 and not x4: a plan of one incidence at x4
+ * is 3.2 GB for gauss 1 (x3 1.4), and the mock keeps one per incidence. Each sample is scanned on the standard plan (6 incidences,
  * both sides, the config's grid) with the fixed grid, then with an
  * adaptive grid whose target is the fixed grid's worst relative std, so
  * both end at equal std. Scan time is the instrument's: the [scan] cost
@@ -31,13 +33,14 @@
 typedef struct {
     const char *name, *ndf;
     double truth; /* its width, sigma or gamma, deg */
+    int data_scale; /* the mock's engine resolution */
 } sample;
 
 static const sample samples[] = {
-    {"gauss sigma 10", "gauss:sigma=10", 10},
-    {"cauchy gamma 6", "cauchy:gamma=6", 6},
-    {"gauss sigma 1", "gauss:sigma=1", 1},
-    {"gauss 10 + bump", "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0", 10},
+    {"gauss sigma 10", "gauss:sigma=10", 10, 2},
+    {"cauchy gamma 6", "cauchy:gamma=6", 6, 2},
+    {"gauss sigma 1", "gauss:sigma=1", 1, 3},
+    {"gauss 10 + bump", "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0", 10, 2},
 };
 
 typedef struct {
@@ -51,7 +54,7 @@ typedef struct {
 
 static char dir[] = "/tmp/bench-adaptive-XXXXXX";
 
-static void config(char *out, size_t cap, const char *db, const char *ndf, int k)
+static void config(char *out, size_t cap, const char *db, const sample *sm, int k)
 {
     snprintf(out, cap,
              "[daemon]\ndatabase = %s\nlog_level = 1\nfit_model = auto\nfit_hybrid = auto\n"
@@ -66,9 +69,9 @@ static void config(char *out, size_t cap, const char *db, const char *ndf, int k
              "[stage.detector]\ndriver = mock\nmin_deg = -175\nmax_deg = 175\nspeed = 5000\naccel = 50000\n"
              "time_scale = 200\nsettle_s = 0\nstart_timeout_s = 0.2\n"
              "[detector]\ndriver = mock\nndf = %s\nn = 1.5\nthickness = 2\nrough = back\ndetector_deg = 0.5\n"
-             "divergence_deg = 0.1\nnoise_rel = 0.005\nnoise_floor_w = 1e-11\nseed = %d\nengine_scale = 2\n"
+             "divergence_deg = 0.1\nnoise_rel = 0.005\nnoise_floor_w = 1e-11\nseed = %d\nengine_scale = %d\n"
              "[io]\ndriver = mock\n",
-             db, dir, ndf, 11 + k);
+             db, dir, sm->ndf, 11 + k, sm->data_scale);
 }
 
 static int die(const char *what, const char *err)
@@ -108,7 +111,7 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
 {
     char db[128], text[4096], err[GD_ERRLEN], req[1024];
     snprintf(db, sizeof db, "%s/s%d-%s.db", dir, k, grid[0] ? "adaptive" : "fixed");
-    config(text, sizeof text, db, sm->ndf, k);
+    config(text, sizeof text, db, sm, k);
     gd_config c;
     gd_daemon *d;
     if (gd_config_load(&c, "bench.ini", text, err, sizeof err) || gd_daemon_open(&d, &c, err, sizeof err))
@@ -153,7 +156,7 @@ int main(int argc, char **argv)
     gd_log_level(GD_LOG_WARNING);
     if (!mkdtemp(dir))
         die("mkdtemp", "failed");
-    printf("adaptive grid against the fixed grid, at equal final parameter std (the virtual lab, data at x2)\n");
+    printf("adaptive grid against the fixed grid, at equal final parameter std (the virtual lab, data at x2, gauss 1's at x3)\n");
     printf("%-16s %-8s %6s %9s %9s %8s %7s  %-8s %-22s %8s %6s\n", "sample", "grid", "points", "travel", "scan min",
            "choose s", "fit s", "model", "width +- std", "err/std", "rms");
     int ok_points = 1, ok_time = 1, ok_bias = 1;

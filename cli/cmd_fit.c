@@ -135,6 +135,10 @@ static void print_summary(const fit_result *r)
                    1e-3 * r->check_ms);
         else
             printf("its error was not estimated\n");
+        if (isfinite(r->engine_shift))
+            printf("            that error moves %s by %.2g std at most\n", r->shift_param, r->engine_shift);
+        if (r->engine_reason[0])
+            printf("            resolution: %s\n", r->engine_reason);
     }
     printf("work        %d iterations, %d evaluations, %.0f ms\n", r->iterations, r->evaluations, r->time_ms);
 }

@@ -450,8 +450,9 @@ static int fit_stored(const step_ctx *x, const fit_obs *obs, size_t n, const ato
     out->n_used = n;
     fit_obs_apply_reading_rule(*used, &out->n_used);
     fit_opts o;
-    gd_fit_options(x->c, NULL, NULL, &o);
-    o.check_engine = 0;
+    gd_fit_options(x->c, NULL, NULL, &o); /* the engine check too: its step, when the default's error is
+                                            * more than the data's std allow, keeps the scan from following
+                                            * the engine's bias */
     o.cancel = cancel;
     if (fit_run(&x->scene, *used, out->n_used, &o, &out->fit, why, whylen))
         return cancel && atomic_load(cancel) && !strcmp(why, "cancelled") ? 1 : !strcmp(why, "out of memory") ? -1 : 2;

@@ -269,6 +269,8 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     if (check && ran == 0)
         gd_log(GD_LOG_DEBUG, "scan %ld: the engine check's plan built ahead %s", id,
                res.check_ahead ? "served" : "did not suit the fit");
+    if (ran == 0 && res.engine_stepped)
+        gd_log(GD_LOG_INFO, "scan %ld: engine %s", id, res.engine_reason);
     fit_check_plan_free(check);
     if (ran && atomic_load(&d->fit_cancel)) {
         set_fit_status(d, id, GD_FIT_CANCELLED, NULL, drv_now() - t0, 0);

@@ -147,7 +147,7 @@ static int simulate_doubled(const sim_scene *s, const fit_result *res, const fit
 }
 
 int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res,
-                     const fit_check_plan *pre, double *out, int *ahead, char *err, size_t errlen)
+                     const fit_check_plan *pre, double *out, double *step, int *ahead, char *err, size_t errlen)
 {
     if (ahead)
         *ahead = 0;
@@ -196,9 +196,13 @@ int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const
                 cp[c] = fmax(cp[c], res->sim[k]);
         }
         double worst = 0.0;
-        for (size_t k = 0; k < n && rc == 0; k++)
+        for (size_t k = 0; k < n && rc == 0; k++) {
+            double d = x2[k] * res->scale[k] - res->sim[k];
             if (cp[cu[k]] > 0.0 && !on_delta(&s, &p[k]))
-                worst = fmax(worst, fabs(x2[k] * res->scale[k] - res->sim[k]) / cp[cu[k]]);
+                worst = fmax(worst, fabs(d) / cp[cu[k]]);
+            if (step)
+                step[k] = d;
+        }
         *out = worst;
     }
     free(p);

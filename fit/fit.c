@@ -483,6 +483,101 @@ static double ms_since(const struct timespec *t0)
     return (t1.tv_sec - t0->tv_sec) * 1e3 + (t1.tv_nsec - t0->tv_nsec) * 1e-6;
 }
 
+/* The engine step. A narrow lobe (gauss 1 deg) is where the default
+ * resolution errs most, and there the fit reads the engine's error as the
+ * model's. The check's step from x1 to x2, in each point's std, is what
+ * the data would have to move by to become the finer engine's; the fit's
+ * linearised answer to that move (one Gauss-Newton step on it) says how
+ * many std each parameter would shift. Above 1 the default cannot be
+ * trusted to a std, and the fit is done again at x2. Measured (0.16 %
+ * readings from x4, the standard plan): gauss 1 at the default, rms 1.7
+ * and the width 6.4 std off; at x2, rms 0.87 and 2.0 std. Widening every
+ * std by the step instead (measured: rms 56 -> 0.7 on a poorer fit) leaves
+ * the bias: only a finer engine removes it. */
+#define ENGINE_STEP 2.0
+#define STEP_SHIFT 1.0 /* std of a parameter the engine's error may move it by */
+
+/* The kept family fitted again at x2 from base (its fit before the hybrid
+ * refinement, which the engine's error may have misled) and refined there,
+ * into *best; p->fast is then x2's. 0, or -1 when that failed (best, res's
+ * refinement record and p->fast as they were; the message in p->err). */
+static int engine_step(fit_problem *p, const fit_opts *o, const candidate *base, candidate *best, fit_result *res)
+{
+    fit_opts o2 = *o;
+    o2.fast.scale = ENGINE_STEP;
+    candidate c = *base;
+    fit_result kept = *res;
+    res->n_tables = 0;
+    if (run_candidate(p, &o2, &o2.fast, 0, &c)) {
+        *res = kept;
+        return -1;
+    }
+    sim_fast_opts was = p->fast;
+    p->fast = o2.fast;
+    if (refine(p, &o2, &c, res)) {
+        if (fit_cancelled(p)) {
+            p->fast = was;
+            *res = kept;
+            return -1;
+        }
+        snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p->err);
+    }
+    *best = c;
+    return 0;
+}
+
+/* The engine check of the filled result c (fit_engine_error), its time,
+ * and how far its step would move c's parameters, in res. */
+static void check_result(fit_problem *p, const candidate *c, const fit_obs *obs, const fit_opts *o, fit_result *res)
+{
+    struct timespec t1;
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    char why[FIT_ERRLEN];
+    double *step = malloc(sizeof(double) * 2 * p->n), *e = step + p->n;
+    res->engine_shift = NAN;
+    res->shift_param[0] = '\0';
+    if (!step || fit_engine_error(&p->scene, obs, p->n, res, o->check_plan, &res->engine_error, step,
+                                  &res->check_ahead, why, sizeof why))
+        res->engine_error = NAN; /* the fit stands; the estimate is missing */
+    else if (p->all_std) {
+        for (size_t k = 0; k < p->n; k++)
+            e[k] = step[p->order[k]] / p->sig[k];
+        int j, ang;
+        if ((p->plan = plan_of(p, c)) && fit_lsq_shift(p, &c->m, c->x, e, &res->engine_shift, &j) == 0)
+            fit_model_name(&c->m, j, res->shift_param, sizeof res->shift_param, &ang);
+        else
+            res->engine_shift = NAN;
+        p->plan = NULL;
+        p->failed = 0;
+    }
+    free(step);
+    res->check_ms += ms_since(&t1);
+}
+
+/* Whether the checked default fit in res asks for the engine step, with
+ * the reason in res either way. */
+static int wants_step(const fit_problem *p, const fit_opts *o, fit_result *res)
+{
+    char *why = res->engine_reason;
+    size_t wlen = sizeof res->engine_reason;
+    if (o->fixed_engine || !default_resolution(&o->fast)) {
+        snprintf(why, wlen, "the resolution as asked");
+        return 0;
+    }
+    if (isnan(res->engine_shift)) {
+        snprintf(why, wlen, "the default (%s)", isnan(res->engine_error) ? "the engine check failed"
+                                                : !p->all_std ? "not every point has a std to weigh it by"
+                                                              : "the check's shift of the fit could not be computed");
+        return 0;
+    }
+    if (!(res->engine_shift > STEP_SHIFT)) {
+        snprintf(why, wlen, "the default: its error moves no parameter by more than %.2g std (%s)",
+                 res->engine_shift, res->shift_param);
+        return 0;
+    }
+    return 1;
+}
+
 static fit_status status_of(const candidate *c, char *msg, size_t len)
 {
     for (int j = 0; j < c->m.np; j++)
@@ -633,6 +728,7 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     int rc = 0;
     char why[FIT_ERRLEN] = "";
     choose_family(&p, o, incid, n_incid, obs, n, &best, why, res);
+    candidate base = best;
     if (!best.ok)
         fail_result(res, why);
     else if (refine(&p, o, &best, res))
@@ -650,15 +746,44 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     res->iterations = p.iterations;
     res->evaluations = p.evaluations;
     res->time_ms = ms_since(&t0);
-    res->engine_error = NAN;
+    res->engine_error = res->engine_shift = res->stepped_from = NAN;
     if (rc == 0 && best.ok && o->check_engine) {
-        struct timespec t1;
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        char why2[FIT_ERRLEN];
-        if (fit_engine_error(scene, obs, n, res, o->check_plan, &res->engine_error, &res->check_ahead, why2,
-                             sizeof why2))
-            res->engine_error = NAN; /* the fit stands; the estimate is missing */
-        res->check_ms = ms_since(&t1);
+        check_result(&p, &best, obs, o, res);
+        if (wants_step(&p, o, res)) {
+            double from = res->engine_shift;
+            char moved[sizeof res->shift_param];
+            snprintf(moved, sizeof moved, "%s", res->shift_param);
+            if (engine_step(&p, o, &base, &best, res)) {
+                if (!fit_cancelled(&p))
+                    snprintf(res->engine_reason, sizeof res->engine_reason,
+                             "the default: its error moves %s by %.2g std, but the fit at x2 failed (%.120s)",
+                             moved, from, p.err);
+            } else {
+                free(res->sim);
+                res->sim = NULL;
+                res->n_curves = 0;
+                if (fill_result(&p, &best, res)) {
+                    snprintf(err, errlen, "%s", p.err);
+                    rc = -1;
+                } else {
+                    res->engine_stepped = 1;
+                    res->stepped_from = from;
+                    snprintf(res->engine_reason, sizeof res->engine_reason,
+                             "x2: the default's error moved %s by %.2g std (more than %.0f)", moved, from,
+                             STEP_SHIFT);
+                    check_result(&p, &best, obs, o, res);
+                }
+            }
+            res->iterations = p.iterations;
+            res->evaluations = p.evaluations;
+            res->time_ms = ms_since(&t0) - res->check_ms;
+        }
+    }
+    if (rc == 0 && fit_cancelled(&p)) {
+        fit_problem_free(&p);
+        fit_result_free(res);
+        snprintf(err, errlen, "cancelled");
+        return -1;
     }
     fit_problem_free(&p);
     if (rc)

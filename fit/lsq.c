@@ -19,6 +19,7 @@
 
 #include <gsl/gsl_blas.h>
 #include <gsl/gsl_errno.h>
+#include <gsl/gsl_multifit.h>
 #include <gsl/gsl_multifit_nlinear.h>
 #include <math.h>
 #include <stdio.h>
@@ -500,5 +501,58 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
     gsl_vector_free(xv);
     free(c.r);
     free(c.sim);
+    return rc;
+}
+
+int fit_lsq_shift(fit_problem *p, const fit_model *m, const double *x, const double *e, double *worst, int *which)
+{
+    size_t n = p->n, np = (size_t)m->np;
+    *worst = NAN;
+    *which = -1;
+    if (n <= np) {
+        snprintf(p->err, sizeof p->err, "%zu points cannot fix %d parameters", n, m->np);
+        return -1;
+    }
+    struct lsq_ctx c = {p, m, 0, malloc(sizeof(double) * n), malloc(sizeof(double) * n), {0}, 0};
+    gsl_matrix *J = gsl_matrix_alloc(n, np), *cov = gsl_matrix_alloc(np, np);
+    gsl_vector *xv = gsl_vector_alloc(np), *w = gsl_vector_alloc(n), *dx = gsl_vector_alloc(np);
+    gsl_vector_const_view ev = gsl_vector_const_view_array(e, n);
+    gsl_multifit_linear_workspace *ws = gsl_multifit_linear_alloc(n, np);
+    int rc = -1;
+    if (!c.r || !c.sim || !J || !cov || !xv || !w || !dx || !ws) {
+        fit_problem_oom(p);
+        goto out;
+    }
+    for (size_t j = 0; j < np; j++)
+        gsl_vector_set(xv, j, x[j]);
+    if (jacobian_fn(xv, &c, J) != GSL_SUCCESS) {
+        if (!p->failed)
+            snprintf(p->err, sizeof p->err, "the Jacobian for the engine's shift failed");
+        goto out;
+    }
+    gsl_vector_set_all(w, 1.0); /* residuals are already in units of each point's std */
+    double chi2;
+    if (gsl_multifit_wlinear(J, w, &ev.vector, dx, cov, &chi2, ws) != GSL_SUCCESS) {
+        snprintf(p->err, sizeof p->err, "the engine's shift: a singular Jacobian");
+        goto out;
+    }
+    *worst = 0.0;
+    for (size_t j = 0; j < np; j++) {
+        double sd = sqrt(gsl_matrix_get(cov, j, j)), z = fabs(gsl_vector_get(dx, j)) / sd;
+        if (isfinite(z) && z >= *worst) {
+            *worst = z;
+            *which = (int)j;
+        }
+    }
+    rc = 0;
+out:
+    free(c.r);
+    free(c.sim);
+    gsl_matrix_free(J);
+    gsl_matrix_free(cov);
+    gsl_vector_free(xv);
+    gsl_vector_free(w);
+    gsl_vector_free(dx);
+    gsl_multifit_linear_free(ws);
     return rc;
 }

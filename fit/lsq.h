@@ -75,4 +75,13 @@ typedef struct {
  * can), so it works under GSL's default, aborting handler. */
 int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq_out *out);
 
+/* How far the fit at x would move if every residual moved by e (n values,
+ * problem order, in units of each point's std): the linearised shift
+ * dx = argmin |J dx - e| on p->plan, each parameter's shift in units of its
+ * std at the data's own weights ((J^T J)^-1, not scaled by chi2). *worst
+ * gets the largest (|dx_j| / std_j), *which its parameter. Returns 0, or
+ * -1 (p->err: out of memory, a failed simulation, fewer points than
+ * parameters, a singular Jacobian). */
+int fit_lsq_shift(fit_problem *p, const fit_model *m, const double *x, const double *e, double *worst, int *which);
+
 #endif

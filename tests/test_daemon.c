@@ -437,7 +437,7 @@ static void the_running_estimate_follows_the_scan(void **state)
     double stored_error, own_error;
     assert_int_equal(sscanf(text, "%d %lf", &ahead, &stored_error), 2);
     int own_ahead;
-    assert_int_equal(fit_engine_error(&scene, obs, n, &res, NULL, &own_error, &own_ahead, err, sizeof err), 0);
+    assert_int_equal(fit_engine_error(&scene, obs, n, &res, NULL, &own_error, NULL, &own_ahead, err, sizeof err), 0);
     print_message("engine check on the plan built ahead: %.4f %% of peak; on its own %.4f %%\n", 100 * stored_error,
                   100 * own_error);
     assert_int_equal(ahead, 1);

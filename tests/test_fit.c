@@ -385,8 +385,8 @@ static void engine_error_estimated(void **st)
         assert_false(fit_check_plan_suits(other, &s, &r.ndf, &r.engine));
         double ahead, fresh;
         int on_pre, on_other;
-        assert_int_equal(fit_engine_error(&s, obs, n, &r, pre, &ahead, &on_pre, err, sizeof err), 0);
-        assert_int_equal(fit_engine_error(&s, obs, n, &r, other, &fresh, &on_other, err, sizeof err), 0);
+        assert_int_equal(fit_engine_error(&s, obs, n, &r, pre, &ahead, NULL, &on_pre, err, sizeof err), 0);
+        assert_int_equal(fit_engine_error(&s, obs, n, &r, other, &fresh, NULL, &on_other, err, sizeof err), 0);
         assert_true(on_pre && !on_other);
         print_message("engine error with the plan built ahead %.4f %%, without %.4f %%\n", 100 * ahead, 100 * fresh);
         assert_true(fresh == r.engine_error); /* the other plan was not used: the check as before */
@@ -396,6 +396,120 @@ static void engine_error_estimated(void **st)
         fit_check_plan_free(other);
         sim_result_free(&fine);
     }
+    fit_result_free(&r);
+    free(obs);
+}
+
+/* The json's selection.engine object of r (the caller decrefs root). */
+static json_t *engine_json(const fit_result *r, json_t **root)
+{
+    char *js = fit_result_json(r);
+    assert_non_null(js);
+    json_error_t e;
+    *root = json_loads(js, 0, &e);
+    free(js);
+    assert_non_null(*root);
+    json_t *x = json_object_get(json_object_get(*root, "selection"), "engine");
+    assert_non_null(x);
+    return x;
+}
+
+/* Readings of truth as a detector gives them: the simulation at x4 (a
+ * rung the fit never uses) with noise of std eps of the value plus a dark
+ * floor of 1e-6 of the peak (the mock lab's: 4e-6 for gauss 10), and that std reported, so that the fit's rms
+ * is about 1 when its model and engine are right. */
+static fit_obs *readings_x4(const sim_scene *truth, const sim_point *p, size_t n, double eps, unsigned long long x)
+{
+    sim_opts o = {0};
+    o.fast.scale = 4;
+    sim_result r = tu_run(truth, &o, p, n);
+    fit_obs *obs = malloc(sizeof(fit_obs) * n);
+    assert_non_null(obs);
+    double peak = 0;
+    for (size_t i = 0; i < n; i++)
+        peak = fmax(peak, r.bsdf[i]);
+    for (size_t i = 0; i < n; i++) {
+        obs[i].p = p[i];
+        obs[i].std = eps * r.bsdf[i] + 1e-6 * peak;
+        obs[i].value = fmax(0.0, r.bsdf[i] + obs[i].std * gauss_noise(&x));
+    }
+    sim_result_free(&r);
+    return obs;
+}
+
+/* The engine step: on a 1 deg gauss lobe measured to 0.2 % the default
+ * resolution's error is many times the data's std, so the fit does it
+ * again at x2. A fit kept at the default (fixed_engine) reads that error
+ * as a model that does not describe the data (rms above 3: an adaptive
+ * scan would fall back); at x2 the rms is the noise's. On a 10 deg lobe
+ * the step is not taken. */
+static void engine_step_when_its_error_exceeds_the_std(void **st)
+{
+    (void)st;
+    static sim_point p[800];
+    sim_scene s = tu_scene();
+    s.ndf = (sim_ndf_spec){.family = SIM_NDF_GAUSS, .width = 1.0 * DEG};
+    size_t n = 0;
+    for (int side = 0; side < 2; side++) {
+        if (!tu_light())
+            n += tu_curve(p + n, (sim_side)side, 0, -88, 88, 1);
+        n += tu_curve(p + n, (sim_side)side, 60, -88, 88, 1);
+    }
+    fit_obs *obs = readings_x4(&s, p, n, 0.0016, 21);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    o.check_engine = 1;
+    o.fixed_engine = 1;
+    fit_result fixed = fit_ok(&s, obs, n, &o);
+    o.fixed_engine = 0;
+    fit_result r = fit_ok(&s, obs, n, &o);
+    double ef = (fixed.params[0].value - 1.0) / fixed.params[0].std, er = (r.params[0].value - 1.0) / r.params[0].std;
+    print_message("gauss 1: default %+.2f std (rms %.3g, engine shift %.3g std), stepped %+.2f std (rms %.3g, "
+                  "engine shift %.3g std): %s\n", ef, fixed.rms, fixed.engine_shift, er, r.rms, r.engine_shift, r.engine_reason);
+    assert_false(fixed.engine_stepped);
+    assert_true(fixed.engine_shift > 1.0);
+    assert_true(strstr(fixed.engine_reason, "as asked") != NULL);
+    assert_true(r.engine_stepped);
+    assert_true(r.stepped_from == fixed.engine_shift); /* the same default fit weighed */
+    sim_fast_opts d = sim_fast_resolve(&s, &(sim_fast_opts){0});
+    assert_true(r.engine.n_mu == 2 * d.n_mu && r.engine.n_out == 2 * d.n_out);
+    assert_true(r.engine_shift < fixed.engine_shift);
+    assert_true(fabs(ef) > 3.0);            /* the default's bias, beyond its noise */
+    assert_true(fabs(er) < 0.5 * fabs(ef)); /* the step takes most of it away */
+    assert_true(fabs(er) < 3.0);
+    assert_true(r.rms < fixed.rms && r.rms < 1.5);
+    /* the shift the check predicted (linearised, in the std at the data's
+     * weights, not scaled by the rms) against the move the refit made */
+    double unscaled = fixed.params[0].std / (fixed.rms * sqrt((double)n / (double)(n - (size_t)fixed.n_params)));
+    double moved = fabs(r.params[0].value - fixed.params[0].value) / unscaled;
+    print_message("predicted shift %.3g std, the refit moved %.3g std\n", r.stepped_from, moved);
+    assert_true(moved > 0.5 * r.stepped_from && moved < 2.0 * r.stepped_from);
+    json_t *root, *e = engine_json(&r, &root);
+    assert_true(json_is_true(json_object_get(e, "stepped")));
+    assert_true(fabs(json_number_value(json_object_get(e, "stepped_from")) / r.stepped_from - 1) < 1e-9);
+    assert_true(fabs(json_number_value(json_object_get(e, "shift_std")) / r.engine_shift - 1) < 1e-9);
+    assert_true(strncmp(json_string_value(json_object_get(e, "reason")), "x2", 2) == 0);
+    json_decref(root);
+    fit_result_free(&fixed);
+    fit_result_free(&r);
+    free(obs);
+    /* a broad lobe at the same noise: the default's error is far below
+     * the std, and the fit stays there */
+    s.ndf.width = 10.0 * DEG;
+    obs = readings_x4(&s, p, n, 0.0016, 22);
+    r = fit_ok(&s, obs, n, &o);
+    print_message("gauss 10: engine shift %.3g std: %s\n", r.engine_shift, r.engine_reason);
+    assert_false(r.engine_stepped);
+    assert_true(r.engine_shift < 1.0 && isnan(r.stepped_from));
+    sim_scene at = s;
+    at.ndf = r.ndf;
+    d = sim_fast_resolve(&at, &(sim_fast_opts){0});
+    assert_true(r.engine.n_mu == d.n_mu && r.engine.n_out == d.n_out);
+    e = engine_json(&r, &root);
+    assert_true(json_is_false(json_object_get(e, "stepped")));
+    assert_true(json_is_null(json_object_get(e, "stepped_from")));
+    json_decref(root);
     fit_result_free(&r);
     free(obs);
 }
@@ -740,6 +854,7 @@ int main(void)
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),
         cmocka_unit_test(engine_error_estimated),
+        cmocka_unit_test(engine_step_when_its_error_exceeds_the_std),
         cmocka_unit_test(hooks_cancel_and_count),
         cmocka_unit_test(fit_bounds_are_the_tables),
         cmocka_unit_test(the_most_parameters_fit),

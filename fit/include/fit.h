@@ -72,6 +72,10 @@ typedef struct {
     sim_fast_opts fast;    /* 0 fields: chosen once from the initial guess, then fixed */
     int check_engine;      /* 1: after the fit, its density once more at twice the resolution on the same
                             * points (fit_result.engine_error; costs about a second on the standard plan) */
+    int fixed_engine;      /* 1: never the engine step; 0: when check_engine finds that the default
+                            * resolution's error would move a parameter by more than its std
+                            * (fit_result.engine_shift > 1), the kept family is fitted again at twice the
+                            * resolution, its hybrid refinement included, and checked again there */
     const struct fit_check_plan *check_plan; /* optional: the check's plan built beforehand
                             * (fit_check_plan_new, from a running estimate), used when it suits the fitted
                             * density and resolution; else the check builds its own */
@@ -145,9 +149,16 @@ typedef struct {
     fit_tried tables[FIT_TRIED_MAX];   /* the refinement: the kept base, then each table tried */
     double runs_z;          /* the runs test of the base's residuals in the lobe cores (NAN: not run) */
     sim_fast_opts engine;   /* the resolution the result was fitted at */
+    int engine_stepped;     /* 1: fitted again at twice the default resolution (fit_opts.fixed_engine) */
+    double stepped_from;    /* then: the default's engine_shift that asked for it (else NAN) */
+    char engine_reason[FIT_ERRLEN]; /* why this resolution, in words (check_engine) */
     double engine_error;    /* check_engine: the largest difference between the fitted simulation and the
                              * same at twice the resolution, in units of each curve's peak (what the
                              * engine's error is on this scene, in the ladder's estimate); NAN: unchecked */
+    double engine_shift;    /* check_engine: how far that step would move the fit (linearised), as the
+                             * largest shift of a parameter in units of its std at the data's weights;
+                             * NAN: unchecked, or a point without std to weigh it by */
+    char shift_param[24];   /* the parameter it moves most */
     double check_ms;        /* its time, not in time_ms */
     int check_ahead;        /* 1: the check ran on fit_opts.check_plan (built ahead of the fit) */
     int iterations, evaluations; /* least-squares iterations and model evaluations, all runs */
@@ -177,12 +188,14 @@ void fit_result_free(fit_result *res);
 
 /* The engine's error on a fitted scene: res's density and scales at twice
  * res->engine's resolution on the observation points, against res->sim
- * (see engine_error), on pre's plan when it suits (then at its resolution,
+ * (see engine_error; step, which may be NULL, gets each point's x2 value
+ * minus res->sim, n values in obs's order), on pre's plan when it suits (then at its resolution,
  * fit_check_plan_new; *ahead, which may be NULL, says which). 0 with *out set, or -1 with a message: no fitted
  * simulation to check (res->sim NULL, or not n points), more than
  * 2 * FIT_CURVE_MAX curves, out of memory, or sim_run's failure. */
 int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res,
-                     const struct fit_check_plan *pre, double *out, int *ahead, char *err, size_t errlen);
+                     const struct fit_check_plan *pre, double *out, double *step, int *ahead, char *err,
+                     size_t errlen);
 
 /* The engine check's plan ahead of its fit: 2.2 times the counts of
  * resolution res (resolved, no 0 counts: what the fit is expected to

@@ -32,30 +32,38 @@ static int fault(mock_detector *m, char *err, size_t errlen)
     return 0;
 }
 
-/* The kept plan of incidence ti: points at +-89.9 deg on both sides, so
- * that its air grid serves every angle (the sample is fixed at open). */
-static int plan_for(mock_detector *m, double ti, char *err, size_t errlen)
+/* The kept plan of incidence ti (built on first use: points at +-89.9
+ * deg on both sides, so that its air grid serves every angle; the sample
+ * is fixed at open); NULL with a message. */
+static const sim_plan *plan_for(mock_detector *m, double ti, char *err, size_t errlen)
 {
-    if (m->plan && m->plan_ti == ti)
-        return 0;
-    sim_plan_free(m->plan);
-    m->plan = NULL;
+    for (int k = 0; k < m->n_plans; k++)
+        if (m->plan_ti[k] == ti)
+            return m->plan[k];
+    if (m->n_plans == MOCK_PLANS) { /* more incidences than a request has: start again */
+        for (int k = 0; k < m->n_plans; k++)
+            sim_plan_free(m->plan[k]);
+        m->n_plans = 0;
+    }
     sim_point edge[4];
     for (int k = 0; k < 4; k++)
         edge[k] = (sim_point){(sim_side)(k / 2), ti, (k % 2 ? 89.9 : -89.9) * DEG, 0.0};
     sim_fast_opts o = {0};
     o.scale = m->engine_scale; /* above 1: readings a fit at the default resolution did not make */
-    if (sim_plan_new(&m->sample, edge, 4, &o, &m->plan, err, errlen))
-        return -1;
-    m->plan_ti = ti;
-    return 0;
+    sim_plan *p;
+    if (sim_plan_new(&m->sample, edge, 4, &o, &p, err, errlen))
+        return NULL;
+    m->plan[m->n_plans] = p;
+    m->plan_ti[m->n_plans++] = ti;
+    return p;
 }
 
 static double expected(mock_detector *m, sim_point p, char *err, size_t errlen, int *rc)
 {
     sim_plan *at = NULL;
     double bsdf = 0.0;
-    *rc = plan_for(m, p.theta_i, err, errlen) || sim_plan_points(m->plan, &p, 1, &at, err, errlen) ||
+    const sim_plan *base = plan_for(m, p.theta_i, err, errlen);
+    *rc = !base || sim_plan_points(base, &p, 1, &at, err, errlen) ||
                   sim_plan_eval(at, &m->sample.ndf, &bsdf, NULL, err, errlen)
               ? -1
               : 0;
@@ -161,7 +169,8 @@ static int md_read(void *hw, drv_reading *r, char *err, size_t errlen)
 static void md_close(void *hw)
 {
     mock_detector *m = hw;
-    sim_plan_free(m->plan);
+    for (int k = 0; k < m->n_plans; k++)
+        sim_plan_free(m->plan[k]);
     free(m);
 }
 

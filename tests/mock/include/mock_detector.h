@@ -12,6 +12,8 @@
 #include "detector.h"
 #include "sim.h"
 
+#define MOCK_PLANS 16 /* incidences a request may have */
+
 typedef struct {
     sim_scene sample;
     sim_point aim;
@@ -27,12 +29,16 @@ typedef struct {
     int (*geometry)(void *ctx, double *ti_deg, double *arm_deg, int *beam, char *err, size_t errlen);
     void *geometry_ctx;
     double clear_deg;        /* sample stage angle at which the mount clears the beam */
-    /* the simulator's plan of the current incidence (its rows for every
+    /* the simulator's plan of each incidence met (its rows for every
      * angle on both sides), moved to each reading's point
      * (sim_plan_points): a reading was a whole simulation, every kernel
-     * row built for one point (70 ms; now about 5) */
-    sim_plan *plan;
-    double plan_ti;
+     * row built for one point (70 ms; now about 5); kept, since an
+     * adaptive scan goes back to an incidence and a fine plan takes
+     * seconds (and memory: gauss 1 deg at engine_scale 3, 7.6 s and
+     * 1.4 GB; at 1, a few MB) */
+    sim_plan *plan[MOCK_PLANS];
+    double plan_ti[MOCK_PLANS];
+    int n_plans;
 } mock_detector;
 
 /* Settings: ndf (gauss:sigma=10), n, thickness, absorption (0), rough
