@@ -453,6 +453,7 @@ static int fit_stored(const step_ctx *x, const fit_obs *obs, size_t n, const ato
     gd_fit_options(x->c, NULL, NULL, &o); /* the engine check too: its step, when the default's error is
                                             * more than the data's std allow, keeps the scan from following
                                             * the engine's bias */
+    o.step_only = 1; /* a stepped round's x4 check would be most of its time (gauss 1: 7 s) */
     o.cancel = cancel;
     if (fit_run(&x->scene, *used, out->n_used, &o, &out->fit, why, whylen))
         return cancel && atomic_load(cancel) && !strcmp(why, "cancelled") ? 1 : !strcmp(why, "out of memory") ? -1 : 2;

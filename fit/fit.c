@@ -539,7 +539,7 @@ static void check_result(fit_problem *p, const candidate *c, const fit_obs *obs,
     if (!step || fit_engine_error(&p->scene, obs, p->n, res, o->check_plan, &res->engine_error, step,
                                   &res->check_ahead, why, sizeof why))
         res->engine_error = NAN; /* the fit stands; the estimate is missing */
-    else if (p->all_std) {
+    else if (p->all_std && p->residual == FIT_RESID_LINEAR) {
         for (size_t k = 0; k < p->n; k++)
             e[k] = step[p->order[k]] / p->sig[k];
         int j, ang;
@@ -567,7 +567,9 @@ static int wants_step(const fit_problem *p, const fit_opts *o, fit_result *res)
     if (isnan(res->engine_shift)) {
         snprintf(why, wlen, "the default (%s)", isnan(res->engine_error) ? "the engine check failed"
                                                 : !p->all_std ? "not every point has a std to weigh it by"
-                                                              : "the check's shift of the fit could not be computed");
+                                                : p->residual != FIT_RESID_LINEAR
+                                                    ? "log residuals: the step is weighed in linear ones"
+                                                    : "the check's shift of the fit could not be computed");
         return 0;
     }
     if (!(res->engine_shift > STEP_SHIFT)) {
@@ -663,6 +665,57 @@ static int fill_result(fit_problem *p, const candidate *c, fit_result *res)
     return 0;
 }
 
+/* The engine step on a checked default fit in res, and the result
+ * refilled and checked at x2; when the refit or its simulation fails the
+ * default result stands, saying why. 0, or -1 "cancelled" (res empty). */
+static int step_and_refill(fit_problem *p, const fit_opts *o, const candidate *base, candidate *best,
+                           const fit_obs *obs, fit_result *res, const struct timespec *t0, char *err, size_t errlen)
+{
+    double from = res->engine_shift;
+    char moved[sizeof res->shift_param];
+    snprintf(moved, sizeof moved, "%s", res->shift_param);
+    fit_result before = *res; /* the default's, its simulation included */
+    candidate kept = *best;
+    int failed = engine_step(p, o, base, best, res);
+    if (!failed) {
+        res->sim = NULL;
+        res->n_curves = 0;
+        if (fill_result(p, best, res)) {
+            free(res->sim);
+            failed = 1;
+        }
+    }
+    if (failed && fit_cancelled(p)) {
+        free(before.sim);
+        memset(res, 0, sizeof *res);
+        snprintf(err, errlen, "cancelled");
+        return -1;
+    }
+    if (failed) {
+        char why[FIT_ERRLEN];
+        snprintf(why, sizeof why, "%.200s", p->err);
+        *res = before;
+        *best = kept;
+        snprintf(res->engine_reason, sizeof res->engine_reason,
+                 "the default: its error moves %s by %.2g std, but the fit at x2 failed (%.120s)", moved, from, why);
+        return 0;
+    }
+    free(before.sim);
+    res->engine_stepped = 1;
+    res->stepped_from = from;
+    snprintf(res->engine_reason, sizeof res->engine_reason,
+             "x2: the default's error moved %s by %.2g std (more than %.0f)", moved, from, STEP_SHIFT);
+    if (o->step_only) {
+        res->engine_error = res->engine_shift = NAN;
+        res->shift_param[0] = '\0';
+    } else
+        check_result(p, best, obs, o, res);
+    res->iterations = p->iterations;
+    res->evaluations = p->evaluations;
+    res->time_ms = ms_since(t0) - res->check_ms;
+    return 0;
+}
+
 static int distinct_incidences(const fit_obs *obs, size_t n, double *incid)
 {
     int k = 0;
@@ -749,41 +802,8 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     res->engine_error = res->engine_shift = res->stepped_from = NAN;
     if (rc == 0 && best.ok && o->check_engine) {
         check_result(&p, &best, obs, o, res);
-        if (wants_step(&p, o, res)) {
-            double from = res->engine_shift;
-            char moved[sizeof res->shift_param];
-            snprintf(moved, sizeof moved, "%s", res->shift_param);
-            if (engine_step(&p, o, &base, &best, res)) {
-                if (!fit_cancelled(&p))
-                    snprintf(res->engine_reason, sizeof res->engine_reason,
-                             "the default: its error moves %s by %.2g std, but the fit at x2 failed (%.120s)",
-                             moved, from, p.err);
-            } else {
-                free(res->sim);
-                res->sim = NULL;
-                res->n_curves = 0;
-                if (fill_result(&p, &best, res)) {
-                    snprintf(err, errlen, "%s", p.err);
-                    rc = -1;
-                } else {
-                    res->engine_stepped = 1;
-                    res->stepped_from = from;
-                    snprintf(res->engine_reason, sizeof res->engine_reason,
-                             "x2: the default's error moved %s by %.2g std (more than %.0f)", moved, from,
-                             STEP_SHIFT);
-                    check_result(&p, &best, obs, o, res);
-                }
-            }
-            res->iterations = p.iterations;
-            res->evaluations = p.evaluations;
-            res->time_ms = ms_since(&t0) - res->check_ms;
-        }
-    }
-    if (rc == 0 && fit_cancelled(&p)) {
-        fit_problem_free(&p);
-        fit_result_free(res);
-        snprintf(err, errlen, "cancelled");
-        return -1;
+        if (wants_step(&p, o, res))
+            rc = step_and_refill(&p, o, &base, &best, obs, res, &t0, err, errlen);
     }
     fit_problem_free(&p);
     if (rc)

@@ -73,12 +73,14 @@ static json_t *tried_array(const fit_tried *t, int n)
 static json_t *selection_object(const fit_result *r)
 {
     const sim_fast_opts *e = &r->engine;
-    return json_pack("{s:o,s:o,s:o,s:{s:i,s:i,s:i,s:i,s:i,s:o,s:o,s:s,s:b,s:b,s:o,s:s}}", "families",
-                     tried_array(r->families, r->n_families), "tables", tried_array(r->tables, r->n_tables), "runs_z",
-                     number(r->runs_z), "engine", "n_mu", e->n_mu, "n_phi", e->n_phi, "n_out", e->n_out, "n_tilt",
-                     e->n_tilt, "n_psi", e->n_psi, "error_vs_x2", number(r->engine_error), "shift_std",
-                     number(r->engine_shift), "shift_param", r->shift_param, "check_ahead", r->check_ahead, "stepped", r->engine_stepped,
-                     "stepped_from", number(r->stepped_from), "reason", r->engine_reason);
+    const char *param = r->shift_param[0] ? r->shift_param : NULL, *why = r->engine_reason[0] ? r->engine_reason : NULL;
+    json_t *engine = json_pack("{s:i,s:i,s:i,s:i,s:i,s:o,s:o,s:s?,s:b,s:b,s:o,s:s?}", "n_mu", e->n_mu, "n_phi",
+                               e->n_phi, "n_out", e->n_out, "n_tilt", e->n_tilt, "n_psi", e->n_psi, "error_vs_x2",
+                               number(r->engine_error), "shift_std", number(r->engine_shift), "shift_param", param,
+                               "check_ahead", r->check_ahead, "stepped", r->engine_stepped, "stepped_from",
+                               number(r->stepped_from), "reason", why);
+    return json_pack("{s:o,s:o,s:o,s:o}", "families", tried_array(r->families, r->n_families), "tables",
+                     tried_array(r->tables, r->n_tables), "runs_z", number(r->runs_z), "engine", engine);
 }
 
 char *fit_result_json(const fit_result *r)

@@ -19,6 +19,7 @@
 
 #include <gsl/gsl_blas.h>
 #include <gsl/gsl_errno.h>
+#include <gsl/gsl_machine.h>
 #include <gsl/gsl_multifit.h>
 #include <gsl/gsl_multifit_nlinear.h>
 #include <math.h>
@@ -530,19 +531,35 @@ int fit_lsq_shift(fit_problem *p, const fit_model *m, const double *x, const dou
             snprintf(p->err, sizeof p->err, "the Jacobian for the engine's shift failed");
         goto out;
     }
+    /* the SVD below calls GSL's error handler on a NaN or an infinity */
+    for (size_t k = 0; k < n; k++) {
+        int finite = isfinite(e[k]);
+        for (size_t j = 0; j < np && finite; j++)
+            finite = isfinite(gsl_matrix_get(J, k, j));
+        if (!finite) {
+            snprintf(p->err, sizeof p->err, "the engine's shift: a value that is not finite at point %zu", k + 1);
+            goto out;
+        }
+    }
     gsl_vector_set_all(w, 1.0); /* residuals are already in units of each point's std */
     double chi2;
-    if (gsl_multifit_wlinear(J, w, &ev.vector, dx, cov, &chi2, ws) != GSL_SUCCESS) {
+    size_t rank;
+    if (gsl_multifit_wlinear_tsvd(J, w, &ev.vector, GSL_DBL_EPSILON, dx, cov, &chi2, &rank, ws) != GSL_SUCCESS ||
+        rank < np) {
         snprintf(p->err, sizeof p->err, "the engine's shift: a singular Jacobian");
         goto out;
     }
-    *worst = 0.0;
-    for (size_t j = 0; j < np; j++) {
-        double sd = sqrt(gsl_matrix_get(cov, j, j)), z = fabs(gsl_vector_get(dx, j)) / sd;
-        if (isfinite(z) && z >= *worst) {
+    int nd = m->np - m->n_scales; /* a scale's shift is the data's units, not the density's */
+    for (int j = 0; j < nd; j++) {
+        double sd = sqrt(gsl_matrix_get(cov, (size_t)j, (size_t)j)), z = fabs(gsl_vector_get(dx, (size_t)j)) / sd;
+        if (isfinite(z) && (*which < 0 || z > *worst)) {
             *worst = z;
-            *which = (int)j;
+            *which = j;
         }
+    }
+    if (*which < 0) {
+        snprintf(p->err, sizeof p->err, "the engine's shift: no density parameter's shift is finite");
+        goto out;
     }
     rc = 0;
 out:

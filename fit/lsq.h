@@ -79,9 +79,11 @@ int fit_lsq(fit_problem *p, const fit_model *m, double *x, int max_iter, fit_lsq
  * problem order, in units of each point's std): the linearised shift
  * dx = argmin |J dx - e| on p->plan, each parameter's shift in units of its
  * std at the data's own weights ((J^T J)^-1, not scaled by chi2). *worst
- * gets the largest (|dx_j| / std_j), *which its parameter. Returns 0, or
- * -1 (p->err: out of memory, a failed simulation, fewer points than
- * parameters, a singular Jacobian). */
+ * gets the largest (|dx_j| / std_j) of the density's parameters (not the
+ * scales, whose shift is the data's units), *which its parameter. Returns
+ * 0, or -1 (p->err: out of memory, a failed simulation, fewer points than
+ * parameters, a value not finite, a Jacobian of lower rank than the
+ * parameters). */
 int fit_lsq_shift(fit_problem *p, const fit_model *m, const double *x, const double *e, double *worst, int *which);
 
 #endif

@@ -437,12 +437,12 @@ static fit_obs *readings_x4(const sim_scene *truth, const sim_point *p, size_t n
     return obs;
 }
 
-/* The engine step: on a 1 deg gauss lobe measured to 0.2 % the default
- * resolution's error is many times the data's std, so the fit does it
- * again at x2. A fit kept at the default (fixed_engine) reads that error
- * as a model that does not describe the data (rms above 3: an adaptive
- * scan would fall back); at x2 the rms is the noise's. On a 10 deg lobe
- * the step is not taken. */
+/* The engine step: on a 1 deg gauss lobe measured to 0.16 % the default
+ * resolution's error moves the width by many of its std, so the fit does
+ * it again at x2. A fit kept at the default (fixed_engine) shows that
+ * bias beyond its noise, and the move the check predicted is the one the
+ * refit makes; at x2 the bias is gone and the rms is the noise's. On a
+ * 10 deg lobe the step is not taken. */
 static void engine_step_when_its_error_exceeds_the_std(void **st)
 {
     (void)st;
@@ -472,7 +472,9 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     assert_true(strstr(fixed.engine_reason, "as asked") != NULL);
     assert_true(r.engine_stepped);
     assert_true(r.stepped_from == fixed.engine_shift); /* the same default fit weighed */
-    sim_fast_opts d = sim_fast_resolve(&s, &(sim_fast_opts){0});
+    sim_scene at = s;
+    at.ndf = r.ndf; /* the resolution follows the fitted density (within a plan's reach) */
+    sim_fast_opts d = sim_fast_resolve(&at, &(sim_fast_opts){0});
     assert_true(r.engine.n_mu == 2 * d.n_mu && r.engine.n_out == 2 * d.n_out);
     assert_true(r.engine_shift < fixed.engine_shift);
     assert_true(fabs(ef) > 3.0);            /* the default's bias, beyond its noise */
@@ -502,7 +504,6 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     print_message("gauss 10: engine shift %.3g std: %s\n", r.engine_shift, r.engine_reason);
     assert_false(r.engine_stepped);
     assert_true(r.engine_shift < 1.0 && isnan(r.stepped_from));
-    sim_scene at = s;
     at.ndf = r.ndf;
     d = sim_fast_resolve(&at, &(sim_fast_opts){0});
     assert_true(r.engine.n_mu == d.n_mu && r.engine.n_out == d.n_out);

@@ -76,6 +76,9 @@ typedef struct {
                             * resolution's error would move a parameter by more than its std
                             * (fit_result.engine_shift > 1), the kept family is fitted again at twice the
                             * resolution, its hybrid refinement included, and checked again there */
+    int step_only;         /* 1: the check only decides the engine step: a stepped fit is not checked
+                            * again at x4 (engine_error and engine_shift NAN; an adaptive scan's round
+                            * fits need the step, not the error) */
     const struct fit_check_plan *check_plan; /* optional: the check's plan built beforehand
                             * (fit_check_plan_new, from a running estimate), used when it suits the fitted
                             * density and resolution; else the check builds its own */
