@@ -443,6 +443,18 @@ static void the_running_estimate_follows_the_scan(void **state)
     assert_int_equal(ahead, 1);
     assert_false(own_ahead);
     assert_true(stored_error > 0 && fabs(stored_error - own_error) < 0.25 * own_error);
+    /* a broad lobe: the default's error moves the width by less than its
+     * std, so the stored fit stayed at the default and says why */
+    q_text(f->db, text, "SELECT json_extract(result, '$.selection.engine.stepped') || ' ' ||"
+                        " json_extract(result, '$.selection.engine.shift_std') || ' ' ||"
+                        " json_extract(result, '$.selection.engine.reason') FROM fits");
+    int stepped;
+    double shift;
+    assert_int_equal(sscanf(text, "%d %lf", &stepped, &shift), 2);
+    print_message("engine: %s\n", text);
+    assert_int_equal(stepped, 0);
+    assert_true(shift > 0 && shift < 1);
+    assert_non_null(strstr(text, "the default: its error moves no parameter by more than"));
     fit_result_free(&res);
     free(obs);
 }

@@ -159,8 +159,10 @@ typedef struct {
                              * same at twice the resolution, in units of each curve's peak (what the
                              * engine's error is on this scene, in the ladder's estimate); NAN: unchecked */
     double engine_shift;    /* check_engine: how far that step would move the fit (linearised), as the
-                             * largest shift of a parameter in units of its std at the data's weights;
-                             * NAN: unchecked, or a point without std to weigh it by */
+                             * largest shift of a density parameter (scales not counted) in units of its
+                             * std at the data's weights; NAN: unchecked, a point without std, log
+                             * residuals, a shift that could not be computed, or a stepped fit under
+                             * step_only */
     char shift_param[24];   /* the parameter it moves most */
     double check_ms;        /* its time, not in time_ms */
     int check_ahead;        /* 1: the check ran on fit_opts.check_plan (built ahead of the fit) */
@@ -192,8 +194,9 @@ void fit_result_free(fit_result *res);
 /* The engine's error on a fitted scene: res's density and scales at twice
  * res->engine's resolution on the observation points, against res->sim
  * (see engine_error; step, which may be NULL, gets each point's x2 value
- * minus res->sim, n values in obs's order), on pre's plan when it suits (then at its resolution,
- * fit_check_plan_new; *ahead, which may be NULL, says which). 0 with *out set, or -1 with a message: no fitted
+ * times its scale minus res->sim, n values in obs's order), on pre's plan
+ * when it suits (then at its resolution, fit_check_plan_new; *ahead,
+ * which may be NULL, says which). 0 with *out set, or -1 with a message: no fitted
  * simulation to check (res->sim NULL, or not n points), more than
  * 2 * FIT_CURVE_MAX curves, out of memory, or sim_run's failure. */
 int fit_engine_error(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_result *res,
