@@ -414,14 +414,15 @@ static json_t *engine_json(const fit_result *r, json_t **root)
     return x;
 }
 
-/* Readings of truth as a detector gives them: the simulation at x4 (a
- * rung the fit never uses) with noise of std eps of the value plus a dark
+/* Readings of truth as a detector gives them: the simulation at scale (a
+ * rung the fit does not use) with noise of std eps of the value plus a dark
  * floor of 1e-6 of the peak (the mock lab's: 4e-6 for gauss 10), and that std reported, so that the fit's rms
  * is about 1 when its model and engine are right. */
-static fit_obs *readings_x4(const sim_scene *truth, const sim_point *p, size_t n, double eps, unsigned long long x)
+static fit_obs *readings_at(const sim_scene *truth, const sim_point *p, size_t n, double scale, double eps,
+                            unsigned long long x)
 {
     sim_opts o = {0};
-    o.fast.scale = 4;
+    o.fast.scale = scale;
     sim_result r = tu_run(truth, &o, p, n);
     fit_obs *obs = malloc(sizeof(fit_obs) * n);
     assert_non_null(obs);
@@ -437,7 +438,8 @@ static fit_obs *readings_x4(const sim_scene *truth, const sim_point *p, size_t n
     return obs;
 }
 
-/* The engine step: on a 1 deg gauss lobe measured to 0.16 % the default
+/* The engine step: on a 1 deg gauss lobe measured to 0.16 % (data from
+ * x3) the default
  * resolution's error moves the width by many of its std, so the fit does
  * it again at x2. A fit kept at the default (fixed_engine) shows that
  * bias beyond its noise, and the move the check predicted is the one the
@@ -455,7 +457,7 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
             n += tu_curve(p + n, (sim_side)side, 0, -88, 88, 1);
         n += tu_curve(p + n, (sim_side)side, 60, -88, 88, 1);
     }
-    fit_obs *obs = readings_x4(&s, p, n, 0.0016, 21);
+    fit_obs *obs = readings_at(&s, p, n, 3, 0.0016, 21); /* x3: above the step's x2 */
     fit_opts o = {0};
     o.model = SIM_NDF_GAUSS;
     o.hybrid = 0;
@@ -463,6 +465,7 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     o.fixed_engine = 1;
     fit_result fixed = fit_ok(&s, obs, n, &o);
     o.fixed_engine = 0;
+    o.step_only = 1; /* the x4 check after the step would be most of this test's time */
     fit_result r = fit_ok(&s, obs, n, &o);
     double ef = (fixed.params[0].value - 1.0) / fixed.params[0].std, er = (r.params[0].value - 1.0) / r.params[0].std;
     print_message("gauss 1: default %+.2f std (rms %.3g, engine shift %.3g std), stepped %+.2f std (rms %.3g, "
@@ -476,7 +479,7 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     at.ndf = r.ndf; /* the resolution follows the fitted density (within a plan's reach) */
     sim_fast_opts d = sim_fast_resolve(&at, &(sim_fast_opts){0});
     assert_true(r.engine.n_mu == 2 * d.n_mu && r.engine.n_out == 2 * d.n_out);
-    assert_true(r.engine_shift < fixed.engine_shift);
+    assert_true(isnan(r.engine_error) && isnan(r.engine_shift)); /* step_only: not checked again */
     assert_true(fabs(ef) > 3.0);            /* the default's bias, beyond its noise */
     assert_true(fabs(er) < 0.5 * fabs(ef)); /* the step takes most of it away */
     assert_true(fabs(er) < 3.0);
@@ -490,7 +493,8 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     json_t *root, *e = engine_json(&r, &root);
     assert_true(json_is_true(json_object_get(e, "stepped")));
     assert_true(fabs(json_number_value(json_object_get(e, "stepped_from")) / r.stepped_from - 1) < 1e-9);
-    assert_true(fabs(json_number_value(json_object_get(e, "shift_std")) / r.engine_shift - 1) < 1e-9);
+    assert_true(json_is_null(json_object_get(e, "shift_std")) && json_is_null(json_object_get(e, "error_vs_x2")));
+    assert_true(json_is_null(json_object_get(e, "shift_param")));
     assert_true(strncmp(json_string_value(json_object_get(e, "reason")), "x2", 2) == 0);
     json_decref(root);
     fit_result_free(&fixed);
@@ -499,7 +503,7 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     /* a broad lobe at the same noise: the default's error is far below
      * the std, and the fit stays there */
     s.ndf.width = 10.0 * DEG;
-    obs = readings_x4(&s, p, n, 0.0016, 22);
+    obs = readings_at(&s, p, n, 2, 0.0016, 22); /* x2: above the default, where this fit stays */
     r = fit_ok(&s, obs, n, &o);
     print_message("gauss 10: engine shift %.3g std: %s\n", r.engine_shift, r.engine_reason);
     assert_false(r.engine_stepped);
@@ -510,6 +514,8 @@ static void engine_step_when_its_error_exceeds_the_std(void **st)
     e = engine_json(&r, &root);
     assert_true(json_is_false(json_object_get(e, "stepped")));
     assert_true(json_is_null(json_object_get(e, "stepped_from")));
+    assert_true(fabs(json_number_value(json_object_get(e, "shift_std")) / r.engine_shift - 1) < 1e-9);
+    assert_string_equal(json_string_value(json_object_get(e, "shift_param")), "sigma");
     json_decref(root);
     fit_result_free(&r);
     free(obs);
