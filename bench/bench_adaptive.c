@@ -7,7 +7,8 @@
  * from the simulator at x2 resolution, so the fit's own engine did not
  * make them; gauss 1's at x3, since its fit steps to x2 (the engine step,
  * fit_opts.fixed_engine). x3 and not x4: a plan of one incidence at x4
- * is 3.2 GB for gauss 1 (x3 1.4), and the mock keeps one per incidence. Each sample is scanned on the standard plan (6 incidences,
+ * is 3.2 GB for gauss 1 (x3 1.4), and the mock keeps one per incidence.
+ * Each sample is scanned on the standard plan (6 incidences,
  * both sides, the config's grid) with the fixed grid, then with an
  * adaptive grid whose target is the fixed grid's worst relative std, so
  * both end at equal std. Scan time is the instrument's: the [scan] cost

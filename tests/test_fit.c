@@ -415,9 +415,10 @@ static json_t *engine_json(const fit_result *r, json_t **root)
 }
 
 /* Readings of truth as a detector gives them: the simulation at scale (a
- * rung the fit does not use) with noise of std eps of the value plus a dark
- * floor of 1e-6 of the peak (the mock lab's: 4e-6 for gauss 10), and that std reported, so that the fit's rms
- * is about 1 when its model and engine are right. */
+ * rung the fit does not use) with noise of std eps of the value plus a
+ * dark floor of 1e-6 of the peak (the mock lab's: 4e-6 for gauss 10), and
+ * that std reported, so that the fit's rms is about 1 when its model and
+ * engine are right. */
 static fit_obs *readings_at(const sim_scene *truth, const sim_point *p, size_t n, double scale, double eps,
                             unsigned long long x)
 {
@@ -439,9 +440,8 @@ static fit_obs *readings_at(const sim_scene *truth, const sim_point *p, size_t n
 }
 
 /* The engine step: on a 1 deg gauss lobe measured to 0.16 % (data from
- * x3) the default
- * resolution's error moves the width by many of its std, so the fit does
- * it again at x2. A fit kept at the default (fixed_engine) shows that
+ * x3) the default resolution's error moves the width by many of its std,
+ * so the fit does it again at x2. A fit kept at the default (fixed_engine) shows that
  * bias beyond its noise, and the move the check predicted is the one the
  * refit makes; at x2 the bias is gone and the rms is the noise's. On a
  * 10 deg lobe the step is not taken. */
