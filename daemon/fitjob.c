@@ -247,8 +247,7 @@ static int fit_one(gd_daemon *d, gd_store *s, const gd_fit_job *job, char *err, 
     fit_check_plan *check = NULL; /* and the engine check's plan built from it, taken over */
     pthread_mutex_lock(&d->mu);
     if (d->est_last.scan == id && d->est_last.have) {
-        warm.family = d->est_last.ndf.family;
-        warm.width = d->est_last.ndf.width;
+        warm = d->est_last.ndf;
         o.warm = &warm;
     }
     while (gd_estimate_check_pending(d, id)) /* the same work as the check's own plan */

@@ -19,16 +19,16 @@ static int on_delta(const sim_scene *s, const sim_point *p)
            fabs(p->theta_s - p->theta_i) <= s->detector + s->divergence + 1e-9;
 }
 
-/* The counts of r doubled (rules kept: they follow the scene, not the
- * ladder). */
-static sim_fast_opts doubled(const sim_fast_opts *r)
+/* The counts of r times f, rounded up (rules kept: they follow the scene,
+ * not the ladder). */
+static sim_fast_opts times(const sim_fast_opts *r, double f)
 {
     sim_fast_opts d = *r;
-    d.n_mu *= 2;
-    d.n_phi *= 2;
-    d.n_out *= 2;
-    d.n_tilt *= 2;
-    d.n_psi *= 2;
+    d.n_mu = (int)ceil(f * r->n_mu);
+    d.n_phi = (int)ceil(f * r->n_phi);
+    d.n_out = (int)ceil(f * r->n_out);
+    d.n_tilt = (int)ceil(f * r->n_tilt);
+    d.n_psi = (int)ceil(f * r->n_psi);
     d.scale = 0.0;
     return d;
 }
@@ -50,25 +50,10 @@ static int same_scene(const sim_scene *a, const sim_scene *b)
  * estimate nearer the true error. */
 static int serves(const sim_fast_opts *pre, const sim_fast_opts *res)
 {
-    sim_fast_opts d = doubled(res);
+    sim_fast_opts d = times(res, 2.0);
     return pre->n_mu >= d.n_mu && pre->n_phi >= d.n_phi && pre->n_out >= d.n_out && pre->n_tilt >= d.n_tilt &&
            pre->n_psi >= d.n_psi && pre->det_rule == d.det_rule && pre->beam_rule == d.beam_rule &&
            pre->tol == d.tol && pre->splat == d.splat && pre->orders == d.orders;
-}
-
-/* Counts times 2.2 rather than 2: the fit chooses its resolution from its
- * own start (not quite the estimate's density), and a count one higher
- * there must still be served. */
-static sim_fast_opts built_ahead(const sim_fast_opts *r)
-{
-    sim_fast_opts a = *r;
-    a.n_mu = (int)ceil(2.2 * r->n_mu);
-    a.n_phi = (int)ceil(2.2 * r->n_phi);
-    a.n_out = (int)ceil(2.2 * r->n_out);
-    a.n_tilt = (int)ceil(2.2 * r->n_tilt);
-    a.n_psi = (int)ceil(2.2 * r->n_psi);
-    a.scale = 0.0;
-    return a;
 }
 
 int fit_check_plan_new(const sim_scene *scene, const sim_fast_opts *res, const double *ti, int k,
@@ -90,7 +75,8 @@ int fit_check_plan_new(const sim_scene *scene, const sim_fast_opts *res, const d
             p[4 * i + j] = (sim_point){j < 2 ? SIM_SIDE_T : SIM_SIDE_R, ti[i], (j % 2 ? 89.9 : -89.9) * M_PI / 180.0,
                                        0.0};
     c->scene = *scene;
-    c->res = built_ahead(res);
+    c->res = times(res, 2.2); /* not 2: the fit chooses its resolution from its own start (not quite the
+                               * estimate's density), and a count one higher there must still be served */
     sim_fast_opts r = c->res;
     r.threads = fit_machine_threads();
     int rc = sim_plan_new(scene, p, (size_t)(4 * k), &r, &c->plan, err, errlen);
@@ -136,7 +122,7 @@ static int simulate_doubled(const sim_scene *s, const fit_result *res, const fit
         } /* a point it cannot serve, or its evaluation failed: a plan of their own */
     }
     sim_opts o = {0};
-    o.fast = doubled(&res->engine);
+    o.fast = times(&res->engine, 2.0);
     o.fast.threads = fit_machine_threads();
     sim_result r;
     if (sim_run(s, &o, p, n, &r, err, errlen))

@@ -498,28 +498,22 @@ static double ms_since(const struct timespec *t0)
 #define STEP_SHIFT 1.0 /* std of a parameter the engine's error may move it by */
 
 /* The kept family fitted again at x2 from base (its fit before the hybrid
- * refinement, which the engine's error may have misled) and refined there,
- * into *best; p->fast is then x2's. 0, or -1 when that failed (best, res's
- * refinement record and p->fast as they were; the message in p->err). */
+ * refinement, which the engine's error may have misled) and refined there
+ * (res's refinement record), into *best; p->fast is then x2's. 0, or -1
+ * when that failed or was cancelled (best untouched; res's record partly
+ * written: the caller restores it; the message in p->err). */
 static int engine_step(fit_problem *p, const fit_opts *o, const candidate *base, candidate *best, fit_result *res)
 {
     fit_opts o2 = *o;
     o2.fast.scale = ENGINE_STEP;
     candidate c = *base;
-    fit_result kept = *res;
     res->n_tables = 0;
-    if (run_candidate(p, &o2, &o2.fast, 0, &c)) {
-        *res = kept;
+    if (run_candidate(p, &o2, &o2.fast, 0, &c))
         return -1;
-    }
-    sim_fast_opts was = p->fast;
     p->fast = o2.fast;
     if (refine(p, &o2, &c, res)) {
-        if (fit_cancelled(p)) {
-            p->fast = was;
-            *res = kept;
+        if (fit_cancelled(p))
             return -1;
-        }
         snprintf(res->hybrid_reason, sizeof res->hybrid_reason, "refinement stopped: %.200s", p->err);
     }
     *best = c;
@@ -675,7 +669,6 @@ static int step_and_refill(fit_problem *p, const fit_opts *o, const candidate *b
     char moved[sizeof res->shift_param];
     snprintf(moved, sizeof moved, "%s", res->shift_param);
     fit_result before = *res; /* the default's, its simulation included */
-    candidate kept = *best;
     int failed = engine_step(p, o, base, best, res);
     if (!failed) {
         res->sim = NULL;
@@ -695,7 +688,6 @@ static int step_and_refill(fit_problem *p, const fit_opts *o, const candidate *b
         char why[FIT_ERRLEN];
         snprintf(why, sizeof why, "%.200s", p->err);
         *res = before;
-        *best = kept;
         snprintf(res->engine_reason, sizeof res->engine_reason,
                  "the default: its error moves %s by %.2g std, but the fit at x2 failed (%.120s)", moved, from, why);
         return 0;

@@ -311,15 +311,23 @@ static void deterministic_and_json(void **st)
 }
 
 /* selection.engine.error_vs_x2 of r's JSON: 1 when null, else 0 with *v. */
-static int engine_error_json(const fit_result *r, double *v)
+/* The json's selection.engine object of r (the caller decrefs root). */
+static json_t *engine_json(const fit_result *r, json_t **root)
 {
     char *js = fit_result_json(r);
     assert_non_null(js);
     json_error_t e;
-    json_t *root = json_loads(js, 0, &e);
+    *root = json_loads(js, 0, &e);
     free(js);
-    assert_non_null(root);
-    json_t *x = json_object_get(json_object_get(json_object_get(root, "selection"), "engine"), "error_vs_x2");
+    assert_non_null(*root);
+    json_t *x = json_object_get(json_object_get(*root, "selection"), "engine");
+    assert_non_null(x);
+    return x;
+}
+
+static int engine_error_json(const fit_result *r, double *v)
+{
+    json_t *root, *x = json_object_get(engine_json(r, &root), "error_vs_x2");
     assert_non_null(x);
     int null = json_is_null(x);
     *v = json_real_value(x);
@@ -398,20 +406,6 @@ static void engine_error_estimated(void **st)
     }
     fit_result_free(&r);
     free(obs);
-}
-
-/* The json's selection.engine object of r (the caller decrefs root). */
-static json_t *engine_json(const fit_result *r, json_t **root)
-{
-    char *js = fit_result_json(r);
-    assert_non_null(js);
-    json_error_t e;
-    *root = json_loads(js, 0, &e);
-    free(js);
-    assert_non_null(*root);
-    json_t *x = json_object_get(json_object_get(*root, "selection"), "engine");
-    assert_non_null(x);
-    return x;
 }
 
 /* Readings of truth as a detector gives them: the simulation at scale (a
