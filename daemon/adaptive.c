@@ -186,17 +186,13 @@ static int covariance(const double *J, const fit_obs *obs, size_t n, int np, dou
     return rc ? -1 : 0;
 }
 
-/* Weights of the parameters still above the target (relative variance
- * counted), 0 for those below; returns how many are above. */
-static int weights(const double *C, int np, const double *scale, double t2, double *w)
+/* How many parameters C leaves above the target (relative variance t2). */
+static int above(const double *C, int np, const double *scale, double t2)
 {
-    int above = 0;
-    for (int k = 0; k < np; k++) {
-        double rel = C[k * np + k] / (scale[k] * scale[k]);
-        w[k] = rel > t2 ? 1 / (scale[k] * scale[k]) : 0;
-        above += rel > t2;
-    }
-    return above;
+    int n = 0;
+    for (int k = 0; k < np; k++)
+        n += C[k * np + k] / (scale[k] * scale[k]) > t2;
+    return n;
 }
 
 /* C in the fit's own terms: scaled so that its worst relative variance
@@ -229,9 +225,40 @@ typedef struct {
     double scale[NP_MAX];
 } chooser;
 
+/* What reading candidate i would bring under C: the share of its target
+ * precision (1 / t2, relative) each parameter gains, capped at the
+ * target, summed. Every parameter counts alike however far it has to go:
+ * by variance removed, the ones far from it (a hybrid node the coarse
+ * pass barely saw) drew the cheap points that inform them, and the last
+ * parameter to reach it (node@0, whose points are few) came last, with
+ * 2.7 times the points (the bench's bump). C j into cj, its denominator
+ * into den. */
+static double progress(const chooser *ch, const double *C, double t2, size_t i, double *cj, double *den)
+{
+    int np = ch->np;
+    const double *j = ch->J + i * (size_t)np;
+    double jcj = 0, gain = 0;
+    double sig2 = fmax(1e-6 * ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
+    for (int k = 0; k < np; k++) {
+        cj[k] = 0;
+        for (int l = 0; l < np; l++)
+            cj[k] += C[k * np + l] * j[l];
+        jcj += j[k] * cj[k];
+    }
+    *den = ch->s2 * sig2 + jcj;
+    if (!(*den > 0))
+        return 0;
+    for (int k = 0; k < np; k++) {
+        double s2k = ch->scale[k] * ch->scale[k], v = C[k * np + k] / s2k;
+        double v1 = v - cj[k] * cj[k] / *den / s2k;
+        gain += (v1 > t2 ? t2 / v1 : 1) - (v > t2 ? t2 / v : 1);
+    }
+    return gain;
+}
+
 /* Greedy round from position at: up to room points within seconds_left,
- * C updated as if each was read. Returns how many (into out), or
- * (size_t)-1 when out of memory. */
+ * each the best progress per second, C updated as if each was read.
+ * Returns how many (into out), or (size_t)-1 when out of memory. */
 static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, double seconds_left, double t2,
                      gd_point *out)
 {
@@ -240,46 +267,30 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         return (size_t)-1;
     size_t n = 0;
     int np = ch->np;
-    double w[NP_MAX];
     while (n < room) {
         /* once C meets the target the round ends, but not before a few
-         * points: the fit's std moves with the noise, and each round costs
-         * a fit */
-        if (weights(C, np, ch->scale, t2, w) == 0) {
-            if (n >= GD_ADAPTIVE_MIN_ROUND)
-                break;
-            for (int k = 0; k < np; k++)
-                w[k] = 1 / (ch->scale[k] * ch->scale[k]);
+         * points (toward a tighter target): the fit's std moves with the
+         * noise, and each round costs a fit */
+        while (above(C, np, ch->scale, t2) == 0) {
+            if (n >= GD_ADAPTIVE_MIN_ROUND || !(t2 > 0))
+                goto done;
+            t2 /= 4;
         }
-        double total = 0, best_score = 0, best_frac = 0, best_cj[NP_MAX], best_den = 0, best_s = 0;
+        double best_score = 0, best_gain = 0, best_cj[NP_MAX], best_den = 0, best_s = 0;
         size_t best = ch->n_cand;
-        for (int k = 0; k < np; k++)
-            total += w[k] * C[k * np + k];
         for (size_t i = 0; i < ch->n_cand; i++) {
             if (taken[i])
                 continue;
-            const double *j = ch->J + i * (size_t)np;
-            double cj[NP_MAX], jcj = 0, gain = 0;
-            double sig2 = fmax(1e-6 * ch->noise_min, ch->noise_a + ch->noise_b * ch->f[i] * ch->f[i]);
-            for (int k = 0; k < np; k++) {
-                cj[k] = 0;
-                for (int l = 0; l < np; l++)
-                    cj[k] += C[k * np + l] * j[l];
-                jcj += j[k] * cj[k];
-            }
-            double den = ch->s2 * sig2 + jcj;
-            for (int k = 0; k < np; k++)
-                gain += w[k] * cj[k] * cj[k];
+            double cj[NP_MAX], den, gain = progress(ch, C, t2, i, cj, &den);
             double secs = gd_point_seconds(ch->c, ch->r, at, &ch->cand[i]);
-            if (!(den > 0) || !(total > 0) || secs > seconds_left)
+            if (!(gain > 0) || secs > seconds_left)
                 continue;
-            double frac = gain / den / total, score = frac / secs;
-            if (score > best_score) {
-                best = i, best_score = score, best_frac = frac, best_den = den, best_s = secs;
+            if (gain / secs > best_score) {
+                best = i, best_score = gain / secs, best_gain = gain, best_den = den, best_s = secs;
                 memcpy(best_cj, cj, sizeof cj);
             }
         }
-        if (best == ch->n_cand || best_frac < 1e-9)
+        if (best == ch->n_cand || best_gain < 1e-9)
             break;
         for (int k = 0; k < np; k++)
             for (int l = 0; l < np; l++)
@@ -287,11 +298,12 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         taken[best] = 1;
         out[n] = ch->cand[best];
         out[n].why = GD_WHY_ADAPTIVE;
-        out[n].gain = best_frac;
+        out[n].gain = best_gain;
         at = &ch->cand[best];
         seconds_left -= best_s;
         n++;
     }
+done:
     free(taken);
     return n;
 }
@@ -540,7 +552,7 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
         stop(out, msg);
     } else
         snprintf(out->reason, sizeof out->reason,
-                 "round %d: %zu points, each expected to remove up to %.3g of the parameters' remaining variance",
+                 "round %d: %zu points, each expected to bring the parameters up to %.3g of the way to the target",
                  round, out->n, max_gain(out->pts, out->n));
     rc = 0;
 out:

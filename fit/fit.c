@@ -327,14 +327,23 @@ static int refine(fit_problem *p, const fit_opts *o, candidate *best, fit_result
         snprintf(reason, rlen, "%d nodes as asked (runs test in the lobe cores: z = %.2f)", o->hybrid, z);
         return 0;
     }
-    if (!(z < RUNS_Z_STRUCTURED)) {
+    /* the runs test sees the lobe cores only, and with a few points there
+     * (an adaptive scan's coarse pass: five a curve) misses a bump that
+     * leaves the base far off the data; a base that poor is offered nodes
+     * too, and the BIC decides as for structure */
+    double base_rms = sqrt(best->out.chi2 / (double)p->n);
+    int poor = p->all_std && p->residual == FIT_RESID_LINEAR && base_rms > POOR_RMS;
+    if (!(z < RUNS_Z_STRUCTURED) && !poor) {
         snprintf(reason, rlen, "residuals in the lobe cores look like noise (runs test z = %.2f >= %.0f): no nodes",
                  z, RUNS_Z_STRUCTURED);
         return 0;
     }
     static const int steps[] = {2, 4, 8};
     double bic = fit_bic(best->out.chi2, p->n, best->m.np);
-    int len = snprintf(reason, rlen, "runs test z = %.2f: structured; BIC %.1f with no nodes", z, bic);
+    int len = z < RUNS_Z_STRUCTURED
+                  ? snprintf(reason, rlen, "runs test z = %.2f: structured; BIC %.1f with no nodes", z, bic)
+                  : snprintf(reason, rlen, "runs test z = %.2f, but rms %.3g > %g without nodes; BIC %.1f", z,
+                             base_rms, POOR_RMS, bic);
     for (size_t s = 0; s < sizeof steps / sizeof steps[0]; s++) {
         candidate c;
         if (with_nodes(p, o, best, steps[s], &c))

@@ -236,8 +236,8 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
         assert_int_equal(q->why, q->round == 0 ? GD_WHY_COARSE : GD_WHY_ADAPTIVE);
         assert_true(q->round >= last_round); /* rounds in order */
         last_round = q->round;
-        if (q->why == GD_WHY_ADAPTIVE)
-            assert_true(q->gain > 0 && q->gain < 1);
+        if (q->why == GD_WHY_ADAPTIVE) /* one parameter: a share of its way to the target */
+            assert_true(q->gain > 0 && q->gain <= 1);
         for (size_t j = 0; j < k; j++) /* never the same point twice */
             assert_false(same_place(q, &p.pts[j]));
     }

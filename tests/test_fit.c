@@ -184,6 +184,53 @@ static void hybrid_nodes_only_where_needed(void **st)
     }
 }
 
+/* A bump seen on few near-specular points (an adaptive scan's coarse
+ * pass: 0, 2 and 5 deg from specular, then 12, 30, 60) leaves the runs
+ * test in the lobe cores without structure, yet the base alone misses the
+ * data far beyond its std: the base is offered nodes for being that poor,
+ * and the BIC keeps them (else the adaptive scan falls back to the fixed
+ * grid near every lobe). Data from the engine at x2. */
+static void a_poor_base_is_offered_nodes(void **st)
+{
+    (void)st;
+    static const double off[] = {0, -2, 2, -5, 5, -12, 12, -30, 30, -60, 60};
+    sim_point p[200];
+    size_t n = 0;
+    for (double ti = 0; ti <= 75; ti += tu_light() ? 25 : 15)
+        for (int s = 0; s < 2; s++)
+            for (size_t k = 0; k < sizeof off / sizeof off[0]; k++) {
+                /* the grid's nearest angle within [-85, 85] (5 deg at most
+                 * away), once; none in the arm's blind zone */
+                double ts = fmax(-85, fmin(85, ti + off[k]));
+                int skip = fabs(ts - ti - off[k]) > 5 || (s == SIM_SIDE_R && ti == 0 && fabs(off[k]) < 8);
+                for (size_t j = n; j-- > 0 && !skip && p[j].side == (sim_side)s && p[j].theta_i == ti * DEG;)
+                    skip = p[j].theta_s == ts * DEG;
+                if (!skip)
+                    p[n++] = (sim_point){(sim_side)s, ti * DEG, ts * DEG, 0.0};
+            }
+    sim_scene sc = tu_scene();
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_ndf_parse("hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0", &sc.ndf, err, sizeof err), 0);
+    fit_obs *obs = synthesize_rms(&sc, p, n, 0.005, 4242, 2.0, NULL);
+    fit_opts o = {0};
+    o.model = SIM_NDF_GAUSS;
+    o.hybrid = 0;
+    fit_result b = fit_ok(&sc, obs, n, &o);
+    o.hybrid = FIT_HYBRID_AUTO;
+    fit_result r = fit_ok(&sc, obs, n, &o);
+    print_message("%zu points: base rms %.2f; auto: runs z %.2f, %d nodes, rms %.2f, node@0 %.3f (truth 1.2): %s\n", n,
+                  b.rms, r.runs_z, r.hybrid_nodes, r.rms, r.ndf.node_logmul[0], r.hybrid_reason);
+    assert_true(b.rms > 3);
+    assert_true(r.runs_z >= -3); /* the runs test alone would have said noise */
+    assert_non_null(strstr(r.hybrid_reason, "but rms"));
+    assert_true(r.hybrid_nodes >= 2);
+    assert_true(r.rms < 3);
+    assert_true(fabs(r.ndf.node_logmul[0] - 1.2) < 0.15);
+    fit_result_free(&b);
+    fit_result_free(&r);
+    free(obs);
+}
+
 /* Hard cases end converged, at a bound, or failed with a reason; never NaN. */
 static void hard_cases_end_clearly(void **st)
 {
@@ -851,6 +898,7 @@ int main(void)
         cmocka_unit_test(negative_readings_one_rule),
         cmocka_unit_test(recovers_known_parameters),
         cmocka_unit_test(hybrid_nodes_only_where_needed),
+        cmocka_unit_test(a_poor_base_is_offered_nodes),
         cmocka_unit_test(hard_cases_end_clearly),
         cmocka_unit_test(relative_data_scales),
         cmocka_unit_test(deterministic_and_json),

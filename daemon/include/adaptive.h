@@ -7,10 +7,12 @@
  * exactly as an uninterrupted scan would have). The fitted parameters'
  * covariance C and each candidate's sensitivity j (the simulation's
  * derivative by each parameter, central differences on the fitted
- * density) give the share of the remaining relative variance a reading
- * there would remove, C j j^T C / (s2 sigma^2 + j^T C j) (Sherman-Morrison,
- * sigma the noise model's std at the fitted value, s2 the fit's rms^2 as
- * in its own std); divided by the point's cost in seconds (stage travel
+ * density) give what a reading there would remove of each parameter's
+ * variance, (C j)_k^2 / (s2 sigma^2 + j^T C j) (Sherman-Morrison, sigma the
+ * noise model's std at the fitted value, s2 the fit's rms^2 as in its own
+ * std), and so its progress: the share of its target precision each
+ * parameter gains, capped at the target, summed; divided by the point's
+ * cost in seconds (stage travel
  * from the previous point at the [scan] speeds, a move's overhead, the
  * readings) it ranks the candidates: every angle of the grid's near step
  * over its whole range, on the sides asked, not yet planned. A round takes the best, updates C as if measured, and repeats

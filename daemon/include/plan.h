@@ -67,7 +67,7 @@ typedef struct {
     sim_side side;
     gd_why why;
     int round;   /* 0: the first plan; k: the k-th round an adaptive scan added */
-    double gain; /* adaptive: the share of the parameters' remaining variance it was expected to remove */
+    double gain; /* adaptive: its expected progress toward the target (adaptive.h), summed over the parameters */
 } gd_point;
 
 /* "grid", "coarse", "adaptive", "fallback" ("unknown" for none). Never
