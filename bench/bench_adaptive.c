@@ -14,7 +14,10 @@
  * both end at equal std. Scan time is the instrument's: the [scan] cost
  * model at a lab stage's speeds (10 deg/s, 0.3 s a move, 0.1 s a reading,
  * averaging 10) over the points in their order, plus, for the adaptive
- * scan, the time its choices computed (real seconds on this machine).
+ * scan, the time the stages waited for its choices: a round chosen while
+ * the one before was measured (real seconds on this machine) costs only
+ * what it took beyond that round's modelled time, the first one in full
+ * (gd_adaptive_status idle_s).
  * The fit time after the last point is the stored fit's (its exports
  * and engine check included). */
 #define _XOPEN_SOURCE 700
@@ -45,8 +48,8 @@ static const sample samples[] = {
 };
 
 typedef struct {
-    long points;
-    double travel_deg, scan_min, choose_s, fit_s;
+    long points, coarse;
+    double travel_deg, scan_min, choose_s, idle_s, fit_s;
     char model[16];
     double width, width_std, worst_rel, rms;
     int nodes;
@@ -129,6 +132,7 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
     gd_status st;
     gd_status_get(d, &st);
     o->choose_s = st.adaptive.choosing_s;
+    o->idle_s = st.adaptive.idle_s;
     o->fit_s = st.fit_seconds;
     snprintf(o->reason, sizeof o->reason, "%s", st.adaptive.reason);
     gd_daemon_close(d, 60);
@@ -139,10 +143,13 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
         gd_request_parse(req, &c, &r, err, sizeof err))
         die("store", err);
     o->points = (long)p.n;
+    o->coarse = 0;
+    for (size_t i = 0; i < p.n; i++)
+        o->coarse += p.pts[i].why == GD_WHY_COARSE;
     o->travel_deg = 0;
     for (size_t i = 1; i < p.n; i++)
         o->travel_deg += fabs(p.pts[i].arm_deg - p.pts[i - 1].arm_deg) + fabs(p.pts[i].ti_deg - p.pts[i - 1].ti_deg);
-    o->scan_min = gd_plan_seconds(&c, &r, p.pts, p.n) / 60 + o->choose_s / 60;
+    o->scan_min = gd_plan_seconds(&c, &r, p.pts, p.n) / 60 + o->idle_s / 60;
     read_fit(s, id, o);
     gd_plan_free(&p);
     gd_store_close(s);
@@ -158,8 +165,8 @@ int main(int argc, char **argv)
     if (!mkdtemp(dir))
         die("mkdtemp", "failed");
     printf("adaptive grid against the fixed grid, at equal final parameter std (the virtual lab, data at x2, gauss 1's at x3)\n");
-    printf("%-16s %-8s %6s %9s %9s %8s %7s  %-8s %-22s %8s %6s\n", "sample", "grid", "points", "travel", "scan min",
-           "choose s", "fit s", "model", "width +- std", "err/std", "rms");
+    printf("%-16s %-8s %6s %9s %9s %8s %6s %7s  %-8s %-22s %8s %6s\n", "sample", "grid", "points", "travel",
+           "scan min", "choose s", "idle s", "fit s", "model", "width +- std", "err/std", "rms");
     int ok_points = 1, ok_time = 1, ok_bias = 1;
     for (int k = 0; k < (int)(sizeof samples / sizeof samples[0]); k++) {
         const sample *sm = &samples[k];
@@ -175,14 +182,15 @@ int main(int argc, char **argv)
         for (int g = 0; g < 2; g++) {
             char w[64];
             snprintf(w, sizeof w, "%.5f +- %.2g%s", o[g]->width, o[g]->width_std, o[g]->nodes ? " +nodes" : "");
-            printf("%-16s %-8s %6ld %9.0f %9.2f %8.2f %7.2f  %-8s %-22s %+8.2f %6.3g\n", g ? "" : sm->name,
+            printf("%-16s %-8s %6ld %9.0f %9.2f %8.2f %6.2f %7.2f  %-8s %-22s %+8.2f %6.3g\n", g ? "" : sm->name,
                    g ? "adaptive" : "fixed", o[g]->points, o[g]->travel_deg, o[g]->scan_min, o[g]->choose_s,
-                   o[g]->fit_s, o[g]->model, w, (o[g]->width - sm->truth) / o[g]->width_std, o[g]->rms);
+                   o[g]->idle_s, o[g]->fit_s, o[g]->model, w, (o[g]->width - sm->truth) / o[g]->width_std,
+                   o[g]->rms);
         }
         double pr = (double)fx.points / (double)ad.points, tr = 1 - ad.scan_min / fx.scan_min;
         printf("%-16s ratios: %.2fx fewer points, %.0f %% less scan time; worst rel std %.3g (fixed) %.3g "
-               "(adaptive); %s\n",
-               "", pr, 100 * tr, fx.worst_rel, ad.worst_rel, ad.reason);
+               "(adaptive); coarse pass %ld points; %s\n",
+               "", pr, 100 * tr, fx.worst_rel, ad.worst_rel, ad.coarse, ad.reason);
         ok_points &= pr >= 2;
         ok_time &= tr >= 0.4;
         ok_bias &= fabs(ad.width - sm->truth) <= 2 * ad.width_std;

@@ -47,6 +47,7 @@ typedef struct {
     const gd_plan *plan;
     double arm_min, arm_max, blind; /* as gd_plan_build's */
     const gd_point *at;             /* where the stages are: the plan's last point (NULL: none yet) */
+    size_t measured;                /* plan->pts[measured..] are planned, not yet read (a round ahead) */
     double seconds;                 /* the plan's modelled time */
     double seconds_left;            /* what max_minutes leaves of it */
     sim_scene scene;                /* the request's, on this instrument */
@@ -256,6 +257,14 @@ static double progress(const chooser *ch, const double *C, double t2, size_t i, 
     return gain;
 }
 
+/* C as if the reading whose C j and denominator these are was made. */
+static void take(double *C, int np, const double *cj, double den)
+{
+    for (int k = 0; k < np; k++)
+        for (int l = 0; l < np; l++)
+            C[k * np + l] -= cj[k] * cj[l] / den;
+}
+
 /* Greedy round from position at: up to room points within seconds_left,
  * each the best progress per second, C updated as if each was read.
  * Returns how many (into out), or (size_t)-1 when out of memory. */
@@ -292,9 +301,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         }
         if (best == ch->n_cand || best_gain < 1e-9)
             break;
-        for (int k = 0; k < np; k++)
-            for (int l = 0; l < np; l++)
-                C[k * np + l] -= best_cj[k] * best_cj[l] / best_den;
+        take(C, np, best_cj, best_den);
         taken[best] = 1;
         out[n] = ch->cand[best];
         out[n].why = GD_WHY_ADAPTIVE;
@@ -495,7 +502,7 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
         stop(out, "grid exhausted: every point of the grid is measured");
         return 0;
     }
-    size_t m = out->n_used + ch.n_cand, np = (size_t)ch.np;
+    size_t pend = x->plan->n - x->measured, m = out->n_used + ch.n_cand + pend, np = (size_t)ch.np;
     sim_point *pts = malloc(m * sizeof *pts);
     double *f = malloc(m * sizeof *f), *J = malloc(m * np * sizeof *J), C[NP_MAX * NP_MAX];
     out->pts = malloc(GD_ADAPTIVE_ROUND * sizeof *out->pts);
@@ -508,6 +515,8 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
         pts[i] = used[i].p;
     for (size_t i = 0; i < ch.n_cand; i++)
         pts[out->n_used + i] = sim_of(&ch.cand[i]);
+    for (size_t i = 0; i < pend; i++)
+        pts[out->n_used + ch.n_cand + i] = sim_of(&x->plan->pts[x->measured + i]);
     if (sensitivities(&x->scene, &out->fit, ch.np, pts, m, f, J, err, errlen))
         goto out;
     noise_model(used, out->n_used, &ch.noise_a, &ch.noise_b);
@@ -523,9 +532,26 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
     ch.s2 *= calibrate(&out->fit, ch.np, ch.scale, C); /* a new reading's weight in the same terms */
     ch.f = f + out->n_used;
     ch.J = J + out->n_used * np;
+    double t2 = a->target_rel_std * a->target_rel_std;
+    /* the round being measured, as if read (its f and J after the
+     * candidates'); if that meets the target, the next step is decided on
+     * its readings, not chosen ahead */
+    for (size_t i = 0; i < pend; i++) {
+        double cj[NP_MAX], den;
+        progress(&ch, C, t2, ch.n_cand + i, cj, &den);
+        if (den > 0)
+            take(C, ch.np, cj, den);
+    }
+    if (pend && above(C, ch.np, ch.scale, t2) == 0) {
+        out->pending = 1;
+        snprintf(out->reason, sizeof out->reason,
+                 "round %d is expected to meet the target: the next step waits for its readings",
+                 gd_plan_rounds(x->plan));
+        rc = 0;
+        goto out;
+    }
     size_t room = (size_t)(a->max_points - (long)x->plan->n); /* the caller saw plan->n < max_points */
     room = room < GD_ADAPTIVE_ROUND ? room : GD_ADAPTIVE_ROUND;
-    double t2 = a->target_rel_std * a->target_rel_std;
     out->n = choose(&ch, C, x->at, room, x->seconds_left, t2, out->pts);
     if (out->n == (size_t)-1) {
         out->n = 0;
@@ -567,15 +593,16 @@ out:
     return rc;
 }
 
-int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *obs, size_t n,
-                     double arm_min, double arm_max, double blind, const atomic_int *cancel, gd_adaptive_step *out,
-                     char *err, size_t errlen)
+int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, size_t measured, const fit_obs *obs,
+                     size_t n, double arm_min, double arm_max, double blind, const atomic_int *cancel,
+                     gd_adaptive_step *out, char *err, size_t errlen)
 {
     memset(out, 0, sizeof *out);
     out->worst_rel_std = NAN;
     const gd_adaptive *a = &r->adaptive;
     step_ctx x = {.c = c, .r = r, .plan = plan, .arm_min = arm_min, .arm_max = arm_max, .blind = blind,
-                  .at = plan->n ? &plan->pts[plan->n - 1] : NULL};
+                  .at = plan->n ? &plan->pts[plan->n - 1] : NULL,
+                  .measured = measured < plan->n ? measured : plan->n};
     x.seconds = gd_plan_seconds(c, r, plan->pts, plan->n);
     x.seconds_left = a->max_minutes * 60 - x.seconds;
     gd_fit_scene(c, r, &x.scene);
@@ -591,6 +618,17 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
         return rc < 0 ? -1 : 1;
     }
     int failed = rc == 2 || out->fit.status == FIT_FAILED;
+    if (!failed && x.measured < plan->n && out->fit.hybrid_nodes > 0) {
+        /* nodes come and go with the readings (2, 4, 8 as the bump's
+         * rounds come in): chosen ahead on the fit before, the bump took
+         * 297 points against 261; the step waits, whatever it would be */
+        out->pending = 1;
+        snprintf(out->reason, sizeof out->reason,
+                 "a model with nodes chooses on every reading: the next step waits for round %d's",
+                 gd_plan_rounds(plan));
+        free(used);
+        return 0;
+    }
     out->fallback = fell_back(plan);
     if (out->fallback && (failed || out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS)) {
         /* the fixed grid near the lobes did not help: no model steers; it

@@ -6,6 +6,7 @@
  *
  * BSDF = (S - S_dark) / ((S_ref - S_dark) Omega |cos ts|), DESIGN.md 3. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -28,6 +29,8 @@ typedef struct {
     int n_times;
     char err[GD_ERRLEN];
     int err_kind;
+    size_t fit_on;  /* the latest step's fit was on the first fit_on points (0: none yet) */
+    int fit_nodes;  /* and had these hybrid nodes */
 } scan_run;
 
 /* What the worker must do next, from the requests (mu not held). */
@@ -295,12 +298,15 @@ static void incidence_done(scan_run *r, long seq)
 }
 
 /* The step into the status (and its fit as the running estimate). */
-static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *obs, size_t n, double seconds)
+static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *obs, size_t n, double seconds,
+                      double idle, int ahead)
 {
     gd_daemon *d = r->d;
     pthread_mutex_lock(&d->mu);
     gd_adaptive_status *a = &d->st.adaptive;
     a->choosing_s += seconds;
+    a->idle_s += idle;
+    a->ahead += ahead && st->n > 0;
     a->choosing = 0;
     a->stopped = st->stop;
     a->fallback = st->fallback;
@@ -319,6 +325,47 @@ static void show_step(scan_run *r, const gd_adaptive_step *st, const fit_obs *ob
     pthread_mutex_unlock(&d->mu);
 }
 
+static void set_choosing(gd_daemon *d, int on)
+{
+    pthread_mutex_lock(&d->mu);
+    d->st.adaptive.choosing = on;
+    pthread_mutex_unlock(&d->mu);
+}
+
+/* A step made: its round into the plan and the store, or its stop. 0
+ * grown, 1 complete, -1 failed. Frees st. */
+static int apply_step(scan_run *r, gd_adaptive_step *st, const fit_obs *obs, size_t n, double seconds, double idle,
+                      int ahead)
+{
+    gd_log(GD_LOG_INFO, "scan %ld: %s%s", r->id, st->reason, ahead ? " (chosen while the last round was measured)" : "");
+    if (st->stop || st->warning) /* why it falls back is said before the round is stored */
+        gd_store_event(r->s, r->id, st->warning ? "warning" : "info", st->reason);
+    if (!st->stop) {
+        gd_point *grown = realloc(r->plan.pts, (r->plan.n + st->n) * sizeof *grown);
+        if (!grown)
+            snprintf(r->err, sizeof r->err, "out of memory growing the plan");
+        else
+            r->plan.pts = grown;
+        if (!grown || gd_store_plan_grow(r->s, r->id, st->pts, st->n, r->plan.n, r->err, sizeof r->err)) {
+            gd_adaptive_step_free(st);
+            set_choosing(r->d, 0);
+            return fail_kind(r, GD_ERR_STORE);
+        }
+        memcpy(r->plan.pts + r->plan.n, st->pts, st->n * sizeof *st->pts);
+        r->plan.n += st->n;
+    }
+    show_step(r, st, obs, n, seconds, idle, ahead); /* once stored: the status never shows a round that is not */
+    int stopped = st->stop;
+    gd_adaptive_step_free(st);
+    if (stopped)
+        return 1;
+    pthread_mutex_lock(&r->d->mu);
+    r->d->st.total = (long)r->plan.n;
+    eta(r, r->d->st.done);
+    pthread_mutex_unlock(&r->d->mu);
+    return 0;
+}
+
 /* An adaptive scan whose plan is all measured: its next round into the
  * plan and the store, or its end. 0 grown, 1 complete, STOP (goniod
  * stops), -1 failed. */
@@ -329,57 +376,118 @@ static int grow(scan_run *r)
     size_t n;
     if (gd_store_observations(r->s, r->id, (long)r->plan.n, &obs, &n, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_STORE);
-    pthread_mutex_lock(&d->mu);
-    d->st.adaptive.choosing = 1;
-    pthread_mutex_unlock(&d->mu);
+    set_choosing(d, 1);
     gd_adaptive_step st;
     gd_lab *lab = &d->lab;
     double t0 = drv_now();
-    int rc = gd_adaptive_next(d->cfg, &r->req, &r->plan, obs, n, lab->arm.p.min_deg, lab->arm.p.max_deg,
+    int rc = gd_adaptive_next(d->cfg, &r->req, &r->plan, r->plan.n, obs, n, lab->arm.p.min_deg, lab->arm.p.max_deg,
                               d->cfg->blind_zone_deg, &d->fit_cancel, &st, r->err, sizeof r->err);
     if (rc) {
         free(obs);
-        pthread_mutex_lock(&d->mu);
-        d->st.adaptive.choosing = 0;
-        pthread_mutex_unlock(&d->mu);
+        set_choosing(d, 0);
         return rc > 0 ? STOP : -1; /* the simulator or memory: no part of the instrument failed */
     }
     double seconds = drv_now() - t0;
-    gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, st.reason);
-    if (st.stop || st.warning) /* why it falls back is said before the round is stored */
-        gd_store_event(r->s, r->id, st.warning ? "warning" : "info", st.reason);
-    if (!st.stop) {
-        gd_point *grown = realloc(r->plan.pts, (r->plan.n + st.n) * sizeof *grown);
-        if (!grown)
-            snprintf(r->err, sizeof r->err, "out of memory growing the plan");
-        else
-            r->plan.pts = grown;
-        if (!grown || gd_store_plan_grow(r->s, r->id, st.pts, st.n, r->plan.n, r->err, sizeof r->err)) {
-            free(obs);
-            gd_adaptive_step_free(&st);
-            return fail_kind(r, GD_ERR_STORE);
-        }
-        memcpy(r->plan.pts + r->plan.n, st.pts, st.n * sizeof *st.pts);
-        r->plan.n += st.n;
-    }
-    show_step(r, &st, obs, n, seconds); /* once stored: the status never shows a round that is not */
+    r->fit_on = st.have_fit ? r->plan.n : 0; /* before the plan grows */
+    r->fit_nodes = st.have_fit ? st.fit.hybrid_nodes : 0;
+    rc = apply_step(r, &st, obs, n, seconds, seconds, 0);
     free(obs);
-    int stopped = st.stop;
-    gd_adaptive_step_free(&st);
-    if (stopped)
-        return 1;
-    pthread_mutex_lock(&d->mu);
-    d->st.total = (long)r->plan.n;
-    eta(r, d->st.done);
-    pthread_mutex_unlock(&d->mu);
+    return rc;
+}
+
+/* The next step chosen ahead, in a thread of its own while the last
+ * round is measured: the stages need not wait for the fit (adaptive.h,
+ * measured < plan->n). It reads the worker's plan, which does not change
+ * until it is joined, and owns obs. */
+typedef struct {
+    scan_run *r;
+    size_t measured;
+    fit_obs *obs;
+    size_t n;
+    pthread_t th;
+    int started;
+    int rc;
+    gd_adaptive_step st;
+    char err[GD_ERRLEN];
+    double seconds;
+} ahead;
+
+static void *ahead_main(void *arg)
+{
+    ahead *a = arg;
+    gd_daemon *d = a->r->d;
+    double t0 = drv_now();
+    a->rc = gd_adaptive_next(d->cfg, &a->r->req, &a->r->plan, a->measured, a->obs, a->n, d->lab.arm.p.min_deg,
+                             d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &d->fit_cancel, &a->st, a->err,
+                             sizeof a->err);
+    a->seconds = drv_now() - t0;
+    return NULL;
+}
+
+/* Where the last round starts, when the next one may be chosen ahead of
+ * its readings: a round after the coarse pass that is not the fallback
+ * (whose readings decide whether the model steers again); else plan->n. */
+static size_t ahead_from(const gd_plan *p)
+{
+    int k = gd_plan_rounds(p);
+    size_t i = p->n;
+    while (k > 0 && i > 0 && p->pts[i - 1].round == k)
+        i--;
+    return k > 0 && i < p->n && p->pts[i].why != GD_WHY_FALLBACK ? i : p->n;
+}
+
+/* Start choosing ahead on the points before measured. 0 started or left
+ * to the sequential step (no thread to be had), -1 the store failed. */
+static int ahead_start(scan_run *r, ahead *a, size_t measured)
+{
+    *a = (ahead){.r = r, .measured = measured};
+    if (gd_store_observations(r->s, r->id, (long)measured, &a->obs, &a->n, r->err, sizeof r->err))
+        return fail_kind(r, GD_ERR_STORE);
+    set_choosing(r->d, 1);
+    a->started = pthread_create(&a->th, NULL, ahead_main, a) == 0;
+    if (!a->started) {
+        free(a->obs);
+        a->obs = NULL;
+        set_choosing(r->d, 0);
+    }
     return 0;
 }
 
-/* The plan's points from first on; returns GO when all are stored, or
- * why not. */
-static int measure_plan(scan_run *r, long first)
+/* Join the choice made ahead and apply it (a pending one: the step again
+ * on every reading). 0 grown, 1 complete, STOP, -1 failed. */
+static int ahead_apply(scan_run *r, ahead *a)
 {
-    for (long seq = first; seq < (long)r->plan.n;) {
+    pthread_join(a->th, NULL);
+    a->started = 0;
+    int rc;
+    if (a->rc) {
+        snprintf(r->err, sizeof r->err, "%s", a->err);
+        rc = a->rc > 0 ? STOP : -1;
+        set_choosing(r->d, 0);
+    } else if (a->st.pending) {
+        gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, a->st.reason);
+        pthread_mutex_lock(&r->d->mu);
+        r->d->st.adaptive.choosing_s += a->seconds; /* computed beside the round: no wait */
+        pthread_mutex_unlock(&r->d->mu);
+        gd_adaptive_step_free(&a->st);
+        rc = grow(r);
+    } else {
+        /* the round chosen ahead was measured meanwhile: the stages waited
+         * only for what the choice took beyond it */
+        double round_s = gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) -
+                         gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, a->measured);
+        rc = apply_step(r, &a->st, a->obs, a->n, a->seconds, fmax(0, a->seconds - round_s), 1);
+    }
+    free(a->obs);
+    a->obs = NULL;
+    return rc;
+}
+
+/* The plan's points first to end - 1; returns GO when all are stored, or
+ * why not. */
+static int measure_plan(scan_run *r, long first, long end)
+{
+    for (long seq = first; seq < end;) {
         int what = gate(r);
         if (what != GO)
             return what;
@@ -397,16 +505,38 @@ static int measure_plan(scan_run *r, long first)
 }
 
 /* The points from first on, an adaptive scan's rounds as they are
- * chosen; GO when the scan has all it needs, or why not. */
+ * chosen (each next one while the last is measured, where it may be);
+ * GO when the scan has all it needs, or why not. The step ahead depends
+ * on the plan and the points before its last round only, so a resume
+ * chooses it as the uninterrupted scan did. */
 static int measure_all(scan_run *r, long first)
 {
     gd_scan_set_state(r->d, r->s, r->id, GD_SCAN_MEASURING, NULL);
     for (;;) {
-        int what = measure_plan(r, first);
-        if (what != GO || !r->req.adaptive.on)
+        long from = r->req.adaptive.on ? (long)ahead_from(&r->plan) : (long)r->plan.n;
+        int what = first < from ? measure_plan(r, first, from) : GO;
+        if (what != GO)
             return what;
+        first = first > from ? first : from;
+        ahead a = {0};
+        /* a fit with nodes on these very points makes the step ahead
+         * pending (adaptive.c): it is not started */
+        int pending = r->fit_on == (size_t)from && r->fit_nodes > 0;
+        if (from < (long)r->plan.n && !pending && ahead_start(r, &a, (size_t)from))
+            return -1;
+        what = measure_plan(r, first, (long)r->plan.n);
+        if (what != GO || !r->req.adaptive.on) {
+            if (a.started) { /* the choice is discarded: a resume makes it again */
+                pthread_join(a.th, NULL);
+                if (a.rc == 0)
+                    gd_adaptive_step_free(&a.st);
+                free(a.obs);
+                set_choosing(r->d, 0);
+            }
+            return what;
+        }
         first = (long)r->plan.n;
-        int grown = grow(r);
+        int grown = a.started ? ahead_apply(r, &a) : grow(r);
         if (grown)
             return grown == 1 ? GO : grown;
     }

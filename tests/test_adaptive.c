@@ -221,6 +221,10 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
     assert_non_null(strstr(st.adaptive.reason, "target met"));
     assert_false(st.adaptive.fallback);
     assert_true(st.adaptive.rounds >= 1); /* the coarse pass alone does not meet it */
+    /* the stages waited for the first round's choice at least (after the
+     * coarse pass: nothing to choose it beside), never for more than the
+     * choices computed */
+    assert_true(st.adaptive.idle_s > 0 && st.adaptive.idle_s <= st.adaptive.choosing_s);
     /* the fit it stopped on meets the target; the stored one (the final
      * fit, warm from it) is as close to the truth */
     assert_true(st.adaptive.worst_rel_std <= target);
@@ -420,26 +424,49 @@ static long rows(const char *db, const char *sql)
                : -1;
 }
 
-/* Recompute round k of scan 1 from the points stored before it and
- * compare with the stored round, bit for bit. Returns its size. */
-static size_t same_choice(const char *db, const gd_config *c, const gd_request *r, const gd_plan *all, int k)
+/* The step of scan 1 on plan[0..upto) with the points before measured
+ * read, as goniod makes it. */
+static void step_on(const char *db, const gd_config *c, const gd_request *r, const gd_plan *all, size_t upto,
+                    size_t measured, gd_adaptive_step *step)
 {
-    size_t first = 0, n = 0;
-    while (first < all->n && all->pts[first].round < k)
-        first++;
-    while (first + n < all->n && all->pts[first + n].round == k)
-        n++;
     char err[GD_ERRLEN];
     gd_store *s;
     fit_obs *obs;
     size_t n_obs;
     assert_int_equal(gd_store_open(&s, db, err, sizeof err), 0);
-    assert_int_equal(gd_store_observations(s, 1, (long)first, &obs, &n_obs, err, sizeof err), 0);
+    assert_int_equal(gd_store_observations(s, 1, (long)measured, &obs, &n_obs, err, sizeof err), 0);
     gd_store_close(s);
-    gd_plan before = {.pts = all->pts, .n = first};
-    gd_adaptive_step step;
-    assert_int_equal(gd_adaptive_next(c, r, &before, obs, n_obs, -175, 175, 8, NULL, &step, err, sizeof err), 0);
+    gd_plan before = {.pts = all->pts, .n = upto};
+    if (gd_adaptive_next(c, r, &before, measured, obs, n_obs, -175, 175, 8, NULL, step, err, sizeof err))
+        fail_msg("gd_adaptive_next: %s", err);
     free(obs);
+}
+
+/* Recompute round k of scan 1 from the points stored before it and
+ * compare with the stored round, bit for bit. Returns its size. A round
+ * after the first was chosen while the one before it was measured (on the
+ * points before that one), unless that one is the fallback or the choice
+ * ahead was pending (then on every point before it). */
+static size_t same_choice(const char *db, const gd_config *c, const gd_request *r, const gd_plan *all, int k,
+                          int *chosen_ahead)
+{
+    size_t first = 0, n = 0, prev = 0;
+    while (first < all->n && all->pts[first].round < k)
+        first++;
+    while (first + n < all->n && all->pts[first + n].round == k)
+        n++;
+    while (prev < first && all->pts[prev].round < k - 1)
+        prev++;
+    gd_adaptive_step step;
+    int ahead = k >= 2 && all->pts[prev].why != GD_WHY_FALLBACK;
+    step_on(db, c, r, all, first, ahead ? prev : first, &step);
+    if (ahead && step.pending) {
+        gd_adaptive_step_free(&step);
+        step_on(db, c, r, all, first, first, &step);
+        ahead = 0;
+    }
+    *chosen_ahead += ahead;
+    assert_false(step.pending);
     if (n == 0) { /* after the last round: the stop */
         if (!step.stop)
             fail_msg("no stop after the last round: %s (%zu points)", step.reason, step.n);
@@ -523,9 +550,11 @@ static void a_killed_adaptive_scan_resumes_choosing_as_before(void **s)
     assert_int_equal((long)all.n, (long)coarse.n + 3 * GD_ADAPTIVE_ROUND);
     /* the rounds the resumed goniod chose are the choice from the points
      * stored before each, and so is the one the killed goniod chose */
+    int ahead = 0;
     for (int k = 1; k <= 3; k++)
-        assert_int_equal(same_choice(db, &c, &r, &all, k), GD_ADAPTIVE_ROUND);
-    same_choice(db, &c, &r, &all, 4);
+        assert_int_equal(same_choice(db, &c, &r, &all, k, &ahead), GD_ADAPTIVE_ROUND);
+    same_choice(db, &c, &r, &all, 4, &ahead);
+    assert_true(ahead >= 1); /* some choice was made while a round was measured: resumed alike */
     print_message("killed with %ld of %zu points stored (round 1 from seq %ld), resumed to %zu\n", stored, killed.n,
                   first1, all.n);
     gd_plan_free(&killed);

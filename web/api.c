@@ -116,12 +116,13 @@ static json_t *adaptive_json(const gd_adaptive_status *a, long scan_id)
         return json_null();
     char reason[4 * sizeof a->reason];
     gd_echo(reason, sizeof reason, a->reason, sizeof a->reason);
-    return json_pack("{s:i, s:b, s:b, s:b, s:s, s:f, s:o, s:s, s:I, s:f, s:f, s:I, s:s, s:f}", "rounds", a->rounds,
+    return json_pack("{s:i, s:b, s:b, s:b, s:s, s:f, s:o, s:s, s:I, s:f, s:f, s:I, s:s, s:f, s:i, s:f}", "rounds", a->rounds,
                      "choosing", a->choosing, "stopped", a->stopped, "fallback", a->fallback, "reason", reason,
                      "target_rel_std", a->target_rel_std, "worst_rel_std", number(a->worst_rel_std), "worst",
                      a->worst, "max_points", (json_int_t)a->max_points, "max_minutes", a->max_minutes,
                      "modelled_minutes", a->minutes, "predicted_points", (json_int_t)a->predicted_total,
-                     "prediction_basis", a->basis, "choosing_s", a->choosing_s);
+                     "prediction_basis", a->basis, "choosing_s", a->choosing_s, "rounds_ahead", a->ahead,
+                     "choosing_idle_s", a->idle_s);
 }
 
 static void status(gd_http *h, gd_reply *r)

@@ -47,6 +47,8 @@ typedef struct {
     gd_point *pts;         /* the next round (malloc'd), to measure in this order; NULL when stopped */
     size_t n;
     int stop;              /* 1: the scan is complete */
+    int pending;           /* 1: chosen ahead, the round being measured is expected to meet the target: decide
+                            * again once it is read (no points, no stop) */
     char reason[GD_TEXT];  /* why it stopped, or what the round is for */
     int fallback;          /* the scan has fallen back (this round, an earlier one, or the stop) */
     int warning;           /* the reason is a warning, the model not steering: a fallback round or its stop */
@@ -68,17 +70,21 @@ double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point 
 /* The modelled time of points pts[n] in order, from the start, seconds. */
 double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *pts, size_t n);
 
-/* The next step of adaptive scan r whose plan is plan (every point of it
- * measured) and whose stored points are obs[n] (the store's observations,
- * in plan order; the fit's reading rule is applied here). arm_min,
+/* The next step of adaptive scan r whose plan is plan, of which the first
+ * measured points are read, and whose stored points are obs[n] (the
+ * store's observations of those, in plan order; the fit's reading rule is
+ * applied here). measured < plan->n chooses ahead, while the last round
+ * is measured: its points count as if read with the noise the model
+ * expects, and when that would meet the target the step is pending.
+ * arm_min,
  * arm_max and blind as gd_plan_build's. Deterministic: the same inputs
  * give the same step, bit for bit. cancel (may be NULL) stops the fit.
  * 0 with *out filled (free with gd_adaptive_step_free); 1 cancelled; -1
  * with a message: out of memory, the simulator failing on the fitted
  * density (its message), or the grid failing to build (gd_plan_grid's). */
-int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, const fit_obs *obs, size_t n,
-                     double arm_min, double arm_max, double blind, const atomic_int *cancel, gd_adaptive_step *out,
-                     char *err, size_t errlen);
+int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *plan, size_t measured, const fit_obs *obs,
+                     size_t n, double arm_min, double arm_max, double blind, const atomic_int *cancel,
+                     gd_adaptive_step *out, char *err, size_t errlen);
 
 /* Frees and empties s (safe twice). Never fails. */
 void gd_adaptive_step_free(gd_adaptive_step *s);

@@ -71,6 +71,9 @@ typedef struct {
     long predicted_total;      /* the points the target needs, within the caps (the ETA's basis) */
     char basis[256];           /* how predicted_total was estimated */
     double choosing_s;         /* the choices' computing time (fits, sensitivities) in this goniod's run */
+    int ahead;                 /* rounds chosen while the round before was measured */
+    double idle_s;             /* of choosing_s, what the stages waited for by the cost model: a choice made
+                                * ahead beyond its round's modelled time, a choice made after one in full */
 } gd_adaptive_status;
 
 typedef struct {
