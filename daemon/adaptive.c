@@ -1,6 +1,6 @@
 /* adaptive.c - the adaptive grid's next round (see adaptive.h): fit the
- * stored points, then choose greedily, by expected variance removed per
- * second, among the near step's angles not yet planned. */
+ * stored points, then choose greedily, by expected progress toward the
+ * target per second, among the near step's angles not yet planned. */
 #include "adaptive.h"
 
 #include <gsl/gsl_errno.h>
@@ -276,12 +276,15 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         return (size_t)-1;
     size_t n = 0;
     int np = ch->np;
+    double target = t2;
     while (n < room) {
         /* once C meets the target the round ends, but not before a few
-         * points (toward a tighter target): the fit's std moves with the
-         * noise, and each round costs a fit */
+         * points (ranked toward a tighter target meanwhile): the fit's std
+         * moves with the noise, and each round costs a fit */
+        if (above(C, np, ch->scale, target) == 0 && n >= GD_ADAPTIVE_MIN_ROUND)
+            break;
         while (above(C, np, ch->scale, t2) == 0) {
-            if (n >= GD_ADAPTIVE_MIN_ROUND || !(t2 > 0))
+            if (!(t2 > 0))
                 goto done;
             t2 /= 4;
         }
@@ -393,11 +396,11 @@ static void stop(gd_adaptive_step *out, const char *reason)
 }
 
 /* How many points the target needs at 1/sqrt(N) from the worst
- * parameter now, within the caps. */
-static void predict(const gd_adaptive *a, size_t n_plan, double seconds, gd_adaptive_step *out)
+ * parameter now (its fit on n_fit points), within the caps. */
+static void predict(const gd_adaptive *a, size_t n_fit, size_t n_plan, double seconds, gd_adaptive_step *out)
 {
     double t = a->target_rel_std, w = out->worst_rel_std;
-    double need = isfinite(w) ? ceil((double)n_plan * (w / t) * (w / t)) : (double)a->max_points;
+    double need = isfinite(w) ? ceil((double)n_fit * (w / t) * (w / t)) : (double)a->max_points;
     double per_point = n_plan ? seconds / (double)n_plan : 0;
     double by_time = per_point > 0 ? floor(a->max_minutes * 60 / per_point) : (double)a->max_points;
     const char *cap = "";
@@ -412,7 +415,7 @@ static void predict(const gd_adaptive *a, size_t n_plan, double seconds, gd_adap
     snprintf(out->basis, sizeof out->basis,
              "1/sqrt(N): %s's relative std %.3g on %zu points reaches %.3g at about %.3g points%s; %.3g s per point "
              "so far",
-             out->worst, w, n_plan, t, need, cap, per_point);
+             out->worst, w, n_fit, t, need, cap, per_point);
 }
 
 static int fell_back(const gd_plan *plan)
@@ -655,7 +658,7 @@ int gd_adaptive_next(const gd_config *c, const gd_request *r, const gd_plan *pla
         goto done;
     }
     worst_param(&out->fit, out);
-    predict(a, plan->n, x.seconds, out);
+    predict(a, x.measured, plan->n, x.seconds, out);
     if (out->fit.rms > GD_ADAPTIVE_FALLBACK_RMS) {
         snprintf(msg, sizeof msg, "the model does not describe the data (%s, rms %.3g > %g)", out->fit.model,
                  out->fit.rms, GD_ADAPTIVE_FALLBACK_RMS);

@@ -7,6 +7,7 @@
  * BSDF = (S - S_dark) / ((S_ref - S_dark) Omega |cos ts|), DESIGN.md 3. */
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -398,14 +399,16 @@ static int grow(scan_run *r)
 /* The next step chosen ahead, in a thread of its own while the last
  * round is measured: the stages need not wait for the fit (adaptive.h,
  * measured < plan->n). It reads the worker's plan, which does not change
- * until it is joined, and owns obs. */
+ * until it is joined, and owns obs. Without a thread the same step is
+ * made in the worker after the round: the choice never depends on it. */
 typedef struct {
     scan_run *r;
     size_t measured;
     fit_obs *obs;
     size_t n;
     pthread_t th;
-    int started;
+    int started, threaded;
+    atomic_int cancel; /* raised when the choice is discarded (abort, stop, an error) */
     int rc;
     gd_adaptive_step st;
     char err[GD_ERRLEN];
@@ -418,9 +421,10 @@ static void *ahead_main(void *arg)
     gd_daemon *d = a->r->d;
     double t0 = drv_now();
     a->rc = gd_adaptive_next(d->cfg, &a->r->req, &a->r->plan, a->measured, a->obs, a->n, d->lab.arm.p.min_deg,
-                             d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &d->fit_cancel, &a->st, a->err,
+                             d->lab.arm.p.max_deg, d->cfg->blind_zone_deg, &a->cancel, &a->st, a->err,
                              sizeof a->err);
     a->seconds = drv_now() - t0;
+    set_choosing(d, 0);
     return NULL;
 }
 
@@ -441,24 +445,44 @@ static size_t ahead_from(const gd_plan *p)
 static int ahead_start(scan_run *r, ahead *a, size_t measured)
 {
     *a = (ahead){.r = r, .measured = measured};
+    atomic_init(&a->cancel, 0);
     if (gd_store_observations(r->s, r->id, (long)measured, &a->obs, &a->n, r->err, sizeof r->err))
         return fail_kind(r, GD_ERR_STORE);
+    a->started = 1;
     set_choosing(r->d, 1);
-    a->started = pthread_create(&a->th, NULL, ahead_main, a) == 0;
-    if (!a->started) {
-        free(a->obs);
-        a->obs = NULL;
+    a->threaded = pthread_create(&a->th, NULL, ahead_main, a) == 0;
+    if (!a->threaded)
         set_choosing(r->d, 0);
-    }
     return 0;
 }
 
-/* Join the choice made ahead and apply it (a pending one: the step again
- * on every reading). 0 grown, 1 complete, STOP, -1 failed. */
-static int ahead_apply(scan_run *r, ahead *a)
+/* The choice ahead discarded: a resume makes it again. */
+static void ahead_discard(ahead *a)
 {
-    pthread_join(a->th, NULL);
-    a->started = 0;
+    if (!a->started)
+        return;
+    atomic_store(&a->cancel, 1);
+    if (a->threaded)
+        pthread_join(a->th, NULL);
+    else
+        a->rc = 1; /* never made */
+    if (a->rc == 0)
+        gd_adaptive_step_free(&a->st);
+    free(a->obs);
+    set_choosing(a->r->d, 0);
+}
+
+/* Join the choice made ahead (or make it, without a thread) and apply it
+ * (a pending one: the step again on every reading). from: the first point
+ * this goniod measured beside it. 0 grown, 1 complete, STOP, -1 failed. */
+static int ahead_apply(scan_run *r, ahead *a, long from)
+{
+    if (a->threaded)
+        pthread_join(a->th, NULL);
+    else {
+        set_choosing(r->d, 1);
+        ahead_main(a);
+    }
     int rc;
     if (a->rc) {
         snprintf(r->err, sizeof r->err, "%s", a->err);
@@ -474,9 +498,10 @@ static int ahead_apply(scan_run *r, ahead *a)
     } else {
         /* the round chosen ahead was measured meanwhile: the stages waited
          * only for what the choice took beyond it */
-        double round_s = gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) -
-                         gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, a->measured);
-        rc = apply_step(r, &a->st, a->obs, a->n, a->seconds, fmax(0, a->seconds - round_s), 1);
+        double round_s = a->threaded ? gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, r->plan.n) -
+                                           gd_plan_seconds(r->d->cfg, &r->req, r->plan.pts, (size_t)from)
+                                     : 0;
+        rc = apply_step(r, &a->st, a->obs, a->n, a->seconds, fmax(0, a->seconds - round_s), a->threaded);
     }
     free(a->obs);
     a->obs = NULL;
@@ -524,19 +549,14 @@ static int measure_all(scan_run *r, long first)
         int pending = r->fit_on == (size_t)from && r->fit_nodes > 0;
         if (from < (long)r->plan.n && !pending && ahead_start(r, &a, (size_t)from))
             return -1;
+        long beside = first;
         what = measure_plan(r, first, (long)r->plan.n);
         if (what != GO || !r->req.adaptive.on) {
-            if (a.started) { /* the choice is discarded: a resume makes it again */
-                pthread_join(a.th, NULL);
-                if (a.rc == 0)
-                    gd_adaptive_step_free(&a.st);
-                free(a.obs);
-                set_choosing(r->d, 0);
-            }
+            ahead_discard(&a);
             return what;
         }
         first = (long)r->plan.n;
-        int grown = a.started ? ahead_apply(r, &a) : grow(r);
+        int grown = a.started ? ahead_apply(r, &a, beside) : grow(r);
         if (grown)
             return grown == 1 ? GO : grown;
     }
