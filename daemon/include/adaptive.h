@@ -47,8 +47,8 @@ typedef struct {
     gd_point *pts;         /* the next round (malloc'd), to measure in this order; NULL when stopped */
     size_t n;
     int stop;              /* 1: the scan is complete */
-    int pending;           /* 1: chosen ahead, the round being measured is expected to meet the target: decide
-                            * again once it is read (no points, no stop) */
+    int pending;           /* 1: chosen ahead, and the round being measured is expected to meet the target or
+                            * the fit has nodes: decide again once it is read (no points, no stop) */
     char reason[GD_TEXT];  /* why it stopped, or what the round is for */
     int fallback;          /* the scan has fallen back (this round, an earlier one, or the stop) */
     int warning;           /* the reason is a warning, the model not steering: a fallback round or its stop */
@@ -75,7 +75,8 @@ double gd_plan_seconds(const gd_config *c, const gd_request *r, const gd_point *
  * store's observations of those, in plan order; the fit's reading rule is
  * applied here). measured < plan->n chooses ahead, while the last round
  * is measured: its points count as if read with the noise the model
- * expects, and when that would meet the target the step is pending.
+ * expects; when that would meet the target, or the fit has nodes, the
+ * step is pending.
  * arm_min,
  * arm_max and blind as gd_plan_build's. Deterministic: the same inputs
  * give the same step, bit for bit. cancel (may be NULL) stops the fit.
