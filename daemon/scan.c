@@ -486,8 +486,7 @@ static int ahead_apply(scan_run *r, ahead *a, long from)
     int rc;
     if (a->rc) {
         snprintf(r->err, sizeof r->err, "%s", a->err);
-        rc = a->rc > 0 ? STOP : -1;
-        set_choosing(r->d, 0);
+        rc = a->rc > 0 ? STOP : -1; /* ahead_main cleared the choosing flag */
     } else if (a->st.pending) {
         gd_log(GD_LOG_INFO, "scan %ld: %s", r->id, a->st.reason);
         pthread_mutex_lock(&r->d->mu);
