@@ -12,8 +12,9 @@
  * both sides, the config's grid) with the fixed grid, then with an
  * adaptive grid whose target is the fixed grid's worst relative std, so
  * both end at equal std. Scan time is the instrument's: the [scan] cost
- * model at a lab stage's speeds (10 deg/s, 0.3 s a move, 0.1 s a reading,
- * averaging 10) over the points in their order, plus, for the adaptive
+ * model at a lab stage's speeds (10 deg/s, 0.3 s a move, both stages at
+ * once, 0.1 s a reading, averaging 10) over the points in their order
+ * (a place read again: its readings only), plus, for the adaptive
  * scan, the time the stages waited for its choices: a round chosen while
  * the one before was measured (real seconds on this machine) costs only
  * what it took beyond that round's modelled time, the first one in full
@@ -48,7 +49,7 @@ static const sample samples[] = {
 };
 
 typedef struct {
-    long points, coarse;
+    long points, coarse, again; /* again: readings of a place read before */
     double travel_deg, scan_min, choose_s, idle_s, fit_s;
     char model[16];
     double width, width_std, worst_rel, rms;
@@ -57,6 +58,7 @@ typedef struct {
 } outcome;
 
 static char dir[] = "/tmp/bench-adaptive-XXXXXX";
+static int seed_base = 11; /* the mock detector's noise: 11 + the sample's index, or the command line's */
 
 static void config(char *out, size_t cap, const char *db, const sample *sm, int k)
 {
@@ -75,7 +77,7 @@ static void config(char *out, size_t cap, const char *db, const sample *sm, int 
              "[detector]\ndriver = mock\nndf = %s\nn = 1.5\nthickness = 2\nrough = back\ndetector_deg = 0.5\n"
              "divergence_deg = 0.1\nnoise_rel = 0.005\nnoise_floor_w = 1e-11\nseed = %d\nengine_scale = %d\n"
              "[io]\ndriver = mock\n",
-             db, dir, sm->ndf, 11 + k, sm->data_scale);
+             db, dir, sm->ndf, seed_base + k, sm->data_scale);
 }
 
 static int die(const char *what, const char *err)
@@ -144,8 +146,17 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
         die("store", err);
     o->points = (long)p.n;
     o->coarse = 0;
-    for (size_t i = 0; i < p.n; i++)
-        o->coarse += p.pts[i].why == GD_WHY_COARSE;
+    o->again = 0;
+    for (size_t i = 0; i < p.n; i++) {
+        const gd_point *q = &p.pts[i];
+        o->coarse += q->why == GD_WHY_COARSE;
+        for (size_t j = 0; j < i; j++)
+            if (p.pts[j].side == q->side && fabs(p.pts[j].ti_deg - q->ti_deg) < 1e-9 &&
+                fabs(p.pts[j].ts_deg - q->ts_deg) < 1e-6) {
+                o->again++;
+                break;
+            }
+    }
     o->travel_deg = 0;
     for (size_t i = 1; i < p.n; i++)
         o->travel_deg += fabs(p.pts[i].arm_deg - p.pts[i - 1].arm_deg) + fabs(p.pts[i].ti_deg - p.pts[i - 1].ti_deg);
@@ -156,10 +167,13 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
     gd_config_free(&c);
 }
 
-/* bench_adaptive [K]: all four samples, or the K-th only (0-3). */
+/* bench_adaptive [K [SEED]]: all four samples, or the K-th only (0-3;
+ * -1 all), the noise from seed SEED + K (default 11 + K). */
 int main(int argc, char **argv)
 {
     int only = argc > 1 ? atoi(argv[1]) : -1;
+    if (argc > 2)
+        seed_base = atoi(argv[2]);
     setvbuf(stdout, NULL, _IOLBF, 0); /* each sample's lines as they come */
     gd_log_level(GD_LOG_WARNING);
     if (!mkdtemp(dir))
@@ -189,8 +203,8 @@ int main(int argc, char **argv)
         }
         double pr = (double)fx.points / (double)ad.points, tr = 1 - ad.scan_min / fx.scan_min;
         printf("%-16s ratios: %.2fx fewer points, %.0f %% less scan time; worst rel std %.3g (fixed) %.3g "
-               "(adaptive); coarse pass %ld points; %s\n",
-               "", pr, 100 * tr, fx.worst_rel, ad.worst_rel, ad.coarse, ad.reason);
+               "(adaptive); coarse pass %ld points, %ld readings of a place read before; %s\n",
+               "", pr, 100 * tr, fx.worst_rel, ad.worst_rel, ad.coarse, ad.again, ad.reason);
         ok_points &= pr >= 2;
         ok_time &= tr >= 0.4;
         ok_bias &= fabs(ad.width - sm->truth) <= 2 * ad.width_std;

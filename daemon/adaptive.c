@@ -17,13 +17,12 @@
 
 double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point *from, const gd_point *to)
 {
-    double ti = from ? from->ti_deg : 0, arm = from ? from->arm_deg : 0;
-    double t = c->scan.reading_s * r->averaging;
+    double ti = from ? from->ti_deg : 0, arm = from ? from->arm_deg : 0, sample_s = 0, arm_s = 0;
     if (fabs(to->ti_deg - ti) > 1e-9)
-        t += fabs(to->ti_deg - ti) / c->scan.sample_speed_deg_s + c->scan.move_s;
+        sample_s = fabs(to->ti_deg - ti) / c->scan.sample_speed_deg_s + c->scan.move_s;
     if (fabs(to->arm_deg - arm) > 1e-9)
-        t += fabs(to->arm_deg - arm) / c->scan.arm_speed_deg_s + c->scan.move_s;
-    return t;
+        arm_s = fabs(to->arm_deg - arm) / c->scan.arm_speed_deg_s + c->scan.move_s;
+    return c->scan.reading_s * r->averaging + fmax(sample_s, arm_s); /* both stages move at once (scan.c) */
 }
 
 /* Points p[n] in order from position at (NULL: the start). */
@@ -66,12 +65,13 @@ static int same_point(const gd_point *a, const gd_point *b)
     return a->side == b->side && fabs(a->ti_deg - b->ti_deg) < 1e-9 && fabs(a->ts_deg - b->ts_deg) < 1e-6;
 }
 
-static int planned(const gd_plan *plan, const gd_point *q)
+/* How many readings of q the plan holds, measured or to be. */
+static int readings_of(const gd_plan *plan, const gd_point *q)
 {
+    int k = 0;
     for (size_t i = 0; i < plan->n; i++)
-        if (same_point(&plan->pts[i], q))
-            return 1;
-    return 0;
+        k += same_point(&plan->pts[i], q);
+    return k;
 }
 
 static sim_point sim_of(const gd_point *q)
@@ -217,7 +217,8 @@ static double calibrate(const fit_result *res, int np, const double *scale, doub
 typedef struct {
     const gd_config *c;
     const gd_request *r;
-    gd_point *cand;    /* the grid's points not yet planned */
+    gd_point *cand;    /* the grid's points with readings left */
+    unsigned char *left; /* how many readings each may still take */
     size_t n_cand;
     const double *f, *J; /* per candidate */
     double noise_a, noise_b, s2;
@@ -271,7 +272,7 @@ static void take(double *C, int np, const double *cj, double den)
 static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, double seconds_left, double t2,
                      gd_point *out)
 {
-    char *taken = calloc(ch->n_cand ? ch->n_cand : 1, 1);
+    unsigned char *taken = calloc(ch->n_cand ? ch->n_cand : 1, 1); /* readings chosen this round */
     if (!taken)
         return (size_t)-1;
     size_t n = 0;
@@ -291,7 +292,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         double best_score = 0, best_gain = 0, best_cj[NP_MAX], best_den = 0, best_s = 0;
         size_t best = ch->n_cand;
         for (size_t i = 0; i < ch->n_cand; i++) {
-            if (taken[i])
+            if (taken[i] >= ch->left[i])
                 continue;
             double cj[NP_MAX], den, gain = progress(ch, C, t2, i, cj, &den);
             double secs = gd_point_seconds(ch->c, ch->r, at, &ch->cand[i]);
@@ -305,7 +306,7 @@ static size_t choose(chooser *ch, double *C, const gd_point *at, size_t room, do
         if (best == ch->n_cand || best_gain < 1e-9)
             break;
         take(C, np, best_cj, best_den);
-        taken[best] = 1;
+        taken[best]++;
         out[n] = ch->cand[best];
         out[n].why = GD_WHY_ADAPTIVE;
         out[n].gain = best_gain;
@@ -365,9 +366,12 @@ static void order_round(const step_ctx *x, gd_point *pts, size_t n)
         memcpy(pts, sweep, n * sizeof *pts);
 }
 
-/* The fixed grid's points not yet planned: near the lobes only
- * (near_only, the fallback) or all. */
-static int candidates(const step_ctx *x, int near_only, gd_point **out, size_t *n, char *err, size_t errlen)
+/* The choice's candidates: every angle of the near step, each with the
+ * readings it may still take (left, up to GD_ADAPTIVE_READS with those
+ * planned); or, for the fallback (near_only, left NULL), the fixed grid's
+ * points near the lobes not yet planned. */
+static int candidates(const step_ctx *x, int near_only, gd_point **out, unsigned char **left, size_t *n, char *err,
+                      size_t errlen)
 {
     const gd_request *r = x->r;
     gd_plan grid;
@@ -380,10 +384,20 @@ static int candidates(const step_ctx *x, int near_only, gd_point **out, size_t *
         fine.grid[s].far_step_deg = fine.grid[s].near_step_deg;
     if (gd_plan_grid(&fine, x->arm_min, x->arm_max, x->blind, &grid, err, errlen))
         return -1;
+    if (left && !(*left = malloc(grid.n ? grid.n : 1))) {
+        gd_plan_free(&grid);
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
     for (size_t i = 0; i < grid.n; i++) {
         const gd_point *q = &grid.pts[i];
-        if (!planned(x->plan, q) && (!near_only || fabs(q->ts_deg - q->ti_deg) <= r->grid[q->side].near_width_deg + 1e-9))
+        int have = readings_of(x->plan, q);
+        if (near_only ? have == 0 && fabs(q->ts_deg - q->ti_deg) <= r->grid[q->side].near_width_deg + 1e-9
+                      : have < GD_ADAPTIVE_READS) {
+            if (left)
+                (*left)[*n] = (unsigned char)(GD_ADAPTIVE_READS - have);
             grid.pts[(*n)++] = *q;
+        }
     }
     *out = grid.pts; /* the grid's own array, its first *n the candidates */
     return 0;
@@ -430,7 +444,7 @@ static int fell_back(const gd_plan *plan)
 static int fallback(const step_ctx *x, const char *why, gd_adaptive_step *out, char *err, size_t errlen)
 {
     out->fallback = out->warning = 1;
-    if (candidates(x, 1, &out->pts, &out->n, err, errlen))
+    if (candidates(x, 1, &out->pts, NULL, &out->n, err, errlen))
         return -1;
     /* within the caps: no more points than max_points, no longer than max_minutes */
     const gd_adaptive *a = &x->r->adaptive;
@@ -498,11 +512,14 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
     chooser ch = {.c = x->c, .r = x->r, .s2 = out->fit.rms * out->fit.rms};
     ch.np = target_params(&out->fit, ch.scale);
     ch.scale[0] = out->fit.ndf.width; /* J's units (the fit shows an angle in degrees) */
-    if (candidates(x, 0, &ch.cand, &ch.n_cand, err, errlen))
+    if (candidates(x, 0, &ch.cand, &ch.left, &ch.n_cand, err, errlen))
         return -1;
     if (ch.n_cand == 0) {
         free(ch.cand);
-        stop(out, "grid exhausted: every point of the grid is measured");
+        free(ch.left);
+        char msg[GD_TEXT];
+        snprintf(msg, sizeof msg, "grid exhausted: every point of the grid is measured %d times", GD_ADAPTIVE_READS);
+        stop(out, msg);
         return 0;
     }
     size_t pend = x->plan->n - x->measured, m = out->n_used + ch.n_cand + pend, np = (size_t)ch.np;
@@ -590,6 +607,7 @@ out:
         out->pts = NULL;
     }
     free(ch.cand);
+    free(ch.left);
     free(pts);
     free(f);
     free(J);

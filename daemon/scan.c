@@ -63,12 +63,16 @@ static int interlock(scan_run *r, int *closed)
 static int move(scan_run *r, double ti, double arm)
 {
     gd_lab *lab = &r->d->lab;
-    /* the sample stage is ours during the scan and was read after its
-     * last move: no feedback read per point to see it is still there */
-    if (!(lab->sample.have_last && fabs(lab->sample.last_deg - ti) <= lab->sample.p.tolerance_deg) &&
-        drv_stage_move(&lab->sample, ti, r->err, sizeof r->err))
-        return fail_kind(r, GD_ERR_STAGE);
-    int rc = drv_stage_move(&lab->arm, arm, r->err, sizeof r->err);
+    /* the stages are ours during the scan and were read after their last
+     * moves: no feedback read per point to see they are still there (a
+     * second reading of a place moves nothing). A new incidence moves
+     * both at once (the cost model's assumption, gd_point_seconds) */
+    int sample_there = lab->sample.have_last && fabs(lab->sample.last_deg - ti) <= lab->sample.p.tolerance_deg;
+    int arm_there = lab->arm.have_last && fabs(lab->arm.last_deg - arm) <= lab->arm.p.tolerance_deg;
+    int rc = sample_there && arm_there ? 0
+             : sample_there            ? drv_stage_move(&lab->arm, arm, r->err, sizeof r->err)
+             : arm_there               ? drv_stage_move(&lab->sample, ti, r->err, sizeof r->err)
+                                       : drv_stage_move_pair(&lab->sample, ti, &lab->arm, arm, r->err, sizeof r->err);
     gd_status_angles(r->d);
     return rc ? fail_kind(r, GD_ERR_STAGE) : 0;
 }

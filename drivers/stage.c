@@ -74,8 +74,26 @@ static int status(drv_stage *st, const char *what, int *moving, char *err, size_
     return 0;
 }
 
-/* What a start showed. */
-enum { SHOWN_BUSY, SHOWN_MOVED, SHOWN_NOTHING };
+/* One stage's motion, advanced a poll at a time so that two stages can
+ * move at once from one thread (they may share one bus, whose requests
+ * must not interleave). A motion is up to two legs (the backlash
+ * approach, then the target; or homing), each: start, the start
+ * handshake, the wait for its end; then the settle time and the
+ * readback check. */
+typedef enum { M_START, M_STARTING, M_MOVING, M_SETTLING, M_DONE } phase;
+
+typedef struct {
+    drv_stage *st;
+    const char *what;    /* "move" or "homing" */
+    double deg;          /* where it must end */
+    double legs[2];      /* targets in deg; homing: one leg to 0 */
+    int n_legs, leg;
+    long from, target;   /* the leg's, in steps */
+    phase ph;
+    double t0;           /* when the phase began */
+    int shown_nothing;   /* homing: a start that showed nothing, its position decides */
+    char err[DRV_ERRLEN];
+} mover;
 
 /* After a start, until the controller's status shows it busy. Controllers
  * refresh their status on a cycle of their own, so the reads right after a
@@ -85,135 +103,221 @@ enum { SHOWN_BUSY, SHOWN_MOVED, SHOWN_NOTHING };
  * if the feedback left where it was or stands at the target, the move
  * happened unseen (the readback decides); otherwise it never started.
  * Arrival is never taken from the feedback before then: a status that
- * lags could still show this move busy at the next start. -1 on an error. */
-static int wait_started(drv_stage *st, long from, long target, const char *what, char *err, size_t errlen)
+ * lags could still show this move busy at the next start. */
+static int poll_starting(mover *m, int *leg_done)
 {
-    double t0 = drv_now();
-    for (;;) {
-        int moving;
-        if (status(st, what, &moving, err, errlen))
-            return -1;
-        if (moving)
-            return SHOWN_BUSY;
-        if (drv_now() - t0 > st->p.start_timeout_s) {
-            long steps;
-            if (read_steps(st, &steps, err, errlen))
-                return -1;
-            return steps != from || steps == target ? SHOWN_MOVED : SHOWN_NOTHING;
-        }
-        drv_sleep(st->p.poll_s);
+    drv_stage *st = m->st;
+    int moving;
+    if (status(st, m->what, &moving, m->err, sizeof m->err))
+        return -1;
+    if (moving) {
+        m->ph = M_MOVING, m->t0 = drv_now();
+        return 0;
     }
+    if (drv_now() - m->t0 <= st->p.start_timeout_s)
+        return 0;
+    long steps;
+    if (read_steps(st, &steps, m->err, sizeof m->err))
+        return -1;
+    if (steps != m->from || steps == m->target) {
+        *leg_done = 1;
+        return 0;
+    }
+    if (!strcmp(m->what, "homing")) { /* the readback after settling says why */
+        m->shown_nothing = *leg_done = 1;
+        return 0;
+    }
+    snprintf(m->err, sizeof m->err,
+             "move to %.4f deg did not start within %g s (start_timeout_s): status ready, feedback at %.4f deg",
+             m->legs[m->leg], st->p.start_timeout_s, m->from / st->p.steps_per_deg);
+    return -1;
 }
 
-/* Poll until motion ends, an alarm, or the timeout (then stop the stage). */
-static int wait_idle(drv_stage *st, const char *what, char *err, size_t errlen)
+/* Until motion ends, an alarm, or the timeout (then the stage is stopped). */
+static int poll_moving(mover *m, int *leg_done)
 {
-    double t0 = drv_now();
-    for (;;) {
-        int moving;
-        if (status(st, what, &moving, err, errlen))
-            return -1;
-        if (!moving)
-            return 0;
-        if (drv_now() - t0 > st->p.move_timeout_s) {
-            char e2[DRV_ERRLEN];
-            if (st->ops->stop(st->hw, e2, sizeof e2) == 0)
-                snprintf(err, errlen, "stage %s did not finish within %g s (stopped)", what, st->p.move_timeout_s);
-            else /* not "stopped": it may still be moving */
-                snprintf(err, errlen, "stage %s did not finish within %g s, and stopping it failed: %s", what,
-                         st->p.move_timeout_s, e2);
-            return -1;
-        }
-        drv_sleep(st->p.poll_s);
+    drv_stage *st = m->st;
+    int moving;
+    if (status(st, m->what, &moving, m->err, sizeof m->err))
+        return -1;
+    if (!moving) {
+        *leg_done = 1;
+        return 0;
     }
-}
-
-static int home(drv_stage *st, char *err, size_t errlen)
-{
+    if (drv_now() - m->t0 <= st->p.move_timeout_s)
+        return 0;
     char e2[DRV_ERRLEN];
-    long from, steps;
-    st->ops->reset_alarm(st->hw, e2, sizeof e2); /* a stale alarm blocks homing; its failure is not ours */
-    if (read_steps(st, &from, err, errlen) || st->ops->start_home(st->hw, err, errlen))
+    if (st->ops->stop(st->hw, e2, sizeof e2) == 0)
+        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s (stopped)", m->what,
+                 st->p.move_timeout_s);
+    else /* not "stopped": it may still be moving */
+        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s, and stopping it failed: %.150s", m->what,
+                 st->p.move_timeout_s, e2);
+    return -1;
+}
+
+/* Start the current leg; a target the stage is at (to the step) starts
+ * nothing, since a start would show nothing to wait for. */
+static int start_leg(mover *m, int *leg_done)
+{
+    drv_stage *st = m->st;
+    int homing = !strcmp(m->what, "homing");
+    m->target = lround(m->legs[m->leg] * st->p.steps_per_deg);
+    if (homing) {
+        char e2[DRV_ERRLEN];
+        st->ops->reset_alarm(st->hw, e2, sizeof e2); /* a stale alarm blocks homing; its failure is not ours */
+    }
+    if (read_steps(st, &m->from, m->err, sizeof m->err))
         return -1;
-    /* a stage already at its home may show no motion at all: after the
-     * start timeout its position decides */
-    int shown = wait_started(st, from, 0, "homing", err, errlen);
-    if (shown < 0 || (shown == SHOWN_BUSY && wait_idle(st, "homing", err, errlen)))
+    if (!homing && m->from == m->target) {
+        *leg_done = 1;
+        return 0;
+    }
+    if (homing ? st->ops->start_home(st->hw, m->err, sizeof m->err)
+               : st->ops->start_move(st->hw, m->target, m->err, sizeof m->err))
         return -1;
-    drv_sleep(st->p.settle_s);
-    if (read_steps(st, &steps, err, errlen))
+    m->ph = M_STARTING, m->t0 = drv_now();
+    return 0;
+}
+
+/* The readback after settling, against where the motion had to end. */
+static int check_arrival(mover *m)
+{
+    drv_stage *st = m->st;
+    long steps;
+    if (read_steps(st, &steps, m->err, sizeof m->err))
         return -1;
-    if (fabs(steps / st->p.steps_per_deg) > st->p.tolerance_deg) {
-        if (shown == SHOWN_NOTHING)
-            snprintf(err, errlen, "homing did not start within %g s (start_timeout_s): stage reads %.4f deg",
-                     st->p.start_timeout_s, steps / st->p.steps_per_deg);
+    double got = steps / st->p.steps_per_deg;
+    if (fabs(got - m->deg) <= st->p.tolerance_deg) {
+        if (!strcmp(m->what, "homing"))
+            st->homed = 1;
+        m->ph = M_DONE;
+        return 0;
+    }
+    if (strcmp(m->what, "homing"))
+        snprintf(m->err, sizeof m->err, "stage at %.4f deg after a move to %.4f deg (tolerance %g)", got, m->deg,
+                 st->p.tolerance_deg);
+    else if (m->shown_nothing)
+        snprintf(m->err, sizeof m->err, "homing did not start within %g s (start_timeout_s): stage reads %.4f deg",
+                 st->p.start_timeout_s, got);
+    else
+        snprintf(m->err, sizeof m->err, "stage reads %.4f deg after homing, not 0", got);
+    return -1;
+}
+
+/* One poll of m: whatever its phase allows now, without waiting. */
+static int advance(mover *m)
+{
+    int leg_done = 0, rc = 0;
+    switch (m->ph) {
+    case M_START: /* the status at once, as a blocking wait would read it */
+        rc = start_leg(m, &leg_done);
+        if (rc == 0 && !leg_done)
+            rc = poll_starting(m, &leg_done);
+        break;
+    case M_STARTING:
+        rc = poll_starting(m, &leg_done);
+        break;
+    case M_MOVING:
+        rc = poll_moving(m, &leg_done);
+        break;
+    case M_SETTLING:
+        return drv_now() - m->t0 >= m->st->p.settle_s ? check_arrival(m) : 0;
+    case M_DONE:
+        return 0;
+    }
+    if (rc == 0 && leg_done) {
+        if (++m->leg < m->n_legs)
+            m->ph = M_START;
         else
-            snprintf(err, errlen, "stage reads %.4f deg after homing, not 0", steps / st->p.steps_per_deg);
+            m->ph = M_SETTLING, m->t0 = drv_now();
+    }
+    return rc;
+}
+
+/* A move's legs: within the soft limits, homed; backlash: arrive at every
+ * target moving upward, from at least backlash below it (clipped at the
+ * lower limit). */
+static int plan_move(mover *m, drv_stage *st, double deg)
+{
+    memset(m, 0, sizeof *m);
+    m->st = st, m->what = "move", m->deg = deg;
+    if (!isfinite(deg) || deg < st->p.min_deg || deg > st->p.max_deg) {
+        snprintf(m->err, sizeof m->err, "target %g deg outside the soft limits [%g, %g]", deg, st->p.min_deg,
+                 st->p.max_deg);
         return -1;
     }
-    st->homed = 1;
+    if (!st->homed) {
+        snprintf(m->err, sizeof m->err, "stage not homed");
+        return -1;
+    }
+    long steps;
+    if (read_steps(st, &steps, m->err, sizeof m->err))
+        return -1;
+    double now = steps / st->p.steps_per_deg, pre = fmax(st->p.min_deg, deg - st->p.backlash_deg);
+    if (st->p.backlash_deg > 0 && now > pre)
+        m->legs[m->n_legs++] = pre;
+    m->legs[m->n_legs++] = deg;
     return 0;
+}
+
+/* Run movers m[n] to their ends, polling each in turn. On a failure the
+ * others still in motion are stopped (a scan that failed must not leave a
+ * stage running); err gets the failed stage's message, named. */
+static int run(mover *m, int n, char *err, size_t errlen)
+{
+    for (;;) {
+        int busy = 0;
+        double nap = 1;
+        for (int i = 0; i < n; i++) {
+            if (advance(&m[i])) {
+                for (int j = 0; j < n; j++)
+                    if (j != i && (m[j].ph == M_STARTING || m[j].ph == M_MOVING)) {
+                        char e2[DRV_ERRLEN];
+                        m[j].st->ops->stop(m[j].st->hw, e2, sizeof e2);
+                    }
+                snprintf(err, errlen, "%s", m[i].err);
+                return named(m[i].st, -1, err, errlen);
+            }
+            if (m[i].ph != M_DONE) {
+                busy = 1;
+                nap = fmin(nap, m[i].ph == M_SETTLING ? fmax(0, m[i].st->p.settle_s - (drv_now() - m[i].t0))
+                                : m[i].ph == M_START  ? 0
+                                                       : m[i].st->p.poll_s);
+            }
+        }
+        if (!busy)
+            return 0;
+        if (nap > 0)
+            drv_sleep(nap);
+    }
 }
 
 int drv_stage_home(drv_stage *st, char *err, size_t errlen)
 {
-    return named(st, home(st, err, errlen), err, errlen);
-}
-
-static int move_once(drv_stage *st, double deg, char *err, size_t errlen)
-{
-    long target = lround(deg * st->p.steps_per_deg), from;
-    if (read_steps(st, &from, err, errlen))
-        return -1;
-    if (from == target)
-        return 0; /* already there: a start would show nothing to wait for */
-    if (st->ops->start_move(st->hw, target, err, errlen))
-        return -1;
-    int shown = wait_started(st, from, target, "move", err, errlen);
-    if (shown == SHOWN_NOTHING)
-        snprintf(err, errlen,
-                 "move to %.4f deg did not start within %g s (start_timeout_s): status ready, feedback at %.4f deg",
-                 deg, st->p.start_timeout_s, from / st->p.steps_per_deg);
-    if (shown < 0 || shown == SHOWN_NOTHING)
-        return -1;
-    return shown == SHOWN_BUSY ? wait_idle(st, "move", err, errlen) : 0;
-}
-
-static int move(drv_stage *st, double deg, char *err, size_t errlen)
-{
-    if (!isfinite(deg) || deg < st->p.min_deg || deg > st->p.max_deg) {
-        snprintf(err, errlen, "target %g deg outside the soft limits [%g, %g]", deg, st->p.min_deg, st->p.max_deg);
-        return -1;
-    }
-    if (!st->homed) {
-        snprintf(err, errlen, "stage not homed");
-        return -1;
-    }
-    long steps;
-    if (read_steps(st, &steps, err, errlen))
-        return -1;
-    /* backlash: arrive at every target moving upward, from at least
-     * backlash below it (clipped at the lower limit) */
-    double now = steps / st->p.steps_per_deg, pre = fmax(st->p.min_deg, deg - st->p.backlash_deg);
-    if (st->p.backlash_deg > 0 && now > pre && move_once(st, pre, err, errlen))
-        return -1;
-    if (move_once(st, deg, err, errlen))
-        return -1;
-    drv_sleep(st->p.settle_s);
-    if (read_steps(st, &steps, err, errlen))
-        return -1;
-    double got = steps / st->p.steps_per_deg;
-    if (fabs(got - deg) > st->p.tolerance_deg) {
-        snprintf(err, errlen, "stage at %.4f deg after a move to %.4f deg (tolerance %g)", got, deg,
-                 st->p.tolerance_deg);
-        return -1;
-    }
-    return 0;
+    mover m = {.st = st, .what = "homing", .deg = 0, .legs = {0}, .n_legs = 1};
+    return run(&m, 1, err, errlen);
 }
 
 int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen)
 {
-    return named(st, move(st, deg, err, errlen), err, errlen);
+    mover m;
+    if (plan_move(&m, st, deg)) {
+        snprintf(err, errlen, "%s", m.err);
+        return named(st, -1, err, errlen);
+    }
+    return run(&m, 1, err, errlen);
+}
+
+int drv_stage_move_pair(drv_stage *a, double deg_a, drv_stage *b, double deg_b, char *err, size_t errlen)
+{
+    mover m[2];
+    for (int i = 0; i < 2; i++)
+        if (plan_move(&m[i], i ? b : a, i ? deg_b : deg_a)) {
+            snprintf(err, errlen, "%s", m[i].err);
+            return named(m[i].st, -1, err, errlen);
+        }
+    return run(m, 2, err, errlen);
 }
 
 int drv_stage_position(drv_stage *st, double *deg, char *err, size_t errlen)

@@ -116,6 +116,26 @@ static void the_adaptive_request_round_trips(void **s)
     assert_false(r.adaptive.on);
 }
 
+/* The cost model the choice ranks by: a place read again costs its
+ * readings only (no stage moves, scan.c); a new incidence moves both
+ * stages at once, so the longer move counts, not the sum. */
+static void a_point_costs_its_readings_and_the_longer_move(void **s)
+{
+    (void)s;
+    gd_config *c = test_config("gauss");
+    char err[GD_ERRLEN];
+    gd_request r;
+    assert_int_equal(gd_request_parse(request, c, &r, err, sizeof err), 0);
+    c->scan.arm_speed_deg_s = 10, c->scan.sample_speed_deg_s = 5, c->scan.move_s = 0.3, c->scan.reading_s = 0.1;
+    r.averaging = 10;
+    gd_point at = {0, 0, 0, SIM_SIDE_T, GD_WHY_COARSE, 0, 0}, arm_only = {0, 40, 40, SIM_SIDE_T, GD_WHY_ADAPTIVE, 1, 0};
+    gd_point both = {30, 40, 10, SIM_SIDE_T, GD_WHY_ADAPTIVE, 1, 0};
+    assert_true(fabs(gd_point_seconds(c, &r, &at, &at) - (1.0)) < 1e-12);
+    assert_true(fabs(gd_point_seconds(c, &r, &at, &arm_only) - (1.0 + 4.0 + 0.3)) < 1e-12);
+    assert_true(fabs(gd_point_seconds(c, &r, &at, &both) - (1.0 + 6.0 + 0.3)) < 1e-12); /* the sample's 30 deg */
+    assert_true(fabs(gd_point_seconds(c, &r, NULL, &both) - (1.0 + 6.0 + 0.3)) < 1e-12);
+}
+
 /* Each curve's coarse pass holds the specular point, a point on each
  * flank within 5 deg and wing points beyond 25 deg, all from the grid. */
 static void the_coarse_pass_spans_each_lobe_and_its_wings(void **s)
@@ -235,6 +255,7 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
     plan_of(f, id, &p);
     assert_true(2 * (long)p.n < fixed_points);
     int last_round = 0;
+    size_t rereads = 0;
     for (size_t k = 0; k < p.n; k++) {
         const gd_point *q = &p.pts[k];
         assert_int_equal(q->why, q->round == 0 ? GD_WHY_COARSE : GD_WHY_ADAPTIVE);
@@ -242,15 +263,22 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
         last_round = q->round;
         if (q->why == GD_WHY_ADAPTIVE) /* one parameter: a share of its way to the target */
             assert_true(q->gain > 0 && q->gain <= 1);
-        for (size_t j = 0; j < k; j++) /* never the same point twice */
-            assert_false(same_place(q, &p.pts[j]));
+        int reads = 1; /* a place read again, never more than GD_ADAPTIVE_READS times, never in the coarse pass */
+        for (size_t j = 0; j < k; j++)
+            if (same_place(q, &p.pts[j])) {
+                reads++;
+                assert_int_equal(q->why, GD_WHY_ADAPTIVE);
+            }
+        assert_true(reads <= GD_ADAPTIVE_READS);
+        rereads += reads > 1;
     }
     assert_int_equal(last_round, st.adaptive.rounds);
+    assert_true(rereads > 0); /* the best places, read again where the stages stand */
     /* the check's plan was built beside a round (the worker's, from a
      * round's fit), not after the last point */
     assert_int_equal(q_long(f->db, ahead, id), 1);
-    print_message("fixed grid: sigma %.6f +- %.2g on %ld points; adaptive: %.6f +- %.2g on %zu\n", sigma, sd,
-                  fixed_points, a_sigma, a_sd, p.n);
+    print_message("fixed grid: sigma %.6f +- %.2g on %ld points; adaptive: %.6f +- %.2g on %zu (%zu read again)\n",
+                  sigma, sd, fixed_points, a_sigma, a_sd, p.n, rereads);
     gd_plan_free(&p);
 }
 
@@ -570,6 +598,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(bad_adaptive_requests_name_the_field),
         cmocka_unit_test(the_adaptive_request_round_trips),
+        cmocka_unit_test(a_point_costs_its_readings_and_the_longer_move),
         cmocka_unit_test(the_coarse_pass_spans_each_lobe_and_its_wings),
         cmocka_unit_test(a_schema_2_plan_reads_as_the_fixed_grid),
         cmocka_unit_test_setup_teardown(an_adaptive_scan_meets_its_target_in_fewer_points, setup_fit_checked,

@@ -1,8 +1,9 @@
 /* test_stage.c - the motion rules every stage obeys (stage.c), on the
  * in-process mock: backlash approach from below, settle time, soft limits,
  * the position check, alarms, a stuck stage and a stage that stops
- * answering; every failure a message, none blocking past its timeout. And
- * the mock backend's own status lag. */
+ * answering; every failure a message, none blocking past its timeout. Two
+ * stages moved at once, each by the same rules. And the mock backend's
+ * own status lag. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -14,10 +15,10 @@
 
 #include "mock_stage.h"
 
-static drv_stage open_mock(const char *fault)
+static drv_stage open_named(const char *section, const char *fault, const char *time_scale)
 {
-    drv_kv kv = {.section = "stage.mock"};
-    drv_kv_add(&kv, "time_scale", "100");
+    drv_kv kv = {.section = section};
+    drv_kv_add(&kv, "time_scale", time_scale);
     drv_kv_add(&kv, "settle_s", "0.02");
     drv_kv_add(&kv, "poll_s", "0.001");
     drv_kv_add(&kv, "move_timeout_s", "0.5");
@@ -27,6 +28,11 @@ static drv_stage open_mock(const char *fault)
     if (mock_stage_open(&kv, &st, err, sizeof err))
         fail_msg("open: %s", err);
     return st;
+}
+
+static drv_stage open_mock(const char *fault)
+{
+    return open_named("stage.mock", fault, "100");
 }
 
 static void backlash_and_settle(void **s)
@@ -198,6 +204,68 @@ static void moves_wait_for_a_lagging_status(void **s)
     drv_stage_close(&st);
 }
 
+/* Two stages at once: both started before either finished (the second
+ * start within a few ms of the first, each move taking about 0.4 s),
+ * each by the one-stage rules (a higher target straight up, a lower one
+ * approached from below), and a target outside one stage's limits moves
+ * neither. */
+static void a_pair_moves_both_at_once(void **s)
+{
+    (void)s;
+    drv_stage a = open_named("stage.a", "none", "5"), b = open_named("stage.b", "none", "5");
+    mock_stage *ma = a.hw, *mb = b.hw;
+    char err[DRV_ERRLEN];
+    assert_int_equal(drv_stage_home(&a, err, sizeof err), 0);
+    assert_int_equal(drv_stage_home(&b, err, sizeof err), 0);
+    double t0 = drv_now();
+    if (drv_stage_move_pair(&a, 40, &b, 30, err, sizeof err))
+        fail_msg("pair: %s", err);
+    double took = drv_now() - t0;
+    print_message("pair of moves: %.3f s, starts %.4f s apart\n", took, fabs(ma->t0 - mb->t0));
+    assert_true(took >= 0.3);               /* 40 deg at 20 deg/s, time scale 5: the motion was waited for */
+    assert_true(fabs(ma->t0 - mb->t0) < 0.1); /* started together, not one after the other */
+    double at;
+    assert_int_equal(drv_stage_position(&a, &at, err, sizeof err), 0);
+    assert_true(fabs(at - 40) <= 0.01);
+    assert_int_equal(drv_stage_position(&b, &at, err, sizeof err), 0);
+    assert_true(fabs(at - 30) <= 0.01);
+    assert_int_equal(drv_stage_move_pair(&a, 50, &b, 5, err, sizeof err), 0);
+    long want_a[] = {0, 4000, 5000}, want_b[] = {0, 3000, 450, 500};
+    assert_int_equal(ma->n_log, 3);
+    assert_int_equal(mb->n_log, 4);
+    for (int k = 0; k < 3; k++)
+        assert_int_equal(ma->log[k], want_a[k]);
+    for (int k = 0; k < 4; k++)
+        assert_int_equal(mb->log[k], want_b[k]);
+    assert_int_equal(drv_stage_move_pair(&a, 10, &b, 500, err, sizeof err), -1);
+    print_message("out of limits: %s\n", err);
+    assert_non_null(strstr(err, "[stage.b] target 500 deg outside the soft limits"));
+    assert_int_equal(ma->n_log, 3); /* a did not start */
+    drv_stage_close(&a);
+    drv_stage_close(&b);
+}
+
+/* One of a pair fails (an alarm): the error names it, and the other,
+ * still under way, is stopped short of its target. */
+static void a_pair_failure_stops_the_other(void **s)
+{
+    (void)s;
+    drv_stage a = open_named("stage.a", "none", "5"), b = open_named("stage.b", "alarm", "5");
+    mock_stage *ma = a.hw;
+    char err[DRV_ERRLEN];
+    assert_int_equal(drv_stage_home(&a, err, sizeof err), 0);
+    assert_int_equal(drv_stage_home(&b, err, sizeof err), 0);
+    assert_int_equal(drv_stage_move_pair(&a, 60, &b, 30, err, sizeof err), -1);
+    print_message("pair with an alarm: %s\n", err);
+    assert_non_null(strstr(err, "[stage.b] stage alarm 0x30 during move"));
+    double at;
+    assert_int_equal(drv_stage_position(&a, &at, err, sizeof err), 0);
+    assert_false(ma->moving);
+    assert_true(at < 59);
+    drv_stage_close(&a);
+    drv_stage_close(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -206,6 +274,8 @@ int main(void)
         cmocka_unit_test(bad_fault_setting),
         cmocka_unit_test(status_lags_the_motion),
         cmocka_unit_test(moves_wait_for_a_lagging_status),
+        cmocka_unit_test(a_pair_moves_both_at_once),
+        cmocka_unit_test(a_pair_failure_stops_the_other),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

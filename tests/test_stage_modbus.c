@@ -264,6 +264,56 @@ static void peer_drops_and_disappears(void **s)
 }
 
 /* The same driver over RTU, on a pseudo-terminal pair. */
+/* Two controllers moved at once, one with a lagging status: both arrive,
+ * every leg by the motion rules; then an alarm on one is its error, named,
+ * and the other is stopped. */
+static void two_controllers_move_at_once(void **s)
+{
+    (void)s;
+    mock_stage_peer pa, pb;
+    drv_stage a, b;
+    drv_kv ka, kb;
+    char err[DRV_ERRLEN];
+    mock_stage_faults lagging = FAST;
+    lagging.status_lag_ms = 20;
+    open_homed(&pa, &FAST, &a, &ka);
+    open_homed(&pb, &lagging, &b, &kb);
+    if (drv_stage_home(&a, err, sizeof err) || drv_stage_home(&b, err, sizeof err))
+        fail_msg("home: %s", err);
+    double targets[][2] = {{10.5, 60}, {-5.25, 59.5}, {30, -20}, {30.5, 20}};
+    for (size_t k = 0; k < sizeof targets / sizeof targets[0]; k++) {
+        double at;
+        if (drv_stage_move_pair(&a, targets[k][0], &b, targets[k][1], err, sizeof err))
+            fail_msg("pair to %g, %g: %s", targets[k][0], targets[k][1], err);
+        assert_int_equal(drv_stage_position(&a, &at, err, sizeof err), 0);
+        assert_true(fabs(at - targets[k][0]) <= 0.01);
+        assert_int_equal(drv_stage_position(&b, &at, err, sizeof err), 0);
+        assert_true(fabs(at - targets[k][1]) <= 0.01);
+    }
+    close_both(&pb, &b);
+    mock_stage_faults alarming = FAST;
+    alarming.alarm_code = 0x30;
+    assert_int_equal(mock_stage_peer_start(&pb, &alarming), 0);
+    kb = settings(&pb);
+    kb.section = "stage.b";
+    if (drv_stage_modbus_open(&kb, &b, err, sizeof err) || drv_stage_home(&b, err, sizeof err))
+        fail_msg("reopen: %s", err);
+    assert_int_equal(drv_stage_move_pair(&a, -89, &b, 10, err, sizeof err), -1);
+    print_message("pair with an alarm: %s\n", err);
+    assert_non_null(strstr(err, "[stage.b] stage alarm 0x30"));
+    int busy = 1;
+    double at, t0 = drv_now();
+    while (busy && drv_now() - t0 < 2) { /* a stop decelerates */
+        assert_int_equal(drv_stage_busy(&a, &busy, err, sizeof err), 0);
+        drv_sleep(0.005);
+    }
+    assert_int_equal(busy, 0);
+    assert_int_equal(drv_stage_position(&a, &at, err, sizeof err), 0);
+    assert_true(at > -79); /* stopped on its way from 30.5, not arrived at -89 */
+    close_both(&pa, &a);
+    close_both(&pb, &b);
+}
+
 static void rtu_over_a_pty(void **s)
 {
     (void)s;
@@ -339,6 +389,7 @@ int main(void)
         cmocka_unit_test(retries_timeouts_then_gives_up),
         cmocka_unit_test(exception_response_is_an_error),
         cmocka_unit_test(peer_drops_and_disappears),
+        cmocka_unit_test(two_controllers_move_at_once),
         cmocka_unit_test(rtu_over_a_pty),
         cmocka_unit_test(bad_settings_named),
     };

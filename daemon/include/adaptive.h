@@ -13,9 +13,12 @@
  * std), and so its progress: the share of its target precision each
  * parameter gains, capped at the target, summed; divided by the point's
  * cost in seconds (stage travel
- * from the previous point at the [scan] speeds, a move's overhead, the
+ * from the previous point at the [scan] speeds, both stages at once, a
+ * move's overhead, the
  * readings) it ranks the candidates: every angle of the grid's near step
- * over its whole range, on the sides asked, not yet planned. A round takes the best, updates C as if measured, and repeats
+ * over its whole range, on the sides asked, with fewer than GD_ADAPTIVE_READS
+ * readings planned there (a place read again costs no travel). A round
+ * takes the best, updates C as if measured, and repeats
  * up to GD_ADAPTIVE_ROUND points or until C meets the target (but at
  * least GD_ADAPTIVE_MIN_ROUND: the fit's std moves with the noise), then
  * is measured in sweeps (unless that would overrun max_minutes).
@@ -41,6 +44,7 @@
 
 #define GD_ADAPTIVE_ROUND 12
 #define GD_ADAPTIVE_MIN_ROUND 4
+#define GD_ADAPTIVE_READS 3 /* readings of one angle at most */
 #define GD_ADAPTIVE_FALLBACK_RMS 3.0
 
 typedef struct {
@@ -64,7 +68,8 @@ typedef struct {
 
 /* What moving from point from (NULL: the arm at 0 and the sample at 0)
  * to point to and reading it costs, in seconds, by the config's cost
- * model. Never fails. */
+ * model: the readings, plus the longer of the two stages' moves (they
+ * move at once). Never fails. */
 double gd_point_seconds(const gd_config *c, const gd_request *r, const gd_point *from, const gd_point *to);
 
 /* The modelled time of points pts[n] in order, from the start, seconds. */

@@ -80,6 +80,14 @@ int drv_stage_home(drv_stage *st, char *err, size_t errlen);
  * target by more than tolerance_deg. */
 int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen);
 
+/* Move a to deg_a and b to deg_b at once, each by drv_stage_move's rules
+ * (both planned before either starts: a target outside a's limits moves
+ * neither). Both are polled in turn from this thread, never concurrently:
+ * two stages may share one bus. Fails as drv_stage_move does, with the
+ * failed stage's name; the other stage, if still in motion, is then
+ * stopped. */
+int drv_stage_move_pair(drv_stage *a, double deg_a, drv_stage *b, double deg_b, char *err, size_t errlen);
+
 /* The feedback position in degrees (and kept in st->last_deg). Fails with
  * the backend's error only. */
 int drv_stage_position(drv_stage *st, double *deg, char *err, size_t errlen);
