@@ -15,8 +15,9 @@
 #define DEG (M_PI / 180.0)
 #define LINE_MAX_LEN 1024
 
-enum { COL_SIDE, COL_TI, COL_TS, COL_BSDF, COL_STD, N_COLS };
-static const char *col_name[N_COLS] = {"side", "theta_i", "theta_s", "bsdf", "std"};
+enum { COL_SIDE, COL_TI, COL_TS, COL_BSDF, COL_STD, COL_READING, N_COLS };
+static const char *col_name[N_COLS] = {"side", "theta_i", "theta_s", "bsdf", "std", "reading"};
+#define COLUMNS "side,theta_i,theta_s,bsdf[,std][,reading]"
 
 /* Split line in place at commas; returns the field count (at most max). */
 static int split(char *line, char **f, int max)
@@ -55,7 +56,7 @@ static int parse_header(char *line, int *pos, int *nf, char *err, size_t errlen,
         while (c < N_COLS && strcmp(f[k], col_name[c]))
             c++;
         if (c == N_COLS || pos[c] >= 0) {
-            snprintf(err, errlen, "%s:1: %s column '%.40s' (expected side,theta_i,theta_s,bsdf[,std])", path,
+            snprintf(err, errlen, "%s:1: %s column '%.40s' (expected " COLUMNS ")", path,
                      c == N_COLS ? "unknown" : "repeated", f[k]);
             return -1;
         }
@@ -63,7 +64,7 @@ static int parse_header(char *line, int *pos, int *nf, char *err, size_t errlen,
     }
     for (int c = 0; c < COL_STD; c++)
         if (pos[c] < 0) {
-            snprintf(err, errlen, "%s:1: missing column '%s' (expected side,theta_i,theta_s,bsdf[,std])", path,
+            snprintf(err, errlen, "%s:1: missing column '%s' (expected " COLUMNS ")", path,
                      col_name[c]);
             return -1;
         }
@@ -71,10 +72,12 @@ static int parse_header(char *line, int *pos, int *nf, char *err, size_t errlen,
 }
 
 /* One point of the file, with what its messages name: the angles as
- * parsed (degrees) and its line. */
+ * parsed (degrees), which reading of its place it is (1 without the
+ * column) and its line. */
 typedef struct {
     fit_obs o;
     double ti, ts;
+    long reading;
     size_t line;
 } row;
 
@@ -115,6 +118,10 @@ static int parse_row(char *line, const int *pos, int nf, row *r, const char *whe
         snprintf(err, errlen, "%s: std = %g is negative", where, v[COL_STD]);
         return -1;
     }
+    if (pos[COL_READING] >= 0 && !(v[COL_READING] >= 1 && v[COL_READING] <= 1e6 && v[COL_READING] == floor(v[COL_READING]))) {
+        snprintf(err, errlen, "%s: reading = %g is not a whole number from 1", where, v[COL_READING]);
+        return -1;
+    }
     double used;
     if (fit_reading(v[COL_BSDF], v[COL_STD], &used) == FIT_READING_BAD) {
         snprintf(err, errlen, "%s: bsdf = %g is negative beyond %g std of its noise%s", where, v[COL_BSDF],
@@ -126,6 +133,7 @@ static int parse_row(char *line, const int *pos, int nf, row *r, const char *whe
     r->o.std = v[COL_STD];
     r->ti = v[COL_TI];
     r->ts = v[COL_TS];
+    r->reading = pos[COL_READING] >= 0 ? (long)v[COL_READING] : 1;
     return 0;
 }
 
@@ -141,12 +149,16 @@ static int cmp_row(const void *pa, const void *pb)
         return a->o.p.side == SIM_SIDE_T ? -1 : 1;
     if (a->ts != b->ts)
         return a->ts < b->ts ? -1 : 1;
+    if (a->reading != b->reading)
+        return a->reading < b->reading ? -1 : 1;
     return a->line < b->line ? -1 : a->line > b->line;
 }
 
+/* The same reading of the same place: a place read again is another
+ * point only under another reading number. */
 static int same_point(const row *a, const row *b)
 {
-    return a->ti == b->ti && a->o.p.side == b->o.p.side && a->ts == b->ts;
+    return a->ti == b->ti && a->o.p.side == b->o.p.side && a->ts == b->ts && a->reading == b->reading;
 }
 
 /* Sort the rows; a point listed twice is refused, naming the first line
@@ -164,8 +176,11 @@ static int sort_rows(row *r, size_t n, const char *path, char *err, size_t errle
         }
     }
     if (dup) {
-        snprintf(err, errlen, "%s:%zu: duplicate of line %zu: %c at %g deg, theta_s %g deg", path, dup->line,
-                 orig->line, dup->o.p.side == SIM_SIDE_T ? 'T' : 'R', dup->ti, dup->ts);
+        char which[32] = "";
+        if (dup->reading > 1)
+            snprintf(which, sizeof which, ", reading %ld", dup->reading);
+        snprintf(err, errlen, "%s:%zu: duplicate of line %zu: %c at %g deg, theta_s %g deg%s", path, dup->line,
+                 orig->line, dup->o.p.side == SIM_SIDE_T ? 'T' : 'R', dup->ti, dup->ts, which);
         return -1;
     }
     return 0;

@@ -1,6 +1,6 @@
 /* adaptive.c - the adaptive grid's next round (see adaptive.h): fit the
  * stored points, then choose greedily, by expected progress toward the
- * target per second, among the near step's angles not yet planned. */
+ * target per second, among the near step's angles with readings left. */
 #include "adaptive.h"
 
 #include <gsl/gsl_errno.h>
@@ -321,6 +321,7 @@ done:
 
 typedef struct {
     double from;  /* |incidence - the stages' incidence| */
+    size_t k;     /* its place in the greedy order: readings of one place keep it (not libc's qsort) */
     gd_point p;
 } sweep_item;
 
@@ -330,7 +331,9 @@ static int by_sweep(const void *pa, const void *pb)
     if (a->p.ti_deg != b->p.ti_deg)
         return a->from != b->from ? (a->from > b->from) - (a->from < b->from)
                                   : (a->p.ti_deg > b->p.ti_deg) - (a->p.ti_deg < b->p.ti_deg);
-    return (a->p.arm_deg > b->p.arm_deg) - (a->p.arm_deg < b->p.arm_deg);
+    if (a->p.arm_deg != b->p.arm_deg)
+        return (a->p.arm_deg > b->p.arm_deg) - (a->p.arm_deg < b->p.arm_deg);
+    return (a->k > b->k) - (a->k < b->k);
 }
 
 /* A round's points in sweeps: the incidences nearest the stages' first,
@@ -344,7 +347,7 @@ static void order_round(const step_ctx *x, gd_point *pts, size_t n)
     if (n > GD_ADAPTIVE_ROUND)
         return;
     for (size_t i = 0; i < n; i++)
-        items[i] = (sweep_item){fabs(pts[i].ti_deg - ti), pts[i]};
+        items[i] = (sweep_item){fabs(pts[i].ti_deg - ti), i, pts[i]};
     qsort(items, n, sizeof *items, by_sweep);
     for (size_t i = 0; i < n; i++)
         sweep[i] = items[i].p;
@@ -518,7 +521,7 @@ static int next_points(const step_ctx *x, const fit_obs *used, gd_adaptive_step 
         free(ch.cand);
         free(ch.left);
         char msg[GD_TEXT];
-        snprintf(msg, sizeof msg, "grid exhausted: every point of the grid is measured %d times", GD_ADAPTIVE_READS);
+        snprintf(msg, sizeof msg, "grid exhausted: every point of the grid has %d readings planned", GD_ADAPTIVE_READS);
         stop(out, msg);
         return 0;
     }

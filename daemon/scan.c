@@ -186,6 +186,9 @@ static int paused(scan_run *r, const char *reason)
         }
         pthread_mutex_unlock(&d->mu);
         if (what == GO) {
+            /* someone may have been in the lab: the next point moves and
+             * reads both stages back, whatever they were known to be at */
+            d->lab.sample.have_last = d->lab.arm.have_last = 0;
             gd_scan_set_state(d, r->s, r->id, GD_SCAN_MEASURING, NULL);
             gd_store_event(r->s, r->id, "info", "resumed");
             return GO;

@@ -186,8 +186,9 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
         return rc;
     sqlite3_stmt *st;
     if (sqlite3_prepare_v2(s->db,
-                           "SELECT side, incidence, theta_s, bsdf, bsdf_std FROM points WHERE scan_id = ?1"
-                           " ORDER BY side DESC, incidence, theta_s",
+                           "SELECT side, incidence, theta_s, bsdf, bsdf_std,"
+                           " row_number() OVER (PARTITION BY side, incidence, theta_s ORDER BY seq)"
+                           " FROM points WHERE scan_id = ?1 ORDER BY side DESC, incidence, theta_s, seq",
                            -1, &st, NULL) != SQLITE_OK)
         return fail(s, err, errlen);
     sqlite3_bind_int64(st, 1, id);
@@ -199,10 +200,11 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
         snprintf(err, errlen, "out of memory");
         return -1;
     }
-    fprintf(f, "side,theta_i,theta_s,bsdf,std\n");
+    fprintf(f, "side,theta_i,theta_s,bsdf,std,reading\n"); /* reading: a place read again is another point */
     while ((rc = sqlite3_step(st)) == SQLITE_ROW)
-        fprintf(f, "%s,%.10g,%.10g,%.10g,%.10g\n", sqlite3_column_text(st, 0), sqlite3_column_double(st, 1),
-                sqlite3_column_double(st, 2), sqlite3_column_double(st, 3), sqlite3_column_double(st, 4));
+        fprintf(f, "%s,%.10g,%.10g,%.10g,%.10g,%lld\n", sqlite3_column_text(st, 0), sqlite3_column_double(st, 1),
+                sqlite3_column_double(st, 2), sqlite3_column_double(st, 3), sqlite3_column_double(st, 4),
+                (long long)sqlite3_column_int64(st, 5));
     sqlite3_finalize(st);
     if (fclose(f) || rc != SQLITE_DONE) {
         free(buf);

@@ -261,24 +261,38 @@ static int plan_move(mover *m, drv_stage *st, double deg)
     return 0;
 }
 
-/* Run movers m[n] to their ends, polling each in turn. On a failure the
- * others still in motion are stopped (a scan that failed must not leave a
- * stage running); err gets the failed stage's message, named. */
+/* After m[i] failed: the others still in motion are stopped (a scan that
+ * failed must not leave a stage running), their positions no longer
+ * known (they may still be slowing down); err gets m[i]'s message,
+ * named, and what became of each other one. */
+static int failed(mover *m, int n, int i, char *err, size_t errlen)
+{
+    snprintf(err, errlen, "%s", m[i].err);
+    named(m[i].st, -1, err, errlen);
+    for (int j = 0; j < n; j++) {
+        if (j == i || !(m[j].ph == M_STARTING || m[j].ph == M_MOVING))
+            continue;
+        char e2[DRV_ERRLEN];
+        int stopped = m[j].st->ops->stop(m[j].st->hw, e2, sizeof e2) == 0;
+        m[j].st->have_last = 0;
+        size_t used = strlen(err);
+        if (used + 1 < errlen)
+            snprintf(err + used, errlen - used, stopped ? "; [%s] stopped" : "; [%s] stopping it failed: %s",
+                     m[j].st->name, e2);
+    }
+    return -1;
+}
+
+/* Run movers m[n] to their ends, polling each in turn; on a failure see
+ * failed(). */
 static int run(mover *m, int n, char *err, size_t errlen)
 {
     for (;;) {
         int busy = 0;
         double nap = 1;
         for (int i = 0; i < n; i++) {
-            if (advance(&m[i])) {
-                for (int j = 0; j < n; j++)
-                    if (j != i && (m[j].ph == M_STARTING || m[j].ph == M_MOVING)) {
-                        char e2[DRV_ERRLEN];
-                        m[j].st->ops->stop(m[j].st->hw, e2, sizeof e2);
-                    }
-                snprintf(err, errlen, "%s", m[i].err);
-                return named(m[i].st, -1, err, errlen);
-            }
+            if (advance(&m[i]))
+                return failed(m, n, i, err, errlen);
             if (m[i].ph != M_DONE) {
                 busy = 1;
                 nap = fmin(nap, m[i].ph == M_SETTLING ? fmax(0, m[i].st->p.settle_s - (drv_now() - m[i].t0))

@@ -103,6 +103,23 @@ grep -q "dup.csv:12: duplicate of line 5: T at 30 deg, theta_s 12 deg" "$tmp/err
 sed 's/^T,30.0,1.2e1,/T,30,12.000001,/' "$tmp/dup.csv" | sed '$d' >"$tmp/near.csv"
 "$G" fit --data "$tmp/near.csv" --model gauss --hybrid off >"$tmp/out" 2>"$tmp/err"
 [ $? -ne 2 ] && ok || bad "12.000001 deg is another angle than 12: $(cat "$tmp/err")"
+# a place read again (an adaptive scan's points CSV) is another point under
+# another reading number; the same reading twice is a duplicate
+awk -F, 'NR == 1 { print $0 ",reading"; next } { print $0 ",1" } NR == 2 { again = $0 }
+         END { split(again, f, ","); v = f[4]; f[4] = v * 1.001; print f[1] "," f[2] "," f[3] "," f[4] ",2";
+               print f[1] "," f[2] "," f[3] "," v * 0.999 ",3" }' "$tmp/m.csv" >"$tmp/again.csv"
+"$G" fit --data "$tmp/again.csv" --model gauss --hybrid off --curves "$tmp/again-c.csv" >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 0 ] && grep -q "^status      converged" "$tmp/out" &&
+    [ "$(wc -l <"$tmp/again-c.csv")" -eq $(($(wc -l <"$tmp/m.csv") + 2)) ]; then ok; else
+    bad "readings again: $(cat "$tmp/err"; wc -l "$tmp/again-c.csv" "$tmp/m.csv")"; fi
+n_again=$(wc -l <"$tmp/again.csv")
+tail -n 2 "$tmp/again.csv" | head -n 1 >>"$tmp/again.csv"
+expect_exit2 fit --data "$tmp/again.csv"
+grep -q "again.csv:$((n_again + 1)): duplicate of line $((n_again - 1)): .*, reading 2" "$tmp/err" && ok ||
+    bad "same reading twice: $(cat "$tmp/err")"
+printf 'side,theta_i,theta_s,bsdf,reading\nT,0,0,0.5,0\n' >"$tmp/r0.csv"
+expect_exit2 fit --data "$tmp/r0.csv"
+grep -q "r0.csv:2: reading = 0 is not a whole number from 1" "$tmp/err" && ok || bad "reading 0: $(cat "$tmp/err")"
 
 # bad data: a message naming the line, exit 2
 printf 'side,theta_i,theta_s\nT,0,1\n' >"$tmp/d1.csv"

@@ -9,6 +9,7 @@
 #include "daemonutil.h"
 
 #include "adaptive.h"
+#include "measure_csv.h"
 
 #include "tmpdir.h"
 
@@ -274,6 +275,24 @@ static void an_adaptive_scan_meets_its_target_in_fewer_points(void **state)
     }
     assert_int_equal(last_round, st.adaptive.rounds);
     assert_true(rereads > 0); /* the best places, read again where the stages stand */
+    /* its points CSV, readings again included, reads back in gonio fit's reader */
+    char *csv, path[160], err2[GD_ERRLEN];
+    size_t len, n_read;
+    gd_store *store;
+    assert_int_equal(gd_store_open(&store, f->db, err2, sizeof err2), 0);
+    assert_int_equal(gd_store_points_csv(store, id, &csv, &len, err2, sizeof err2), 0);
+    gd_store_close(store);
+    snprintf(path, sizeof path, "%s/adaptive-points.csv", dir);
+    FILE *out = fopen(path, "w");
+    assert_non_null(out);
+    assert_int_equal(fwrite(csv, 1, len, out), len);
+    assert_int_equal(fclose(out), 0);
+    free(csv);
+    fit_obs *obs;
+    if (measure_csv_read(path, "T,R", &obs, &n_read, err2, sizeof err2))
+        fail_msg("the adaptive scan's points CSV does not read back: %s", err2);
+    assert_int_equal(n_read, p.n);
+    free(obs);
     /* the check's plan was built beside a round (the worker's, from a
      * round's fit), not after the last point */
     assert_int_equal(q_long(f->db, ahead, id), 1);

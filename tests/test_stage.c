@@ -257,7 +257,8 @@ static void a_pair_failure_stops_the_other(void **s)
     assert_int_equal(drv_stage_home(&b, err, sizeof err), 0);
     assert_int_equal(drv_stage_move_pair(&a, 60, &b, 30, err, sizeof err), -1);
     print_message("pair with an alarm: %s\n", err);
-    assert_non_null(strstr(err, "[stage.b] stage alarm 0x30 during move"));
+    assert_non_null(strstr(err, "[stage.b] stage alarm 0x30 during move; [stage.a] stopped"));
+    assert_false(a.have_last); /* where it stopped is not known until read */
     double at;
     assert_int_equal(drv_stage_position(&a, &at, err, sizeof err), 0);
     assert_false(ma->moving);

@@ -263,7 +263,6 @@ static void peer_drops_and_disappears(void **s)
     assert_non_null(strstr(err, "connect"));
 }
 
-/* The same driver over RTU, on a pseudo-terminal pair. */
 /* Two controllers moved at once, one with a lagging status: both arrive,
  * every leg by the motion rules; then an alarm on one is its error, named,
  * and the other is stopped. */
@@ -314,6 +313,7 @@ static void two_controllers_move_at_once(void **s)
     close_both(&pb, &b);
 }
 
+/* The same driver over RTU, on a pseudo-terminal pair. */
 static void rtu_over_a_pty(void **s)
 {
     (void)s;

@@ -85,7 +85,9 @@ int drv_stage_move(drv_stage *st, double deg, char *err, size_t errlen);
  * neither). Both are polled in turn from this thread, never concurrently:
  * two stages may share one bus. Fails as drv_stage_move does, with the
  * failed stage's name; the other stage, if still in motion, is then
- * stopped. */
+ * stopped, and the message ends "; [name] stopped" (or "; [name]
+ * stopping it failed: ..."); its last position is then unknown
+ * (have_last 0). */
 int drv_stage_move_pair(drv_stage *a, double deg_a, drv_stage *b, double deg_b, char *err, size_t errlen);
 
 /* The feedback position in degrees (and kept in st->last_deg). Fails with
