@@ -28,7 +28,7 @@ INC_DRV    := -Idrivers/include
 INC_MOCK   := -Itests/mock/include $(INC_DRV) $(INC_SIM)
 INC_DAEMON := -Idaemon/include $(INC_FIT) $(INC_DRV) -Itests/mock/include
 INC_WEB    := -Iweb/include $(INC_DAEMON)
-INC_CLI    := -Icli $(INC_FIT) -Iweb/include
+INC_CLI    := -Icli -Iweb/include $(INC_DAEMON)
 # everything, for the white-box rest (each layer's objects get their own below)
 INC        := $(INC_WEB) -Isim -Ifit -Idrivers -Idaemon -Iweb -Icli -Itests -Itests/mock
 
@@ -142,9 +142,9 @@ $(BA)/mock-stage-server: tests/mock/mock_stage_server.c $(BA)/libmock.a
 $(B)/tests/test_stage_peer: $(B)/mock-stage-server
 $(BA)/tests/test_stage_peer: $(BA)/mock-stage-server
 
-$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/web/token.o $(B)/libfit.a $(B)/libsim.a
+$(B)/gonio: $(CLI_SRC:%.c=$(B)/%.o) $(B)/web/token.o $(B)/libdaemon.a $(B)/libmock.a $(B)/libdrivers.a $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $^ $(LDLIBS)
-$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/web/token.o $(BA)/libfit.a $(BA)/libsim.a
+$(BA)/gonio: $(CLI_SRC:%.c=$(BA)/%.o) $(BA)/web/token.o $(BA)/libdaemon.a $(BA)/libmock.a $(BA)/libdrivers.a $(BA)/libfit.a $(BA)/libsim.a
 	$(CC) $(CFLAGS) $(SAN) -o $@ $^ $(LDLIBS)
 
 CLI_LIB := $(filter-out cli/main.c,$(CLI_SRC))

@@ -22,6 +22,12 @@ int cmd_fit(int argc, char **argv);
  * failed) or 2 (bad usage). */
 int cmd_scan(int argc, char **argv);
 
+/* `gonio export ID --db FILE [--out DIR] [--force]`: a stored scan's files
+ * from goniod's database, read-only; 0, 1 (a file not written: the ones
+ * before it stay) or 2 (bad usage, no such scan, a database it cannot
+ * read). */
+int cmd_export(int argc, char **argv);
+
 /* Scene options (--key value or --key=value, --scene FILE) into st; keys
  * listed in extra (NULL-terminated) are returned in extra_val instead. */
 int cli_parse_scene_args(int argc, char **argv, settings *st, const char *const *extra, char **extra_val,

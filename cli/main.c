@@ -5,7 +5,9 @@
 
 #include "commands.h"
 
-static const char usage[] = "usage: gonio sim|fit|scan [options]   (gonio sim --help, gonio fit --help, gonio scan --help)\n";
+static const char usage[] =
+    "usage: gonio sim|fit|scan|export [options]   (gonio sim --help, gonio fit --help, gonio scan --help,\n"
+    "       gonio export --help)\n";
 
 int main(int argc, char **argv)
 {
@@ -22,6 +24,8 @@ int main(int argc, char **argv)
         return cmd_fit(argc - 2, argv + 2);
     if (!strcmp(argv[1], "scan"))
         return cmd_scan(argc - 2, argv + 2);
+    if (!strcmp(argv[1], "export"))
+        return cmd_export(argc - 2, argv + 2);
     if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
         fputs(usage, stdout);
         return 0;

@@ -214,6 +214,39 @@ int gd_store_open(gd_store **out, const char *path, char *err, size_t errlen)
     return 0;
 }
 
+int gd_store_open_readonly(gd_store **out, const char *path, char *err, size_t errlen)
+{
+    gd_store *s = calloc(1, sizeof *s);
+    if (!s) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    int v = -1;
+    if (sqlite3_open_v2(path, &s->db, SQLITE_OPEN_READONLY | SQLITE_OPEN_NOMUTEX, NULL) != SQLITE_OK)
+        snprintf(err, errlen, "database %s: %s", path, s->db ? sqlite3_errmsg(s->db) : "out of memory");
+    else {
+        sqlite3_busy_timeout(s->db, 10000);
+        char inner[GD_ERRLEN] = "";
+        if (check_owner(s, inner, sizeof inner) == 0 && (v = gd_store_version(s)) != GD_STORE_VERSION) {
+            if (v < 0)
+                snprintf(inner, sizeof inner, "reading the schema version failed");
+            else if (v == 0)
+                snprintf(inner, sizeof inner, "an empty database, no goniolab scans in it");
+            else
+                snprintf(inner, sizeof inner, "schema version %d, this gonio reads %d: start goniod once to migrate it",
+                         v, GD_STORE_VERSION);
+        }
+        if (v != GD_STORE_VERSION)
+            snprintf(err, errlen, "%s: %s", path, inner);
+    }
+    if (v != GD_STORE_VERSION) {
+        gd_store_close(s);
+        return -1;
+    }
+    *out = s;
+    return 0;
+}
+
 void gd_store_close(gd_store *s)
 {
     if (!s)

@@ -253,6 +253,73 @@ static json_t *group_curves(json_t *pts)
     return curves;
 }
 
+int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen)
+{
+    int rc = exists(s, id, err, errlen);
+    if (rc)
+        return rc;
+    sqlite3_stmt *st;
+    if (sqlite3_prepare_v2(s->db,
+                           "SELECT side, incidence, theta_s, measured, simulated, std FROM curves WHERE fit_id ="
+                           " (SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1)"
+                           " ORDER BY incidence, side DESC, theta_s, id",
+                           -1, &st, NULL) != SQLITE_OK)
+        return fail(s, err, errlen);
+    sqlite3_bind_int64(st, 1, id);
+    char *buf = NULL;
+    size_t cap = 0;
+    FILE *f = open_memstream(&buf, &cap);
+    if (!f) {
+        sqlite3_finalize(st);
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    fprintf(f, "side,theta_i,theta_s,measured,simulated,std\n");
+    long rows = 0;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        rows++;
+        fprintf(f, "%s,%.10g,%.10g,%.10g,%.10g,%.10g\n", sqlite3_column_text(st, 0), sqlite3_column_double(st, 1),
+                sqlite3_column_double(st, 2), sqlite3_column_double(st, 3), sqlite3_column_double(st, 4),
+                sqlite3_column_double(st, 5));
+    }
+    sqlite3_finalize(st);
+    if (fclose(f) || rc != SQLITE_DONE) {
+        free(buf);
+        return rc != SQLITE_DONE ? fail(s, err, errlen) : (snprintf(err, errlen, "out of memory"), -1);
+    }
+    if (rows == 0) {
+        free(buf);
+        return 1;
+    }
+    *csv = buf;
+    *len = strlen(buf);
+    return 0;
+}
+
+int gd_store_exports_each(gd_store *s, long id, int (*fn)(void *ctx, const char *filename, const char *content,
+                                                          size_t len),
+                          void *ctx, char *err, size_t errlen)
+{
+    int rc = exists(s, id, err, errlen);
+    if (rc)
+        return rc;
+    sqlite3_stmt *st;
+    if (sqlite3_prepare_v2(s->db,
+                           "SELECT filename, content FROM exports WHERE fit_id ="
+                           " (SELECT max(id) FROM fits WHERE scan_id = ?1) ORDER BY id",
+                           -1, &st, NULL) != SQLITE_OK)
+        return fail(s, err, errlen);
+    sqlite3_bind_int64(st, 1, id);
+    int r = 0;
+    while (r == 0 && (rc = sqlite3_step(st)) == SQLITE_ROW)
+        r = fn(ctx, (const char *)sqlite3_column_text(st, 0), (const char *)sqlite3_column_blob(st, 1),
+               (size_t)sqlite3_column_bytes(st, 1));
+    sqlite3_finalize(st);
+    if (r)
+        return r;
+    return rc == SQLITE_DONE ? 0 : fail(s, err, errlen);
+}
+
 int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t errlen)
 {
     int rc = exists(s, id, err, errlen);

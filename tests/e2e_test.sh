@@ -6,7 +6,8 @@
 # "ready" line, measured points plotted, progress advancing, the running
 # estimate in `gonio scan status` and on the page) and after the
 # fit (fitted lines), the fitted sigma near the virtual sample's 10 deg,
-# the points CSV read by gonio fit, a BSDF download, control without the
+# the points CSV read by gonio fit, a BSDF download, gonio export of both
+# scans from the database (the daemon stopped), control without the
 # token refused, an adaptive scan's line in the status and on the page,
 # SIGTERM a clean stop. Screenshots go to
 # build/test-artifacts/. Ends with "e2e: N passed, N failed".
@@ -128,7 +129,33 @@ browse "$URL/" "$tmp/page-adaptive.html" "$art/page-adaptive.png" && ok || bad "
 console_clean "$tmp/page-adaptive.html.log" && ok || bad "console (adaptive): $(grep CONSOLE "$tmp/page-adaptive.html.log")"
 grep -Eq 'id="adaptive">[1-9][0-9]* rounds, worst relative std sigma [0-9.e-]+ \(target 0.00012\); (target met|cap reached)' \
     "$tmp/page-adaptive.html" && ok || bad "no adaptive line on the page: $(grep -o 'id="adaptive">[^<]*' "$tmp/page-adaptive.html")"
+"$G" scan export "$id" --format ssdd --dir glass-air -o "$tmp/face2.ssdd" || bad "SSDD download after the refit"
 kill -TERM $pid
 wait $pid
 [ $? -eq 0 ] && ok || bad "goniod did not stop cleanly on SIGTERM: $(tail -3 "$tmp/goniod.log")"
+# gonio export: the same files from the database, no daemon, the database
+# not written (SQLite may add a WAL reader's -shm beside it); the adaptive
+# scan's points (a place read again) fit again
+sum=$(sha256sum <"$tmp/goniolab-mock.db")
+mkdir "$tmp/x"
+"$G" export "$id" --db "$tmp/goniolab-mock.db" --out "$tmp/x" >"$tmp/xout" 2>"$tmp/err" && ok || bad "export: $(cat "$tmp/err")"
+cmp -s "$tmp/x/scan$id-points.csv" "$tmp/points.csv" && ok || bad "export's points differ from the API's"
+xs=$(grep -- '-glass-air.ssdd$' "$tmp/xout")
+[ -n "$xs" ] && cmp -s "$xs" "$tmp/face2.ssdd" && ok || bad "export's SSDD differs from the API's: $(cat "$tmp/xout")"
+[ "$(wc -l <"$tmp/xout")" -eq 9 ] && [ "$(stat -c %a "$tmp/x/scan$id-fit.json")" = "$(printf '%o' $((0666 & ~$(umask))))" ] &&
+    grep -q '"cauchy"' "$tmp/x/scan$id-fit.json" && head -n 1 "$tmp/x/scan$id-curves.csv" | grep -q "^side,theta_i,theta_s,measured,simulated,std$" &&
+    ok || bad "export's files: $(cat "$tmp/xout"; ls -l "$tmp/x")"
+"$G" export "$id" --db "$tmp/goniolab-mock.db" --out "$tmp/x" 2>"$tmp/err"
+[ $? -eq 1 ] && grep -q "scan$id-points.csv exists (--force writes over it)" "$tmp/err" && ok || bad "export over a file: $(cat "$tmp/err")"
+"$G" export "$id" --db "$tmp/goniolab-mock.db" --out "$tmp/x" --force >/dev/null && ok || bad "export --force"
+"$G" export "$aid" --db "$tmp/goniolab-mock.db" --out "$tmp/x" >/dev/null &&
+    "$G" fit --data "$tmp/x/scan$aid-points.csv" --model gauss --hybrid off >"$tmp/afit" 2>&1 && ok ||
+    bad "the adaptive scan's exported points do not fit: $(tail -2 "$tmp/afit")"
+"$G" export 999 --db "$tmp/goniolab-mock.db" --out "$tmp/x" 2>"$tmp/err"
+[ $? -eq 2 ] && grep -q "no scan 999 in" "$tmp/err" && ok || bad "export of no scan: $(cat "$tmp/err")"
+"$G" export "$id" --db "$tmp/none.db" 2>"$tmp/err"
+[ $? -eq 2 ] && [ ! -e "$tmp/none.db" ] && ok || bad "export of a missing database: $(cat "$tmp/err")"
+"$G" export x1 --db "$tmp/goniolab-mock.db" 2>"$tmp/err"
+[ $? -eq 2 ] && grep -q "ID must be a scan number" "$tmp/err" && ok || bad "export x1: $(cat "$tmp/err")"
+[ "$(sha256sum <"$tmp/goniolab-mock.db")" = "$sum" ] && ok || bad "export changed the database"
 summary e2e

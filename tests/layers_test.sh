@@ -38,8 +38,9 @@ cannot INC_WEB daemon_int.h
 cannot INC_WEB lab.h
 can INC_CLI token.h
 can INC_CLI fit.h
-cannot INC_CLI http.h       # it needs the daemon's headers, which the CLI does not see
-cannot INC_CLI daemon.h
+can INC_CLI store.h         # gonio export reads goniod's database (the CLI is a program on top)
+cannot INC_CLI daemon_int.h # but not the daemon's internals
+cannot INC_CLI store_int.h
 
 # parsing the Makefile asks pkg-config nothing
 out=$(PKG_CONFIG_LIBDIR=/nonexistent PKG_CONFIG_PATH= make -n deps 2>&1)

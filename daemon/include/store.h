@@ -50,6 +50,15 @@ typedef struct {
  * step rolled back); every message but out of memory names path. */
 int gd_store_open(gd_store **s, const char *path, char *err, size_t errlen);
 
+/* Open path to read only (gonio export, beside a running goniod or
+ * without one): the file is not created or written, no schema migrated
+ * (SQLite may create the -wal and -shm files beside a WAL database, as
+ * any reader does).
+ * -1 with a message naming path: it cannot be opened, is not goniolab's,
+ * or its schema is not this build's (older: "start goniod once to
+ * migrate it"; newer); also when out of memory. */
+int gd_store_open_readonly(gd_store **s, const char *path, char *err, size_t errlen);
+
 /* Closes the connection and frees s (NULL: nothing). Never fails. */
 void gd_store_close(gd_store *s);
 
@@ -176,10 +185,24 @@ int gd_store_scan_json(gd_store *s, long id, json_t **out, char *err, size_t err
  * -1 as above. */
 int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
-/* The points as CSV in gonio sim's columns (side,theta_i,theta_s,bsdf,std),
- * sorted by side, incidence and angle, so gonio fit reads it. 1 no such
- * scan; -1 as above. */
+/* The points as CSV in gonio sim's columns and the reading of their place
+ * (side,theta_i,theta_s,bsdf,std,reading: an adaptive scan may read a
+ * place again), sorted by side, incidence, angle and reading, so gonio fit
+ * reads it. 1 no such scan; -1 as above. */
 int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
+
+/* The latest fit's curves as CSV in fit_export_curves's columns
+ * (side,theta_i,theta_s,measured,simulated,std), a row per point it
+ * fitted. 1 no such scan, or no fit with curves; -1 as above. */
+int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
+
+/* Each BSDF file of the scan's latest fit (those gd_store_export hands
+ * out), in the order stored, to fn (its name and content; fn returns 0 to
+ * go on, else that is returned). 0 also when there are none; 1 no such
+ * scan; -1 as above. */
+int gd_store_exports_each(gd_store *s, long id, int (*fn)(void *ctx, const char *filename, const char *content,
+                                                          size_t len),
+                          void *ctx, char *err, size_t errlen);
 
 /* Measured curves per incidence and side (live during a scan) with the
  * latest fit's simulation where there is one. 1 no such scan; -1 as
