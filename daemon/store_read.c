@@ -179,17 +179,14 @@ int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t e
     return *out ? 0 : no_memory(err, errlen);
 }
 
-int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen)
+/* The rows of sql (?1 the scan) as CSV: header, then each row's n first
+ * columns, the first as text, the others as numbers (%.10g; an integer
+ * column as such). 0 with *rows, or -1. */
+static int csv_of(gd_store *s, const char *sql, long id, const char *header, int n, char **csv, size_t *len,
+                  long *rows, char *err, size_t errlen)
 {
-    int rc = exists(s, id, err, errlen);
-    if (rc)
-        return rc;
     sqlite3_stmt *st;
-    if (sqlite3_prepare_v2(s->db,
-                           "SELECT side, incidence, theta_s, bsdf, bsdf_std,"
-                           " row_number() OVER (PARTITION BY side, incidence, theta_s ORDER BY seq)"
-                           " FROM points WHERE scan_id = ?1 ORDER BY side DESC, incidence, theta_s, seq",
-                           -1, &st, NULL) != SQLITE_OK)
+    if (sqlite3_prepare_v2(s->db, sql, -1, &st, NULL) != SQLITE_OK)
         return fail(s, err, errlen);
     sqlite3_bind_int64(st, 1, id);
     char *buf = NULL;
@@ -200,11 +197,19 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
         snprintf(err, errlen, "out of memory");
         return -1;
     }
-    fprintf(f, "side,theta_i,theta_s,bsdf,std,reading\n"); /* reading: a place read again is another point */
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW)
-        fprintf(f, "%s,%.10g,%.10g,%.10g,%.10g,%lld\n", sqlite3_column_text(st, 0), sqlite3_column_double(st, 1),
-                sqlite3_column_double(st, 2), sqlite3_column_double(st, 3), sqlite3_column_double(st, 4),
-                (long long)sqlite3_column_int64(st, 5));
+    fprintf(f, "%s\n", header);
+    int rc;
+    *rows = 0;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+        ++*rows;
+        fprintf(f, "%s", sqlite3_column_text(st, 0));
+        for (int c = 1; c < n; c++)
+            if (sqlite3_column_type(st, c) == SQLITE_INTEGER)
+                fprintf(f, ",%lld", (long long)sqlite3_column_int64(st, c));
+            else
+                fprintf(f, ",%.10g", sqlite3_column_double(st, c));
+        fputc('\n', f);
+    }
     sqlite3_finalize(st);
     if (fclose(f) || rc != SQLITE_DONE) {
         free(buf);
@@ -213,6 +218,20 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
     *csv = buf;
     *len = strlen(buf);
     return 0;
+}
+
+int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen)
+{
+    int rc = exists(s, id, err, errlen);
+    if (rc)
+        return rc;
+    long rows;
+    /* reading: a place read again is another point */
+    return csv_of(s,
+                  "SELECT side, incidence, theta_s, bsdf, bsdf_std,"
+                  " row_number() OVER (PARTITION BY side, incidence, theta_s ORDER BY seq)"
+                  " FROM points WHERE scan_id = ?1 ORDER BY side DESC, incidence, theta_s, seq",
+                  id, "side,theta_i,theta_s,bsdf,std,reading", 6, csv, len, &rows, err, errlen);
 }
 
 /* Group rows (incidence, side, theta_s, measured, std, simulated) into
@@ -258,41 +277,18 @@ int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err
     int rc = exists(s, id, err, errlen);
     if (rc)
         return rc;
-    sqlite3_stmt *st;
-    if (sqlite3_prepare_v2(s->db,
-                           "SELECT side, incidence, theta_s, measured, simulated, std FROM curves WHERE fit_id ="
-                           " (SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1)"
-                           " ORDER BY incidence, side DESC, theta_s, id",
-                           -1, &st, NULL) != SQLITE_OK)
-        return fail(s, err, errlen);
-    sqlite3_bind_int64(st, 1, id);
-    char *buf = NULL;
-    size_t cap = 0;
-    FILE *f = open_memstream(&buf, &cap);
-    if (!f) {
-        sqlite3_finalize(st);
-        snprintf(err, errlen, "out of memory");
+    long rows;
+    if (csv_of(s,
+               "SELECT side, incidence, theta_s, measured, simulated, std FROM curves WHERE fit_id ="
+               " (SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1)"
+               " ORDER BY incidence, side DESC, theta_s, id",
+               id, "side,theta_i,theta_s,measured,simulated,std", 6, csv, len, &rows, err, errlen))
         return -1;
-    }
-    fprintf(f, "side,theta_i,theta_s,measured,simulated,std\n");
-    long rows = 0;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
-        rows++;
-        fprintf(f, "%s,%.10g,%.10g,%.10g,%.10g,%.10g\n", sqlite3_column_text(st, 0), sqlite3_column_double(st, 1),
-                sqlite3_column_double(st, 2), sqlite3_column_double(st, 3), sqlite3_column_double(st, 4),
-                sqlite3_column_double(st, 5));
-    }
-    sqlite3_finalize(st);
-    if (fclose(f) || rc != SQLITE_DONE) {
-        free(buf);
-        return rc != SQLITE_DONE ? fail(s, err, errlen) : (snprintf(err, errlen, "out of memory"), -1);
-    }
     if (rows == 0) {
-        free(buf);
+        free(*csv);
+        *csv = NULL;
         return 1;
     }
-    *csv = buf;
-    *len = strlen(buf);
     return 0;
 }
 
