@@ -12,14 +12,24 @@ enum { SAMPLE = 1, ARM = 2, DET = 4, IO = 8 };
 
 const char *const gd_lab_part_names[GD_PARTS] = {"stage.sample", "stage.detector", "detector", "io"};
 
+/* Where a stage is, from its backend: not through the driver, whose
+ * drv_stage_position would also refresh the position it keeps, as no real
+ * detector's light does (and hide a scan that trusts a stale one). */
+static int stage_angle(const drv_stage *st, double *deg, char *err, size_t errlen)
+{
+    long steps;
+    if (st->ops->read_steps(st->hw, &steps, err, errlen))
+        return -1;
+    *deg = steps / st->p.steps_per_deg;
+    return 0;
+}
+
 /* The mock detector's view of the lab: stage angles and the beam. */
 static int geometry(void *ctx, double *ti, double *arm, int *beam, char *err, size_t errlen)
 {
     gd_lab *lab = ctx;
     *beam = lab->shutter_open && lab->source_on;
-    return drv_stage_position(&lab->sample, ti, err, errlen) || drv_stage_position(&lab->arm, arm, err, errlen)
-               ? -1
-               : 0;
+    return stage_angle(&lab->sample, ti, err, errlen) || stage_angle(&lab->arm, arm, err, errlen) ? -1 : 0;
 }
 
 static int named(const gd_part *p, int rc, char *err, size_t errlen)

@@ -22,6 +22,7 @@
 #include "tmpdir.h"
 
 #include "daemonutil.h"
+#include "mock_stage.h"
 #include "family.h"
 #include "mock_io.h"
 #include "sim.h"
@@ -474,6 +475,10 @@ static void the_interlock_pauses_until_closed_and_resumed(void **state)
     assert_false(mock_io_shutter(&f->d->lab.io));
     assert_int_equal(gd_scan_resume(f->d, id, err, sizeof err), GD_ESTATE);
     assert_non_null(strstr(err, "interlock is open"));
+    /* someone in the lab turns the sample stage 5 deg meanwhile */
+    mock_stage *ms = f->d->lab.sample.hw;
+    long at = lround(ms->pos), logged = ms->n_log;
+    ms->pos = ms->start = ms->target = (double)(at + 500);
     long frozen = st.done;
     mock_io_set_interlock(&f->d->lab.io, 1); /* closed again: still paused until asked */
     drv_sleep(0.3);
@@ -484,6 +489,12 @@ static void the_interlock_pauses_until_closed_and_resumed(void **state)
     assert_int_equal(gd_daemon_wait_idle(f->d, 600), 0);
     gd_status_get(f->d, &st);
     assert_string_equal(gd_scan_state_name(st.scan_state), "done");
+    /* the first point after the resume moved it back (from above: the
+     * backlash leg, then the incidence), not trusting where it was left
+     * (before, the points up to the next incidence were read 5 deg off) */
+    assert_true(ms->n_log >= logged + 2);
+    assert_int_equal(ms->log[logged], at - 50);
+    assert_int_equal(ms->log[logged + 1], at);
     long total = q_long(f->db, "SELECT total FROM scans WHERE id = %ld", id);
     assert_int_equal(q_long(f->db, "SELECT count(DISTINCT seq) FROM points WHERE scan_id = %ld", id), total);
     assert_int_equal(q_long(f->db, "SELECT count(*) FROM points WHERE scan_id = %ld", id), total);
