@@ -33,7 +33,9 @@ static int plain_name(const char *name)
     return name && *name && *name != '.' && !strchr(name, '/') && strlen(name) < 256;
 }
 
-/* name into o->dir, whole or not at all (a temporary file renamed). */
+/* name into o->dir, whole or not at all: a temporary file, synced, then
+ * renamed over the name (--force) or linked to it, which fails on a file
+ * that is there, even one made meanwhile. */
 static int write_file(void *ctx, const char *name, const char *content, size_t len)
 {
     out_dir *o = ctx;
@@ -43,7 +45,10 @@ static int write_file(void *ctx, const char *name, const char *content, size_t l
         return -1;
     }
     char path[1100], tmp[1120];
-    snprintf(path, sizeof path, "%s/%s", o->dir, name);
+    if ((size_t)snprintf(path, sizeof path, "%s/%s", o->dir, name) >= sizeof path) {
+        snprintf(o->err, sizeof o->err, "the output path for %s is longer than %zu characters", name, sizeof path - 1);
+        return -1;
+    }
     if (!o->force && access(path, F_OK) == 0) {
         snprintf(o->err, sizeof o->err, "%s exists (--force writes over it)", path);
         return -1;
@@ -65,8 +70,15 @@ static int write_file(void *ctx, const char *name, const char *content, size_t l
         return -1;
     }
     int bad = fwrite(content, 1, len, f) != len;
+    bad |= fflush(f) != 0 || fsync(fileno(f)) != 0;
     bad |= fclose(f) != 0;
-    if (bad || rename(tmp, path)) {
+    if (!bad && !o->force && link(tmp, path)) {
+        snprintf(o->err, sizeof o->err, errno == EEXIST ? "%s exists (--force writes over it)" : "cannot write %s: %s",
+                 path, strerror(errno));
+        unlink(tmp);
+        return -1;
+    }
+    if (bad || (o->force ? rename(tmp, path) : unlink(tmp))) {
         snprintf(o->err, sizeof o->err, "cannot write %s: %s", path, strerror(errno));
         unlink(tmp);
         return -1;
@@ -76,13 +88,17 @@ static int write_file(void *ctx, const char *name, const char *content, size_t l
     return 0;
 }
 
-/* The fit's JSON, scanID-fit.json. 0, 1 (no fit), -1 (o->err). */
-static int write_fit(gd_store *s, long id, out_dir *o)
+/* The latest fit's JSON, scanID-fit.json; its id into *fit, and whether
+ * it has a result (a fit refused its input: none, and no curves or
+ * files). 0, 1 (no fit), -1 (o->err). */
+static int write_fit(gd_store *s, long id, out_dir *o, long *fit_id, int *has_result)
 {
     json_t *fit;
     int rc = gd_store_fit_json(s, id, &fit, o->err, sizeof o->err);
     if (rc)
         return rc;
+    *fit_id = (long)json_integer_value(json_object_get(fit, "id"));
+    *has_result = json_is_object(json_object_get(fit, "result"));
     char *text = json_dumps(fit, JSON_INDENT(2));
     json_decref(fit);
     if (!text) {
@@ -96,38 +112,56 @@ static int write_fit(gd_store *s, long id, out_dir *o)
     return rc;
 }
 
-/* One CSV of the store (points or curves) as scanID-WHAT.csv: 0, 1 (none), -1. */
-static int write_csv(gd_store *s, long id, const char *what,
-                     int (*get)(gd_store *, long, char **, size_t *, char *, size_t), out_dir *o)
+/* csv as scanID-WHAT.csv: 0, or -1 (o->err). */
+static int write_csv(const char *csv, size_t len, long id, const char *what, out_dir *o)
 {
-    char *csv, name[64];
-    size_t len;
-    int rc = get(s, id, &csv, &len, o->err, sizeof o->err);
-    if (rc)
-        return rc;
+    char name[64];
     snprintf(name, sizeof name, "scan%ld-%s.csv", id, what);
-    rc = write_file(o, name, csv, len);
-    free(csv);
-    return rc;
+    return write_file(o, name, csv, len);
 }
 
+/* Exit status: 0, 1 a file not written (o->err), 2 the database could not
+ * be read as asked (the message printed). One read transaction: a goniod
+ * storing a refit meanwhile does not mix two fits' files. */
 static int export_scan(gd_store *s, long id, out_dir *o, const char *db)
 {
-    int rc = write_csv(s, id, "points", gd_store_points_csv, o);
-    if (rc == 1) {
+    char *csv = NULL;
+    size_t len;
+    long fit = 0;
+    int has_result = 0, rc = gd_store_query(s, "BEGIN", NULL, NULL, o->err, sizeof o->err);
+    if (rc == 0)
+        rc = gd_store_points_csv(s, id, &csv, &len, o->err, sizeof o->err);
+    if (rc == 1)
         fprintf(stderr, "gonio export: no scan %ld in %s\n", id, db);
+    else if (rc)
+        fprintf(stderr, "gonio export: %s: %s\n", db, o->err);
+    if (rc)
         return 2;
-    }
+    rc = write_csv(csv, len, id, "points", o);
+    free(csv);
     if (rc)
         return 1;
-    if ((rc = write_fit(s, id, o)) == 1) {
+    if ((rc = write_fit(s, id, o, &fit, &has_result)) == 1) {
         fprintf(stderr, "gonio export: scan %ld has no fit: its points only\n", id);
         return 0;
     }
-    if (rc || write_csv(s, id, "curves", gd_store_curves_csv, o) < 0 ||
-        gd_store_exports_each(s, id, write_file, o, o->err, sizeof o->err))
+    if (rc)
         return 1;
-    return 0;
+    if (!has_result) {
+        fprintf(stderr, "gonio export: scan %ld's latest fit has no result (see its message): no curves or BSDF files\n",
+                id);
+        return 0;
+    }
+    if ((rc = gd_store_curves_csv(s, id, fit, &csv, &len, o->err, sizeof o->err)) == 0) {
+        rc = write_csv(csv, len, id, "curves", o);
+        free(csv);
+        if (rc)
+            return 1;
+    } else if (rc < 0) {
+        fprintf(stderr, "gonio export: %s: %s\n", db, o->err);
+        return 2;
+    }
+    return gd_store_exports_each(s, id, fit, write_file, o, o->err, sizeof o->err) ? 1 : 0;
 }
 
 int cmd_export(int argc, char **argv)
@@ -153,9 +187,12 @@ int cmd_export(int argc, char **argv)
     char *end;
     errno = 0;
     long id = id_text ? strtol(id_text, &end, 10) : 0;
-    if (!id_text || !db || errno || *end || id <= 0) {
+    if (!id_text || !db || errno || *end || id <= 0 || !*o.dir) {
         fprintf(stderr, "gonio export: %s\n%s",
-                !id_text ? "the scan's ID is missing" : !db ? "--db FILE is missing" : "ID must be a scan number above 0",
+                !id_text ? "the scan's ID is missing"
+                : !db    ? "--db FILE is missing"
+                : !*o.dir ? "--out needs a directory"
+                          : "ID must be a scan number above 0",
                 usage);
         return 2;
     }

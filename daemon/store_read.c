@@ -179,16 +179,18 @@ int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t e
     return *out ? 0 : no_memory(err, errlen);
 }
 
-/* The rows of sql (?1 the scan) as CSV: header, then each row's n first
- * columns, the first as text, the others as numbers (%.10g; an integer
- * column as such). 0 with *rows, or -1. */
-static int csv_of(gd_store *s, const char *sql, long id, const char *header, int n, char **csv, size_t *len,
-                  long *rows, char *err, size_t errlen)
+/* The rows of sql (?1 the scan, ?2 arg) as CSV: header, then each row's
+ * n first columns, the first as text, the others as numbers (%.10g; an
+ * integer column as such). 0 with *rows, or -1. */
+static int csv_of(gd_store *s, const char *sql, long id, long arg, const char *header, int n, char **csv,
+                  size_t *len, long *rows, char *err, size_t errlen)
 {
     sqlite3_stmt *st;
     if (sqlite3_prepare_v2(s->db, sql, -1, &st, NULL) != SQLITE_OK)
         return fail(s, err, errlen);
     sqlite3_bind_int64(st, 1, id);
+    if (sqlite3_bind_parameter_count(st) >= 2)
+        sqlite3_bind_int64(st, 2, arg);
     char *buf = NULL;
     size_t cap = 0;
     FILE *f = open_memstream(&buf, &cap);
@@ -231,7 +233,7 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
                   "SELECT side, incidence, theta_s, bsdf, bsdf_std,"
                   " row_number() OVER (PARTITION BY side, incidence, theta_s ORDER BY seq)"
                   " FROM points WHERE scan_id = ?1 ORDER BY side DESC, incidence, theta_s, seq",
-                  id, "side,theta_i,theta_s,bsdf,std,reading", 6, csv, len, &rows, err, errlen);
+                  id, 0, "side,theta_i,theta_s,bsdf,std,reading", 6, csv, len, &rows, err, errlen);
 }
 
 /* Group rows (incidence, side, theta_s, measured, std, simulated) into
@@ -272,17 +274,17 @@ static json_t *group_curves(json_t *pts)
     return curves;
 }
 
-int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen)
+int gd_store_curves_csv(gd_store *s, long id, long fit, char **csv, size_t *len, char *err, size_t errlen)
 {
     int rc = exists(s, id, err, errlen);
     if (rc)
         return rc;
     long rows;
     if (csv_of(s,
-               "SELECT side, incidence, theta_s, measured, simulated, std FROM curves WHERE fit_id ="
-               " (SELECT id FROM fits WHERE scan_id = ?1 AND result IS NOT NULL ORDER BY id DESC LIMIT 1)"
-               " ORDER BY incidence, side DESC, theta_s, id",
-               id, "side,theta_i,theta_s,measured,simulated,std", 6, csv, len, &rows, err, errlen))
+               "SELECT c.side, c.incidence, c.theta_s, c.measured, c.simulated, c.std FROM curves c"
+               " JOIN fits f ON f.id = c.fit_id WHERE f.id = ?2 AND f.scan_id = ?1"
+               " ORDER BY c.incidence, c.side DESC, c.theta_s, c.id",
+               id, fit, "side,theta_i,theta_s,measured,simulated,std", 6, csv, len, &rows, err, errlen))
         return -1;
     if (rows == 0) {
         free(*csv);
@@ -292,20 +294,21 @@ int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err
     return 0;
 }
 
-int gd_store_exports_each(gd_store *s, long id, int (*fn)(void *ctx, const char *filename, const char *content,
-                                                          size_t len),
-                          void *ctx, char *err, size_t errlen)
+int gd_store_exports_each(gd_store *s, long id, long fit,
+                          int (*fn)(void *ctx, const char *filename, const char *content, size_t len), void *ctx,
+                          char *err, size_t errlen)
 {
     int rc = exists(s, id, err, errlen);
     if (rc)
         return rc;
     sqlite3_stmt *st;
     if (sqlite3_prepare_v2(s->db,
-                           "SELECT filename, content FROM exports WHERE fit_id ="
-                           " (SELECT max(id) FROM fits WHERE scan_id = ?1) ORDER BY id",
+                           "SELECT e.filename, e.content FROM exports e JOIN fits f ON f.id = e.fit_id"
+                           " WHERE f.id = ?2 AND f.scan_id = ?1 ORDER BY e.id",
                            -1, &st, NULL) != SQLITE_OK)
         return fail(s, err, errlen);
     sqlite3_bind_int64(st, 1, id);
+    sqlite3_bind_int64(st, 2, fit);
     int r = 0;
     while (r == 0 && (rc = sqlite3_step(st)) == SQLITE_ROW)
         r = fn(ctx, (const char *)sqlite3_column_text(st, 0), (const char *)sqlite3_column_blob(st, 1),

@@ -191,18 +191,18 @@ int gd_store_points_json(gd_store *s, long id, json_t **out, char *err, size_t e
  * reads it. 1 no such scan; -1 as above. */
 int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
 
-/* The latest fit's curves as CSV in fit_export_curves's columns
- * (side,theta_i,theta_s,measured,simulated,std), a row per point it
- * fitted. 1 no such scan, or no fit with curves; -1 as above. */
-int gd_store_curves_csv(gd_store *s, long id, char **csv, size_t *len, char *err, size_t errlen);
+/* Fit fit's curves (fits.id; a fit of scan id) as CSV in
+ * fit_export_curves's columns (side,theta_i,theta_s,measured,simulated,
+ * std), a row per point it fitted. 1 no such scan, or that fit has no
+ * curves (it failed); -1 as above. */
+int gd_store_curves_csv(gd_store *s, long id, long fit, char **csv, size_t *len, char *err, size_t errlen);
 
-/* Each BSDF file of the scan's latest fit (those gd_store_export hands
- * out), in the order stored, to fn (its name and content; fn returns 0 to
- * go on, else that is returned). 0 also when there are none; 1 no such
- * scan; -1 as above. */
-int gd_store_exports_each(gd_store *s, long id, int (*fn)(void *ctx, const char *filename, const char *content,
-                                                          size_t len),
-                          void *ctx, char *err, size_t errlen);
+/* Each BSDF file of fit fit (of scan id), in the order stored, to fn (its
+ * name and content; fn returns 0 to go on, else that is returned). 0 also
+ * when there are none; 1 no such scan; -1 as above. */
+int gd_store_exports_each(gd_store *s, long id, long fit,
+                          int (*fn)(void *ctx, const char *filename, const char *content, size_t len), void *ctx,
+                          char *err, size_t errlen);
 
 /* Measured curves per incidence and side (live during a scan) with the
  * latest fit's simulation where there is one. 1 no such scan; -1 as
