@@ -151,8 +151,7 @@ static void run(const sample *sm, int k, const char *grid, outcome *o)
         const gd_point *q = &p.pts[i];
         o->coarse += q->why == GD_WHY_COARSE;
         for (size_t j = 0; j < i; j++)
-            if (p.pts[j].side == q->side && fabs(p.pts[j].ti_deg - q->ti_deg) < 1e-9 &&
-                fabs(p.pts[j].ts_deg - q->ts_deg) < 1e-6) {
+            if (gd_point_same_place(&p.pts[j], q)) {
                 o->again++;
                 break;
             }

@@ -60,17 +60,12 @@ void gd_adaptive_step_free(gd_adaptive_step *s)
     memset(s, 0, sizeof *s);
 }
 
-static int same_point(const gd_point *a, const gd_point *b)
-{
-    return a->side == b->side && fabs(a->ti_deg - b->ti_deg) < 1e-9 && fabs(a->ts_deg - b->ts_deg) < 1e-6;
-}
-
 /* How many readings of q the plan holds, measured or to be. */
 static int readings_of(const gd_plan *plan, const gd_point *q)
 {
     int k = 0;
     for (size_t i = 0; i < plan->n; i++)
-        k += same_point(&plan->pts[i], q);
+        k += gd_point_same_place(&plan->pts[i], q);
     return k;
 }
 

@@ -466,6 +466,11 @@ int gd_plan_rounds(const gd_plan *p)
     return k;
 }
 
+int gd_point_same_place(const gd_point *a, const gd_point *b)
+{
+    return a->side == b->side && fabs(a->ti_deg - b->ti_deg) < 1e-9 && fabs(a->ts_deg - b->ts_deg) < 1e-6;
+}
+
 static const char *const why_names[] = {"grid", "coarse", "adaptive", "fallback"};
 
 const char *gd_why_name(gd_why w)

@@ -84,7 +84,7 @@ typedef enum { M_START, M_STARTING, M_MOVING, M_SETTLING, M_DONE } phase;
 
 typedef struct {
     drv_stage *st;
-    const char *what;    /* "move" or "homing" */
+    int homing;          /* 1: homing (one leg to 0), 0: a move */
     double deg;          /* where it must end */
     double legs[2];      /* targets in deg; homing: one leg to 0 */
     int n_legs, leg;
@@ -94,6 +94,12 @@ typedef struct {
     int shown_nothing;   /* homing: a start that showed nothing, its position decides */
     char err[DRV_ERRLEN];
 } mover;
+
+/* What its messages call it. */
+static const char *what(const mover *m)
+{
+    return m->homing ? "homing" : "move";
+}
 
 /* After a start, until the controller's status shows it busy. Controllers
  * refresh their status on a cycle of their own, so the reads right after a
@@ -108,7 +114,7 @@ static int poll_starting(mover *m, int *leg_done)
 {
     drv_stage *st = m->st;
     int moving;
-    if (status(st, m->what, &moving, m->err, sizeof m->err))
+    if (status(st, what(m), &moving, m->err, sizeof m->err))
         return -1;
     if (moving) {
         m->ph = M_MOVING, m->t0 = drv_now();
@@ -123,7 +129,7 @@ static int poll_starting(mover *m, int *leg_done)
         *leg_done = 1;
         return 0;
     }
-    if (!strcmp(m->what, "homing")) { /* the readback after settling says why */
+    if (m->homing) { /* the readback after settling says why */
         m->shown_nothing = *leg_done = 1;
         return 0;
     }
@@ -138,7 +144,7 @@ static int poll_moving(mover *m, int *leg_done)
 {
     drv_stage *st = m->st;
     int moving;
-    if (status(st, m->what, &moving, m->err, sizeof m->err))
+    if (status(st, what(m), &moving, m->err, sizeof m->err))
         return -1;
     if (!moving) {
         *leg_done = 1;
@@ -148,10 +154,10 @@ static int poll_moving(mover *m, int *leg_done)
         return 0;
     char e2[DRV_ERRLEN];
     if (st->ops->stop(st->hw, e2, sizeof e2) == 0)
-        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s (stopped)", m->what,
+        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s (stopped)", what(m),
                  st->p.move_timeout_s);
     else /* not "stopped": it may still be moving */
-        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s, and stopping it failed: %.150s", m->what,
+        snprintf(m->err, sizeof m->err, "stage %s did not finish within %g s, and stopping it failed: %.150s", what(m),
                  st->p.move_timeout_s, e2);
     return -1;
 }
@@ -161,19 +167,18 @@ static int poll_moving(mover *m, int *leg_done)
 static int start_leg(mover *m, int *leg_done)
 {
     drv_stage *st = m->st;
-    int homing = !strcmp(m->what, "homing");
     m->target = lround(m->legs[m->leg] * st->p.steps_per_deg);
-    if (homing) {
+    if (m->homing) {
         char e2[DRV_ERRLEN];
         st->ops->reset_alarm(st->hw, e2, sizeof e2); /* a stale alarm blocks homing; its failure is not ours */
     }
     if (read_steps(st, &m->from, m->err, sizeof m->err))
         return -1;
-    if (!homing && m->from == m->target) {
+    if (!m->homing && m->from == m->target) {
         *leg_done = 1;
         return 0;
     }
-    if (homing ? st->ops->start_home(st->hw, m->err, sizeof m->err)
+    if (m->homing ? st->ops->start_home(st->hw, m->err, sizeof m->err)
                : st->ops->start_move(st->hw, m->target, m->err, sizeof m->err))
         return -1;
     m->ph = M_STARTING, m->t0 = drv_now();
@@ -189,12 +194,12 @@ static int check_arrival(mover *m)
         return -1;
     double got = steps / st->p.steps_per_deg;
     if (fabs(got - m->deg) <= st->p.tolerance_deg) {
-        if (!strcmp(m->what, "homing"))
+        if (m->homing)
             st->homed = 1;
         m->ph = M_DONE;
         return 0;
     }
-    if (strcmp(m->what, "homing"))
+    if (!m->homing)
         snprintf(m->err, sizeof m->err, "stage at %.4f deg after a move to %.4f deg (tolerance %g)", got, m->deg,
                  st->p.tolerance_deg);
     else if (m->shown_nothing)
@@ -241,7 +246,7 @@ static int advance(mover *m)
 static int plan_move(mover *m, drv_stage *st, double deg)
 {
     memset(m, 0, sizeof *m);
-    m->st = st, m->what = "move", m->deg = deg;
+    m->st = st, m->deg = deg;
     if (!isfinite(deg) || deg < st->p.min_deg || deg > st->p.max_deg) {
         snprintf(m->err, sizeof m->err, "target %g deg outside the soft limits [%g, %g]", deg, st->p.min_deg,
                  st->p.max_deg);
@@ -309,7 +314,7 @@ static int run(mover *m, int n, char *err, size_t errlen)
 
 int drv_stage_home(drv_stage *st, char *err, size_t errlen)
 {
-    mover m = {.st = st, .what = "homing", .deg = 0, .legs = {0}, .n_legs = 1};
+    mover m = {.st = st, .homing = 1, .deg = 0, .legs = {0}, .n_legs = 1};
     return run(&m, 1, err, errlen);
 }
 

@@ -70,6 +70,10 @@ typedef struct {
     double gain; /* adaptive: its expected progress toward the target (adaptive.h), summed over the parameters */
 } gd_point;
 
+/* Whether a and b are one place (side, incidence and angle): an adaptive
+ * scan may read a place more than once. Never fails. */
+int gd_point_same_place(const gd_point *a, const gd_point *b);
+
 /* "grid", "coarse", "adaptive", "fallback" ("unknown" for none). Never
  * fails. */
 const char *gd_why_name(gd_why w);
