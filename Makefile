@@ -114,12 +114,21 @@ $(1)/libweb.a: $(WEB_SRC:%.c=$(1)/%.o) $(1)/page.o
 	ar rcs $$@ $$^
 endef
 $(foreach b,$(B) $(BA) $(BF),$(eval $(call LIBRARIES,$(b))))
-# text compiled in as a C string: the mock lab's config and the page
-EMBED = { echo 'const char $(1)[] ='; sed 's/\\/\\\\/g; s/"/\\"/g; s/.*/    "&\\n"/' $(2); echo ';'; } > $(3)
+# text compiled in as a C string: the mock lab's config and the page ("?"
+# escaped: C11 would read "??" followed by another character as a trigraph)
+EMBED = { echo 'const char $(1)[] ='; sed 's/\\/\\\\/g; s/"/\\"/g; s/?/\\?/g; s/.*/    "&\\n"/' $(2); echo ';'; } > $(3)
 $(B)/mocklab.c: daemon/mocklab.ini
 	@mkdir -p $(dir $@)
 	$(call EMBED,gd_mocklab_ini,$<,$@)
-$(B)/page.c: web/page.html
+# the page with what it includes (uPlot, its stylesheet and licence, from
+# web/vendor/) put in place of each "<!-- include FILE -->" line
+PAGE_PARTS = $(wildcard web/vendor/uplot/*)
+$(B)/page.html: web/page.html $(PAGE_PARTS)
+	@mkdir -p $(dir $@)
+	awk '/^<!-- include [^ ]+ -->$$/ { f = "web/" $$3; n = 0; while ((r = (getline l < f)) > 0) { print l; n++ } \
+	    if (r < 0 || !n) { print "page: cannot include " f > "/dev/stderr"; exit 1 } close(f); next } { print }' $< > $@ \
+	    || { rm -f $@; exit 1; }
+$(B)/page.c: $(B)/page.html
 	@mkdir -p $(dir $@)
 	$(call EMBED,gd_page_html,$<,$@)
 $(BA)/mocklab.c $(BA)/page.c: $(BA)/%.c: $(B)/%.c
@@ -226,7 +235,7 @@ run: deps
 	@B=$(B) sh scripts/demo.sh
 
 deps:
-	@sh scripts/deps.sh
+	@B=$(B) sh scripts/deps.sh
 
 # A variable's value, for the shell checks (tests/layers_test.sh).
 print-%:

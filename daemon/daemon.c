@@ -494,6 +494,7 @@ int gd_daemon_close(gd_daemon *d, double grace_s)
     if (d->est_joinable)
         pthread_join(d->est_thread, NULL);
     fit_check_plan_free(d->est_last.check);
+    free(d->est_last.sim);
     gd_store_close(d->store);
     gd_lock_release(d->lock_fd);
     pthread_mutex_destroy(&d->lab_mu);

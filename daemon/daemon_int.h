@@ -65,6 +65,8 @@ struct gd_daemon {
                                 * estimate's worker; the fit takes it (owned) */
         long check_scan;
         int building;          /* the worker builds one now (that scan's fit waits: it is the same work) */
+        gd_estimate_point *sim; /* its simulation at its points, for the page's live curves (n_sim) */
+        size_t n_sim;
     } est_last;
     int lock_fd;           /* the database's lock, held while open */
 };

@@ -107,6 +107,21 @@ static void publish(gd_daemon *d, long scan, const fit_result *res, size_t n, in
     e->history[e->n_history - 1] = (gd_est_step){curves, e->params[0].value, e->params[0].std, res->rms};
 }
 
+/* The estimate's simulation at its points (mu held). Out of memory keeps
+ * none: the page then shows no live curve, the estimate itself stands. */
+static void keep_simulation(gd_daemon *d, const fit_result *res, const fit_obs *obs, size_t n)
+{
+    free(d->est_last.sim);
+    d->est_last.n_sim = 0;
+    d->est_last.sim = res->sim && n ? malloc(n * sizeof *d->est_last.sim) : NULL;
+    if (!d->est_last.sim)
+        return;
+    for (size_t i = 0; i < n; i++)
+        d->est_last.sim[i] = (gd_estimate_point){obs[i].p.side == SIM_SIDE_R ? 'R' : 'T', obs[i].p.theta_i / DEG,
+                                                 obs[i].p.theta_s / DEG, res->sim[i]};
+    d->est_last.n_sim = n;
+}
+
 void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_obs *obs, size_t n, int warm)
 {
     if (d->est_last.check_scan != scan && !d->est_last.building) { /* an earlier scan's plan serves none */
@@ -118,7 +133,26 @@ void gd_estimate_show(gd_daemon *d, long scan, const fit_result *res, const fit_
     d->est_last.rms = res->rms;
     d->est_last.engine = res->engine;
     d->est_last.ndf = res->ndf;
+    keep_simulation(d, res, obs, n);
     publish(d, scan, res, n, count_curves(obs, n), warm);
+}
+
+int gd_estimate_points(gd_daemon *d, long id, gd_estimate_point **pts, size_t *n)
+{
+    *pts = NULL;
+    *n = 0;
+    pthread_mutex_lock(&d->mu);
+    int rc = 0;
+    if (d->est_last.scan == id && d->est_last.n_sim) {
+        *pts = malloc(d->est_last.n_sim * sizeof **pts);
+        if (*pts) {
+            memcpy(*pts, d->est_last.sim, d->est_last.n_sim * sizeof **pts);
+            *n = d->est_last.n_sim;
+        } else
+            rc = -1;
+    }
+    pthread_mutex_unlock(&d->mu);
+    return rc;
 }
 
 /* The engine check's plan for the scan's final fit, from this estimate's

@@ -191,6 +191,7 @@ static int paused(scan_run *r, const char *reason)
             d->lab.sample.have_last = d->lab.arm.have_last = 0;
             gd_scan_set_state(d, r->s, r->id, GD_SCAN_MEASURING, NULL);
             gd_store_event(r->s, r->id, "info", "resumed");
+            gd_log(GD_LOG_INFO, "scan %ld resumed", r->id);
             return GO;
         }
         if (what >= 0)

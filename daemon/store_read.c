@@ -94,7 +94,9 @@ static void unpack(json_t *o, const char *key)
     "scans.id AS id, scans.state AS state, scans.reason AS reason, samples.name AS sample, scans.operator AS "   \
     "operator, scans.total AS total, (SELECT count(*) FROM points WHERE scan_id = scans.id) AS done, "          \
     "scans.created AS created, scans.started AS started, scans.finished AS finished, "                           \
-    "(SELECT status FROM fits WHERE scan_id = scans.id ORDER BY id DESC LIMIT 1) AS fit_status "
+    "(SELECT status FROM fits WHERE scan_id = scans.id ORDER BY id DESC LIMIT 1) AS fit_status, "                \
+    "(SELECT rms FROM fits WHERE scan_id = scans.id ORDER BY id DESC LIMIT 1) AS fit_rms, "                      \
+    "(SELECT model FROM fits WHERE scan_id = scans.id ORDER BY id DESC LIMIT 1) AS fit_model "
 
 int gd_store_scans_json(gd_store *s, long limit, long offset, json_t **out, char *err, size_t errlen)
 {
@@ -236,8 +238,8 @@ int gd_store_points_csv(gd_store *s, long id, char **csv, size_t *len, char *err
                   id, 0, "side,theta_i,theta_s,bsdf,std,reading", 6, csv, len, &rows, err, errlen);
 }
 
-/* Group rows (incidence, side, theta_s, measured, std, simulated) into
- * curves: [{incidence, side, theta_s: [], measured: [], std: [], simulated: []}].
+/* Group rows (incidence, side, theta_s, measured, std, simulated, why) into
+ * curves: [{incidence, side, theta_s: [], measured: [], std: [], simulated: [], why: []}].
  * NULL when out of memory (never a curve with points left out). */
 static json_t *group_curves(json_t *pts)
 {
@@ -254,8 +256,8 @@ static json_t *group_curves(json_t *pts)
         double t = json_number_value(json_object_get(p, "incidence"));
         const char *sd = json_string_value(json_object_get(p, "side"));
         if (!cur || t != ti || strcmp(sd ? sd : "", side)) {
-            cur = json_pack("{s:f, s:s, s:[], s:[], s:[], s:[]}", "incidence", t, "side", sd ? sd : "", "theta_s",
-                            "measured", "std", "simulated");
+            cur = json_pack("{s:f, s:s, s:[], s:[], s:[], s:[], s:[]}", "incidence", t, "side", sd ? sd : "",
+                            "theta_s", "measured", "std", "simulated", "why");
             if (json_array_append_new(curves, cur)) {
                 oom = 1;
                 break;
@@ -263,8 +265,8 @@ static json_t *group_curves(json_t *pts)
             ti = t;
             side = sd ? sd : "";
         }
-        static const char *const cols[] = {"theta_s", "measured", "std", "simulated"};
-        for (int k = 0; k < 4; k++)
+        static const char *const cols[] = {"theta_s", "measured", "std", "simulated", "why"};
+        for (int k = 0; k < 5; k++)
             oom |= json_array_append(json_object_get(cur, cols[k]), json_object_get(p, cols[k])) != 0;
     }
     if (oom) {
@@ -336,8 +338,9 @@ int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t e
     snprintf(sql, sizeof sql,
              "SELECT p.incidence AS incidence, p.side AS side, p.theta_s AS theta_s, p.bsdf AS measured,"
              " p.bsdf_std AS std, (SELECT c.simulated FROM curves c WHERE c.fit_id = %ld AND c.side = p.side AND"
-             " abs(c.incidence - p.incidence) < 1e-9 AND abs(c.theta_s - p.theta_s) < 1e-9 LIMIT 1) AS simulated"
-             " FROM points p WHERE p.scan_id = ?1 ORDER BY p.side DESC, p.incidence, p.theta_s",
+             " abs(c.incidence - p.incidence) < 1e-9 AND abs(c.theta_s - p.theta_s) < 1e-9 LIMIT 1) AS simulated,"
+             " coalesce(q.why, 'grid') AS why FROM points p LEFT JOIN plan_points q ON q.scan_id = p.scan_id AND"
+             " q.seq = p.seq WHERE p.scan_id = ?1 ORDER BY p.side DESC, p.incidence, p.theta_s, p.seq",
              fit_id);
     if (rows(s, sql, id, &pts, err, errlen))
         return -1;

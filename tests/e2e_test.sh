@@ -50,8 +50,8 @@ done_of() { sed -n 's/.*id="progress">\([0-9]*\) \/.*/\1/p' "$1" | head -n 1; }
 for i in $(seq 300); do "$G" scan status | grep -q "progress    [1-9]" && break; sleep 0.1; done
 browse "$URL/" "$tmp/page1.html" "$art/page-during-scan.png" && ok || bad "chromium (during the scan)"
 console_clean "$tmp/page1.html.log" && ok || bad "console during the scan: $(grep CONSOLE "$tmp/page1.html.log")"
-n1=$(grep -o 'class="measured"' "$tmp/page1.html" | wc -l)
-[ "$n1" -gt 0 ] && ok || bad "no measured points plotted"
+n1=$(sed -n 's/.*id="plot-T"[^>]*data-measured="\([0-9]*\)".*/\1/p' "$tmp/page1.html" | head -n 1)
+[ "${n1:-0}" -gt 0 ] && ok || bad "no measured points plotted"
 d1=$(done_of "$tmp/page1.html")
 sleep 3
 browse "$URL/" "$tmp/page2.html" && ok || bad "chromium (again)"
@@ -86,7 +86,7 @@ awk -v s="$sigma" 'BEGIN { exit !(s > 9.8 && s < 10.2) }' && ok || bad "fitted s
 grep -q "true      gauss:sigma=10" "$tmp/show" && ok || bad "the virtual sample is not shown"
 browse "$URL/?scan=$id" "$tmp/page3.html" "$art/page-fitted.png" && ok || bad "chromium (after the fit)"
 console_clean "$tmp/page3.html.log" && ok || bad "console after the fit: $(grep CONSOLE "$tmp/page3.html.log")"
-grep -q 'class="fitted"' "$tmp/page3.html" && ok || bad "no fitted curves on the page"
+grep -q 'id="plot-T"[^>]*data-fitted="[1-9]' "$tmp/page3.html" && ok || bad "no fitted curves on the page"
 grep -q 'sigma' "$tmp/page3.html" && ok || bad "no fitted parameters on the page"
 grep -q "bsdf?format=ssdd" "$tmp/page3.html" && ok || bad "no BSDF download links"
 

@@ -130,6 +130,7 @@ done
 script install sh tests/install_test.sh
 script layers sh tests/layers_test.sh
 B=build script e2e sh tests/e2e_test.sh
+B=build script browser sh tests/browser_test.sh
 B=build script demo sh tests/demo_test.sh
 BF=build/fuzz script fuzz sh tests/fuzz/run.sh
 { echo '<?xml version="1.0" encoding="UTF-8" ?>'; echo "<testsuites>"; cat "$out_dir/suites"; echo "</testsuites>"; } \

@@ -223,7 +223,15 @@ static void bad_requests_get_4xx_with_json(void **st)
     response r = http(&s, "GET", "/", NULL, NULL, 0);
     assert_int_equal(r.code, 200);
     assert_non_null(strstr(r.type, "text/html"));
-    assert_non_null(strstr(r.body, "<svg id=\"plot-T\""));
+    /* the page is whole: its plotting library inlined with its licence,
+     * nothing to load from anywhere else */
+    assert_non_null(strstr(r.body, "id=\"plot-T\""));
+    assert_non_null(strstr(r.body, "var uPlot=function()"));
+    assert_non_null(strstr(r.body, "Copyright (c) 2022 Leon Sorokin"));
+    assert_null(strstr(r.body, "<!-- include"));
+    for (const char *p = r.body; (p = strstr(p, "http")); p++) /* URLs only in comments and the licence */
+        if (!strncmp(p, "http://", 7) || !strncmp(p, "https://", 8))
+            assert_true(strncmp(p - 5, "src=\"", 5) && strncmp(p - 6, "href=\"", 6) && strncmp(p - 4, "url(", 4));
     free(r.body);
     json_t *o = expect(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 200, "status");
     assert_string_equal(json_string_value(json_object_get(o, "state")), "idle");
@@ -284,7 +292,7 @@ static void bad_requests_get_4xx_with_json(void **st)
     /* random paths, methods, queries and bodies: a 2xx or 4xx every time,
      * and the server still answers afterwards */
     static const char *const segs[] = {"api", "v1", "scans", "status", "1", "2", "0", "-1", "abc", "points",
-                                       "curves", "fit", "bsdf", "pause", "resume", "abort", "..", "%00", "metrics",
+                                       "curves", "fit", "face", "defaults", "bsdf", "pause", "resume", "abort", "..", "%00", "metrics",
                                        "", "%2e%2e", "scans?limit=2", "x%20y"};
     static const char *const verbs[] = {"GET", "POST", "PUT", "DELETE", "HEAD", "PATCH", "OPTIONS"};
     static const char *const queries[] = {"", "?format=csv", "?format=ssdd&dir=up", "?limit=-1", "?offset=9e99",
@@ -393,6 +401,103 @@ static void points_of(const char *db, char **out)
     json_decref(o);
 }
 
+/* How many points of scan id's curves carry the running estimate's value
+ * now (each curve's "running" as long as its theta_s). */
+static long running_values(const server *s, long id)
+{
+    char path[64];
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/curves", id);
+    json_t *o = expect(http(s, "GET", path, NULL, NULL, 0), 200, "curves while measuring"), *c;
+    long n = 0;
+    size_t i;
+    json_array_foreach(json_object_get(o, "curves"), i, c)
+    {
+        json_t *run = json_object_get(c, "running");
+        assert_int_equal(json_array_size(run), json_array_size(json_object_get(c, "theta_s")));
+        assert_int_equal(json_array_size(json_object_get(c, "why")), json_array_size(run));
+        for (size_t k = 0; k < json_array_size(run); k++)
+            if (json_is_number(json_array_get(run, k))) {
+                assert_true(json_number_value(json_array_get(run, k)) >= 0);
+                n++;
+            }
+    }
+    json_decref(o);
+    return n;
+}
+
+/* The angle (deg) where a curve of the face's in-plane BSDF peaks. */
+static double peak_at(json_t *theta, json_t *v)
+{
+    size_t best = 0;
+    for (size_t k = 1; k < json_array_size(v); k++)
+        if (json_number_value(json_array_get(v, k)) > json_number_value(json_array_get(v, best)))
+            best = k;
+    return json_number_value(json_array_get(theta, best));
+}
+
+/* /face against closed forms: the density is normalised (2 pi times the
+ * integral of D cos sin over the tilt is 1), a lossless interface at
+ * normal incidence from the air reflects Fresnel's 4 % and scatters at
+ * most all of the light, and the in-plane lobes peak in the mirror and
+ * Snell directions; a scan without a fit is a 404 that says so. */
+static void face_over_http(const server *s, long id)
+{
+    char path[64];
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/face", id);
+    json_t *o = expect(http(s, "GET", path, NULL, NULL, 0), 200, "face");
+    json_t *d = json_object_get(o, "density"), *t = json_object_get(d, "tilt_deg"), *v = json_object_get(d, "D");
+    double norm = 0;
+    for (size_t k = 1; k < json_array_size(t); k++) { /* trapezoids */
+        double a = json_number_value(json_array_get(t, k - 1)) * M_PI / 180, b = json_number_value(json_array_get(t, k)) * M_PI / 180;
+        double fa = json_number_value(json_array_get(v, k - 1)) * cos(a) * sin(a),
+               fb = json_number_value(json_array_get(v, k)) * cos(b) * sin(b);
+        norm += 0.5 * (b - a) * (fa + fb);
+    }
+    print_message("face: 2 pi int D cos sin = %.5f; nodes %zu\n", 2 * M_PI * norm,
+                  json_array_size(json_object_get(d, "nodes")));
+    assert_true(fabs(2 * M_PI * norm - 1) < 2e-3);
+    json_t *tis = json_object_get(o, "tis"), *air = json_object_get(tis, "air-glass");
+    assert_true(json_number_value(json_array_get(json_object_get(tis, "theta_i"), 0)) == 0);
+    double r0 = json_number_value(json_array_get(json_object_get(air, "brdf"), 0)),
+           t0 = json_number_value(json_array_get(json_object_get(air, "btdf"), 0)), f0 = 0.04; /* ((n-1)/(n+1))^2 */
+    print_message("face TIS at normal from the air: R %.5f (Fresnel %.3f), T %.5f, R + T %.5f\n", r0, f0, t0, r0 + t0);
+    assert_true(fabs(r0 - f0) < 0.004 && r0 + t0 <= 1.0 + 1e-6 && r0 + t0 > 0.95);
+    /* at 30 deg from the air: in the mirror direction the half vector is
+     * the normal, so the BRDF is D(0) F(30) G1^2 / (4 cos^2 30) (G1 within
+     * 1e-4 of 1 for sigma 10 at 30 deg); the lobe peaks at or beyond the
+     * mirror (1 / cos o), and the BTDF near Snell's direction */
+    json_t *in = json_object_get(o, "inplane"), *theta = json_object_get(in, "theta_deg");
+    json_t *c30 = json_array_get(json_object_get(json_object_get(in, "curves"), "air-glass"), 1);
+    assert_true(json_number_value(json_object_get(c30, "theta_i")) == 30);
+    size_t at = 0;
+    while (at < json_array_size(theta) && json_number_value(json_array_get(theta, at)) != -30)
+        at++;
+    double ci = cos(30 * M_PI / 180), ct = sqrt(1 - pow(sin(30 * M_PI / 180) / 1.5, 2));
+    double rs = (ci - 1.5 * ct) / (ci + 1.5 * ct), rp = (1.5 * ci - ct) / (1.5 * ci + ct), fr = (rs * rs + rp * rp) / 2;
+    double closed = json_number_value(json_array_get(v, 0)) * fr / (4 * ci * ci),
+           got = json_number_value(json_array_get(json_object_get(c30, "air"), at));
+    double mirror = peak_at(theta, json_object_get(c30, "air")), snell = peak_at(theta, json_object_get(c30, "glass"));
+    double want = -asin(sin(30 * M_PI / 180) / 1.5) * 180 / M_PI;
+    print_message("face in-plane at 30 deg from the air: BRDF at the mirror %.5g (closed form %.5g), peaks at %.1f; "
+                  "BTDF peaks at %.1f (Snell %.2f)\n", got, closed, mirror, snell, want);
+    assert_true(fabs(got / closed - 1) < 1e-3);
+    assert_true(mirror <= -30 && mirror > -50 && fabs(snell - want) <= 2);
+    json_decref(o);
+}
+
+/* /defaults: the config's [scan] defaults as a request without a sample. */
+static void defaults_over_http(const server *s)
+{
+    json_t *o = expect(http(s, "GET", "/api/v1/defaults", NULL, NULL, 0), 200, "defaults");
+    json_t *r = json_object_get(o, "request"), *inc = json_object_get(r, "incidences");
+    assert_null(json_object_get(r, "sample"));
+    assert_int_equal(json_array_size(inc), s->cfg.scan.n_incidence);
+    for (int k = 0; k < s->cfg.scan.n_incidence; k++)
+        assert_true(json_number_value(json_array_get(inc, (size_t)k)) == s->cfg.scan.incidence[k]);
+    assert_int_equal(json_integer_value(json_object_get(r, "averaging")), s->cfg.scan.averaging);
+    json_decref(o);
+}
+
 static void a_scan_over_http(void **st)
 {
     (void)st;
@@ -402,19 +507,23 @@ static void a_scan_over_http(void **st)
     long id = (long)json_integer_value(json_object_get(o, "id"));
     json_decref(o);
     char state[16], path[200];
-    long seen = -1, advanced = 0, iteration = 0;
+    long seen = -1, advanced = 0, iteration = 0, running = 0, polls = 0;
     double end = drv_now() + 600;
     for (;;) { /* poll as a client would */
         long done = status_done(&s, state);
         advanced += done > seen && seen >= 0;
         seen = done;
         fit_and_state_agree(&s, id, &iteration);
+        if (!strcmp(state, "measuring") && polls++ % 5 == 0)
+            running += running_values(&s, id);
         if (!strcmp(state, "done") || !strcmp(state, "failed") || drv_now() > end)
             break;
         drv_sleep(0.05);
     }
     assert_string_equal(state, "done");
     assert_true(advanced >= 3); /* progress moved while it ran */
+    print_message("the running estimate's values on /curves while measuring: %ld\n", running);
+    assert_true(running > 0);
     gd_daemon_wait_idle(s.d, 600);
     /* the fit */
     snprintf(path, sizeof path, "/api/v1/scans/%ld/fit", id);
@@ -492,9 +601,15 @@ static void a_scan_over_http(void **st)
     }
     assert_int_equal(total, n_json);
     json_decref(o);
-    /* scans list and one scan */
+    face_over_http(&s, id);
+    defaults_over_http(&s);
+    /* scans list (with the fit's status, model and rms) and one scan */
     o = expect(http(&s, "GET", "/api/v1/scans?limit=5", NULL, NULL, 0), 200, "scans");
     assert_int_equal(json_integer_value(json_object_get(o, "total")), 1);
+    json_t *row = json_array_get(json_object_get(o, "scans"), 0);
+    assert_string_equal(json_string_value(json_object_get(row, "fit_model")), "gauss");
+    assert_true(json_number_value(json_object_get(row, "fit_rms")) > 0.5 &&
+                json_number_value(json_object_get(row, "fit_rms")) < 2);
     json_decref(o);
     snprintf(path, sizeof path, "/api/v1/scans/%ld", id);
     o = expect(http(&s, "GET", path, NULL, NULL, 0), 200, "scan");

@@ -1,6 +1,6 @@
-/* api.c - the routes: /api/v1/status, /api/v1/scans[/{id}[/points |
- * /curves | /fit | /bsdf | /pause | /resume | /abort]], /metrics and the
- * page. Paths are matched segment by segment; nothing from a request ever
+/* api.c - the routes: /api/v1/status, /api/v1/defaults,
+ * /api/v1/scans[/{id}[/points | /curves | /fit | /face | /bsdf | /pause |
+ * /resume | /abort]], /metrics and the page. Paths are matched segment by segment; nothing from a request ever
  * becomes a file path. Ids are positive decimal integers, nothing else. */
 #include <errno.h>
 #include <math.h>
@@ -8,6 +8,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "face_view.h"
+#include "plan.h"
 #include "store.h"
 #include "web_int.h"
 
@@ -263,6 +265,62 @@ static void bsdf(gd_http *h, const gd_req *q, long id, gd_reply *r)
         gd_reply_error(r, 500, "%s", err);
 }
 
+/* What a request that names only its sample would measure: the config's
+ * [scan] defaults, for the page's form. */
+static void defaults(gd_http *h, gd_reply *r)
+{
+    gd_request req;
+    char err[GD_ERRLEN];
+    if (gd_request_parse("{\"sample\": {\"name\": \"-\", \"n\": 1.5, \"thickness_mm\": 1}}", h->cfg, &req, err,
+                         sizeof err)) {
+        gd_reply_error(r, 500, "the config's defaults do not make a request: %s", err);
+        return;
+    }
+    char *text = gd_request_json(&req);
+    json_t *o = text ? json_loads(text, 0, NULL) : NULL;
+    free(text);
+    if (o)
+        json_object_del(o, "sample"); /* the sample has no default: the operator names it */
+    if (o)
+        gd_reply_json(r, 200, json_pack("{s:o}", "request", o));
+    else
+        gd_reply_error(r, 500, "out of memory");
+}
+
+/* The running estimate's simulation, when it is this scan's, beside each
+ * measured point of its curve ("running", null where the estimate has no
+ * value: points that came after it). The curves' own "simulated" is the
+ * stored fit's. */
+static int add_running(gd_http *h, long id, json_t *o)
+{
+    gd_estimate_point *e;
+    size_t n;
+    if (gd_estimate_points(h->d, id, &e, &n))
+        return -1;
+    json_t *c;
+    size_t i;
+    int oom = 0;
+    json_array_foreach(json_object_get(o, "curves"), i, c)
+    {
+        const char *side = json_string_value(json_object_get(c, "side"));
+        side = side ? side : "";
+        double ti = json_number_value(json_object_get(c, "incidence"));
+        json_t *ts = json_object_get(c, "theta_s"), *run = json_array(), *x;
+        size_t j;
+        json_array_foreach(ts, j, x)
+        {
+            double t = json_number_value(x), v = NAN; /* a thousand points at most: a plain search */
+            for (size_t k = 0; k < n && isnan(v); k++)
+                if (e[k].side == side[0] && fabs(e[k].ti_deg - ti) < 1e-9 && fabs(e[k].ts_deg - t) < 1e-9)
+                    v = e[k].value;
+            oom |= json_array_append_new(run, isnan(v) ? json_null() : json_real(v)) != 0;
+        }
+        oom |= json_object_set_new(c, "running", run) != 0;
+    }
+    free(e);
+    return oom ? -1 : 0;
+}
+
 static void scan_read(gd_http *h, const gd_req *q, long id, const char *what, gd_reply *r)
 {
     if (!strcmp(what, "points")) {
@@ -278,10 +336,24 @@ static void scan_read(gd_http *h, const gd_req *q, long id, const char *what, gd
         return;
     char err[GD_ERRLEN];
     json_t *o = NULL;
+    if (!strcmp(what, "face")) { /* 404 says why: no fit, or a failed one */
+        int rc = gd_face_json(s, h->cfg, id, &o, err, sizeof err);
+        gd_store_close(s);
+        if (rc > 0)
+            gd_reply_error(r, 404, "%s", err);
+        else
+            read_reply(r, rc, o, "scan", id, err);
+        return;
+    }
     int rc = !*what                  ? gd_store_scan_json(s, id, &o, err, sizeof err)
              : !strcmp(what, "curves") ? gd_store_curves_json(s, id, &o, err, sizeof err)
                                        : gd_store_fit_json(s, id, &o, err, sizeof err);
     gd_store_close(s);
+    if (rc == 0 && !strcmp(what, "curves") && add_running(h, id, o)) {
+        json_decref(o);
+        rc = -1;
+        snprintf(err, sizeof err, "out of memory");
+    }
     read_reply(r, rc, o, !strcmp(what, "fit") ? "a fit of scan" : "scan", id, err);
 }
 
@@ -353,7 +425,7 @@ static const char *methods(int n, char seg[MAX_SEG][64], long *id, const char **
         return "GET";
     if (n < 3 || strcmp(seg[0], "api") || strcmp(seg[1], "v1"))
         return "";
-    if (n == 3 && !strcmp(seg[2], "status"))
+    if (n == 3 && (!strcmp(seg[2], "status") || !strcmp(seg[2], "defaults")))
         return "GET";
     if (strcmp(seg[2], "scans"))
         return "";
@@ -368,7 +440,7 @@ static const char *methods(int n, char seg[MAX_SEG][64], long *id, const char **
     *what = seg[4];
     if (!strcmp(seg[4], "fit"))
         return "GET, POST";
-    static const char *const reads[] = {"points", "curves", "fit", "bsdf", NULL},
+    static const char *const reads[] = {"points", "curves", "fit", "face", "bsdf", NULL},
                              *controls[] = {"pause", "resume", "abort", NULL};
     return one_of(seg[4], reads) ? "GET" : one_of(seg[4], controls) ? "POST" : "";
 }
@@ -416,6 +488,8 @@ void gd_route(gd_http *h, const gd_req *q, gd_reply *r)
         gd_metrics(h, r);
     else if (!strcmp(seg[2], "status"))
         status(h, r);
+    else if (!strcmp(seg[2], "defaults"))
+        defaults(h, r);
     else if (post)
         control(h, q, id, what, r);
     else if (!id)

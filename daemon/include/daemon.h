@@ -105,6 +105,17 @@ typedef struct {
 
 typedef struct gd_daemon gd_daemon;
 
+/* One point of the running estimate's simulation (degrees; side 'T' or 'R'). */
+typedef struct {
+    char side;
+    double ti_deg, ts_deg, value;
+} gd_estimate_point;
+
+/* A copy of the running estimate's simulation at the points it was fitted
+ * on, when the last estimate is scan id's (else *n = 0, *pts NULL): the
+ * page draws it as the curves grow. Free *pts. 0, or -1 out of memory. */
+int gd_estimate_points(gd_daemon *d, long id, gd_estimate_point **pts, size_t *n);
+
 /* Open the store (marking scans that were running as interrupted, and
  * queueing fits that never finished) and the instrument. 0 or -1. -1 with
  * a message, nothing left open: out of memory; the database's lock taken
