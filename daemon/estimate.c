@@ -113,7 +113,9 @@ static void keep_simulation(gd_daemon *d, const fit_result *res, const fit_obs *
 {
     free(d->est_last.sim);
     d->est_last.n_sim = 0;
-    d->est_last.sim = res->sim && n ? malloc(n * sizeof *d->est_last.sim) : NULL;
+    /* only a simulation of these very points (an adaptive step fits its
+     * readings after the reading rule, which may drop some) */
+    d->est_last.sim = res->sim && n && res->n_obs == n ? malloc(n * sizeof *d->est_last.sim) : NULL;
     if (!d->est_last.sim)
         return;
     for (size_t i = 0; i < n; i++)

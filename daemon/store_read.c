@@ -344,7 +344,14 @@ int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t e
              fit_id);
     if (rows(s, sql, id, &pts, err, errlen))
         return -1;
-    *out = json_pack("{s:I, s:o, s:o}", "scan", (json_int_t)id, "fit", fit_id > 0 ? json_integer(fit_id) : json_null(),
+    json_t *latest = NULL; /* the latest fit of any status: a failed refit shows too */
+    if (one(s, "SELECT id, status FROM fits WHERE scan_id = ?1 ORDER BY id DESC LIMIT 1", id, &latest, err,
+            errlen) < 0) {
+        json_decref(pts);
+        return -1;
+    }
+    *out = json_pack("{s:I, s:o, s:o, s:o}", "scan", (json_int_t)id, "fit",
+                     fit_id > 0 ? json_integer(fit_id) : json_null(), "latest_fit", latest ? latest : json_null(),
                      "curves", group_curves(pts));
     json_decref(pts);
     return *out ? 0 : no_memory(err, errlen);

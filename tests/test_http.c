@@ -323,7 +323,14 @@ static void bad_requests_get_4xx_with_json(void **st)
     /* reads can be made to need the token */
     assert_int_equal(start_server(&s, "off", 1), 0);
     expect_error(http(&s, "GET", "/api/v1/status", NULL, NULL, 0), 401, "read without the token");
+    expect_error(http(&s, "GET", "/api/v1/scans/1/curves", NULL, NULL, 0), 401, "curves without the token");
     json_decref(expect(http(&s, "GET", "/api/v1/status", s.token, NULL, 0), 200, "read with the token"));
+    /* but the page, which holds no data, opens without it: a browser sends
+     * no header on a navigation, and the page then reads with the token
+     * pasted into it */
+    r = http(&s, "GET", "/", NULL, NULL, 0);
+    assert_int_equal(r.code, 200);
+    free(r.body);
     stop_server(&s);
 }
 
@@ -439,7 +446,7 @@ static double peak_at(json_t *theta, json_t *v)
  * integral of D cos sin over the tilt is 1), a lossless interface at
  * normal incidence from the air reflects Fresnel's 4 % and scatters at
  * most all of the light, and the in-plane lobes peak in the mirror and
- * Snell directions; a scan without a fit is a 404 that says so. */
+ * Snell directions (a scan without a fit: a_scan_over_http). */
 static void face_over_http(const server *s, long id)
 {
     char path[64];
@@ -507,6 +514,16 @@ static void a_scan_over_http(void **st)
     long id = (long)json_integer_value(json_object_get(o, "id"));
     json_decref(o);
     char state[16], path[200];
+    /* no face before a fit, nor of a scan that is not there: 404s that say which */
+    snprintf(path, sizeof path, "/api/v1/scans/%ld/face", id);
+    response nf = http(&s, "GET", path, NULL, NULL, 0);
+    assert_int_equal(nf.code, 404);
+    assert_non_null(strstr(nf.body, "has no fit yet"));
+    free(nf.body);
+    nf = http(&s, "GET", "/api/v1/scans/99/face", NULL, NULL, 0);
+    assert_int_equal(nf.code, 404);
+    assert_non_null(strstr(nf.body, "no scan 99"));
+    free(nf.body);
     long seen = -1, advanced = 0, iteration = 0, running = 0, polls = 0;
     double end = drv_now() + 600;
     for (;;) { /* poll as a client would */

@@ -287,15 +287,17 @@ static void defaults(gd_http *h, gd_reply *r)
         gd_reply_error(r, 500, "out of memory");
 }
 
-/* The running estimate's simulation, when it is this scan's, beside each
- * measured point of its curve ("running", null where the estimate has no
- * value: points that came after it). The curves' own "simulated" is the
- * stored fit's. */
+/* The running estimate's simulation, while this scan runs or fits and the
+ * estimate is its, beside each measured point of its curve ("running",
+ * null where the estimate has no value: points that came after it; all
+ * null otherwise). The curves' own "simulated" is the stored fit's. */
 static int add_running(gd_http *h, long id, json_t *o)
 {
-    gd_estimate_point *e;
-    size_t n;
-    if (gd_estimate_points(h->d, id, &e, &n))
+    gd_estimate_point *e = NULL;
+    size_t n = 0;
+    gd_status st;
+    gd_status_get(h->d, &st); /* only while the scan runs or fits: afterwards the estimate is no running fit */
+    if (st.scan_id == id && (st.scanning || st.fitting) && gd_estimate_points(h->d, id, &e, &n))
         return -1;
     json_t *c;
     size_t i;
@@ -313,7 +315,7 @@ static int add_running(gd_http *h, long id, json_t *o)
             for (size_t k = 0; k < n && isnan(v); k++)
                 if (e[k].side == side[0] && fabs(e[k].ti_deg - ti) < 1e-9 && fabs(e[k].ts_deg - t) < 1e-9)
                     v = e[k].value;
-            oom |= json_array_append_new(run, isnan(v) ? json_null() : json_real(v)) != 0;
+            oom |= json_array_append_new(run, isfinite(v) ? json_real(v) : json_null()) != 0;
         }
         oom |= json_object_set_new(c, "running", run) != 0;
     }
@@ -468,7 +470,10 @@ void gd_route(gd_http *h, const gd_req *q, gd_reply *r)
         gd_reply_error(r, 405, "%s is not allowed here (%s)", gd_echo(e, sizeof e, q->method, 10), allowed);
         return;
     }
-    int need_token = post || h->cfg->read_requires_token || !q->loopback;
+    /* the page itself holds no data and a browser sends no header on a
+     * navigation: it is served without the token (the Host is still
+     * checked), and reads with the one pasted into it */
+    int need_token = post || (n != 0 && (h->cfg->read_requires_token || !q->loopback));
     if (need_token && !q->authorized) {
         gd_reply_error(r, 401, "%s needs \"Authorization: Bearer TOKEN\" (the token file of goniod)",
                        post ? "control" : "reading from here");

@@ -205,8 +205,9 @@ int gd_store_exports_each(gd_store *s, long id, long fit,
                           char *err, size_t errlen);
 
 /* Measured curves per incidence and side (live during a scan) with the
- * latest fit's simulation where there is one. 1 no such scan; -1 as
- * above, also when the latest fit cannot be read. */
+ * simulation of the latest fit that has one ("fit" its id), and the latest
+ * fit of any status ("latest_fit" {id, status}, null without one). 1 no
+ * such scan; -1 as above, also when the latest fit cannot be read. */
 int gd_store_curves_json(gd_store *s, long id, json_t **out, char *err, size_t errlen);
 
 /* The latest fit of the scan: status, model, params, rms, result. 1 no

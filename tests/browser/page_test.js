@@ -96,7 +96,7 @@ async function main() {
   await fill("#f-operator", "browser test");
   await page.click("#start");
   const nErr = await until(async () => (await $text("#e-sample-n")).trim(), 5, "the field error");
-  check(nErr && /n/.test(nErr), "no error at the n field: " + nErr);
+  check(nErr && /^sample\.n must be a number/.test(nErr), "no error at the n field: " + nErr);
   check(await page.$eval("#f-sample-n", e => e.getAttribute("aria-invalid")) === "true", "n not marked invalid");
   await fill("#f-sample-n", "1.5");
   await page.click("#start");
@@ -152,6 +152,14 @@ async function main() {
   await page.click("#plot-T .u-legend .u-series:nth-child(2)");
   check(!(await page.evaluate(() => plots.T.main.series[1].show)), "the legend did not hide its curve");
   await page.click("#plot-T .u-legend .u-series:nth-child(2)");
+  // and with the keyboard: the entry takes the focus, Enter toggles it, and it says so
+  await page.focus("#plot-T .u-legend .u-series:nth-child(3)");
+  await page.keyboard.press("Enter");
+  check(!(await page.evaluate(() => plots.T.main.series[2].show)) &&
+        await page.$eval("#plot-T .u-legend .u-series:nth-child(3)", e => e.getAttribute("aria-pressed")) === "false",
+        "Enter on a legend entry did not hide its curve");
+  await page.keyboard.press(" ");
+  check(await page.evaluate(() => plots.T.main.series[2].show), "Space on a legend entry did not show its curve again");
 
   // a second scan, aborted after the confirmation
   await fill("#f-sample-name", "second plate");
@@ -164,10 +172,29 @@ async function main() {
   check(await until(async () => (await scanState(id2)) === "aborted", 10, "the abort"), "second scan not aborted");
   check(dialogs === 1, "the abort asked " + dialogs + " confirmations");
 
+  // an adaptive scan from the form: its chosen points are marked as such
+  await fill("#f-sample-name", "adaptive plate");
+  await fill("#f-incidences", "0, 30");
+  await fill("#f-averaging", "10");
+  await page.select("#f-grid-mode", "adaptive");
+  await fill("#f-grid-target_rel_std", "0.00012");
+  await fill("#f-grid-max_points", "120");
+  await page.click("#start");
+  const s3 = await until(async () => { const m = /scan (\d+) started/.exec(await $text("#start-msg")); return m && Number(m[1]) > id2 ? m : null; }, 5, "the adaptive start");
+  const id3 = s3 ? Number(s3[1]) : 0;
+  check(id3 > 0 && (await api("/api/v1/scans/" + id3)).request.grid.mode === "adaptive", "the adaptive scan is not adaptive");
+  await until(async () => (await scanState(id3)) === "done" && await $data("#plot-T", "fitted") > 0, 120, "the adaptive scan's fit");
+  const chosen = (await api("/api/v1/scans/" + id3 + "/points")).points.filter(p => p.side === "T" && (p.why === "adaptive" || p.why === "fallback")).length;
+  const marked = await $data("#plot-T", "adaptive");
+  check(chosen > 0 && marked === chosen, "adaptive points: " + chosen + " chosen (T), " + marked + " marked");
+  await page.screenshot({path: art + "/page-1280-adaptive.png", fullPage: true});
+  await page.select("#f-grid-mode", "fixed");
+
   // the history lists both; open the first, refit it with another model
   await until(async () => /aborted/.test(await $text("#history tbody")), 10, "the history");
   const rows = await page.$$eval("#history tbody tr", r => r.map(t => t.cells[0].textContent + " " + t.cells[1].textContent));
-  check(rows[0].startsWith(id2 + " aborted") && rows[1].startsWith(id + " done"), "history: " + rows.join("; "));
+  check(rows.length === 3 && rows[0].startsWith(id3 + " done") && rows[1].startsWith(id2 + " aborted") &&
+        rows[2].startsWith(id + " done"), "history (newest first): " + rows.join("; "));
   await page.click(`#history button[aria-label='open scan ${id}']`);
   await until(async () => page.url().endsWith("?scan=" + id) && await $data("#plot-T", "fitted") > 0, 10, "the first scan opened");
   await page.select("#refit-model", "cauchy");
@@ -191,10 +218,12 @@ async function main() {
   // goniod saw each action, with the token in a header and in no URL
   const want = [["/api/v1/scans", 400], ["/api/v1/scans", 202], [`/api/v1/scans/${id}/pause`, 202],
                 [`/api/v1/scans/${id}/resume`, 202], ["/api/v1/scans", 202], [`/api/v1/scans/${id2}/abort`, 202],
-                [`/api/v1/scans/${id}/fit`, 202]];
+                ["/api/v1/scans", 202], [`/api/v1/scans/${id}/fit`, 202]];
   check(JSON.stringify(answers) === JSON.stringify(want.map(w => w.join(" "))), "control requests: " + answers.join(", "));
   check(posts.every(p => p.auth === "Bearer " + token), "a control request without the Bearer token");
   check(!urls.some(u => u.includes(token)), "the token in a URL");
+  const foreign = urls.filter(u => !u.startsWith(url + "/") && !u.startsWith("data:") && !u.startsWith("blob:"));
+  check(foreign.length === 0, "the page loaded from elsewhere: " + foreign.join(", "));
   const log = fs.readFileSync(logFile, "utf8");
   check(new RegExp(`scan ${id} paused: paused on request`).test(log), "goniod's log has no pause");
   check(new RegExp(`scan ${id}.*resum`).test(log) || /resumed/.test(log), "goniod's log has no resume");
