@@ -1,7 +1,8 @@
 #!/bin/sh
 # browser_test.sh - the page driven in headless Chromium (tests/browser/
 # page_test.js, puppeteer-core from npm, installed by scripts/deps.sh into
-# build/browser/) against goniod on the built-in mock lab on a free port.
+# build/browser/) against goniod on the built-in mock lab on a free port
+# (and a second one on its copy with a scripted interlock).
 # Screenshots go to build/test-artifacts/. Ends with "browser: N passed,
 # N failed".
 B=${B:-build}
@@ -22,7 +23,7 @@ for i in $(seq 100); do [ -s "$tmp/port" ] && break; sleep 0.1; done
 [ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; summary browser; exit 1; }
 # the node test prints its own summary line: pass it on, counting with ours
 out=$(NODE_PATH="$mods" timeout 600 node tests/browser/page_test.js "http://127.0.0.1:$(cat "$tmp/port")" "$tmp/token" \
-    "$tmp/goniod.log" "$(cd "$art" && pwd)" 2>&1)
+    "$tmp/goniod.log" "$(cd "$art" && pwd)" "$B/goniod" daemon/mocklab.ini 2>&1)
 rc=$?
 printf '%s\n' "$out" | grep -v '^browser: '
 n_pass=$(printf '%s\n' "$out" | sed -n 's/^browser: \([0-9]*\) passed, \([0-9]*\) failed$/\1/p')

@@ -8,12 +8,18 @@
 // goniod (its 202 and the state it made), the token in no URL, no console
 // error, and screenshots at 1280 and 390 px in ART. Prints "ok"/"FAIL"
 // lines and ends with "browser: N passed, N failed".
-// Usage: node page_test.js URL TOKEN_FILE GONIOD_LOG ART
+// Then a second goniod whose mock interlock opens 8 s after its start and
+// closes 10 s later: the page shows the scan paused by the interlock with
+// Resume disabled, and Resume works once it is closed.
+// Usage: node page_test.js URL TOKEN_FILE GONIOD_LOG ART GONIOD MOCKLAB_INI
 "use strict";
 const fs = require("fs");
+const os = require("os");
+const path = require("path");
+const {spawn} = require("child_process");
 const puppeteer = require("puppeteer-core");
 
-const [url, tokenFile, logFile, art] = process.argv.slice(2);
+const [url, tokenFile, logFile, art, goniod, mocklab] = process.argv.slice(2);
 const token = fs.readFileSync(tokenFile, "utf8").trim();
 let pass = 0, fail = 0;
 const ok = () => { pass++; };
@@ -21,8 +27,8 @@ const bad = msg => { fail++; console.log("FAIL: " + msg); };
 const check = (cond, msg) => (cond ? ok() : bad(msg));
 const sleep = ms => new Promise(r => setTimeout(r, ms));
 
-async function api(path) {
-  const r = await fetch(url + path, {headers: {Authorization: "Bearer " + token}});
+async function api(p, base = url, tok = token) {
+  const r = await fetch(base + p, {headers: {Authorization: "Bearer " + tok}});
   return r.json();
 }
 // Poll fn until it returns a truthy value or seconds pass; the value or null.
@@ -228,7 +234,53 @@ async function main() {
   check(new RegExp(`scan ${id} paused: paused on request`).test(log), "goniod's log has no pause");
   check(new RegExp(`scan ${id}.*resum`).test(log) || /resumed/.test(log), "goniod's log has no resume");
   check(consoleBad.length === 0, "console: " + consoleBad.join(" | "));
+  await interlockPause(browser);
   await browser.close();
+}
+
+// A scan paused by the interlock, as the page shows it.
+async function interlockPause(browser) {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), "goniolab-interlock-"));
+  const ini = path.join(dir, "lab.ini");
+  fs.writeFileSync(ini, fs.readFileSync(mocklab, "utf8") + "script = 8:open,18:closed\n"); // [io] is the last section
+  const d = spawn(goniod, ["-c", ini, "--state-dir", dir, "--http-port", "0", "--port-file", path.join(dir, "port")],
+                  {stdio: ["ignore", "ignore", fs.openSync(path.join(dir, "goniod.log"), "w")]});
+  try {
+    const port = await until(async () => fs.readFileSync(path.join(dir, "port"), "utf8").trim(), 10, "the second goniod");
+    if (!port) return;
+    const base = "http://127.0.0.1:" + port, tok = fs.readFileSync(path.join(dir, "token"), "utf8").trim();
+    const req = {sample: {name: "door plate", n: 1.5, thickness_mm: 2, rough: "back"}, incidences: [0, 30, 60], averaging: 30};
+    const r = await fetch(base + "/api/v1/scans", {method: "POST", headers: {Authorization: "Bearer " + tok}, body: JSON.stringify(req)});
+    check(r.status === 202, "the interlock scan did not start: " + r.status);
+    const page = await browser.newPage();
+    await page.setViewport({width: 1280, height: 900});
+    const errors = [];
+    page.on("console", m => { if (m.type() === "error" || m.type() === "warn") errors.push(m.text()); });
+    page.on("pageerror", e => errors.push(e.message));
+    await page.goto(base + "/");
+    await page.type("#token", tok);
+    await page.keyboard.press("Enter");
+    const $text = sel => page.$eval(sel, e => e.textContent);
+    const note = await until(async () => { const t = await $text("#interlock-note"); return /paused by the interlock/.test(t) ? t : null; },
+                             30, "the page to show the interlock pause");
+    check(note && /interlock opened/.test(note), "the interlock pause not said: " + note);
+    const st = await api("/api/v1/status", base, tok);
+    check(st.scan.state === "paused" && !st.interlock_closed, "the API: " + JSON.stringify(st.scan) + " closed " + st.interlock_closed);
+    check(await $text("#interlock") === "open", "the interlock not shown open");
+    check(await page.$eval("#resume", b => b.disabled && b.title === "the interlock is open"), "Resume offered with the door open");
+    await page.screenshot({path: art + "/page-1280-interlock.png"});
+    await until(async () => (await $text("#interlock")) === "closed" && !(await page.$eval("#resume", b => b.disabled)), 30,
+                "the interlock to close");
+    await page.click("#resume");
+    check(await until(async () => ["measuring", "fitting", "done"].includes((await api("/api/v1/status", base, tok)).scan.state), 10, "the resume"),
+          "not resumed after the interlock closed");
+    check(errors.length === 0, "console (interlock): " + errors.join(" | "));
+    await page.close();
+  } finally {
+    d.kill("SIGTERM");
+    await new Promise(res => { d.on("exit", res); setTimeout(res, 10000); });
+    fs.rmSync(dir, {recursive: true, force: true});
+  }
 }
 
 main().catch(e => bad("the test stopped: " + (e.stack || e))).finally(() => {
