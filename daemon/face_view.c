@@ -101,12 +101,18 @@ static json_t *inplane(const fit_face *f)
                 put(&glass, fit_frame_bsdf(f, &fr[s == 0 ? 1 : 0], down));
             }
             json_t *one = json_pack("{s:f, s:o, s:o}", "theta_i", inplane_ti[i], "air", air, "glass", glass);
-            if (!one || !list || json_array_append_new(list, one)) {
+            if (!one || !list) {
+                json_decref(one);
+                json_decref(list);
+                list = NULL;
+            } else if (json_array_append_new(list, one)) { /* which released one */
                 json_decref(list);
                 list = NULL;
             }
         }
-        if (!list || !by || json_object_set_new(by, name[s], list)) {
+        if (!by) /* set_new releases list on failure, not when by is gone */
+            json_decref(list);
+        else if (!list || json_object_set_new(by, name[s], list)) {
             json_decref(by);
             by = NULL;
         }
@@ -128,7 +134,7 @@ static int latest_density(gd_store *s, long id, sim_ndf_spec *spec, long *fit, c
     const char *ndf = json_string_value(json_object_get(json_object_get(o, "result"), "ndf"));
     *fit = (long)json_integer_value(json_object_get(o, "id"));
     rc = 1;
-    if (!ndf)
+    if (!ndf || !*ndf) /* a failed fit stores no density, or an empty one */
         snprintf(err, errlen, "scan %ld: its latest fit has no density (it failed)", id);
     else if (sim_ndf_parse(ndf, spec, err, errlen))
         rc = -1; /* a stored density we cannot read is the store's fault, not the client's */

@@ -54,6 +54,9 @@ static const char *const migrations[GD_STORE_VERSION] = {
     "ALTER TABLE plan_points ADD COLUMN why TEXT NOT NULL DEFAULT 'grid';"
     "ALTER TABLE plan_points ADD COLUMN round INTEGER NOT NULL DEFAULT 0;"
     "ALTER TABLE plan_points ADD COLUMN gain REAL;",
+    /* 3 -> 4: the curves of one fit found by its id (the page asks for a
+     * scan's curves every second while it runs) */
+    "CREATE INDEX curves_fit ON curves(fit_id);",
 };
 
 static int sql_error(gd_store *s, const char *what, char *err, size_t errlen)

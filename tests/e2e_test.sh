@@ -27,7 +27,11 @@ G="$B/gonio"
 [ "$(stat -c %a "$tmp/token")" = 600 ] && ok || bad "token file mode $(stat -c %a "$tmp/token")"
 GONIOD_TOKEN_FILE=/dev/null "$G" scan start tests/e2e-scan.json >/dev/null 2>"$tmp/err"
 [ $? -eq 1 ] && grep -q "401" "$tmp/err" && ok || bad "start without the token: $(cat "$tmp/err")"
-id=$("$G" scan start tests/e2e-scan.json) && ok || bad "scan start"
+# the scan at twice the points (about 20 s on the mock lab): it must still
+# run after a page load under load, for the pause
+sed 's/"near_step_deg": 1, "far_step_deg": 8/"near_step_deg": 0.5, "far_step_deg": 4/' tests/e2e-scan.json >"$tmp/scan.json"
+grep -q '"near_step_deg": 0.5' "$tmp/scan.json" && ok || bad "the e2e request's grid was not refined"
+id=$("$G" scan start "$tmp/scan.json") && ok || bad "scan start"
 
 browse() { # URL OUT.html [screenshot.png]
     prof=$(mktemp -d)
@@ -53,6 +57,12 @@ console_clean "$tmp/page1.html.log" && ok || bad "console during the scan: $(gre
 n1=$(sed -n 's/.*id="plot-T"[^>]*data-measured="\([0-9]*\)".*/\1/p' "$tmp/page1.html" | head -n 1)
 [ "${n1:-0}" -gt 0 ] && ok || bad "no measured points plotted"
 d1=$(done_of "$tmp/page1.html")
+# pause and resume while it is young
+"$G" scan pause "$id" >/dev/null && ok || bad "pause"
+for i in $(seq 100); do "$G" scan status | grep -q "paused" && break; sleep 0.1; done
+"$G" scan status | grep -q "^scan        $id paused paused on request" && ok || bad "not paused: $("$G" scan status)"
+"$G" scan list | grep -q "^ *$id  paused " && ok || bad "list: $("$G" scan list)"
+"$G" scan resume "$id" >/dev/null && ok || bad "resume"
 sleep 3
 browse "$URL/" "$tmp/page2.html" && ok || bad "chromium (again)"
 d2=$(done_of "$tmp/page2.html")
@@ -67,11 +77,6 @@ browse "$URL/" "$tmp/page-est.html" && grep -q 'id="estimate">gauss sigma [0-9.]
 [ -n "$d1" ] && [ -n "$d2" ] && [ "$d2" -gt "$d1" ] && ok || bad "progress did not advance on the page ($d1 -> $d2)"
 grep -q 'id="adaptive">– (fixed grid)' "$tmp/page1.html" && ok || bad "a fixed grid's adaptive line: $(grep -o 'id="adaptive">[^<]*' "$tmp/page1.html")"
 [ -s "$art/page-during-scan.png" ] && ok || bad "no screenshot"
-"$G" scan pause "$id" >/dev/null && ok || bad "pause"
-for i in $(seq 100); do "$G" scan status | grep -q "paused" && break; sleep 0.1; done
-"$G" scan status | grep -q "^scan        $id paused paused on request" && ok || bad "not paused: $("$G" scan status)"
-"$G" scan list | grep -q "^ *$id  paused " && ok || bad "list: $("$G" scan list)"
-"$G" scan resume "$id" >/dev/null && ok || bad "resume"
 
 # the scan ends, the fit follows
 for i in $(seq 900); do

@@ -287,10 +287,42 @@ static void defaults(gd_http *h, gd_reply *r)
         gd_reply_error(r, 500, "out of memory");
 }
 
+/* Order of the estimate's points: side, incidence, angle. */
+static int point_order(const void *a, const void *b)
+{
+    const gd_estimate_point *p = a, *q = b;
+    if (p->side != q->side)
+        return p->side < q->side ? -1 : 1;
+    if (p->ti_deg != q->ti_deg)
+        return p->ti_deg < q->ti_deg ? -1 : 1;
+    return p->ts_deg < q->ts_deg ? -1 : p->ts_deg > q->ts_deg;
+}
+
+/* The estimate's value at (side, ti, ts) within 1e-9 deg (the degrees
+ * went through radians and back), by bisection of the sorted e[n]; NAN
+ * when it has none. */
+static double value_at(const gd_estimate_point *e, size_t n, char side, double ti, double ts)
+{
+    gd_estimate_point from = {side, ti - 1e-9, ts - 1e-9, 0}, to = {side, ti + 1e-9, ts + 1e-9, 0};
+    size_t lo = 0, hi = n;
+    while (lo < hi) { /* the first point not before from */
+        size_t mid = lo + (hi - lo) / 2;
+        if (point_order(&e[mid], &from) < 0)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    for (; lo < n && point_order(&e[lo], &to) <= 0; lo++)
+        if (fabs(e[lo].ti_deg - ti) < 1e-9 && fabs(e[lo].ts_deg - ts) < 1e-9)
+            return e[lo].value;
+    return NAN;
+}
+
 /* The running estimate's simulation, while this scan runs or fits and the
  * estimate is its, beside each measured point of its curve ("running",
  * null where the estimate has no value: points that came after it; all
- * null otherwise). The curves' own "simulated" is the stored fit's. */
+ * null otherwise). The curves' own "simulated" is the stored fit's. The
+ * page asks every second: n log n, whatever the scan's size. */
 static int add_running(gd_http *h, long id, json_t *o)
 {
     gd_estimate_point *e = NULL;
@@ -299,6 +331,8 @@ static int add_running(gd_http *h, long id, json_t *o)
     gd_status_get(h->d, &st); /* only while the scan runs or fits: afterwards the estimate is no running fit */
     if (st.scan_id == id && (st.scanning || st.fitting) && gd_estimate_points(h->d, id, &e, &n))
         return -1;
+    if (n)
+        qsort(e, n, sizeof *e, point_order);
     json_t *c;
     size_t i;
     int oom = 0;
@@ -311,10 +345,7 @@ static int add_running(gd_http *h, long id, json_t *o)
         size_t j;
         json_array_foreach(ts, j, x)
         {
-            double t = json_number_value(x), v = NAN; /* a thousand points at most: a plain search */
-            for (size_t k = 0; k < n && isnan(v); k++)
-                if (e[k].side == side[0] && fabs(e[k].ti_deg - ti) < 1e-9 && fabs(e[k].ts_deg - t) < 1e-9)
-                    v = e[k].value;
+            double v = n ? value_at(e, n, side[0], ti, json_number_value(x)) : NAN;
             oom |= json_array_append_new(run, isfinite(v) ? json_real(v) : json_null()) != 0;
         }
         oom |= json_object_set_new(c, "running", run) != 0;

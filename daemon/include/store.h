@@ -15,7 +15,7 @@
 #include "plan.h"
 #include "state.h"
 
-#define GD_STORE_VERSION 3
+#define GD_STORE_VERSION 4
 /* PRAGMA application_id of goniolab's databases ("GNIO") */
 #define GD_STORE_APP_ID 0x474E494F
 #define GD_STORE_APP_ID_SQL "1196312911"

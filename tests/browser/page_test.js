@@ -79,7 +79,7 @@ async function main() {
 
   // every control has a name a screen reader can say
   const unnamed = await page.evaluate(() => [...document.querySelectorAll("input, select, textarea, button")]
-    .filter(e => !(e.labels && e.labels.length) && !e.getAttribute("aria-label") && !e.textContent.trim())
+    .filter(e => !(e.labels && e.labels.length) && !e.getAttribute("aria-label") && !(e.tagName === "BUTTON" && e.textContent.trim()))
     .map(e => e.id || e.outerHTML.slice(0, 60)));
   check(unnamed.length === 0, "controls without a label: " + unnamed.join(", "));
 
@@ -92,7 +92,11 @@ async function main() {
   check(await page.$eval("#token", e => e.value) === "", "the token left in its input");
 
   // the form's defaults come from the config; a bad field is refused by the API, shown at the field
-  check((await page.$eval("#f-incidences", e => e.value)).includes("0"), "no default incidences");
+  const defaults = (await api("/api/v1/defaults")).request;
+  const shownIncidences = await until(async () => page.$eval("#f-incidences", e => e.value), 5, "the form's defaults");
+  check(shownIncidences === defaults.incidences.join(", ") &&
+        Number(await page.$eval("#f-averaging", e => e.value)) === defaults.averaging,
+        "the form's defaults are not the config's: " + shownIncidences + " against " + defaults.incidences);
   const fill = async (id, v) => { await page.$eval(id, e => { e.value = ""; }); await page.type(id, v); };
   await fill("#f-sample-name", "browser plate");
   await fill("#f-sample-n", "glass");
@@ -147,8 +151,9 @@ async function main() {
   await page.mouse.move(box.x + 5, box.y + 5);
   await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2, {steps: 5});
   await sleep(200);
-  const legend = await page.$$eval("#plot-T .u-legend .u-value", v => v.map(e => e.textContent));
-  check(legend.some(t => /^-?[0-9]/.test(t)), "no values under the pointer: " + legend.join(" "));
+  const legend = await page.$$eval("#plot-T .u-legend .u-series", rows => rows.map(r => (r.querySelector(".u-value") || {}).textContent));
+  check(/^-?[0-9]/.test(legend[0]) && legend.slice(1).some(t => /^[0-9]/.test(t)),
+        "no values under the pointer: " + legend.join(" "));
   const before = await page.evaluate(() => plots.T.main.scales.x.max - plots.T.main.scales.x.min);
   await page.click("#plot-T .tools button[aria-label='zoom in']");
   const after = await page.evaluate(() => plots.T.main.scales.x.max - plots.T.main.scales.x.min);
@@ -202,7 +207,9 @@ async function main() {
   check(rows.length === 3 && rows[0].startsWith(id3 + " done") && rows[1].startsWith(id2 + " aborted") &&
         rows[2].startsWith(id + " done"), "history (newest first): " + rows.join("; "));
   await page.click(`#history button[aria-label='open scan ${id}']`);
-  await until(async () => page.url().endsWith("?scan=" + id) && await $data("#plot-T", "fitted") > 0, 10, "the first scan opened");
+  await until(async () => page.url().endsWith("?scan=" + id) && await page.evaluate(() => page.curves && page.curves.scan) === id &&
+              await $data("#plot-T", "measured") === (await api("/api/v1/scans/" + id + "/points")).points.filter(p => p.side === "T").length,
+              10, "the first scan opened");
   await page.select("#refit-model", "cauchy");
   await page.select("#refit-hybrid", "off");
   await page.click("#refit");
@@ -232,7 +239,7 @@ async function main() {
   check(foreign.length === 0, "the page loaded from elsewhere: " + foreign.join(", "));
   const log = fs.readFileSync(logFile, "utf8");
   check(new RegExp(`scan ${id} paused: paused on request`).test(log), "goniod's log has no pause");
-  check(new RegExp(`scan ${id}.*resum`).test(log) || /resumed/.test(log), "goniod's log has no resume");
+  check(new RegExp(`scan ${id} resumed`).test(log), "goniod's log has no resume");
   check(consoleBad.length === 0, "console: " + consoleBad.join(" | "));
   await interlockPause(browser);
   await browser.close();
