@@ -13,16 +13,11 @@ if [ ! -f "$mods/puppeteer-core/package.json" ]; then
     summary browser
     exit 1
 fi
-tmp=$(mktemp -d)
 art=$B/test-artifacts
 mkdir -p "$art"
-"$B/goniod" --state-dir "$tmp" --http-port 0 --port-file "$tmp/port" 2>"$tmp/goniod.log" &
-pid=$!
-trap 'kill -9 $pid 2>/dev/null; rm -rf "$tmp"' EXIT
-for i in $(seq 100); do [ -s "$tmp/port" ] && break; sleep 0.1; done
-[ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; summary browser; exit 1; }
+mock_goniod browser
 # the node test prints its own summary line: pass it on, counting with ours
-out=$(NODE_PATH="$mods" timeout 600 node tests/browser/page_test.js "http://127.0.0.1:$(cat "$tmp/port")" "$tmp/token" \
+out=$(NODE_PATH="$mods" timeout 600 node tests/browser/page_test.js "$URL" "$tmp/token" \
     "$tmp/goniod.log" "$(cd "$art" && pwd)" "$B/goniod" daemon/mocklab.ini 2>&1)
 rc=$?
 printf '%s\n' "$out" | grep -v '^browser: '

@@ -13,15 +13,9 @@
 # build/test-artifacts/. Ends with "e2e: N passed, N failed".
 B=${B:-build}
 . tests/checks.sh
-tmp=$(mktemp -d)
 art=$B/test-artifacts
 mkdir -p "$art"
-"$B/goniod" --state-dir "$tmp" --http-port 0 --port-file "$tmp/port" 2>"$tmp/goniod.log" &
-pid=$!
-trap 'kill -9 $pid 2>/dev/null; rm -rf "$tmp"' EXIT
-for i in $(seq 100); do [ -s "$tmp/port" ] && break; sleep 0.1; done
-[ -s "$tmp/port" ] && ok || { bad "goniod did not start: $(cat "$tmp/goniod.log")"; summary e2e; exit 1; }
-URL="http://127.0.0.1:$(cat "$tmp/port")"
+mock_goniod e2e
 export GONIOD_URL="$URL" GONIOD_TOKEN_FILE="$tmp/token"
 G="$B/gonio"
 [ "$(stat -c %a "$tmp/token")" = 600 ] && ok || bad "token file mode $(stat -c %a "$tmp/token")"
