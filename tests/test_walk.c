@@ -1,0 +1,354 @@
+/* test_walk.c - the microsurface random walk (sim/walk.c) against closed
+ * forms: its first order against the facet integral of the classic BSDF
+ * with the height-correlated masking-shadowing function, written out here
+ * (1 / (1 + Li + Lo) for reflection, the Beta function B(1 + Li, 1 + Lo)
+ * for transmission); its white furnace (every path leaves: R + T = 1 but
+ * for paths cut at max_order) for alpha up to 1 from both sides; its
+ * smooth limit (Fresnel's R and T); Helmholtz reciprocity of the
+ * multiply scattered transmission (the n^2 rule) from cone counts; and its
+ * evaluation (sim_walk_eval): the first order against the same closed
+ * form pointwise, every order against the sampler's cone counts, and its
+ * own white furnace (the mean of 4 pi f |cos o| over uniform directions). */
+#include <gsl/gsl_rng.h>
+
+#include "fresnel.h"
+#include "ndf.h"
+#include "testutil.h"
+#include "walk.h"
+
+#define N_1 1.5
+#define MAX_ORDER 1000
+
+static int light(void)
+{
+    const char *v = getenv("GONIO_TEST_LIGHT");
+    return v && *v;
+}
+
+static sim_ndf make(const char *text)
+{
+    sim_ndf_spec s;
+    sim_ndf d;
+    char err[SIM_ERRLEN];
+    if (sim_ndf_parse(text, &s, err, sizeof err) || sim_ndf_init(&d, &s, 1, err, sizeof err))
+        fail_msg("%s: %s", text, err);
+    return d;
+}
+
+static double lam(const sim_ndf *d, double cz) { return sim_ndf_lambda(d, fabs(cz)); }
+
+/* The first order's R and T for light from wi (the test's own integral
+ * over facet normals m of D(m) (i.m)/|cos i| G2 F or (1 - F), midpoint
+ * rule in tilt and azimuth). */
+static void first_order(const sim_ndf *d, double n, sim_vec wi, double *R, double *T)
+{
+    int from_air = wi.z > 0;
+    double eta_i = from_air ? 1.0 : n, eta_t = from_air ? n : 1.0;
+    sim_vec wiu = from_air ? wi : sim_v(wi.x, wi.y, -wi.z); /* the facets seen from wi's side: mirror */
+    double top = fmin(d->tilt_max, 0.5 * M_PI), li = lam(d, wi.z);
+    int nt = 1500, np = 720;
+    *R = *T = 0;
+    for (int a = 0; a < nt; a++) {
+        double th = top * (a + 0.5) / nt, D = sim_ndf_D_tilt(d, th);
+        if (D <= 0)
+            continue;
+        for (int b = 0; b < np; b++) {
+            double ph = 2 * M_PI * (b + 0.5) / np;
+            sim_vec m = sim_v(sin(th) * cos(ph), sin(th) * sin(ph), cos(th));
+            double c = sim_dot(wiu, m);
+            if (c <= 0)
+                continue;
+            double w = D * c / fabs(wi.z) * sin(th) * (top / nt) * (2 * M_PI / np);
+            double F = sim_fresnel(c, eta_i, eta_t);
+            sim_vec r = sim_add(sim_neg(wiu), sim_scale(m, 2 * c));
+            if (r.z > 0)
+                *R += w * F / (1 + li + lam(d, r.z));
+            double e = eta_i / eta_t, k = 1 - e * e * (1 - c * c);
+            if (k > 0 && F < 1) {
+                sim_vec t = sim_unit(sim_add(sim_scale(wiu, -e), sim_scale(m, e * c - sqrt(k))));
+                if (t.z < 0) {
+                    double lo = lam(d, t.z);
+                    *T += w * (1 - F) * exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo));
+                }
+            }
+        }
+    }
+}
+
+typedef struct {
+    double r1, t1, r, t, cut; /* fractions of the paths */
+} tally;
+
+static tally walk(const sim_walk *w, sim_vec wi, long n_paths, gsl_rng *rng)
+{
+    tally t = {0};
+    for (long k = 0; k < n_paths; k++) {
+        sim_vec wo;
+        int order = sim_walk_sample(w, wi, rng, MAX_ORDER, &wo);
+        if (!order) {
+            t.cut++;
+            continue;
+        }
+        int up = wo.z > 0, refl = (wi.z > 0) == up;
+        assert_true(isfinite(wo.x) && fabs(sim_norm(wo) - 1) < 1e-9);
+        *(refl ? &t.r : &t.t) += 1;
+        if (order == 1)
+            *(refl ? &t.r1 : &t.t1) += 1;
+    }
+    t.r1 /= n_paths, t.t1 /= n_paths, t.r /= n_paths, t.t /= n_paths, t.cut /= n_paths;
+    return t;
+}
+
+static sim_vec from(int glass, double ti) { return sim_v(sin(ti), 0, glass ? -cos(ti) : cos(ti)); }
+
+/* The first order is the classic BSDF with the height-correlated G2, and
+ * what is left (the single-scattering model's loss) is scattered again:
+ * all of it comes out. */
+static void first_order_and_furnace(void **st)
+{
+    (void)st;
+    static const char *const specs[] = {"beckmann:alpha=0.1", "beckmann:alpha=0.3", "ggx:alpha=0.3",
+                                        "ggx:alpha=1", "beckmann:alpha=1", "gauss:sigma=20"};
+    static const double tis[] = {0, 30, 60, 75, 85};
+    long paths = light() ? 20000 : 100000;
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 11);
+    double worst = 0, most_lost = 0;
+    for (size_t s = 0; s < sizeof specs / sizeof *specs; s++) {
+        sim_ndf d = make(specs[s]);
+        sim_walk w;
+        char err[SIM_ERRLEN];
+        if (sim_walk_init(&w, &d, N_1, err, sizeof err))
+            fail_msg("%s: %s", specs[s], err);
+        for (int glass = 0; glass < 2; glass++)
+            for (size_t k = 0; k < sizeof tis / sizeof *tis; k++) {
+                sim_vec wi = from(glass, tis[k] * DEG);
+                double R1, T1;
+                first_order(&d, N_1, wi, &R1, &T1);
+                tally t = walk(&w, wi, paths, rng);
+                /* binomial std of a fraction, 5 of them: a real bias of 0.5 % shows */
+                double sr = sqrt(fmax(R1 * (1 - R1), 1e-4) / paths), stt = sqrt(fmax(T1 * (1 - T1), 1e-4) / paths);
+                double zr = (t.r1 - R1) / sr, zt = (t.t1 - T1) / stt;
+                worst = fmax(worst, fmax(fabs(zr), fabs(zt)));
+                most_lost = fmax(most_lost, 1 - R1 - T1);
+                if (fabs(zr) > 5 || fabs(zt) > 5)
+                    fail_msg("%s from the %s at %g deg: first order R %.5f T %.5f, the closed form R %.5f T %.5f",
+                             specs[s], glass ? "glass" : "air", tis[k], t.r1, t.t1, R1, T1);
+                /* the furnace: every path leaves, up or down */
+                if (fabs(t.r + t.t + t.cut - 1) > 1e-12 || t.cut > 1e-4)
+                    fail_msg("%s: R %.6f + T %.6f, cut %.2g", specs[s], t.r, t.t, t.cut);
+            }
+    }
+    print_message("walk: first order within %.2f std of the closed form (6 densities, 5 incidences, both sides); "
+                  "the single-scattering model loses up to %.1f %% there, the walk nothing\n", worst,
+                  100 * most_lost);
+    assert_true(most_lost > 0.1); /* the cases include ones where multiple scattering matters */
+    gsl_rng_free(rng);
+}
+
+/* A nearly smooth boundary: Fresnel's R and T, all in one event. */
+static void smooth_limit(void **st)
+{
+    (void)st;
+    sim_ndf d = make("beckmann:alpha=0.001");
+    sim_walk w;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 5);
+    long paths = light() ? 20000 : 100000;
+    for (int glass = 0; glass < 2; glass++)
+        for (double ti = 0; ti < 80; ti += 20) {
+            double F = glass ? sim_fresnel(cos(ti * DEG), N_1, 1) : sim_fresnel(cos(ti * DEG), 1, N_1);
+            tally t = walk(&w, from(glass, ti * DEG), paths, rng);
+            double sd = sqrt(fmax(F * (1 - F), 1e-4) / paths);
+            if (fabs(t.r - F) > 5 * sd || fabs(t.r1 - t.r) > 1e-3)
+                fail_msg("smooth, from the %s at %g: R %.5f (order 1: %.5f), Fresnel %.5f", glass ? "glass" : "air", ti,
+                         t.r, t.r1, F);
+        }
+    gsl_rng_free(rng);
+}
+
+/* f(A -> B) / eta_B^2 = f(B -> A) / eta_A^2 for transmission, every order:
+ * f from the paths that leave within a cone about the other direction. */
+static void reciprocity_of_transmission(void **st)
+{
+    (void)st;
+    sim_ndf d = make("ggx:alpha=1"); /* broad: f is nearly flat over a cone, whose average is then f */
+    sim_walk w;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 3);
+    long paths = light() ? 400000 : 2000000;
+    sim_vec a = from(0, 40 * DEG), b = sim_v(-sin(10 * DEG), 0, -cos(10 * DEG)); /* air at 40, glass at 10 */
+    double cone = 6 * DEG, omega = 2 * M_PI * (1 - cos(cone));
+    double f[2];
+    for (int dir = 0; dir < 2; dir++) {
+        sim_vec wi = dir ? b : a, target = dir ? a : b;
+        long hits = 0;
+        for (long k = 0; k < paths; k++) {
+            sim_vec wo;
+            if (sim_walk_sample(&w, wi, rng, MAX_ORDER, &wo) && sim_dot(wo, target) > cos(cone))
+                hits++;
+        }
+        f[dir] = hits / (double)paths / (fabs(target.z) * omega);
+    }
+    double ab = f[0] / (N_1 * N_1), ba = f[1] / 1.0; /* eta of B (glass) is n, of A (air) 1 */
+    print_message("walk reciprocity (ggx 1, air 40 deg <-> glass 10 deg): f/eta^2 %.4f and %.4f\n", ab, ba);
+    assert_true(fabs(ab / ba - 1) < (light() ? 0.06 : 0.03));
+    gsl_rng_free(rng);
+}
+
+/* The classic BSDF with the height-correlated G2, times |cos o|, written
+ * out (Walter et al. 2007's half vectors; radiance: eta_o^2). */
+static double f1_cos(const sim_ndf *d, double n, sim_vec wi, sim_vec wo)
+{
+    double eta_i = wi.z > 0 ? 1 : n, eta_o = wo.z > 0 ? 1 : n, li = lam(d, wi.z), lo = lam(d, wo.z);
+    if (wi.z * wo.z > 0) {
+        sim_vec h = sim_unit(sim_add(wi, wo));
+        double c = fabs(sim_dot(wi, h)), F = sim_fresnel(c, eta_i, eta_i == 1 ? n : 1);
+        return F * sim_ndf_D(d, fabs(h.z)) / (1 + li + lo) / (4 * fabs(wi.z));
+    }
+    sim_vec h = sim_unit(sim_add(sim_scale(wi, eta_i), sim_scale(wo, eta_o)));
+    double ih = sim_dot(wi, h), oh = sim_dot(wo, h);
+    if (ih * oh >= 0)
+        return 0;
+    double F = sim_fresnel(fabs(ih), eta_i, eta_o), den = eta_i * ih + eta_o * oh;
+    return eta_o * eta_o * (1 - F) * sim_ndf_D(d, fabs(h.z)) * exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo)) *
+           fabs(ih) * fabs(oh) / (fabs(wi.z) * den * den);
+}
+
+/* The mean of n evaluations, with its standard error. */
+static double mean_eval(const sim_walk *w, sim_vec wi, sim_vec wo, gsl_rng *rng, int order, long n, double *se)
+{
+    double s = 0, s2 = 0;
+    for (long k = 0; k < n; k++) {
+        double v = sim_walk_eval(w, wi, wo, rng, order, MAX_ORDER);
+        s += v;
+        s2 += v * v;
+    }
+    double m = s / n;
+    *se = sqrt(fmax(0, s2 / n - m * m) / n);
+    return m;
+}
+
+/* Evaluation: order 1 is the closed form at each pair of directions (in
+ * and out of the plane, reflection and transmission, from both sides);
+ * all orders agree with the sampler's cone counts. */
+static void evaluation_against_closed_form_and_sampler(void **st)
+{
+    (void)st;
+    sim_ndf d = make("ggx:alpha=0.3");
+    sim_walk w;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 17);
+    long n = light() ? 20000 : 100000;
+    const sim_vec pairs[][2] = {
+        {{sin(30 * DEG), 0, cos(30 * DEG)}, {-sin(35 * DEG), 0, cos(35 * DEG)}},
+        {{sin(60 * DEG), 0, cos(60 * DEG)}, {-sin(20 * DEG), sin(15 * DEG), cos(20 * DEG) * cos(15 * DEG)}},
+        {{sin(30 * DEG), 0, cos(30 * DEG)}, {-sin(18 * DEG), 0, -cos(18 * DEG)}},
+        {{sin(70 * DEG), 0, cos(70 * DEG)}, {-sin(40 * DEG), 0.1, -sqrt(1 - sin(40 * DEG) * sin(40 * DEG) - 0.01)}},
+        {{sin(20 * DEG), 0, -cos(20 * DEG)}, {-sin(30 * DEG), 0, cos(30 * DEG)}},
+        {{sin(25 * DEG), 0, -cos(25 * DEG)}, {-sin(25 * DEG), 0, -cos(25 * DEG)}},
+    };
+    for (size_t k = 0; k < sizeof pairs / sizeof *pairs; k++) {
+        double se, got = mean_eval(&w, pairs[k][0], sim_unit(pairs[k][1]), rng, 1, n, &se);
+        double want = f1_cos(&d, N_1, pairs[k][0], sim_unit(pairs[k][1]));
+        if (fabs(got - want) > 5 * se + 1e-3 * want)
+            fail_msg("pair %zu: order-1 evaluation %.5g +- %.2g, closed form %.5g", k, got, se, want);
+    }
+    /* every order, against the sampler: ggx 1, where a cone's average is its centre's value */
+    sim_ndf d1 = make("ggx:alpha=1");
+    assert_int_equal(sim_walk_init(&w, &d1, N_1, err, sizeof err), 0);
+    sim_vec a = from(0, 40 * DEG), b = sim_v(-sin(10 * DEG), 0, -cos(10 * DEG));
+    double cone = 6 * DEG, omega = 2 * M_PI * (1 - cos(cone));
+    long paths = light() ? 400000 : 2000000, hits = 0;
+    for (long k = 0; k < paths; k++) {
+        sim_vec wo;
+        if (sim_walk_sample(&w, a, rng, MAX_ORDER, &wo) && sim_dot(wo, b) > cos(cone))
+            hits++;
+    }
+    /* the evaluation averaged over the same cone (directions uniform in it): no bias of the cone's size */
+    sim_vec u = sim_v(cos(10 * DEG), 0, -sin(10 * DEG)), v = sim_v(0, 1, 0); /* b's frame */
+    double sum = 0, sum2 = 0;
+    for (long k = 0; k < n; k++) {
+        double ct = 1 - gsl_rng_uniform(rng) * (1 - cos(cone)), stt = sqrt(1 - ct * ct), p = 2 * M_PI * gsl_rng_uniform(rng);
+        sim_vec wo = sim_add(sim_scale(b, ct), sim_add(sim_scale(u, stt * cos(p)), sim_scale(v, stt * sin(p))));
+        double e = sim_walk_eval(&w, a, wo, rng, 0, MAX_ORDER);
+        sum += e;
+        sum2 += e * e;
+    }
+    double counted = hits / (double)paths / omega, evaluated = sum / n, se = sqrt(fmax(0, sum2 / n - evaluated * evaluated) / n);
+    print_message("walk eval (ggx 1, air 40 -> a 6-deg cone about glass 10, every order): %.4f +- %.4f; the "
+                  "sampler's count %.4f +- %.4f\n", evaluated, se, counted, counted / sqrt((double)hits));
+    assert_true(fabs(evaluated - counted) < 4 * (se + counted / sqrt((double)hits)));
+    gsl_rng_free(rng);
+}
+
+/* The evaluation's own white furnace: the mean of 4 pi f |cos o| over
+ * directions uniform on the sphere is R + T = 1, every order, from both
+ * sides, for alpha up to 1. */
+static void evaluation_furnace(void **st)
+{
+    (void)st;
+    static const char *const specs[] = {"ggx:alpha=0.6", "ggx:alpha=1", "beckmann:alpha=1"};
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 23);
+    long n = light() ? 40000 : 400000;
+    double worst = 0;
+    for (size_t s = 0; s < sizeof specs / sizeof *specs; s++) {
+        sim_ndf d = make(specs[s]);
+        sim_walk w;
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+        for (int glass = 0; glass < 2; glass++)
+            for (double ti = 0; ti <= 80; ti += 40) {
+                sim_vec wi = from(glass, ti * DEG);
+                double sum = 0, sum2 = 0;
+                for (long k = 0; k < n; k++) {
+                    double z = 2 * gsl_rng_uniform(rng) - 1, p = 2 * M_PI * gsl_rng_uniform(rng), r = sqrt(1 - z * z);
+                    double v = 4 * M_PI * sim_walk_eval(&w, wi, sim_v(r * cos(p), r * sin(p), z), rng, 0, MAX_ORDER);
+                    sum += v;
+                    sum2 += v * v;
+                }
+                double m = sum / n, se = sqrt(fmax(0, sum2 / n - m * m) / n);
+                worst = fmax(worst, fabs(m - 1));
+                if (fabs(m - 1) > 5 * se + 0.002)
+                    fail_msg("%s from the %s at %g: R + T %.4f +- %.4f", specs[s], glass ? "glass" : "air", ti, m, se);
+            }
+    }
+    print_message("walk eval furnace: R + T within %.4f of 1 (3 densities, 3 incidences, both sides)\n", worst);
+    gsl_rng_free(rng);
+}
+
+static void refuses_what_it_cannot_walk(void **st)
+{
+    (void)st;
+    sim_ndf_spec s;
+    sim_ndf d;
+    sim_walk w;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_ndf_parse("ggx:alpha=0.3", &s, err, sizeof err), 0);
+    assert_int_equal(sim_ndf_init(&d, &s, 0, err, sizeof err), 0);
+    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), -1);
+    assert_non_null(strstr(err, "shadowing"));
+    sim_ndf d2 = make("ggx:alpha=0.3");
+    assert_int_equal(sim_walk_init(&w, &d2, 0.9, err, sizeof err), -1);
+    assert_non_null(strstr(err, "index"));
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(first_order_and_furnace),
+        cmocka_unit_test(smooth_limit),
+        cmocka_unit_test(reciprocity_of_transmission),
+        cmocka_unit_test(evaluation_against_closed_form_and_sampler),
+        cmocka_unit_test(evaluation_furnace),
+        cmocka_unit_test(refuses_what_it_cannot_walk),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
