@@ -232,6 +232,12 @@ int cmd_fit(int argc, char **argv)
         }
     }
     bad = bad || fit_options(xv, &o, err, sizeof err) || scene_build(&st, &su, err, sizeof err);
+    if (!bad && su.scene.scattering == SIM_SCATTER_MULTIPLE) { /* the fit's engine would ignore it */
+        snprintf(err, sizeof err, "scattering = multiple: the fit's fast engine models single scattering only "
+                                  "(multiple scattering is the mc engine's, gonio sim --engine mc)");
+        scene_setup_free(&su);
+        bad = 1;
+    }
     settings_free(&st);
     if (bad) {
         fprintf(stderr, "gonio fit: %s\n", err);

@@ -17,6 +17,7 @@ static const struct { const char *key, *section, *def; } table[] = {
     {"n", "sample", "1.5"},          {"thickness", "sample", "2"},
     {"absorption", "sample", "0"},   {"rough", "sample", "back"},
     {"ndf", "surface", "gauss:sigma=10"}, {"shadowing", "surface", "on"},
+    {"scattering", "surface", "single"},
     {"detector", "instrument", "0.5"}, {"divergence", "instrument", "0"},
     {"incidence", "plan", "0,15,30,45,60,75"}, {"angles", "plan", "-89:89:1"},
     {"sides", "plan", "T,R"},        {"engine", "engine", "fast"},
@@ -252,6 +253,10 @@ int scene_build(const settings *st, scene_setup *out, char *err, size_t errlen)
     if (sh < 0)
         return fail(err, errlen, origin_of(st, IDX("shadowing"), where, sizeof where), "must be on or off");
     s->shadowing = sh;
+    const char *sc = get(st, IDX("scattering"));
+    if (strcmp(sc, "single") && strcmp(sc, "multiple"))
+        return fail(err, errlen, origin_of(st, IDX("scattering"), where, sizeof where), "must be single or multiple");
+    s->scattering = strcmp(sc, "multiple") ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
     if (number_in(st, IDX("detector"), 0.0, 10.0, &x, err, errlen))
         return -1;
     s->detector = x * DEG;

@@ -9,7 +9,13 @@
  * the detector is on that side), so point-like apertures work. The only
  * delta, the first-surface reflection of a rough-back plate, is tallied
  * where its exit direction falls in an aperture. Energy is counted by where
- * the photons go, independently of the estimates. */
+ * the photons go, independently of the estimates.
+ *
+ * With multiple scattering (scene.scattering) the rough face is the
+ * random walk on its microsurface (sim/walk.h): a photon's next direction
+ * is the walk's exit, with its whole weight (nothing is lost between
+ * facets), and each next-event estimate is one walk's evaluation toward
+ * the detector (unbiased, every order). */
 #include <gsl/gsl_rng.h>
 #include <math.h>
 #include <stdio.h>
@@ -18,14 +24,17 @@
 
 #include "fresnel.h"
 #include "plate.h"
+#include "walk.h"
 
 #define MAX_EVENTS 100000
 #define ROULETTE 0.01
 #define WEIGHT_MAX 1e6 /* no photon of a face that keeps energy gets this heavy */
+#define WALK_ORDERS 1000 /* facets a walk may meet before it is cut (its light counted lost) */
 
 typedef struct {
     const sim_scene *s;
     sim_rough rough;
+    sim_walk *walk;          /* multiple scattering: the face's random walk; NULL for single */
     const sim_point *pts;
     size_t n;
     sim_vec *centre, *u, *v; /* detector centres and their bases */
@@ -44,6 +53,15 @@ static sim_vec cap_sample(sim_vec c, sim_vec u, sim_vec v, double rho, double x1
     return sim_add(sim_scale(c, ct), sim_add(sim_scale(u, st * cos(p)), sim_scale(v, st * sin(p))));
 }
 
+/* The face's BSDF from wi toward d: the closed form, or with multiple
+ * scattering one walk's estimate of it (its mean is the BSDF). */
+static double face_bsdf(mc_ctx *c, sim_vec wi, sim_vec d)
+{
+    if (!c->walk)
+        return sim_rough_bsdf(&c->rough, wi, d);
+    return fabs(d.z) > 0 ? sim_walk_eval(c->walk, wi, d, c->rng, 0, WALK_ORDERS) / fabs(d.z) : 0.0;
+}
+
 /* Next-event estimates from a rough-face event with Walter wi, weight w. */
 static void next_event(mc_ctx *c, sim_vec wi, double w)
 {
@@ -54,14 +72,14 @@ static void next_event(mc_ctx *c, sim_vec wi, double w)
         sim_vec d = plate_to_local(s, o);
         double f;
         if (plate_side_of(s, c->pts[k].side) == PLATE_SIDE_A)
-            f = d.z > 0 ? sim_rough_bsdf(&c->rough, wi, d) : 0.0;
+            f = d.z > 0 ? face_bsdf(c, wi, d) : 0.0;
         else {
             if (d.z >= 0)
                 continue;
             /* leave through the polished face: the glass direction that
              * refracts into d, and the radiance it loses on the way */
             double gx = d.x / s->n, gy = d.y / s->n, gz = sqrt(fmax(0.0, 1.0 - gx * gx - gy * gy));
-            f = sim_rough_bsdf(&c->rough, wi, sim_v(gx, gy, -gz));
+            f = face_bsdf(c, wi, sim_v(gx, gy, -gz));
             f *= (1.0 - sim_fresnel(gz, s->n, 1.0)) * plate_atten(s, gz) / (s->n * s->n);
         }
         c->tmp[k] += w * f * fabs(o.z) / fabs(c->centre[k].z);
@@ -80,6 +98,18 @@ static void delta_tally(mc_ctx *c, sim_vec beam_local, double w)
         if (plate_side_of(s, c->pts[k].side) == PLATE_SIDE_P &&
             sim_angle(out, c->centre[k]) <= s->detector)
             c->tmp[k] += w / (omega * fabs(c->centre[k].z));
+}
+
+/* The photon's way out of a rough-face event: 0 when it carries no light
+ * on (masked: the single-scattering loss; or a walk cut at WALK_ORDERS). */
+static int next_direction_single(mc_ctx *c, sim_vec wi, sim_vec *o, double *wt)
+{
+    double u[3] = {gsl_rng_uniform(c->rng), gsl_rng_uniform(c->rng), gsl_rng_uniform(c->rng)};
+    return sim_rough_sample(&c->rough, wi, u, o, wt);
+}
+static int next_direction_walk(mc_ctx *c, sim_vec wi, sim_vec *o)
+{
+    return sim_walk_sample(c->walk, wi, c->rng, WALK_ORDERS, o) > 0;
 }
 
 static void trace_photon(mc_ctx *c, sim_vec beam)
@@ -104,10 +134,9 @@ static void trace_photon(mc_ctx *c, sim_vec beam)
     for (int ev = 0; ev < MAX_EVENTS && w > 0.0; ev++) {
         c->e.orders = ev + 1 > c->e.orders ? ev + 1 : c->e.orders;
         next_event(c, wi, w);
-        double u[3] = {gsl_rng_uniform(c->rng), gsl_rng_uniform(c->rng), gsl_rng_uniform(c->rng)};
         sim_vec o;
-        double wt;
-        if (!sim_rough_sample(&c->rough, wi, u, &o, &wt)) {
+        double wt = 1.0;
+        if (!(c->walk ? next_direction_walk(c, wi, &o) : next_direction_single(c, wi, &o, &wt))) {
             c->e.lost += w;
             return;
         }
@@ -185,6 +214,18 @@ int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_po
     c.s = s;
     c.rough.ndf = ndf;
     c.rough.n = s->n;
+    sim_walk *walk = NULL;
+    if (s->scattering == SIM_SCATTER_MULTIPLE) {
+        if (!(walk = malloc(sizeof *walk))) {
+            snprintf(err, errlen, "out of memory in the mc engine");
+            return -1;
+        }
+        if (sim_walk_init(walk, ndf, s->n, err, errlen)) {
+            free(walk);
+            return -1;
+        }
+        c.walk = walk;
+    }
     c.centre = malloc(sizeof(sim_vec) * 3 * (n ? n : 1));
     c.tmp = malloc(sizeof(double) * (n ? n : 1));
     /* The generator's state is allocated here rather than by
@@ -228,6 +269,7 @@ int sim_mc_run(const sim_scene *s, const sim_opts *o, sim_ndf *ndf, const sim_po
     }
     rc = 0;
 done:
+    free(walk);
     free(c.rng_own.state);
     free(c.centre);
     free(c.tmp);

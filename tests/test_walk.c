@@ -8,7 +8,8 @@
  * multiply scattered transmission (the n^2 rule) from cone counts; and its
  * evaluation (sim_walk_eval): the first order against the same closed
  * form pointwise, every order against the sampler's cone counts, and its
- * own white furnace (the mean of 4 pi f |cos o| over uniform directions). */
+ * own white furnace (the mean of 4 pi f |cos o| over uniform directions);
+ * and the mc engine's plate with it: without absorption R + T = 1. */
 #include <gsl/gsl_rng.h>
 
 #include "fresnel.h"
@@ -324,6 +325,72 @@ static void evaluation_furnace(void **st)
     gsl_rng_free(rng);
 }
 
+/* The whole plate in the mc engine with multiple scattering: without
+ * absorption every photon leaves as R or T (within 0.5 %; only walks cut
+ * at 1000 facets are lost), from either face rough; with single
+ * scattering the face's loss is counted lost instead. A nearly smooth
+ * face scatters the same either way. */
+static void the_plate_keeps_its_light(void **st)
+{
+    (void)st;
+    static const char *const specs[] = {"ggx:alpha=0.3", "ggx:alpha=1", "beckmann:alpha=0.6"};
+    sim_point pts[2] = {{SIM_SIDE_T, 0, 0, 0}, {SIM_SIDE_R, 0, 0, 0}};
+    sim_opts o = {.engine = SIM_ENGINE_MC, .samples = light() ? 4000 : 20000, .seed = 3};
+    double worst = 0, most_lost = 0;
+    for (size_t k = 0; k < sizeof specs / sizeof *specs; k++)
+        for (int rough = 0; rough < 2; rough++)
+            for (double ti = 0; ti <= 75; ti += 37.5) {
+                sim_scene sc = tu_scene();
+                char err[SIM_ERRLEN];
+                assert_int_equal(sim_ndf_parse(specs[k], &sc.ndf, err, sizeof err), 0);
+                sc.rough = rough ? SIM_ROUGH_FRONT : SIM_ROUGH_BACK;
+                pts[0].theta_i = pts[1].theta_i = ti * DEG;
+                sim_result r;
+                for (int multiple = 0; multiple < 2; multiple++) {
+                    sc.scattering = multiple ? SIM_SCATTER_MULTIPLE : SIM_SCATTER_SINGLE;
+                    if (sim_run(&sc, &o, pts, 2, &r, err, sizeof err))
+                        fail_msg("%s: %s", specs[k], err);
+                    sim_energy e = r.energy[0];
+                    if (e.absorbed != 0 || fabs(e.r + e.t + e.lost - 1) > 0.005) /* Russian roulette: exact in the mean */
+                        fail_msg("%s, %s, %g deg: R %.4f T %.4f lost %.4f absorbed %g", specs[k], multiple ? "multiple" : "single", ti, e.r, e.t, e.lost, e.absorbed);
+                    if (multiple) {
+                        worst = fmax(worst, fabs(e.r + e.t - 1));
+                        if (fabs(e.r + e.t - 1) > 0.005)
+                            fail_msg("%s, rough %s, %g deg: R %.4f + T %.4f", specs[k], rough ? "front" : "back", ti,
+                                     e.r, e.t);
+                    } else
+                        most_lost = fmax(most_lost, e.lost);
+                    sim_result_free(&r);
+                }
+            }
+    print_message("mc plate with multiple scattering: R + T within %.2g of 1; single scattering loses up to %.1f %%\n",
+                  worst, 100 * most_lost);
+    assert_true(most_lost > 0.05);
+    /* nearly smooth: the same BSDF either way, within the estimates' errors */
+    sim_scene sc = tu_scene();
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_ndf_parse("ggx:alpha=0.03", &sc.ndf, err, sizeof err), 0);
+    sim_point near[3] = {{SIM_SIDE_T, 30 * DEG, 25 * DEG, 0}, {SIM_SIDE_T, 30 * DEG, 32 * DEG, 0},
+                         {SIM_SIDE_R, 30 * DEG, 27 * DEG, 0}};
+    sim_result a, b;
+    assert_int_equal(sim_run(&sc, &o, near, 3, &a, err, sizeof err), 0);
+    sc.scattering = SIM_SCATTER_MULTIPLE;
+    assert_int_equal(sim_run(&sc, &o, near, 3, &b, err, sizeof err), 0);
+    for (int k = 0; k < 3; k++)
+        if (fabs(a.bsdf[k] - b.bsdf[k]) > 5 * hypot(a.std[k], b.std[k]) + 0.01 * a.bsdf[k])
+            fail_msg("alpha 0.03, point %d: single %.5g +- %.2g, multiple %.5g +- %.2g", k, a.bsdf[k], a.std[k],
+                     b.bsdf[k], b.std[k]);
+    sim_result_free(&a);
+    sim_result_free(&b);
+    /* the fast engine says it cannot, and shadowing off cannot walk */
+    sim_opts fast = {0};
+    assert_int_equal(sim_run(&sc, &fast, near, 3, &a, err, sizeof err), -1);
+    assert_non_null(strstr(err, "mc engine"));
+    sc.shadowing = 0;
+    assert_int_equal(sim_run(&sc, &o, near, 3, &a, err, sizeof err), -1);
+    assert_non_null(strstr(err, "shadowing"));
+}
+
 static void refuses_what_it_cannot_walk(void **st)
 {
     (void)st;
@@ -348,6 +415,7 @@ int main(void)
         cmocka_unit_test(reciprocity_of_transmission),
         cmocka_unit_test(evaluation_against_closed_form_and_sampler),
         cmocka_unit_test(evaluation_furnace),
+        cmocka_unit_test(the_plate_keeps_its_light),
         cmocka_unit_test(refuses_what_it_cannot_walk),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

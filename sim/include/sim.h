@@ -37,6 +37,7 @@ typedef struct {
 typedef enum { SIM_ROUGH_BACK = 0, SIM_ROUGH_FRONT = 1 } sim_rough_face;
 typedef enum { SIM_SIDE_T = 0, SIM_SIDE_R = 1 } sim_side;
 typedef enum { SIM_ENGINE_FAST = 0, SIM_ENGINE_MC = 1 } sim_engine;
+typedef enum { SIM_SCATTER_SINGLE = 0, SIM_SCATTER_MULTIPLE = 1 } sim_scattering;
 
 typedef struct {
     double n;          /* refractive index of the plate (> 1) */
@@ -45,6 +46,8 @@ typedef struct {
     sim_rough_face rough;
     sim_ndf_spec ndf;
     int shadowing;     /* 1: Smith G1(i)G1(o), separable form; 0: off */
+    int scattering;    /* SIM_SCATTER_SINGLE, or SIM_SCATTER_MULTIPLE: every order between facets (the mc
+                        * engine's random walk, sim/walk.h; the fast engine refuses it) */
     double detector;   /* angular radius of the detector, rad (0 = point) */
     double divergence; /* half-angle of the beam cone, rad */
 } sim_scene;
