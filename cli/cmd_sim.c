@@ -11,7 +11,7 @@
 
 static const char usage[] =
     "usage: gonio sim [--scene FILE.ini] [--n 1.5] [--thickness 2] [--absorption 0] [--rough back|front]\n"
-    "                 [--ndf SPEC] [--shadowing on|off] [--scattering single|multiple] [--incidence 0,15,30,45,60,75]\n"
+    "                 [--ndf SPEC] [--shadowing separable|correlated|off] [--scattering single|multiple] [--incidence 0,15,30,45,60,75]\n"
     "                 [--angles -89:89:1]\n"
     "                 [--sides T,R] [--detector 0.5] [--divergence 0] [--engine fast|mc] [--samples N] [--seed S]\n";
 

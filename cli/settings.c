@@ -249,9 +249,12 @@ int scene_build(const settings *st, scene_setup *out, char *err, size_t errlen)
     s->rough = strcmp(r, "front") ? SIM_ROUGH_BACK : SIM_ROUGH_FRONT;
     if (sim_ndf_parse(get(st, IDX("ndf")), &s->ndf, msg, sizeof msg))
         return fail(err, errlen, origin_of(st, IDX("ndf"), where, sizeof where), msg);
-    int sh = on_off(get(st, IDX("shadowing")));
+    const char *shv = get(st, IDX("shadowing")); /* on: the separable form, as before there was a choice */
+    int sh = !strcmp(shv, "separable") ? SIM_SHADOW_SEPARABLE : !strcmp(shv, "correlated") ? SIM_SHADOW_CORRELATED
+                                                                                           : on_off(shv);
     if (sh < 0)
-        return fail(err, errlen, origin_of(st, IDX("shadowing"), where, sizeof where), "must be on or off");
+        return fail(err, errlen, origin_of(st, IDX("shadowing"), where, sizeof where),
+                    "must be separable, correlated or off (on: separable)");
     s->shadowing = sh;
     const char *sc = get(st, IDX("scattering"));
     if (strcmp(sc, "single") && strcmp(sc, "multiple"))

@@ -1045,6 +1045,16 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     *out = NULL;
     if (sim_scene_check(s, err, errlen) || sim_points_check(pts, n, err, errlen))
         return -1;
+    if (s->scattering == SIM_SCATTER_MULTIPLE) { /* what the plan would silently leave out */
+        snprintf(err, errlen, "the fast engine models single scattering only; multiple scattering needs the mc "
+                              "engine (--engine mc)");
+        return -1;
+    }
+    if (s->shadowing == SIM_SHADOW_CORRELATED) {
+        snprintf(err, errlen, "the fast engine has separable shadowing only; correlated shadowing needs the mc engine "
+                              "(--engine mc)");
+        return -1;
+    }
     sim_plan *p = calloc(1, sizeof *p);
     if (!p) {
         snprintf(err, errlen, "out of memory");

@@ -1,5 +1,8 @@
 /* rough.c - Walter et al. 2007 microfacet reflection and refraction, with
- * Smith masking in the separable form G1(i,m) G1(o,m). */
+ * Smith masking in the separable form G1(i,m) G1(o,m) or height-correlated
+ * (sim_shadowing, the ndf's). */
+#include <math.h>
+
 #include "rough.h"
 
 #include "fresnel.h"
@@ -10,6 +13,20 @@ static double g1(const sim_ndf *d, sim_vec v, sim_vec m)
     if (sim_dot(v, m) * v.z <= 0.0)
         return 0.0;
     return sim_ndf_g1(d, v.z);
+}
+
+/* The masking-shadowing of wi and wo at facet m (both facing it). */
+static double g2(const sim_ndf *d, sim_vec wi, sim_vec wo, sim_vec m)
+{
+    double gi = g1(d, wi, m), go = g1(d, wo, m);
+    if (gi <= 0.0 || go <= 0.0 || d->shadowing != SIM_SHADOW_CORRELATED)
+        return gi * go;
+    double li = sim_ndf_lambda(d, fabs(wi.z)), lo = sim_ndf_lambda(d, fabs(wo.z));
+    if (isinf(li) || isinf(lo))
+        return 0.0;
+    if (wi.z * wo.z > 0.0)
+        return 1.0 / (1.0 + li + lo);
+    return exp(lgamma(1.0 + li) + lgamma(1.0 + lo) - lgamma(2.0 + li + lo));
 }
 
 double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo)
@@ -25,7 +42,7 @@ double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo)
         double D = sim_ndf_D(r->ndf, h.z);
         if (D <= 0.0)
             return 0.0;
-        double G = g1(r->ndf, wi, h) * g1(r->ndf, wo, h);
+        double G = g2(r->ndf, wi, wo, h);
         if (G <= 0.0)
             return 0.0;
         double F = sim_fresnel(fabs(sim_dot(wi, h)), eta_i, eta_i == 1.0 ? r->n : 1.0);
@@ -45,7 +62,7 @@ double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo)
     double D = sim_ndf_D(r->ndf, h.z);
     if (D <= 0.0)
         return 0.0;
-    double G = g1(r->ndf, wi, h) * g1(r->ndf, wo, h);
+    double G = g2(r->ndf, wi, wo, h);
     if (G <= 0.0)
         return 0.0;
     double F = sim_fresnel(fabs(ih), eta_i, eta_o);
@@ -80,7 +97,7 @@ int sim_rough_sample(const sim_rough *r, sim_vec wi, const double u[3], sim_vec 
         if (o.z * wi.z >= 0.0)
             return 0;
     }
-    double G = g1(r->ndf, wi, m) * g1(r->ndf, o, m);
+    double G = g2(r->ndf, wi, o, m);
     if (G <= 0.0)
         return 0;
     *wo = o;

@@ -58,6 +58,10 @@ int sim_scene_check(const sim_scene *s, char *err, size_t errlen)
         snprintf(err, errlen, "scattering must be single or multiple");
         return -1;
     }
+    if (s->shadowing != SIM_SHADOW_OFF && s->shadowing != SIM_SHADOW_SEPARABLE && s->shadowing != SIM_SHADOW_CORRELATED) {
+        snprintf(err, errlen, "shadowing must be separable, correlated or off");
+        return -1;
+    }
     if (s->scattering == SIM_SCATTER_MULTIPLE && !s->shadowing) {
         snprintf(err, errlen, "multiple scattering needs shadowing on: the facets' heights follow from Smith's masking");
         return -1;
@@ -186,9 +190,6 @@ int sim_run(const sim_scene *s, const sim_opts *o, const sim_point *pts, size_t 
     sim_result tmp = {.n = n, .bsdf = v, .std = sd, .energy = res->energy};
     if (o->engine == SIM_ENGINE_MC)
         rc = sim_mc_run(s, o, &ndf, sp, n, &tmp, err, errlen);
-    else if (s->scattering == SIM_SCATTER_MULTIPLE)
-        snprintf(err, errlen, "the fast engine models single scattering only; multiple scattering needs the mc "
-                              "engine (--engine mc)");
     else {
         sim_fast_opts fo = o->fast; /* each engine resolves its own defaults */
         {

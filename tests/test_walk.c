@@ -14,6 +14,7 @@
 
 #include "fresnel.h"
 #include "ndf.h"
+#include "rough.h"
 #include "testutil.h"
 #include "walk.h"
 
@@ -212,8 +213,10 @@ static double f1_cos(const sim_ndf *d, double n, sim_vec wi, sim_vec wo)
         return F * sim_ndf_D(d, fabs(h.z)) / (1 + li + lo) / (4 * fabs(wi.z));
     }
     sim_vec h = sim_unit(sim_add(sim_scale(wi, eta_i), sim_scale(wo, eta_o)));
+    if (h.z < 0)
+        h = sim_neg(h);
     double ih = sim_dot(wi, h), oh = sim_dot(wo, h);
-    if (ih * oh >= 0)
+    if (ih * oh >= 0 || ih * wi.z <= 0 || oh * wo.z <= 0) /* the facet faces each direction from its side */
         return 0;
     double F = sim_fresnel(fabs(ih), eta_i, eta_o), den = eta_i * ih + eta_o * oh;
     return eta_o * eta_o * (1 - F) * sim_ndf_D(d, fabs(h.z)) * exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo)) *
@@ -391,6 +394,39 @@ static void the_plate_keeps_its_light(void **st)
     assert_non_null(strstr(err, "shadowing"));
 }
 
+/* sim_rough with correlated shadowing is the walk's first order: the
+ * closed form written here (f1_cos), pointwise; and against the separable
+ * form it is higher for reflection and lower for transmission
+ * (Chebyshev's inequality on u^Li and (1 - u)^Lo). */
+static void correlated_shadowing_is_the_first_order(void **st)
+{
+    (void)st;
+    sim_ndf_spec s;
+    sim_ndf sep, cor;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_ndf_parse("beckmann:alpha=0.8", &s, err, sizeof err), 0);
+    assert_int_equal(sim_ndf_init(&sep, &s, SIM_SHADOW_SEPARABLE, err, sizeof err), 0);
+    assert_int_equal(sim_ndf_init(&cor, &s, SIM_SHADOW_CORRELATED, err, sizeof err), 0);
+    sim_rough rs = {&sep, N_1}, rc = {&cor, N_1};
+    unsigned long long x = 99;
+    int refl = 0, trans = 0;
+    for (int k = 0; k < 20000; k++) {
+        double a = acos(tu_uniform(&x)), b = acos(tu_uniform(&x)), p = 2 * M_PI * tu_uniform(&x);
+        sim_vec wi = sim_v(sin(a), 0, tu_uniform(&x) < 0.5 ? cos(a) : -cos(a));
+        sim_vec wo = sim_v(sin(b) * cos(p), sin(b) * sin(p), tu_uniform(&x) < 0.5 ? cos(b) : -cos(b));
+        double fc = sim_rough_bsdf(&rc, wi, wo), fs = sim_rough_bsdf(&rs, wi, wo), want = f1_cos(&cor, N_1, wi, wo);
+        if (fabs(fc * fabs(wo.z) - want) > 1e-9 * fmax(want, 1e-12))
+            fail_msg("correlated %.9g against the closed form %.9g", fc * fabs(wo.z), want);
+        if (fc <= 0 || fs <= 0)
+            continue;
+        if (wi.z * wo.z > 0 ? fc < fs * (1 - 1e-12) : fc > fs * (1 + 1e-12))
+            fail_msg("%s: correlated %.6g, separable %.6g", wi.z * wo.z > 0 ? "reflection" : "transmission", fc, fs);
+        *(wi.z * wo.z > 0 ? &refl : &trans) += 1;
+    }
+    print_message("correlated against separable shadowing: %d reflection and %d transmission pairs\n", refl, trans);
+    assert_true(refl > 200 && trans > 200);
+}
+
 static void refuses_what_it_cannot_walk(void **st)
 {
     (void)st;
@@ -416,6 +452,7 @@ int main(void)
         cmocka_unit_test(evaluation_against_closed_form_and_sampler),
         cmocka_unit_test(evaluation_furnace),
         cmocka_unit_test(the_plate_keeps_its_light),
+        cmocka_unit_test(correlated_shadowing_is_the_first_order),
         cmocka_unit_test(refuses_what_it_cannot_walk),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -38,6 +38,13 @@ typedef enum { SIM_ROUGH_BACK = 0, SIM_ROUGH_FRONT = 1 } sim_rough_face;
 typedef enum { SIM_SIDE_T = 0, SIM_SIDE_R = 1 } sim_side;
 typedef enum { SIM_ENGINE_FAST = 0, SIM_ENGINE_MC = 1 } sim_engine;
 typedef enum { SIM_SCATTER_SINGLE = 0, SIM_SCATTER_MULTIPLE = 1 } sim_scattering;
+/* Height-correlated: 1 / (1 + L(i) + L(o)) for reflection and the Beta
+ * function B(1 + L(i), 1 + L(o)) for transmission (Heitz 2014), what the
+ * random walk's first order is; separable: 1 / ((1 + L(i)) (1 + L(o))),
+ * which ignores that a high facet is unmasked for both directions: lower
+ * than the correlated form for reflection (both on one side), higher for
+ * transmission (high is seen from above, low from below). */
+typedef enum { SIM_SHADOW_OFF = 0, SIM_SHADOW_SEPARABLE = 1, SIM_SHADOW_CORRELATED = 2 } sim_shadowing;
 
 typedef struct {
     double n;          /* refractive index of the plate (> 1) */
@@ -45,7 +52,8 @@ typedef struct {
     double absorption; /* bulk absorption coefficient, 1/mm */
     sim_rough_face rough;
     sim_ndf_spec ndf;
-    int shadowing;     /* 1: Smith G1(i)G1(o), separable form; 0: off */
+    int shadowing;     /* a sim_shadowing: Smith's masking-shadowing of a facet, off, separable G1(i) G1(o)
+                        * (the fast engine's), or height-correlated (the mc engine's only, for now) */
     int scattering;    /* SIM_SCATTER_SINGLE, or SIM_SCATTER_MULTIPLE: every order between facets (the mc
                         * engine's random walk, sim/walk.h; the fast engine refuses it) */
     double detector;   /* angular radius of the detector, rad (0 = point) */
@@ -151,7 +159,8 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
  * detector and beam nodes) and an evaluation of one density. The scene's
  * own ndf sets the tilt range and grading of the plan's quadratures: a
  * density far from it loses accuracy. Returns 0 with *out, or -1 with a
- * message (*out NULL): the scene (sim_scene_check's message), a point out
+ * message (*out NULL): the scene (sim_scene_check's message; multiple
+ * scattering and correlated shadowing, which it does not model), a point out
  * of range (sim_points_check's), more than 64 incidences, the scene's density
  * (sim_ndf_init's; a plan of the path-series engine or of the first
  * scattering alone tells it at evaluation), a resolution too fine for the
