@@ -201,6 +201,8 @@ $(B)/bench_sim: bench/bench_sim.c bench/benchutil.h tests/ref/plate_ref.h $(call
 	$(CC) $(CFLAGS) -Itests/ref -o $@ $(filter-out %.h,$^) $(LDLIBS)
 $(B)/bench_fit: bench/bench_fit.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
 	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
+$(B)/bench_scatter: bench/bench_scatter.c bench/benchutil.h $(B)/libfit.a $(B)/libsim.a
+	$(CC) $(CFLAGS) -o $@ $(filter-out %.h,$^) $(LDLIBS)
 $(B)/bench_adaptive: bench/bench_adaptive.c bench/benchutil.h $(call TEST_DEPS,$(B))
 	$(CC) $(CFLAGS) -o $@ $< $(call TEST_DEPS,$(B)) $(LDLIBS)
 
@@ -221,9 +223,10 @@ fuzz: deps
 	@BF=$(BF) FUZZ_SECONDS=$${FUZZ_SECONDS:-60} sh tests/fuzz/run.sh
 
 bench: deps
-	@$(MAKE) --no-print-directory $(B)/bench_sim $(B)/bench_fit $(B)/bench_adaptive
+	@$(MAKE) --no-print-directory $(B)/bench_sim $(B)/bench_fit $(B)/bench_scatter $(B)/bench_adaptive
 	$(B)/bench_sim
 	$(B)/bench_fit
+	$(B)/bench_scatter
 	$(B)/bench_adaptive
 
 # The main job: goniod on the built-in mock lab serves the page, the demo
