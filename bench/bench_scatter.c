@@ -6,9 +6,11 @@
  * Data: the standard scene's plate with a rough back face (Beckmann and
  * GGX, alpha 0.3 and 0.6), incidences 0, 30, 60, T and R from -85 to 85
  * deg by 5, made by the mc engine with the microsurface random walk
- * (every order) and, as the control, by the mc engine with single
- * scattering (the same photons' code, only the face's model differs), 1 %
- * relative noise on top of the mc's own error. Each is fitted by the fast
+ * (every order, whose first order has height-correlated shadowing), with
+ * single scattering and that correlated shadowing (what the walk's first
+ * order alone gives), and, as the control, with single scattering and the
+ * fit's separable shadowing (the same photon code, only the face's model
+ * differs), 1 % relative noise on top of the mc's own error. Each is fitted by the fast
  * engine (single scattering, separable shadowing: today's fit) with the
  * family known and no table nodes. The control shows what the mc-against-
  * fast difference alone does; the rest is the model's. */
@@ -74,23 +76,27 @@ int main(int argc, char **argv)
     long samples = argc > 1 ? atol(argv[1]) : 40000;
     static const char *truth[] = {"beckmann:alpha=0.3", "beckmann:alpha=0.6", "ggx:alpha=0.3", "ggx:alpha=0.6"};
     static fit_obs obs[N_PTS];
-    printf("\nmultiple scattering: mc data (%ld photons per incidence, every order by the random walk, or single\n"
-           "scattering as the control) fitted by today's fit (fast engine, single scattering, family known, no nodes)\n",
+    printf("\nmultiple scattering: mc data (%ld photons per incidence; every order by the random walk, single scattering\n"
+           "with its correlated shadowing, or with the fit's separable one as the control) fitted by today's fit (fast\n"
+           "engine, single scattering, separable shadowing, family known, no nodes)\n",
            samples);
-    printf("  %-20s %-8s %-20s %9s %9s %9s %7s %8s\n", "truth", "data", "R + T at 0/30/60", "alpha", "bias",
+    printf("  %-20s %-10s %-20s %9s %9s %9s %7s %8s\n", "truth", "data", "R + T at 0/30/60", "alpha", "bias",
            "error/std", "rms", "mc s");
     for (size_t t = 0; t < sizeof truth / sizeof *truth; t++)
-        for (int multiple = 1; multiple >= 0; multiple--) {
+        for (int kind = 2; kind >= 0; kind--) { /* 2 multiple, 1 single correlated, 0 single separable */
+            int multiple = kind == 2;
             sim_scene s;
             sim_scene_default(&s);
             char err[SIM_ERRLEN];
             if (sim_ndf_parse(truth[t], &s.ndf, err, sizeof err))
                 return 1;
             s.scattering = multiple ? SIM_SCATTER_MULTIPLE : SIM_SCATTER_SINGLE;
+            s.shadowing = kind ? SIM_SHADOW_CORRELATED : SIM_SHADOW_SEPARABLE;
             double rt[NI] = {0}, secs;
             size_t n = make_data(&s, samples, obs, rt, &secs);
             sim_scene f = s;
             f.scattering = SIM_SCATTER_SINGLE;
+            f.shadowing = SIM_SHADOW_SEPARABLE;
             fit_opts o = {0};
             o.model = s.ndf.family;
             o.hybrid = 0;
@@ -103,7 +109,8 @@ int main(int argc, char **argv)
             double a = r.params[0].value, e = a - s.ndf.width;
             char energy[32];
             snprintf(energy, sizeof energy, "%.3f/%.3f/%.3f", rt[0], rt[1], rt[2]);
-            printf("  %-20s %-8s %-20s %9.4f %8.1f%% %9.1f %7.2f %8.1f\n", truth[t], multiple ? "multiple" : "single",
+            printf("  %-20s %-10s %-20s %9.4f %8.1f%% %9.1f %7.2f %8.1f\n", truth[t],
+                   kind == 2 ? "multiple" : kind ? "single-cor" : "single-sep",
                    energy, a, 100.0 * e / s.ndf.width, fabs(e) / r.params[0].std, r.rms, secs);
             fit_result_free(&r);
         }

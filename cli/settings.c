@@ -249,17 +249,19 @@ int scene_build(const settings *st, scene_setup *out, char *err, size_t errlen)
     s->rough = strcmp(r, "front") ? SIM_ROUGH_BACK : SIM_ROUGH_FRONT;
     if (sim_ndf_parse(get(st, IDX("ndf")), &s->ndf, msg, sizeof msg))
         return fail(err, errlen, origin_of(st, IDX("ndf"), where, sizeof where), msg);
-    const char *shv = get(st, IDX("shadowing")); /* on: the separable form, as before there was a choice */
+    const char *sc = get(st, IDX("scattering"));
+    if (strcmp(sc, "single") && strcmp(sc, "multiple"))
+        return fail(err, errlen, origin_of(st, IDX("scattering"), where, sizeof where), "must be single or multiple");
+    s->scattering = strcmp(sc, "multiple") ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
+    /* on: the separable form, as before there was a choice; left out with
+     * multiple scattering: the correlated one, the only one it has */
+    const char *shv = st->value[IDX("shadowing")] || !s->scattering ? get(st, IDX("shadowing")) : "correlated";
     int sh = !strcmp(shv, "separable") ? SIM_SHADOW_SEPARABLE : !strcmp(shv, "correlated") ? SIM_SHADOW_CORRELATED
                                                                                            : on_off(shv);
     if (sh < 0)
         return fail(err, errlen, origin_of(st, IDX("shadowing"), where, sizeof where),
                     "must be separable, correlated or off (on: separable)");
     s->shadowing = sh;
-    const char *sc = get(st, IDX("scattering"));
-    if (strcmp(sc, "single") && strcmp(sc, "multiple"))
-        return fail(err, errlen, origin_of(st, IDX("scattering"), where, sizeof where), "must be single or multiple");
-    s->scattering = strcmp(sc, "multiple") ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
     if (number_in(st, IDX("detector"), 0.0, 10.0, &x, err, errlen))
         return -1;
     s->detector = x * DEG;

@@ -62,8 +62,10 @@ int sim_scene_check(const sim_scene *s, char *err, size_t errlen)
         snprintf(err, errlen, "shadowing must be separable, correlated or off");
         return -1;
     }
-    if (s->scattering == SIM_SCATTER_MULTIPLE && !s->shadowing) {
-        snprintf(err, errlen, "multiple scattering needs shadowing on: the facets' heights follow from Smith's masking");
+    if (s->scattering == SIM_SCATTER_MULTIPLE && s->shadowing != SIM_SHADOW_CORRELATED) {
+        snprintf(err, errlen, "multiple scattering needs correlated shadowing: the random walk's facets have "
+                              "heights, and its first order is the height-correlated form (shadowing %s)",
+                 s->shadowing ? "separable" : "off");
         return -1;
     }
     return 0;

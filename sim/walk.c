@@ -49,7 +49,7 @@ static double next_height(const sim_walk *w, sim_vec wr, double h0, double u)
     double lam = lambda(w, wr);
     if (wr.z > 0) {
         double g1 = isinf(lam) ? 0.0 : pow(c1(h0), lam); /* it leaves unblocked */
-        if (u > 1.0 - g1)
+        if (u >= 1.0 - g1) /* >=: with Lambda 0 (g1 1) it always leaves, u = 0 too */
             return HUGE_VAL;
     }
     return inv_c1(c1(h0) / pow(1.0 - u, 1.0 / lam));
@@ -91,11 +91,16 @@ int sim_walk_init(sim_walk *w, const sim_ndf *ndf, double n, char *err, size_t e
     }
     w->ndf = ndf;
     w->n = n;
-    double top = fmin(ndf->tilt_max, 0.5 * M_PI);
+    /* half the nodes over the core (to eight typical tilts past a ring's
+     * theta0), half over the tail: a lobe of a few hundredths of a degree
+     * with a long tail (GGX, cauchy) is drawn as finely as a wide one */
+    double top = fmin(ndf->tilt_max, 0.5 * M_PI), core = fmin(top, ndf->spec.theta0 + 8.0 * ndf->tilt_scale);
+    int half = core < top ? SIM_WALK_CDF / 2 : SIM_WALK_CDF;
     w->th[0] = w->cdf[0] = 0.0;
     double prev = 0.0;
     for (int k = 1; k <= SIM_WALK_CDF; k++) {
-        double th = top * k / SIM_WALK_CDF, f = sim_ndf_D_tilt(ndf, th) * sin(th);
+        double th = k <= half ? core * k / half : core + (top - core) * (k - half) / (SIM_WALK_CDF - half);
+        double f = sim_ndf_D_tilt(ndf, th) * sin(th);
         w->th[k] = th;
         w->cdf[k] = w->cdf[k - 1] + 0.5 * (prev + f) * (th - w->th[k - 1]);
         prev = f;

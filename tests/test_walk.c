@@ -136,7 +136,9 @@ static void first_order_and_furnace(void **st)
                 if (fabs(zr) > 5 || fabs(zt) > 5)
                     fail_msg("%s from the %s at %g deg: first order R %.5f T %.5f, the closed form R %.5f T %.5f",
                              specs[s], glass ? "glass" : "air", tis[k], t.r1, t.t1, R1, T1);
-                /* the furnace: every path leaves, up or down */
+                /* every path leaves, up or down (R + T + cut = 1 holds by
+                 * construction: what is checked is that walks end, fewer
+                 * than 1e-4 of them cut at 1000 facets) */
                 if (fabs(t.r + t.t + t.cut - 1) > 1e-12 || t.cut > 1e-4)
                     fail_msg("%s: R %.6f + T %.6f, cut %.2g", specs[s], t.r, t.t, t.cut);
             }
@@ -351,6 +353,7 @@ static void the_plate_keeps_its_light(void **st)
                 sim_result r;
                 for (int multiple = 0; multiple < 2; multiple++) {
                     sc.scattering = multiple ? SIM_SCATTER_MULTIPLE : SIM_SCATTER_SINGLE;
+                    sc.shadowing = multiple ? SIM_SHADOW_CORRELATED : SIM_SHADOW_SEPARABLE;
                     if (sim_run(&sc, &o, pts, 2, &r, err, sizeof err))
                         fail_msg("%s: %s", specs[k], err);
                     sim_energy e = r.energy[0];
@@ -378,6 +381,9 @@ static void the_plate_keeps_its_light(void **st)
     sim_result a, b;
     assert_int_equal(sim_run(&sc, &o, near, 3, &a, err, sizeof err), 0);
     sc.scattering = SIM_SCATTER_MULTIPLE;
+    assert_int_equal(sim_run(&sc, &o, near, 3, &b, err, sizeof err), -1); /* separable: refused, named */
+    assert_non_null(strstr(err, "correlated"));
+    sc.shadowing = SIM_SHADOW_CORRELATED;
     assert_int_equal(sim_run(&sc, &o, near, 3, &b, err, sizeof err), 0);
     for (int k = 0; k < 3; k++)
         if (fabs(a.bsdf[k] - b.bsdf[k]) > 5 * hypot(a.std[k], b.std[k]) + 0.01 * a.bsdf[k])
@@ -389,9 +395,9 @@ static void the_plate_keeps_its_light(void **st)
     sim_opts fast = {0};
     assert_int_equal(sim_run(&sc, &fast, near, 3, &a, err, sizeof err), -1);
     assert_non_null(strstr(err, "mc engine"));
-    sc.shadowing = 0;
+    sc.shadowing = SIM_SHADOW_OFF;
     assert_int_equal(sim_run(&sc, &o, near, 3, &a, err, sizeof err), -1);
-    assert_non_null(strstr(err, "shadowing"));
+    assert_non_null(strstr(err, "shadowing off"));
 }
 
 /* sim_rough with correlated shadowing is the walk's first order: the
@@ -427,6 +433,65 @@ static void correlated_shadowing_is_the_first_order(void **st)
     assert_true(refl > 200 && trans > 200);
 }
 
+/* A lobe of 0.03 deg with GGX's long tail: at normal incidence half the
+ * visible normals lie within atan(alpha) (D cos for GGX: P(tan < alpha) =
+ * 1/2), so half the first reflections within twice that. */
+static void narrow_lobes_are_drawn_right(void **st)
+{
+    (void)st;
+    sim_ndf d = make("ggx:alpha=5e-4");
+    sim_walk w;
+    char err[SIM_ERRLEN];
+    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 29);
+    long paths = light() ? 200000 : 1000000, refl = 0, within = 0;
+    for (long k = 0; k < paths; k++) {
+        sim_vec wo;
+        if (sim_walk_sample(&w, sim_v(0, 0, 1), rng, MAX_ORDER, &wo) == 1 && wo.z > 0) {
+            refl++;
+            within += acos(fmin(1, wo.z)) < 2 * atan(5e-4);
+        }
+    }
+    double f = within / (double)refl, sd = 0.5 / sqrt((double)refl);
+    print_message("ggx 5e-4: %.4f of %ld first reflections within 2 atan(alpha) (0.5 exactly)\n", f, refl);
+    assert_true(fabs(f - 0.5) < 5 * sd + 0.005);
+    gsl_rng_free(rng);
+}
+
+/* Reciprocity pointwise, every order, from two independent evaluations:
+ * f(i, o) / eta_o^2 = f(o, i) / eta_i^2 (reflection: f(i, o) = f(o, i)). */
+static void evaluation_is_reciprocal(void **st)
+{
+    (void)st;
+    static const char *const specs[] = {"ggx:alpha=0.6", "beckmann:alpha=0.3"};
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 31);
+    long n = light() ? 20000 : 100000;
+    const sim_vec pairs[][2] = {
+        {{sin(40 * DEG), 0, cos(40 * DEG)}, {-sin(15 * DEG), 0, -cos(15 * DEG)}},
+        {{sin(20 * DEG), 0, cos(20 * DEG)}, {-sin(25 * DEG) * cos(0.5), -sin(25 * DEG) * sin(0.5), -cos(25 * DEG)}},
+        {{sin(60 * DEG), 0, cos(60 * DEG)}, {-sin(50 * DEG), 0, cos(50 * DEG)}},
+        {{sin(30 * DEG), 0, -cos(30 * DEG)}, {-sin(10 * DEG), 0, -cos(10 * DEG)}},
+    };
+    for (size_t s = 0; s < sizeof specs / sizeof *specs; s++) {
+        sim_ndf d = make(specs[s]);
+        sim_walk w;
+        char err[SIM_ERRLEN];
+        assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
+        for (size_t k = 0; k < sizeof pairs / sizeof *pairs; k++) {
+            sim_vec a = pairs[k][0], b = sim_unit(pairs[k][1]);
+            double sa, sb, fab = mean_eval(&w, a, b, rng, 0, n, &sa) / fabs(b.z),
+                           fba = mean_eval(&w, b, a, rng, 0, n, &sb) / fabs(a.z);
+            double ea = a.z > 0 ? 1 : N_1, eb = b.z > 0 ? 1 : N_1, x = fab / (eb * eb), y = fba / (ea * ea);
+            double se = hypot(sa / fabs(b.z) / (eb * eb), sb / fabs(a.z) / (ea * ea));
+            if (fabs(x - y) > 5 * se + 0.003 * fmax(x, y))
+                fail_msg("%s pair %zu: f(a,b)/eta_b^2 %.5g, f(b,a)/eta_a^2 %.5g (+- %.2g)", specs[s], k, x, y, se);
+        }
+    }
+    gsl_rng_free(rng);
+}
+
 static void refuses_what_it_cannot_walk(void **st)
 {
     (void)st;
@@ -453,6 +518,8 @@ int main(void)
         cmocka_unit_test(evaluation_furnace),
         cmocka_unit_test(the_plate_keeps_its_light),
         cmocka_unit_test(correlated_shadowing_is_the_first_order),
+        cmocka_unit_test(narrow_lobes_are_drawn_right),
+        cmocka_unit_test(evaluation_is_reciprocal),
         cmocka_unit_test(refuses_what_it_cannot_walk),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

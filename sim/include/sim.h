@@ -55,7 +55,8 @@ typedef struct {
     int shadowing;     /* a sim_shadowing: Smith's masking-shadowing of a facet, off, separable G1(i) G1(o)
                         * (the fast engine's), or height-correlated (the mc engine's only, for now) */
     int scattering;    /* SIM_SCATTER_SINGLE, or SIM_SCATTER_MULTIPLE: every order between facets (the mc
-                        * engine's random walk, sim/walk.h; the fast engine refuses it) */
+                        * engine's random walk, sim/walk.h; the fast engine refuses it), whose first
+                        * order is the correlated form: it needs shadowing SIM_SHADOW_CORRELATED */
     double detector;   /* angular radius of the detector, rad (0 = point) */
     double divergence; /* half-angle of the beam cone, rad */
 } sim_scene;

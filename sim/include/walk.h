@@ -22,7 +22,8 @@
 #include "geom.h"
 #include "ndf.h"
 
-#define SIM_WALK_CDF 4096 /* intervals of the tilt table that visible normals are drawn from */
+#define SIM_WALK_CDF 4096 /* intervals of the tilt table that visible normals are drawn from (half over
+                           * eight typical tilts, half over the rest) */
 
 typedef struct {
     const sim_ndf *ndf; /* with shadowing on: the walk needs Smith's Lambda */

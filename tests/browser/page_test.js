@@ -138,7 +138,8 @@ async function main() {
   }, 120, "the fit on the page");
   check(running > 0, "the running fit was never drawn");
   check(await $data("#plot-R", "fitted") > 0, "no fitted reflection curves");
-  check(/sigma/.test(await $text("#params")), "no fitted sigma on the page");
+  // the fit panel follows the curves (its /fit and /face reads come after them)
+  check(await until(async () => /sigma/.test(await $text("#params")), 10, "the fitted sigma"), "no fitted sigma on the page");
   await until(async () => /gauss/.test(await $text("#face-note")), 10, "the face");
   check(await page.$$eval("#plot-D canvas", c => c.length) > 0, "no density plot");
   check(await page.$$eval("#plot-TIS canvas", c => c.length) > 0, "no TIS plot");
