@@ -37,6 +37,26 @@ static sim_ndf make(const char *text)
     return d;
 }
 
+/* A walk on spec's density with its own seeded generator: where most
+ * cases start. */
+typedef struct {
+    sim_ndf d;
+    sim_walk w;
+    gsl_rng *rng;
+} walker;
+
+static void walker_open(walker *k, const char *spec, unsigned long seed)
+{
+    char err[SIM_ERRLEN];
+    k->d = make(spec);
+    if (sim_walk_init(&k->w, &k->d, N_1, err, sizeof err))
+        fail_msg("%s: %s", spec, err);
+    k->rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(k->rng, seed);
+}
+
+static void walker_close(walker *k) { gsl_rng_free(k->rng); }
+
 static double lam(const sim_ndf *d, double cz) { return sim_ndf_lambda(d, fabs(cz)); }
 
 /* The first order's R and T for light from wi (the test's own integral
@@ -154,23 +174,19 @@ static void first_order_and_furnace(void **st)
 static void smooth_limit(void **st)
 {
     (void)st;
-    sim_ndf d = make("beckmann:alpha=0.001");
-    sim_walk w;
-    char err[SIM_ERRLEN];
-    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
-    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
-    gsl_rng_set(rng, 5);
+    walker wk;
+    walker_open(&wk, "beckmann:alpha=0.001", 5);
     long paths = light() ? 20000 : 100000;
     for (int glass = 0; glass < 2; glass++)
         for (double ti = 0; ti < 80; ti += 20) {
             double F = glass ? sim_fresnel(cos(ti * DEG), N_1, 1) : sim_fresnel(cos(ti * DEG), 1, N_1);
-            tally t = walk(&w, from(glass, ti * DEG), paths, rng);
+            tally t = walk(&wk.w, from(glass, ti * DEG), paths, wk.rng);
             double sd = sqrt(fmax(F * (1 - F), 1e-4) / paths);
             if (fabs(t.r - F) > 5 * sd || fabs(t.r1 - t.r) > 1e-3)
                 fail_msg("smooth, from the %s at %g: R %.5f (order 1: %.5f), Fresnel %.5f", glass ? "glass" : "air", ti,
                          t.r, t.r1, F);
         }
-    gsl_rng_free(rng);
+    walker_close(&wk);
 }
 
 /* f(A -> B) / eta_B^2 = f(B -> A) / eta_A^2 for transmission, every order:
@@ -178,12 +194,8 @@ static void smooth_limit(void **st)
 static void reciprocity_of_transmission(void **st)
 {
     (void)st;
-    sim_ndf d = make("ggx:alpha=1"); /* broad: f is nearly flat over a cone, whose average is then f */
-    sim_walk w;
-    char err[SIM_ERRLEN];
-    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
-    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
-    gsl_rng_set(rng, 3);
+    walker wk; /* ggx 1, broad: f is nearly flat over a cone, whose average is then f */
+    walker_open(&wk, "ggx:alpha=1", 3);
     long paths = light() ? 400000 : 2000000;
     sim_vec a = from(0, 40 * DEG), b = sim_v(-sin(10 * DEG), 0, -cos(10 * DEG)); /* air at 40, glass at 10 */
     double cone = 6 * DEG, omega = 2 * M_PI * (1 - cos(cone));
@@ -193,7 +205,7 @@ static void reciprocity_of_transmission(void **st)
         long hits = 0;
         for (long k = 0; k < paths; k++) {
             sim_vec wo;
-            if (sim_walk_sample(&w, wi, rng, MAX_ORDER, &wo) && sim_dot(wo, target) > cos(cone))
+            if (sim_walk_sample(&wk.w, wi, wk.rng, MAX_ORDER, &wo) && sim_dot(wo, target) > cos(cone))
                 hits++;
         }
         f[dir] = hits / (double)paths / (fabs(target.z) * omega);
@@ -201,7 +213,7 @@ static void reciprocity_of_transmission(void **st)
     double ab = f[0] / (N_1 * N_1), ba = f[1] / 1.0; /* eta of B (glass) is n, of A (air) 1 */
     print_message("walk reciprocity (ggx 1, air 40 deg <-> glass 10 deg): f/eta^2 %.4f and %.4f\n", ab, ba);
     assert_true(fabs(ab / ba - 1) < (light() ? 0.06 : 0.03));
-    gsl_rng_free(rng);
+    walker_close(&wk);
 }
 
 /* The classic BSDF with the height-correlated G2, times |cos o|, written
@@ -245,12 +257,8 @@ static double mean_eval(const sim_walk *w, sim_vec wi, sim_vec wo, gsl_rng *rng,
 static void evaluation_against_closed_form_and_sampler(void **st)
 {
     (void)st;
-    sim_ndf d = make("ggx:alpha=0.3");
-    sim_walk w;
-    char err[SIM_ERRLEN];
-    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
-    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
-    gsl_rng_set(rng, 17);
+    walker wk;
+    walker_open(&wk, "ggx:alpha=0.3", 17);
     long n = light() ? 20000 : 100000;
     const sim_vec pairs[][2] = {
         {{sin(30 * DEG), 0, cos(30 * DEG)}, {-sin(35 * DEG), 0, cos(35 * DEG)}},
@@ -261,29 +269,29 @@ static void evaluation_against_closed_form_and_sampler(void **st)
         {{sin(25 * DEG), 0, -cos(25 * DEG)}, {-sin(25 * DEG), 0, -cos(25 * DEG)}},
     };
     for (size_t k = 0; k < sizeof pairs / sizeof *pairs; k++) {
-        double se, got = mean_eval(&w, pairs[k][0], sim_unit(pairs[k][1]), rng, 1, n, &se);
-        double want = f1_cos(&d, N_1, pairs[k][0], sim_unit(pairs[k][1]));
+        double se, got = mean_eval(&wk.w, pairs[k][0], sim_unit(pairs[k][1]), wk.rng, 1, n, &se);
+        double want = f1_cos(&wk.d, N_1, pairs[k][0], sim_unit(pairs[k][1]));
         if (fabs(got - want) > 5 * se + 1e-3 * want)
             fail_msg("pair %zu: order-1 evaluation %.5g +- %.2g, closed form %.5g", k, got, se, want);
     }
     /* every order, against the sampler: ggx 1, where a cone's average is its centre's value */
-    sim_ndf d1 = make("ggx:alpha=1");
-    assert_int_equal(sim_walk_init(&w, &d1, N_1, err, sizeof err), 0);
+    walker k1;
+    walker_open(&k1, "ggx:alpha=1", 19);
     sim_vec a = from(0, 40 * DEG), b = sim_v(-sin(10 * DEG), 0, -cos(10 * DEG));
     double cone = 6 * DEG, omega = 2 * M_PI * (1 - cos(cone));
     long paths = light() ? 400000 : 2000000, hits = 0;
     for (long k = 0; k < paths; k++) {
         sim_vec wo;
-        if (sim_walk_sample(&w, a, rng, MAX_ORDER, &wo) && sim_dot(wo, b) > cos(cone))
+        if (sim_walk_sample(&k1.w, a, k1.rng, MAX_ORDER, &wo) && sim_dot(wo, b) > cos(cone))
             hits++;
     }
     /* the evaluation averaged over the same cone (directions uniform in it): no bias of the cone's size */
     sim_vec u = sim_v(cos(10 * DEG), 0, -sin(10 * DEG)), v = sim_v(0, 1, 0); /* b's frame */
     double sum = 0, sum2 = 0;
     for (long k = 0; k < n; k++) {
-        double ct = 1 - gsl_rng_uniform(rng) * (1 - cos(cone)), stt = sqrt(1 - ct * ct), p = 2 * M_PI * gsl_rng_uniform(rng);
+        double ct = 1 - gsl_rng_uniform(k1.rng) * (1 - cos(cone)), stt = sqrt(1 - ct * ct), p = 2 * M_PI * gsl_rng_uniform(k1.rng);
         sim_vec wo = sim_add(sim_scale(b, ct), sim_add(sim_scale(u, stt * cos(p)), sim_scale(v, stt * sin(p))));
-        double e = sim_walk_eval(&w, a, wo, rng, 0, MAX_ORDER);
+        double e = sim_walk_eval(&k1.w, a, wo, k1.rng, 0, MAX_ORDER);
         sum += e;
         sum2 += e * e;
     }
@@ -291,7 +299,8 @@ static void evaluation_against_closed_form_and_sampler(void **st)
     print_message("walk eval (ggx 1, air 40 -> a 6-deg cone about glass 10, every order): %.4f +- %.4f; the "
                   "sampler's count %.4f +- %.4f\n", evaluated, se, counted, counted / sqrt((double)hits));
     assert_true(fabs(evaluated - counted) < 4 * (se + counted / sqrt((double)hits)));
-    gsl_rng_free(rng);
+    walker_close(&wk);
+    walker_close(&k1);
 }
 
 /* The evaluation's own white furnace: the mean of 4 pi f |cos o| over
@@ -439,16 +448,12 @@ static void correlated_shadowing_is_the_first_order(void **st)
 static void narrow_lobes_are_drawn_right(void **st)
 {
     (void)st;
-    sim_ndf d = make("ggx:alpha=5e-4");
-    sim_walk w;
-    char err[SIM_ERRLEN];
-    assert_int_equal(sim_walk_init(&w, &d, N_1, err, sizeof err), 0);
-    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
-    gsl_rng_set(rng, 29);
+    walker wk;
+    walker_open(&wk, "ggx:alpha=5e-4", 29);
     long paths = light() ? 200000 : 1000000, refl = 0, within = 0;
     for (long k = 0; k < paths; k++) {
         sim_vec wo;
-        if (sim_walk_sample(&w, sim_v(0, 0, 1), rng, MAX_ORDER, &wo) == 1 && wo.z > 0) {
+        if (sim_walk_sample(&wk.w, sim_v(0, 0, 1), wk.rng, MAX_ORDER, &wo) == 1 && wo.z > 0) {
             refl++;
             within += acos(fmin(1, wo.z)) < 2 * atan(5e-4);
         }
@@ -456,7 +461,7 @@ static void narrow_lobes_are_drawn_right(void **st)
     double f = within / (double)refl, sd = 0.5 / sqrt((double)refl);
     print_message("ggx 5e-4: %.4f of %ld first reflections within 2 atan(alpha) (0.5 exactly)\n", f, refl);
     assert_true(fabs(f - 0.5) < 5 * sd + 0.005);
-    gsl_rng_free(rng);
+    walker_close(&wk);
 }
 
 /* Reciprocity pointwise, every order, from two independent evaluations:
