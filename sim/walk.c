@@ -112,34 +112,60 @@ int sim_walk_init(sim_walk *w, const sim_ndf *ndf, double n, char *err, size_t e
     return 0;
 }
 
+/* A path on the microsurface: its direction of travel, height, the side
+ * it is on, and the frame (light from the glass is walked mirrored in z,
+ * its indices swapped). */
+typedef struct {
+    sim_vec wr;
+    double h, eta_up, eta_lo;
+    int up, flip;
+} path;
+
+static path path_start(const sim_walk *w, sim_vec wi)
+{
+    int flip = wi.z < 0;
+    return (path){sim_v(-wi.x, -wi.y, flip ? wi.z : -wi.z), 2.0 /* above every facet */, flip ? w->n : 1.0,
+                  flip ? 1.0 : w->n, 1, flip};
+}
+
+/* A direction in the path's frame, or back out of it (its own inverse). */
+static sim_vec path_frame(const path *p, sim_vec d) { return p->flip ? sim_v(d.x, d.y, -d.z) : d; }
+
+/* The next facet's height along the path: 0 when the path leaves. */
+static int path_meets(const sim_walk *w, path *p, gsl_rng *rng)
+{
+    double u = gsl_rng_uniform(rng);
+    p->h = p->up ? next_height(w, p->wr, p->h, u) : -next_height(w, sim_neg(p->wr), -p->h, u);
+    return !isinf(p->h);
+}
+
+/* Scatter at the facet met: a visible normal of the side the light is on,
+ * reflection or refraction by Fresnel. */
+static void path_scatter(const sim_walk *w, path *p, gsl_rng *rng)
+{
+    sim_vec v = sim_neg(p->wr), m = p->up ? visible_normal(w, v, rng) : sim_neg(visible_normal(w, sim_neg(v), rng));
+    double eta_i = p->up ? p->eta_up : p->eta_lo, eta_t = p->up ? p->eta_lo : p->eta_up;
+    double c = fmax(sim_dot(v, m), 1e-12); /* <= 0 only from the table's last draw: a normal it could not find */
+    if (gsl_rng_uniform(rng) < sim_fresnel(c, eta_i, eta_t))
+        p->wr = sim_add(sim_neg(v), sim_scale(m, 2.0 * c));
+    else {
+        double e = eta_i / eta_t, k = 1.0 - e * e * (1.0 - c * c); /* k >= 0: F < 1 */
+        p->wr = sim_unit(sim_add(sim_scale(v, -e), sim_scale(m, e * c - sqrt(fmax(0.0, k)))));
+        p->up = !p->up;
+    }
+}
+
 int sim_walk_sample(const sim_walk *w, sim_vec wi, gsl_rng *rng, int max_order, sim_vec *wo)
 {
-    int flip = wi.z < 0; /* from the glass: walked in the mirrored frame */
-    double eta_up = flip ? w->n : 1.0, eta_lo = flip ? 1.0 : w->n;
-    sim_vec wr = sim_v(-wi.x, -wi.y, flip ? wi.z : -wi.z); /* the ray's direction of travel */
-    double h = 2.0;                                       /* above every facet */
-    int up = 1;                                           /* on the upper microsurface's side */
+    path p = path_start(w, wi);
     for (int order = 0;; order++) {
-        double u = gsl_rng_uniform(rng);
-        h = up ? next_height(w, wr, h, u) : -next_height(w, sim_neg(wr), -h, u);
-        if (isinf(h)) {
-            *wo = flip ? sim_v(wr.x, wr.y, -wr.z) : wr;
+        if (!path_meets(w, &p, rng)) {
+            *wo = path_frame(&p, p.wr);
             return order;
         }
         if (order == max_order)
             return 0;
-        /* the facet: a visible normal of the side the light is on */
-        sim_vec v = sim_neg(wr), m = up ? visible_normal(w, v, rng) : sim_neg(visible_normal(w, sim_neg(v), rng));
-        double c = sim_dot(v, m), eta_i = up ? eta_up : eta_lo, eta_t = up ? eta_lo : eta_up;
-        if (c <= 0.0) /* only the table's last draw: a normal it could not find */
-            c = 1e-12;
-        if (gsl_rng_uniform(rng) < sim_fresnel(c, eta_i, eta_t))
-            wr = sim_add(sim_neg(v), sim_scale(m, 2.0 * c));
-        else {
-            double e = eta_i / eta_t, k = 1.0 - e * e * (1.0 - c * c); /* k >= 0: F < 1 */
-            wr = sim_unit(sim_add(sim_scale(v, -e), sim_scale(m, e * c - sqrt(fmax(0.0, k)))));
-            up = !up;
-        }
+        path_scatter(w, &p, rng);
     }
 }
 
@@ -196,32 +222,18 @@ static double phase(const sim_walk *w, sim_vec v, sim_vec wo, int up, double eta
 
 double sim_walk_eval(const sim_walk *w, sim_vec wi, sim_vec wo, gsl_rng *rng, int order, int max_order)
 {
-    int flip = wi.z < 0;
-    double eta_up = flip ? w->n : 1.0, eta_lo = flip ? 1.0 : w->n;
-    sim_vec wr = sim_v(-wi.x, -wi.y, flip ? wi.z : -wi.z), o = flip ? sim_v(wo.x, wo.y, -wo.z) : wo;
-    double h = 2.0, sum = 0.0;
-    int up = 1;
-    for (int k = 1; k <= max_order && (!order || k <= order); k++) {
-        double u = gsl_rng_uniform(rng);
-        h = up ? next_height(w, wr, h, u) : -next_height(w, sim_neg(wr), -h, u);
-        if (isinf(h))
-            break;
-        sim_vec v = sim_neg(wr);
-        double eta_i = up ? eta_up : eta_lo, eta_t = up ? eta_lo : eta_up;
-        /* next-event estimate: scattered toward o here, and out unmasked */
-        double out = o.z > 0 ? leaves(w, o, h) : leaves(w, sim_neg(o), -h);
-        double est = phase(w, v, o, up, eta_i, eta_t) * out;
-        if (isfinite(est) && (!order || k == order))
-            sum += est;
-        sim_vec m = up ? visible_normal(w, v, rng) : sim_neg(visible_normal(w, sim_neg(v), rng));
-        double c = fmax(sim_dot(v, m), 1e-12);
-        if (gsl_rng_uniform(rng) < sim_fresnel(c, eta_i, eta_t))
-            wr = sim_add(sim_neg(v), sim_scale(m, 2.0 * c));
-        else {
-            double e = eta_i / eta_t, q = 1.0 - e * e * (1.0 - c * c);
-            wr = sim_unit(sim_add(sim_scale(v, -e), sim_scale(m, e * c - sqrt(fmax(0.0, q)))));
-            up = !up;
+    path p = path_start(w, wi);
+    sim_vec o = path_frame(&p, wo);
+    double sum = 0.0;
+    for (int k = 1; k <= max_order && (!order || k <= order) && path_meets(w, &p, rng); k++) {
+        if (!order || k == order) { /* next-event estimate: scattered toward o here, and out unmasked */
+            double eta_i = p.up ? p.eta_up : p.eta_lo, eta_t = p.up ? p.eta_lo : p.eta_up;
+            double out = o.z > 0 ? leaves(w, o, p.h) : leaves(w, sim_neg(o), -p.h);
+            double est = phase(w, sim_neg(p.wr), o, p.up, eta_i, eta_t) * out;
+            if (isfinite(est))
+                sum += est;
         }
+        path_scatter(w, &p, rng);
     }
     return sum;
 }

@@ -59,6 +59,13 @@ static void walker_close(walker *k) { gsl_rng_free(k->rng); }
 
 static double lam(const sim_ndf *d, double cz) { return sim_ndf_lambda(d, fabs(cz)); }
 
+/* The height-correlated masking-shadowing, written out here: 1 / (1 + Li +
+ * Lo) on one side, B(1 + Li, 1 + Lo) across. */
+static double g2(double li, double lo, int same_side)
+{
+    return same_side ? 1 / (1 + li + lo) : exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo));
+}
+
 /* The first order's R and T for light from wi (the test's own integral
  * over facet normals m of D(m) (i.m)/|cos i| G2 F or (1 - F), midpoint
  * rule in tilt and azimuth). */
@@ -84,13 +91,13 @@ static void first_order(const sim_ndf *d, double n, sim_vec wi, double *R, doubl
             double F = sim_fresnel(c, eta_i, eta_t);
             sim_vec r = sim_add(sim_neg(wiu), sim_scale(m, 2 * c));
             if (r.z > 0)
-                *R += w * F / (1 + li + lam(d, r.z));
+                *R += w * F * g2(li, lam(d, r.z), 1);
             double e = eta_i / eta_t, k = 1 - e * e * (1 - c * c);
             if (k > 0 && F < 1) {
                 sim_vec t = sim_unit(sim_add(sim_scale(wiu, -e), sim_scale(m, e * c - sqrt(k))));
                 if (t.z < 0) {
                     double lo = lam(d, t.z);
-                    *T += w * (1 - F) * exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo));
+                    *T += w * (1 - F) * g2(li, lo, 0);
                 }
             }
         }
@@ -224,7 +231,7 @@ static double f1_cos(const sim_ndf *d, double n, sim_vec wi, sim_vec wo)
     if (wi.z * wo.z > 0) {
         sim_vec h = sim_unit(sim_add(wi, wo));
         double c = fabs(sim_dot(wi, h)), F = sim_fresnel(c, eta_i, eta_i == 1 ? n : 1);
-        return F * sim_ndf_D(d, fabs(h.z)) / (1 + li + lo) / (4 * fabs(wi.z));
+        return F * sim_ndf_D(d, fabs(h.z)) * g2(li, lo, 1) / (4 * fabs(wi.z));
     }
     sim_vec h = sim_unit(sim_add(sim_scale(wi, eta_i), sim_scale(wo, eta_o)));
     if (h.z < 0)
@@ -233,7 +240,7 @@ static double f1_cos(const sim_ndf *d, double n, sim_vec wi, sim_vec wo)
     if (ih * oh >= 0 || ih * wi.z <= 0 || oh * wo.z <= 0) /* the facet faces each direction from its side */
         return 0;
     double F = sim_fresnel(fabs(ih), eta_i, eta_o), den = eta_i * ih + eta_o * oh;
-    return eta_o * eta_o * (1 - F) * sim_ndf_D(d, fabs(h.z)) * exp(lgamma(1 + li) + lgamma(1 + lo) - lgamma(2 + li + lo)) *
+    return eta_o * eta_o * (1 - F) * sim_ndf_D(d, fabs(h.z)) * g2(li, lo, 0) *
            fabs(ih) * fabs(oh) / (fabs(wi.z) * den * den);
 }
 
