@@ -19,7 +19,7 @@
 /* %s: the family table's names (sim/family.h), joined by | */
 static const char usage[] =
     "usage: gonio fit --data MEAS.csv [--scene FILE.ini] [--n ..] [--thickness ..] [--absorption ..]\n"
-    "                 [--rough back|front] [--shadowing separable|off] [--detector ..] [--divergence ..]\n"
+    "                 [--rough back|front] [--shadowing separable|correlated|off] [--detector ..] [--divergence ..]\n"
     "                 [--model auto|%s] [--hybrid auto|off|K] [--residual linear|log]\n"
     "                 [--sides T|R|T,R] [--theta0 off|on] [--scale none|global|incidence]\n"
     "                 [--json OUT.json] [--curves OUT.csv] [--ssdd OUT.ssdd] [--zemax OUT_PREFIX]\n";
@@ -232,10 +232,9 @@ int cmd_fit(int argc, char **argv)
         }
     }
     bad = bad || fit_options(xv, &o, err, sizeof err) || scene_build(&st, &su, err, sizeof err);
-    if (!bad && (su.scene.scattering == SIM_SCATTER_MULTIPLE || su.scene.shadowing == SIM_SHADOW_CORRELATED)) {
-        snprintf(err, sizeof err, "%s: the fit's fast engine models single scattering with separable shadowing only "
-                                  "(the rest is the mc engine's, gonio sim --engine mc)",
-                 su.scene.scattering == SIM_SCATTER_MULTIPLE ? "scattering = multiple" : "shadowing = correlated");
+    if (!bad && su.scene.scattering == SIM_SCATTER_MULTIPLE) {
+        snprintf(err, sizeof err, "scattering = multiple: the fit's fast engine models single scattering only "
+                                  "(multiple scattering is the mc engine's, gonio sim --engine mc)");
         scene_setup_free(&su);
         bad = 1;
     }

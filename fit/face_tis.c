@@ -4,7 +4,7 @@
  *
  * With dw_o = 4 |i.h| dw_h for reflection and Walter et al.'s Jacobian for
  * refraction, BSDF |cos o| dw_o becomes, in facet space,
- *     D(h) |i.h| / |cos i| G1(i) G1(o) (F or 1 - F) dw_h,
+ *     D(h) |i.h| / |cos i| G2(i, o) (F or 1 - F) dw_h (G2 as sim_ndf_g2),
  * one factor for both scatter types. Along a ring of facets of one tilt t
  * (azimuth psi) everything but D depends on c = i.h alone, and c is linear
  * in cos psi, so the ring's kinks are values of c in closed form: the facet
@@ -56,7 +56,7 @@ static double facet_value(const tis_ctx *k, double c, double ct)
     }
     if (oz <= 0.0)
         return 0.0;
-    return (k->brdf ? F : 1.0 - F) * k->g1i * sim_ndf_g1(&k->f->ndf, oz) * c / k->ci;
+    return (k->brdf ? F : 1.0 - F) * sim_ndf_g2(&k->f->ndf, k->g1i, sim_ndf_g1(&k->f->ndf, oz), k->brdf) * c / k->ci;
 }
 
 /* The c at which the outgoing direction of a facet of tilt cosine ct is

@@ -309,6 +309,18 @@ double sim_ndf_lambda(const sim_ndf *d, double cos_v)
     return g1 > 0.0 ? 1.0 / g1 - 1.0 : INFINITY;
 }
 
+double sim_ndf_g2(const sim_ndf *d, double ga, double gb, int same_side)
+{
+    if (ga <= 0.0 || gb <= 0.0)
+        return 0.0;
+    if (d->shadowing != SIM_SHADOW_CORRELATED)
+        return ga * gb;
+    double a = 1.0 / ga, b = 1.0 / gb; /* 1 + Lambda */
+    if (same_side)
+        return 1.0 / (a + b - 1.0);
+    return exp(lgamma(a) + lgamma(b) - lgamma(a + b));
+}
+
 double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v)
 {
     if (!d->shadowing || cos_v >= 1.0)

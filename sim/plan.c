@@ -107,6 +107,7 @@ void sim_plan_free(sim_plan *p)
         free(p->store[t]);
     free(p->Ad);
     free(p->Td);
+    free(p->G2);
     free(p->gl);
     sim_ndf_free(&p->shape);
     free(p);
@@ -360,13 +361,14 @@ static int build_row(const sim_plan *p, row_sink *k, int row_index, sim_vec wo, 
         size_t NN = (size_t)N * N, AN = (size_t)Na * N;
         for (int q = 0; q < row->nb; q++) {
             const plan_block *b = &row->b[q];
-            double dv = sim_ndf_D_tilt_cos(&p->shape, b->t, b->ct) * gi;
+            double dv = gi == 0.0 ? 0.0 : sim_ndf_D_tilt_cos(&p->shape, b->t, b->ct) * (p->G2 ? 1.0 : gi);
+            const double *g = p->G2 ? p->G2 + (size_t)row_index * N : p->G;
             for (int m = 0; m < M1 && dv != 0.0; m++) {
                 double *dst = row_index < N ? p->Ad + m * NN + (size_t)row_index * N
                                             : p->Td + m * AN + (size_t)(row_index - N) * N;
                 const double *src = k->scratch + (b->off - base) + (size_t)m * b->len;
                 for (int j = 0; j < b->len; j++)
-                    dst[b->j0 + j] += dv * src[j] * p->G[b->j0 + j];
+                    dst[b->j0 + j] += dv * src[j] * g[b->j0 + j];
             }
         }
         free(row->b);
@@ -543,6 +545,21 @@ static void adopt_rows(sim_plan *p, row_job *jobs, int nt)
     }
 }
 
+/* A one-evaluation plan's rows' G2 with correlated shadowing (the rows
+ * are summed into the kernel as they are built). */
+static int direct_g2(sim_plan *p)
+{
+    int N = p->g.n, Na = p->a.n;
+    double Ga[PLAN_NMAX];
+    for (int a = 0; a < Na; a++)
+        Ga[a] = sim_ndf_g1_theta(&p->shape, p->a.th[a], p->a.mu[a]);
+    p->G2 = malloc(sizeof(double) * (size_t)(N + Na) * N);
+    if (!p->G2)
+        return -1;
+    plan_g2_rows(p, &p->shape, p->G, Ga, p->G2);
+    return 0;
+}
+
 static int build_rows(sim_plan *p)
 {
     int N = p->g.n, rows = N + p->a.n, M1 = p->M + 1;
@@ -566,6 +583,8 @@ static int build_rows(sim_plan *p)
             return -1;
         for (int j = 0; j < N; j++)
             p->G[j] = sim_ndf_g1_theta(&p->shape, p->g.th[j], p->g.mu[j]);
+        if (p->scene.shadowing == SIM_SHADOW_CORRELATED && direct_g2(p))
+            return -1;
     }
     int nt = p->user.threads > 1 ? p->user.threads : 1, rc = 0;
     if (nt > PLAN_THREADS)
@@ -610,7 +629,7 @@ static int build_rows(sim_plan *p)
     return rc;
 }
 
-/* The closed form c D G1 G1 of Walter's BSDF from wi to wo times scale
+/* The closed form c D G2 of Walter's BSDF from wi to wo times scale
  * (0: nothing there). */
 static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *t)
 {
@@ -631,7 +650,7 @@ static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *
     if (!(g > 0.0))
         return 0;
     *t = (plan_term){acos(fmin(1.0, h.z)), acos(fmin(1.0, fabs(wi.z))), acos(fmin(1.0, fabs(wo.z))), g,
-                     fmin(1.0, fabs(wi.z)), fmin(1.0, fabs(wo.z)), fmin(1.0, h.z)};
+                     fmin(1.0, fabs(wi.z)), fmin(1.0, fabs(wo.z)), fmin(1.0, h.z), wi.z * wo.z > 0.0};
     return 1;
 }
 
@@ -1048,11 +1067,6 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     if (s->scattering == SIM_SCATTER_MULTIPLE) { /* what the plan would silently leave out */
         snprintf(err, errlen, "the fast engine models single scattering only; multiple scattering needs the mc "
                               "engine (--engine mc)");
-        return -1;
-    }
-    if (s->shadowing == SIM_SHADOW_CORRELATED) {
-        snprintf(err, errlen, "the fast engine has separable shadowing only; correlated shadowing needs the mc engine "
-                              "(--engine mc)");
         return -1;
     }
     sim_plan *p = calloc(1, sizeof *p);

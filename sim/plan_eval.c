@@ -52,7 +52,7 @@ static double terms_value(const sim_ndf *d, const plan_term *t, size_t n)
                 gbk[nk++] = gb;
             }
         }
-        v += t->c * D * ga * gb;
+        v += t->c * D * sim_ndf_g2(d, ga, gb, t->same);
     }
     return v;
 }
@@ -64,9 +64,10 @@ static void seed_modes(const sim_plan *p, const sim_ndf *d, const double *G, int
     memset(a, 0, sizeof(double) * (size_t)M1 * N);
     const plan_term *t0 = p->seed_at[(size_t)k * N] < p->n_seed ? &p->seed[p->seed_at[(size_t)k * N]] : NULL;
     double gwi = t0 ? sim_ndf_g1_theta(d, t0->ta, t0->ca) : 0.0;
+    int same = t0 ? t0->same : 1; /* the incidence's wi against every glass node: one side or across */
     for (int j = 0; j < N; j++) {
         size_t q0 = p->seed_at[(size_t)k * N + j], q1 = p->seed_at[(size_t)k * N + j + 1];
-        double gj = gwi * G[j];
+        double gj = sim_ndf_g2(d, gwi, G[j], same);
         for (size_t q = q0; q < q1; q++) {
             double D = sim_ndf_D_tilt_cos(d, p->seed[q].th, p->seed[q].ct);
             if (D == 0.0)
@@ -199,6 +200,7 @@ typedef struct {
 typedef struct {
     sim_ndf ndf;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
+    double *G2;          /* correlated shadowing: plan_g2_rows' (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
     mode_ws mw[PLAN_THREADS];
@@ -233,6 +235,7 @@ static void ws_free(eval_ws *w)
     for (int t = 0; t < PLAN_THREADS; t++)
         mode_ws_free(&w->mw[t]);
     free(w->dv);
+    free(w->G2);
     free(w->d1_all);
     free(w->dt_all);
     free(w->ta_all);
@@ -240,26 +243,45 @@ static void ws_free(eval_ws *w)
     sim_ndf_free(&w->ndf);
 }
 
-/* G1 at the glass nodes, and per block D on its ring times its row's G1:
- * what every mode's assembly shares. */
-static void block_weights(const sim_plan *p, eval_ws *w)
+void plan_g2_rows(const sim_plan *p, const sim_ndf *d, const double *G, const double *Ga, double *G2)
+{
+    int N = p->g.n;
+    for (int i = 0; i < N + p->a.n; i++)
+        for (int j = 0; j < N; j++)
+            G2[(size_t)i * N + j] = i < N ? sim_ndf_g2(d, G[i], G[j], 1) : sim_ndf_g2(d, Ga[i - N], G[j], 0);
+}
+
+/* G1 at the glass nodes, and per block D on its ring times its row's G1
+ * (with correlated shadowing D alone, and the rows' G2): what every mode's
+ * assembly shares. -1 when out of memory. */
+static int block_weights(const sim_plan *p, eval_ws *w)
 {
     int N = p->g.n, Na = p->a.n;
+    double Ga[PLAN_NMAX];
     for (int j = 0; j < N; j++)
         w->G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
     if (p->direct)
-        return;
+        return 0;
+    for (int a = 0; a < Na; a++)
+        Ga[a] = sim_ndf_g1_theta(&w->ndf, p->a.th[a], p->a.mu[a]);
+    if (p->scene.shadowing == SIM_SHADOW_CORRELATED) {
+        w->G2 = malloc(sizeof(double) * (size_t)(N + Na) * N);
+        if (!w->G2)
+            return -1;
+        plan_g2_rows(p, &w->ndf, w->G, Ga, w->G2);
+    }
     size_t q = 0;
     for (int i = 0; i < N + Na; i++) {
         const plan_row *row = &p->rows[i];
-        double gi = i < N ? w->G[i] : sim_ndf_g1_theta(&w->ndf, p->a.th[i - N], p->a.mu[i - N]);
+        double gi = i < N ? w->G[i] : Ga[i - N];
         for (int b = 0; b < row->nb; b++, q++)
-            w->dv[q] = gi == 0.0 ? 0.0 : sim_ndf_D_tilt_cos(&w->ndf, row->b[b].t, row->b[b].ct) * gi;
+            w->dv[q] = gi == 0.0 ? 0.0 : sim_ndf_D_tilt_cos(&w->ndf, row->b[b].t, row->b[b].ct) * (w->G2 ? 1.0 : gi);
     }
+    return 0;
 }
 
 /* Row i of one mode from its store's run cm: each block times its weight
- * and the columns' G1, added into out. */
+ * and the columns' G1 (or the row's G2), added into out. */
 static void add_row(const sim_plan *p, const eval_ws *w, int i, const float *cm, double *out)
 {
     const plan_row *row = &p->rows[i];
@@ -269,7 +291,7 @@ static void add_row(const sim_plan *p, const eval_ws *w, int i, const float *cm,
             continue;
         const plan_block *bl = &row->b[b];
         const float *c = cm + bl->off;
-        const double *g = w->G + bl->j0;
+        const double *g = (w->G2 ? w->G2 + (size_t)i * p->g.n : w->G) + bl->j0;
         double *dst = out + bl->j0;
         for (int x = 0; x < bl->len; x++)
             dst[x] += dv * c[x] * g[x];
@@ -549,7 +571,10 @@ int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *spec, d
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
-    block_weights(p, &w);
+    if (block_weights(p, &w)) {
+        snprintf(err, errlen, "out of memory in the fast engine");
+        goto done;
+    }
     for (int k = 0; k < p->n_inc; k++)
         seed_modes(p, &w.ndf, w.G, k, w.d1_all + (size_t)k * M1 * N);
     if (all_modes(p, &w, err, errlen))

@@ -18,15 +18,7 @@ static double g1(const sim_ndf *d, sim_vec v, sim_vec m)
 /* The masking-shadowing of wi and wo at facet m (both facing it). */
 static double g2(const sim_ndf *d, sim_vec wi, sim_vec wo, sim_vec m)
 {
-    double gi = g1(d, wi, m), go = g1(d, wo, m);
-    if (gi <= 0.0 || go <= 0.0 || d->shadowing != SIM_SHADOW_CORRELATED)
-        return gi * go;
-    double li = sim_ndf_lambda(d, fabs(wi.z)), lo = sim_ndf_lambda(d, fabs(wo.z));
-    if (isinf(li) || isinf(lo))
-        return 0.0;
-    if (wi.z * wo.z > 0.0)
-        return 1.0 / (1.0 + li + lo);
-    return exp(lgamma(1.0 + li) + lgamma(1.0 + lo) - lgamma(2.0 + li + lo));
+    return sim_ndf_g2(d, g1(d, wi, m), g1(d, wo, m), wi.z * wo.z > 0.0);
 }
 
 double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo)

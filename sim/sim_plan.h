@@ -70,12 +70,13 @@ typedef struct {
     size_t seed0;  /* its seed nodes: seed_at[seed0 + j] .. per glass node j */
 } plan_inc;
 
-/* A closed-form BSDF value as the density sees it: c D(th) G1(ta) G1(tb)
+/* A closed-form BSDF value as the density sees it: c D(th) G2(ta, tb)
  * (ta, tb the polar angles of the two directions; c the geometry, the
- * weights and whatever multiplies it). */
+ * weights and whatever multiplies it; G2 as sim_ndf_g2). */
 typedef struct {
     double th, ta, tb, c;
     double ca, cb, ct; /* cos ta, cos tb, cos th */
+    int same;          /* both directions on one side (reflection): correlated shadowing's form */
 } plan_term;
 
 /* How a point reads the multiply scattered light, and its closed forms. */
@@ -136,6 +137,7 @@ struct sim_plan {
     int direct;          /* evaluated for the scene's own density only: A and T kept, not the rows */
     double *Ad, *Td;
     double G[PLAN_NMAX]; /* direct: G1 at the glass nodes */
+    double *G2;          /* direct with correlated shadowing: plan_g2_rows' */
     sim_gl_table *gl;    /* Gauss-Legendre rules on [0, 1] */
     int nbt;             /* the density's tilt panels: breaks */
     double bt[64];
@@ -205,5 +207,13 @@ int plan_needs_v1(const sim_scene *s);
  * kernel is summed as the rows are built, nothing stored per ring. */
 int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const sim_fast_opts *res, sim_plan **out,
                     char *err, size_t errlen);
+
+/* ---- shadowing (plan_eval.c) ---- */
+
+/* The rows' shadowing against the glass nodes with correlated shadowing
+ * (it does not factor into a row's G1 times a column's): G2[i * g.n + j]
+ * of row i (a glass row: reflection, an air row: transmission) and glass
+ * node j, from G1 at the glass nodes (G) and at the air nodes (Ga). */
+void plan_g2_rows(const sim_plan *p, const sim_ndf *d, const double *G, const double *Ga, double *G2);
 
 #endif

@@ -57,13 +57,15 @@ static void close_enough(double got, double want, const char *what)
         fail_msg("%s: file %.9g, model %.9g", what, got, want);
 }
 
-static void face_of(fit_face *f, const char *spec, double n)
+static void face_shadowed(fit_face *f, const char *spec, double n, int shadowing)
 {
     sim_ndf_spec s;
     char err[SIM_ERRLEN];
     assert_int_equal(sim_ndf_parse(spec, &s, err, sizeof err), 0);
-    assert_int_equal(fit_face_init(f, &s, n, 1, err, sizeof err), 0);
+    assert_int_equal(fit_face_init(f, &s, n, shadowing, err, sizeof err), 0);
 }
+
+static void face_of(fit_face *f, const char *spec, double n) { face_shadowed(f, spec, n, SIM_SHADOW_SEPARABLE); }
 
 /* A face refuses an index the plate could not have (it used to take any:
  * n = 1 has no critical angle, NaN no geometry at all) and a bad density. */
@@ -298,16 +300,19 @@ static double cubature_tis(const fit_face *f, int from_glass, int btdf, double t
 static void tis_against_cubature(void **st)
 {
     (void)st;
+    /* the last two with correlated shadowing (the BSDF's G2 is then no product) */
     static const char *specs[] = {"gauss:sigma=1",          "cauchy:gamma=6",
                                   "ggx:alpha=0.3",          "hybrid:gauss:sigma=10;0:1.2,2.5:0.6,5:0",
-                                  "gauss:sigma=1,theta0=10", "cauchy:gamma=2,theta0=15"};
+                                  "gauss:sigma=1,theta0=10", "cauchy:gamma=2,theta0=15",
+                                  "ggx:alpha=0.6",          "cauchy:gamma=6"};
+    enum { N_SEPARABLE = 6 };
     static const double deg[] = {0, 30, 60, 75, 85};
     double worst = 0.0;
     double t0 = (double)clock() / CLOCKS_PER_SEC;
     gsl_set_error_handler_off(); /* a roundoff warning leaves the estimate, which the comparison judges */
     for (size_t k = 0; k < sizeof specs / sizeof specs[0]; k++) {
         fit_face f;
-        face_of(&f, specs[k], 1.5);
+        face_shadowed(&f, specs[k], 1.5, k < N_SEPARABLE ? SIM_SHADOW_SEPARABLE : SIM_SHADOW_CORRELATED);
         for (int from = 0; from < 2; from++)
             for (int t = 0; t < 2; t++)
                 for (size_t i = 0; i < sizeof deg / sizeof deg[0]; i++) {
@@ -319,8 +324,9 @@ static void tis_against_cubature(void **st)
                     double rel = fabs(got - want) / fmax(want, 1e-5); /* beyond the critical angle both are 0 */
                     worst = fmax(worst, rel);
                     if (!(rel <= 1e-5))
-                        fail_msg("%s from %s, %s at %g deg: TIS %.8f, cubature %.8f", specs[k], from ? "glass" : "air",
-                                 t ? "BTDF" : "BRDF", deg[i], got, want);
+                        fail_msg("%s%s from %s, %s at %g deg: TIS %.8f, cubature %.8f", specs[k],
+                                 k < N_SEPARABLE ? "" : " (correlated)", from ? "glass" : "air", t ? "BTDF" : "BRDF",
+                                 deg[i], got, want);
                 }
         fit_face_free(&f);
     }

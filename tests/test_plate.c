@@ -194,6 +194,52 @@ static void fast_agrees_with_mc(void **st)
     compare_engines(&s, &hi, inc, 3, 12, 84, 100000, 4.0, 0.005, "rough front, absorbing");
 }
 
+/* Correlated shadowing in the fast engine (its rows' G2 does not factor as
+ * separable G1 times G1 does) against the mc engine, which draws each
+ * facet's shadowing from sim_rough: rough back and front, GGX 0.6 (where
+ * the two forms differ by 1 to 3 % of peak, more than the tolerance), and
+ * the plan's evaluation the same as sim_run's one-evaluation plan. */
+static void correlated_shadowing_fast_agrees_with_mc(void **st)
+{
+    (void)st;
+    char err[SIM_ERRLEN];
+    sim_scene s = tu_scene();
+    assert_int_equal(sim_ndf_parse("ggx:alpha=0.6", &s.ndf, err, sizeof err), 0);
+    s.shadowing = SIM_SHADOW_CORRELATED;
+    static const double inc[] = {0, 45, 75};
+    sim_opts hi = {0};
+    hi.fast.n_mu = 48;
+    hi.fast.n_phi = 48;
+    long photons = tu_light() ? 20000 : 100000;
+    compare_engines(&s, &hi, inc, 3, 12, 84, photons, 4.0, 0.005, "correlated, rough back");
+    /* the forms differ where both engines agree: the test sees the change */
+    sim_point p[64];
+    size_t n = tu_curve(p, SIM_SIDE_T, 60.0, -84.0, 84.0, 6.0);
+    n += tu_curve(p + n, SIM_SIDE_R, 60.0, -84.0, 40.0, 6.0); /* off the delta at +60 */
+    sim_result c = tu_run(&s, &hi, p, n);
+    s.shadowing = SIM_SHADOW_SEPARABLE;
+    sim_result sep = tu_run(&s, &hi, p, n);
+    double peak = 0.0, most = 0.0;
+    for (size_t k = 0; k < n; k++)
+        peak = fmax(peak, c.bsdf[k]);
+    for (size_t k = 0; k < n; k++)
+        most = fmax(most, fabs(c.bsdf[k] - sep.bsdf[k]) / peak);
+    assert_true(most > 0.01);
+    /* a plan evaluated for the scene's density, as sim_run's */
+    s.shadowing = SIM_SHADOW_CORRELATED;
+    sim_plan *plan = NULL;
+    double v[64];
+    assert_int_equal(sim_plan_new(&s, p, n, &hi.fast, &plan, err, sizeof err), 0);
+    assert_int_equal(sim_plan_eval(plan, &s.ndf, v, NULL, err, sizeof err), 0);
+    for (size_t k = 0; k < n; k++)
+        assert_true(fabs(v[k] - c.bsdf[k]) <= 1e-9 * peak + 1e-9 * fabs(c.bsdf[k]));
+    sim_plan_free(plan);
+    sim_result_free(&c);
+    sim_result_free(&sep);
+    s.rough = SIM_ROUGH_FRONT;
+    compare_engines(&s, &hi, inc, 3, 12, 84, photons, 4.0, 0.005, "correlated, rough front");
+}
+
 /* Fewer path orders for an absorbing plate or a loose tolerance. */
 static void orders_follow_tolerance(void **st)
 {
@@ -830,6 +876,7 @@ int main(void)
         cmocka_unit_test(rough_energy_bounded_and_counted),
         cmocka_unit_test(helmholtz_reciprocity),
         cmocka_unit_test(fast_agrees_with_mc),
+        cmocka_unit_test(correlated_shadowing_fast_agrees_with_mc),
         cmocka_unit_test(orders_follow_tolerance),
         cmocka_unit_test(detector_on_the_delta),
         cmocka_unit_test(hard_cases_are_sane),

@@ -63,6 +63,14 @@ double sim_ndf_g1(const sim_ndf *d, double cos_v);
 /* The same for a direction at polar angle th with cos th = cos_v (>= 0). */
 double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v);
 
+/* Smith's masking-shadowing of two directions that both face a facet, from
+ * their G1 (ga, gb in [0, 1]): the product when shadowing is separable (1
+ * when off), else height-correlated (sim_shadowing in sim.h): with
+ * Lambda = 1/G1 - 1, 1 / (1 + La + Lb) for two directions on one side of
+ * the surface, the Beta function B(1 + La, 1 + Lb) across it. 0 when
+ * either is 0. Never fails. */
+double sim_ndf_g2(const sim_ndf *d, double ga, double gb, int same_side);
+
 /* Build the sampling table (needed by sim_ndf_sample); a second call keeps
  * the first one's. 0, or -1 with a message when out of memory (d is as
  * before). */
