@@ -174,8 +174,14 @@ double sim_ndf_integrate_kinks(const sim_ndf *d, double (*f)(double th, void *ct
 
 int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max)
 {
+    return sim_ndf_tilt_nodes_kinks(d, per_panel, NULL, 0, th, w, max);
+}
+
+int sim_ndf_tilt_nodes_kinks(const sim_ndf *d, int per_panel, const double *kinks, int nk, double *th, double *w,
+                             int max)
+{
     double br[MAX_BREAKS], x[SIM_GL_MAX], wx[SIM_GL_MAX];
-    int nb = breakpoints(d, NULL, 0, br), k = 0;
+    int nb = breakpoints(d, kinks, nk, br), k = 0;
     if (per_panel > SIM_GL_MAX)
         per_panel = SIM_GL_MAX;
     sim_gl(per_panel, -1.0, 1.0, x, wx);

@@ -851,6 +851,7 @@ static int build_points(sim_plan *p)
         pt->glass = side == PLATE_SIDE_P;
         if (side == PLATE_SIDE_A) {
             pt->exit = d.z > 0 ? 1.0 : 0.0;
+            pt->mu = d.z > 0 ? d.z : 0.0;
             pt->phi = atan2(d.y, d.x);
             double th = acos(fmin(1.0, fabs(d.z)));
             pt->j0 = plan_grid_weights(&p->a, th, pt->lw);
@@ -1064,9 +1065,10 @@ static int plan_make(const sim_scene *s, const sim_point *pts, size_t n, const s
     *out = NULL;
     if (sim_scene_check(s, err, errlen) || sim_points_check(pts, n, err, errlen))
         return -1;
-    if (s->scattering == SIM_SCATTER_MULTIPLE) { /* what the plan would silently leave out */
-        snprintf(err, errlen, "the fast engine models single scattering only; multiple scattering needs the mc "
-                              "engine (--engine mc)");
+    if (s->scattering == SIM_SCATTER_MULTIPLE && plan_needs_v1(s)) { /* what it would silently leave out */
+        snprintf(err, errlen, "multiple scattering: a lobe this narrow (under %.1f deg) goes to the path-series "
+                              "engine, which models single scattering only (the mc engine has both)",
+                 (s->rough == SIM_ROUGH_FRONT ? PLAN_NARROWEST_FRONT : PLAN_NARROWEST) * 180.0 / M_PI);
         return -1;
     }
     sim_plan *p = calloc(1, sizeof *p);

@@ -18,6 +18,7 @@
 
 #include "fresnel.h"
 #include "lu.h"
+#include "ms.h"
 #include "sim_plan.h"
 
 /* ---- pieces ---- */
@@ -202,6 +203,15 @@ typedef struct {
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
     double *G2;          /* correlated shadowing: plan_g2_rows' (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
+    /* multiple scattering (sim/ms.h): its lobe factors, so it adds to mode 0 of the kernel and the exit
+     * rows an outer product, row factor times column factor (the column's with its quadrature weight and
+     * the polished face's round trip), to the first scattering into the glass its own seed, and to
+     * the points leaving through the rough face their direct part */
+    int multiple;
+    sim_ms ms;
+    double ms_row[PLAN_NMAX], ms_col[PLAN_NMAX];   /* glass to glass */
+    double ms_exit[PLAN_NMAX], ms_xcol[PLAN_NMAX]; /* glass to air: per air node, per glass node */
+    double *d1ms;        /* per incidence, at the glass nodes (mode 0) */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
     mode_ws mw[PLAN_THREADS];
     int threads;
@@ -236,6 +246,7 @@ static void ws_free(eval_ws *w)
         mode_ws_free(&w->mw[t]);
     free(w->dv);
     free(w->G2);
+    free(w->d1ms);
     free(w->d1_all);
     free(w->dt_all);
     free(w->ta_all);
@@ -280,6 +291,48 @@ static int block_weights(const sim_plan *p, eval_ws *w)
     return 0;
 }
 
+/* The multiply scattered part's factors and seeds. -1 with the message. */
+static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
+{
+    int N = p->g.n, Na = p->a.n;
+    if (sim_ms_init(&w->ms, &w->ndf, p->n, err, errlen))
+        return -1;
+    w->d1ms = malloc(sizeof(double) * (size_t)(p->n_inc > 0 ? p->n_inc : 1) * N);
+    if (!w->d1ms) {
+        snprintf(err, errlen, "out of memory in the fast engine");
+        return -1;
+    }
+    double kg = w->ms.K[1], J = w->ms.J;
+    for (int j = 0; j < N; j++) {
+        double mu = p->g.mu[j], c = 2.0 * M_PI * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
+        double r = sim_ms_share(&w->ms, 1, 0, mu), t = sim_ms_share(&w->ms, 1, 1, mu);
+        w->ms_row[j] = kg > 0.0 ? r / kg : 0.0;
+        w->ms_col[j] = c * r;
+        w->ms_xcol[j] = c * t;
+    }
+    for (int a = 0; a < Na; a++)
+        w->ms_exit[a] = J > 0.0 ? sim_ms_share(&w->ms, 0, 1, p->a.mu[a]) / J : 0.0;
+    for (int k = 0; k < p->n_inc; k++) {
+        sim_vec wi = p->inc[k].wi;
+        for (int j = 0; j < N; j++)
+            w->d1ms[(size_t)k * N + j] = p->inc[k].e0 * sim_ms_bsdf(&w->ms, wi.z < 0.0, fabs(wi.z), 1, p->g.mu[j]);
+    }
+    w->multiple = 1;
+    return 0;
+}
+
+/* Mode 0's multiply scattered part, added into A and T. */
+static void ms_add(const sim_plan *p, const eval_ws *w, double *A, double *T)
+{
+    int N = p->g.n;
+    for (int i = 0; i < N; i++)
+        for (int j = 0; j < N; j++)
+            A[(size_t)i * N + j] += w->ms_row[i] * w->ms_col[j];
+    for (int a = 0; a < p->a.n; a++)
+        for (int j = 0; j < N; j++)
+            T[(size_t)a * N + j] += w->ms_exit[a] * w->ms_xcol[j];
+}
+
 /* Row i of one mode from its store's run cm: each block times its weight
  * and the columns' G1 (or the row's G2), added into out. */
 static void add_row(const sim_plan *p, const eval_ws *w, int i, const float *cm, double *out)
@@ -310,6 +363,13 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
     if (p->direct) {
         *A = p->Ad + m * NN;
         *T = p->Td + m * AN;
+        if (m == 0 && w->multiple) { /* the plan's own stay as they are */
+            memcpy(mw->A, *A, sizeof(double) * NN);
+            memcpy(mw->T, *T, sizeof(double) * AN);
+            ms_add(p, w, mw->A, mw->T);
+            *A = mw->A;
+            *T = mw->T;
+        }
         return;
     }
     memset(mw->A, 0, sizeof(double) * NN);
@@ -319,6 +379,8 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
         for (int i = t; i < N + Na; i += p->n_store)
             add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
+    if (m == 0 && w->multiple)
+        ms_add(p, w, mw->A, mw->T);
     *A = mw->A;
     *T = mw->T;
 }
@@ -339,7 +401,8 @@ static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const d
         return -1;
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
-            B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j];
+            B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] +
+                                   (m == 0 && w->multiple ? w->d1ms[(size_t)k * N + j] : 0.0);
     sim_lu_solve(l, N, mw->piv, B, R);
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
@@ -403,6 +466,10 @@ static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first,
                 cm = next;
             }
             v += pt->exit * ms;
+        }
+        if (w->multiple && pt->mu > 0.0) { /* straight out through the rough face: the lobe at the centre */
+            sim_vec wi = p->inc[i].wi;
+            v += p->inc[i].e0 * sim_ms_bsdf(&w->ms, wi.z < 0.0, fabs(wi.z), 0, pt->mu);
         }
         v += pt->delta;
         out[p->order[k]] = v > 0.0 ? v : 0.0; /* interpolation ringing never makes light negative */
@@ -575,6 +642,8 @@ int sim_plan_eval_on(const sim_plan *p, int threads, const sim_ndf_spec *spec, d
         snprintf(err, errlen, "out of memory in the fast engine");
         goto done;
     }
+    if (p->scene.scattering == SIM_SCATTER_MULTIPLE && ms_prepare(p, &w, err, errlen))
+        goto done;
     for (int k = 0; k < p->n_inc; k++)
         seed_modes(p, &w.ndf, w.G, k, w.d1_all + (size_t)k * M1 * N);
     if (all_modes(p, &w, err, errlen))

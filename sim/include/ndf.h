@@ -87,6 +87,10 @@ sim_vec sim_ndf_sample(const sim_ndf *d, double u1, double u2, double *weight);
  * SIM_GL_MAX are taken as SIM_GL_MAX). Returns the count. Never fails:
  * nodes past max are left out, so a count of max may be a cut rule. */
 int sim_ndf_tilt_nodes(const sim_ndf *d, int per_panel, double *th, double *w, int max);
+/* The same with the panels split at nk more tilts (kinks of the integrand;
+ * those outside (0, tilt_max) are ignored, as are any past 80 breaks). */
+int sim_ndf_tilt_nodes_kinks(const sim_ndf *d, int per_panel, const double *kinks, int nk, double *th, double *w,
+                             int max);
 
 /* Integrate f(theta) over [0, pi/2] with panels adapted to the ndf's
  * lobe (and an extra breakpoint at kink if 0 < kink < pi/2). Never fails. */

@@ -1,0 +1,206 @@
+/* test_multiple.c - the fast engine's multiple scattering (sim/ms.h, its
+ * energy compensation) against what it did not make: the white furnace of
+ * the whole plate (R + T = 1 without absorption, where single scattering
+ * loses up to a third), the n^2 rule of reciprocity through the plate, the
+ * model's albedo and its split against the random walk (sim/walk.h, an
+ * independent stochastic method), and the plate against the mc engine's
+ * random walk. */
+#include <gsl/gsl_rng.h>
+
+#include "fresnel.h"
+#include "ms.h"
+#include "testutil.h"
+#include "walk.h"
+
+static const sim_opts FAST = {0};
+
+static sim_scene scene_of(const char *ndf, sim_rough_face rough, int scattering)
+{
+    char err[SIM_ERRLEN];
+    sim_scene s = tu_scene();
+    if (sim_ndf_parse(ndf, &s.ndf, err, sizeof err))
+        fail_msg("%s: %s", ndf, err);
+    s.rough = rough;
+    s.absorption = 0.0;
+    s.shadowing = SIM_SHADOW_CORRELATED;
+    s.scattering = scattering;
+    return s;
+}
+
+/* Hemispherical R + T of the fast engine by integrating its BSDF (and a
+ * rough back's first-surface delta). */
+static double fast_total(const sim_scene *s, double ti)
+{
+    double w = fmax(sim_ndf_tilt_scale(&s->ndf), 0.3 * DEG) * 0.5;
+    double wt = fmax(0.02 * DEG, fmin(w, (s->n - 1) * w));
+    double T = tu_hemisphere(s, &FAST, ti, SIM_SIDE_T, tu_specular(ti, SIM_SIDE_T), wt, 6, 32);
+    double R = tu_hemisphere(s, &FAST, ti, SIM_SIDE_R, tu_specular(ti, SIM_SIDE_R), w, 6, 32);
+    if (s->rough == SIM_ROUGH_BACK)
+        R += sim_fresnel(cos(ti), 1.0, s->n);
+    return R + T;
+}
+
+/* The furnace: without absorption the plate keeps all the light with
+ * multiple scattering (within 0.5 %), where single scattering loses it. */
+static void plate_keeps_the_energy(void **st)
+{
+    (void)st;
+    static const char *ndf[] = {"ggx:alpha=0.6", "beckmann:alpha=0.3", "ggx:alpha=1"};
+    static const double deg[] = {0, 45, 75};
+    int light = tu_light();
+    for (size_t k = 0; k < (light ? 1 : 3); k++)
+        for (int rough = 0; rough < 2; rough++)
+            for (size_t i = 0; i < (light ? 1 : 3); i++) {
+                sim_scene s = scene_of(ndf[k], (sim_rough_face)rough, SIM_SCATTER_MULTIPLE);
+                double ti = deg[i] * DEG, m = fast_total(&s, ti);
+                s.scattering = SIM_SCATTER_SINGLE;
+                double one = fast_total(&s, ti);
+                print_message("%s, rough %s, %2.0f deg: R + T single %.4f, multiple %.4f\n", ndf[k],
+                              rough ? "front" : "back", deg[i], one, m);
+                if (fabs(m - 1.0) > 0.005)
+                    fail_msg("%s %s %g deg: R + T = %.4f with multiple scattering", ndf[k], rough ? "front" : "back",
+                             deg[i], m);
+            }
+}
+
+/* Helmholtz through the plate with the multiply scattered part (its lobe
+ * keeps the n^2 rule): T_back(ti -> ts) = T_front(ts -> ti), R(ti -> ts) =
+ * R(ts -> ti), within 1 %; the same pairs without it differ by more than
+ * the multiply scattered part's share, so the check sees it. */
+static void plate_is_reciprocal(void **st)
+{
+    (void)st;
+    sim_scene b = scene_of("ggx:alpha=0.6", SIM_ROUGH_BACK, SIM_SCATTER_MULTIPLE), f = b;
+    b.absorption = f.absorption = 0.1;
+    b.detector = f.detector = 0.0;
+    f.rough = SIM_ROUGH_FRONT;
+    static const double pairs[][2] = {{10, 30}, {40, 5}, {60, 20}, {0, 45}, {70, 50}};
+    for (int k = 0; k < 5; k++) {
+        double ti = pairs[k][0] * DEG, ts = pairs[k][1] * DEG;
+        sim_point p1 = {SIM_SIDE_T, ti, ts, 0}, p2 = {SIM_SIDE_T, ts, ti, 0};
+        sim_point q1 = {SIM_SIDE_R, ti, -ts, 0}, q2 = {SIM_SIDE_R, ts, -ti, 0};
+        sim_result a = tu_run(&b, &FAST, &p1, 1), c = tu_run(&f, &FAST, &p2, 1);
+        sim_result ra = tu_run(&b, &FAST, &q1, 1), rc = tu_run(&b, &FAST, &q2, 1);
+        print_message("(%g, %g): T %.6g vs %.6g, R %.6g vs %.6g\n", pairs[k][0], pairs[k][1], a.bsdf[0], c.bsdf[0],
+                      ra.bsdf[0], rc.bsdf[0]);
+        if (fabs(a.bsdf[0] - c.bsdf[0]) > 0.01 * fmax(a.bsdf[0], c.bsdf[0]))
+            fail_msg("T not reciprocal at (%g, %g)", pairs[k][0], pairs[k][1]);
+        if (fabs(ra.bsdf[0] - rc.bsdf[0]) > 0.01 * fmax(ra.bsdf[0], rc.bsdf[0]))
+            fail_msg("R not reciprocal at (%g, %g)", pairs[k][0], pairs[k][1]);
+        sim_result_free(&a);
+        sim_result_free(&c);
+        sim_result_free(&ra);
+        sim_result_free(&rc);
+    }
+}
+
+/* The model's albedo and split against the random walk's own counts: the
+ * walk's first order is the single scattering (its albedo E), the rest is
+ * the multiply scattered light, which ends on the side it came from or
+ * across. E within 0.004 (the walk's standard error is 0.001), the share
+ * that crosses within 0.03 (the chain of facets after the first is the
+ * model's; measured 0.003 to 0.025). */
+static void model_splits_as_the_walk_does(void **st)
+{
+    (void)st;
+    static const char *ndf[] = {"ggx:alpha=0.6", "beckmann:alpha=0.3"};
+    static const double deg[] = {0, 30, 60, 80};
+    long n = tu_light() ? 20000 : 200000;
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 7);
+    for (int k = 0; k < 2; k++) {
+        char err[SIM_ERRLEN];
+        sim_ndf_spec spec;
+        sim_ndf d;
+        sim_walk w;
+        sim_ms m;
+        assert_int_equal(sim_ndf_parse(ndf[k], &spec, err, sizeof err), 0);
+        assert_int_equal(sim_ndf_init(&d, &spec, SIM_SHADOW_CORRELATED, err, sizeof err), 0);
+        assert_int_equal(sim_walk_init(&w, &d, 1.5, err, sizeof err), 0);
+        assert_int_equal(sim_ms_init(&m, &d, 1.5, err, sizeof err), 0);
+        for (int glass = 0; glass < 2; glass++)
+            for (int i = 0; i < 4; i++) {
+                double th = deg[i] * DEG, mu = cos(th);
+                sim_vec wi = sim_v(sin(th), 0.0, glass ? -mu : mu);
+                long one = 0, cross = 0, more = 0;
+                for (long q = 0; q < n; q++) {
+                    sim_vec wo;
+                    int order = sim_walk_sample(&w, wi, rng, 1000, &wo);
+                    if (order == 1)
+                        one++;
+                    else if (order > 1) {
+                        more++;
+                        cross += (wo.z > 0.0) == (glass != 0);
+                    }
+                }
+                double E = (double)one / n, lost = 1.0 - sim_ms_albedo(&m, glass, mu);
+                double x = sim_ms_share(&m, glass, 1, mu) / (lost > 0 ? lost : 1.0);
+                double xw = more ? (double)cross / more : 0.0;
+                print_message("%s from the %s at %2.0f deg: E walk %.4f model %.4f; crossing walk %.3f model %.3f "
+                              "(of %ld)\n", ndf[k], glass ? "glass" : "air", deg[i], E, 1.0 - lost, xw, x, more);
+                if (fabs(E - (1.0 - lost)) > 0.004)
+                    fail_msg("%s: albedo %.4f against the walk's %.4f", ndf[k], 1.0 - lost, E);
+                if (more > n / 50 && fabs(x - xw) > 0.03) /* where the walk has enough of it to tell */
+                    fail_msg("%s: crossing share %.3f against the walk's %.3f", ndf[k], x, xw);
+            }
+        sim_ndf_free(&d);
+    }
+    gsl_rng_free(rng);
+}
+
+/* The plate against the mc engine's random walk: at normal incidence,
+ * where the multiply scattered light does not depend on azimuth (as the
+ * model's lobe does not), within 1 % of each curve's peak and 4 standard
+ * errors; at oblique incidence (where the walk's multiply scattered light
+ * leans forward and the model's does not: measured up to 8 % of T's peak
+ * for GGX 0.6 at 75 deg, 26 % of the small R curve's, in make bench) at
+ * least twice as close as single scattering everywhere. */
+static void plate_against_the_walk(void **st)
+{
+    (void)st;
+    int light = tu_light();
+    sim_scene s = scene_of("ggx:alpha=0.6", SIM_ROUGH_BACK, SIM_SCATTER_MULTIPLE);
+    sim_opts mc = {.engine = SIM_ENGINE_MC, .samples = light ? 20000 : 200000, .seed = 3};
+    for (int inc = 0; inc < (light ? 1 : 2); inc++) {
+        double ti = inc ? 45.0 : 0.0;
+        for (int side = 0; side < 2; side++) {
+            sim_point p[40];
+            size_t n = 0;
+            for (double ts = -85.0; ts <= 85.0; ts += 10.0)
+                if (!(side == SIM_SIDE_R && fabs(ts - ti) < 1.0))
+                    p[n++] = (sim_point){(sim_side)side, ti * DEG, ts * DEG, 0.0};
+            sim_result f = tu_run(&s, &FAST, p, n), w = tu_run(&s, &mc, p, n);
+            s.scattering = SIM_SCATTER_SINGLE;
+            sim_result one = tu_run(&s, &FAST, p, n);
+            s.scattering = SIM_SCATTER_MULTIPLE;
+            double peak = 0.0, worst = 0.0, worst1 = 0.0;
+            for (size_t k = 0; k < n; k++)
+                peak = fmax(peak, w.bsdf[k]);
+            for (size_t k = 0; k < n; k++) {
+                double d = fabs(f.bsdf[k] - w.bsdf[k]);
+                worst = fmax(worst, d / peak);
+                worst1 = fmax(worst1, fabs(one.bsdf[k] - w.bsdf[k]) / peak);
+                if (ti == 0.0 && d > 0.01 * peak + 4.0 * w.std[k])
+                    fail_msg("%c at %g/%g deg: fast %.5f, walk %.5f +- %.5f", side ? 'R' : 'T', ti,
+                             p[k].theta_s / DEG, f.bsdf[k], w.bsdf[k], w.std[k]);
+            }
+            print_message("%c at %2.0f deg: fast against the walk %.2f %% of peak, single scattering %.2f %%\n",
+                          side ? 'R' : 'T', ti, 100.0 * worst, 100.0 * worst1);
+            assert_true(worst <= 0.5 * worst1);
+            sim_result_free(&f);
+            sim_result_free(&w);
+            sim_result_free(&one);
+        }
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(plate_keeps_the_energy),
+        cmocka_unit_test(plate_is_reciprocal),
+        cmocka_unit_test(model_splits_as_the_walk_does),
+        cmocka_unit_test(plate_against_the_walk),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
