@@ -13,7 +13,15 @@
  * differs), 1 % relative noise on top of the mc's own error. Each is fitted by the fast
  * engine (single scattering, separable shadowing: today's fit) with the
  * family known and no table nodes. The control shows what the mc-against-
- * fast difference alone does; the rest is the model's. */
+ * fast difference alone does; the rest is the model's. The random walk's
+ * data are fitted a second time with the fast engine's multiple
+ * scattering (sim/ms.h), side by side.
+ *
+ * Then the fast engine's multiple scattering against the walk itself (the
+ * mc values without the noise): the largest difference per curve in % of
+ * its peak (the rough back's delta left out), beside single scattering's,
+ * and what it costs: the median of 9 evaluations of a plan of these points
+ * with it over the median without it, in the same run. */
 #define _XOPEN_SOURCE 700
 #include <math.h>
 #include <stdio.h>
@@ -39,6 +47,8 @@ static double normal(unsigned long long *x)
 
 /* The mc engine's data of scene s with 1 % noise; its R + T at each
  * incidence into rt. Exits on an engine error (a bench, not a library). */
+static double raw[N_PTS], raw_std[N_PTS]; /* the last data's mc values and errors, without the noise */
+
 static size_t make_data(const sim_scene *s, long samples, fit_obs *obs, double *rt, double *secs)
 {
     static sim_point pts[N_PTS];
@@ -61,6 +71,8 @@ static size_t make_data(const sim_scene *s, long samples, fit_obs *obs, double *
         peak = fmax(peak, pts[k].side == SIM_SIDE_T ? r.bsdf[k] : 0.0);
     unsigned long long x = 42;
     for (size_t k = 0; k < n; k++) {
+        raw[k] = r.bsdf[k];
+        raw_std[k] = r.std[k];
         obs[k].p = pts[k];
         obs[k].std = hypot(0.01 * r.bsdf[k], r.std[k]) + 1e-5 * peak;
         obs[k].value = fmax(0.0, r.bsdf[k] + obs[k].std * normal(&x));
@@ -71,18 +83,89 @@ static size_t make_data(const sim_scene *s, long samples, fit_obs *obs, double *
     return n;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* alpha fitted to obs by scene f's face model (family known, no nodes),
+ * printed as a row's tail: alpha, bias, error/std, rms. Exits on a fit
+ * error. */
+static void fit_and_print(const sim_scene *f, double truth, const fit_obs *obs, size_t n)
+{
+    fit_opts o = {0};
+    o.model = f->ndf.family;
+    o.hybrid = 0;
+    fit_result r;
+    char ferr[FIT_ERRLEN];
+    if (fit_run(f, obs, n, &o, &r, ferr, sizeof ferr)) {
+        fprintf(stderr, "bench: %s\n", ferr);
+        exit(1);
+    }
+    double a = r.params[0].value, e = a - truth;
+    printf(" %9.4f %8.1f%% %9.1f %7.2f", a, 100.0 * e / truth, fabs(e) / r.params[0].std, r.rms);
+    fit_result_free(&r);
+}
+
+/* Fast engine, multiple or single scattering, on the data's points: the
+ * worst difference from the walk per curve (% of its peak), and the
+ * evaluation's median seconds. Exits on an engine error. */
+static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double *secs)
+{
+    static sim_point pts[N_PTS];
+    static double v[N_PTS];
+    char err[SIM_ERRLEN];
+    for (size_t k = 0; k < n; k++)
+        pts[k] = obs[k].p;
+    sim_fast_opts fo = {0};
+    sim_plan *plan;
+    if (sim_plan_new(s, pts, n, &fo, &plan, err, sizeof err)) {
+        fprintf(stderr, "bench: %s\n", err);
+        exit(1);
+    }
+    double t[9];
+    for (int r = 0; r < 9; r++) {
+        double t0 = bench_now();
+        if (sim_plan_eval(plan, &s->ndf, v, NULL, err, sizeof err)) {
+            fprintf(stderr, "bench: %s\n", err);
+            exit(1);
+        }
+        t[r] = bench_now() - t0;
+    }
+    qsort(t, 9, sizeof t[0], cmp_double);
+    *secs = t[4];
+    sim_plan_free(plan);
+    for (int i = 0; i < NI; i++)
+        for (int side = 0; side < 2; side++) {
+            double peak = 0.0, most = 0.0;
+            for (size_t k = 0; k < n; k++) {
+                const sim_point *p = &pts[k];
+                int delta = s->rough == SIM_ROUGH_BACK && p->side == SIM_SIDE_R && fabs(p->theta_s - p->theta_i) < 1e-9;
+                if ((int)p->side != side || fabs(p->theta_i - 30.0 * i * DEG) > 1e-9 || delta)
+                    continue;
+                peak = fmax(peak, raw[k]);
+                most = fmax(most, fabs(v[k] - raw[k]));
+            }
+            worst[i][side] = peak > 0.0 ? 100.0 * most / peak : 0.0;
+        }
+}
+
 int main(int argc, char **argv)
 {
     long samples = argc > 1 ? atol(argv[1]) : 40000;
     static const char *truth[] = {"beckmann:alpha=0.3", "beckmann:alpha=0.6", "ggx:alpha=0.3", "ggx:alpha=0.6"};
+    enum { NT = sizeof truth / sizeof *truth };
     static fit_obs obs[N_PTS];
+    double worst[NT][2][NI][2], cost[NT][2];
     printf("\nmultiple scattering: mc data (%ld photons per incidence; every order by the random walk, single scattering\n"
            "with its correlated shadowing, or with the fit's separable one as the control) fitted by today's fit (fast\n"
-           "engine, single scattering, separable shadowing, family known, no nodes)\n",
+           "engine, single scattering, separable shadowing, family known, no nodes); the walk's data also by the fast\n"
+           "engine's multiple scattering (correlated shadowing)\n",
            samples);
-    printf("  %-20s %-10s %-20s %9s %9s %9s %7s %8s\n", "truth", "data", "R + T at 0/30/60", "alpha", "bias",
-           "error/std", "rms", "mc s");
-    for (size_t t = 0; t < sizeof truth / sizeof *truth; t++)
+    printf("  %-20s %-10s %-20s %8s | %9s %9s %9s %7s | %9s %9s %9s %7s\n", "truth", "data", "R + T at 0/30/60",
+           "mc s", "alpha", "bias", "error/std", "rms", "multiple", "bias", "error/std", "rms");
+    for (size_t t = 0; t < NT; t++)
         for (int kind = 2; kind >= 0; kind--) { /* 2 multiple, 1 single correlated, 0 single separable */
             int multiple = kind == 2;
             sim_scene s;
@@ -94,25 +177,40 @@ int main(int argc, char **argv)
             s.shadowing = kind ? SIM_SHADOW_CORRELATED : SIM_SHADOW_SEPARABLE;
             double rt[NI] = {0}, secs;
             size_t n = make_data(&s, samples, obs, rt, &secs);
+            char energy[32];
+            snprintf(energy, sizeof energy, "%.3f/%.3f/%.3f", rt[0], rt[1], rt[2]);
+            printf("  %-20s %-10s %-20s %8.1f |", truth[t], kind == 2 ? "multiple" : kind ? "single-cor" : "single-sep",
+                   energy, secs);
             sim_scene f = s;
             f.scattering = SIM_SCATTER_SINGLE;
             f.shadowing = SIM_SHADOW_SEPARABLE;
-            fit_opts o = {0};
-            o.model = s.ndf.family;
-            o.hybrid = 0;
-            fit_result r;
-            char ferr[FIT_ERRLEN];
-            if (fit_run(&f, obs, n, &o, &r, ferr, sizeof ferr)) {
-                fprintf(stderr, "bench: %s\n", ferr);
-                return 1;
+            fit_and_print(&f, s.ndf.width, obs, n);
+            if (multiple) {
+                printf(" |");
+                fit_and_print(&s, s.ndf.width, obs, n);
+                for (int m = 0; m < 2; m++) { /* against the walk itself: multiple, then single (correlated) */
+                    f = s;
+                    f.scattering = m ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
+                    engine_errors(&f, obs, n, worst[t][m], &cost[t][m]);
+                }
             }
-            double a = r.params[0].value, e = a - s.ndf.width;
-            char energy[32];
-            snprintf(energy, sizeof energy, "%.3f/%.3f/%.3f", rt[0], rt[1], rt[2]);
-            printf("  %-20s %-10s %-20s %9.4f %8.1f%% %9.1f %7.2f %8.1f\n", truth[t],
-                   kind == 2 ? "multiple" : kind ? "single-cor" : "single-sep",
-                   energy, a, 100.0 * e / s.ndf.width, fabs(e) / r.params[0].std, r.rms, secs);
-            fit_result_free(&r);
+            printf("\n");
+            fflush(stdout);
         }
+    printf("\nthe fast engine against the random walk (the data above without noise): the largest difference per curve,\n"
+           "%% of its peak, with multiple scattering / with single scattering; the evaluation with multiple scattering\n"
+           "over without (medians of 9, %zu points)\n", (size_t)N_PTS);
+    printf("  %-20s %-15s %-15s %-15s %-15s %-15s %-15s %s\n", "truth", "T 0", "T 30", "T 60", "R 0", "R 30", "R 60",
+           "cost");
+    for (size_t t = 0; t < NT; t++) {
+        printf("  %-20s", truth[t]);
+        for (int side = 0; side < 2; side++)
+            for (int i = 0; i < NI; i++) {
+                char cell[32];
+                snprintf(cell, sizeof cell, "%.2f / %.2f", worst[t][0][i][side], worst[t][1][i][side]);
+                printf(" %-15s", cell);
+            }
+        printf(" %.2fx (%.1f / %.1f ms)\n", cost[t][0] / cost[t][1], 1e3 * cost[t][0], 1e3 * cost[t][1]);
+    }
     return 0;
 }

@@ -233,8 +233,9 @@ int cmd_fit(int argc, char **argv)
     }
     bad = bad || fit_options(xv, &o, err, sizeof err) || scene_build(&st, &su, err, sizeof err);
     if (!bad && su.scene.scattering == SIM_SCATTER_MULTIPLE) {
-        snprintf(err, sizeof err, "scattering = multiple: the fit's fast engine models single scattering only "
-                                  "(multiple scattering is the mc engine's, gonio sim --engine mc)");
+        snprintf(err, sizeof err, "scattering = multiple: the fast engine's multiple scattering has no azimuthal "
+                                  "shape yet (fitted to the random walk's data it lands 6 to 21 %% off, make bench's "
+                                  "bench_scatter); the mc engine has it whole (gonio sim --engine mc)");
         scene_setup_free(&su);
         bad = 1;
     }

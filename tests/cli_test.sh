@@ -20,6 +20,21 @@ if [ $? -eq 0 ] && [ "$(head -n 1 "$tmp/out")" = "side,theta_i,theta_s,bsdf" ] &
 if [ $? -eq 0 ] && [ "$(head -n 1 "$tmp/out")" = "side,theta_i,theta_s,bsdf,std" ]; then ok; else bad "mc header"; fi
 awk -F, 'NR > 1 && !($4 >= 0) { exit 1 }' "$tmp/out" && ok || bad "mc values"
 
+# the fast engine's multiple scattering (correlated shadowing chosen): more light than single scattering
+"$G" sim --ndf ggx:alpha=0.6 --incidence 0 --angles 30 --sides R --scattering multiple >"$tmp/m1" 2>"$tmp/err" &&
+    "$G" sim --ndf ggx:alpha=0.6 --incidence 0 --angles 30 --sides R --shadowing correlated >"$tmp/s1" 2>>"$tmp/err"
+if [ $? -eq 0 ] && awk -F, 'NR == 2 { m = $4 } END { if (!(m > 0)) exit 1 }' "$tmp/m1" &&
+    [ "$(awk -F, 'NR == 2 { print ($4 > 5 * s) }' s="$(awk -F, 'NR == 2 { print $4 }' "$tmp/s1")" "$tmp/m1")" = 1 ]; then ok; else
+    bad "fast multiple scattering: $(cat "$tmp/m1" "$tmp/s1" "$tmp/err")"; fi
+# multiple scattering with separable shadowing: refused with the reason
+"$G" sim --incidence 0 --angles 30 --scattering multiple --shadowing separable >"$tmp/out" 2>"$tmp/err"
+if [ $? -ne 0 ] && [ ! -s "$tmp/out" ] && grep -q "needs correlated shadowing" "$tmp/err"; then ok; else
+    bad "multiple with separable shadowing: $(cat "$tmp/err")"; fi
+# a lobe for the path-series engine, which has single scattering only: refused with the reason
+"$G" sim --ndf gauss:sigma=0.5 --incidence 0 --angles 30 --scattering multiple >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 1 ] && [ ! -s "$tmp/out" ] && grep -q "path-series engine, which models single scattering only" "$tmp/err"; then ok; else
+    bad "narrow lobe with multiple scattering: $(cat "$tmp/err")"; fi
+
 # scene file, overridden by options
 cat >"$tmp/s.ini" <<'INI'
 [sample]
@@ -100,6 +115,8 @@ if [ $? -eq 0 ] && cmp -s "$tmp/f.csv" "$tmp/shuf-c.csv" &&
 printf 'side,theta_i,theta_s,bsdf\nR,0,-5,0.1\nT,0,-5,0.2\nT,30,10,0.3\nT,30,12,0.4\nR,30,12,0.1\nT,0,0,0.5\nR,0,0,9\nT,30,14,0.3\nT,0,5,0.2\nR,0,5,0.1\nT,30.0,1.2e1,0.5\nR,30,14,0.1\nR,0,-5,0.1\n' >"$tmp/dup.csv"
 expect_exit2 fit --data "$tmp/dup.csv"
 grep -q "dup.csv:12: duplicate of line 5: T at 30 deg, theta_s 12 deg" "$tmp/err" && ok || bad "duplicate: $(cat "$tmp/err")"
+expect_exit2 fit --data "$tmp/m.csv" --scattering multiple
+grep -q "no azimuthal shape yet" "$tmp/err" && ok || bad "fit with multiple scattering: $(cat "$tmp/err")"
 sed 's/^T,30.0,1.2e1,/T,30,12.000001,/' "$tmp/dup.csv" | sed '$d' >"$tmp/near.csv"
 "$G" fit --data "$tmp/near.csv" --model gauss --hybrid off >"$tmp/out" 2>"$tmp/err"
 [ $? -ne 2 ] && ok || bad "12.000001 deg is another angle than 12: $(cat "$tmp/err")"
