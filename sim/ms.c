@@ -1,62 +1,74 @@
-/* ms.c - the multiply scattered part of the rough boundary as energy
- * compensation (see ms.h): tables of the single-scattering albedo and of
- * where the masked light goes, by quadrature over facet normals.
+/* ms.c - the multiply scattered part of the rough boundary: the chain of
+ * facets after the first (see ms.h).
  *
  * Every integral here is over facet normals m = (sin t cos psi, sin t sin
- * psi, cos t) on the density's own tilt nodes and a midpoint rule in psi
- * over [0, pi] (the directions lie in the xz plane: the integrand is even
- * in psi). A side's frame has its medium above (+z); the glass's facets
- * are the air's turned over, with the same density. */
+ * psi, cos t) on the density's own tilt nodes, split where a kink curve
+ * touches a ring, and Gauss-Legendre in psi over [0, pi] between each
+ * ring's kinks (the directions meeting the facets lie in the xz plane:
+ * the integrand is even in psi). A side's frame has its medium above (+z);
+ * the glass's is the air's turned over about x (y and z change sign), with
+ * the same density of facets, and azimuths measured from +x keep their
+ * cosine. */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "fresnel.h"
 #include "lu.h"
 #include "ms.h"
 #include "quad.h"
 
-#define PER_PANEL 6 /* tilt nodes per panel of the density (its own, and split at the kinks) */
-#define PER_PIECE 8 /* azimuth nodes per piece of a ring between kinks */
+#define PER_PANEL 4 /* tilt nodes per panel of the density (its own, and split at the kinks) */
+#define PER_PIECE 6 /* azimuth nodes per piece of a ring between kinks */
 #define MAX_TILT 512
 #define MAX_KINK 16
-#define STEP (M_PI / 2.0 / (SIM_MS_N - 1)) /* the albedo tables' step in theta */
-#define STEP_P (M_PI / (SIM_MS_N - 1))     /* the stay tables' step in the travelling angle */
+#define NO (2 * SIM_MS_N)  /* exits: side by polar node */
+#define NS (2 * SIM_MS_NP) /* the chain's rays: side by travel angle (from that side's +z) */
+#define DTH (M_PI / 2.0 / SIM_MS_N)
+#define DAL (M_PI / (SIM_MS_NP - 1))
 
 typedef struct {
     const sim_ndf *d;
-    double eta[2];            /* the index of each side's medium: air, glass */
+    double eta[2];                       /* the index of each side's medium: air, glass */
     double gx[PER_PIECE], gw[PER_PIECE]; /* Gauss-Legendre on [0, 1] */
-    double air[2][SIM_MS_N];  /* the chance that a ray in side s's medium, travelling at angle k STEP_P from
-                               * that side's +z, ends in the air */
 } ms_quad;
-
-/* Catmull-Rom in a uniform table of n values at x / step. */
-static double table_at(const double *v, int n, double x, double step)
-{
-    double u = x / step;
-    if (u <= 0.0)
-        return v[0];
-    if (u >= n - 1)
-        return v[n - 1];
-    int i = (int)u;
-    double t = u - i;
-    double p0 = v[i > 0 ? i - 1 : 0], p1 = v[i], p2 = v[i + 1], p3 = v[i + 2 < n ? i + 2 : n - 1];
-    return p1 + 0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
-}
 
 static double angle_of(double z) { return acos(z > 1.0 ? 1.0 : z < -1.0 ? -1.0 : z); }
 
-/* What an integral is of: light along v = (vx, 0, vz) meeting facets
+/* Linear hats on nodes x0 + k step (k < n), flat past the ends: x's lower
+ * node, *t the upper one's weight. */
+static int hat(double x, double x0, double step, int n, double *t)
+{
+    double u = (x - x0) / step;
+    if (!(u > 0.0)) {
+        *t = 0.0;
+        return 0;
+    }
+    if (u >= n - 1) {
+        *t = 1.0;
+        return n - 2;
+    }
+    int i = (int)u;
+    *t = u - i;
+    return i;
+}
+
+static double node_th(int k) { return (k + 0.5) * DTH; }
+
+/* What an integral is of: light along -v, v = (vx, 0, vz), meeting facets
  * (c = v.m) on side s. albedo: v is the incidence, and the integrand has
  * kinks where the reflected and the refracted light reach the horizon;
- * otherwise (the stay tables) only where facets turn away or totally
- * reflect. */
+ * otherwise (a ray of the chain, which leaves by G1 of its new direction,
+ * smooth at the horizon) only where facets turn away or totally reflect. */
 typedef struct {
     const ms_quad *q;
     int s, albedo;
     double vx, vz, e, ct_tir; /* e = eta_s / eta_other; ct_tir: below this c a facet totally reflects (or 0) */
-    double acc[3];
-    double *row;              /* the chain's: the next state's weights over both sides' nodes */
+    double g1i;               /* albedo: G1 of the incidence */
+    double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
+                               * E's part that crosses; the chain: the facets' visible area, the light that
+                               * leaves */
+    double *next[2];          /* per mode: weights into the chain's rays (NS) */
 } ms_job;
 
 /* z of the light refracted at a facet of tilt cosine ct with c = v.m. */
@@ -132,7 +144,7 @@ static int tilt_kinks(const ms_job *j, double *br)
 }
 
 /* The integrand at one facet, weight w (dw_m and the density in it). */
-static void facet(ms_job *j, double w, double st, double ct, double cp);
+static void facet(ms_job *j, double w, double st, double ct, double cp, double sp);
 
 /* Integrate over the facets facing v: tilt panels split where kink curves
  * touch a ring, each ring's azimuth split at its kinks. */
@@ -168,7 +180,7 @@ static void integrate(ms_job *j)
             for (int g = 0; g < PER_PIECE; g++) {
                 double u = j->q->gx[g], psi = lo + (hi - lo) * u * u * (3.0 - 2.0 * u);
                 double wg = j->q->gw[g] * (hi - lo) * 6.0 * u * (1.0 - u);
-                facet(j, wr * wg, st, ct, cos(psi));
+                facet(j, wr * wg, st, ct, cos(psi), sin(psi));
             }
         }
     }
@@ -180,131 +192,243 @@ static void job_for(ms_job *j, const ms_quad *q, int s, int albedo, double vx, d
     j->ct_tir = j->e > 1.0 ? sqrt(1.0 - 1.0 / (j->e * j->e)) : 0.0;
 }
 
-/* The chance that a ray in side s's medium travelling at z (that side's
- * frame) ends on side s. */
-static double stay_at(const ms_quad *q, int s, double z)
+
+/* cos of the azimuth of (x, y) from +x (0 for a vertical direction). */
+static double cos_az(double x, double y)
 {
-    double a = table_at(q->air[s], SIM_MS_N, angle_of(z), STEP_P);
-    return s ? 1.0 - a : a;
+    double r = hypot(x, y);
+    return r > 1e-12 ? x / r : 0.0;
 }
 
-/* A ray going on from a facet: weight w of the chain's row into side s's
- * state at z, linear between the nodes in angle. */
-static void chain_to(ms_job *j, int s, double z, double w)
+/* Weight w of light going on from a facet along o (unit, side's frame)
+ * into the chain's rays, per mode. */
+static void go(ms_job *j, int side, double ox, double oy, double oz, double w)
 {
-    double u = angle_of(z) / STEP_P;
-    int i = (int)u;
-    if (i >= SIM_MS_N - 1)
-        i = SIM_MS_N - 2;
-    double t = u - i;
-    j->row[s * SIM_MS_N + i] += w * (1.0 - t);
-    j->row[s * SIM_MS_N + i + 1] += w * t;
+    double t, c = cos_az(ox, oy);
+    int i = hat(angle_of(oz), 0.0, DAL, SIM_MS_NP, &t) + side * SIM_MS_NP;
+    j->next[0][i] += w * (1.0 - t);
+    j->next[0][i + 1] += w * t;
+    j->next[1][i] += w * c * (1.0 - t);
+    j->next[1][i + 1] += w * c * t;
 }
 
-/* A facet of the chain (a ray along -v in side s's medium meets it):
- * acc[0] the facets' projected area, acc[1] the light that leaves into
- * the air from here (Smith's G1 of where it goes: later facets are met
- * at heights the first one's correlation no longer tells), row the light
- * that meets another. The albedo: acc[0] the light that leaves after the
- * first facet (G2 / G1: correlated with the incidence as the single
- * scattering is), acc[1] the masked light that ends on the side, acc[2]
- * across. */
-static void facet(ms_job *j, double w, double st, double ct, double cp)
+/* One facet m, weight w (dw_m and the density in it), met by light along
+ * -v: reflection o = 2 c m - v stays in this medium; refraction
+ * o = -e v + (e c - cos_t) m goes into the other, whose frame is this one
+ * turned over. */
+static void facet(ms_job *j, double w, double st, double ct, double cp, double sp)
 {
-    double mx = st * cp, c = j->vx * mx + j->vz * ct;
+    double mx = st * cp, my = st * sp, c = j->vx * mx + j->vz * ct;
     if (c <= 0.0)
         return;
     const ms_quad *q = j->q;
     int s = j->s;
     double F = sim_fresnel(c, q->eta[s], q->eta[!s]);
-    double oz = 2.0 * c * ct - j->vz; /* reflection o = 2 c m - v, in this medium */
-    double tz = F < 1.0 ? refracted_z(j, c, ct) : NAN; /* refraction, into the other (frame turned over) */
-    if (!j->albedo) {
-        double wc = w * c, er = oz > 0.0 ? sim_ndf_g1(q->d, oz) : 0.0;
-        j->acc[0] += wc;
-        j->acc[1] += wc * F * er * (s == 0);
-        chain_to(j, s, oz, wc * F * (1.0 - er));
+    double ox = 2.0 * c * mx - j->vx, oy = 2.0 * c * my, oz = 2.0 * c * ct - j->vz;
+    double tz = F < 1.0 ? refracted_z(j, c, ct) : NAN, b = NAN, tx = 0.0, ty = 0.0;
+    if (isfinite(tz)) {
+        b = j->e * c - sqrt(1.0 - j->e * j->e * (1.0 - c * c));
+        tx = -j->e * j->vx + b * mx;
+        ty = b * my;
+    }
+    if (j->albedo) { /* the first facet: leaving as single scattering does (G2 / G1), else masked */
+        double g1i = j->g1i, wv = w * c / j->vz * g1i; /* the visible normals of the incidence */
+        double er = oz > 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, oz), 1) / g1i : 0.0;
+        j->acc[0] += wv * F * er;
+        j->acc[1] += wv * F * (1.0 - er);
+        go(j, s, ox, oy, oz, wv * F * (1.0 - er));
         if (isfinite(tz)) {
-            double et = tz < 0.0 ? sim_ndf_g1(q->d, -tz) : 0.0;
-            j->acc[1] += wc * (1.0 - F) * et * (s == 1);
-            chain_to(j, !s, -tz, wc * (1.0 - F) * (1.0 - et));
+            double et = tz < 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, -tz), 0) / g1i : 0.0;
+            j->acc[0] += wv * (1.0 - F) * et;
+            j->acc[2] += wv * (1.0 - F) * et;
+            j->acc[1] += wv * (1.0 - F) * (1.0 - et);
+            go(j, !s, tx, -ty, -tz, wv * (1.0 - F) * (1.0 - et));
         }
         return;
     }
-    double ci = j->vz, g1i = sim_ndf_g1(q->d, ci), wv = w * c / ci; /* times g1i / g1i */
-    double g = oz > 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, oz), 1) : 0.0, p = stay_at(q, s, oz);
-    j->acc[0] += wv * F * g;
-    j->acc[1] += wv * F * (g1i - g) * p;
-    j->acc[2] += wv * F * (g1i - g) * (1.0 - p);
-    if (!isfinite(tz))
-        return;
-    g = tz < 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, -tz), 0) : 0.0;
-    p = stay_at(q, !s, -tz);
-    j->acc[0] += wv * (1.0 - F) * g;
-    j->acc[2] += wv * (1.0 - F) * (g1i - g) * p;
-    j->acc[1] += wv * (1.0 - F) * (g1i - g) * (1.0 - p);
+    double wc = w * c, er = oz > 0.0 ? sim_ndf_g1(q->d, oz) : 0.0;
+    j->acc[0] += wc;
+    j->acc[1] += wc * F * er;
+    go(j, s, ox, oy, oz, wc * F * (1.0 - er));
+    if (isfinite(tz)) {
+        double et = tz < 0.0 ? sim_ndf_g1(q->d, -tz) : 0.0;
+        j->acc[1] += wc * (1.0 - F) * et;
+        go(j, !s, tx, -ty, -tz, wc * (1.0 - F) * (1.0 - et));
+    }
 }
 
-/* The chain of facets after the first: x = b + M x over both sides'
- * states (x the chance of ending in the air), M each state's share that
- * meets another facet, solved once. -1 when the matrix is singular (a
- * chain that never leaves: never for a density with shadowing). */
-static int chain_solve(ms_quad *q)
+/* The density per solid angle of the directions light along -v (side s's
+ * frame) leaves a facet in, toward o (unit; o.z > 0 this side, < 0 the
+ * other side in this frame): the visible normals of v times Fresnel and
+ * the Jacobian of the facet's reflection or refraction (Walter's BSDF with
+ * |v.z| |o.z|, without the G terms), over the visible area A. */
+static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, double A)
 {
-    enum { S = 2 * SIM_MS_N };
-    double A[S * S], b[S];
-    int piv[S];
+    double ei = q->eta[s], eo = o.z > 0.0 ? ei : q->eta[!s];
+    if (o.z > 0.0) {
+        sim_vec h = sim_add(v, o);
+        double l = sim_norm(h);
+        if (l < 1e-12 || h.z <= 0.0)
+            return 0.0;
+        h = sim_scale(h, 1.0 / l);
+        double c = sim_dot(v, h), D = sim_ndf_D(q->d, h.z);
+        return c > 0.0 && D > 0.0 ? sim_fresnel(c, ei, q->eta[!s]) * D / (4.0 * A) : 0.0;
+    }
+    sim_vec h = sim_add(sim_scale(v, ei), sim_scale(o, eo));
+    double l = sim_norm(h);
+    if (l < 1e-12)
+        return 0.0;
+    h = sim_scale(h, -1.0 / l);
+    if (h.z < 0.0)
+        h = sim_neg(h);
+    double vh = sim_dot(v, h), oh = sim_dot(o, h);
+    if (vh <= 0.0 || oh >= 0.0)
+        return 0.0;
+    double F = sim_fresnel(vh, ei, eo), D = sim_ndf_D(q->d, h.z);
+    if (F >= 1.0 || D <= 0.0)
+        return 0.0;
+    double den = ei * vh + eo * oh;
+    return vh * -oh * eo * eo * (1.0 - F) * D / (den * den * A);
+}
+
+/* The chain: Y_m = M_m Y_m + B_m over its rays, M_m the light a ray
+ * passes to the next (mode m: times the cosine of the turn in azimuth,
+ * which composes), B_m the modes of what it sends out, per solid angle at
+ * each exit node: in closed form (leave_density times G1 to get out), so
+ * that the exits are smooth in angle, scaled to the facet quadrature's own
+ * share that leaves (the chain then keeps all the light). Y_m[ray][exit],
+ * solved in place of B. -1 when singular. */
+static int chain_solve(const ms_quad *q, const double *wk, double Y[2][NS * NO])
+{
+    enum { NPHI = 24 };
+    static const int S = NS;
+    double A[2][NS * NS];
+    int piv[NS];
+    memset(A, 0, sizeof A);
+    memset(Y, 0, sizeof(double) * 2 * NS * NO);
     for (int s = 0; s < 2; s++)
-        for (int k = 0; k < SIM_MS_N; k++) {
-            int r = s * SIM_MS_N + k;
-            double *row = A + (size_t)r * S, a = k * STEP_P;
-            for (int x = 0; x < S; x++)
-                row[x] = 0.0;
+        for (int k = 0; k < SIM_MS_NP; k++) {
+            int r = s * SIM_MS_NP + k;
+            double a = k * DAL;
             ms_job j;
             job_for(&j, q, s, 0, -sin(a), -cos(a));
-            j.row = row;
+            j.next[0] = A[0] + (size_t)r * S;
+            j.next[1] = A[1] + (size_t)r * S;
             integrate(&j);
-            double norm = j.acc[0] > 0.0 ? 1.0 / j.acc[0] : 0.0;
-            for (int x = 0; x < S; x++)
-                row[x] = -row[x] * norm;
-            row[r] += 1.0;
-            b[r] = j.acc[1] * norm;
-            if (!(j.acc[0] > 0.0)) /* no facet faces it (beyond the density's tilts): it goes on as it is */
-                b[r] = s == 0 ? 1.0 : 0.0, row[r] = 1.0;
+            double *y0 = Y[0] + (size_t)r * NO, *y1 = Y[1] + (size_t)r * NO;
+            if (!(j.acc[0] > 0.0)) { /* no facet faces it (straight up): it leaves as it goes */
+                double t;
+                int i = hat(a, node_th(0), DTH, SIM_MS_N, &t) + s * SIM_MS_N;
+                y0[i] = (1.0 - t) / (2.0 * M_PI * wk[i % SIM_MS_N]);
+                y0[i + 1] = t / (2.0 * M_PI * wk[(i + 1) % SIM_MS_N]);
+                continue;
+            }
+            sim_vec v = sim_v(j.vx, 0.0, j.vz);
+            double out = 0.0;
+            for (int side = 0; side < 2; side++)
+                for (int ko = 0; ko < SIM_MS_N; ko++) {
+                    double th = node_th(ko), st = sin(th), ct = cos(th), g = sim_ndf_g1(q->d, ct), p0 = 0.0, p1 = 0.0;
+                    for (int f = 0; f < NPHI && g > 0.0; f++) {
+                        double ph = M_PI * (f + 0.5) / NPHI, cp = cos(ph);
+                        sim_vec o = side == s ? sim_v(st * cp, st * sin(ph), ct) : sim_v(st * cp, -st * sin(ph), -ct);
+                        double pd = leave_density(q, s, v, o, j.acc[0]) * g;
+                        p0 += pd / NPHI;
+                        p1 += 2.0 * pd * cp / NPHI;
+                    }
+                    y0[side * SIM_MS_N + ko] = p0;
+                    y1[side * SIM_MS_N + ko] = p1;
+                    out += 2.0 * M_PI * wk[ko] * p0;
+                }
+            double sc = out > 0.0 ? j.acc[1] / j.acc[0] / out : 0.0;
+            for (int x = 0; x < NO; x++) {
+                y0[x] *= sc;
+                y1[x] *= sc;
+            }
+            for (int m = 0; m < 2; m++)
+                for (int x = 0; x < S; x++)
+                    A[m][(size_t)r * S + x] /= -j.acc[0];
         }
-    if (sim_lu_factor(A, S, piv))
-        return -1;
-    sim_lu_solve(A, S, piv, b, 1);
-    for (int s = 0; s < 2; s++)
-        for (int k = 0; k < SIM_MS_N; k++)
-            q->air[s][k] = fmin(1.0, fmax(0.0, b[s * SIM_MS_N + k]));
+    for (int m = 0; m < 2; m++) {
+        for (int r = 0; r < S; r++)
+            A[m][(size_t)r * S + r] += 1.0;
+        if (sim_lu_factor(A[m], S, piv))
+            return -1;
+        sim_lu_solve(A[m], S, piv, Y[m], NO);
+    }
     return 0;
 }
 
-/* From side s at polar angle th: the single-scattering albedo *E, and of
- * the masked light the shares that end on the side (*mr) and across (*mt). */
-static void albedo_of(const ms_quad *q, int s, double th, double *E, double *mr, double *mt)
+/* int hat_k(theta) sin theta cos^p theta dtheta: a polar node's share of
+ * d mu (p 0) and of mu d mu (p 1, what a lobe interpolated linearly
+ * returns in energy). */
+static void node_weights(double *wk, int p)
 {
-    ms_job j;
-    job_for(&j, q, s, 1, sin(th), cos(th));
-    integrate(&j);
-    *E = j.acc[0];
-    *mr = j.acc[1];
-    *mt = j.acc[2];
+    enum { STEPS = 1800 };
+    for (int k = 0; k < SIM_MS_N; k++)
+        wk[k] = 0.0;
+    for (int i = 0; i < STEPS; i++) {
+        double th = (i + 0.5) * (M_PI / 2.0) / STEPS, w = sin(th) * (p ? cos(th) : 1.0) * (M_PI / 2.0) / STEPS, t;
+        int k = hat(th, node_th(0), DTH, SIM_MS_N, &t);
+        wk[k] += w * (1.0 - t);
+        wk[k + 1] += w * t;
+    }
 }
 
-/* 2 pi int f mu dmu over a table in theta (trapezoid: the weight vanishes
- * at both ends). */
-static double hemisphere(const double *f)
+/* Reciprocity and energy at once: K(x, y) = F(x -> y) / eta_y^2 over both
+ * sides' nodes is symmetric for a reciprocal lobe, and a lobe that keeps
+ * the energy has sum_y K(x, y) u_y = 1 - E(x) with u_y = eta_y^2 2 pi int
+ * hat_y mu dmu. The chain's lobe is neither exactly (its later facets
+ * leave by the mean G1, not by their heights: it sends too little to
+ * grazing exits, where reciprocity says the light arriving at grazing,
+ * masked the most, comes out): K is made symmetric, then scaled as
+ * D K D (a symmetric Sinkhorn balance) to the energy; mode 1 is made
+ * symmetric and scaled with the same D. */
+static void balance(sim_ms *m, const double *wmu)
 {
-    double sum = 0.0;
-    for (int k = 1; k < SIM_MS_N - 1; k++)
-        sum += f[k] * sin(k * STEP) * cos(k * STEP);
-    return 2.0 * M_PI * sum * STEP;
+    enum { X = 2 * SIM_MS_N };
+    double K[2][X][X], u[X], t[X], d[X];
+    for (int x = 0; x < X; x++) {
+        int a = x / SIM_MS_N, i = x % SIM_MS_N;
+        double ea = a ? m->n : 1.0;
+        u[x] = ea * ea * 2.0 * M_PI * wmu[i];
+        t[x] = 1.0 - m->E[a][i];
+        d[x] = 1.0;
+        for (int y = 0; y < X; y++) {
+            int b = y / SIM_MS_N, o = y % SIM_MS_N;
+            double eb = b ? m->n : 1.0;
+            for (int mode = 0; mode < 2; mode++)
+                K[mode][x][y] = m->F[mode][a][b][i][o] / (eb * eb);
+        }
+    }
+    for (int mode = 0; mode < 2; mode++)
+        for (int x = 0; x < X; x++)
+            for (int y = 0; y < x; y++)
+                K[mode][x][y] = K[mode][y][x] = 0.5 * (K[mode][x][y] + K[mode][y][x]);
+    for (int it = 0; it < 200; it++) {
+        double worst = 0.0;
+        for (int x = 0; x < X; x++) {
+            double r = 0.0;
+            for (int y = 0; y < X; y++)
+                r += K[0][x][y] * d[y] * u[y];
+            double nd = r > 0.0 && t[x] > 0.0 ? sqrt(d[x] * t[x] / r) : 0.0;
+            worst = fmax(worst, fabs(nd - d[x]) / fmax(nd, 1e-300));
+            d[x] = nd;
+        }
+        if (worst < 1e-10)
+            break;
+    }
+    for (int x = 0; x < X; x++)
+        for (int y = 0; y < X; y++) {
+            int a = x / SIM_MS_N, i = x % SIM_MS_N, b = y / SIM_MS_N, o = y % SIM_MS_N;
+            double eb = b ? m->n : 1.0;
+            for (int mode = 0; mode < 2; mode++)
+                m->F[mode][a][b][i][o] = eb * eb * d[x] * K[mode][x][y] * d[y];
+            /* two modes of a lobe that leans hard (Beckmann 0.3 at 75 deg) would go negative backward; a
+             * lobe F0 + F1 cos is nowhere negative while |F1| <= F0 */
+            double f0 = m->F[0][a][b][i][o], *f1 = &m->F[1][a][b][i][o];
+            *f1 = fmax(-f0, fmin(f0, *f1));
+        }
 }
-
-/* The table's polar angle k: grazing itself (G1 = 0) is 0.1 deg inside. */
-static double node_angle(int k) { return k == SIM_MS_N - 1 ? M_PI / 2.0 - 0.1 * M_PI / 180.0 : k * STEP; }
 
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
 {
@@ -316,59 +440,108 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
         snprintf(err, errlen, "multiple scattering: n %g not in (1, 5]", n);
         return -1;
     }
-    ms_quad q, *qp = &q;
-    qp->d = d;
-    qp->eta[0] = 1.0;
-    qp->eta[1] = n;
-    sim_gl(PER_PIECE, 0.0, 1.0, qp->gx, qp->gw);
-    if (chain_solve(qp)) {
+    ms_quad q = {.d = d, .eta = {1.0, n}};
+    sim_gl(PER_PIECE, 0.0, 1.0, q.gx, q.gw);
+    double Y[2][NS * NO], wk[SIM_MS_N], wmu[SIM_MS_N], c[2][NS];
+    node_weights(wk, 0);
+    node_weights(wmu, 1);
+    if (chain_solve(&q, wk, Y)) {
         snprintf(err, errlen, "multiple scattering: the chain of facets has no solution (singular)");
         return -1;
     }
+    memset(m, 0, sizeof *m);
     m->n = n;
     for (int s = 0; s < 2; s++)
         for (int k = 0; k < SIM_MS_N; k++) {
-            double E, mr, mt;
-            albedo_of(qp, s, node_angle(k), &E, &mr, &mt);
-            double lost = E < 1.0 ? 1.0 - E : 0.0, x = mr + mt > 0.0 ? mt / (mr + mt) : 0.0;
+            double th = node_th(k);
+            ms_job j;
+            job_for(&j, &q, s, 1, sin(th), cos(th));
+            j.g1i = sim_ndf_g1(d, cos(th));
+            memset(c, 0, sizeof c);
+            j.next[0] = c[0];
+            j.next[1] = c[1];
+            if (j.g1i > 0.0)
+                integrate(&j);
+            double E = fmin(1.0, j.acc[0]), scale = j.acc[1] > 0.0 ? (1.0 - E) / j.acc[1] : 0.0;
             m->E[s][k] = E;
-            m->T[s][k] = lost * x;
-            m->R[s][k] = lost - m->T[s][k];
+            m->ET[s][k] = fmin(E, j.acc[2]);
+            for (int mode = 0; mode < 2; mode++)
+                for (int o = 0; o < NO; o++) {
+                    double h = 0.0;
+                    for (int r = 0; r < NS; r++)
+                        h += c[mode][r] * Y[mode][(size_t)r * NO + o];
+                    int side = o / SIM_MS_N, ko = o % SIM_MS_N;
+                    m->F[mode][s][side][k][ko] = scale * h / cos(node_th(ko)); /* per solid angle over mu_o */
+                }
         }
-    /* the n^2 rule, 2 pi int Ta mu = n^2 2 pi int Tg mu, met by the glass's share: the air's (nearly all
-     * of its loss crosses) is the surer (GGX 0.6: the glass's estimate is 1.8 times the air's, too much
-     * crossing at oblique incidence, where the third and later facets keep the light in the glass) */
-    double ka = hemisphere(m->T[0]), kg = n * n * hemisphere(m->T[1]);
-    double sc = ka > 0.0 && kg > 0.0 ? ka / kg : 1.0;
-    for (int k = 0; k < SIM_MS_N; k++) {
-        double lost = m->R[1][k] + m->T[1][k], t = m->T[1][k] * sc;
-        m->T[1][k] = t < lost ? t : lost;
-        m->R[1][k] = lost - m->T[1][k];
-    }
-    m->K[0] = hemisphere(m->R[0]);
-    m->K[1] = hemisphere(m->R[1]);
-    m->J = hemisphere(m->T[0]);
+    balance(m, wmu);
     return 0;
 }
 
-static double share(const double *v, double mu) { return fmax(0.0, table_at(v, SIM_MS_N, angle_of(mu), STEP)); }
-
-double sim_ms_albedo(const sim_ms *m, int from_glass, double mu) { return share(m->E[!!from_glass], mu); }
-
-double sim_ms_share(const sim_ms *m, int from_glass, int crossing, double mu)
+/* Catmull-Rom weights over the polar nodes at angle th (flat past the
+ * ends): the incidence's, where the albedo curves (GGX 0.6 at 80 deg from
+ * the air: linear 0.5714, the walk 0.5759) and the energy a lobe returns
+ * must follow it (Beckmann 0.3's plate at 75 deg: 1 to 2 % too much light
+ * with linear weights). */
+static void cubic_weights(double th, int *idx, double *w)
 {
-    return share(crossing ? m->T[!!from_glass] : m->R[!!from_glass], mu);
+    double t;
+    int i = hat(th, node_th(0), DTH, SIM_MS_N, &t);
+    double t2 = t * t, t3 = t2 * t;
+    double c[4] = {-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2};
+    for (int k = 0; k < 4; k++) {
+        int x = i - 1 + k;
+        idx[k] = x < 0 ? 0 : x > SIM_MS_N - 1 ? SIM_MS_N - 1 : x;
+        w[k] = c[k];
+    }
 }
 
-double sim_ms_bsdf(const sim_ms *m, int from_glass, double mu_i, int to_glass, double mu_o)
+double sim_ms_mode(const sim_ms *m, int mode, int from_glass, double mu_i, int to_glass, double mu_o)
 {
-    int a = !!from_glass, b = !!to_glass;
-    if (mu_i <= 0.0 || mu_o <= 0.0)
+    double to, wi[4];
+    int ii[4], o = hat(angle_of(mu_o), node_th(0), DTH, SIM_MS_N, &to);
+    cubic_weights(angle_of(mu_i), ii, wi);
+    const double(*F)[SIM_MS_N] = m->F[mode & 1][!!from_glass][!!to_glass];
+    double v = 0.0;
+    for (int k = 0; k < 4; k++)
+        v += wi[k] * ((1.0 - to) * F[ii[k]][o] + to * F[ii[k]][o + 1]);
+    return v;
+}
+
+double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo)
+{
+    if (wi.z == 0.0 || wo.z == 0.0)
         return 0.0;
-    if (a == b)
-        return m->K[a] > 0.0 ? share(m->R[a], mu_i) * share(m->R[a], mu_o) / m->K[a] : 0.0;
-    if (!(m->J > 0.0))
-        return 0.0;
-    double f = share(m->T[a], mu_i) * share(m->T[b], mu_o) / m->J;
-    return b ? m->n * m->n * f : f;
+    double ri = hypot(wi.x, wi.y), ro = hypot(wo.x, wo.y);
+    double cphi = ri > 1e-12 && ro > 1e-12 ? (wi.x * wo.x + wi.y * wo.y) / (ri * ro) : 0.0;
+    int a = wi.z < 0.0, b = wo.z < 0.0;
+    double f0 = sim_ms_mode(m, 0, a, fabs(wi.z), b, fabs(wo.z)), f1 = sim_ms_mode(m, 1, a, fabs(wi.z), b, fabs(wo.z));
+    double f = f0 + f1 * cphi;
+    return f > 0.0 ? f : 0.0;
+}
+
+static double cubic_at(const double *t, double mu)
+{
+    double w[4], v = 0.0;
+    int idx[4];
+    cubic_weights(angle_of(mu), idx, w);
+    for (int k = 0; k < 4; k++)
+        v += w[k] * t[idx[k]];
+    return v;
+}
+
+double sim_ms_albedo(const sim_ms *m, int from_glass, double mu) { return cubic_at(m->E[!!from_glass], mu); }
+
+double sim_ms_albedo_crossing(const sim_ms *m, int from_glass, double mu)
+{
+    return cubic_at(m->ET[!!from_glass], mu);
+}
+
+double sim_ms_energy(const sim_ms *m, int from_glass, int to_glass, double mu)
+{
+    double wmu[SIM_MS_N], sum = 0.0;
+    node_weights(wmu, 1);
+    for (int k = 0; k < SIM_MS_N; k++)
+        sum += 2.0 * M_PI * wmu[k] * sim_ms_mode(m, 0, from_glass, mu, to_glass, cos(node_th(k)));
+    return sum;
 }

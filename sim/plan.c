@@ -851,7 +851,7 @@ static int build_points(sim_plan *p)
         pt->glass = side == PLATE_SIDE_P;
         if (side == PLATE_SIDE_A) {
             pt->exit = d.z > 0 ? 1.0 : 0.0;
-            pt->mu = d.z > 0 ? d.z : 0.0;
+            pt->leave = d.z > 0 ? d : sim_v(0.0, 0.0, 0.0);
             pt->phi = atan2(d.y, d.x);
             double th = acos(fmin(1.0, fabs(d.z)));
             pt->j0 = plan_grid_weights(&p->a, th, pt->lw);

@@ -203,15 +203,14 @@ typedef struct {
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
     double *G2;          /* correlated shadowing: plan_g2_rows' (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
-    /* multiple scattering (sim/ms.h): its lobe factors, so it adds to mode 0 of the kernel and the exit
-     * rows an outer product, row factor times column factor (the column's with its quadrature weight and
-     * the polished face's round trip), to the first scattering into the glass its own seed, and to
-     * the points leaving through the rough face their direct part */
+    /* multiple scattering (sim/ms.h): its lobe has modes 0 and 1 in azimuth and is smooth, so it adds to
+     * those modes of the kernel and the exit rows on the nodes themselves (the column's quadrature weight
+     * and the polished face's round trip in it), to the first scattering into the glass its own seed,
+     * and to the points leaving through the rough face their direct part */
     int multiple;
     sim_ms ms;
-    double ms_row[PLAN_NMAX], ms_col[PLAN_NMAX];   /* glass to glass */
-    double ms_exit[PLAN_NMAX], ms_xcol[PLAN_NMAX]; /* glass to air: per air node, per glass node */
-    double *d1ms;        /* per incidence, at the glass nodes (mode 0) */
+    double *msA[2], *msT[2]; /* per mode: glass to glass (N x N), glass to air (Na x N) */
+    double *d1ms[2];         /* per mode, per incidence, at the glass nodes */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
     mode_ws mw[PLAN_THREADS];
     int threads;
@@ -246,7 +245,11 @@ static void ws_free(eval_ws *w)
         mode_ws_free(&w->mw[t]);
     free(w->dv);
     free(w->G2);
-    free(w->d1ms);
+    for (int m = 0; m < 2; m++) {
+        free(w->msA[m]);
+        free(w->msT[m]);
+        free(w->d1ms[m]);
+    }
     free(w->d1_all);
     free(w->dt_all);
     free(w->ta_all);
@@ -291,46 +294,54 @@ static int block_weights(const sim_plan *p, eval_ws *w)
     return 0;
 }
 
-/* The multiply scattered part's factors and seeds. -1 with the message. */
+/* The multiply scattered part on the nodes, and its seeds. -1 with the
+ * message. */
 static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
 {
     int N = p->g.n, Na = p->a.n;
+    size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
     if (sim_ms_init(&w->ms, &w->ndf, p->n, err, errlen))
         return -1;
-    w->d1ms = malloc(sizeof(double) * (size_t)(p->n_inc > 0 ? p->n_inc : 1) * N);
-    if (!w->d1ms) {
-        snprintf(err, errlen, "out of memory in the fast engine");
-        return -1;
+    for (int m = 0; m < 2; m++) {
+        w->msA[m] = malloc(sizeof(double) * (size_t)N * N);
+        w->msT[m] = malloc(sizeof(double) * (size_t)(Na > 0 ? Na : 1) * N);
+        w->d1ms[m] = malloc(sizeof(double) * R * N);
+        if (!w->msA[m] || !w->msT[m] || !w->d1ms[m]) {
+            snprintf(err, errlen, "out of memory in the fast engine");
+            return -1;
+        }
     }
-    double kg = w->ms.K[1], J = w->ms.J;
-    for (int j = 0; j < N; j++) {
-        double mu = p->g.mu[j], c = 2.0 * M_PI * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
-        double r = sim_ms_share(&w->ms, 1, 0, mu), t = sim_ms_share(&w->ms, 1, 1, mu);
-        w->ms_row[j] = kg > 0.0 ? r / kg : 0.0;
-        w->ms_col[j] = c * r;
-        w->ms_xcol[j] = c * t;
-    }
-    for (int a = 0; a < Na; a++)
-        w->ms_exit[a] = J > 0.0 ? sim_ms_share(&w->ms, 0, 1, p->a.mu[a]) / J : 0.0;
+    /* a row's output at azimuth 0 from the field's mode m, whose azimuth is that of the light's travel:
+     * Walter's wi is the other way, so cos(phi_o - phi_i) = -cos phi there (mode 1's -pi) */
+    static const double turn[2] = {2.0 * M_PI, -M_PI};
+    for (int m = 0; m < 2; m++)
+        for (int j = 0; j < N; j++) {
+            double mu = p->g.mu[j], c = turn[m] * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
+            for (int i = 0; i < N; i++)
+                w->msA[m][(size_t)i * N + j] = c * sim_ms_mode(&w->ms, m, 1, mu, 1, p->g.mu[i]);
+            for (int a = 0; a < Na; a++)
+                w->msT[m][(size_t)a * N + j] = c * sim_ms_mode(&w->ms, m, 1, mu, 0, p->a.mu[a]);
+        }
     for (int k = 0; k < p->n_inc; k++) {
         sim_vec wi = p->inc[k].wi;
-        for (int j = 0; j < N; j++)
-            w->d1ms[(size_t)k * N + j] = p->inc[k].e0 * sim_ms_bsdf(&w->ms, wi.z < 0.0, fabs(wi.z), 1, p->g.mu[j]);
+        double r = hypot(wi.x, wi.y), cphi = r > 1e-12 ? wi.x / r : 0.0; /* the seed's azimuths are from +x */
+        for (int m = 0; m < 2; m++)
+            for (int j = 0; j < N; j++)
+                w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m ? cphi : 1.0) *
+                                                sim_ms_mode(&w->ms, m, wi.z < 0.0, fabs(wi.z), 1, p->g.mu[j]);
     }
     w->multiple = 1;
     return 0;
 }
 
-/* Mode 0's multiply scattered part, added into A and T. */
-static void ms_add(const sim_plan *p, const eval_ws *w, double *A, double *T)
+/* Mode m's multiply scattered part (m < 2), added into A and T. */
+static void ms_add(const sim_plan *p, const eval_ws *w, int m, double *A, double *T)
 {
-    int N = p->g.n;
-    for (int i = 0; i < N; i++)
-        for (int j = 0; j < N; j++)
-            A[(size_t)i * N + j] += w->ms_row[i] * w->ms_col[j];
-    for (int a = 0; a < p->a.n; a++)
-        for (int j = 0; j < N; j++)
-            T[(size_t)a * N + j] += w->ms_exit[a] * w->ms_xcol[j];
+    size_t NN = (size_t)p->g.n * p->g.n, AN = (size_t)p->a.n * p->g.n;
+    for (size_t x = 0; x < NN; x++)
+        A[x] += w->msA[m][x];
+    for (size_t x = 0; x < AN; x++)
+        T[x] += w->msT[m][x];
 }
 
 /* Row i of one mode from its store's run cm: each block times its weight
@@ -363,10 +374,10 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
     if (p->direct) {
         *A = p->Ad + m * NN;
         *T = p->Td + m * AN;
-        if (m == 0 && w->multiple) { /* the plan's own stay as they are */
+        if (m < 2 && w->multiple) { /* the plan's own stay as they are */
             memcpy(mw->A, *A, sizeof(double) * NN);
             memcpy(mw->T, *T, sizeof(double) * AN);
-            ms_add(p, w, mw->A, mw->T);
+            ms_add(p, w, m, mw->A, mw->T);
             *A = mw->A;
             *T = mw->T;
         }
@@ -379,8 +390,8 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
         for (int i = t; i < N + Na; i += p->n_store)
             add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
-    if (m == 0 && w->multiple)
-        ms_add(p, w, mw->A, mw->T);
+    if (m < 2 && w->multiple)
+        ms_add(p, w, m, mw->A, mw->T);
     *A = mw->A;
     *T = mw->T;
 }
@@ -402,7 +413,7 @@ static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const d
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
             B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] +
-                                   (m == 0 && w->multiple ? w->d1ms[(size_t)k * N + j] : 0.0);
+                                   (m < 2 && w->multiple ? w->d1ms[m][(size_t)k * N + j] : 0.0);
     sim_lu_solve(l, N, mw->piv, B, R);
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
@@ -467,10 +478,8 @@ static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first,
             }
             v += pt->exit * ms;
         }
-        if (w->multiple && pt->mu > 0.0) { /* straight out through the rough face: the lobe at the centre */
-            sim_vec wi = p->inc[i].wi;
-            v += p->inc[i].e0 * sim_ms_bsdf(&w->ms, wi.z < 0.0, fabs(wi.z), 0, pt->mu);
-        }
+        if (w->multiple && pt->leave.z > 0.0) /* straight out through the rough face: the lobe at the centre */
+            v += p->inc[i].e0 * sim_ms_bsdf(&w->ms, p->inc[i].wi, pt->leave);
         v += pt->delta;
         out[p->order[k]] = v > 0.0 ? v : 0.0; /* interpolation ringing never makes light negative */
     }

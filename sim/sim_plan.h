@@ -87,7 +87,7 @@ typedef struct {
     double lw[4], phi, exit;
     double pole;         /* >= 0: inside the grid's first node, sin th / sin th_1 (modes m > 0 go like its power) */
     double delta;        /* the polished face's delta, density-free */
-    double mu;           /* leaving through the rough face: the centre direction's cosine there (0: not) */
+    sim_vec leave;       /* leaving through the rough face: the centre direction there (local; z 0: not) */
 } plan_pt;
 
 struct sim_plan {

@@ -1,55 +1,62 @@
 /* ms.h - the multiply scattered part of the rough boundary's BSDF as an
- * evaluable model: energy compensation of the single-scattering BSDF
- * (sim_rough), smooth in the density's parameters, for the fast engine.
+ * evaluable model for the fast engine: smooth in the density's parameters,
+ * exact in energy.
  *
- * What single scattering loses at incidence mu from either side,
- * 1 - E(mu) (E the single-scattering albedo, R + T), is given back as a
- * lobe that does not depend on azimuth and factors in the two polar
- * angles, one per pair of sides:
- *     air -> air      Ra(mu_i) Ra(mu_o) / Ka        glass -> glass  Rg(mu_i) Rg(mu_o) / Kg
- *     air -> glass    n^2 Ta(mu_i) Tg(mu_o) / J     glass -> air    Tg(mu_i) Ta(mu_o) / J
- * where R and T split 1 - E into the light that stays on the side it came
- * from and the light that crosses, K = 2 pi int R mu dmu and J = 2 pi int
- * Ta mu dmu = n^2 2 pi int Tg mu dmu. Each side's lobe then returns
- * exactly 1 - E (energy), and the pairs obey the n^2 rule (reciprocity).
- * The split is the second scattering's: light masked after its first
- * facet (1 - G2 / G1 of it) meets a second facet, seen as the visible
- * normals of its direction, and stays in the medium it is in by Fresnel;
- * where it then is is where the model puts all of it (the second order is
- * 55 to 99 % of the multiply scattered light in the random walk for GGX
- * and Beckmann 0.3 to 0.6). The side that crosses is rescaled to meet the
- * n^2 rule exactly (the two sides' estimates agree to a few per cent).
+ * Single scattering (sim_rough) keeps E(mu) of the light arriving at
+ * incidence mu from either side (its albedo, by quadrature over facets);
+ * the rest, 1 - E, is the light a facet masks after its first scattering.
+ * Where that light goes follows a chain of facets: each ray meets the next
+ * facet as the visible normals of its direction, reflects or refracts by
+ * Fresnel, and leaves with Smith's G1 of its new direction (the first
+ * facet's escape is the correlated G2 / G1, as in single scattering; later
+ * facets are met at heights the first one's correlation no longer tells).
+ * The chain is a linear system over rays (side, travel angle), solved once,
+ * for the light's exit per side and polar angle in the first two azimuthal
+ * modes: the model's lobe is
+ *     f_ms(wi -> wo) = F0(mu_i, mu_o) + F1(mu_i, mu_o) cos(phi_o - phi_i)
+ * per pair of sides (phi the directions' azimuths, both pointing away from
+ * the surface as in rough.h), tabulated on polar nodes and interpolated
+ * linearly; its energy is 1 - E exactly. The first mode is what makes the
+ * multiply scattered light lean forward at oblique incidence, as the
+ * random walk's does (sim/walk.h, the reference it is tested against).
  * Frame and radiance convention as rough.h. */
 #ifndef SIM_MS_H
 #define SIM_MS_H
 
 #include "ndf.h"
 
-#define SIM_MS_N 46 /* table nodes in the polar angle, 0 to 90 deg */
+#define SIM_MS_N 18  /* polar nodes per side, the midpoints of 5-deg steps */
+#define SIM_MS_NP 25 /* the chain's travel-angle nodes over [0, 180] deg */
 
 typedef struct {
     double n;
-    double E[2][SIM_MS_N]; /* single-scattering albedo from the air [0] and the glass [1] */
-    double R[2][SIM_MS_N]; /* the multiply scattered light that stays on that side */
-    double T[2][SIM_MS_N]; /* ... and that crosses (rescaled to the n^2 rule) */
-    double K[2], J;        /* the normalisations above */
+    double E[2][SIM_MS_N];                       /* single-scattering albedo from the air [0], the glass [1] */
+    double ET[2][SIM_MS_N];                      /* its part that crosses (transmission) */
+    double F[2][2][2][SIM_MS_N][SIM_MS_N];       /* [mode][from][to][mu_i node][mu_o node], 1/sr */
 } sim_ms;
 
 /* Tabulate m for the density d (its shadowing, as the single-scattering
- * part is) and glass of index n. 0, or -1 with a message: shadowing off
- * (without masking nothing is lost), or n not in (1, 5]. Allocates
- * nothing; m does not keep d. */
+ * part has it) and glass of index n. 0, or -1 with a message: shadowing
+ * off (without masking nothing is lost), n not in (1, 5], or a chain with
+ * no solution. Allocates nothing; m does not keep d. */
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen);
 
-/* The multiply scattered BSDF (1/sr) from a direction of polar cosine
- * mu_i on side from_glass (0 air, 1 glass) to one of mu_o on side
- * to_glass: the model above. Never fails (0 at mu 0). */
-double sim_ms_bsdf(const sim_ms *m, int from_glass, double mu_i, int to_glass, double mu_o);
+/* Mode `mode` (0 or 1) of the lobe from polar cosine mu_i on side
+ * from_glass (0 air, 1 glass) to mu_o on side to_glass: F0 or F1 above.
+ * Never fails. */
+double sim_ms_mode(const sim_ms *m, int mode, int from_glass, double mu_i, int to_glass, double mu_o);
 
-/* The single-scattering albedo at mu from side from_glass, and the
- * multiply scattered light that stays on that side (crossing 0: R above)
- * or crosses (1: T): the tables interpolated. Never fail. */
+/* The lobe f_ms(wi -> wo) (1/sr) of two unit directions (wi.z, wo.z != 0:
+ * their signs say the sides). Never fails (0 for a zero z). */
+double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo);
+
+/* The single-scattering albedo at mu from side from_glass (the table,
+ * interpolated), and the multiply scattered light's energy from there to
+ * side to_glass (the lobe integrated: the two sides' add up to 1 - E).
+ * Never fail. */
 double sim_ms_albedo(const sim_ms *m, int from_glass, double mu);
-double sim_ms_share(const sim_ms *m, int from_glass, int crossing, double mu);
+/* The single-scattering albedo's part that crosses (0: stays). Never fails. */
+double sim_ms_albedo_crossing(const sim_ms *m, int from_glass, double mu);
+double sim_ms_energy(const sim_ms *m, int from_glass, int to_glass, double mu);
 
 #endif
