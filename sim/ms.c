@@ -27,10 +27,15 @@
 #define DTH (M_PI / 2.0 / SIM_MS_N)
 #define DAL (M_PI / (SIM_MS_NP - 1))
 
+#define SCAN 360 /* tilts a kink curve's tangency is looked for between */
+#define NPHI 24  /* azimuths of the chain's exits over [0, pi] */
+
 typedef struct {
     const sim_ndf *d;
     double eta[2];                       /* the index of each side's medium: air, glass */
     double gx[PER_PIECE], gw[PER_PIECE]; /* Gauss-Legendre on [0, 1] */
+    double scan_t[SCAN + 1], scan_s[SCAN + 1], scan_c[SCAN + 1]; /* over [0, tilt_max], sin, cos */
+    double ex_c[NPHI], ex_s[NPHI];       /* the exits' azimuths: cos, sin */
 } ms_quad;
 
 static double angle_of(double z) { return acos(z > 1.0 ? 1.0 : z < -1.0 ? -1.0 : z); }
@@ -104,9 +109,9 @@ static int ring_kinks(const ms_job *j, double ct, double *K)
 
 /* The kink functions on the plane of v (cos psi = cp, +-1), whose zeros in
  * the tilt are where a kink curve is tangent to a ring. */
-static double kink_fn(const ms_job *j, int k, double t, double cp)
+static double kink_at(const ms_job *j, int k, double st, double ct, double cp)
 {
-    double st = sin(t), ct = cos(t), c = j->vx * st * cp + j->vz * ct;
+    double c = j->vx * st * cp + j->vz * ct;
     switch (k) {
     case 0: return c;
     case 1: return c - j->ct_tir;
@@ -115,16 +120,17 @@ static double kink_fn(const ms_job *j, int k, double t, double cp)
     }
 }
 
+static double kink_fn(const ms_job *j, int k, double t, double cp) { return kink_at(j, k, sin(t), cos(t), cp); }
+
 static int tilt_kinks(const ms_job *j, double *br)
 {
-    enum { SCAN = 360 };
+    const ms_quad *q = j->q;
     int nb = 0, kinds = j->albedo ? 4 : 2;
-    double tmax = j->q->d->tilt_max;
     for (int k = 0; k < kinds; k++)
         for (int side = 0; side < 2; side++) {
-            double cp = side ? -1.0 : 1.0, t0 = 0.0, f0 = kink_fn(j, k, 0.0, cp);
+            double cp = side ? -1.0 : 1.0, t0 = 0.0, f0 = kink_at(j, k, 0.0, 1.0, cp);
             for (int i = 1; i <= SCAN && nb < MAX_KINK; i++) {
-                double t1 = tmax * i / SCAN, f1 = kink_fn(j, k, t1, cp);
+                double t1 = q->scan_t[i], f1 = kink_at(j, k, q->scan_s[i], q->scan_c[i], cp);
                 if (isfinite(f0) && isfinite(f1) && (f0 < 0.0) != (f1 < 0.0)) {
                     double a = t0, b = t1, fa = f0;
                     for (int it = 0; it < 40; it++) {
@@ -180,7 +186,8 @@ static void integrate(ms_job *j)
             for (int g = 0; g < PER_PIECE; g++) {
                 double u = j->q->gx[g], psi = lo + (hi - lo) * u * u * (3.0 - 2.0 * u);
                 double wg = j->q->gw[g] * (hi - lo) * 6.0 * u * (1.0 - u);
-                facet(j, wr * wg, st, ct, cos(psi), sin(psi));
+                double cp = cos(psi);
+                facet(j, wr * wg, st, ct, cp, sqrt(fmax(0.0, 1.0 - cp * cp))); /* psi in [0, pi] */
             }
         }
     }
@@ -300,7 +307,6 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
  * solved in place of B. -1 when singular. */
 static int chain_solve(const ms_quad *q, const double *wk, double Y[2][NS * NO])
 {
-    enum { NPHI = 24 };
     static const int S = NS;
     double A[2][NS * NS];
     int piv[NS];
@@ -329,8 +335,8 @@ static int chain_solve(const ms_quad *q, const double *wk, double Y[2][NS * NO])
                 for (int ko = 0; ko < SIM_MS_N; ko++) {
                     double th = node_th(ko), st = sin(th), ct = cos(th), g = sim_ndf_g1(q->d, ct), p0 = 0.0, p1 = 0.0;
                     for (int f = 0; f < NPHI && g > 0.0; f++) {
-                        double ph = M_PI * (f + 0.5) / NPHI, cp = cos(ph);
-                        sim_vec o = side == s ? sim_v(st * cp, st * sin(ph), ct) : sim_v(st * cp, -st * sin(ph), -ct);
+                        double cp = q->ex_c[f], sp = q->ex_s[f];
+                        sim_vec o = side == s ? sim_v(st * cp, st * sp, ct) : sim_v(st * cp, -st * sp, -ct);
                         double pd = leave_density(q, s, v, o, j.acc[0]) * g;
                         p0 += pd / NPHI;
                         p1 += 2.0 * pd * cp / NPHI;
@@ -442,6 +448,15 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
     }
     ms_quad q = {.d = d, .eta = {1.0, n}};
     sim_gl(PER_PIECE, 0.0, 1.0, q.gx, q.gw);
+    for (int i = 0; i <= SCAN; i++) {
+        q.scan_t[i] = d->tilt_max * i / SCAN;
+        q.scan_s[i] = sin(q.scan_t[i]);
+        q.scan_c[i] = cos(q.scan_t[i]);
+    }
+    for (int f = 0; f < NPHI; f++) {
+        q.ex_c[f] = cos(M_PI * (f + 0.5) / NPHI);
+        q.ex_s[f] = sin(M_PI * (f + 0.5) / NPHI);
+    }
     double Y[2][NS * NO], wk[SIM_MS_N], wmu[SIM_MS_N], c[2][NS];
     node_weights(wk, 0);
     node_weights(wmu, 1);
@@ -496,16 +511,29 @@ static void cubic_weights(double th, int *idx, double *w)
     }
 }
 
+void sim_ms_node_at(double th, sim_ms_node *x)
+{
+    cubic_weights(th, x->i, x->w);
+    x->o = hat(th, node_th(0), DTH, SIM_MS_N, &x->t);
+}
+
+double sim_ms_mode_at(const sim_ms *m, int mode, int from_glass, const sim_ms_node *in, int to_glass,
+                      const sim_ms_node *out)
+{
+    const double(*F)[SIM_MS_N] = m->F[mode & 1][!!from_glass][!!to_glass];
+    int o = out->o;
+    double to = out->t, v = 0.0;
+    for (int k = 0; k < 4; k++)
+        v += in->w[k] * ((1.0 - to) * F[in->i[k]][o] + to * F[in->i[k]][o + 1]);
+    return v;
+}
+
 double sim_ms_mode(const sim_ms *m, int mode, int from_glass, double mu_i, int to_glass, double mu_o)
 {
-    double to, wi[4];
-    int ii[4], o = hat(angle_of(mu_o), node_th(0), DTH, SIM_MS_N, &to);
-    cubic_weights(angle_of(mu_i), ii, wi);
-    const double(*F)[SIM_MS_N] = m->F[mode & 1][!!from_glass][!!to_glass];
-    double v = 0.0;
-    for (int k = 0; k < 4; k++)
-        v += wi[k] * ((1.0 - to) * F[ii[k]][o] + to * F[ii[k]][o + 1]);
-    return v;
+    sim_ms_node a, b;
+    sim_ms_node_at(angle_of(mu_i), &a);
+    sim_ms_node_at(angle_of(mu_o), &b);
+    return sim_ms_mode_at(m, mode, from_glass, &a, to_glass, &b);
 }
 
 double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo)

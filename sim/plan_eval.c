@@ -314,13 +314,18 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
     /* a row's output at azimuth 0 from the field's mode m, whose azimuth is that of the light's travel:
      * Walter's wi is the other way, so cos(phi_o - phi_i) = -cos phi there (mode 1's -pi) */
     static const double turn[2] = {2.0 * M_PI, -M_PI};
+    sim_ms_node gx[PLAN_NMAX], ax[PLAN_NMAX];
+    for (int j = 0; j < N; j++)
+        sim_ms_node_at(p->g.th[j], &gx[j]);
+    for (int a = 0; a < Na; a++)
+        sim_ms_node_at(p->a.th[a], &ax[a]);
     for (int m = 0; m < 2; m++)
         for (int j = 0; j < N; j++) {
             double mu = p->g.mu[j], c = turn[m] * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
             for (int i = 0; i < N; i++)
-                w->msA[m][(size_t)i * N + j] = c * sim_ms_mode(&w->ms, m, 1, mu, 1, p->g.mu[i]);
+                w->msA[m][(size_t)i * N + j] = c * sim_ms_mode_at(&w->ms, m, 1, &gx[j], 1, &gx[i]);
             for (int a = 0; a < Na; a++)
-                w->msT[m][(size_t)a * N + j] = c * sim_ms_mode(&w->ms, m, 1, mu, 0, p->a.mu[a]);
+                w->msT[m][(size_t)a * N + j] = c * sim_ms_mode_at(&w->ms, m, 1, &gx[j], 0, &ax[a]);
         }
     for (int k = 0; k < p->n_inc; k++) {
         sim_vec wi = p->inc[k].wi;

@@ -46,6 +46,19 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
  * Never fails. */
 double sim_ms_mode(const sim_ms *m, int mode, int from_glass, double mu_i, int to_glass, double mu_o);
 
+/* A polar angle's place in the tables (the incidence's cubic weights, the
+ * exit's linear ones), for callers that read the lobe at the same angles
+ * many times (an engine's grid). */
+typedef struct {
+    int i[4], o;
+    double w[4], t;
+} sim_ms_node;
+/* The place of polar angle th (rad, [0, pi/2]). Never fails. */
+void sim_ms_node_at(double th, sim_ms_node *x);
+/* sim_ms_mode at two places. Never fails. */
+double sim_ms_mode_at(const sim_ms *m, int mode, int from_glass, const sim_ms_node *in, int to_glass,
+                      const sim_ms_node *out);
+
 /* The lobe f_ms(wi -> wo) (1/sr) of two unit directions (wi.z, wo.z != 0:
  * their signs say the sides). Never fails (0 for a zero z). */
 double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo);
