@@ -19,7 +19,8 @@
 /* %s: the family table's names (sim/family.h), joined by | */
 static const char usage[] =
     "usage: gonio fit --data MEAS.csv [--scene FILE.ini] [--n ..] [--thickness ..] [--absorption ..]\n"
-    "                 [--rough back|front] [--shadowing separable|correlated|off] [--detector ..] [--divergence ..]\n"
+    "                 [--rough back|front] [--shadowing separable|correlated|off] [--scattering single|multiple|auto]\n"
+    "                 [--detector ..] [--divergence ..]\n"
     "                 [--model auto|%s] [--hybrid auto|off|K] [--residual linear|log]\n"
     "                 [--sides T|R|T,R] [--theta0 off|on] [--scale none|global|incidence]\n"
     "                 [--json OUT.json] [--curves OUT.csv] [--ssdd OUT.ssdd] [--zemax OUT_PREFIX]\n";
@@ -127,6 +128,13 @@ static void print_summary(const fit_result *r)
         for (int c = 0; c < r->n_curves; c++)
             printf("  %c %5.1f deg %.4g (%d points)\n", r->curves[c].side == SIM_SIDE_T ? 'T' : 'R',
                    r->curves[c].theta_i / DEG, r->curves[c].rms, r->curves[c].n);
+        static const char *shadow[] = {"off", "separable", "correlated"};
+        printf("face        scattering %s, shadowing %s", r->scattering == SIM_SCATTER_MULTIPLE ? "multiple" : "single",
+               shadow[r->shadowing >= 0 && r->shadowing <= 2 ? r->shadowing : 0]);
+        if (r->scatter_tried)
+            printf(" (auto, by BIC: single chi2 %.6g BIC %.6g, multiple chi2 %.6g BIC %.6g)", r->scatter_chi2[0],
+                   r->scatter_bic[0], r->scatter_chi2[1], r->scatter_bic[1]);
+        printf("\n");
         printf("hybrid      %d nodes: %s\n", r->hybrid_nodes, r->hybrid_reason);
         printf("engine      n_mu %d n_phi %d n_out %d n_tilt %d n_psi %d; ", r->engine.n_mu, r->engine.n_phi,
                r->engine.n_out, r->engine.n_tilt, r->engine.n_psi);
@@ -159,8 +167,12 @@ static int write_exports(const sim_scene *s, const fit_result *r, char **xv, cha
     struct tm tmv;
     strftime(date, sizeof date, "%Y-%m-%d", gmtime_r(&now, &tmv));
     fit_face face;
-    if (fit_face_init(&face, &r->ndf, s->n, s->shadowing, err, errlen))
+    if (fit_face_init(&face, &r->ndf, s->n, r->shadowing, err, errlen))
         return -1;
+    if (r->scattering == SIM_SCATTER_MULTIPLE && fit_face_multiple(&face, err, errlen)) {
+        fit_face_free(&face);
+        return -1;
+    }
     sim_ndf_format(&r->ndf, spec, sizeof spec);
     static const char *side[] = {"air", "glass"}, *type[] = {"brdf", "btdf"};
     int rc = 0;
@@ -232,13 +244,7 @@ int cmd_fit(int argc, char **argv)
         }
     }
     bad = bad || fit_options(xv, &o, err, sizeof err) || scene_build(&st, &su, err, sizeof err);
-    if (!bad && su.scene.scattering == SIM_SCATTER_MULTIPLE) {
-        snprintf(err, sizeof err, "scattering = multiple: the fast engine's multiple scattering has no azimuthal "
-                                  "shape yet (fitted to the random walk's data it lands 6 to 21 %% off, make bench's "
-                                  "bench_scatter); the mc engine has it whole (gonio sim --engine mc)");
-        scene_setup_free(&su);
-        bad = 1;
-    }
+    o.scattering = !bad && su.scattering_auto ? FIT_SCATTER_AUTO : FIT_SCATTER_SCENE;
     settings_free(&st);
     if (bad) {
         fprintf(stderr, "gonio fit: %s\n", err);

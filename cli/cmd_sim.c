@@ -91,8 +91,14 @@ int cmd_sim(int argc, char **argv)
         fputs(usage, stdout);
         return 0;
     }
-    if (cli_parse_scene_args(argc, argv, &st, NULL, NULL, err, sizeof err) ||
-        scene_build(&st, &su, err, sizeof err)) {
+    int bad = cli_parse_scene_args(argc, argv, &st, NULL, NULL, err, sizeof err) || scene_build(&st, &su, err, sizeof err);
+    if (!bad && su.scattering_auto) {
+        snprintf(err, sizeof err, "scattering = auto is gonio fit's choice between the two; gonio sim takes single or "
+                                  "multiple");
+        scene_setup_free(&su);
+        bad = 1;
+    }
+    if (bad) {
         fprintf(stderr, "gonio sim: %s\n", err);
         settings_free(&st);
         return 2;

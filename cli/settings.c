@@ -250,9 +250,11 @@ int scene_build(const settings *st, scene_setup *out, char *err, size_t errlen)
     if (sim_ndf_parse(get(st, IDX("ndf")), &s->ndf, msg, sizeof msg))
         return fail(err, errlen, origin_of(st, IDX("ndf"), where, sizeof where), msg);
     const char *sc = get(st, IDX("scattering"));
-    if (strcmp(sc, "single") && strcmp(sc, "multiple"))
-        return fail(err, errlen, origin_of(st, IDX("scattering"), where, sizeof where), "must be single or multiple");
+    if (strcmp(sc, "single") && strcmp(sc, "multiple") && strcmp(sc, "auto"))
+        return fail(err, errlen, origin_of(st, IDX("scattering"), where, sizeof where),
+                    "must be single, multiple or auto (auto: gonio fit only)");
     s->scattering = strcmp(sc, "multiple") ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
+    out->scattering_auto = !strcmp(sc, "auto");
     /* on: the separable form, as before there was a choice; left out with
      * multiple scattering: the correlated one, the only one it has */
     const char *shv = st->value[IDX("shadowing")] || !s->scattering ? get(st, IDX("shadowing")) : "correlated";

@@ -23,6 +23,7 @@ typedef struct {
     sim_opts opts;
     sim_point *pts;
     size_t n;
+    int scattering_auto; /* scattering = auto (gonio fit's choice; scene.scattering is then single) */
 } scene_setup;
 
 void settings_init(settings *st);

@@ -52,8 +52,9 @@ static void block(const fit_face *f, fit_from from, fit_scatter type, const char
 void fit_export_ssdd(const fit_face *f, fit_from from, const char *name, const char *date, fit_buf *out)
 {
     fit_buf_printf(out, "VERSION 0.2\nSOFTWARE goniolab\nDATE %s\n", date);
-    fit_buf_printf(out, "# the rough face alone, light arriving from the %s side\n",
-                   from == FIT_FROM_AIR ? "air" : "glass");
+    char model[96];
+    fit_buf_printf(out, "# the rough face alone, light arriving from the %s side; %s\n",
+                   from == FIT_FROM_AIR ? "air" : "glass", fit_face_model(f, model, sizeof model));
     block(f, from, FIT_BRDF, name, date, out);
     block(f, from, FIT_BTDF, name, date, out);
 }

@@ -40,7 +40,9 @@ void fit_export_zemax(const fit_face *f, fit_from from, fit_scatter type, const 
     }
     fit_buf_printf(out, "# goniolab %s: the fitted rough face alone, light from the %s side (%s)\n",
                    date, from == FIT_FROM_AIR ? "air" : "glass", type == FIT_BRDF ? "reflection" : "transmission");
-    fit_buf_printf(out, "# generated from the fitted microfacet model, not measured directly\n");
+    char model[96];
+    fit_buf_printf(out, "# generated from the fitted microfacet model (%s), not measured directly\n",
+                   fit_face_model(f, model, sizeof model));
     fit_buf_printf(out, "Source Measured\nSymmetry PlaneSymmetrical\nSpectralContent Monochrome\nScatterType %s\n",
                    type == FIT_BRDF ? "BRDF" : "BTDF");
     fit_buf_printf(out, "SampleRotation 1\n0\n");

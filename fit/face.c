@@ -3,9 +3,11 @@
  * scatter is in face_tis.c, the grids and the tables in grid.c). */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "export.h"
+#include "ms.h"
 
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen)
 {
@@ -24,9 +26,35 @@ int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing
     return 0;
 }
 
+int fit_face_multiple(fit_face *f, char *err, size_t errlen)
+{
+    sim_ms *ms = malloc(sizeof *ms);
+    if (!ms) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    if (sim_ms_init(ms, &f->ndf, f->rough.n, err, errlen)) {
+        free(ms);
+        return -1;
+    }
+    free(f->ms);
+    f->ms = ms;
+    return 0;
+}
+
+const char *fit_face_model(const fit_face *f, char *buf, size_t len)
+{
+    static const char *shadow[] = {"off", "separable", "correlated"};
+    int sh = f->ndf.shadowing >= 0 && f->ndf.shadowing <= 2 ? f->ndf.shadowing : 0;
+    snprintf(buf, len, "scattering %s, shadowing %s", f->ms ? "multiple" : "single", shadow[sh]);
+    return buf;
+}
+
 void fit_face_free(fit_face *f)
 {
     sim_ndf_free(&f->ndf);
+    free(f->ms);
+    f->ms = NULL;
 }
 
 sim_vec fit_incident(fit_from from, double ti)
@@ -78,7 +106,7 @@ double fit_frame_bsdf(const fit_face *f, const fit_frame *fr, sim_vec wo)
 {
     if ((fr->up ? wo.z : -wo.z) <= 1e-12)
         return 0.0;
-    return sim_rough_bsdf(&f->rough, fr->wi, wo);
+    return sim_rough_bsdf(&f->rough, fr->wi, wo) + (f->ms ? sim_ms_bsdf(f->ms, fr->wi, wo) : 0.0);
 }
 
 sim_vec fit_outgoing(const fit_face *f, fit_from from, fit_scatter type, double ti, double r, double a)

@@ -21,6 +21,7 @@
 #include <stdlib.h>
 
 #include "export.h"
+#include "ms.h"
 #include "fresnel.h"
 #include "sim_gl.h"
 
@@ -145,7 +146,17 @@ static int tangent_tilts(const tis_ctx *k, double ti, double *t)
     return n;
 }
 
+static double single_tis(const fit_face *f, fit_from from, fit_scatter type, double ti);
+
 double fit_face_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
+{
+    double v = single_tis(f, from, type, ti);
+    if (f->ms && cos(ti) > 0.0) /* the multiply scattered lobe's energy toward that side */
+        v += sim_ms_energy(f->ms, from == FIT_FROM_GLASS, (from == FIT_FROM_GLASS) != (type == FIT_BTDF), cos(ti));
+    return v;
+}
+
+static double single_tis(const fit_face *f, fit_from from, fit_scatter type, double ti)
 {
     tis_ctx k = {.f = f, .brdf = type == FIT_BRDF, .si = sin(fabs(ti)), .ci = cos(ti)}; /* the face is symmetric */
     if (!(k.ci > 0.0))

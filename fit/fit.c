@@ -739,8 +739,54 @@ static void fail_result(fit_result *res, const char *why)
     snprintf(res->message, sizeof res->message, "%.250s", why);
 }
 
+static int fit_one(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
+                   char *err, size_t errlen);
+
+/* BIC of a result: chi2 (rms^2 n, the normalised residuals) plus its parameters' log n. */
+static double result_bic(const fit_result *r, double *chi2)
+{
+    if (r->status == FIT_FAILED) {
+        *chi2 = NAN;
+        return INFINITY;
+    }
+    *chi2 = r->rms * r->rms * (double)r->n_obs;
+    return *chi2 + r->n_params * log((double)r->n_obs);
+}
+
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res, char *err,
             size_t errlen)
+{
+    if (o->scattering != FIT_SCATTER_AUTO)
+        return fit_one(scene, obs, n, o, res, err, errlen);
+    fit_opts one = *o;
+    one.scattering = FIT_SCATTER_SCENE;
+    sim_scene s1 = *scene, s2 = *scene;
+    s1.scattering = SIM_SCATTER_SINGLE;
+    s2.scattering = SIM_SCATTER_MULTIPLE;
+    s2.shadowing = SIM_SHADOW_CORRELATED;
+    fit_result r2;
+    if (fit_one(&s1, obs, n, &one, res, err, errlen))
+        return -1;
+    if (fit_one(&s2, obs, n, &one, &r2, err, errlen)) { /* unusable for multiple scattering (a narrow lobe) */
+        r2.status = FIT_FAILED;
+        r2.n_obs = res->n_obs;
+    }
+    double c1, c2, b1 = result_bic(res, &c1), b2 = result_bic(&r2, &c2);
+    if (b2 < b1) {
+        fit_result_free(res);
+        *res = r2;
+    } else
+        fit_result_free(&r2);
+    res->scatter_tried = 1;
+    res->scatter_chi2[0] = c1;
+    res->scatter_chi2[1] = c2;
+    res->scatter_bic[0] = b1;
+    res->scatter_bic[1] = b2;
+    return 0;
+}
+
+static int fit_one(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
+                   char *err, size_t errlen)
 {
     struct timespec t0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
@@ -749,6 +795,8 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     int n_incid;
     if (sim_scene_check(scene, err, errlen) || check_obs(obs, n, err, errlen))
         return -1;
+    res->scattering = scene->scattering;
+    res->shadowing = scene->shadowing;
     if (o->hybrid > SIM_HYBRID_MAX - 1 || o->hybrid < FIT_HYBRID_AUTO) {
         snprintf(err, errlen, "fit options: hybrid nodes %d out of range (auto, or 0 to %d)", o->hybrid,
                  SIM_HYBRID_MAX - 1);

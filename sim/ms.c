@@ -11,6 +11,7 @@
  * cosine. */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "fresnel.h"
@@ -36,6 +37,7 @@ typedef struct {
     double gx[PER_PIECE], gw[PER_PIECE]; /* Gauss-Legendre on [0, 1] */
     double scan_t[SCAN + 1], scan_s[SCAN + 1], scan_c[SCAN + 1]; /* over [0, tilt_max], sin, cos */
     double ex_c[NPHI], ex_s[NPHI];       /* the exits' azimuths: cos, sin */
+    double ex_m[SIM_MS_MODES][NPHI];     /* cos(m phi) there */
 } ms_quad;
 
 static double angle_of(double z) { return acos(z > 1.0 ? 1.0 : z < -1.0 ? -1.0 : z); }
@@ -73,7 +75,7 @@ typedef struct {
     double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
                                * E's part that crosses; the chain: the facets' visible area, the light that
                                * leaves */
-    double *next[2];          /* per mode: weights into the chain's rays (NS) */
+    double *next[SIM_MS_MODES]; /* per mode: weights into the chain's rays (NS) */
 } ms_job;
 
 /* z of the light refracted at a facet of tilt cosine ct with c = v.m. */
@@ -211,12 +213,16 @@ static double cos_az(double x, double y)
  * into the chain's rays, per mode. */
 static void go(ms_job *j, int side, double ox, double oy, double oz, double w)
 {
-    double t, c = cos_az(ox, oy);
+    double t, c = cos_az(ox, oy), cm[SIM_MS_MODES];
     int i = hat(angle_of(oz), 0.0, DAL, SIM_MS_NP, &t) + side * SIM_MS_NP;
-    j->next[0][i] += w * (1.0 - t);
-    j->next[0][i + 1] += w * t;
-    j->next[1][i] += w * c * (1.0 - t);
-    j->next[1][i + 1] += w * c * t;
+    cm[0] = 1.0;
+    cm[1] = c;
+    for (int m = 2; m < SIM_MS_MODES; m++)
+        cm[m] = 2.0 * c * cm[m - 1] - cm[m - 2];
+    for (int m = 0; m < SIM_MS_MODES; m++) {
+        j->next[m][i] += w * cm[m] * (1.0 - t);
+        j->next[m][i + 1] += w * cm[m] * t;
+    }
 }
 
 /* One facet m, weight w (dw_m and the density in it), met by light along
@@ -305,23 +311,30 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
  * that the exits are smooth in angle, scaled to the facet quadrature's own
  * share that leaves (the chain then keeps all the light). Y_m[ray][exit],
  * solved in place of B. -1 when singular. */
-static int chain_solve(const ms_quad *q, const double *wk, double Y[2][NS * NO])
+/* What the tables are made in (250 KB: on the heap). */
+typedef struct {
+    double A[SIM_MS_MODES][NS * NS];
+    double Y[SIM_MS_MODES][NS * NO];
+    double K[SIM_MS_MODES][2 * SIM_MS_N][2 * SIM_MS_N];
+} ms_work;
+
+static int chain_solve(const ms_quad *q, const double *wk, ms_work *wm)
 {
     static const int S = NS;
-    double A[2][NS * NS];
+    double(*A)[NS * NS] = wm->A, (*Y)[NS * NO] = wm->Y;
     int piv[NS];
-    memset(A, 0, sizeof A);
-    memset(Y, 0, sizeof(double) * 2 * NS * NO);
+    memset(wm->A, 0, sizeof wm->A);
+    memset(wm->Y, 0, sizeof wm->Y);
     for (int s = 0; s < 2; s++)
         for (int k = 0; k < SIM_MS_NP; k++) {
             int r = s * SIM_MS_NP + k;
             double a = k * DAL;
             ms_job j;
             job_for(&j, q, s, 0, -sin(a), -cos(a));
-            j.next[0] = A[0] + (size_t)r * S;
-            j.next[1] = A[1] + (size_t)r * S;
+            for (int m = 0; m < SIM_MS_MODES; m++)
+                j.next[m] = A[m] + (size_t)r * S;
             integrate(&j);
-            double *y0 = Y[0] + (size_t)r * NO, *y1 = Y[1] + (size_t)r * NO;
+            double *y0 = Y[0] + (size_t)r * NO;
             if (!(j.acc[0] > 0.0)) { /* no facet faces it (straight up): it leaves as it goes */
                 double t;
                 int i = hat(a, node_th(0), DTH, SIM_MS_N, &t) + s * SIM_MS_N;
@@ -333,28 +346,28 @@ static int chain_solve(const ms_quad *q, const double *wk, double Y[2][NS * NO])
             double out = 0.0;
             for (int side = 0; side < 2; side++)
                 for (int ko = 0; ko < SIM_MS_N; ko++) {
-                    double th = node_th(ko), st = sin(th), ct = cos(th), g = sim_ndf_g1(q->d, ct), p0 = 0.0, p1 = 0.0;
+                    double th = node_th(ko), st = sin(th), ct = cos(th), g = sim_ndf_g1(q->d, ct);
+                    double pm[SIM_MS_MODES] = {0.0};
                     for (int f = 0; f < NPHI && g > 0.0; f++) {
                         double cp = q->ex_c[f], sp = q->ex_s[f];
                         sim_vec o = side == s ? sim_v(st * cp, st * sp, ct) : sim_v(st * cp, -st * sp, -ct);
                         double pd = leave_density(q, s, v, o, j.acc[0]) * g;
-                        p0 += pd / NPHI;
-                        p1 += 2.0 * pd * cp / NPHI;
+                        for (int m = 0; m < SIM_MS_MODES; m++)
+                            pm[m] += (m ? 2.0 : 1.0) * pd * q->ex_m[m][f] / NPHI;
                     }
-                    y0[side * SIM_MS_N + ko] = p0;
-                    y1[side * SIM_MS_N + ko] = p1;
-                    out += 2.0 * M_PI * wk[ko] * p0;
+                    for (int m = 0; m < SIM_MS_MODES; m++)
+                        Y[m][(size_t)r * NO + side * SIM_MS_N + ko] = pm[m];
+                    out += 2.0 * M_PI * wk[ko] * pm[0];
                 }
             double sc = out > 0.0 ? j.acc[1] / j.acc[0] / out : 0.0;
-            for (int x = 0; x < NO; x++) {
-                y0[x] *= sc;
-                y1[x] *= sc;
-            }
-            for (int m = 0; m < 2; m++)
+            for (int m = 0; m < SIM_MS_MODES; m++) {
+                for (int x = 0; x < NO; x++)
+                    Y[m][(size_t)r * NO + x] *= sc;
                 for (int x = 0; x < S; x++)
                     A[m][(size_t)r * S + x] /= -j.acc[0];
+            }
         }
-    for (int m = 0; m < 2; m++) {
+    for (int m = 0; m < SIM_MS_MODES; m++) {
         for (int r = 0; r < S; r++)
             A[m][(size_t)r * S + r] += 1.0;
         if (sim_lu_factor(A[m], S, piv))
@@ -380,6 +393,26 @@ static void node_weights(double *wk, int p)
     }
 }
 
+/* A few modes of a lobe that leans hard (Beckmann 0.3 at 75 deg) go
+ * negative backward, and a point's value cut at 0 there makes light (1 to
+ * 2 % of the plate's): the modes above 0 are scaled down until the lobe is
+ * nowhere negative (the same factor for a pair and its reverse, which
+ * keeps reciprocity; the energy is mode 0's). */
+static void positive(sim_ms *m, int a, int b, int i, int o)
+{
+    enum { NCHK = 32 };
+    double f0 = m->F[0][a][b][i][o], worst = 0.0;
+    for (int k = 0; k <= NCHK; k++) {
+        double ph = M_PI * k / NCHK, g = 0.0;
+        for (int mode = 1; mode < SIM_MS_MODES; mode++)
+            g += m->F[mode][a][b][i][o] * cos(mode * ph);
+        worst = fmax(worst, -g);
+    }
+    double lam = worst > f0 ? (f0 > 0.0 ? f0 / worst : 0.0) : 1.0;
+    for (int mode = 1; mode < SIM_MS_MODES; mode++)
+        m->F[mode][a][b][i][o] *= lam;
+}
+
 /* Reciprocity and energy at once: K(x, y) = F(x -> y) / eta_y^2 over both
  * sides' nodes is symmetric for a reciprocal lobe, and a lobe that keeps
  * the energy has sum_y K(x, y) u_y = 1 - E(x) with u_y = eta_y^2 2 pi int
@@ -389,10 +422,10 @@ static void node_weights(double *wk, int p)
  * masked the most, comes out): K is made symmetric, then scaled as
  * D K D (a symmetric Sinkhorn balance) to the energy; mode 1 is made
  * symmetric and scaled with the same D. */
-static void balance(sim_ms *m, const double *wmu)
+static void balance(sim_ms *m, const double *wmu, ms_work *wm)
 {
     enum { X = 2 * SIM_MS_N };
-    double K[2][X][X], u[X], t[X], d[X];
+    double(*K)[X][X] = wm->K, u[X], t[X], d[X];
     for (int x = 0; x < X; x++) {
         int a = x / SIM_MS_N, i = x % SIM_MS_N;
         double ea = a ? m->n : 1.0;
@@ -402,11 +435,11 @@ static void balance(sim_ms *m, const double *wmu)
         for (int y = 0; y < X; y++) {
             int b = y / SIM_MS_N, o = y % SIM_MS_N;
             double eb = b ? m->n : 1.0;
-            for (int mode = 0; mode < 2; mode++)
+            for (int mode = 0; mode < SIM_MS_MODES; mode++)
                 K[mode][x][y] = m->F[mode][a][b][i][o] / (eb * eb);
         }
     }
-    for (int mode = 0; mode < 2; mode++)
+    for (int mode = 0; mode < SIM_MS_MODES; mode++)
         for (int x = 0; x < X; x++)
             for (int y = 0; y < x; y++)
                 K[mode][x][y] = K[mode][y][x] = 0.5 * (K[mode][x][y] + K[mode][y][x]);
@@ -427,12 +460,9 @@ static void balance(sim_ms *m, const double *wmu)
         for (int y = 0; y < X; y++) {
             int a = x / SIM_MS_N, i = x % SIM_MS_N, b = y / SIM_MS_N, o = y % SIM_MS_N;
             double eb = b ? m->n : 1.0;
-            for (int mode = 0; mode < 2; mode++)
+            for (int mode = 0; mode < SIM_MS_MODES; mode++)
                 m->F[mode][a][b][i][o] = eb * eb * d[x] * K[mode][x][y] * d[y];
-            /* two modes of a lobe that leans hard (Beckmann 0.3 at 75 deg) would go negative backward; a
-             * lobe F0 + F1 cos is nowhere negative while |F1| <= F0 */
-            double f0 = m->F[0][a][b][i][o], *f1 = &m->F[1][a][b][i][o];
-            *f1 = fmax(-f0, fmin(f0, *f1));
+            positive(m, a, b, i, o);
         }
 }
 
@@ -456,12 +486,20 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
     for (int f = 0; f < NPHI; f++) {
         q.ex_c[f] = cos(M_PI * (f + 0.5) / NPHI);
         q.ex_s[f] = sin(M_PI * (f + 0.5) / NPHI);
+        for (int mode = 0; mode < SIM_MS_MODES; mode++)
+            q.ex_m[mode][f] = cos(mode * M_PI * (f + 0.5) / NPHI);
     }
-    double Y[2][NS * NO], wk[SIM_MS_N], wmu[SIM_MS_N], c[2][NS];
+    ms_work *wm = malloc(sizeof *wm);
+    if (!wm) {
+        snprintf(err, errlen, "multiple scattering: out of memory");
+        return -1;
+    }
+    double(*Y)[NS * NO] = wm->Y, wk[SIM_MS_N], wmu[SIM_MS_N], c[SIM_MS_MODES][NS];
     node_weights(wk, 0);
     node_weights(wmu, 1);
-    if (chain_solve(&q, wk, Y)) {
+    if (chain_solve(&q, wk, wm)) {
         snprintf(err, errlen, "multiple scattering: the chain of facets has no solution (singular)");
+        free(wm);
         return -1;
     }
     memset(m, 0, sizeof *m);
@@ -473,14 +511,14 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
             job_for(&j, &q, s, 1, sin(th), cos(th));
             j.g1i = sim_ndf_g1(d, cos(th));
             memset(c, 0, sizeof c);
-            j.next[0] = c[0];
-            j.next[1] = c[1];
+            for (int mode = 0; mode < SIM_MS_MODES; mode++)
+                j.next[mode] = c[mode];
             if (j.g1i > 0.0)
                 integrate(&j);
             double E = fmin(1.0, j.acc[0]), scale = j.acc[1] > 0.0 ? (1.0 - E) / j.acc[1] : 0.0;
             m->E[s][k] = E;
             m->ET[s][k] = fmin(E, j.acc[2]);
-            for (int mode = 0; mode < 2; mode++)
+            for (int mode = 0; mode < SIM_MS_MODES; mode++)
                 for (int o = 0; o < NO; o++) {
                     double h = 0.0;
                     for (int r = 0; r < NS; r++)
@@ -489,7 +527,8 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
                     m->F[mode][s][side][k][ko] = scale * h / cos(node_th(ko)); /* per solid angle over mu_o */
                 }
         }
-    balance(m, wmu);
+    balance(m, wmu, wm);
+    free(wm);
     return 0;
 }
 
@@ -520,7 +559,9 @@ void sim_ms_node_at(double th, sim_ms_node *x)
 double sim_ms_mode_at(const sim_ms *m, int mode, int from_glass, const sim_ms_node *in, int to_glass,
                       const sim_ms_node *out)
 {
-    const double(*F)[SIM_MS_N] = m->F[mode & 1][!!from_glass][!!to_glass];
+    if (mode < 0 || mode >= SIM_MS_MODES)
+        return 0.0;
+    const double(*F)[SIM_MS_N] = m->F[mode][!!from_glass][!!to_glass];
     int o = out->o;
     double to = out->t, v = 0.0;
     for (int k = 0; k < 4; k++)
@@ -541,10 +582,19 @@ double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo)
     if (wi.z == 0.0 || wo.z == 0.0)
         return 0.0;
     double ri = hypot(wi.x, wi.y), ro = hypot(wo.x, wo.y);
-    double cphi = ri > 1e-12 && ro > 1e-12 ? (wi.x * wo.x + wi.y * wo.y) / (ri * ro) : 0.0;
+    int vertical = !(ri > 1e-12 && ro > 1e-12); /* no azimuth: mode 0 alone */
+    double cphi = vertical ? 0.0 : (wi.x * wo.x + wi.y * wo.y) / (ri * ro);
     int a = wi.z < 0.0, b = wo.z < 0.0;
-    double f0 = sim_ms_mode(m, 0, a, fabs(wi.z), b, fabs(wo.z)), f1 = sim_ms_mode(m, 1, a, fabs(wi.z), b, fabs(wo.z));
-    double f = f0 + f1 * cphi;
+    sim_ms_node x, y;
+    sim_ms_node_at(angle_of(fabs(wi.z)), &x);
+    sim_ms_node_at(angle_of(fabs(wo.z)), &y);
+    double f = 0.0, cm1 = 1.0, cm = 1.0;
+    for (int mode = 0; mode < (vertical ? 1 : SIM_MS_MODES); mode++) {
+        f += cm * sim_ms_mode_at(m, mode, a, &x, b, &y);
+        double next = mode == 0 ? cphi : 2.0 * cphi * cm - cm1;
+        cm1 = cm;
+        cm = next;
+    }
     return f > 0.0 ? f : 0.0;
 }
 

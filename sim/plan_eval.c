@@ -209,8 +209,8 @@ typedef struct {
      * and to the points leaving through the rough face their direct part */
     int multiple;
     sim_ms ms;
-    double *msA[2], *msT[2]; /* per mode: glass to glass (N x N), glass to air (Na x N) */
-    double *d1ms[2];         /* per mode, per incidence, at the glass nodes */
+    double *msA[SIM_MS_MODES], *msT[SIM_MS_MODES]; /* per mode: glass to glass (N x N), glass to air (Na x N) */
+    double *d1ms[SIM_MS_MODES];                    /* per mode, per incidence, at the glass nodes */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
     mode_ws mw[PLAN_THREADS];
     int threads;
@@ -245,7 +245,7 @@ static void ws_free(eval_ws *w)
         mode_ws_free(&w->mw[t]);
     free(w->dv);
     free(w->G2);
-    for (int m = 0; m < 2; m++) {
+    for (int m = 0; m < SIM_MS_MODES; m++) {
         free(w->msA[m]);
         free(w->msT[m]);
         free(w->d1ms[m]);
@@ -302,7 +302,7 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
     if (sim_ms_init(&w->ms, &w->ndf, p->n, err, errlen))
         return -1;
-    for (int m = 0; m < 2; m++) {
+    for (int m = 0; m < SIM_MS_MODES; m++) {
         w->msA[m] = malloc(sizeof(double) * (size_t)N * N);
         w->msT[m] = malloc(sizeof(double) * (size_t)(Na > 0 ? Na : 1) * N);
         w->d1ms[m] = malloc(sizeof(double) * R * N);
@@ -312,14 +312,16 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
         }
     }
     /* a row's output at azimuth 0 from the field's mode m, whose azimuth is that of the light's travel:
-     * Walter's wi is the other way, so cos(phi_o - phi_i) = -cos phi there (mode 1's -pi) */
-    static const double turn[2] = {2.0 * M_PI, -M_PI};
+     * Walter's wi is the other way, so cos(m (phi_o - phi_i)) = (-1)^m cos(m phi) there */
+    double turn[SIM_MS_MODES];
+    for (int m = 0; m < SIM_MS_MODES; m++)
+        turn[m] = m == 0 ? 2.0 * M_PI : m % 2 ? -M_PI : M_PI;
     sim_ms_node gx[PLAN_NMAX], ax[PLAN_NMAX];
     for (int j = 0; j < N; j++)
         sim_ms_node_at(p->g.th[j], &gx[j]);
     for (int a = 0; a < Na; a++)
         sim_ms_node_at(p->a.th[a], &ax[a]);
-    for (int m = 0; m < 2; m++)
+    for (int m = 0; m < SIM_MS_MODES; m++)
         for (int j = 0; j < N; j++) {
             double mu = p->g.mu[j], c = turn[m] * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
             for (int i = 0; i < N; i++)
@@ -329,10 +331,10 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
         }
     for (int k = 0; k < p->n_inc; k++) {
         sim_vec wi = p->inc[k].wi;
-        double r = hypot(wi.x, wi.y), cphi = r > 1e-12 ? wi.x / r : 0.0; /* the seed's azimuths are from +x */
-        for (int m = 0; m < 2; m++)
+        double r = hypot(wi.x, wi.y), phi = atan2(wi.y, wi.x); /* the seed's azimuths are from +x */
+        for (int m = 0; m < SIM_MS_MODES; m++)
             for (int j = 0; j < N; j++)
-                w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m ? cphi : 1.0) *
+                w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m == 0 ? 1.0 : r > 1e-12 ? cos(m * phi) : 0.0) *
                                                 sim_ms_mode(&w->ms, m, wi.z < 0.0, fabs(wi.z), 1, p->g.mu[j]);
     }
     w->multiple = 1;
@@ -379,7 +381,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
     if (p->direct) {
         *A = p->Ad + m * NN;
         *T = p->Td + m * AN;
-        if (m < 2 && w->multiple) { /* the plan's own stay as they are */
+        if (m < SIM_MS_MODES && w->multiple) { /* the plan's own stay as they are */
             memcpy(mw->A, *A, sizeof(double) * NN);
             memcpy(mw->T, *T, sizeof(double) * AN);
             ms_add(p, w, m, mw->A, mw->T);
@@ -395,7 +397,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
         for (int i = t; i < N + Na; i += p->n_store)
             add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
-    if (m < 2 && w->multiple)
+    if (m < SIM_MS_MODES && w->multiple)
         ms_add(p, w, m, mw->A, mw->T);
     *A = mw->A;
     *T = mw->T;
@@ -418,7 +420,7 @@ static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const d
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
             B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] +
-                                   (m < 2 && w->multiple ? w->d1ms[m][(size_t)k * N + j] : 0.0);
+                                   (m < SIM_MS_MODES && w->multiple ? w->d1ms[m][(size_t)k * N + j] : 0.0);
     sim_lu_solve(l, N, mw->piv, B, R);
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)

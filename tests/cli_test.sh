@@ -115,8 +115,19 @@ if [ $? -eq 0 ] && cmp -s "$tmp/f.csv" "$tmp/shuf-c.csv" &&
 printf 'side,theta_i,theta_s,bsdf\nR,0,-5,0.1\nT,0,-5,0.2\nT,30,10,0.3\nT,30,12,0.4\nR,30,12,0.1\nT,0,0,0.5\nR,0,0,9\nT,30,14,0.3\nT,0,5,0.2\nR,0,5,0.1\nT,30.0,1.2e1,0.5\nR,30,14,0.1\nR,0,-5,0.1\n' >"$tmp/dup.csv"
 expect_exit2 fit --data "$tmp/dup.csv"
 grep -q "dup.csv:12: duplicate of line 5: T at 30 deg, theta_s 12 deg" "$tmp/err" && ok || bad "duplicate: $(cat "$tmp/err")"
-expect_exit2 fit --data "$tmp/m.csv" --scattering multiple
-grep -q "no azimuthal shape yet" "$tmp/err" && ok || bad "fit with multiple scattering: $(cat "$tmp/err")"
+# --scattering auto fits both face models and keeps the one the BIC prefers, both chi2 reported; the exports
+# say which (a plumbing check: these data are the fast engine's own, single and multiple)
+expect_exit2 sim --scattering auto
+"$G" sim --ndf ggx:alpha=0.5 --scattering multiple --incidence 0,40 --angles -80:80:4 >"$tmp/ms.csv" &&
+    "$G" fit --data "$tmp/ms.csv" --model ggx --hybrid off --scattering auto --json "$tmp/fm.json" --zemax "$tmp/fm" \
+        >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 0 ] && grep -q '"scattering": "multiple"' "$tmp/fm.json" && grep -q '"tried"' "$tmp/fm.json" &&
+    grep -q "^face        scattering multiple, shadowing correlated (auto, by BIC: single chi2 .* multiple chi2" "$tmp/out" &&
+    grep -q "scattering multiple, shadowing correlated" "$tmp/fm-air-brdf.bsdf"; then ok; else
+    bad "fit --scattering auto of multiple-scattering data: $(cat "$tmp/out" "$tmp/err")"; fi
+"$G" fit --data "$tmp/m.csv" --model gauss --hybrid off --scattering auto --json "$tmp/fs.json" >"$tmp/out" 2>"$tmp/err"
+if [ $? -eq 0 ] && grep -q '"scattering": "single"' "$tmp/fs.json" && grep -q '"tried"' "$tmp/fs.json"; then ok; else
+    bad "fit --scattering auto of single-scattering data: $(cat "$tmp/out" "$tmp/err")"; fi
 sed 's/^T,30.0,1.2e1,/T,30,12.000001,/' "$tmp/dup.csv" | sed '$d' >"$tmp/near.csv"
 "$G" fit --data "$tmp/near.csv" --model gauss --hybrid off >"$tmp/out" 2>"$tmp/err"
 [ $? -ne 2 ] && ok || bad "12.000001 deg is another angle than 12: $(cat "$tmp/err")"

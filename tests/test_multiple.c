@@ -7,6 +7,7 @@
  * random walk. */
 #include <gsl/gsl_rng.h>
 
+#include "fit.h"
 #include "fresnel.h"
 #include "ms.h"
 #include "testutil.h"
@@ -100,7 +101,8 @@ static void plate_is_reciprocal(void **st)
  * the multiply scattered light, which ends on the side it came from or
  * across. E within 0.004 (the walk's standard error is 0.001), the share
  * that crosses within 0.03 (the chain of facets after the first is the
- * model's; measured 0.003 to 0.025). */
+ * model's; measured 0.001 to 0.01), or 4 standard errors of the walk's
+ * counts if wider. */
 static void model_splits_as_the_walk_does(void **st)
 {
     (void)st;
@@ -139,9 +141,12 @@ static void model_splits_as_the_walk_does(void **st)
                 double xw = more ? (double)cross / more : 0.0;
                 print_message("%s from the %s at %2.0f deg: E walk %.4f model %.4f; crossing walk %.3f model %.3f "
                               "(of %ld)\n", ndf[k], glass ? "glass" : "air", deg[i], E, 1.0 - lost, xw, x, more);
-                if (fabs(E - (1.0 - lost)) > 0.004)
+                /* 4 standard errors of the walk's counts where they are wider (the sanitizer's fewer walks) */
+                double tol_e = fmax(0.004, 4.0 * sqrt(E * (1.0 - E) / n));
+                double tol_x = more ? fmax(0.03, 4.0 * sqrt(xw * (1.0 - xw) / more)) : 1.0;
+                if (fabs(E - (1.0 - lost)) > tol_e)
                     fail_msg("%s: albedo %.4f against the walk's %.4f", ndf[k], 1.0 - lost, E);
-                if (more > n / 50 && fabs(x - xw) > 0.03) /* where the walk has enough of it to tell */
+                if (!tu_light() && more > n / 50 && fabs(x - xw) > tol_x) /* where the walk can tell */
                     fail_msg("%s: crossing share %.3f against the walk's %.3f", ndf[k], x, xw);
             }
         sim_ndf_free(&d);
@@ -198,6 +203,54 @@ static void plate_against_the_walk(void **st)
     }
 }
 
+/* The fit's choice (FIT_SCATTER_AUTO) on the mc engine's random-walk data
+ * (GGX 0.6, every order) and on its single-scattering data (the same face,
+ * correlated shadowing): the BIC keeps multiple scattering for the first
+ * with alpha within 2 % (bench_scatter: +0.5 %; single scattering's fit is
+ * 10 % low), single scattering for the second; both chi2 reported. */
+static void fit_chooses_by_bic(void **st)
+{
+    (void)st;
+    int light = tu_light();
+    static fit_obs obs[2 * 2 * 35];
+    for (int kind = 0; kind < 2; kind++) {
+        sim_scene s = scene_of("ggx:alpha=0.6", SIM_ROUGH_BACK, kind ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE);
+        s.absorption = 0.05;
+        sim_point p[2 * 2 * 35];
+        size_t n = 0;
+        for (int i = 0; i < 2; i++)
+            for (int side = 0; side < 2; side++)
+                for (int a = 0; a < 35; a++)
+                    p[n++] = (sim_point){(sim_side)side, 45.0 * i * DEG, (-85 + 5 * a) * DEG, 0.0};
+        sim_opts mc = {.engine = SIM_ENGINE_MC, .samples = light ? 10000 : 40000, .seed = 9};
+        sim_result r = tu_run(&s, &mc, p, n);
+        for (size_t k = 0; k < n; k++)
+            obs[k] = (fit_obs){p[k], r.bsdf[k], hypot(0.01 * r.bsdf[k], r.std[k]) + 1e-4};
+        sim_result_free(&r);
+        fit_opts o = {0};
+        o.model = SIM_NDF_GGX;
+        o.hybrid = 0;
+        o.scattering = FIT_SCATTER_AUTO;
+        fit_result f;
+        char err[FIT_ERRLEN];
+        sim_scene fs = s;
+        fs.scattering = SIM_SCATTER_SINGLE;
+        fs.shadowing = SIM_SHADOW_SEPARABLE; /* auto's single-scattering fit keeps the scene's */
+        if (fit_run(&fs, obs, n, &o, &f, err, sizeof err))
+            fail_msg("fit: %s", err);
+        print_message("%s data: kept %s, alpha %.4f; chi2 single %.1f, multiple %.1f\n", kind ? "single" : "walk",
+                      f.scattering ? "multiple" : "single", f.params[0].value, f.scatter_chi2[0], f.scatter_chi2[1]);
+        assert_int_equal(f.scatter_tried, 1);
+        assert_true(isfinite(f.scatter_chi2[0]) && isfinite(f.scatter_chi2[1]));
+        if (!light) { /* the choice needs the statistics */
+            assert_int_equal(f.scattering, kind ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE);
+            if (!kind)
+                assert_true(fabs(f.params[0].value - 0.6) < 0.012);
+        }
+        fit_result_free(&f);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -205,6 +258,7 @@ int main(void)
         cmocka_unit_test(plate_is_reciprocal),
         cmocka_unit_test(model_splits_as_the_walk_does),
         cmocka_unit_test(plate_against_the_walk),
+        cmocka_unit_test(fit_chooses_by_bic),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -23,6 +23,7 @@ typedef struct {
     sim_ndf ndf;
     sim_rough rough;
     double width; /* the narrowest lobe of the face, rad, for grading grids */
+    struct sim_ms_s *ms; /* fit_face_multiple's: the multiply scattered lobe (NULL: single scattering) */
 } fit_face;
 
 typedef enum { FIT_FROM_AIR = 0, FIT_FROM_GLASS = 1 } fit_from;
@@ -33,6 +34,14 @@ typedef enum { FIT_BRDF = 0, FIT_BTDF = 1 } fit_scatter;
  * (sim_scene_check's range), or sim_ndf_init's (a family not in the
  * table, a parameter out of range, a density that cannot be normalised). */
 int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing, char *err, size_t errlen);
+/* Give the face its multiply scattered lobe (sim/ms.h) on top of single
+ * scattering: its BSDF, tables and TIS then have it, as a fit with
+ * multiple scattering modelled it. 0, or -1 with a message (shadowing off,
+ * out of memory). */
+int fit_face_multiple(fit_face *f, char *err, size_t errlen);
+/* "scattering single, shadowing separable" and so on: what the face
+ * models, for the files' headers. Never fails. */
+const char *fit_face_model(const fit_face *f, char *buf, size_t len);
 /* Never fails (safe after a failed fit_face_init). */
 void fit_face_free(fit_face *f);
 

@@ -96,7 +96,13 @@ typedef struct {
      * shutting down); no model evaluation starts after it is seen, and
      * fit_run returns -1 with the message "cancelled" */
     const atomic_int *cancel;
+    /* FIT_SCATTER_SCENE: the scene's scattering and shadowing; FIT_SCATTER_AUTO: the face fitted with
+     * single scattering (the scene's shadowing) and with multiple scattering (correlated shadowing,
+     * which it takes), the one the BIC prefers kept (the same parameters either way: the lower chi2) */
+    int scattering;
 } fit_opts;
+
+enum { FIT_SCATTER_SCENE = 0, FIT_SCATTER_AUTO = 1 };
 
 typedef enum {
     FIT_CONVERGED = 0,
@@ -171,6 +177,10 @@ typedef struct {
     size_t n_obs;
     double *sim;            /* the fitted simulation at each point, in input order (scales applied) */
     double *scale;          /* the factor applied at each point (1 without scales) */
+    int scattering, shadowing; /* the face's model the result has (sim_scattering, sim_shadowing) */
+    int scatter_tried;      /* FIT_SCATTER_AUTO: 1, and each model's fit below ([0] single, [1] multiple;
+                             * chi2 NAN: that fit failed) */
+    double scatter_chi2[2], scatter_bic[2];
 } fit_result;
 
 /* Fit the scene's rough face to the observations. scene supplies the sample,
@@ -187,6 +197,9 @@ typedef struct {
  * raised o->cancel ("cancelled"). */
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
             char *err, size_t errlen);
+/* o->scattering is FIT_SCATTER_AUTO: both fits as fit_run's, kept in
+ * res as said above (a model whose fit fails loses; both failing: the
+ * single-scattering result). Fails as fit_run. */
 
 /* Frees and empties res (safe twice). Never fails. */
 void fit_result_free(fit_result *res);

@@ -13,11 +13,11 @@
  * The chain is a linear system over rays (side, travel angle), solved once,
  * for the light's exit per side and polar angle in the first two azimuthal
  * modes: the model's lobe is
- *     f_ms(wi -> wo) = F0(mu_i, mu_o) + F1(mu_i, mu_o) cos(phi_o - phi_i)
+ *     f_ms(wi -> wo) = sum over m < SIM_MS_MODES of F_m(mu_i, mu_o) cos(m (phi_o - phi_i))
  * per pair of sides (phi the directions' azimuths, both pointing away from
  * the surface as in rough.h), tabulated on polar nodes and interpolated
- * linearly; its energy is 1 - E exactly. The first mode is what makes the
- * multiply scattered light lean forward at oblique incidence, as the
+ * linearly; its energy is 1 - E exactly. The modes above 0 are what makes
+ * the multiply scattered light lean forward at oblique incidence, as the
  * random walk's does (sim/walk.h, the reference it is tested against).
  * Frame and radiance convention as rough.h. */
 #ifndef SIM_MS_H
@@ -27,12 +27,13 @@
 
 #define SIM_MS_N 18  /* polar nodes per side, the midpoints of 5-deg steps */
 #define SIM_MS_NP 25 /* the chain's travel-angle nodes over [0, 180] deg */
+#define SIM_MS_MODES 4 /* azimuthal modes of the lobe */
 
-typedef struct {
+typedef struct sim_ms_s {
     double n;
     double E[2][SIM_MS_N];                       /* single-scattering albedo from the air [0], the glass [1] */
     double ET[2][SIM_MS_N];                      /* its part that crosses (transmission) */
-    double F[2][2][2][SIM_MS_N][SIM_MS_N];       /* [mode][from][to][mu_i node][mu_o node], 1/sr */
+    double F[SIM_MS_MODES][2][2][SIM_MS_N][SIM_MS_N]; /* [mode][from][to][mu_i node][mu_o node], 1/sr */
 } sim_ms;
 
 /* Tabulate m for the density d (its shadowing, as the single-scattering
@@ -41,9 +42,9 @@ typedef struct {
  * no solution. Allocates nothing; m does not keep d. */
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen);
 
-/* Mode `mode` (0 or 1) of the lobe from polar cosine mu_i on side
- * from_glass (0 air, 1 glass) to mu_o on side to_glass: F0 or F1 above.
- * Never fails. */
+/* Mode `mode` (0 to SIM_MS_MODES - 1; others are 0) of the lobe from
+ * polar cosine mu_i on side from_glass (0 air, 1 glass) to mu_o on side
+ * to_glass: F_m above. Never fails. */
 double sim_ms_mode(const sim_ms *m, int mode, int from_glass, double mu_i, int to_glass, double mu_o);
 
 /* A polar angle's place in the tables (the incidence's cubic weights, the
