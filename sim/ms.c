@@ -287,13 +287,9 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
         double c = sim_dot(v, h), D = sim_ndf_D(q->d, h.z);
         return c > 0.0 && D > 0.0 ? sim_fresnel(c, ei, q->eta[!s]) * D / (4.0 * A) : 0.0;
     }
-    sim_vec h = sim_add(sim_scale(v, ei), sim_scale(o, eo));
-    double l = sim_norm(h);
-    if (l < 1e-12)
+    sim_vec h;
+    if (!sim_refraction_half(v, ei, o, eo, &h))
         return 0.0;
-    h = sim_scale(h, -1.0 / l);
-    if (h.z < 0.0)
-        h = sim_neg(h);
     double vh = sim_dot(v, h), oh = sim_dot(o, h);
     if (vh <= 0.0 || oh >= 0.0)
         return 0.0;

@@ -634,18 +634,12 @@ static int build_rows(sim_plan *p)
 static int bsdf_term(double n, sim_vec wi, sim_vec wo, double scale, plan_term *t)
 {
     sim_vec h;
-    if (wi.z * wo.z > 0.0)
+    if (wi.z * wo.z > 0.0) {
         h = sim_unit(sim_add(wi, wo));
-    else {
-        double ei = wi.z > 0 ? 1.0 : n, eo = wo.z > 0 ? 1.0 : n;
-        h = sim_add(sim_scale(wi, ei), sim_scale(wo, eo));
-        double hl = sim_norm(h);
-        if (hl < 1e-12)
-            return 0;
-        h = sim_scale(h, -1.0 / hl);
-    }
-    if (h.z < 0)
-        h = sim_neg(h);
+        if (h.z < 0)
+            h = sim_neg(h);
+    } else if (!sim_refraction_half(wi, wi.z > 0 ? 1.0 : n, wo, wo.z > 0 ? 1.0 : n, &h))
+        return 0;
     double g = plan_geo_factor(n, wi, wo, h) * scale;
     if (!(g > 0.0))
         return 0;

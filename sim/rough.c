@@ -40,14 +40,9 @@ double sim_rough_bsdf(const sim_rough *r, sim_vec wi, sim_vec wo)
         double F = sim_fresnel(fabs(sim_dot(wi, h)), eta_i, eta_i == 1.0 ? r->n : 1.0);
         return F * D * G / (4.0 * fabs(ci) * fabs(co));
     }
-    /* transmission: h = -(eta_i i + eta_o o), oriented to +z */
-    sim_vec h = sim_add(sim_scale(wi, eta_i), sim_scale(wo, eta_o));
-    double hl = sim_norm(h);
-    if (hl < 1e-12)
+    sim_vec h; /* transmission */
+    if (!sim_refraction_half(wi, eta_i, wo, eta_o, &h))
         return 0.0;
-    h = sim_scale(h, -1.0 / hl);
-    if (h.z < 0)
-        h = sim_neg(h);
     double ih = sim_dot(wi, h), oh = sim_dot(wo, h);
     if (ih * oh >= 0.0) /* both on one side of the facet: not a refraction */
         return 0.0;

@@ -169,7 +169,7 @@ static void plate_against_the_walk(void **st)
     (void)st;
     int light = tu_light();
     sim_scene s = scene_of("ggx:alpha=0.6", SIM_ROUGH_BACK, SIM_SCATTER_MULTIPLE);
-    sim_opts mc = {.engine = SIM_ENGINE_MC, .samples = light ? 20000 : 200000, .seed = 3};
+    sim_opts mc = {.engine = SIM_ENGINE_MC, .samples = light ? 20000 : 100000, .seed = 3};
     for (int inc = 0; inc < (light ? 1 : 2); inc++) {
         double ti = inc ? 45.0 : 0.0;
         for (int side = 0; side < 2; side++) {

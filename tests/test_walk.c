@@ -350,7 +350,8 @@ static void evaluation_furnace(void **st)
  * absorption every photon leaves as R or T (within 0.5 %; only walks cut
  * at 1000 facets are lost), from either face rough; with single
  * scattering the face's loss is counted lost instead. A nearly smooth
- * face scatters the same either way. */
+ * face scatters the same either way, in the mc engine and in the fast
+ * engine's model (within 1 %). */
 static void the_plate_keeps_its_light(void **st)
 {
     (void)st;
@@ -407,10 +408,17 @@ static void the_plate_keeps_its_light(void **st)
                      b.bsdf[k], b.std[k]);
     sim_result_free(&a);
     sim_result_free(&b);
-    /* the fast engine says it cannot, and shadowing off cannot walk */
+    /* the fast engine's model of it (sim/ms.h) has the same smooth limit; shadowing off cannot walk */
     sim_opts fast = {0};
-    assert_int_equal(sim_run(&sc, &fast, near, 3, &a, err, sizeof err), -1);
-    assert_non_null(strstr(err, "mc engine"));
+    assert_int_equal(sim_run(&sc, &fast, near, 3, &b, err, sizeof err), 0);
+    sc.scattering = SIM_SCATTER_SINGLE;
+    assert_int_equal(sim_run(&sc, &fast, near, 3, &a, err, sizeof err), 0);
+    for (int k = 0; k < 3; k++)
+        if (fabs(a.bsdf[k] - b.bsdf[k]) > 0.01 * a.bsdf[k])
+            fail_msg("alpha 0.03, point %d: fast single %.6g, multiple %.6g", k, a.bsdf[k], b.bsdf[k]);
+    sim_result_free(&a);
+    sim_result_free(&b);
+    sc.scattering = SIM_SCATTER_MULTIPLE;
     sc.shadowing = SIM_SHADOW_OFF;
     assert_int_equal(sim_run(&sc, &o, near, 3, &a, err, sizeof err), -1);
     assert_non_null(strstr(err, "shadowing off"));

@@ -42,6 +42,21 @@ static inline void sim_basis(sim_vec c, sim_vec *u, sim_vec *w)
     *w = sim_cross(c, *u);
 }
 
+/* The facet normal that refracts a (in a medium of index ea) into b (ea's
+ * other side, index eb), both pointing away from the surface (Walter et
+ * al.'s generalised half vector -(ea a + eb b), oriented to +z): 1 with *h,
+ * or 0 when a and b are parallel with equal indices (no facet does it). */
+static inline int sim_refraction_half(sim_vec a, double ea, sim_vec b, double eb, sim_vec *h)
+{
+    sim_vec v = sim_add(sim_scale(a, ea), sim_scale(b, eb));
+    double l = sim_norm(v);
+    if (l < 1e-12)
+        return 0;
+    v = sim_scale(v, -1.0 / l);
+    *h = v.z < 0 ? sim_neg(v) : v;
+    return 1;
+}
+
 /* omega_i, pointing toward the source: (sin ti, 0, cos ti). */
 static inline sim_vec sim_incident_dir(double ti)
 {

@@ -53,10 +53,11 @@ typedef struct {
     sim_rough_face rough;
     sim_ndf_spec ndf;
     int shadowing;     /* a sim_shadowing: Smith's masking-shadowing of a facet, off, separable G1(i) G1(o)
-                        * (the fast engine's), or height-correlated (the mc engine's only, for now) */
+                        * (the default), or height-correlated */
     int scattering;    /* SIM_SCATTER_SINGLE, or SIM_SCATTER_MULTIPLE: every order between facets (the mc
-                        * engine's random walk, sim/walk.h; the fast engine refuses it), whose first
-                        * order is the correlated form: it needs shadowing SIM_SHADOW_CORRELATED */
+                        * engine's random walk, sim/walk.h; the fast engine's model of it, sim/ms.h),
+                        * whose first order is the correlated form: it needs shadowing
+                        * SIM_SHADOW_CORRELATED */
     double detector;   /* angular radius of the detector, rad (0 = point) */
     double divergence; /* half-angle of the beam cone, rad */
 } sim_scene;
@@ -161,7 +162,8 @@ sim_fast_opts sim_fast_resolve(const sim_scene *s, const sim_fast_opts *user);
  * own ndf sets the tilt range and grading of the plan's quadratures: a
  * density far from it loses accuracy. Returns 0 with *out, or -1 with a
  * message (*out NULL): the scene (sim_scene_check's message; multiple
- * scattering and correlated shadowing, which it does not model), a point out
+ * scattering of a lobe narrow enough for the path-series engine, which
+ * does not model it), a point out
  * of range (sim_points_check's), more than 64 incidences, the scene's density
  * (sim_ndf_init's; a plan of the path-series engine or of the first
  * scattering alone tells it at evaluation), a resolution too fine for the
