@@ -768,6 +768,10 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     if (fit_one(&s1, obs, n, &one, res, err, errlen))
         return -1;
     if (fit_one(&s2, obs, n, &one, &r2, err, errlen)) { /* unusable for multiple scattering (a narrow lobe) */
+        if (o->cancel && atomic_load(o->cancel)) {
+            fit_result_free(res);
+            return -1; /* "cancelled" */
+        }
         r2.status = FIT_FAILED;
         r2.n_obs = res->n_obs;
     }

@@ -203,8 +203,8 @@ typedef struct {
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
     double *G2;          /* correlated shadowing: plan_g2_rows' (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
-    /* multiple scattering (sim/ms.h): its lobe has modes 0 and 1 in azimuth and is smooth, so it adds to
-     * those modes of the kernel and the exit rows on the nodes themselves (the column's quadrature weight
+    /* multiple scattering (sim/ms.h): its lobe has modes 0 to SIM_MS_MODES - 1 in azimuth and is smooth,
+     * so it adds to those modes of the kernel and the exit rows on the nodes themselves (the column's quadrature weight
      * and the polished face's round trip in it), to the first scattering into the glass its own seed,
      * and to the points leaving through the rough face their direct part */
     int multiple;
@@ -341,7 +341,7 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
     return 0;
 }
 
-/* Mode m's multiply scattered part (m < 2), added into A and T. */
+/* Mode m's multiply scattered part (m < SIM_MS_MODES), added into A and T. */
 static void ms_add(const sim_plan *p, const eval_ws *w, int m, double *A, double *T)
 {
     size_t NN = (size_t)p->g.n * p->g.n, AN = (size_t)p->a.n * p->g.n;

@@ -10,13 +10,15 @@
  * Fresnel, and leaves with Smith's G1 of its new direction (the first
  * facet's escape is the correlated G2 / G1, as in single scattering; later
  * facets are met at heights the first one's correlation no longer tells).
- * The chain is a linear system over rays (side, travel angle), solved once,
- * for the light's exit per side and polar angle in the first two azimuthal
- * modes: the model's lobe is
+ * The chain is a linear system over rays (side, travel angle), solved once
+ * per azimuthal mode, for the light's exit per side and polar angle: the
+ * model's lobe is
  *     f_ms(wi -> wo) = sum over m < SIM_MS_MODES of F_m(mu_i, mu_o) cos(m (phi_o - phi_i))
  * per pair of sides (phi the directions' azimuths, both pointing away from
- * the surface as in rough.h), tabulated on polar nodes and interpolated
- * linearly; its energy is 1 - E exactly. The modes above 0 are what makes
+ * the surface as in rough.h), tabulated on polar nodes (cubic in the
+ * incidence, linear in the exit), made reciprocal and energy-exact by a
+ * symmetric balance of the tables (1 - E exactly) and nowhere negative
+ * (the higher modes bounded by mode 0). The modes above 0 are what makes
  * the multiply scattered light lean forward at oblique incidence, as the
  * random walk's does (sim/walk.h, the reference it is tested against).
  * Frame and radiance convention as rough.h. */
