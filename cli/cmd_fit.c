@@ -128,9 +128,8 @@ static void print_summary(const fit_result *r)
         for (int c = 0; c < r->n_curves; c++)
             printf("  %c %5.1f deg %.4g (%d points)\n", r->curves[c].side == SIM_SIDE_T ? 'T' : 'R',
                    r->curves[c].theta_i / DEG, r->curves[c].rms, r->curves[c].n);
-        static const char *shadow[] = {"off", "separable", "correlated"};
-        printf("face        scattering %s, shadowing %s", r->scattering == SIM_SCATTER_MULTIPLE ? "multiple" : "single",
-               shadow[r->shadowing >= 0 && r->shadowing <= 2 ? r->shadowing : 0]);
+        printf("face        scattering %s, shadowing %s", sim_scattering_name(r->scattering),
+               sim_shadowing_name(r->shadowing));
         if (r->scatter_tried)
             printf(" (auto, by BIC: single chi2 %.6g BIC %.6g, multiple chi2 %.6g BIC %.6g)", r->scatter_chi2[0],
                    r->scatter_bic[0], r->scatter_chi2[1], r->scatter_bic[1]);
@@ -167,12 +166,8 @@ static int write_exports(const sim_scene *s, const fit_result *r, char **xv, cha
     struct tm tmv;
     strftime(date, sizeof date, "%Y-%m-%d", gmtime_r(&now, &tmv));
     fit_face face;
-    if (fit_face_init(&face, &r->ndf, s->n, r->shadowing, err, errlen))
+    if (fit_face_of(&face, r, s->n, err, errlen))
         return -1;
-    if (r->scattering == SIM_SCATTER_MULTIPLE && fit_face_multiple(&face, err, errlen)) {
-        fit_face_free(&face);
-        return -1;
-    }
     sim_ndf_format(&r->ndf, spec, sizeof spec);
     static const char *side[] = {"air", "glass"}, *type[] = {"brdf", "btdf"};
     int rc = 0;

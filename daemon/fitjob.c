@@ -92,7 +92,7 @@ static int exports(long id, const gd_request *r, const sim_scene *s, const fit_r
                    char *err, size_t errlen)
 {
     fit_face face;
-    if (fit_face_init(&face, &res->ndf, s->n, s->shadowing, err, errlen))
+    if (fit_face_of(&face, res, s->n, err, errlen))
         return -1;
     char date[16], spec[512], name[64];
     time_t now = time(NULL);

@@ -42,11 +42,21 @@ int fit_face_multiple(fit_face *f, char *err, size_t errlen)
     return 0;
 }
 
+int fit_face_of(fit_face *f, const fit_result *r, double n, char *err, size_t errlen)
+{
+    if (fit_face_init(f, &r->ndf, n, r->shadowing, err, errlen))
+        return -1;
+    if (r->scattering == SIM_SCATTER_MULTIPLE && fit_face_multiple(f, err, errlen)) {
+        fit_face_free(f);
+        return -1;
+    }
+    return 0;
+}
+
 const char *fit_face_model(const fit_face *f, char *buf, size_t len)
 {
-    static const char *shadow[] = {"off", "separable", "correlated"};
-    int sh = f->ndf.shadowing >= 0 && f->ndf.shadowing <= 2 ? f->ndf.shadowing : 0;
-    snprintf(buf, len, "scattering %s, shadowing %s", f->ms ? "multiple" : "single", shadow[sh]);
+    snprintf(buf, len, "scattering %s, shadowing %s", sim_scattering_name(f->ms ? SIM_SCATTER_MULTIPLE : SIM_SCATTER_SINGLE),
+             sim_shadowing_name(f->ndf.shadowing));
     return buf;
 }
 

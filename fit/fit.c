@@ -742,7 +742,8 @@ static void fail_result(fit_result *res, const char *why)
 static int fit_one(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
                    char *err, size_t errlen);
 
-/* BIC of a result: chi2 (rms^2 n, the normalised residuals) plus its parameters' log n. */
+/* A result's chi2 (rms^2 n: the normalised residuals) and the BIC the
+ * family choice uses (fit_bic). */
 static double result_bic(const fit_result *r, double *chi2)
 {
     if (r->status == FIT_FAILED) {
@@ -750,7 +751,7 @@ static double result_bic(const fit_result *r, double *chi2)
         return INFINITY;
     }
     *chi2 = r->rms * r->rms * (double)r->n_obs;
-    return *chi2 + r->n_params * log((double)r->n_obs);
+    return fit_bic(*chi2, r->n_obs, r->n_params);
 }
 
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res, char *err,
@@ -767,20 +768,32 @@ int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts
     fit_result r2;
     if (fit_one(&s1, obs, n, &one, res, err, errlen))
         return -1;
-    if (fit_one(&s2, obs, n, &one, &r2, err, errlen)) { /* unusable for multiple scattering (a narrow lobe) */
+    char why[FIT_ERRLEN] = "";
+    if (fit_one(&s2, obs, n, &one, &r2, why, sizeof why)) { /* unusable for multiple scattering (a narrow lobe) */
         if (o->cancel && atomic_load(o->cancel)) {
             fit_result_free(res);
-            return -1; /* "cancelled" */
+            snprintf(err, errlen, "%s", why); /* "cancelled" */
+            return -1;
         }
         r2.status = FIT_FAILED;
         r2.n_obs = res->n_obs;
-    }
+    } else if (r2.status == FIT_FAILED)
+        snprintf(why, sizeof why, "%s", r2.message);
     double c1, c2, b1 = result_bic(res, &c1), b2 = result_bic(&r2, &c2);
+    int its = res->iterations + r2.iterations, evs = res->evaluations + r2.evaluations;
+    double ms = res->time_ms + r2.time_ms;
     if (b2 < b1) {
         fit_result_free(res);
         *res = r2;
-    } else
+    } else {
         fit_result_free(&r2);
+        size_t len = strlen(res->message);
+        if (why[0] && len < sizeof res->message) /* why multiple scattering has no chi2 */
+            snprintf(res->message + len, sizeof res->message - len, "; multiple scattering's fit: %s", why);
+    }
+    res->iterations = its; /* the work of both */
+    res->evaluations = evs;
+    res->time_ms = ms;
     res->scatter_tried = 1;
     res->scatter_chi2[0] = c1;
     res->scatter_chi2[1] = c2;

@@ -94,9 +94,8 @@ char *fit_result_json(const fit_result *r)
                              r->hybrid_reason, "iterations", r->iterations, "evaluations", r->evaluations,
                              "time_ms", number(r->time_ms), "status", fit_status_name(r->status), "message",
                              r->message);
-    static const char *shadow[] = {"off", "separable", "correlated"};
-    json_t *face = json_pack("{s:s,s:s}", "scattering", r->scattering == SIM_SCATTER_MULTIPLE ? "multiple" : "single",
-                             "shadowing", shadow[r->shadowing >= 0 && r->shadowing <= 2 ? r->shadowing : 0]);
+    json_t *face = json_pack("{s:s,s:s}", "scattering", sim_scattering_name(r->scattering), "shadowing",
+                             sim_shadowing_name(r->shadowing));
     if (face && r->scatter_tried)
         json_object_set_new(face, "tried", json_pack("{s:{s:o,s:o},s:{s:o,s:o}}", "single", "chi2",
                                                      number(r->scatter_chi2[0]), "bic", number(r->scatter_bic[0]),

@@ -38,6 +38,7 @@ typedef struct {
     double scan_t[SCAN + 1], scan_s[SCAN + 1], scan_c[SCAN + 1]; /* over [0, tilt_max], sin, cos */
     double ex_c[NPHI], ex_s[NPHI];       /* the exits' azimuths: cos, sin */
     double ex_m[SIM_MS_MODES][NPHI];     /* cos(m phi) there */
+    double ex_st[SIM_MS_N], ex_ct[SIM_MS_N], ex_g[SIM_MS_N]; /* the exit nodes: sin, cos, G1 */
 } ms_quad;
 
 static double angle_of(double z) { return acos(z > 1.0 ? 1.0 : z < -1.0 ? -1.0 : z); }
@@ -78,12 +79,16 @@ typedef struct {
     double *next[SIM_MS_MODES]; /* per mode: weights into the chain's rays (NS) */
 } ms_job;
 
-/* z of the light refracted at a facet of tilt cosine ct with c = v.m. */
-static double refracted_z(const ms_job *j, double c, double ct)
+/* The refracted light at a facet with c = v.m is -e v + b m: b, or NAN
+ * where the facet totally reflects. */
+static double refracted_b(const ms_job *j, double c)
 {
     double k = 1.0 - j->e * j->e * (1.0 - c * c);
-    return k > 0.0 ? -j->e * j->vz + (j->e * c - sqrt(k)) * ct : NAN;
+    return k > 0.0 ? j->e * c - sqrt(k) : NAN;
 }
+
+/* z of the light refracted at a facet of tilt cosine ct with c = v.m. */
+static double refracted_z(const ms_job *j, double c, double ct) { return -j->e * j->vz + refracted_b(j, c) * ct; }
 
 /* The kink values of c on a ring of tilt cosine ct. */
 static int ring_kinks(const ms_job *j, double ct, double *K)
@@ -129,7 +134,7 @@ static int tilt_kinks(const ms_job *j, double *br)
     const ms_quad *q = j->q;
     int nb = 0, kinds = j->albedo ? 4 : 2;
     for (int k = 0; k < kinds; k++)
-        for (int side = 0; side < 2; side++) {
+        for (int side = 0; side < 2 && !(k == 1 && j->ct_tir <= 0.0); side++) { /* no total reflection: k 0's */
             double cp = side ? -1.0 : 1.0, t0 = 0.0, f0 = kink_at(j, k, 0.0, 1.0, cp);
             for (int i = 1; i <= SCAN && nb < MAX_KINK; i++) {
                 double t1 = q->scan_t[i], f1 = kink_at(j, k, q->scan_s[i], q->scan_c[i], cp);
@@ -169,12 +174,11 @@ static void integrate(ms_job *j)
         int nk = ring_kinks(j, ct, K), np = 0;
         ps[np++] = 0.0;
         ps[np++] = M_PI;
-        for (int k = 0; k < nk; k++)
-            if (fabs(a) > 1e-14) {
-                double cp = (K[k] - b) / a;
-                if (cp > -1.0 && cp < 1.0)
-                    ps[np++] = acos(cp);
-            }
+        for (int k = 0; k < nk && fabs(a) > 1e-14; k++) {
+            double cp = (K[k] - b) / a;
+            if (cp > -1.0 && cp < 1.0)
+                ps[np++] = acos(cp);
+        }
         for (int x = 1; x < np; x++) /* sort the few */
             for (int y = x; y > 0 && ps[y] < ps[y - 1]; y--) {
                 double tmp = ps[y];
@@ -238,12 +242,8 @@ static void facet(ms_job *j, double w, double st, double ct, double cp, double s
     int s = j->s;
     double F = sim_fresnel(c, q->eta[s], q->eta[!s]);
     double ox = 2.0 * c * mx - j->vx, oy = 2.0 * c * my, oz = 2.0 * c * ct - j->vz;
-    double tz = F < 1.0 ? refracted_z(j, c, ct) : NAN, b = NAN, tx = 0.0, ty = 0.0;
-    if (isfinite(tz)) {
-        b = j->e * c - sqrt(1.0 - j->e * j->e * (1.0 - c * c));
-        tx = -j->e * j->vx + b * mx;
-        ty = b * my;
-    }
+    double b = F < 1.0 ? refracted_b(j, c) : NAN;
+    double tx = -j->e * j->vx + b * mx, ty = b * my, tz = -j->e * j->vz + b * ct; /* NAN where none */
     if (j->albedo) { /* the first facet: leaving as single scattering does (G2 / G1), else masked */
         double g1i = j->g1i, wv = w * c / j->vz * g1i; /* the visible normals of the incidence */
         double er = oz > 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, oz), 1) / g1i : 0.0;
@@ -300,6 +300,13 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
     return vh * -oh * eo * eo * (1.0 - F) * D / (den * den * A);
 }
 
+/* What the tables are made in (175 KB: on the heap). */
+typedef struct {
+    double A[SIM_MS_MODES][NS * NS];
+    double Y[SIM_MS_MODES][NS * NO];
+    double K[SIM_MS_MODES][2 * SIM_MS_N][2 * SIM_MS_N];
+} ms_work;
+
 /* The chain: Y_m = M_m Y_m + B_m over its rays, M_m the light a ray
  * passes to the next (mode m: times the cosine of the turn in azimuth,
  * which composes), B_m the modes of what it sends out, per solid angle at
@@ -307,13 +314,6 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
  * that the exits are smooth in angle, scaled to the facet quadrature's own
  * share that leaves (the chain then keeps all the light). Y_m[ray][exit],
  * solved in place of B. -1 when singular. */
-/* What the tables are made in (250 KB: on the heap). */
-typedef struct {
-    double A[SIM_MS_MODES][NS * NS];
-    double Y[SIM_MS_MODES][NS * NO];
-    double K[SIM_MS_MODES][2 * SIM_MS_N][2 * SIM_MS_N];
-} ms_work;
-
 static int chain_solve(const ms_quad *q, const double *wk, ms_work *wm)
 {
     static const int S = NS;
@@ -331,18 +331,24 @@ static int chain_solve(const ms_quad *q, const double *wk, ms_work *wm)
                 j.next[m] = A[m] + (size_t)r * S;
             integrate(&j);
             double *y0 = Y[0] + (size_t)r * NO;
-            if (!(j.acc[0] > 0.0)) { /* no facet faces it (straight up): it leaves as it goes */
+            if (!(j.acc[0] > 0.0)) { /* no facet faces it (it goes up, steeper than the facets turn): it leaves
+                                      * as it goes, along its own azimuth (modes above 0: twice mode 0's, but
+                                      * straight up, where it has none) */
                 double t;
                 int i = hat(a, node_th(0), DTH, SIM_MS_N, &t) + s * SIM_MS_N;
                 y0[i] = (1.0 - t) / (2.0 * M_PI * wk[i % SIM_MS_N]);
                 y0[i + 1] = t / (2.0 * M_PI * wk[(i + 1) % SIM_MS_N]);
+                for (int m = 1; m < SIM_MS_MODES && a > 0.0; m++) {
+                    Y[m][(size_t)r * NO + i] = 2.0 * y0[i];
+                    Y[m][(size_t)r * NO + i + 1] = 2.0 * y0[i + 1];
+                }
                 continue;
             }
             sim_vec v = sim_v(j.vx, 0.0, j.vz);
             double out = 0.0;
             for (int side = 0; side < 2; side++)
                 for (int ko = 0; ko < SIM_MS_N; ko++) {
-                    double th = node_th(ko), st = sin(th), ct = cos(th), g = sim_ndf_g1(q->d, ct);
+                    double st = q->ex_st[ko], ct = q->ex_ct[ko], g = q->ex_g[ko];
                     double pm[SIM_MS_MODES] = {0.0};
                     for (int f = 0; f < NPHI && g > 0.0; f++) {
                         double cp = q->ex_c[f], sp = q->ex_s[f];
@@ -416,16 +422,16 @@ static void positive(sim_ms *m, int a, int b, int i, int o)
  * leave by the mean G1, not by their heights: it sends too little to
  * grazing exits, where reciprocity says the light arriving at grazing,
  * masked the most, comes out): K is made symmetric, then scaled as
- * D K D (a symmetric Sinkhorn balance) to the energy; mode 1 is made
- * symmetric and scaled with the same D. */
-static void balance(sim_ms *m, const double *wmu, ms_work *wm)
+ * D K D (a symmetric Sinkhorn balance) to the energy; the modes above 0
+ * are made symmetric and scaled with the same D. */
+static void balance(sim_ms *m, ms_work *wm)
 {
     enum { X = 2 * SIM_MS_N };
     double(*K)[X][X] = wm->K, u[X], t[X], d[X];
     for (int x = 0; x < X; x++) {
         int a = x / SIM_MS_N, i = x % SIM_MS_N;
         double ea = a ? m->n : 1.0;
-        u[x] = ea * ea * 2.0 * M_PI * wmu[i];
+        u[x] = ea * ea * 2.0 * M_PI * m->wmu[i];
         t[x] = 1.0 - m->E[a][i];
         d[x] = 1.0;
         for (int y = 0; y < X; y++) {
@@ -485,14 +491,18 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
         for (int mode = 0; mode < SIM_MS_MODES; mode++)
             q.ex_m[mode][f] = cos(mode * M_PI * (f + 0.5) / NPHI);
     }
+    for (int k = 0; k < SIM_MS_N; k++) {
+        q.ex_st[k] = sin(node_th(k));
+        q.ex_ct[k] = cos(node_th(k));
+        q.ex_g[k] = sim_ndf_g1(d, q.ex_ct[k]);
+    }
     ms_work *wm = malloc(sizeof *wm);
     if (!wm) {
         snprintf(err, errlen, "multiple scattering: out of memory");
         return -1;
     }
-    double(*Y)[NS * NO] = wm->Y, wk[SIM_MS_N], wmu[SIM_MS_N], c[SIM_MS_MODES][NS];
+    double(*Y)[NS * NO] = wm->Y, wk[SIM_MS_N], c[SIM_MS_MODES][NS];
     node_weights(wk, 0);
-    node_weights(wmu, 1);
     if (chain_solve(&q, wk, wm)) {
         snprintf(err, errlen, "multiple scattering: the chain of facets has no solution (singular)");
         free(wm);
@@ -500,6 +510,7 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
     }
     memset(m, 0, sizeof *m);
     m->n = n;
+    node_weights(m->wmu, 1);
     for (int s = 0; s < 2; s++)
         for (int k = 0; k < SIM_MS_N; k++) {
             double th = node_th(k);
@@ -523,7 +534,7 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
                     m->F[mode][s][side][k][ko] = scale * h / cos(node_th(ko)); /* per solid angle over mu_o */
                 }
         }
-    balance(m, wmu, wm);
+    balance(m, wm);
     free(wm);
     return 0;
 }
@@ -613,9 +624,13 @@ double sim_ms_albedo_crossing(const sim_ms *m, int from_glass, double mu)
 
 double sim_ms_energy(const sim_ms *m, int from_glass, int to_glass, double mu)
 {
-    double wmu[SIM_MS_N], sum = 0.0;
-    node_weights(wmu, 1);
-    for (int k = 0; k < SIM_MS_N; k++)
-        sum += 2.0 * M_PI * wmu[k] * sim_ms_mode(m, 0, from_glass, mu, to_glass, cos(node_th(k)));
+    double sum = 0.0;
+    sim_ms_node in, out = {.t = 0.0};
+    sim_ms_node_at(angle_of(mu), &in);
+    for (int k = 0; k < SIM_MS_N; k++) {
+        out.o = k < SIM_MS_N - 1 ? k : k - 1; /* node k itself */
+        out.t = k < SIM_MS_N - 1 ? 0.0 : 1.0;
+        sum += 2.0 * M_PI * m->wmu[k] * sim_ms_mode_at(m, 0, from_glass, &in, to_glass, &out);
+    }
     return sum;
 }

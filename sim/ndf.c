@@ -2,6 +2,7 @@
  * (closed form for Beckmann and GGX; otherwise from the projected-area
  * identity of Heitz 2014, which holds for any isotropic density) and
  * sampling by a tabulated inverse CDF. */
+#define _DEFAULT_SOURCE /* lgamma_r: lgamma writes the global signgam, and G2 runs on the engines' threads */
 #include "ndf.h"
 
 #include "family.h"
@@ -324,7 +325,8 @@ double sim_ndf_g2(const sim_ndf *d, double ga, double gb, int same_side)
     double a = 1.0 / ga, b = 1.0 / gb; /* 1 + Lambda */
     if (same_side)
         return 1.0 / (a + b - 1.0);
-    return exp(lgamma(a) + lgamma(b) - lgamma(a + b));
+    int sa, sb, sab; /* all positive: the arguments are >= 1 */
+    return exp(lgamma_r(a, &sa) + lgamma_r(b, &sb) - lgamma_r(a + b, &sab));
 }
 
 double sim_ndf_g1_theta(const sim_ndf *d, double th, double cos_v)

@@ -545,21 +545,6 @@ static void adopt_rows(sim_plan *p, row_job *jobs, int nt)
     }
 }
 
-/* A one-evaluation plan's rows' G2 with correlated shadowing (the rows
- * are summed into the kernel as they are built). */
-static int direct_g2(sim_plan *p)
-{
-    int N = p->g.n, Na = p->a.n;
-    double Ga[PLAN_NMAX];
-    for (int a = 0; a < Na; a++)
-        Ga[a] = sim_ndf_g1_theta(&p->shape, p->a.th[a], p->a.mu[a]);
-    p->G2 = malloc(sizeof(double) * (size_t)(N + Na) * N);
-    if (!p->G2)
-        return -1;
-    plan_g2_rows(p, &p->shape, p->G, Ga, p->G2);
-    return 0;
-}
-
 static int build_rows(sim_plan *p)
 {
     int N = p->g.n, rows = N + p->a.n, M1 = p->M + 1;
@@ -583,7 +568,8 @@ static int build_rows(sim_plan *p)
             return -1;
         for (int j = 0; j < N; j++)
             p->G[j] = sim_ndf_g1_theta(&p->shape, p->g.th[j], p->g.mu[j]);
-        if (p->scene.shadowing == SIM_SHADOW_CORRELATED && direct_g2(p))
+        /* correlated shadowing: the rows are summed into the kernel as they are built, with their G2 */
+        if (p->scene.shadowing == SIM_SHADOW_CORRELATED && !(p->G2 = plan_g2_new(p, &p->shape, p->G)))
             return -1;
     }
     int nt = p->user.threads > 1 ? p->user.threads : 1, rc = 0;

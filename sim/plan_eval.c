@@ -201,7 +201,7 @@ typedef struct {
 typedef struct {
     sim_ndf ndf;
     double G[PLAN_NMAX]; /* G1 at the glass nodes */
-    double *G2;          /* correlated shadowing: plan_g2_rows' (dv is then D alone) */
+    double *G2;          /* correlated shadowing: plan_g2_new's (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
     /* multiple scattering (sim/ms.h): its lobe has modes 0 to SIM_MS_MODES - 1 in azimuth and is smooth,
      * so it adds to those modes of the kernel and the exit rows on the nodes themselves (the column's quadrature weight
@@ -257,12 +257,16 @@ static void ws_free(eval_ws *w)
     sim_ndf_free(&w->ndf);
 }
 
-void plan_g2_rows(const sim_plan *p, const sim_ndf *d, const double *G, const double *Ga, double *G2)
+double *plan_g2_new(const sim_plan *p, const sim_ndf *d, const double *G)
 {
-    int N = p->g.n;
-    for (int i = 0; i < N + p->a.n; i++)
+    int N = p->g.n, Na = p->a.n;
+    double *G2 = malloc(sizeof(double) * (size_t)(N + Na) * N);
+    for (int i = 0; G2 && i < N + Na; i++) {
+        double gi = i < N ? G[i] : sim_ndf_g1_theta(d, p->a.th[i - N], p->a.mu[i - N]);
         for (int j = 0; j < N; j++)
-            G2[(size_t)i * N + j] = i < N ? sim_ndf_g2(d, G[i], G[j], 1) : sim_ndf_g2(d, Ga[i - N], G[j], 0);
+            G2[(size_t)i * N + j] = sim_ndf_g2(d, gi, G[j], i < N);
+    }
+    return G2;
 }
 
 /* G1 at the glass nodes, and per block D on its ring times its row's G1
@@ -271,23 +275,16 @@ void plan_g2_rows(const sim_plan *p, const sim_ndf *d, const double *G, const do
 static int block_weights(const sim_plan *p, eval_ws *w)
 {
     int N = p->g.n, Na = p->a.n;
-    double Ga[PLAN_NMAX];
     for (int j = 0; j < N; j++)
         w->G[j] = sim_ndf_g1_theta(&w->ndf, p->g.th[j], p->g.mu[j]);
     if (p->direct)
         return 0;
-    for (int a = 0; a < Na; a++)
-        Ga[a] = sim_ndf_g1_theta(&w->ndf, p->a.th[a], p->a.mu[a]);
-    if (p->scene.shadowing == SIM_SHADOW_CORRELATED) {
-        w->G2 = malloc(sizeof(double) * (size_t)(N + Na) * N);
-        if (!w->G2)
-            return -1;
-        plan_g2_rows(p, &w->ndf, w->G, Ga, w->G2);
-    }
+    if (p->scene.shadowing == SIM_SHADOW_CORRELATED && !(w->G2 = plan_g2_new(p, &w->ndf, w->G)))
+        return -1;
     size_t q = 0;
     for (int i = 0; i < N + Na; i++) {
         const plan_row *row = &p->rows[i];
-        double gi = i < N ? w->G[i] : Ga[i - N];
+        double gi = i < N ? w->G[i] : sim_ndf_g1_theta(&w->ndf, p->a.th[i - N], p->a.mu[i - N]);
         for (int b = 0; b < row->nb; b++, q++)
             w->dv[q] = gi == 0.0 ? 0.0 : sim_ndf_D_tilt_cos(&w->ndf, row->b[b].t, row->b[b].ct) * (w->G2 ? 1.0 : gi);
     }
@@ -332,23 +329,28 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
     for (int k = 0; k < p->n_inc; k++) {
         sim_vec wi = p->inc[k].wi;
         double r = hypot(wi.x, wi.y), phi = atan2(wi.y, wi.x); /* the seed's azimuths are from +x */
+        sim_ms_node in;
+        sim_ms_node_at(acos(fmin(1.0, fabs(wi.z))), &in);
         for (int m = 0; m < SIM_MS_MODES; m++)
             for (int j = 0; j < N; j++)
                 w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m == 0 ? 1.0 : r > 1e-12 ? cos(m * phi) : 0.0) *
-                                                sim_ms_mode(&w->ms, m, wi.z < 0.0, fabs(wi.z), 1, p->g.mu[j]);
+                                                sim_ms_mode_at(&w->ms, m, wi.z < 0.0, &in, 1, &gx[j]);
     }
     w->multiple = 1;
     return 0;
 }
 
-/* Mode m's multiply scattered part (m < SIM_MS_MODES), added into A and T. */
-static void ms_add(const sim_plan *p, const eval_ws *w, int m, double *A, double *T)
+/* Mode m's multiply scattered part (m < SIM_MS_MODES) added to A0 and T0
+ * (the kernel and exit rows of single scattering), into A and T (which may
+ * be A0 and T0). */
+static void ms_add(const sim_plan *p, const eval_ws *w, int m, const double *A0, const double *T0, double *A,
+                   double *T)
 {
     size_t NN = (size_t)p->g.n * p->g.n, AN = (size_t)p->a.n * p->g.n;
     for (size_t x = 0; x < NN; x++)
-        A[x] += w->msA[m][x];
+        A[x] = A0[x] + w->msA[m][x];
     for (size_t x = 0; x < AN; x++)
-        T[x] += w->msT[m][x];
+        T[x] = T0[x] + w->msT[m][x];
 }
 
 /* Row i of one mode from its store's run cm: each block times its weight
@@ -382,9 +384,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
         *A = p->Ad + m * NN;
         *T = p->Td + m * AN;
         if (m < SIM_MS_MODES && w->multiple) { /* the plan's own stay as they are */
-            memcpy(mw->A, *A, sizeof(double) * NN);
-            memcpy(mw->T, *T, sizeof(double) * AN);
-            ms_add(p, w, m, mw->A, mw->T);
+            ms_add(p, w, m, *A, *T, mw->A, mw->T);
             *A = mw->A;
             *T = mw->T;
         }
@@ -398,7 +398,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
             add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
     if (m < SIM_MS_MODES && w->multiple)
-        ms_add(p, w, m, mw->A, mw->T);
+        ms_add(p, w, m, mw->A, mw->T, mw->A, mw->T);
     *A = mw->A;
     *T = mw->T;
 }
@@ -417,10 +417,10 @@ static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const d
         l[(size_t)i * N + i] += 1.0;
     if (sim_lu_factor(l, N, mw->piv))
         return -1;
+    const double *d1m = m < SIM_MS_MODES && w->multiple ? w->d1ms[m] : NULL; /* its multiply scattered seed */
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
-            B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] +
-                                   (m < SIM_MS_MODES && w->multiple ? w->d1ms[m][(size_t)k * N + j] : 0.0);
+            B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] + (d1m ? d1m[(size_t)k * N + j] : 0.0);
     sim_lu_solve(l, N, mw->piv, B, R);
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)

@@ -14,6 +14,17 @@
 
 #define DEG (M_PI / 180.0)
 
+const char *sim_shadowing_name(int shadowing)
+{
+    static const char *name[] = {"off", "separable", "correlated"};
+    return shadowing >= SIM_SHADOW_OFF && shadowing <= SIM_SHADOW_CORRELATED ? name[shadowing] : "unknown";
+}
+
+const char *sim_scattering_name(int scattering)
+{
+    return scattering == SIM_SCATTER_SINGLE ? "single" : scattering == SIM_SCATTER_MULTIPLE ? "multiple" : "unknown";
+}
+
 void sim_scene_default(sim_scene *s)
 {
     memset(s, 0, sizeof *s);
@@ -65,7 +76,7 @@ int sim_scene_check(const sim_scene *s, char *err, size_t errlen)
     if (s->scattering == SIM_SCATTER_MULTIPLE && s->shadowing != SIM_SHADOW_CORRELATED) {
         snprintf(err, errlen, "multiple scattering needs correlated shadowing: the random walk's facets have "
                               "heights, and its first order is the height-correlated form (shadowing %s)",
-                 s->shadowing ? "separable" : "off");
+                 sim_shadowing_name(s->shadowing));
         return -1;
     }
     return 0;

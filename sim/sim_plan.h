@@ -138,7 +138,7 @@ struct sim_plan {
     int direct;          /* evaluated for the scene's own density only: A and T kept, not the rows */
     double *Ad, *Td;
     double G[PLAN_NMAX]; /* direct: G1 at the glass nodes */
-    double *G2;          /* direct with correlated shadowing: plan_g2_rows' */
+    double *G2;          /* direct with correlated shadowing: plan_g2_new's */
     sim_gl_table *gl;    /* Gauss-Legendre rules on [0, 1] */
     int nbt;             /* the density's tilt panels: breaks */
     double bt[64];
@@ -214,7 +214,8 @@ int sim_plan_direct(const sim_scene *s, const sim_point *pts, size_t n, const si
 /* The rows' shadowing against the glass nodes with correlated shadowing
  * (it does not factor into a row's G1 times a column's): G2[i * g.n + j]
  * of row i (a glass row: reflection, an air row: transmission) and glass
- * node j, from G1 at the glass nodes (G) and at the air nodes (Ga). */
-void plan_g2_rows(const sim_plan *p, const sim_ndf *d, const double *G, const double *Ga, double *G2);
+ * node j, from G1 at the glass nodes (G) and d's at the air nodes. A new
+ * array (free it), or NULL when out of memory. */
+double *plan_g2_new(const sim_plan *p, const sim_ndf *d, const double *G);
 
 #endif

@@ -39,6 +39,10 @@ int fit_face_init(fit_face *f, const sim_ndf_spec *spec, double n, int shadowing
  * multiple scattering modelled it. 0, or -1 with a message (shadowing off,
  * out of memory). */
 int fit_face_multiple(fit_face *f, char *err, size_t errlen);
+/* The face a fit result models: its density, its shadowing and, when it
+ * was fitted with multiple scattering, the lobe (fit_face_init and
+ * fit_face_multiple). Fails as they do (f then needs no free). */
+int fit_face_of(fit_face *f, const fit_result *r, double n, char *err, size_t errlen);
 /* "scattering single, shadowing separable" and so on: what the face
  * models, for the files' headers. Never fails. */
 const char *fit_face_model(const fit_face *f, char *buf, size_t len);

@@ -194,12 +194,12 @@ typedef struct {
  * negative or not finite ("point N: ..."), an option out of range (naming
  * it), more than FIT_CURVE_MAX incidences; out of memory; the fitted
  * density's final simulation failing (the simulator's message); or a
- * raised o->cancel ("cancelled"). */
+ * raised o->cancel ("cancelled"). With o->scattering FIT_SCATTER_AUTO both
+ * fits, kept as said at fit_opts (a model whose fit fails loses, and the
+ * message says why; both failing: the single-scattering result), with the
+ * work of both in iterations, evaluations and time_ms. */
 int fit_run(const sim_scene *scene, const fit_obs *obs, size_t n, const fit_opts *o, fit_result *res,
             char *err, size_t errlen);
-/* o->scattering is FIT_SCATTER_AUTO: both fits as fit_run's, kept in
- * res as said above (a model whose fit fails loses; both failing: the
- * single-scattering result). Fails as fit_run. */
 
 /* Frees and empties res (safe twice). Never fails. */
 void fit_result_free(fit_result *res);

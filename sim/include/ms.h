@@ -36,12 +36,14 @@ typedef struct sim_ms_s {
     double E[2][SIM_MS_N];                       /* single-scattering albedo from the air [0], the glass [1] */
     double ET[2][SIM_MS_N];                      /* its part that crosses (transmission) */
     double F[SIM_MS_MODES][2][2][SIM_MS_N][SIM_MS_N]; /* [mode][from][to][mu_i node][mu_o node], 1/sr */
+    double wmu[SIM_MS_N];                        /* int hat_k(theta) mu dmu: a node's share of a lobe's energy */
 } sim_ms;
 
 /* Tabulate m for the density d (its shadowing, as the single-scattering
  * part has it) and glass of index n. 0, or -1 with a message: shadowing
- * off (without masking nothing is lost), n not in (1, 5], or a chain with
- * no solution. Allocates nothing; m does not keep d. */
+ * off (without masking nothing is lost), n not in (1, 5], out of memory,
+ * or a chain with no solution. Keeps nothing allocated (m needs no free);
+ * m does not keep d. */
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen);
 
 /* Mode `mode` (0 to SIM_MS_MODES - 1; others are 0) of the lobe from

@@ -94,7 +94,7 @@ typedef struct {
     sim_splat splat; /* the path-series engine: splat (narrow lobes) or sample; auto by the lobe */
     int n_psi;     /* facet azimuth nodes per ring over [0, pi] */
     int orders;    /* 1: the first scattering alone, in closed form (a quick approximation: a fit's
-                    * start); 0: every path order */
+                    * start; with multiple scattering its lobe left out too); 0: every path order */
     double scale;  /* > 0: every count of the defaults times this (a resolution ladder, a fit's
                     * coarse pass), before the non-zero counts above; 0: 1 */
     int threads;   /* a plan's rows built on this many threads (0: one), its seeds and points on
@@ -251,5 +251,11 @@ void sim_ndf_format(const sim_ndf_spec *s, char *buf, size_t len);
 /* Standard scene of the README (n 1.5, 2 mm, back rough, gauss 10 deg...).
  * Never fails. */
 void sim_scene_default(sim_scene *s);
+
+/* The names of a sim_shadowing ("off", "separable", "correlated") and of a
+ * sim_scattering ("single", "multiple"), as the CLI and the files say them;
+ * "unknown" for any other value. Never fail. */
+const char *sim_shadowing_name(int shadowing);
+const char *sim_scattering_name(int scattering);
 
 #endif
