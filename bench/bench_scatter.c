@@ -21,7 +21,8 @@
  * mc values without the noise): the largest difference per curve in % of
  * its peak (the rough back's delta left out), beside single scattering's,
  * and what it costs: the median of 9 evaluations of a plan of these points
- * with it over the median without it, in the same run. */
+ * with it over the median without it, in the same run, on one thread and
+ * on two (the fit's threads here). */
 #define _XOPEN_SOURCE 700
 #include <math.h>
 #include <stdio.h>
@@ -90,8 +91,8 @@ static int cmp_double(const void *a, const void *b)
 }
 
 /* alpha fitted to obs by scene f's face model (family known, no nodes),
- * printed as a row's tail: alpha, bias, error/std, rms. Exits on a fit
- * error. */
+ * printed as a row's tail: alpha, bias, error/std, rms, the fit's wall
+ * seconds and model evaluations. Exits on a fit error. */
 static void fit_and_print(const sim_scene *f, double truth, const fit_obs *obs, size_t n)
 {
     fit_opts o = {0};
@@ -99,19 +100,21 @@ static void fit_and_print(const sim_scene *f, double truth, const fit_obs *obs, 
     o.hybrid = 0;
     fit_result r;
     char ferr[FIT_ERRLEN];
+    double t0 = bench_now();
     if (fit_run(f, obs, n, &o, &r, ferr, sizeof ferr)) {
         fprintf(stderr, "bench: %s\n", ferr);
         exit(1);
     }
-    double a = r.params[0].value, e = a - truth;
-    printf(" %9.4f %8.1f%% %9.1f %7.2f", a, 100.0 * e / truth, fabs(e) / r.params[0].std, r.rms);
+    double a = r.params[0].value, e = a - truth, secs = bench_now() - t0;
+    printf(" %9.4f %8.1f%% %9.1f %7.2f %5.2f %4d", a, 100.0 * e / truth, fabs(e) / r.params[0].std, r.rms, secs,
+           r.evaluations);
     fit_result_free(&r);
 }
 
 /* Fast engine, multiple or single scattering, on the data's points: the
  * worst difference from the walk per curve (% of its peak), and the
  * evaluation's median seconds. Exits on an engine error. */
-static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double *secs)
+static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double secs[2])
 {
     static sim_point pts[N_PTS];
     static double v[N_PTS];
@@ -124,17 +127,19 @@ static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, doub
         fprintf(stderr, "bench: %s\n", err);
         exit(1);
     }
-    double t[9];
-    for (int r = 0; r < 9; r++) {
-        double t0 = bench_now();
-        if (sim_plan_eval(plan, &s->ndf, v, NULL, err, sizeof err)) {
-            fprintf(stderr, "bench: %s\n", err);
-            exit(1);
+    for (int th = 0; th < 2; th++) { /* one thread, two */
+        double t[9];
+        for (int r = 0; r < 9; r++) {
+            double t0 = bench_now();
+            if (sim_plan_eval_on(plan, th + 1, &s->ndf, v, NULL, err, sizeof err)) {
+                fprintf(stderr, "bench: %s\n", err);
+                exit(1);
+            }
+            t[r] = bench_now() - t0;
         }
-        t[r] = bench_now() - t0;
+        qsort(t, 9, sizeof t[0], cmp_double);
+        secs[th] = t[4];
     }
-    qsort(t, 9, sizeof t[0], cmp_double);
-    *secs = t[4];
     sim_plan_free(plan);
     for (int i = 0; i < NI; i++)
         for (int side = 0; side < 2; side++) {
@@ -157,14 +162,15 @@ int main(int argc, char **argv)
     static const char *truth[] = {"beckmann:alpha=0.3", "beckmann:alpha=0.6", "ggx:alpha=0.3", "ggx:alpha=0.6"};
     enum { NT = sizeof truth / sizeof *truth };
     static fit_obs obs[N_PTS];
-    double worst[NT][2][NI][2], cost[NT][2];
+    double worst[NT][2][NI][2], cost[NT][2][2];
     printf("\nmultiple scattering: mc data (%ld photons per incidence; every order by the random walk, single scattering\n"
            "with its correlated shadowing, or with the fit's separable one as the control) fitted by today's fit (fast\n"
            "engine, single scattering, separable shadowing, family known, no nodes); the walk's data also by the fast\n"
            "engine's multiple scattering (correlated shadowing)\n",
            samples);
-    printf("  %-20s %-10s %-20s %8s | %9s %9s %9s %7s | %9s %9s %9s %7s\n", "truth", "data", "R + T at 0/30/60",
-           "mc s", "alpha", "bias", "error/std", "rms", "multiple", "bias", "error/std", "rms");
+    printf("  %-20s %-10s %-20s %8s | %9s %9s %9s %7s %5s %4s | %9s %9s %9s %7s %5s %4s\n", "truth", "data",
+           "R + T at 0/30/60", "mc s", "alpha", "bias", "error/std", "rms", "fit s", "eval", "multiple", "bias",
+           "error/std", "rms", "fit s", "eval");
     for (size_t t = 0; t < NT; t++)
         for (int kind = 2; kind >= 0; kind--) { /* 2 multiple, 1 single correlated, 0 single separable */
             int multiple = kind == 2;
@@ -191,7 +197,7 @@ int main(int argc, char **argv)
                 for (int m = 0; m < 2; m++) { /* against the walk itself: multiple, then single (correlated) */
                     f = s;
                     f.scattering = m ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
-                    engine_errors(&f, obs, n, worst[t][m], &cost[t][m]);
+                    engine_errors(&f, obs, n, worst[t][m], cost[t][m]);
                 }
             }
             printf("\n");
@@ -199,7 +205,7 @@ int main(int argc, char **argv)
         }
     printf("\nthe fast engine against the random walk (the data above without noise): the largest difference per curve,\n"
            "%% of its peak, with multiple scattering / with single scattering; the evaluation with multiple scattering\n"
-           "over without (medians of 9, %zu points)\n", (size_t)N_PTS);
+           "over without (medians of 9, %zu points; one thread, then two: the fit's)\n", (size_t)N_PTS);
     printf("  %-20s %-15s %-15s %-15s %-15s %-15s %-15s %s\n", "truth", "T 0", "T 30", "T 60", "R 0", "R 30", "R 60",
            "cost");
     for (size_t t = 0; t < NT; t++) {
@@ -210,7 +216,8 @@ int main(int argc, char **argv)
                 snprintf(cell, sizeof cell, "%.2f / %.2f", worst[t][0][i][side], worst[t][1][i][side]);
                 printf(" %-15s", cell);
             }
-        printf(" %.2fx (%.1f / %.1f ms)\n", cost[t][0] / cost[t][1], 1e3 * cost[t][0], 1e3 * cost[t][1]);
+        printf(" %.2fx (%.1f / %.1f ms), %.2fx on 2 threads\n", cost[t][0][0] / cost[t][1][0], 1e3 * cost[t][0][0],
+               1e3 * cost[t][1][0], cost[t][0][1] / cost[t][1][1]);
     }
     return 0;
 }

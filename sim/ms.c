@@ -10,6 +10,7 @@
  * the same density of facets, and azimuths measured from +x keep their
  * cosine. */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,7 +20,8 @@
 #include "ms.h"
 #include "quad.h"
 
-#define PER_PANEL 4 /* tilt nodes per panel of the density (its own, and split at the kinks) */
+#define PER_PANEL 3 /* tilt nodes per panel of the density (its own, and split at the kinks): 2 left the plate's
+                     * energy 0.4 % off, 4 the same as 3 */
 #define PER_PIECE 6 /* azimuth nodes per piece of a ring between kinks */
 #define MAX_TILT 512
 #define MAX_KINK 16
@@ -29,7 +31,7 @@
 #define DAL (M_PI / (SIM_MS_NP - 1))
 
 #define SCAN 360 /* tilts a kink curve's tangency is looked for between */
-#define NPHI 24  /* azimuths of the chain's exits over [0, pi] */
+#define NPHI 24  /* azimuths of the chain's exits over [0, pi]: 1.5 per mode (32 and 48 the same) */
 
 typedef struct {
     const sim_ndf *d;
@@ -76,7 +78,7 @@ typedef struct {
     double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
                                * E's part that crosses; the chain: the facets' visible area, the light that
                                * leaves */
-    double *next[SIM_MS_MODES]; /* per mode: weights into the chain's rays (NS) */
+    double (*next)[SIM_MS_MODES]; /* per ray of the chain (NS), per mode: the weights into it */
 } ms_job;
 
 /* The refracted light at a facet with c = v.m is -e v + b m: b, or NAN
@@ -102,7 +104,7 @@ static int ring_kinks(const ms_job *j, double ct, double *K)
     K[n++] = j->vz / (2.0 * ct); /* reflected o.z = 2 c ct - vz = 0 */
     double lo = j->ct_tir, hi = 1.0, flo = refracted_z(j, lo + 1e-12, ct), fhi = refracted_z(j, hi, ct);
     if (isfinite(flo) && isfinite(fhi) && (flo < 0.0) != (fhi < 0.0)) { /* monotone in c */
-        for (int it = 0; it < 50; it++) {
+        for (int it = 0; it < 36; it++) { /* to 1.5e-11 in c */
             double mid = 0.5 * (lo + hi), fm = refracted_z(j, mid, ct);
             if ((fm < 0.0) == (flo < 0.0))
                 lo = mid, flo = fm;
@@ -140,7 +142,7 @@ static int tilt_kinks(const ms_job *j, double *br)
                 double t1 = q->scan_t[i], f1 = kink_at(j, k, q->scan_s[i], q->scan_c[i], cp);
                 if (isfinite(f0) && isfinite(f1) && (f0 < 0.0) != (f1 < 0.0)) {
                     double a = t0, b = t1, fa = f0;
-                    for (int it = 0; it < 40; it++) {
+                    for (int it = 0; it < 24; it++) { /* a scan step (<= 0.0044 rad) to 3e-10 */
                         double mid = 0.5 * (a + b), fm = kink_fn(j, k, mid, cp);
                         if (isfinite(fm) && (fm < 0.0) == (fa < 0.0))
                             a = mid, fa = fm;
@@ -223,9 +225,10 @@ static void go(ms_job *j, int side, double ox, double oy, double oz, double w)
     cm[1] = c;
     for (int m = 2; m < SIM_MS_MODES; m++)
         cm[m] = 2.0 * c * cm[m - 1] - cm[m - 2];
+    double *lo = j->next[i], *hi = j->next[i + 1], wl = w * (1.0 - t), wh = w * t;
     for (int m = 0; m < SIM_MS_MODES; m++) {
-        j->next[m][i] += w * cm[m] * (1.0 - t);
-        j->next[m][i + 1] += w * cm[m] * t;
+        lo[m] += wl * cm[m];
+        hi[m] += wh * cm[m];
     }
 }
 
@@ -300,11 +303,16 @@ static double leave_density(const ms_quad *q, int s, sim_vec v, sim_vec o, doubl
     return vh * -oh * eo * eo * (1.0 - F) * D / (den * den * A);
 }
 
-/* What the tables are made in (175 KB: on the heap). */
+/* What the tables are made in (on the heap): the chain's system and its
+ * exits per mode, and the first facet's integrals per incidence node. */
 typedef struct {
     double A[SIM_MS_MODES][NS * NS];
     double Y[SIM_MS_MODES][NS * NO];
     double K[SIM_MS_MODES][2 * SIM_MS_N][2 * SIM_MS_N];
+    double c[NO][SIM_MS_MODES][NS]; /* incidence node (side by node): its masked light into the chain's rays */
+    double acc[NO][3];              /* and its ms_job.acc */
+    double wk[SIM_MS_N];            /* the exit nodes' shares of d mu */
+    int singular[SIM_MS_MODES];
 } ms_work;
 
 /* The chain: Y_m = M_m Y_m + B_m over its rays, M_m the light a ray
@@ -312,71 +320,109 @@ typedef struct {
  * which composes), B_m the modes of what it sends out, per solid angle at
  * each exit node: in closed form (leave_density times G1 to get out), so
  * that the exits are smooth in angle, scaled to the facet quadrature's own
- * share that leaves (the chain then keeps all the light). Y_m[ray][exit],
- * solved in place of B. -1 when singular. */
-static int chain_solve(const ms_quad *q, const double *wk, ms_work *wm)
+ * share that leaves (the chain then keeps all the light). Ray r's rows of
+ * A (M_m, to become 1 - M_m) and Y (B_m, solved in place by chain_solve). */
+static void chain_ray(const ms_quad *q, const double *wk, ms_work *wm, int r)
 {
     static const int S = NS;
     double(*A)[NS * NS] = wm->A, (*Y)[NS * NO] = wm->Y;
-    int piv[NS];
-    memset(wm->A, 0, sizeof wm->A);
-    memset(wm->Y, 0, sizeof wm->Y);
-    for (int s = 0; s < 2; s++)
-        for (int k = 0; k < SIM_MS_NP; k++) {
-            int r = s * SIM_MS_NP + k;
-            double a = k * DAL;
-            ms_job j;
-            job_for(&j, q, s, 0, -sin(a), -cos(a));
-            for (int m = 0; m < SIM_MS_MODES; m++)
-                j.next[m] = A[m] + (size_t)r * S;
-            integrate(&j);
-            double *y0 = Y[0] + (size_t)r * NO;
-            if (!(j.acc[0] > 0.0)) { /* no facet faces it (it goes up, steeper than the facets turn): it leaves
-                                      * as it goes, along its own azimuth (modes above 0: twice mode 0's, but
-                                      * straight up, where it has none) */
-                double t;
-                int i = hat(a, node_th(0), DTH, SIM_MS_N, &t) + s * SIM_MS_N;
-                y0[i] = (1.0 - t) / (2.0 * M_PI * wk[i % SIM_MS_N]);
-                y0[i + 1] = t / (2.0 * M_PI * wk[(i + 1) % SIM_MS_N]);
-                for (int m = 1; m < SIM_MS_MODES && a > 0.0; m++) {
-                    Y[m][(size_t)r * NO + i] = 2.0 * y0[i];
-                    Y[m][(size_t)r * NO + i + 1] = 2.0 * y0[i + 1];
-                }
-                continue;
-            }
-            sim_vec v = sim_v(j.vx, 0.0, j.vz);
-            double out = 0.0;
-            for (int side = 0; side < 2; side++)
-                for (int ko = 0; ko < SIM_MS_N; ko++) {
-                    double st = q->ex_st[ko], ct = q->ex_ct[ko], g = q->ex_g[ko];
-                    double pm[SIM_MS_MODES] = {0.0};
-                    for (int f = 0; f < NPHI && g > 0.0; f++) {
-                        double cp = q->ex_c[f], sp = q->ex_s[f];
-                        sim_vec o = side == s ? sim_v(st * cp, st * sp, ct) : sim_v(st * cp, -st * sp, -ct);
-                        double pd = leave_density(q, s, v, o, j.acc[0]) * g;
-                        for (int m = 0; m < SIM_MS_MODES; m++)
-                            pm[m] += (m ? 2.0 : 1.0) * pd * q->ex_m[m][f] / NPHI;
-                    }
-                    for (int m = 0; m < SIM_MS_MODES; m++)
-                        Y[m][(size_t)r * NO + side * SIM_MS_N + ko] = pm[m];
-                    out += 2.0 * M_PI * wk[ko] * pm[0];
-                }
-            double sc = out > 0.0 ? j.acc[1] / j.acc[0] / out : 0.0;
-            for (int m = 0; m < SIM_MS_MODES; m++) {
-                for (int x = 0; x < NO; x++)
-                    Y[m][(size_t)r * NO + x] *= sc;
-                for (int x = 0; x < S; x++)
-                    A[m][(size_t)r * S + x] /= -j.acc[0];
-            }
+    int s = r / SIM_MS_NP, k = r % SIM_MS_NP;
+    double a = k * DAL;
+    ms_job j;
+    double next[NS][SIM_MS_MODES] = {{0.0}};
+    job_for(&j, q, s, 0, -sin(a), -cos(a));
+    j.next = next;
+    integrate(&j);
+    for (int m = 0; m < SIM_MS_MODES; m++)
+        for (int x = 0; x < S; x++)
+            A[m][(size_t)r * S + x] = next[x][m];
+    double *y0 = Y[0] + (size_t)r * NO;
+    if (!(j.acc[0] > 0.0)) { /* no facet faces it (it goes up, steeper than the facets turn): it leaves as it
+                              * goes, along its own azimuth (modes above 0: twice mode 0's, but straight up,
+                              * where it has none) */
+        double t;
+        int i = hat(a, node_th(0), DTH, SIM_MS_N, &t) + s * SIM_MS_N;
+        y0[i] = (1.0 - t) / (2.0 * M_PI * wk[i % SIM_MS_N]);
+        y0[i + 1] = t / (2.0 * M_PI * wk[(i + 1) % SIM_MS_N]);
+        for (int m = 1; m < SIM_MS_MODES && a > 0.0; m++) {
+            Y[m][(size_t)r * NO + i] = 2.0 * y0[i];
+            Y[m][(size_t)r * NO + i + 1] = 2.0 * y0[i + 1];
         }
-    for (int m = 0; m < SIM_MS_MODES; m++) {
-        for (int r = 0; r < S; r++)
-            A[m][(size_t)r * S + r] += 1.0;
-        if (sim_lu_factor(A[m], S, piv))
-            return -1;
-        sim_lu_solve(A[m], S, piv, Y[m], NO);
+        return;
     }
-    return 0;
+    sim_vec v = sim_v(j.vx, 0.0, j.vz);
+    double out = 0.0;
+    for (int side = 0; side < 2; side++)
+        for (int ko = 0; ko < SIM_MS_N; ko++) {
+            double st = q->ex_st[ko], ct = q->ex_ct[ko], g = q->ex_g[ko];
+            double pm[SIM_MS_MODES] = {0.0};
+            for (int f = 0; f < NPHI && g > 0.0; f++) {
+                double cp = q->ex_c[f], sp = q->ex_s[f];
+                sim_vec o = side == s ? sim_v(st * cp, st * sp, ct) : sim_v(st * cp, -st * sp, -ct);
+                double pd = leave_density(q, s, v, o, j.acc[0]) * g;
+                if (pd != 0.0)
+                    for (int m = 0; m < SIM_MS_MODES; m++)
+                        pm[m] += pd * q->ex_m[m][f];
+            }
+            for (int m = 0; m < SIM_MS_MODES; m++)
+                Y[m][(size_t)r * NO + side * SIM_MS_N + ko] = (m ? 2.0 : 1.0) * pm[m] / NPHI;
+            out += 2.0 * M_PI * wk[ko] * pm[0] / NPHI;
+        }
+    double sc = out > 0.0 ? j.acc[1] / j.acc[0] / out : 0.0;
+    for (int m = 0; m < SIM_MS_MODES; m++) {
+        for (int x = 0; x < NO; x++)
+            Y[m][(size_t)r * NO + x] *= sc;
+        for (int x = 0; x < S; x++)
+            A[m][(size_t)r * S + x] /= -j.acc[0];
+    }
+}
+
+/* Incidence node x (side by polar node): the first facet's integrals,
+ * its albedo and where the light it masks goes into the chain. */
+static void first_facet(const ms_quad *q, ms_work *wm, int x)
+{
+    int s = x / SIM_MS_N;
+    double th = node_th(x % SIM_MS_N);
+    ms_job j;
+    job_for(&j, q, s, 1, sin(th), cos(th));
+    j.g1i = sim_ndf_g1(q->d, cos(th));
+    double next[NS][SIM_MS_MODES] = {{0.0}};
+    j.next = next;
+    if (j.g1i > 0.0)
+        integrate(&j);
+    for (int mode = 0; mode < SIM_MS_MODES; mode++)
+        for (int r = 0; r < NS; r++)
+            wm->c[x][mode][r] = next[r][mode];
+    memcpy(wm->acc[x], j.acc, sizeof j.acc);
+}
+
+/* Mode m: the chain's system solved for its exits (wm->Y[m] in place;
+ * wm->singular[m] when it has no solution), then each incidence's lobe
+ * (m->F[m], before the balance). */
+static void chain_solve(sim_ms *ms, ms_work *wm, int m)
+{
+    static const int S = NS;
+    int piv[NS];
+    double *A = wm->A[m], *Y = wm->Y[m];
+    for (int r = 0; r < S; r++)
+        A[(size_t)r * S + r] += 1.0;
+    wm->singular[m] = sim_lu_factor(A, S, piv) != 0;
+    if (wm->singular[m])
+        return;
+    sim_lu_solve(A, S, piv, Y, NO);
+    for (int x = 0; x < NO; x++) {
+        int s = x / SIM_MS_N, k = x % SIM_MS_N;
+        double E = fmin(1.0, wm->acc[x][0]), scale = wm->acc[x][1] > 0.0 ? (1.0 - E) / wm->acc[x][1] : 0.0;
+        double h[NO] = {0.0};
+        for (int r = 0; r < S; r++) {
+            double cr = wm->c[x][m][r];
+            if (cr != 0.0)
+                for (int o = 0; o < NO; o++)
+                    h[o] += cr * Y[(size_t)r * NO + o];
+        }
+        for (int o = 0; o < NO; o++) /* per solid angle over mu_o */
+            ms->F[m][s][o / SIM_MS_N][k][o % SIM_MS_N] = scale * h[o] / cos(node_th(o % SIM_MS_N));
+    }
 }
 
 /* int hat_k(theta) sin theta cos^p theta dtheta: a polar node's share of
@@ -395,24 +441,50 @@ static void node_weights(double *wk, int p)
     }
 }
 
-/* A few modes of a lobe that leans hard (Beckmann 0.3 at 75 deg) go
- * negative backward, and a point's value cut at 0 there makes light (1 to
- * 2 % of the plate's): the modes above 0 are scaled down until the lobe is
- * nowhere negative (the same factor for a pair and its reverse, which
- * keeps reciprocity; the energy is mode 0's). */
-static void positive(sim_ms *m, int a, int b, int i, int o)
+enum { NCHK = 2 * SIM_MS_MODES }; /* azimuths over [0, pi] a lobe's sign is checked on */
+
+/* A narrow lobe that leans hard (Beckmann 0.3 at 75 deg) cut at
+ * SIM_MS_MODES rings negative backward (Gibbs), and a point's value cut at
+ * 0 there makes light (0.3 % of the plate's at 12 modes): the modes are
+ * damped toward Fejer's means, by (1 - t m / SIM_MS_MODES), with the least
+ * t that leaves the lobe nowhere negative (Fejer's own, t = 1, keeps a
+ * positive lobe positive; scaling the modes alike instead flattened the
+ * lean: Beckmann 0.3's R 60 11 % of peak off the walk, 0.6 % so). The
+ * damped lobe is a(phi) - t b(phi): t's bounds in closed form. Pair and
+ * reverse differ by a positive factor and get the same t (reciprocity
+ * kept); mode 0, the energy, stays. Where even t = 1 leaves it negative
+ * (a lobe the chain made so) its damped modes are scaled alike too. */
+static void positive(sim_ms *m, int a, int b, int i, int o, const double (*cs)[SIM_MS_MODES])
 {
-    enum { NCHK = 32 };
-    double f0 = m->F[0][a][b][i][o], worst = 0.0;
-    for (int k = 0; k <= NCHK; k++) {
-        double ph = M_PI * k / NCHK, g = 0.0;
-        for (int mode = 1; mode < SIM_MS_MODES; mode++)
-            g += m->F[mode][a][b][i][o] * cos(mode * ph);
-        worst = fmax(worst, -g);
-    }
-    double lam = worst > f0 ? (f0 > 0.0 ? f0 / worst : 0.0) : 1.0;
+    double f[SIM_MS_MODES], lo = 0.0, hi = INFINITY, least = INFINITY;
+    for (int mode = 0; mode < SIM_MS_MODES; mode++)
+        f[mode] = m->F[mode][a][b][i][o];
+    double sum = 0.0;
     for (int mode = 1; mode < SIM_MS_MODES; mode++)
-        m->F[mode][a][b][i][o] *= lam;
+        sum += fabs(f[mode]);
+    if (sum <= f[0]) /* nowhere negative, wherever it is looked at */
+        return;
+    for (int k = 0; k <= NCHK; k++) {
+        double va = f[0], vb = 0.0;
+        for (int mode = 1; mode < SIM_MS_MODES; mode++) {
+            va += f[mode] * cs[k][mode];
+            vb += f[mode] * cs[k][mode] * mode / SIM_MS_MODES;
+        }
+        least = fmin(least, va - vb);
+        if (vb < 0.0)
+            lo = fmax(lo, va / vb);
+        else if (vb > 0.0)
+            hi = fmin(hi, va / vb);
+        else if (va < 0.0)
+            lo = INFINITY;
+    }
+    if (lo == 0.0)
+        return;
+    double t = lo <= hi && lo <= 1.0 ? lo : 1.0, lam = 1.0;
+    if (t == 1.0 && least < 0.0) /* the higher modes' most negative damped sum is f0 - least */
+        lam = f[0] > 0.0 ? f[0] / (f[0] - least) : 0.0;
+    for (int mode = 1; mode < SIM_MS_MODES; mode++)
+        m->F[mode][a][b][i][o] = lam * (1.0 - t * mode / SIM_MS_MODES) * f[mode];
 }
 
 /* Reciprocity and energy at once: K(x, y) = F(x -> y) / eta_y^2 over both
@@ -427,7 +499,10 @@ static void positive(sim_ms *m, int a, int b, int i, int o)
 static void balance(sim_ms *m, ms_work *wm)
 {
     enum { X = 2 * SIM_MS_N };
-    double(*K)[X][X] = wm->K, u[X], t[X], d[X];
+    double(*K)[X][X] = wm->K, u[X], t[X], d[X], cs[NCHK + 1][SIM_MS_MODES];
+    for (int k = 0; k <= NCHK; k++)
+        for (int mode = 0; mode < SIM_MS_MODES; mode++)
+            cs[k][mode] = cos(mode * M_PI * k / NCHK);
     for (int x = 0; x < X; x++) {
         int a = x / SIM_MS_N, i = x % SIM_MS_N;
         double ea = a ? m->n : 1.0;
@@ -464,11 +539,54 @@ static void balance(sim_ms *m, ms_work *wm)
             double eb = b ? m->n : 1.0;
             for (int mode = 0; mode < SIM_MS_MODES; mode++)
                 m->F[mode][a][b][i][o] = eb * eb * d[x] * K[mode][x][y] * d[y];
-            positive(m, a, b, i, o);
+            positive(m, a, b, i, o, cs);
         }
 }
 
+/* One thread's share of a phase: items t, t + step, ... */
+typedef struct {
+    const ms_quad *q;
+    ms_work *wm;
+    sim_ms *ms;
+    int phase, t, step;
+} ms_thread;
+
+static void *ms_worker(void *arg)
+{
+    const ms_thread *w = arg;
+    if (w->phase == 0) /* the facet integrals: the first facet's per incidence node, the chain's per ray */
+        for (int i = w->t; i < NO + NS; i += w->step) {
+            if (i < NO)
+                first_facet(w->q, w->wm, i);
+            else
+                chain_ray(w->q, w->wm->wk, w->wm, i - NO);
+        }
+    else
+        for (int m = w->t; m < SIM_MS_MODES; m += w->step)
+            chain_solve(w->ms, w->wm, m);
+    return NULL;
+}
+
+static void ms_phase(ms_thread *jobs, int nt)
+{
+    pthread_t tid[SIM_MS_THREADS];
+    int started[SIM_MS_THREADS] = {0};
+    for (int t = 1; t < nt; t++)
+        started[t] = pthread_create(&tid[t], NULL, ms_worker, &jobs[t]) == 0;
+    ms_worker(&jobs[0]);
+    for (int t = 1; t < nt; t++)
+        if (started[t])
+            pthread_join(tid[t], NULL);
+        else
+            ms_worker(&jobs[t]);
+}
+
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
+{
+    return sim_ms_init_on(m, d, n, 1, err, errlen);
+}
+
+int sim_ms_init_on(sim_ms *m, const sim_ndf *d, double n, int threads, char *err, size_t errlen)
 {
     if (!d->shadowing) {
         snprintf(err, errlen, "multiple scattering needs shadowing: without masking no light is lost to give back");
@@ -496,44 +614,32 @@ int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
         q.ex_ct[k] = cos(node_th(k));
         q.ex_g[k] = sim_ndf_g1(d, q.ex_ct[k]);
     }
-    ms_work *wm = malloc(sizeof *wm);
+    ms_work *wm = calloc(1, sizeof *wm);
     if (!wm) {
         snprintf(err, errlen, "multiple scattering: out of memory");
         return -1;
     }
-    double(*Y)[NS * NO] = wm->Y, wk[SIM_MS_N], c[SIM_MS_MODES][NS];
-    node_weights(wk, 0);
-    if (chain_solve(&q, wk, wm)) {
-        snprintf(err, errlen, "multiple scattering: the chain of facets has no solution (singular)");
-        free(wm);
-        return -1;
-    }
     memset(m, 0, sizeof *m);
     m->n = n;
+    node_weights(wm->wk, 0);
     node_weights(m->wmu, 1);
-    for (int s = 0; s < 2; s++)
-        for (int k = 0; k < SIM_MS_N; k++) {
-            double th = node_th(k);
-            ms_job j;
-            job_for(&j, &q, s, 1, sin(th), cos(th));
-            j.g1i = sim_ndf_g1(d, cos(th));
-            memset(c, 0, sizeof c);
-            for (int mode = 0; mode < SIM_MS_MODES; mode++)
-                j.next[mode] = c[mode];
-            if (j.g1i > 0.0)
-                integrate(&j);
-            double E = fmin(1.0, j.acc[0]), scale = j.acc[1] > 0.0 ? (1.0 - E) / j.acc[1] : 0.0;
-            m->E[s][k] = E;
-            m->ET[s][k] = fmin(E, j.acc[2]);
-            for (int mode = 0; mode < SIM_MS_MODES; mode++)
-                for (int o = 0; o < NO; o++) {
-                    double h = 0.0;
-                    for (int r = 0; r < NS; r++)
-                        h += c[mode][r] * Y[mode][(size_t)r * NO + o];
-                    int side = o / SIM_MS_N, ko = o % SIM_MS_N;
-                    m->F[mode][s][side][k][ko] = scale * h / cos(node_th(ko)); /* per solid angle over mu_o */
-                }
+    int nt = threads < 1 ? 1 : threads > SIM_MS_THREADS ? SIM_MS_THREADS : threads;
+    ms_thread jobs[SIM_MS_THREADS];
+    for (int phase = 0; phase < 2; phase++) {
+        for (int t = 0; t < nt; t++)
+            jobs[t] = (ms_thread){.q = &q, .wm = wm, .ms = m, .phase = phase, .t = t, .step = nt};
+        ms_phase(jobs, nt);
+    }
+    for (int mode = 0; mode < SIM_MS_MODES; mode++)
+        if (wm->singular[mode]) {
+            snprintf(err, errlen, "multiple scattering: the chain of facets has no solution (singular)");
+            free(wm);
+            return -1;
         }
+    for (int x = 0; x < NO; x++) {
+        m->E[x / SIM_MS_N][x % SIM_MS_N] = fmin(1.0, wm->acc[x][0]);
+        m->ET[x / SIM_MS_N][x % SIM_MS_N] = fmin(m->E[x / SIM_MS_N][x % SIM_MS_N], wm->acc[x][2]);
+    }
     balance(m, wm);
     free(wm);
     return 0;

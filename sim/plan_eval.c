@@ -297,7 +297,7 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
 {
     int N = p->g.n, Na = p->a.n;
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
-    if (sim_ms_init(&w->ms, &w->ndf, p->n, err, errlen))
+    if (sim_ms_init_on(&w->ms, &w->ndf, p->n, w->threads, err, errlen))
         return -1;
     for (int m = 0; m < SIM_MS_MODES; m++) {
         w->msA[m] = malloc(sizeof(double) * (size_t)N * N);

@@ -154,16 +154,66 @@ static void model_splits_as_the_walk_does(void **st)
     gsl_rng_free(rng);
 }
 
+/* The lobe's series (sim_ms_mode summed, before sim_ms_bsdf's cut at 0)
+ * is nowhere negative, on a grid finer than the tables' own check, for
+ * Beckmann 0.3 (a narrow lobe that leans hard: its modes ring) and GGX 0.6,
+ * every pair of sides; mode 0 holds the energy (1 - E, from both sides'
+ * sim_ms_energy); and the tables are the same on 1, 2 and 3 threads. */
+static void lobe_is_positive_on_any_threads(void **st)
+{
+    (void)st;
+    static const char *ndf[] = {"beckmann:alpha=0.3", "ggx:alpha=0.6"};
+    static sim_ms m[3];
+    for (int k = 0; k < 2; k++) {
+        char err[SIM_ERRLEN];
+        sim_ndf_spec spec;
+        sim_ndf d;
+        assert_int_equal(sim_ndf_parse(ndf[k], &spec, err, sizeof err), 0);
+        assert_int_equal(sim_ndf_init(&d, &spec, SIM_SHADOW_CORRELATED, err, sizeof err), 0);
+        for (int t = 0; t < 3; t++)
+            assert_int_equal(sim_ms_init_on(&m[t], &d, 1.5, t + 1, err, sizeof err), 0);
+        assert_memory_equal(&m[0], &m[1], sizeof m[0]);
+        assert_memory_equal(&m[0], &m[2], sizeof m[0]);
+        for (int a = 0; a < 2; a++)
+            for (int b = 0; b < 2; b++) {
+                double least = 0.0, top = 0.0;
+                for (double ti = 1.0; ti < 90.0; ti += 4.0)
+                    for (double to = 1.0; to < 90.0; to += 4.0) {
+                        double f[SIM_MS_MODES];
+                        for (int mode = 0; mode < SIM_MS_MODES; mode++)
+                            f[mode] = sim_ms_mode(&m[0], mode, a, cos(ti * DEG), b, cos(to * DEG));
+                        for (int q = 0; q <= 360; q++) {
+                            double v = 0.0;
+                            for (int mode = 0; mode < SIM_MS_MODES; mode++)
+                                v += f[mode] * cos(mode * q * M_PI / 360.0);
+                            top = fmax(top, v);
+                            least = fmin(least, v);
+                        }
+                    }
+                print_message("%s, %s to %s: the lobe's least value %.1e of its peak\n", ndf[k], a ? "glass" : "air",
+                              b ? "glass" : "air", least / top);
+                /* between the nodes (cubic in the incidence) and the checked azimuths a little is left */
+                assert_true(top > 0.0 && least >= -1e-3 * top);
+            }
+        for (int glass = 0; glass < 2; glass++)
+            for (double ti = 0.0; ti < 89.0; ti += 8.0) {
+                double mu = cos(ti * DEG), lost = 1.0 - sim_ms_albedo(&m[0], glass, mu);
+                double e = sim_ms_energy(&m[0], glass, 0, mu) + sim_ms_energy(&m[0], glass, 1, mu);
+                if (fabs(e - lost) > 2e-3 * fmax(lost, 0.05))
+                    fail_msg("%s from the %s at %g: lobe energy %.5f, lost %.5f", ndf[k], glass ? "glass" : "air",
+                             ti, e, lost);
+            }
+        sim_ndf_free(&d);
+    }
+}
+
 /* The plate against the mc engine's random walk (GGX 0.6, rough back):
- * light leaving through the rough face at normal incidence (T 0, where
- * the multiply scattered light is most of what the model's lobe must get
- * right in shape: measured 0.14 % of peak) within 1 % of peak and 4
- * standard errors; every curve at least twice as close as single
- * scattering (measured: R 0 2.8 % against 92 %, T 45 1.6 % against 10 %,
- * R 45 2.5 % against 81 %; the goal of 1 % everywhere is not met: the
- * lobe's two azimuthal modes are too few for the forward lean at oblique
- * incidence, and its shape from the glass near normal is 10 % low, see
- * bench_scatter). */
+ * every curve but R at normal incidence within 1 % of peak and 4
+ * standard errors of the walk (measured: T 0 0.15 %, T 45 0.29 %, R 45
+ * 0.94 %), and at least twice as close as single scattering. R 0 is the
+ * goal's known miss (3.3 % against 92 %: the lobe from the glass near
+ * normal is 3 to 4 % low, the chain's later facets leaving by the mean G1
+ * whatever their heights; see bench_scatter). */
 static void plate_against_the_walk(void **st)
 {
     (void)st;
@@ -189,7 +239,7 @@ static void plate_against_the_walk(void **st)
                 double d = fabs(f.bsdf[k] - w.bsdf[k]);
                 worst = fmax(worst, d / peak);
                 worst1 = fmax(worst1, fabs(one.bsdf[k] - w.bsdf[k]) / peak);
-                if (ti == 0.0 && side == SIM_SIDE_T && d > 0.01 * peak + 4.0 * w.std[k])
+                if (!(ti == 0.0 && side == SIM_SIDE_R) && d > 0.01 * peak + 4.0 * w.std[k])
                     fail_msg("%c at %g/%g deg: fast %.5f, walk %.5f +- %.5f", side ? 'R' : 'T', ti,
                              p[k].theta_s / DEG, f.bsdf[k], w.bsdf[k], w.std[k]);
             }
@@ -257,6 +307,7 @@ int main(void)
         cmocka_unit_test(plate_keeps_the_energy),
         cmocka_unit_test(plate_is_reciprocal),
         cmocka_unit_test(model_splits_as_the_walk_does),
+        cmocka_unit_test(lobe_is_positive_on_any_threads),
         cmocka_unit_test(plate_against_the_walk),
         cmocka_unit_test(fit_chooses_by_bic),
     };

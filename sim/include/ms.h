@@ -27,9 +27,14 @@
 
 #include "ndf.h"
 
-#define SIM_MS_N 18  /* polar nodes per side, the midpoints of 5-deg steps */
-#define SIM_MS_NP 25 /* the chain's travel-angle nodes over [0, 180] deg */
-#define SIM_MS_MODES 4 /* azimuthal modes of the lobe */
+/* Measured against the walk (bench_scatter's curves; 12 polar nodes left
+ * E 0.005 off at 80 deg, 10-deg travel nodes cost nothing in accuracy
+ * against 7.5, 15-deg ones up to 0.4 % of peak): */
+#define SIM_MS_N 18     /* polar nodes per side, the midpoints of 5-deg steps */
+#define SIM_MS_NP 19    /* the chain's travel-angle nodes over [0, 180] deg, by 10 */
+#define SIM_MS_MODES 16 /* azimuthal modes of the lobe: Beckmann 0.3's leaning lobe needs them (R 60: 4 modes
+                         * 11 % of peak, 8 8 %, 16 0.6 %) even where the plan keeps fewer, for the lobe to be
+                         * positive without damping its lean */
 
 typedef struct sim_ms_s {
     double n;
@@ -45,6 +50,11 @@ typedef struct sim_ms_s {
  * or a chain with no solution. Keeps nothing allocated (m needs no free);
  * m does not keep d. */
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen);
+/* sim_ms_init on up to `threads` threads (at most SIM_MS_THREADS; the
+ * tables are the same on any number): the facet integrals and the modes'
+ * solves shared. Fails as sim_ms_init. */
+#define SIM_MS_THREADS 8
+int sim_ms_init_on(sim_ms *m, const sim_ndf *d, double n, int threads, char *err, size_t errlen);
 
 /* Mode `mode` (0 to SIM_MS_MODES - 1; others are 0) of the lobe from
  * polar cosine mu_i on side from_glass (0 air, 1 glass) to mu_o on side
