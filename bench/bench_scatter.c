@@ -17,9 +17,12 @@
  * data are fitted a second time with the fast engine's multiple
  * scattering (sim/ms.h), side by side.
  *
- * Then the fast engine's multiple scattering against the walk itself (the
- * mc values without the noise): the largest difference per curve in % of
- * its peak (the rough back's delta left out), beside single scattering's,
+ * Then the fast engine's multiple scattering against the walk itself (made
+ * again at 5x the photons, argv[2] sets them; its values without noise):
+ * the largest difference per curve in % of its peak (the rough back's
+ * delta left out), beside single scattering's and the walk's own largest
+ * standard error (the R curves' peaks are small: at 40000 photons their
+ * noise was 1 to 2.5 % of peak, more than the model's error),
  * and what it costs: the median of 9 evaluations of a plan of these points
  * with it over the median without it, in the same run, on one thread and
  * on two (the fit's threads here). */
@@ -114,7 +117,8 @@ static void fit_and_print(const sim_scene *f, double truth, const fit_obs *obs, 
 /* Fast engine, multiple or single scattering, on the data's points: the
  * worst difference from the walk per curve (% of its peak), and the
  * evaluation's median seconds. Exits on an engine error. */
-static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double secs[2])
+static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double noise[NI][2],
+                          double secs[2])
 {
     static sim_point pts[N_PTS];
     static double v[N_PTS];
@@ -143,7 +147,7 @@ static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, doub
     sim_plan_free(plan);
     for (int i = 0; i < NI; i++)
         for (int side = 0; side < 2; side++) {
-            double peak = 0.0, most = 0.0;
+            double peak = 0.0, most = 0.0, se = 0.0;
             for (size_t k = 0; k < n; k++) {
                 const sim_point *p = &pts[k];
                 int delta = s->rough == SIM_ROUGH_BACK && p->side == SIM_SIDE_R && fabs(p->theta_s - p->theta_i) < 1e-9;
@@ -151,18 +155,21 @@ static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, doub
                     continue;
                 peak = fmax(peak, raw[k]);
                 most = fmax(most, fabs(v[k] - raw[k]));
+                se = fmax(se, raw_std[k]);
             }
             worst[i][side] = peak > 0.0 ? 100.0 * most / peak : 0.0;
+            noise[i][side] = peak > 0.0 ? 100.0 * se / peak : 0.0;
         }
 }
 
 int main(int argc, char **argv)
 {
-    long samples = argc > 1 ? atol(argv[1]) : 40000;
+    long samples = argc > 1 ? atol(argv[1]) : 40000, ref = argc > 2 ? atol(argv[2]) : 5 * samples;
     static const char *truth[] = {"beckmann:alpha=0.3", "beckmann:alpha=0.6", "ggx:alpha=0.3", "ggx:alpha=0.6"};
     enum { NT = sizeof truth / sizeof *truth };
     static fit_obs obs[N_PTS];
-    double worst[NT][2][NI][2], cost[NT][2][2];
+    static fit_obs ref_obs[N_PTS];
+    double worst[NT][2][NI][2], noise[NT][NI][2], cost[NT][2][2];
     printf("\nmultiple scattering: mc data (%ld photons per incidence; every order by the random walk, single scattering\n"
            "with its correlated shadowing, or with the fit's separable one as the control) fitted by today's fit (fast\n"
            "engine, single scattering, separable shadowing, family known, no nodes); the walk's data also by the fast\n"
@@ -194,27 +201,31 @@ int main(int argc, char **argv)
             if (multiple) {
                 printf(" |");
                 fit_and_print(&s, s.ndf.width, obs, n);
-                for (int m = 0; m < 2; m++) { /* against the walk itself: multiple, then single (correlated) */
+                double ref_rt[NI], ref_secs;
+                make_data(&s, ref, ref_obs, ref_rt, &ref_secs); /* the walk itself, at more photons */
+                for (int m = 0; m < 2; m++) { /* against it: multiple, then single (correlated) */
                     f = s;
                     f.scattering = m ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;
-                    engine_errors(&f, obs, n, worst[t][m], cost[t][m]);
+                    engine_errors(&f, ref_obs, n, worst[t][m], noise[t], cost[t][m]);
                 }
             }
             printf("\n");
             fflush(stdout);
         }
-    printf("\nthe fast engine against the random walk (the data above without noise): the largest difference per curve,\n"
-           "%% of its peak, with multiple scattering / with single scattering; the evaluation with multiple scattering\n"
-           "over without (medians of 9, %zu points; one thread, then two: the fit's)\n", (size_t)N_PTS);
-    printf("  %-20s %-15s %-15s %-15s %-15s %-15s %-15s %s\n", "truth", "T 0", "T 30", "T 60", "R 0", "R 30", "R 60",
+    printf("\nthe fast engine against the random walk (%ld photons per incidence, without noise): the largest difference\n"
+           "per curve, %% of its peak, with multiple scattering / with single scattering (in brackets: the walk's own\n"
+           "largest standard error there, %% of peak); the evaluation with multiple scattering over without (medians\n"
+           "of 9, %zu points; one thread, then two: the fit's)\n", ref, (size_t)N_PTS);
+    printf("  %-20s %-22s %-22s %-22s %-22s %-22s %-22s %s\n", "truth", "T 0", "T 30", "T 60", "R 0", "R 30", "R 60",
            "cost");
     for (size_t t = 0; t < NT; t++) {
         printf("  %-20s", truth[t]);
         for (int side = 0; side < 2; side++)
             for (int i = 0; i < NI; i++) {
-                char cell[32];
-                snprintf(cell, sizeof cell, "%.2f / %.2f", worst[t][0][i][side], worst[t][1][i][side]);
-                printf(" %-15s", cell);
+                char cell[48];
+                snprintf(cell, sizeof cell, "%.2f / %.2f (%.2f)", worst[t][0][i][side], worst[t][1][i][side],
+                         noise[t][i][side]);
+                printf(" %-22s", cell);
             }
         printf(" %.2fx (%.1f / %.1f ms), %.2fx on 2 threads\n", cost[t][0][0] / cost[t][1][0], 1e3 * cost[t][0][0],
                1e3 * cost[t][1][0], cost[t][0][1] / cost[t][1][1]);

@@ -9,6 +9,7 @@
  * the glass's is the air's turned over about x (y and z change sign), with
  * the same density of facets, and azimuths measured from +x keep their
  * cosine. */
+#define _DEFAULT_SOURCE /* lgamma_r: the tables are made on several threads */
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -75,6 +76,8 @@ typedef struct {
     int s, albedo;
     double vx, vz, e, ct_tir; /* e = eta_s / eta_other; ct_tir: below this c a facet totally reflects (or 0) */
     double g1i;               /* albedo: G1 of the incidence */
+    double lv;                /* a ray of the chain going down into its side's surface: Lambda of its reverse
+                               * (see escape); -1 otherwise */
     double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
                                * E's part that crosses; the chain: the facets' visible area, the light that
                                * leaves */
@@ -203,8 +206,37 @@ static void integrate(ms_job *j)
 
 static void job_for(ms_job *j, const ms_quad *q, int s, int albedo, double vx, double vz)
 {
-    *j = (ms_job){.q = q, .s = s, .albedo = albedo, .vx = vx, .vz = vz, .e = q->eta[s] / q->eta[!s]};
+    *j = (ms_job){.q = q, .s = s, .albedo = albedo, .vx = vx, .vz = vz, .e = q->eta[s] / q->eta[!s], .lv = -1.0};
     j->ct_tir = j->e > 1.0 ? sqrt(1.0 - 1.0 / (j->e * j->e)) : 0.0;
+    if (!albedo && vz > 0.0) {
+        double g = sim_ndf_g1(q->d, vz);
+        j->lv = g > 0.0 ? 1.0 / g - 1.0 : -1.0;
+    }
+}
+
+/* The chance that light leaving the chain's next facet toward o gets out
+ * (g1 = G1(o)), to the ray's own side or through to the other. Smith's
+ * heights: a ray starting at height u (the height's CDF, uniform over a
+ * ray's starting points) that goes up and is masked meets its facet at a
+ * height uniform again, where the mean G1 is right; one going down (its
+ * reverse's Lambda lv) meets it below, at x with density
+ * (1 + lv)(1 - x^lv) / lv, whence the light gets out to its side with
+ * E[x^Lo] = g1 (1 + lv) / (1 + lv + Lo) and to the other side (whose
+ * heights are 1 - x) with E[(1 - x)^Lo] = (1 + lv) / lv (g1 - B(1 + lv,
+ * 1 + Lo)). Measured against the
+ * walk: the mean G1 alone left the lobe from the glass at normal
+ * incidence 10 % low at normal exit and twice the walk's at 85 deg. */
+static double escape(const ms_job *j, double g1, int same_side)
+{
+    if (j->lv < 0.0 || g1 <= 0.0 || g1 >= 1.0)
+        return g1;
+    double lo = 1.0 / g1 - 1.0, lv = j->lv;
+    if (same_side)
+        return g1 * (1.0 + lv) / (1.0 + lv + lo);
+    lv = fmax(lv, 1e-6); /* the limit's error is of order lv; the difference keeps 10 digits */
+    int s1, s2, s3;
+    double B = exp(lgamma_r(1.0 + lv, &s1) + lgamma_r(1.0 + lo, &s2) - lgamma_r(2.0 + lv + lo, &s3));
+    return fmin(1.0, (1.0 + lv) / lv * (g1 - B));
 }
 
 
@@ -262,12 +294,12 @@ static void facet(ms_job *j, double w, double st, double ct, double cp, double s
         }
         return;
     }
-    double wc = w * c, er = oz > 0.0 ? sim_ndf_g1(q->d, oz) : 0.0;
+    double wc = w * c, er = oz > 0.0 ? escape(j, sim_ndf_g1(q->d, oz), 1) : 0.0;
     j->acc[0] += wc;
     j->acc[1] += wc * F * er;
     go(j, s, ox, oy, oz, wc * F * (1.0 - er));
     if (isfinite(tz)) {
-        double et = tz < 0.0 ? sim_ndf_g1(q->d, -tz) : 0.0;
+        double et = tz < 0.0 ? escape(j, sim_ndf_g1(q->d, -tz), 0) : 0.0;
         j->acc[1] += wc * (1.0 - F) * et;
         go(j, !s, tx, -ty, -tz, wc * (1.0 - F) * (1.0 - et));
     }
@@ -354,7 +386,7 @@ static void chain_ray(const ms_quad *q, const double *wk, ms_work *wm, int r)
     double out = 0.0;
     for (int side = 0; side < 2; side++)
         for (int ko = 0; ko < SIM_MS_N; ko++) {
-            double st = q->ex_st[ko], ct = q->ex_ct[ko], g = q->ex_g[ko];
+            double st = q->ex_st[ko], ct = q->ex_ct[ko], g = escape(&j, q->ex_g[ko], side == s);
             double pm[SIM_MS_MODES] = {0.0};
             for (int f = 0; f < NPHI && g > 0.0; f++) {
                 double cp = q->ex_c[f], sp = q->ex_s[f];

@@ -209,11 +209,11 @@ static void lobe_is_positive_on_any_threads(void **st)
 
 /* The plate against the mc engine's random walk (GGX 0.6, rough back):
  * every curve but R at normal incidence within 1 % of peak and 4
- * standard errors of the walk (measured: T 0 0.15 %, T 45 0.29 %, R 45
- * 0.94 %), and at least twice as close as single scattering. R 0 is the
- * goal's known miss (3.3 % against 92 %: the lobe from the glass near
- * normal is 3 to 4 % low, the chain's later facets leaving by the mean G1
- * whatever their heights; see bench_scatter). */
+ * standard errors of the walk (measured: T 0 0.17 %, T 45 0.22 %, R 45
+ * 1.05 %), and at least twice as close as single scattering. R 0 is the
+ * goal's known miss (2.6 % against 92 %: the lobe from the glass near
+ * normal is 6 % low at normal exit; the chain's escapes know a facet's
+ * height only to first order; see bench_scatter). */
 static void plate_against_the_walk(void **st)
 {
     (void)st;
