@@ -76,8 +76,8 @@ typedef struct {
     int s, albedo;
     double vx, vz, e, ct_tir; /* e = eta_s / eta_other; ct_tir: below this c a facet totally reflects (or 0) */
     double g1i;               /* albedo: G1 of the incidence */
-    double lv;                /* a ray of the chain going down into its side's surface: Lambda of its reverse
-                               * (see escape); -1 otherwise */
+    double lv, lg_lv;         /* a ray of the chain going down into its side's surface: Lambda of its reverse
+                               * (see escape), and ln Gamma(1 + lv + 1e-6); lv -1 otherwise */
     double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
                                * E's part that crosses; the chain: the facets' visible area, the light that
                                * leaves */
@@ -210,7 +210,10 @@ static void job_for(ms_job *j, const ms_quad *q, int s, int albedo, double vx, d
     j->ct_tir = j->e > 1.0 ? sqrt(1.0 - 1.0 / (j->e * j->e)) : 0.0;
     if (!albedo && vz > 0.0) {
         double g = sim_ndf_g1(q->d, vz);
-        j->lv = g > 0.0 ? 1.0 / g - 1.0 : -1.0;
+        int sg;
+        j->lv = g > 0.0 ? fmax(1.0 / g - 1.0, 1e-6) : -1.0; /* the limit lv -> 0 to an error of order lv; the
+                                                              * difference in escape keeps 10 digits */
+        j->lg_lv = j->lv > 0.0 ? lgamma_r(1.0 + j->lv, &sg) : 0.0;
     }
 }
 
@@ -233,9 +236,8 @@ static double escape(const ms_job *j, double g1, int same_side)
     double lo = 1.0 / g1 - 1.0, lv = j->lv;
     if (same_side)
         return g1 * (1.0 + lv) / (1.0 + lv + lo);
-    lv = fmax(lv, 1e-6); /* the limit's error is of order lv; the difference keeps 10 digits */
-    int s1, s2, s3;
-    double B = exp(lgamma_r(1.0 + lv, &s1) + lgamma_r(1.0 + lo, &s2) - lgamma_r(2.0 + lv + lo, &s3));
+    int s2, s3;
+    double B = exp(j->lg_lv + lgamma_r(1.0 + lo, &s2) - lgamma_r(2.0 + lv + lo, &s3));
     return fmin(1.0, (1.0 + lv) / lv * (g1 - B));
 }
 
@@ -350,7 +352,7 @@ typedef struct {
 /* The chain: Y_m = M_m Y_m + B_m over its rays, M_m the light a ray
  * passes to the next (mode m: times the cosine of the turn in azimuth,
  * which composes), B_m the modes of what it sends out, per solid angle at
- * each exit node: in closed form (leave_density times G1 to get out), so
+ * each exit node: in closed form (leave_density times the escape), so
  * that the exits are smooth in angle, scaled to the facet quadrature's own
  * share that leaves (the chain then keeps all the light). Ray r's rows of
  * A (M_m, to become 1 - M_m) and Y (B_m, solved in place by chain_solve). */
@@ -522,10 +524,9 @@ static void positive(sim_ms *m, int a, int b, int i, int o, const double (*cs)[S
 /* Reciprocity and energy at once: K(x, y) = F(x -> y) / eta_y^2 over both
  * sides' nodes is symmetric for a reciprocal lobe, and a lobe that keeps
  * the energy has sum_y K(x, y) u_y = 1 - E(x) with u_y = eta_y^2 2 pi int
- * hat_y mu dmu. The chain's lobe is neither exactly (its later facets
- * leave by the mean G1, not by their heights: it sends too little to
- * grazing exits, where reciprocity says the light arriving at grazing,
- * masked the most, comes out): K is made symmetric, then scaled as
+ * hat_y mu dmu. The chain's lobe is neither exactly (its facets' heights
+ * are known to first order only, and the first facet's correlation is not
+ * carried on): K is made symmetric, then scaled as
  * D K D (a symmetric Sinkhorn balance) to the energy; the modes above 0
  * are made symmetric and scaled with the same D. */
 static void balance(sim_ms *m, ms_work *wm)

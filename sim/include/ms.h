@@ -7,9 +7,11 @@
  * the rest, 1 - E, is the light a facet masks after its first scattering.
  * Where that light goes follows a chain of facets: each ray meets the next
  * facet as the visible normals of its direction, reflects or refracts by
- * Fresnel, and leaves with Smith's G1 of its new direction (the first
- * facet's escape is the correlated G2 / G1, as in single scattering; later
- * facets are met at heights the first one's correlation no longer tells).
+ * Fresnel, and leaves by Smith's masking of its new direction at the
+ * height it met the facet (the first facet's escape is the correlated
+ * G2 / G1, as in single scattering; a later ray that went down met its
+ * facet below its start, where less light gets out to its side and more
+ * through: to first order, each ray's start taken as a mean one).
  * The chain is a linear system over rays (side, travel angle), solved once
  * per azimuthal mode, for the light's exit per side and polar angle: the
  * model's lobe is
@@ -18,7 +20,8 @@
  * the surface as in rough.h), tabulated on polar nodes (cubic in the
  * incidence, linear in the exit), made reciprocal and energy-exact by a
  * symmetric balance of the tables (1 - E exactly) and nowhere negative
- * (the higher modes bounded by mode 0). The modes above 0 are what makes
+ * (the higher modes damped toward Fejer's means as far as it takes). The
+ * modes above 0 are what makes
  * the multiply scattered light lean forward at oblique incidence, as the
  * random walk's does (sim/walk.h, the reference it is tested against).
  * Frame and radiance convention as rough.h. */
