@@ -3,11 +3,11 @@
  * mode, the balance that makes them reciprocal, energy-exact and positive,
  * and their reading. */
 #include <math.h>
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "jobs.h"
 #include "lu.h"
 #include "ms_int.h"
 
@@ -274,20 +274,6 @@ static void *ms_worker(void *arg)
     return NULL;
 }
 
-static void ms_phase(ms_thread *jobs, int nt)
-{
-    pthread_t tid[SIM_MS_THREADS];
-    int started[SIM_MS_THREADS] = {0};
-    for (int t = 1; t < nt; t++)
-        started[t] = pthread_create(&tid[t], NULL, ms_worker, &jobs[t]) == 0;
-    ms_worker(&jobs[0]);
-    for (int t = 1; t < nt; t++)
-        if (started[t])
-            pthread_join(tid[t], NULL);
-        else
-            ms_worker(&jobs[t]);
-}
-
 int sim_ms_init(sim_ms *m, const sim_ndf *d, double n, char *err, size_t errlen)
 {
     return sim_ms_init_on(m, d, n, 1, err, errlen);
@@ -319,7 +305,7 @@ int sim_ms_init_on(sim_ms *m, const sim_ndf *d, double n, int threads, char *err
     for (int phase = 0; phase < 2; phase++) {
         for (int t = 0; t < nt; t++)
             jobs[t] = (ms_thread){.q = &q, .wm = wm, .ms = m, .phase = phase, .t = t, .step = nt};
-        ms_phase(jobs, nt);
+        sim_jobs_run(ms_worker, jobs, sizeof jobs[0], nt);
     }
     for (int mode = 0; mode < SIM_MS_MODES; mode++)
         if (wm->singular[mode]) {

@@ -11,12 +11,12 @@
  * from d (through the polished face) or from T d (through the rough
  * face), and a rough back's delta. */
 #include <math.h>
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fresnel.h"
+#include "jobs.h"
 #include "lu.h"
 #include "ms.h"
 #include "sim_plan.h"
@@ -535,22 +535,6 @@ static void *points_worker(void *vp)
     return NULL;
 }
 
-/* fn on every job, the first on the caller's thread (a thread that cannot
- * start: its job there too, after). */
-static void run_jobs(void *(*fn)(void *), eval_job *jobs, int nt)
-{
-    pthread_t tid[PLAN_THREADS];
-    int started[PLAN_THREADS] = {0};
-    for (int t = 1; t < nt; t++)
-        started[t] = pthread_create(&tid[t], NULL, fn, &jobs[t]) == 0;
-    fn(&jobs[0]);
-    for (int t = 1; t < nt; t++)
-        if (started[t])
-            pthread_join(tid[t], NULL);
-        else
-            fn(&jobs[t]);
-}
-
 /* The plan's points shared among nt threads, in equal runs. */
 static void all_points(const sim_plan *p, eval_ws *w, int nt, double *out)
 {
@@ -561,7 +545,7 @@ static void all_points(const sim_plan *p, eval_ws *w, int nt, double *out)
         jobs[t] = (eval_job){.p = p, .w = w, .t = t, .first = at, .count = c, .out = out};
         at += c;
     }
-    run_jobs(points_worker, jobs, nt);
+    sim_jobs_run(points_worker, jobs, sizeof jobs[0], nt);
 }
 
 /* Each incidence's energy line: the path orders the evaluation stands for
@@ -604,7 +588,7 @@ static int all_modes(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
         eval_job jobs[PLAN_THREADS];
         for (int t = 0; t < nt; t++)
             jobs[t] = (eval_job){.p = p, .w = w, .t = t, .step = nt, .m0 = 1};
-        run_jobs(modes_worker, jobs, nt);
+        sim_jobs_run(modes_worker, jobs, sizeof jobs[0], nt);
         for (int t = 0; t < nt; t++)
             rc = rc || jobs[t].rc;
     }
