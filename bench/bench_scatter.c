@@ -53,7 +53,7 @@ static double normal(unsigned long long *x)
  * incidence into rt. Exits on an engine error (a bench, not a library). */
 static double raw[N_PTS], raw_std[N_PTS]; /* the last data's mc values and errors, without the noise */
 
-static size_t make_data(const sim_scene *s, long samples, fit_obs *obs, double *rt, double *secs)
+static size_t make_data(const sim_scene *s, long samples, unsigned long seed, fit_obs *obs, double *rt, double *secs)
 {
     static sim_point pts[N_PTS];
     size_t n = 0;
@@ -61,7 +61,7 @@ static size_t make_data(const sim_scene *s, long samples, fit_obs *obs, double *
         for (int side = 0; side < 2; side++)
             for (int a = 0; a < NA; a++)
                 pts[n++] = (sim_point){(sim_side)side, 30.0 * i * DEG, (-85 + 5 * a) * DEG, 0.0};
-    sim_opts o = {.engine = SIM_ENGINE_MC, .samples = samples, .seed = 7};
+    sim_opts o = {.engine = SIM_ENGINE_MC, .samples = samples, .seed = seed};
     sim_result r;
     char err[SIM_ERRLEN];
     double t0 = bench_now();
@@ -115,8 +115,10 @@ static void fit_and_print(const sim_scene *f, double truth, const fit_obs *obs, 
 }
 
 /* Fast engine, multiple or single scattering, on the data's points: the
- * worst difference from the walk per curve (% of its peak), and the
- * evaluation's median seconds. Exits on an engine error. */
+ * worst difference from the walk (the last make_data's values) per curve
+ * and the walk's own largest standard error there (% of the curve's
+ * peak), and the evaluation's median seconds on one thread and on two.
+ * Exits on an engine error. */
 static void engine_errors(const sim_scene *s, const fit_obs *obs, size_t n, double worst[NI][2], double noise[NI][2],
                           double secs[2])
 {
@@ -189,7 +191,7 @@ int main(int argc, char **argv)
             s.scattering = multiple ? SIM_SCATTER_MULTIPLE : SIM_SCATTER_SINGLE;
             s.shadowing = kind ? SIM_SHADOW_CORRELATED : SIM_SHADOW_SEPARABLE;
             double rt[NI] = {0}, secs;
-            size_t n = make_data(&s, samples, obs, rt, &secs);
+            size_t n = make_data(&s, samples, 7, obs, rt, &secs);
             char energy[32];
             snprintf(energy, sizeof energy, "%.3f/%.3f/%.3f", rt[0], rt[1], rt[2]);
             printf("  %-20s %-10s %-20s %8.1f |", truth[t], kind == 2 ? "multiple" : kind ? "single-cor" : "single-sep",
@@ -202,7 +204,7 @@ int main(int argc, char **argv)
                 printf(" |");
                 fit_and_print(&s, s.ndf.width, obs, n);
                 double ref_rt[NI], ref_secs;
-                make_data(&s, ref, ref_obs, ref_rt, &ref_secs); /* the walk itself, at more photons */
+                make_data(&s, ref, 11, ref_obs, ref_rt, &ref_secs); /* the walk itself, more photons, its own seed */
                 for (int m = 0; m < 2; m++) { /* against it: multiple, then single (correlated) */
                     f = s;
                     f.scattering = m ? SIM_SCATTER_SINGLE : SIM_SCATTER_MULTIPLE;

@@ -30,8 +30,9 @@ typedef struct {
  * that the exits are smooth in angle, scaled to the facet quadrature's own
  * share that leaves (the chain then keeps all the light). Ray r's rows of
  * A (M_m, to become 1 - M_m) and Y (B_m, solved in place by chain_solve). */
-static void chain_ray(const ms_quad *q, const double *wk, ms_work *wm, int r)
+static void chain_ray(const ms_quad *q, ms_work *wm, int r)
 {
+    const double *wk = wm->wk;
     static const int S = MS_NS;
     double(*A)[MS_NS * MS_NS] = wm->A, (*Y)[MS_NS * MS_NO] = wm->Y;
     int s = r / SIM_MS_NP, k = r % SIM_MS_NP;
@@ -153,18 +154,19 @@ enum { NCHK = 2 * SIM_MS_MODES }; /* azimuths over [0, pi] a lobe's sign is chec
 
 /* A narrow lobe that leans hard (Beckmann 0.3 at 75 deg) cut at
  * SIM_MS_MODES rings negative backward (Gibbs), and a point's value cut at
- * 0 there makes light (0.3 % of the plate's at 12 modes): the modes are
- * damped toward Fejer's means, by (1 - t m / SIM_MS_MODES), with the least
- * t that leaves the lobe nowhere negative (Fejer's own, t = 1, keeps a
- * positive lobe positive; scaling the modes alike instead flattened the
- * lean: Beckmann 0.3's R 60 11 % of peak off the walk, 0.6 % so). The
+ * 0 there makes light (0.3 % of the plate's, measured at 12 modes): the
+ * modes are damped toward Fejer's means, by (1 - t m / SIM_MS_MODES), with
+ * the least t that leaves the lobe nowhere negative (Fejer's own, t = 1,
+ * keeps a positive lobe positive; scaling the modes alike instead
+ * flattened the lean: Beckmann 0.3's R 60 1.9 % of peak off the walk so,
+ * 0.6 % damped). The
  * damped lobe is a(phi) - t b(phi): t's bounds in closed form. Pair and
  * reverse differ by a positive factor and get the same t (reciprocity
  * kept); mode 0, the energy, stays. Where even t = 1 leaves it negative
  * (a lobe the chain made so) its damped modes are scaled alike too. */
 static void positive(sim_ms *m, int a, int b, int i, int o, const double (*cs)[SIM_MS_MODES])
 {
-    double f[SIM_MS_MODES], lo = 0.0, hi = INFINITY, least = INFINITY;
+    double f[SIM_MS_MODES], lo = 0.0, hi = INFINITY, least = INFINITY, least0 = INFINITY;
     for (int mode = 0; mode < SIM_MS_MODES; mode++)
         f[mode] = m->F[mode][a][b][i][o];
     double sum = 0.0;
@@ -178,6 +180,7 @@ static void positive(sim_ms *m, int a, int b, int i, int o, const double (*cs)[S
             va += f[mode] * cs[k][mode];
             vb += f[mode] * cs[k][mode] * mode / SIM_MS_MODES;
         }
+        least0 = fmin(least0, va);
         least = fmin(least, va - vb);
         if (vb < 0.0)
             lo = fmax(lo, va / vb);
@@ -186,9 +189,9 @@ static void positive(sim_ms *m, int a, int b, int i, int o, const double (*cs)[S
         else if (va < 0.0)
             lo = INFINITY;
     }
-    if (lo == 0.0)
+    if (least0 >= 0.0)
         return;
-    double t = lo <= hi && lo <= 1.0 ? lo : 1.0, lam = 1.0;
+    double t = lo <= hi && lo <= 1.0 ? lo : 1.0, lam = 1.0; /* lo > hi: no t does, Fejer's and scaled */
     if (t == 1.0 && least < 0.0) /* the higher modes' most negative damped sum is f0 - least */
         lam = f[0] > 0.0 ? f[0] / (f[0] - least) : 0.0;
     for (int mode = 1; mode < SIM_MS_MODES; mode++)
@@ -266,7 +269,7 @@ static void *ms_worker(void *arg)
             if (i < MS_NO)
                 first_facet(w->q, w->wm, i);
             else
-                chain_ray(w->q, w->wm->wk, w->wm, i - MS_NO);
+                chain_ray(w->q, w->wm, i - MS_NO);
         }
     else
         for (int m = w->t; m < SIM_MS_MODES; m += w->step)

@@ -137,8 +137,7 @@ void ms_job_init(ms_job *j, const ms_quad *q, int s, int albedo, double vx, doub
     if (!albedo && vz > 0.0) {
         double g = sim_ndf_g1(q->d, vz);
         int sg;
-        j->lv = g > 0.0 ? fmax(1.0 / g - 1.0, 1e-6) : -1.0; /* the limit lv -> 0 to an error of order lv; the
-                                                              * difference in escape keeps 10 digits */
+        j->lv = g > 0.0 ? fmax(1.0 / g - 1.0, 1e-6) : -1.0; /* the limit lv -> 0 to an error of order lv */
         j->lg_lv = j->lv > 0.0 ? lgamma_r(1.0 + j->lv, &sg) : 0.0;
     }
 }
@@ -160,13 +159,16 @@ double ms_escape(const ms_job *j, double g1, int same_side)
     if (j->lv < 0.0 || g1 <= 0.0 || g1 >= 1.0)
         return g1;
     double lo = 1.0 / g1 - 1.0, lv = j->lv;
+    if (!isfinite(lo))
+        return g1;
     if (same_side)
         return g1 * (1.0 + lv) / (1.0 + lv + lo);
+    /* g1 - B = -g1 expm1(ln B / g1): B / g1 = Gamma(1 + lv) Gamma(2 + Lo) / Gamma(2 + lv + Lo) is near 1
+     * for a small lv, where the difference would cancel */
     int s2, s3;
-    double B = exp(j->lg_lv + lgamma_r(1.0 + lo, &s2) - lgamma_r(2.0 + lv + lo, &s3));
-    return fmin(1.0, (1.0 + lv) / lv * (g1 - B));
+    double e = -expm1(j->lg_lv + lgamma_r(2.0 + lo, &s2) - lgamma_r(2.0 + lv + lo, &s3));
+    return fmax(0.0, fmin(1.0, (1.0 + lv) / lv * g1 * e));
 }
-
 
 /* cos of the azimuth of (x, y) from +x (0 for a vertical direction). */
 static double cos_az(double x, double y)

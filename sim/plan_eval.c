@@ -204,11 +204,12 @@ typedef struct {
     double *G2;          /* correlated shadowing: plan_g2_new's (dv is then D alone) */
     double *work, *dv;   /* dv: D times the row's G1 per block */
     /* multiple scattering (sim/ms.h): its lobe has modes 0 to SIM_MS_MODES - 1 in azimuth and is smooth,
-     * so it adds to those modes of the kernel and the exit rows on the nodes themselves (the column's quadrature weight
-     * and the polished face's round trip in it), to the first scattering into the glass its own seed,
-     * and to the points leaving through the rough face their direct part */
-    int multiple;
-    sim_ms ms;
+     * so it adds to the modes the plan has of them (a truncated series, as the plan's own kernel is) on the
+     * kernel and the exit rows on the nodes themselves (the column's quadrature weight and the polished face's
+     * round trip in it), to the first scattering into the glass its own seed, and to the points leaving
+     * through the rough face their direct part (the whole series, nowhere negative) */
+    int multiple, ms_modes; /* ms_modes: the lobe's modes the plan has (M + 1 at most) */
+    sim_ms *ms;             /* 166 KB: on the heap, off the threads' stacks */
     double *msA[SIM_MS_MODES], *msT[SIM_MS_MODES]; /* per mode: glass to glass (N x N), glass to air (Na x N) */
     double *d1ms[SIM_MS_MODES];                    /* per mode, per incidence, at the glass nodes */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
@@ -245,6 +246,7 @@ static void ws_free(eval_ws *w)
         mode_ws_free(&w->mw[t]);
     free(w->dv);
     free(w->G2);
+    free(w->ms);
     for (int m = 0; m < SIM_MS_MODES; m++) {
         free(w->msA[m]);
         free(w->msT[m]);
@@ -297,9 +299,14 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
 {
     int N = p->g.n, Na = p->a.n;
     size_t R = (size_t)(p->n_inc > 0 ? p->n_inc : 1);
-    if (sim_ms_init_on(&w->ms, &w->ndf, p->n, w->threads, err, errlen))
+    int K = p->M + 1 < SIM_MS_MODES ? p->M + 1 : SIM_MS_MODES;
+    if (!(w->ms = malloc(sizeof *w->ms))) {
+        snprintf(err, errlen, "out of memory in the fast engine");
         return -1;
-    for (int m = 0; m < SIM_MS_MODES; m++) {
+    }
+    if (sim_ms_init_on(w->ms, &w->ndf, p->n, w->threads, err, errlen))
+        return -1;
+    for (int m = 0; m < K; m++) {
         w->msA[m] = malloc(sizeof(double) * (size_t)N * N);
         w->msT[m] = malloc(sizeof(double) * (size_t)(Na > 0 ? Na : 1) * N);
         w->d1ms[m] = malloc(sizeof(double) * R * N);
@@ -311,36 +318,37 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
     /* a row's output at azimuth 0 from the field's mode m, whose azimuth is that of the light's travel:
      * Walter's wi is the other way, so cos(m (phi_o - phi_i)) = (-1)^m cos(m phi) there */
     double turn[SIM_MS_MODES];
-    for (int m = 0; m < SIM_MS_MODES; m++)
+    for (int m = 0; m < K; m++)
         turn[m] = m == 0 ? 2.0 * M_PI : m % 2 ? -M_PI : M_PI;
     sim_ms_node gx[PLAN_NMAX], ax[PLAN_NMAX];
     for (int j = 0; j < N; j++)
         sim_ms_node_at(p->g.th[j], &gx[j]);
     for (int a = 0; a < Na; a++)
         sim_ms_node_at(p->a.th[a], &ax[a]);
-    for (int m = 0; m < SIM_MS_MODES; m++)
+    for (int m = 0; m < K; m++)
         for (int j = 0; j < N; j++) {
             double mu = p->g.mu[j], c = turn[m] * p->g.w[j] * mu * plate_round_trip(&p->scene, mu);
             for (int i = 0; i < N; i++)
-                w->msA[m][(size_t)i * N + j] = c * sim_ms_mode_at(&w->ms, m, 1, &gx[j], 1, &gx[i]);
+                w->msA[m][(size_t)i * N + j] = c * sim_ms_mode_at(w->ms, m, 1, &gx[j], 1, &gx[i]);
             for (int a = 0; a < Na; a++)
-                w->msT[m][(size_t)a * N + j] = c * sim_ms_mode_at(&w->ms, m, 1, &gx[j], 0, &ax[a]);
+                w->msT[m][(size_t)a * N + j] = c * sim_ms_mode_at(w->ms, m, 1, &gx[j], 0, &ax[a]);
         }
     for (int k = 0; k < p->n_inc; k++) {
         sim_vec wi = p->inc[k].wi;
         double r = hypot(wi.x, wi.y), phi = atan2(wi.y, wi.x); /* the seed's azimuths are from +x */
         sim_ms_node in;
         sim_ms_node_at(acos(fmin(1.0, fabs(wi.z))), &in);
-        for (int m = 0; m < SIM_MS_MODES; m++)
+        for (int m = 0; m < K; m++)
             for (int j = 0; j < N; j++)
                 w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m == 0 ? 1.0 : r > 1e-12 ? cos(m * phi) : 0.0) *
-                                                sim_ms_mode_at(&w->ms, m, wi.z < 0.0, &in, 1, &gx[j]);
+                                                sim_ms_mode_at(w->ms, m, wi.z < 0.0, &in, 1, &gx[j]);
     }
     w->multiple = 1;
+    w->ms_modes = K;
     return 0;
 }
 
-/* Mode m's multiply scattered part (m < SIM_MS_MODES) added to A0 and T0
+/* Mode m's multiply scattered part (m < ms_modes) added to A0 and T0
  * (the kernel and exit rows of single scattering), into A and T (which may
  * be A0 and T0). */
 static void ms_add(const sim_plan *p, const eval_ws *w, int m, const double *A0, const double *T0, double *A,
@@ -383,7 +391,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
     if (p->direct) {
         *A = p->Ad + m * NN;
         *T = p->Td + m * AN;
-        if (m < SIM_MS_MODES && w->multiple) { /* the plan's own stay as they are */
+        if (m < w->ms_modes) { /* the plan's own stay as they are */
             ms_add(p, w, m, *A, *T, mw->A, mw->T);
             *A = mw->A;
             *T = mw->T;
@@ -397,7 +405,7 @@ static void assemble_mode(const sim_plan *p, const eval_ws *w, mode_ws *mw, int 
         for (int i = t; i < N + Na; i += p->n_store)
             add_row(p, w, i, cm, i < N ? mw->A + (size_t)i * N : mw->T + (size_t)(i - N) * N);
     }
-    if (m < SIM_MS_MODES && w->multiple)
+    if (m < w->ms_modes)
         ms_add(p, w, m, mw->A, mw->T, mw->A, mw->T);
     *A = mw->A;
     *T = mw->T;
@@ -417,7 +425,7 @@ static int solve_mode(const sim_plan *p, eval_ws *w, mode_ws *mw, int m, const d
         l[(size_t)i * N + i] += 1.0;
     if (sim_lu_factor(l, N, mw->piv))
         return -1;
-    const double *d1m = m < SIM_MS_MODES && w->multiple ? w->d1ms[m] : NULL; /* its multiply scattered seed */
+    const double *d1m = m < w->ms_modes ? w->d1ms[m] : NULL; /* its multiply scattered seed */
     for (int j = 0; j < N; j++)
         for (int k = 0; k < R; k++)
             B[(size_t)j * R + k] = w->d1_all[(size_t)k * MN + (size_t)m * N + j] + (d1m ? d1m[(size_t)k * N + j] : 0.0);
@@ -486,7 +494,7 @@ static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first,
             v += pt->exit * ms;
         }
         if (w->multiple && pt->leave.z > 0.0) /* straight out through the rough face: the lobe at the centre */
-            v += p->inc[i].e0 * sim_ms_bsdf(&w->ms, p->inc[i].wi, pt->leave);
+            v += p->inc[i].e0 * sim_ms_bsdf(w->ms, p->inc[i].wi, pt->leave);
         v += pt->delta;
         out[p->order[k]] = v > 0.0 ? v : 0.0; /* interpolation ringing never makes light negative */
     }

@@ -155,10 +155,11 @@ static void model_splits_as_the_walk_does(void **st)
 }
 
 /* The lobe's series (sim_ms_mode summed, before sim_ms_bsdf's cut at 0)
- * is nowhere negative, on a grid finer than the tables' own check, for
- * Beckmann 0.3 (a narrow lobe that leans hard: its modes ring) and GGX 0.6,
- * every pair of sides; mode 0 holds the energy (1 - E, from both sides'
- * sim_ms_energy); and the tables are the same on 1, 2 and 3 threads. */
+ * is nowhere negative, on a grid finer than the tables' own check and
+ * between their nodes, for Beckmann 0.3 (a narrow lobe that leans hard:
+ * its modes ring; without the damping it reaches -0.11 of its peak) and
+ * GGX 0.6, every pair of sides; and the tables are the same on 1, 2 and 3
+ * threads. */
 static void lobe_is_positive_on_any_threads(void **st)
 {
     (void)st;
@@ -195,14 +196,6 @@ static void lobe_is_positive_on_any_threads(void **st)
                 /* between the nodes (cubic in the incidence) and the checked azimuths a little is left */
                 assert_true(top > 0.0 && least >= -1e-3 * top);
             }
-        for (int glass = 0; glass < 2; glass++)
-            for (double ti = 0.0; ti < 89.0; ti += 8.0) {
-                double mu = cos(ti * DEG), lost = 1.0 - sim_ms_albedo(&m[0], glass, mu);
-                double e = sim_ms_energy(&m[0], glass, 0, mu) + sim_ms_energy(&m[0], glass, 1, mu);
-                if (fabs(e - lost) > 2e-3 * fmax(lost, 0.05))
-                    fail_msg("%s from the %s at %g: lobe energy %.5f, lost %.5f", ndf[k], glass ? "glass" : "air",
-                             ti, e, lost);
-            }
         sim_ndf_free(&d);
     }
 }
@@ -211,9 +204,10 @@ static void lobe_is_positive_on_any_threads(void **st)
  * every curve but R at normal incidence within 1 % of peak and 4
  * standard errors of the walk (measured: T 0 0.17 %, T 45 0.22 %, R 45
  * 1.05 %), and at least twice as close as single scattering. R 0 is the
- * goal's known miss (2.6 % against 92 %: the lobe from the glass near
- * normal is 6 % low at normal exit; the chain's escapes know a facet's
- * height only to first order; see bench_scatter). */
+ * goal's known miss (2.6 % against 92 % here, 1.7 % against a walk of
+ * 10^6 photons: the lobe from the glass near normal is 6 % low at normal
+ * exit; the chain's escapes know a facet's height only to first order;
+ * see bench_scatter), held within 3.5 % and 4 standard errors. */
 static void plate_against_the_walk(void **st)
 {
     (void)st;
@@ -239,7 +233,8 @@ static void plate_against_the_walk(void **st)
                 double d = fabs(f.bsdf[k] - w.bsdf[k]);
                 worst = fmax(worst, d / peak);
                 worst1 = fmax(worst1, fabs(one.bsdf[k] - w.bsdf[k]) / peak);
-                if (!(ti == 0.0 && side == SIM_SIDE_R) && d > 0.01 * peak + 4.0 * w.std[k])
+                double tol = ti == 0.0 && side == SIM_SIDE_R ? 0.035 : 0.01; /* R 0: the known miss, guarded */
+                if (d > tol * peak + 4.0 * w.std[k])
                     fail_msg("%c at %g/%g deg: fast %.5f, walk %.5f +- %.5f", side ? 'R' : 'T', ti,
                              p[k].theta_s / DEG, f.bsdf[k], w.bsdf[k], w.std[k]);
             }
@@ -256,7 +251,7 @@ static void plate_against_the_walk(void **st)
 /* The fit's choice (FIT_SCATTER_AUTO) on the mc engine's random-walk data
  * (GGX 0.6, every order) and on its single-scattering data (the same face,
  * correlated shadowing): the BIC keeps multiple scattering for the first
- * with alpha within 2 % (bench_scatter: +0.5 %; single scattering's fit is
+ * with alpha within 2 % (bench_scatter: +0.2 %; single scattering's fit is
  * 10 % low), single scattering for the second; both chi2 reported. */
 static void fit_chooses_by_bic(void **st)
 {

@@ -35,9 +35,9 @@
  * against 7.5, 15-deg ones up to 0.4 % of peak): */
 #define SIM_MS_N 18     /* polar nodes per side, the midpoints of 5-deg steps */
 #define SIM_MS_NP 19    /* the chain's travel-angle nodes over [0, 180] deg, by 10 */
-#define SIM_MS_MODES 16 /* azimuthal modes of the lobe: Beckmann 0.3's leaning lobe needs them (R 60: 4 modes
-                         * 11 % of peak, 8 8 %, 16 0.6 %) even where the plan keeps fewer, for the lobe to be
-                         * positive without damping its lean */
+#define SIM_MS_MODES 16 /* azimuthal modes of the lobe: Beckmann 0.3's leaning lobe needs them, even where the
+                         * plan keeps fewer, for the lobe to be positive without damping its lean (its plate's
+                         * R 60 against the walk: 12 modes 1.3 % of peak, 16 0.6 %) */
 
 typedef struct sim_ms_s {
     double n;
