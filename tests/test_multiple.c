@@ -10,6 +10,7 @@
 #include "fit.h"
 #include "fresnel.h"
 #include "ms.h"
+#include "ms_int.h"
 #include "testutil.h"
 #include "walk.h"
 
@@ -152,6 +153,63 @@ static void model_splits_as_the_walk_does(void **st)
         sim_ndf_free(&d);
     }
     gsl_rng_free(rng);
+}
+
+/* The chain's escape (ms_escape, a closed form) against Smith's heights
+ * drawn as the random walk draws them (Heitz et al. 2016: a ray from
+ * height CDF u going down meets the surface at u V^(1 / (1 + L(reverse))),
+ * one going up at u (1 - V)^(-1 / L), unless that is above 1, V uniform),
+ * from a start uniform in u: the light leaving the next facet toward o
+ * gets out to the ray's side with x^L(o), through to the other with
+ * (1 - x)^L(o). Rays going down and up, exits near normal to grazing, GGX
+ * 0.6; within 4 standard errors of 400000 draws. */
+static void escape_follows_smiths_heights(void **st)
+{
+    (void)st;
+    char err[SIM_ERRLEN];
+    sim_ndf_spec spec;
+    sim_ndf d;
+    assert_int_equal(sim_ndf_parse("ggx:alpha=0.6", &spec, err, sizeof err), 0);
+    assert_int_equal(sim_ndf_init(&d, &spec, SIM_SHADOW_CORRELATED, err, sizeof err), 0);
+    static ms_quad q;
+    ms_quad_init(&q, &d, 1.5);
+    gsl_rng *rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 5);
+    long n = tu_light() ? 100000 : 400000;
+    static const double travel[] = {100.0, 135.0, 180.0, 30.0, 70.0}; /* deg from the side's +z: down, then up */
+    static const double exits[] = {0.0, 40.0, 70.0, 85.0};
+    for (size_t a = 0; a < sizeof travel / sizeof *travel; a++) {
+        double ta = travel[a] * DEG, ld = sim_ndf_lambda(&d, fabs(cos(ta))); /* the travel's or its reverse's */
+        ms_job j;
+        ms_job_init(&j, &q, 0, 0, -sin(ta), -cos(ta));
+        for (size_t e = 0; e < sizeof exits / sizeof *exits; e++) {
+            double g1 = sim_ndf_g1(&d, cos(exits[e] * DEG)), lo = 1.0 / g1 - 1.0;
+            double sum[2] = {0.0, 0.0}, sq[2] = {0.0, 0.0};
+            long hits = 0;
+            for (long k = 0; k < n; k++) {
+                double u = gsl_rng_uniform_pos(rng), v = gsl_rng_uniform_pos(rng), x;
+                if (cos(ta) < 0.0)
+                    x = u * pow(v, 1.0 / (1.0 + ld));
+                else if ((x = u * pow(v, -1.0 / ld)) > 1.0)
+                    continue; /* not masked: it left, no next facet */
+                hits++;
+                for (int side = 0; side < 2; side++) {
+                    double y = pow(side ? 1.0 - x : x, lo);
+                    sum[side] += y;
+                    sq[side] += y * y;
+                }
+            }
+            for (int side = 0; side < 2; side++) {
+                double mean = sum[side] / hits, se = sqrt((sq[side] / hits - mean * mean) / hits);
+                double model = ms_escape(&j, g1, side == 0);
+                if (fabs(model - mean) > 4.0 * se + 1e-12)
+                    fail_msg("travel %g, exit %g, %s side: escape %.5f, Smith's heights %.5f +- %.5f", travel[a],
+                             exits[e], side ? "other" : "own", model, mean, se);
+            }
+        }
+    }
+    gsl_rng_free(rng);
+    sim_ndf_free(&d);
 }
 
 /* The lobe's series (sim_ms_mode summed, before sim_ms_bsdf's cut at 0)
@@ -302,6 +360,7 @@ int main(void)
         cmocka_unit_test(plate_keeps_the_energy),
         cmocka_unit_test(plate_is_reciprocal),
         cmocka_unit_test(model_splits_as_the_walk_does),
+        cmocka_unit_test(escape_follows_smiths_heights),
         cmocka_unit_test(lobe_is_positive_on_any_threads),
         cmocka_unit_test(plate_against_the_walk),
         cmocka_unit_test(fit_chooses_by_bic),
