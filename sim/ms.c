@@ -18,8 +18,8 @@ typedef struct {
     double Y[SIM_MS_MODES][MS_NS * MS_NO];
     double K[SIM_MS_MODES][2 * SIM_MS_N][2 * SIM_MS_N];
     double c[MS_NO][SIM_MS_MODES][MS_NS]; /* incidence node (side by node): its masked light into the chain's rays */
-    double acc[MS_NO][3];              /* and its ms_job.acc */
-    double wk[SIM_MS_N];            /* the exit nodes' shares of d mu */
+    double acc[MS_NO][2];                 /* and its ms_job.acc */
+    double wk[SIM_MS_N];                  /* the exit nodes' shares of d mu */
     int singular[SIM_MS_MODES];
 } ms_work;
 
@@ -87,11 +87,12 @@ static void chain_ray(const ms_quad *q, ms_work *wm, int r)
 }
 
 /* Incidence node x (side by polar node): the first facet's integrals,
- * its albedo and where the light it masks goes into the chain. */
-static void first_facet(const ms_quad *q, ms_work *wm, int x)
+ * its albedo (ms->E) and where the light it masks goes into the
+ * chain. */
+static void first_facet(const ms_quad *q, ms_work *wm, sim_ms *ms, int x)
 {
-    int s = x / SIM_MS_N;
-    double th = ms_node_th(x % SIM_MS_N);
+    int s = x / SIM_MS_N, k = x % SIM_MS_N;
+    double th = ms_node_th(k);
     ms_job j;
     ms_job_init(&j, q, s, 1, sin(th), cos(th));
     j.g1i = sim_ndf_g1(q->d, cos(th));
@@ -103,6 +104,7 @@ static void first_facet(const ms_quad *q, ms_work *wm, int x)
         for (int r = 0; r < MS_NS; r++)
             wm->c[x][mode][r] = next[r][mode];
     memcpy(wm->acc[x], j.acc, sizeof j.acc);
+    ms->E[s][k] = fmin(1.0, j.acc[0]);
 }
 
 /* Mode m: the chain's system solved for its exits (wm->Y[m] in place;
@@ -121,7 +123,7 @@ static void chain_solve(sim_ms *ms, ms_work *wm, int m)
     sim_lu_solve(A, S, piv, Y, MS_NO);
     for (int x = 0; x < MS_NO; x++) {
         int s = x / SIM_MS_N, k = x % SIM_MS_N;
-        double E = fmin(1.0, wm->acc[x][0]), scale = wm->acc[x][1] > 0.0 ? (1.0 - E) / wm->acc[x][1] : 0.0;
+        double scale = wm->acc[x][1] > 0.0 ? (1.0 - ms->E[s][k]) / wm->acc[x][1] : 0.0;
         double h[MS_NO] = {0.0};
         for (int r = 0; r < S; r++) {
             double cr = wm->c[x][m][r];
@@ -267,7 +269,7 @@ static void *ms_worker(void *arg)
     if (w->phase == 0) /* the facet integrals: the first facet's per incidence node, the chain's per ray */
         for (int i = w->t; i < MS_NO + MS_NS; i += w->step) {
             if (i < MS_NO)
-                first_facet(w->q, w->wm, i);
+                first_facet(w->q, w->wm, w->ms, i);
             else
                 chain_ray(w->q, w->wm, i - MS_NO);
         }
@@ -316,10 +318,6 @@ int sim_ms_init_on(sim_ms *m, const sim_ndf *d, double n, int threads, char *err
             free(wm);
             return -1;
         }
-    for (int x = 0; x < MS_NO; x++) {
-        m->E[x / SIM_MS_N][x % SIM_MS_N] = fmin(1.0, wm->acc[x][0]);
-        m->ET[x / SIM_MS_N][x % SIM_MS_N] = fmin(m->E[x / SIM_MS_N][x % SIM_MS_N], wm->acc[x][2]);
-    }
     balance(m, wm);
     free(wm);
     return 0;
@@ -403,11 +401,6 @@ static double cubic_at(const double *t, double mu)
 }
 
 double sim_ms_albedo(const sim_ms *m, int from_glass, double mu) { return cubic_at(m->E[!!from_glass], mu); }
-
-double sim_ms_albedo_crossing(const sim_ms *m, int from_glass, double mu)
-{
-    return cubic_at(m->ET[!!from_glass], mu);
-}
 
 double sim_ms_energy(const sim_ms *m, int from_glass, int to_glass, double mu)
 {

@@ -96,7 +96,7 @@ void ms_integrate(ms_job *j)
 {
     double br[MS_MAX_KINK], th[MS_MAX_TILT], tw[MS_MAX_TILT], K[4], ps[6];
     int nb = tilt_kinks(j, br), nt = sim_ndf_tilt_nodes_kinks(j->q->d, MS_PER_PANEL, br, nb, th, tw, MS_MAX_TILT);
-    j->acc[0] = j->acc[1] = j->acc[2] = 0.0;
+    j->acc[0] = j->acc[1] = 0.0;
     for (int r = 0; r < nt; r++) {
         double st = sin(th[r]), ct = cos(th[r]), a = j->vx * st, b = j->vz * ct;
         double wr = tw[r] * sim_ndf_D_tilt_cos(j->q->d, th[r], ct) * st * 2.0; /* psi over [0, pi], twice */
@@ -218,7 +218,6 @@ static void facet(ms_job *j, double w, double st, double ct, double cp, double s
         if (isfinite(tz)) {
             double et = tz < 0.0 ? sim_ndf_g2(q->d, g1i, sim_ndf_g1(q->d, -tz), 0) / g1i : 0.0;
             j->acc[0] += wv * (1.0 - F) * et;
-            j->acc[2] += wv * (1.0 - F) * et;
             j->acc[1] += wv * (1.0 - F) * (1.0 - et);
             go(j, !s, tx, -ty, -tz, wv * (1.0 - F) * (1.0 - et));
         }

@@ -74,9 +74,8 @@ typedef struct {
     double g1i;               /* albedo: G1 of the incidence */
     double lv, lg_lv;         /* a ray of the chain going down into its side's surface: Lambda of its reverse
                                * (see ms_escape, at least 1e-6), and ln Gamma(1 + lv); lv -1 otherwise */
-    double acc[3];            /* albedo: the light that leaves after the first facet (E), the masked light,
-                               * E's part that crosses; the chain: the facets' visible area, the light that
-                               * leaves */
+    double acc[2];            /* albedo: the light that leaves after the first facet (E), the masked light;
+                               * the chain: the facets' visible area, the light that leaves */
     double (*next)[SIM_MS_MODES]; /* per ray of the chain (MS_NS), per mode: the weights into it */
 } ms_job;
 

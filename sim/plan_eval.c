@@ -208,8 +208,8 @@ typedef struct {
      * kernel and the exit rows on the nodes themselves (the column's quadrature weight and the polished face's
      * round trip in it), to the first scattering into the glass its own seed, and to the points leaving
      * through the rough face their direct part (the whole series, nowhere negative) */
-    int multiple, ms_modes; /* ms_modes: the lobe's modes the plan has (M + 1 at most) */
-    sim_ms *ms;             /* 166 KB: on the heap, off the threads' stacks */
+    sim_ms *ms;   /* NULL: single scattering; 166 KB, so on the heap, off the threads' stacks */
+    int ms_modes; /* the lobe's modes the plan has (M + 1 at most) */
     double *msA[SIM_MS_MODES], *msT[SIM_MS_MODES]; /* per mode: glass to glass (N x N), glass to air (Na x N) */
     double *d1ms[SIM_MS_MODES];                    /* per mode, per incidence, at the glass nodes */
     double *d1_all, *dt_all, *ta_all; /* per incidence: seed modes, solved field, exit rows times it */
@@ -343,7 +343,6 @@ static int ms_prepare(const sim_plan *p, eval_ws *w, char *err, size_t errlen)
                 w->d1ms[m][(size_t)k * N + j] = p->inc[k].e0 * (m == 0 ? 1.0 : r > 1e-12 ? cos(m * phi) : 0.0) *
                                                 sim_ms_mode_at(w->ms, m, wi.z < 0.0, &in, 1, &gx[j]);
     }
-    w->multiple = 1;
     w->ms_modes = K;
     return 0;
 }
@@ -493,7 +492,7 @@ static void incidence_points(const sim_plan *p, eval_ws *w, int i, size_t first,
             }
             v += pt->exit * ms;
         }
-        if (w->multiple && pt->leave.z > 0.0) /* straight out through the rough face: the lobe at the centre */
+        if (w->ms && pt->leave.z > 0.0) /* straight out through the rough face: the lobe at the centre */
             v += p->inc[i].e0 * sim_ms_bsdf(w->ms, p->inc[i].wi, pt->leave);
         v += pt->delta;
         out[p->order[k]] = v > 0.0 ? v : 0.0; /* interpolation ringing never makes light negative */

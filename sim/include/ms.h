@@ -42,7 +42,6 @@
 typedef struct sim_ms_s {
     double n;
     double E[2][SIM_MS_N];                       /* single-scattering albedo from the air [0], the glass [1] */
-    double ET[2][SIM_MS_N];                      /* its part that crosses (transmission) */
     double F[SIM_MS_MODES][2][2][SIM_MS_N][SIM_MS_N]; /* [mode][from][to][mu_i node][mu_o node], 1/sr */
     double wmu[SIM_MS_N];                        /* int hat_k(theta) mu dmu: a node's share of a lobe's energy */
 } sim_ms;
@@ -86,8 +85,6 @@ double sim_ms_bsdf(const sim_ms *m, sim_vec wi, sim_vec wo);
  * side to_glass (the lobe integrated: the two sides' add up to 1 - E).
  * Never fail. */
 double sim_ms_albedo(const sim_ms *m, int from_glass, double mu);
-/* The single-scattering albedo's part that crosses (0: stays). Never fails. */
-double sim_ms_albedo_crossing(const sim_ms *m, int from_glass, double mu);
 double sim_ms_energy(const sim_ms *m, int from_glass, int to_glass, double mu);
 
 #endif
